@@ -1,0 +1,2 @@
+# Seeded random nine-obstacle fields (the training and benchmark scenario).
+scenario: random

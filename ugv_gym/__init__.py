@@ -1,0 +1,31 @@
+"""ugv_gym: a Gymnasium environment of the paper's UGV, with pymunk physics and ray casts.
+
+`import ugv_gym` registers `UGVAvoid-v0`; `gym.make("ugv_gym:UGVAvoid-v0")` works without the import.
+"""
+
+from gymnasium.envs.registration import register, registry
+
+from ugv_gym.config import ConfigError
+from ugv_gym.env import EnvConfig, RewardConfig, UGVAvoidEnv, load_env_config
+from ugv_gym.layout import Layout, LayoutError, load_layout
+from ugv_gym.scenarios import RandomFieldConfig, ScenarioError
+
+__version__ = "0.1.0"
+MAX_EPISODE_STEPS = 600
+
+if "UGVAvoid-v0" not in registry:
+    register(id="UGVAvoid-v0", entry_point="ugv_gym.env:UGVAvoidEnv", max_episode_steps=MAX_EPISODE_STEPS)
+
+__all__ = [
+    "ConfigError",
+    "EnvConfig",
+    "Layout",
+    "LayoutError",
+    "RandomFieldConfig",
+    "RewardConfig",
+    "ScenarioError",
+    "UGVAvoidEnv",
+    "load_env_config",
+    "load_layout",
+    "MAX_EPISODE_STEPS",
+]

@@ -1,0 +1,206 @@
+"""Scenarios: the paper's nine-obstacle field, seeded random fields, and the route-feasibility check.
+
+A field is feasible when a disc of the body's circumradius plus a margin can travel from the start to the
+goal: the robot turns in place, so anywhere it may need to turn it sweeps that disc. With shapely this is
+exact topology rather than a search: inflate every obstacle (and shrink the field) by the radius and ask
+whether start and goal lie in the same connected piece of what is left.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+import shapely
+
+from ugv_gym.config import CONFIG_DIR, ConfigError, check_positive, check_range, suggest
+from ugv_gym.geometry import Circle, ConvexPolygon, Obstacle, Rectangle, RobotBody, core_and_radius
+from ugv_gym.layout import Layout, LayoutError, StartPose, load_layout
+
+PAPER_LAYOUT_PATH = CONFIG_DIR / "layouts" / "paper.yaml"
+SHAPES = ("circle", "rectangle", "polygon")
+# Coarse circle polygons are enough for the feasibility test: their chord error (< 3 mm at 0.6 m) is far
+# below the route margin.
+_FEASIBILITY_QUAD_SEGMENTS = 8
+
+
+class ScenarioError(ValueError):
+    """A scenario cannot be built (e.g. the random-field settings leave no feasible field)."""
+
+
+@dataclass(frozen=True)
+class RandomFieldConfig:
+    """Settings of `scenario="random"` (all lengths in metres, angles in degrees).
+
+    Attributes:
+        width_m, height_m: field size.
+        n_obstacles: number of obstacles.
+        size_range_m: (min, max) characteristic obstacle size: a circle's diameter, a rectangle's long side,
+            a polygon's circumscribed diameter.
+        shape_mix: relative weight of each obstacle shape (circle, rectangle, polygon).
+        polygon_vertices: (min, max) vertex count of random convex polygons.
+        start_margin_m: distance of the nominal start and goal from their corners along x and y.
+        start_jitter_m: uniform jitter of start and goal around the nominal points, per axis.
+        heading_jitter_deg: start heading = direction to the goal +/- this, uniform.
+        keepout_m: free radius around the start and the goal centre that no obstacle may enter.
+        min_gap_m: obstacles must be farther apart than this (0: they may not touch or overlap).
+        route_margin_m: clearance a route must keep beyond the body's circumradius for a field to count
+            as feasible (the expert planner uses the same margin).
+        max_attempts: fields drawn before giving up with a ScenarioError.
+    """
+
+    width_m: float = 5.0
+    height_m: float = 5.0
+    n_obstacles: int = 9
+    size_range_m: tuple[float, float] = (0.3, 0.9)
+    shape_mix: dict[str, float] = field(default_factory=lambda: {"circle": 1.0, "rectangle": 1.0, "polygon": 1.0})
+    polygon_vertices: tuple[int, int] = (3, 6)
+    start_margin_m: float = 0.5
+    start_jitter_m: float = 0.15
+    heading_jitter_deg: float = 45.0
+    keepout_m: float = 0.45
+    min_gap_m: float = 0.0
+    route_margin_m: float = 0.10
+    max_attempts: int = 200
+
+    def __post_init__(self) -> None:
+        check_positive("random_field.width_m", self.width_m)
+        check_positive("random_field.height_m", self.height_m)
+        if self.n_obstacles < 0:
+            raise ConfigError(f"random_field.n_obstacles: must be >= 0, got {self.n_obstacles}")
+        low, high = self.size_range_m
+        check_positive("random_field.size_range_m[0]", low)
+        if high < low:
+            raise ConfigError(f"random_field.size_range_m: max must be >= min, got {list(self.size_range_m)}")
+        for name, weight in self.shape_mix.items():
+            if name not in SHAPES:
+                raise ConfigError(f"random_field.shape_mix: unknown shape {name!r}{suggest(name, SHAPES)}; choose from {list(SHAPES)}")
+            check_positive(f"random_field.shape_mix.{name}", weight, allow_zero=True)
+        if sum(self.shape_mix.values()) <= 0:
+            raise ConfigError(f"random_field.shape_mix: weights must not all be zero, got {self.shape_mix}")
+        if not 3 <= self.polygon_vertices[0] <= self.polygon_vertices[1]:
+            raise ConfigError(f"random_field.polygon_vertices: need 3 <= min <= max, got {list(self.polygon_vertices)}")
+        for name in ("start_margin_m", "start_jitter_m", "keepout_m", "min_gap_m", "route_margin_m"):
+            check_positive(f"random_field.{name}", getattr(self, name), allow_zero=True)
+        check_range("random_field.heading_jitter_deg", self.heading_jitter_deg, 0.0, 180.0)
+        if self.max_attempts < 1:
+            raise ConfigError(f"random_field.max_attempts: must be >= 1, got {self.max_attempts}")
+
+
+def free_space(layout: Layout, inflation_m: float) -> shapely.Geometry:
+    """The set of centre positions where a disc of radius `inflation_m` touches nothing [m]."""
+    inner = shapely.box(inflation_m, inflation_m, layout.width - inflation_m, layout.height - inflation_m)
+    if not layout.obstacles:
+        return inner
+    cores, radii = zip(*(core_and_radius(o) for o in layout.obstacles))
+    inflated = shapely.buffer(np.array(cores), np.array(radii) + inflation_m, quad_segs=_FEASIBILITY_QUAD_SEGMENTS)
+    return inner.difference(shapely.union_all(inflated))
+
+
+def route_exists(layout: Layout, inflation_m: float) -> bool:
+    """True when a disc of radius `inflation_m` can travel from the layout's start to its goal."""
+    space = free_space(layout, inflation_m)
+    start, goal = shapely.Point(layout.start.x, layout.start.y), shapely.Point(layout.goal)
+    for piece in getattr(space, "geoms", [space]):
+        if piece.contains(start):
+            return bool(piece.contains(goal))
+    return False
+
+
+def check_route(layout: Layout, body: RobotBody, source: str = "layout") -> None:
+    """Raise LayoutError when the body cannot get from start to goal while able to turn anywhere on the way."""
+    if not route_exists(layout, body.circumradius_m):
+        raise LayoutError(
+            f"{source}: impossible scenario: no route from start ({layout.start.x}, {layout.start.y}) to goal "
+            f"({layout.goal[0]}, {layout.goal[1]}) keeps the body's turning circle (radius {body.circumradius_m:.3f} m) clear"
+        )
+
+
+def paper_layout(body: RobotBody | None = None) -> Layout:
+    """The fixed nine-obstacle field in the spirit of the paper's Figs. 7-8 (start lower-left, goal upper-right)."""
+    layout = load_layout(PAPER_LAYOUT_PATH, body=body)
+    return Layout(layout.width, layout.height, layout.start, layout.goal, layout.obstacles, name="paper")
+
+
+def random_layout(rng: np.random.Generator, config: RandomFieldConfig, body: RobotBody) -> Layout:
+    """Draw a feasible random field.
+
+    Obstacles are placed one at a time (rejected when they overlap another obstacle, leave the field or
+    enter the start/goal keep-out discs); a finished field is kept only if a route for the body's turning
+    circle plus `route_margin_m` exists, else a whole new field is drawn.
+
+    Raises:
+        ScenarioError: no feasible field within `config.max_attempts` fields.
+    """
+    w, h = config.width_m, config.height_m
+    shapes = [s for s in SHAPES if config.shape_mix.get(s, 0.0) > 0]
+    cumulative = np.cumsum([config.shape_mix[s] for s in shapes])
+    cumulative /= cumulative[-1]
+    inflation = body.circumradius_m + config.route_margin_m
+    for _ in range(config.max_attempts):
+        start_xy = np.array([config.start_margin_m, config.start_margin_m]) + rng.uniform(-config.start_jitter_m, config.start_jitter_m, 2)
+        goal_xy = np.array([w - config.start_margin_m, h - config.start_margin_m]) + rng.uniform(-config.start_jitter_m, config.start_jitter_m, 2)
+        direction = math.degrees(math.atan2(goal_xy[1] - start_xy[1], goal_xy[0] - start_xy[0]))
+        heading = direction + rng.uniform(-config.heading_jitter_deg, config.heading_jitter_deg)
+        keepout_centers = shapely.points([start_xy, goal_xy])
+        obstacles: list[Obstacle] = []
+        placed_cores: list[shapely.Geometry] = []
+        placed_radii: list[float] = []
+        for _ in range(config.n_obstacles * 50):
+            if len(obstacles) == config.n_obstacles:
+                break
+            obstacle = _random_obstacle(rng, shapes[int(np.searchsorted(cumulative, rng.random(), side="right"))], config)
+            core, radius = core_and_radius(obstacle)
+            minx, miny, maxx, maxy = core.bounds
+            if minx - radius < 0 or miny - radius < 0 or maxx + radius > w or maxy + radius > h:
+                continue
+            if shapely.distance(core, keepout_centers).min() <= radius + config.keepout_m:
+                continue
+            if placed_cores and np.any(shapely.distance(core, placed_cores) <= np.array(placed_radii) + radius + config.min_gap_m):
+                continue
+            obstacles.append(obstacle)
+            placed_cores.append(core)
+            placed_radii.append(radius)
+        if len(obstacles) < config.n_obstacles:
+            continue
+        layout = Layout(w, h, StartPose(float(start_xy[0]), float(start_xy[1]), float(heading)),
+                        (float(goal_xy[0]), float(goal_xy[1])), tuple(obstacles), name="random")
+        if route_exists(layout, inflation):
+            return layout
+    raise ScenarioError(
+        f"random_field: no feasible field in {config.max_attempts} attempts with {config.n_obstacles} obstacles of "
+        f"size {list(config.size_range_m)} m on {w} x {h} m (route margin {config.route_margin_m} m); "
+        "use fewer or smaller obstacles or a larger field"
+    )
+
+
+def _random_obstacle(rng: np.random.Generator, shape: str, config: RandomFieldConfig) -> Obstacle:
+    size = float(rng.uniform(*config.size_range_m))
+    # Centres keep the bounding circle inside the field, so few draws are rejected for leaving it.
+    center = (float(rng.uniform(size / 2, config.width_m - size / 2)), float(rng.uniform(size / 2, config.height_m - size / 2)))
+    if shape == "circle":
+        return Circle(center, size / 2.0)
+    if shape == "rectangle":
+        width = size * float(rng.uniform(0.3, 1.0))
+        return Rectangle(center, (size, width), float(rng.uniform(-90.0, 90.0)))
+    # A convex polygon: vertices on a circle, evenly spaced with jitter, so no two nearly coincide.
+    count = int(rng.integers(config.polygon_vertices[0], config.polygon_vertices[1] + 1))
+    angles = (np.arange(count) + rng.uniform(-0.3, 0.3, count)) * (2 * math.pi / count) + rng.uniform(0.0, 2 * math.pi)
+    radius = size / 2.0
+    return ConvexPolygon(tuple((center[0] + radius * math.cos(a), center[1] + radius * math.sin(a)) for a in angles))
+
+
+def resolve_layout(spec: str | Mapping, body: RobotBody) -> Layout:
+    """A fixed scenario: `"paper"`, a layout file path, or a layout mapping; checked for a feasible route."""
+    if isinstance(spec, Mapping):
+        layout = Layout.from_dict(spec, body=body)
+        source = "layout"
+    elif spec == "paper":
+        return paper_layout(body)
+    else:
+        layout = load_layout(spec, body=body)
+        source = str(spec)
+    check_route(layout, body, source)
+    return layout
