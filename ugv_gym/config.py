@@ -138,7 +138,9 @@ def from_dict(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
     kwargs = {}
     for key, value in data.items():
         if key not in fields:
-            raise ConfigError(f"unknown config key {prefix}{key!r}{suggest(str(key), fields)}")
+            close = difflib.get_close_matches(str(key), list(fields), n=1, cutoff=0.6)
+            hint = f" (did you mean {prefix + close[0]!r}?)" if close else f"; known keys: {sorted(fields)}"
+            raise ConfigError(f"unknown config key {prefix + str(key)!r}{hint}")
         kwargs[key] = _coerce(f"{prefix}{key}", value, hints[key])
     try:
         return cls(**kwargs)

@@ -260,6 +260,7 @@ class UGVAvoidEnv(gym.Env):
         }
         observation, info = self._observe(result.collided, reached, reward_terms)
         info["deflection_deg"] = deflection_deg
+        info["substeps"] = result.substeps
         terminated = reached or (result.collided and cfg.on_collision == "terminate")
         if self.render_mode == "human":
             self.render()

@@ -1,9 +1,10 @@
 """Scenarios: the paper's nine-obstacle field, seeded random fields, and the route-feasibility check.
 
-A field is feasible when a disc of the body's circumradius plus a margin can travel from the start to the
-goal: the robot turns in place, so anywhere it may need to turn it sweeps that disc. With shapely this is
-exact topology rather than a search: inflate every obstacle (and shrink the field) by the radius and ask
-whether start and goal lie in the same connected piece of what is left.
+A random field is kept only when a disc of the body's circumradius plus a margin can travel from the start
+to the goal: the robot turns in place, so anywhere it may need to turn it sweeps that disc. With shapely this
+is exact topology rather than a search: inflate every obstacle (and shrink the field) by the radius and ask
+whether start and goal lie in the same connected piece of what is left. Layout files are only rejected when
+certainly impossible (no gap as wide as the body connects start and goal).
 """
 
 from __future__ import annotations
@@ -110,11 +111,17 @@ def route_exists(layout: Layout, inflation_m: float) -> bool:
 
 
 def check_route(layout: Layout, body: RobotBody, source: str = "layout") -> None:
-    """Raise LayoutError when the body cannot get from start to goal while able to turn anywhere on the way."""
-    if not route_exists(layout, body.circumradius_m):
+    """Raise LayoutError when the layout is certainly impossible: not even a disc of half the body's width
+    (what the body needs to drive straight through a gap) connects start and goal.
+
+    This is a necessary condition only, so no drivable layout is rejected; random fields are held to the
+    sufficient one (the turning circle plus a margin, see `random_layout`).
+    """
+    half_width = min(body.length_m, body.width_m) / 2.0
+    if not route_exists(layout, half_width):
         raise LayoutError(
-            f"{source}: impossible scenario: no route from start ({layout.start.x}, {layout.start.y}) to goal "
-            f"({layout.goal[0]}, {layout.goal[1]}) keeps the body's turning circle (radius {body.circumradius_m:.3f} m) clear"
+            f"{source}: impossible scenario: no gap of the body's width ({2 * half_width:.2f} m) connects the start "
+            f"({layout.start.x}, {layout.start.y}) to the goal ({layout.goal[0]}, {layout.goal[1]})"
         )
 
 

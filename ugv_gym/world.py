@@ -34,11 +34,13 @@ class MotionResult:
         collided: the body touched a wall or an obstacle during the motion.
         time_s: simulated time the motion took [s] (up to the contact, if any).
         distance_m: distance the centre travelled [m].
+        substeps: pymunk steps taken (each followed by a contact query).
     """
 
     collided: bool
     time_s: float
     distance_m: float
+    substeps: int
 
 
 class World:
@@ -115,6 +117,7 @@ class World:
             phases.append((velocity, 0.0, advance_m / speed_m_s, substeps))
         start_position = self.robot.position
         elapsed = 0.0
+        taken = 0
         robot, space, shape = self.robot, self.space, self.robot_shape
         for velocity, angular_velocity, duration, substeps in phases:
             robot.velocity = velocity
@@ -124,17 +127,18 @@ class World:
                 before = (robot.position, robot.angle)
                 space.step(dt)
                 elapsed += dt
+                taken += 1
                 if space.shape_query(shape):
                     if stop_before_contact:
                         robot.position, robot.angle = before
                         space.reindex_shapes_for_body(robot)
-                    return self._stop(True, elapsed, start_position)
-        return self._stop(False, elapsed, start_position)
+                    return self._stop(True, elapsed, start_position, taken)
+        return self._stop(False, elapsed, start_position, taken)
 
-    def _stop(self, collided: bool, elapsed: float, start_position: pymunk.Vec2d) -> MotionResult:
+    def _stop(self, collided: bool, elapsed: float, start_position: pymunk.Vec2d, substeps: int) -> MotionResult:
         self.robot.velocity = (0.0, 0.0)
         self.robot.angular_velocity = 0.0
-        return MotionResult(collided, elapsed, float(abs(self.robot.position - start_position)))
+        return MotionResult(collided, elapsed, float(abs(self.robot.position - start_position)), substeps)
 
     def cast_rays(self, origins: Sequence[tuple[float, float]], directions: Sequence[tuple[float, float]],
                   max_range_m: float) -> tuple[np.ndarray, np.ndarray]:
