@@ -1,0 +1,61 @@
+"""What every console entry point shares: argument parsing that fails in one line, config files with
+`--set key=value` overrides, and run directories."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence, TypeVar
+
+from ugv_gym.config import ConfigError, apply_overrides, from_dict, load_yaml
+
+T = TypeVar("T")
+
+
+class UsageError(Exception):
+    """A bad command-line argument or config value; the CLI prints it as one line and exits 2."""
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse that reports a bad argument as a single line (`prog: error: ...`) and exits 2."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        raise UsageError(message)
+
+
+def run_cli(prog: str, body: Callable[[], int]) -> int:
+    """Run a CLI body; turn user errors (bad config, bad layout, bad arguments) into one line + exit 2."""
+    try:
+        return body()
+    except (UsageError, ValueError, FileNotFoundError) as err:
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"\n{prog}: interrupted", file=sys.stderr)
+        return 130
+
+
+def load_config(cls: type[T], path: str | Path | None, overrides: Sequence[str] = ()) -> T:
+    """Build config dataclass `cls` from a YAML file (or its defaults) plus `--set key=value` overrides."""
+    data: dict[str, Any] = load_yaml(path) if path else {}
+    try:
+        return from_dict(cls, apply_overrides(data, overrides))
+    except ConfigError as err:
+        source = f"{path}: " if path else ""
+        raise ConfigError(f"{source}{err}") from None
+
+
+def new_run_dir(base: str | Path, prefix: str) -> Path:
+    """A fresh directory `base/prefix-YYYYmmdd-HHMMSS[-n]`."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    base = Path(base)
+    for n in range(1000):
+        candidate = base / (f"{prefix}-{stamp}" + (f"-{n}" if n else ""))
+        try:
+            candidate.mkdir(parents=True)
+            return candidate
+        except FileExistsError:
+            continue
+    raise UsageError(f"cannot create a run directory under {base}")

@@ -1,0 +1,143 @@
+"""One evaluation loop for every controller: run seeded episodes, measure them the same way.
+
+A controller is anything with the stable-baselines3 call
+`predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any, Iterable, Protocol
+
+import numpy as np
+
+OUTCOMES = ("success", "collision", "timeout")
+
+
+class Controller(Protocol):
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]: ...
+
+
+@dataclass
+class EpisodeResult:
+    """Metrics of one episode (lengths in metres, angles in degrees, times in seconds unless named).
+
+    Attributes:
+        outcome: "success" (goal reached), "collision" or "timeout" (time limit).
+        steps: control steps taken.
+        time_s: simulated time.
+        path_length_m: distance the body centre travelled.
+        min_clearance_m: smallest exact body-to-obstacle distance over the episode (true geometry).
+        fraction_sensed_above_10cm: share of steps whose smallest sensed distance exceeds 10 cm (the paper's
+            Fig. 10 criterion).
+        heading_changes: steps whose |TG| exceeds the threshold (the paper's smoothness count).
+        total_abs_steering_deg: sum of |TG| over the episode.
+        median_latency_us: median wall time of one `predict` call [us].
+        episode_return: sum of rewards.
+        trace: per-step arrays when recorded: pose (n+1, 3) [x m, y m, heading deg], sensed (n+1, 5) [cm,
+            the observation's distances], action (n,) [TG deg], clearance (n+1,) [m].
+    """
+
+    controller: str
+    scenario: str
+    seed: int | None
+    outcome: str
+    steps: int
+    time_s: float
+    path_length_m: float
+    min_clearance_m: float
+    fraction_sensed_above_10cm: float
+    heading_changes: int
+    total_abs_steering_deg: float
+    median_latency_us: float
+    episode_return: float
+    trace: dict[str, np.ndarray] | None = field(default=None, repr=False)
+
+    def row(self) -> dict[str, Any]:
+        """The scalar metrics as a flat dict (a CSV row)."""
+        row = asdict(self)
+        row.pop("trace")
+        return row
+
+
+def run_episode(env, controller: Controller, seed: int | None = None, options: dict | None = None,
+                name: str = "", record_trace: bool = False, heading_change_threshold_deg: float = 10.0) -> EpisodeResult:
+    """Run one episode of `controller` on `env` and measure it.
+
+    Args:
+        env: a `gym.make("UGVAvoid-v0", ...)` env (with its time limit).
+        controller: the policy; called once per step with the observation.
+        seed: `reset(seed=...)`; for random fields this picks the field.
+        options: `reset(options=...)`, e.g. {"layout": ...}.
+        name: controller label stored in the result.
+        record_trace: keep per-step pose, sensed distances, actions and clearance.
+        heading_change_threshold_deg: |TG| above which a step counts as a heading change.
+    """
+    obs, info = env.reset(seed=seed, options=options)
+    max_turn = env.unwrapped.config.max_turn_deg
+    poses, sensed, actions, clearances = [info["pose"]], [obs[:5].copy()], [], [info["clearance_m"]]
+    latencies_ns = []
+    state, episode_start = None, True
+    total_reward = 0.0
+    terminated = truncated = False
+    while not (terminated or truncated):
+        start = time.perf_counter_ns()
+        action, state = controller.predict(obs, state=state, episode_start=np.array([episode_start]), deterministic=True)
+        latencies_ns.append(time.perf_counter_ns() - start)
+        episode_start = False
+        obs, reward, terminated, truncated, info = env.step(action)
+        total_reward += float(reward)
+        actions.append(float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0)) * max_turn)
+        poses.append(info["pose"])
+        sensed.append(obs[:5].copy())
+        clearances.append(info["clearance_m"])
+    if info["reached_goal"]:
+        outcome = "success"
+    elif info["collision"] or info["contacts"]:
+        outcome = "collision"
+    else:
+        outcome = "timeout"
+    sensed_arr = np.array(sensed)
+    actions_arr = np.array(actions)
+    trace = None
+    if record_trace:
+        trace = {"pose": np.array(poses), "sensed": sensed_arr, "action": actions_arr, "clearance": np.array(clearances)}
+    return EpisodeResult(
+        controller=name,
+        scenario=info["scenario"],
+        seed=seed,
+        outcome=outcome,
+        steps=len(actions),
+        time_s=float(info["time_s"]),
+        path_length_m=float(info["path_length_m"]),
+        min_clearance_m=float(min(clearances)),
+        # The observation seen before each decision (the paper measures before every advance).
+        fraction_sensed_above_10cm=float(np.mean(sensed_arr[:-1].min(axis=1) > 10.0)) if len(actions) else 1.0,
+        heading_changes=int(np.sum(np.abs(actions_arr) > heading_change_threshold_deg)),
+        total_abs_steering_deg=float(np.abs(actions_arr).sum()),
+        median_latency_us=float(np.median(latencies_ns) / 1e3) if latencies_ns else math.nan,
+        episode_return=total_reward,
+        trace=trace,
+    )
+
+
+def summarize(results: Iterable[EpisodeResult]) -> dict[str, float]:
+    """Success / collision / timeout rates of a batch of episodes, plus the count."""
+    results = list(results)
+    count = len(results)
+    rates = {f"{o}_rate": (sum(r.outcome == o for r in results) / count if count else math.nan) for o in OUTCOMES}
+    return {"episodes": count, **rates}
+
+
+def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
+    """95% Wilson score interval for a binomial rate (well behaved at 0% and 100%)."""
+    if trials == 0:
+        return (math.nan, math.nan)
+    p = successes / trials
+    denominator = 1 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denominator
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denominator
+    return (max(0.0, centre - half), min(1.0, centre + half))

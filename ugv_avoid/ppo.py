@@ -1,0 +1,154 @@
+"""The PPO baseline: env wrappers for training on the training seeds, and `PPOController` for evaluation.
+
+PPO sees exactly what the fuzzy controllers see (the six inputs d1..d5 [cm], theta [deg]) and acts on the
+same one-dimensional action (TG / 80). `observation="extended"` appends the distance to the goal, a
+clearly named separate variant.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from ugv_avoid import seeds
+
+MODEL_FILE = "model.zip"
+NORMALIZER_FILE = "vecnormalize.pkl"
+META_FILE = "controller.json"
+OBSERVATIONS = ("standard", "extended")
+DISTANCE_SCALE_M = 7.1  # the diagonal of the 5 x 5 m field: the extended input stays within [0, 1]
+
+
+class TrainingSeeds(gym.Wrapper):
+    """Reset on the training seeds only: env `index` of `count` takes TRAIN[offset + index + k * count] at its
+    k-th reset, so every field PPO learns on is a training field and runs are reproducible."""
+
+    def __init__(self, env: gym.Env, index: int, count: int, offset: int = 0):
+        super().__init__(env)
+        self.index, self.count, self.offset = index, count, offset
+        self.resets = 0
+
+    def set_reset_count(self, resets: int) -> None:
+        """Continue the seed schedule after `resets` resets (used when resuming a run)."""
+        self.resets = int(resets)
+
+    def reset(self, *, seed=None, options=None):
+        position = self.offset + self.index + self.resets * self.count
+        self.resets += 1
+        return self.env.reset(seed=seeds.TRAIN[position % len(seeds.TRAIN)], options=options)
+
+
+class ExtendedObservation(gym.ObservationWrapper):
+    """Append the distance to the goal (scaled to [0, 1] by the field diagonal) to the six standard inputs."""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        low = np.append(env.observation_space.low, 0.0).astype(np.float32)
+        high = np.append(env.observation_space.high, 1.0).astype(np.float32)
+        self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
+
+    def observation(self, observation):
+        distance = min(self.env.unwrapped.goal_distance_m / DISTANCE_SCALE_M, 1.0)
+        return np.append(observation, np.float32(distance)).astype(np.float32)
+
+
+def make_env(env_overrides: dict[str, Any], observation: str, index: int = 0, count: int = 1,
+             seed_offset: int = 0, train_seeds: bool = True):
+    """Build one (wrapped) UGVAvoid-v0 for PPO."""
+    import ugv_gym  # noqa: F401  (registers the env in worker processes)
+
+    env = gym.make("UGVAvoid-v0", **env_overrides)
+    if train_seeds:
+        env = TrainingSeeds(env, index, count, seed_offset)
+    if observation == "extended":
+        env = ExtendedObservation(env)
+    return env
+
+
+class PPOController:
+    """A saved PPO policy behind the common `predict()`; normalises observations with the saved statistics.
+
+    Args:
+        path: a run directory (uses its `best/` model, else `final/`) or a model directory holding
+            `model.zip`, `controller.json` and optionally `vecnormalize.pkl`.
+        env: the env the controller acts in (needed for the extended observation).
+
+    Raises:
+        ValueError: missing or corrupt files, naming the path.
+    """
+
+    def __init__(self, path: str | Path, env: gym.Env | None = None):
+        directory = self.resolve(Path(path))
+        try:
+            meta = json.loads((directory / META_FILE).read_text())
+            self.observation = meta["observation"]
+        except (OSError, ValueError, KeyError) as err:
+            raise ValueError(f"{directory / META_FILE}: cannot read the PPO controller metadata ({err})") from None
+        if self.observation not in OBSERVATIONS:
+            raise ValueError(f"{directory / META_FILE}: unknown observation {self.observation!r}")
+        from stable_baselines3 import PPO
+
+        try:
+            self.model = PPO.load(directory / MODEL_FILE, device="cpu")
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile, RuntimeError, EOFError, pickle.UnpicklingError) as err:
+            raise ValueError(f"{directory / MODEL_FILE}: not a loadable PPO model ({type(err).__name__}: {err})") from None
+        self.obs_mean = self.obs_var = None
+        normalizer = directory / NORMALIZER_FILE
+        if normalizer.exists():
+            try:
+                with open(normalizer, "rb") as handle:
+                    stats = pickle.load(handle)
+                self.obs_mean = np.asarray(stats["mean"], dtype=np.float64)
+                self.obs_var = np.asarray(stats["var"], dtype=np.float64)
+                self.clip_obs = float(stats["clip_obs"])
+                self.epsilon = float(stats["epsilon"])
+            except (OSError, KeyError, TypeError, EOFError, pickle.UnpicklingError) as err:
+                raise ValueError(f"{normalizer}: corrupt observation statistics ({err})") from None
+        self.env = env
+        self.directory = directory
+
+    @staticmethod
+    def resolve(path: Path) -> Path:
+        if (path / MODEL_FILE).exists():
+            return path
+        for sub in ("best", "final"):
+            if (path / sub / MODEL_FILE).exists():
+                return path / sub
+        if path.suffix == ".zip" and path.exists():
+            return path.parent
+        raise ValueError(f"{path}: no PPO model found (expected {MODEL_FILE} there or in best/ or final/)")
+
+    def normalize(self, observation: np.ndarray) -> np.ndarray:
+        if self.obs_mean is None:
+            return observation
+        scaled = (observation - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon)
+        return np.clip(scaled, -self.clip_obs, self.clip_obs).astype(np.float32)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        observation = np.asarray(observation, dtype=np.float32)
+        if observation.shape[-1] != 6 or observation.ndim not in (1, 2):
+            raise ValueError(f"observation: expected shape (6,) or (n, 6), got {observation.shape}")
+        if not np.all(np.isfinite(observation)):
+            raise ValueError("observation: must be finite")
+        if self.observation == "extended":
+            if self.env is None or observation.ndim != 1:
+                raise ValueError("the extended-observation PPO needs its env and one observation at a time")
+            distance = min(self.env.unwrapped.goal_distance_m / DISTANCE_SCALE_M, 1.0)
+            observation = np.append(observation, np.float32(distance)).astype(np.float32)
+        action, _ = self.model.predict(self.normalize(observation), deterministic=deterministic)
+        return np.clip(action, -1.0, 1.0).astype(np.float32), state
+
+
+def save_normalizer(vec_normalize, path: Path) -> None:
+    """Save VecNormalize's observation statistics as a plain pickle of arrays (no env inside)."""
+    from ugv_avoid.io import write_bytes
+
+    stats = {"mean": vec_normalize.obs_rms.mean, "var": vec_normalize.obs_rms.var, "count": vec_normalize.obs_rms.count,
+             "clip_obs": vec_normalize.clip_obs, "epsilon": vec_normalize.epsilon}
+    write_bytes(path, pickle.dumps(stats))

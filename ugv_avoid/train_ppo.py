@@ -1,0 +1,351 @@
+"""train-ppo: stable-baselines3 PPO on UGVAvoid-v0 random fields, with held-out validation and resumable runs.
+
+    train-ppo --config configs/ppo.yaml [--set key=value ...] [--out DIR] [--resume DIR]
+
+A run directory holds: `config.yaml` (the resolved config), `checkpoints/latest/` (model, normaliser and
+counters, written atomically every `checkpoint_every_steps` and on Ctrl-C), `best/` (the model with the best
+validation success so far), `final/`, `evaluations.csv` and `learning_curve.png`.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ugv_avoid import seeds
+from ugv_avoid.cli import OneLineParser, UsageError, load_config, new_run_dir, run_cli
+from ugv_avoid.evaluation import run_episode, summarize
+from ugv_avoid.io import atomic_path, write_json, write_text, write_yaml
+from ugv_avoid.ppo import META_FILE, MODEL_FILE, NORMALIZER_FILE, OBSERVATIONS, PPOController, make_env, save_normalizer
+from ugv_gym.config import ConfigError, check_choice, check_positive, to_dict
+from ugv_gym.env import load_env_config
+
+DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "ppo.yaml"
+
+
+@dataclass(frozen=True)
+class PPOTrainConfig:
+    """Settings of a PPO run (steps are environment steps summed over all envs).
+
+    Attributes:
+        total_timesteps: training budget.
+        n_envs: parallel envs.
+        vec_env: "dummy" (all envs in this process) or "subproc" (one process each).
+        normalize_observations: running mean/variance normalisation (VecNormalize), saved with the model.
+        observation: "standard" (the controllers' six inputs) or "extended" (plus distance to the goal).
+        env: UGVAvoid-v0 settings (EnvConfig keys), e.g. reward weights; `scenario` defaults to random.
+        policy_layers: hidden layer sizes of the policy and value networks.
+        learning_rate, learning_rate_final: linear schedule from the first to the second.
+        ent_coef, ent_coef_final: entropy bonus, linearly annealed.
+        n_steps, batch_size, n_epochs, gamma, gae_lambda, clip_range, vf_coef, max_grad_norm: PPO.
+        eval_every_steps, eval_episodes: validation on VALIDATION seeds; the best success rate is kept.
+        checkpoint_every_steps: resumable checkpoint period.
+        seed: seeds the networks, the sampling and the training-field offset.
+        tensorboard: write TensorBoard logs to <run>/tensorboard.
+        progress_bar: show a progress bar.
+    """
+
+    total_timesteps: int = 3_000_000
+    n_envs: int = 8
+    vec_env: str = "dummy"
+    normalize_observations: bool = True
+    observation: str = "standard"
+    env: dict[str, Any] = field(default_factory=lambda: {"scenario": "random"})
+    policy_layers: tuple[int, ...] = (128, 128)
+    learning_rate: float = 3e-4
+    learning_rate_final: float = 3e-5
+    ent_coef: float = 0.01
+    ent_coef_final: float = 0.0
+    n_steps: int = 256
+    batch_size: int = 1024
+    n_epochs: int = 10
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    eval_every_steps: int = 100_000
+    eval_episodes: int = 50
+    checkpoint_every_steps: int = 100_000
+    seed: int = 0
+    tensorboard: bool = False
+    progress_bar: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("total_timesteps", "n_envs", "n_steps", "batch_size", "n_epochs", "eval_every_steps",
+                     "eval_episodes", "checkpoint_every_steps"):
+            value = getattr(self, name)
+            if value < 1:
+                raise ConfigError(f"{name}: must be >= 1, got {value}")
+        for name in ("learning_rate", "learning_rate_final", "gamma", "gae_lambda", "clip_range", "max_grad_norm"):
+            check_positive(name, getattr(self, name))
+        for name in ("ent_coef", "ent_coef_final", "vf_coef"):
+            check_positive(name, getattr(self, name), allow_zero=True)
+        check_choice("vec_env", self.vec_env, ("dummy", "subproc"))
+        check_choice("observation", self.observation, OBSERVATIONS)
+        if not self.policy_layers or any(n < 1 for n in self.policy_layers):
+            raise ConfigError(f"policy_layers: need positive sizes, got {list(self.policy_layers)}")
+        if self.seed < 0:
+            raise ConfigError(f"seed: must be >= 0, got {self.seed}")
+        # Validate the env settings now, not after minutes of set-up.
+        load_env_config(None, **self.env_overrides)
+
+    @property
+    def env_overrides(self) -> dict[str, Any]:
+        return {"scenario": "random", **self.env}
+
+
+def evaluate_policy_on_validation(directory: Path, config: PPOTrainConfig) -> dict[str, float]:
+    """Success/collision/timeout rates and mean return of a saved model on the first VALIDATION fields."""
+    from ugv_avoid.ppo import make_env as make
+
+    env = make(config.env_overrides, config.observation, train_seeds=False)
+    controller = PPOController(directory, env=env)
+    results = [run_episode(env, controller, seed=s) for s in seeds.take(seeds.VALIDATION, config.eval_episodes)]
+    env.close()
+    return {**summarize(results), "mean_return": float(np.mean([r.episode_return for r in results]))}
+
+
+def save_model(model, vec_normalize, directory: Path, config: PPOTrainConfig) -> None:
+    """Write a self-contained controller directory (model, normaliser statistics, metadata), atomically per file."""
+    directory.mkdir(parents=True, exist_ok=True)
+    with atomic_path(directory / MODEL_FILE) as tmp:
+        model.save(tmp.with_suffix(".zip"))
+        tmp.with_suffix(".zip").replace(tmp)
+    if vec_normalize is not None:
+        save_normalizer(vec_normalize, directory / NORMALIZER_FILE)
+    write_json(directory / META_FILE, {"observation": config.observation, "env": config.env_overrides,
+                                       "policy_layers": list(config.policy_layers)})
+
+
+def _linear(start: float, end: float):
+    return lambda progress_remaining: end + (start - end) * progress_remaining
+
+
+class RunCallback:
+    """Builds the SB3 callback that evaluates, checkpoints, anneals the entropy bonus and shows progress."""
+
+    def __init__(self, run_dir: Path, config: PPOTrainConfig, state: dict[str, Any]):
+        from stable_baselines3.common.callbacks import BaseCallback
+        from tqdm.auto import tqdm
+
+        outer = self
+
+        class _Callback(BaseCallback):
+            def _on_training_start(self) -> None:
+                outer.bar = tqdm(total=config.total_timesteps, initial=self.num_timesteps, unit="step",
+                                 desc="train-ppo", disable=not config.progress_bar, dynamic_ncols=True)
+
+            def _on_step(self) -> bool:
+                done = self.num_timesteps
+                outer.bar.update(done - outer.bar.n)
+                fraction = min(done / config.total_timesteps, 1.0)
+                self.model.ent_coef = config.ent_coef + (config.ent_coef_final - config.ent_coef) * fraction
+                for info in self.locals.get("infos", []):
+                    if "episode" in info:
+                        outer.state["train_returns"].append([done, float(info["episode"]["r"])])
+                if done >= outer.state["next_eval"]:
+                    outer.state["next_eval"] += config.eval_every_steps
+                    outer.evaluate(self.model, done)
+                if done >= outer.state["next_checkpoint"]:
+                    outer.state["next_checkpoint"] += config.checkpoint_every_steps
+                    outer.checkpoint(self.model)
+                return True
+
+            def _on_training_end(self) -> None:
+                outer.bar.close()
+
+        self.callback = _Callback()
+        self.run_dir, self.config, self.state = run_dir, config, state
+
+    def evaluate(self, model, steps: int) -> None:
+        candidate = self.run_dir / "checkpoints" / "candidate"
+        save_model(model, model.get_vec_normalize_env(), candidate, self.config)
+        metrics = evaluate_policy_on_validation(candidate, self.config)
+        record = {"timesteps": steps, **metrics, "wall_s": time.perf_counter() - self.state["wall_start"] + self.state["wall_before"]}
+        self.state["evaluations"].append(record)
+        if (metrics["success_rate"], metrics["mean_return"]) > tuple(self.state["best"]):
+            self.state["best"] = [metrics["success_rate"], metrics["mean_return"]]
+            best = self.run_dir / "best"
+            shutil.rmtree(best, ignore_errors=True)
+            shutil.copytree(candidate, best)
+        self.bar.write(f"[{steps:>9,} steps] validation success {metrics['success_rate']:.0%} collision "
+                       f"{metrics['collision_rate']:.0%} timeout {metrics['timeout_rate']:.0%} return {metrics['mean_return']:.2f}")
+        write_evaluations(self.run_dir, self.state["evaluations"])
+        plot_learning_curve(self.run_dir, self.state)
+
+    def checkpoint(self, model) -> None:
+        """Latest resumable state: model + optimiser, full VecNormalize, counters. Swapped in atomically."""
+        root = self.run_dir / "checkpoints"
+        staging = root / "latest.tmp"
+        shutil.rmtree(staging, ignore_errors=True)
+        staging.mkdir(parents=True)
+        model.save(staging / MODEL_FILE)
+        if model.get_vec_normalize_env() is not None:
+            model.get_vec_normalize_env().save(staging / "vecnormalize_full.pkl")
+        state = dict(self.state, timesteps=model.num_timesteps, resets=model.get_env().get_attr("resets"),
+                     wall_before=time.perf_counter() - self.state["wall_start"] + self.state["wall_before"])
+        state.pop("wall_start")
+        write_json(staging / "state.json", state)
+        latest = root / "latest"
+        old = root / "latest.old"
+        shutil.rmtree(old, ignore_errors=True)
+        if latest.exists():
+            latest.rename(old)
+        staging.rename(latest)
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def write_evaluations(run_dir: Path, evaluations: list[dict[str, Any]]) -> None:
+    if not evaluations:
+        return
+    with atomic_path(run_dir / "evaluations.csv") as tmp, open(tmp, "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(evaluations[0]))
+        writer.writeheader()
+        writer.writerows(evaluations)
+
+
+def plot_learning_curve(run_dir: Path, state: dict[str, Any]) -> None:
+    """learning_curve.png: validation success/collision rates and training returns vs environment steps."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    evaluations = state["evaluations"]
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    if evaluations:
+        steps = [e["timesteps"] for e in evaluations]
+        top.plot(steps, [e["success_rate"] for e in evaluations], "o-", label="success")
+        top.plot(steps, [e["collision_rate"] for e in evaluations], "s-", label="collision")
+        top.plot(steps, [e["timeout_rate"] for e in evaluations], "^-", label="timeout")
+    top.set_ylabel(f"rate on validation fields")
+    top.set_ylim(-0.02, 1.02)
+    top.legend(loc="center right")
+    top.grid(alpha=0.3)
+    returns = np.array(state["train_returns"]) if state["train_returns"] else np.zeros((0, 2))
+    if len(returns):
+        window = max(1, len(returns) // 50)
+        smooth = np.convolve(returns[:, 1], np.ones(window) / window, mode="valid")
+        bottom.plot(returns[window - 1:, 0], smooth, label=f"training episodes ({window}-episode mean)")
+    if evaluations:
+        bottom.plot(steps, [e["mean_return"] for e in evaluations], "o-", label="validation")
+    bottom.set_xlabel("environment steps")
+    bottom.set_ylabel("episode return")
+    bottom.legend(loc="lower right")
+    bottom.grid(alpha=0.3)
+    fig.tight_layout()
+    with atomic_path(run_dir / "learning_curve.png") as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+
+
+def build_vec_env(config: PPOTrainConfig, seed_offset: int):
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    def factory(index: int):
+        return lambda: Monitor(make_env(config.env_overrides, config.observation, index, config.n_envs, seed_offset))
+
+    cls = DummyVecEnv if config.vec_env == "dummy" else SubprocVecEnv
+    return cls([factory(i) for i in range(config.n_envs)])
+
+
+def train(config: PPOTrainConfig, run_dir: Path, resume: bool = False) -> Path:
+    """Train (or continue training) in `run_dir`; returns the directory of the best model."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    torch.set_num_threads(1)
+    latest = run_dir / "checkpoints" / "latest"
+    # Training fields start at an offset set by the seed, so two seeds see different training fields.
+    seed_offset = (config.seed * 7919) % len(seeds.TRAIN)
+    venv = build_vec_env(config, seed_offset)
+    if resume:
+        state = json.loads((latest / "state.json").read_text())
+        # Continue each env's seed schedule where the checkpoint left it (episodes in flight at the
+        # checkpoint restart on the next training field).
+        for env_index, resets in enumerate(state["resets"]):
+            venv.env_method("set_reset_count", resets, indices=[env_index])
+        if config.normalize_observations:
+            venv = VecNormalize.load(str(latest / "vecnormalize_full.pkl"), venv)
+        model = PPO.load(latest / MODEL_FILE, env=venv, device="cpu")
+    else:
+        state = {"evaluations": [], "train_returns": [], "best": [-1.0, -math.inf], "next_eval": config.eval_every_steps,
+                 "next_checkpoint": config.checkpoint_every_steps, "wall_before": 0.0}
+        if config.normalize_observations:
+            venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0)
+        model = PPO(
+            "MlpPolicy", venv, seed=config.seed, device="cpu", verbose=0,
+            learning_rate=_linear(config.learning_rate, config.learning_rate_final),
+            n_steps=config.n_steps, batch_size=config.batch_size, n_epochs=config.n_epochs, gamma=config.gamma,
+            gae_lambda=config.gae_lambda, clip_range=config.clip_range, ent_coef=config.ent_coef,
+            vf_coef=config.vf_coef, max_grad_norm=config.max_grad_norm,
+            policy_kwargs={"net_arch": {"pi": list(config.policy_layers), "vf": list(config.policy_layers)}},
+            tensorboard_log=str(run_dir / "tensorboard") if config.tensorboard else None,
+        )
+    state["wall_start"] = time.perf_counter()
+    runner = RunCallback(run_dir, config, state)
+    remaining = config.total_timesteps - model.num_timesteps
+    try:
+        if remaining > 0:
+            model.learn(total_timesteps=remaining, callback=runner.callback, reset_num_timesteps=not resume,
+                        tb_log_name="ppo")
+    except KeyboardInterrupt:
+        runner.checkpoint(model)
+        print(f"\ntrain-ppo: interrupted at {model.num_timesteps:,} steps; resume with --resume {run_dir}", file=sys.stderr)
+        raise
+    runner.checkpoint(model)
+    save_model(model, model.get_vec_normalize_env(), run_dir / "final", config)
+    if not (run_dir / "best").exists():
+        shutil.copytree(run_dir / "final", run_dir / "best")
+    wall = time.perf_counter() - state["wall_start"] + state["wall_before"]
+    summary = {"timesteps": model.num_timesteps, "wall_s": wall, "steps_per_s": model.num_timesteps / wall if wall else None,
+               "best_validation": state["evaluations"] and max(state["evaluations"], key=lambda e: (e["success_rate"], e["mean_return"]))}
+    write_json(run_dir / "summary.json", summary)
+    plot_learning_curve(run_dir, state)
+    venv.close()
+    return run_dir / "best"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = OneLineParser(prog="train-ppo", description="Train the PPO baseline on UGVAvoid-v0 random fields.")
+    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="YAML config (default: configs/ppo.yaml)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config key, e.g. --set total_timesteps=500000 or --set env.reward.clearance=-1 (repeatable)")
+    parser.add_argument("--out", default="runs", help="parent directory of the new run directory (default: runs/)")
+    parser.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its latest checkpoint (its config is reused)")
+
+    def body() -> int:
+        args = parser.parse_args(argv)
+        if args.resume:
+            run_dir = Path(args.resume)
+            if not (run_dir / "checkpoints" / "latest" / "state.json").exists():
+                raise UsageError(f"--resume {run_dir}: no checkpoint found in {run_dir / 'checkpoints' / 'latest'}")
+            config = load_config(PPOTrainConfig, run_dir / "config.yaml", args.overrides)
+        else:
+            config = load_config(PPOTrainConfig, args.config, args.overrides)
+            run_dir = new_run_dir(args.out, "ppo")
+        write_yaml(run_dir / "config.yaml", to_dict(config))
+        print(f"train-ppo: run directory {run_dir}", file=sys.stderr)
+        best = train(config, run_dir, resume=bool(args.resume))
+        summary = json.loads((run_dir / "summary.json").read_text())
+        print(f"train-ppo: {summary['timesteps']:,} steps in {summary['wall_s']:.0f} s "
+              f"({summary['steps_per_s']:.0f} steps/s); best model: {best}")
+        return 0
+
+    return run_cli("train-ppo", body)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
