@@ -1,0 +1,322 @@
+"""Fitting a deflection model to labelled inputs (paper section 3.3.2, Eqs. 14-16), generic on tensors.
+
+The loss is the mean squared error of the deflection scaled to the env's action, ``(TG / 80)^2``
+averaged over the samples: the paper does not define its error, and on this scale its "allowable error
+0.001" is an RMS error of about 2.5 deg.
+
+Presets (:data:`PRESETS`):
+
+* ``"paper"``: full-batch gradient descent, learning rate 0.001, stop when the training loss falls below
+  0.001 or after 3000 epochs; no validation split; the final parameters are kept.
+* ``"adam"`` (default): full-batch Adam, learning rate 0.05 (parameters are cm and deg, so that is a step
+  of about 0.05 cm / deg), 20% validation split, early stopping after 200 epochs without a better
+  validation loss, and the best-validation parameters restored at the end.
+
+Any field of :class:`TrainingConfig` can be overridden by keyword. Runs are deterministic for a given
+seed (the split and each epoch's batch order come from generators seeded by ``(seed, epoch)``), and can
+be stopped and resumed exactly: ``callback`` receives a :class:`FitState` (model and optimizer state,
+epoch, history, best checkpoint) every ``callback_every`` epochs, and ``fit(..., resume=state)``
+continues from it as if never interrupted.
+
+For imitation with an anchor, ``anchor`` maps parameter names to target values and the loss gains
+``anchor_weight * sum((p - anchor)^2)``; ``frozen`` names parameters that the optimiser leaves alone.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from fnn_torch.policy import MAX_DEFLECTION_DEG
+from fnn_torch.settings import check_choice, reject_unknown_keys
+
+OPTIMIZERS = ("sgd", "adam")
+STOP_REASONS = ("epochs", "target_loss", "early_stopping")
+LOSS_DESCRIPTION = "MSE of TG / 80 (deflection in action units)"
+
+
+@dataclass(frozen=True)
+class TrainingConfig:
+    """How to fit; see the module docstring for the presets.
+
+    Attributes:
+        optimizer: ``"sgd"`` (plain gradient descent, Eqs. 14-16) or ``"adam"``.
+        learning_rate: step size.
+        epochs: most passes over the training data.
+        batch_size: samples per step; None = full batch (one step per epoch).
+        validation_fraction: share of the samples held out for validation, in [0, 1).
+        patience: stop after this many epochs without a better validation loss; None = never.
+        target_loss: stop once the training loss is below this; None = never.
+        anchor_weight: weight of the anchor penalty (needs ``anchor`` in :func:`fit`); 0 = off.
+    """
+
+    optimizer: str = "adam"
+    learning_rate: float = 0.05
+    epochs: int = 3000
+    batch_size: int | None = None
+    validation_fraction: float = 0.2
+    patience: int | None = 200
+    target_loss: float | None = None
+    anchor_weight: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_choice("optimizer", self.optimizer, OPTIMIZERS)
+        if not self.learning_rate > 0:
+            raise ValueError(f"learning_rate must be > 0, got {self.learning_rate}")
+        if not (isinstance(self.epochs, int) and self.epochs >= 1):
+            raise ValueError(f"epochs must be an int >= 1, got {self.epochs!r}")
+        if self.batch_size is not None and not (isinstance(self.batch_size, int) and self.batch_size >= 1):
+            raise ValueError(f"batch_size must be None or an int >= 1, got {self.batch_size!r}")
+        if not 0 <= self.validation_fraction < 1:
+            raise ValueError(f"validation_fraction must be in [0, 1), got {self.validation_fraction}")
+        if self.patience is not None and not (isinstance(self.patience, int) and self.patience >= 1):
+            raise ValueError(f"patience must be None or an int >= 1, got {self.patience!r}")
+        if self.target_loss is not None and not self.target_loss > 0:
+            raise ValueError(f"target_loss must be None or > 0, got {self.target_loss}")
+        if not self.anchor_weight >= 0:
+            raise ValueError(f"anchor_weight must be >= 0, got {self.anchor_weight}")
+
+
+PRESETS = {
+    "paper": TrainingConfig(optimizer="sgd", learning_rate=0.001, epochs=3000, batch_size=None,
+                            validation_fraction=0.0, patience=None, target_loss=0.001),
+    "adam": TrainingConfig(),
+}
+
+
+def training_config(preset: str = "adam", **overrides) -> TrainingConfig:
+    """A preset with some fields overridden; unknown field names are rejected with a suggestion."""
+    check_choice("preset", preset, PRESETS)
+    reject_unknown_keys(f"fit(preset={preset!r})", overrides, [f.name for f in dataclasses.fields(TrainingConfig)])
+    return dataclasses.replace(PRESETS[preset], **overrides)
+
+
+@dataclass
+class FitState:
+    """Everything needed to resume a fit exactly; plain tensors and numbers (``torch.save``-able).
+
+    Attributes:
+        epoch: epochs completed.
+        config: the :class:`TrainingConfig` as a dict.
+        seed: the run's seed.
+        frozen: names of the frozen parameters.
+        model_state: ``state_dict`` of the model after ``epoch`` epochs.
+        optimizer_state: ``state_dict`` of the optimizer.
+        history: ``{"train_loss": [...], "val_loss": [...]}`` per epoch (val_loss empty without validation).
+        best_loss: best validation loss so far (training loss without validation).
+        best_epoch: epoch (1-based) where it was reached.
+        best_model_state: ``state_dict`` at that epoch.
+        epochs_since_best: epochs since then, for early stopping.
+    """
+
+    epoch: int
+    config: dict
+    seed: int
+    frozen: list[str]
+    model_state: dict
+    optimizer_state: dict
+    history: dict = field(default_factory=lambda: {"train_loss": [], "val_loss": []})
+    best_loss: float = float("inf")
+    best_epoch: int = 0
+    best_model_state: dict | None = None
+    epochs_since_best: int = 0
+
+    def to_dict(self) -> dict:
+        """As a plain dict, for ``torch.save``."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> FitState:
+        """Inverse of :meth:`to_dict`."""
+        reject_unknown_keys("FitState", data, [f.name for f in dataclasses.fields(cls)])
+        return cls(**data)
+
+
+@dataclass
+class FitResult:
+    """What :func:`fit` returns.
+
+    Attributes:
+        history: ``{"train_loss": [...], "val_loss": [...]}``, one entry per epoch, in the units of
+            :func:`loss_fn` (MSE of TG / 80).
+        stop_reason: one of :data:`STOP_REASONS`.
+        best_epoch: the epoch whose parameters the model holds at the end (with validation: the best one).
+        state: the :class:`FitState` after the last epoch run (resumable with ``epochs`` raised).
+    """
+
+    history: dict
+    stop_reason: str
+    best_epoch: int
+    state: FitState
+
+
+def _snapshot(module_or_optimizer) -> dict:
+    return copy.deepcopy(module_or_optimizer.state_dict())
+
+
+def _epoch_generator(seed: int, epoch: int) -> torch.Generator:
+    """A generator for one epoch's batch order, so a resumed run draws exactly the same batches."""
+    state = np.random.SeedSequence([seed, epoch]).generate_state(1, dtype=np.uint64)[0]
+    return torch.Generator().manual_seed(int(state))
+
+
+def loss_fn(predicted_deg: torch.Tensor, target_deg: torch.Tensor) -> torch.Tensor:
+    """The training loss: mean squared error of the deflections divided by 80 (action units)."""
+    return torch.mean(((predicted_deg - target_deg) / MAX_DEFLECTION_DEG) ** 2)
+
+
+def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, preset: str = "adam", seed: int = 0,
+        anchor: Mapping[str, torch.Tensor | float] | None = None, frozen: Iterable[str] = (),
+        resume: FitState | None = None, callback: Callable[[FitState], None] | None = None,
+        callback_every: int = 100, progress: bool = True, **overrides) -> FitResult:
+    """Fit ``model`` (inputs -> deflection [deg]) to ``targets_deg``; the model is updated in place.
+
+    Args:
+        model: any module mapping (batch, 6) inputs to (batch,) deflection [deg], e.g.
+            :class:`~fnn_torch.fnn.FuzzyNeuralNetwork`.
+        inputs: (n, 6) ``[d1..d5 cm, theta deg]``.
+        targets_deg: (n,) wanted deflection [deg].
+        preset: ``"adam"`` or ``"paper"``; see the module docstring.
+        seed: seeds the validation split and the batch order.
+        anchor: parameter name -> value that the penalty ``anchor_weight * sum((p - anchor)^2)`` pulls
+            toward (needs ``anchor_weight > 0``).
+        frozen: names of parameters the optimiser must not change.
+        resume: a :class:`FitState` from an earlier call's ``callback`` or result: loads the model and
+            optimizer from it and continues. Seed, frozen names and config must match it, except
+            ``epochs``, which may be raised to train longer.
+        callback: called with the current :class:`FitState` every ``callback_every`` epochs and at the
+            end (e.g. to write an atomic checkpoint).
+        callback_every: epochs between callbacks.
+        progress: show a tqdm progress bar.
+        **overrides: fields of :class:`TrainingConfig` replacing the preset's.
+
+    Returns:
+        A :class:`FitResult` with the loss history.
+
+    Raises:
+        ValueError: bad shapes, an unknown preset, override, parameter name, or a ``resume`` state that
+            does not match.
+    """
+    config = training_config(preset, **overrides)
+    if inputs.ndim != 2 or targets_deg.shape != (len(inputs),):
+        raise ValueError(f"inputs must be (n, features) and targets_deg (n,), got {tuple(inputs.shape)} "
+                         f"and {tuple(targets_deg.shape)}")
+    named = dict(model.named_parameters())
+    frozen = sorted(set(frozen))
+    for name in frozen:
+        reject_unknown_keys("frozen", [name], named)
+    anchor = dict(anchor or {})
+    reject_unknown_keys("anchor", anchor, named)
+    if bool(anchor) != (config.anchor_weight > 0):
+        raise ValueError("anchor and anchor_weight go together: give anchor={name: value} and anchor_weight > 0"
+                         f" (got {len(anchor)} anchored parameters, anchor_weight={config.anchor_weight})")
+    if not (isinstance(callback_every, int) and callback_every >= 1):
+        raise ValueError(f"callback_every must be an int >= 1, got {callback_every!r}")
+
+    dtype = next(iter(named.values())).dtype
+    inputs, targets_deg = inputs.to(dtype), targets_deg.to(dtype)
+    anchor = {name: torch.as_tensor(value, dtype=dtype).expand_as(named[name]) for name, value in anchor.items()}
+    split = torch.randperm(len(inputs), generator=torch.Generator().manual_seed(seed))
+    validation_size = int(round(config.validation_fraction * len(inputs)))
+    train_index, validation_index = split[validation_size:], split[:validation_size]
+    if len(train_index) == 0:
+        raise ValueError(f"no training samples left after a validation_fraction of {config.validation_fraction}")
+    train_inputs, train_targets = inputs[train_index], targets_deg[train_index]
+    validation_inputs, validation_targets = inputs[validation_index], targets_deg[validation_index]
+
+    trainable = [parameter for name, parameter in named.items() if name not in frozen]
+    # foreach: one fused call over the parameters instead of a Python loop (26 scalars: 3x faster steps).
+    if config.optimizer == "sgd":
+        optimizer = torch.optim.SGD(trainable, lr=config.learning_rate, foreach=True)
+    else:
+        optimizer = torch.optim.Adam(trainable, lr=config.learning_rate, foreach=True)
+
+    if resume is None:
+        state = FitState(epoch=0, config=dataclasses.asdict(config), seed=seed, frozen=frozen,
+                         model_state=_snapshot(model), optimizer_state=_snapshot(optimizer))
+    else:
+        _check_resume(resume, config, seed, frozen)
+        state = copy.deepcopy(resume)
+        state.config = dataclasses.asdict(config)
+        model.load_state_dict(state.model_state)
+        optimizer.load_state_dict(state.optimizer_state)
+
+    def anchor_penalty() -> torch.Tensor | float:
+        if not anchor:
+            return 0.0
+        return config.anchor_weight * sum(((named[name] - value) ** 2).sum() for name, value in anchor.items())
+
+    batch_size = config.batch_size or len(train_inputs)
+    stop_reason = "epochs"
+    bar = tqdm(total=config.epochs, initial=state.epoch, disable=not progress, desc="fit", unit="epoch")
+    try:
+        while state.epoch < config.epochs:
+            model.train()
+            order = (torch.arange(len(train_inputs)) if batch_size >= len(train_inputs) else
+                     torch.randperm(len(train_inputs), generator=_epoch_generator(seed, state.epoch)))
+            weighted_loss = 0.0
+            for start in range(0, len(order), batch_size):
+                batch = order[start : start + batch_size]
+                optimizer.zero_grad(set_to_none=True)
+                data_loss = loss_fn(model(train_inputs[batch]), train_targets[batch])
+                (data_loss + anchor_penalty()).backward()
+                optimizer.step()
+                weighted_loss += data_loss.item() * len(batch)
+            state.epoch += 1
+            train_loss = weighted_loss / len(order)
+            state.history["train_loss"].append(train_loss)
+            monitored = train_loss
+            if validation_size:
+                model.eval()
+                with torch.no_grad():
+                    monitored = loss_fn(model(validation_inputs), validation_targets).item()
+                state.history["val_loss"].append(monitored)
+            if monitored < state.best_loss:
+                state.best_loss, state.best_epoch, state.epochs_since_best = monitored, state.epoch, 0
+                if validation_size:
+                    state.best_model_state = _snapshot(model)
+            else:
+                state.epochs_since_best += 1
+            bar.update(1)
+            if state.epoch % 10 == 0:
+                bar.set_postfix(train=f"{train_loss:.3g}", val=f"{monitored:.3g}" if validation_size else "-")
+            if config.target_loss is not None and train_loss < config.target_loss:
+                stop_reason = "target_loss"
+            elif config.patience is not None and validation_size and state.epochs_since_best >= config.patience:
+                stop_reason = "early_stopping"
+            finished = stop_reason != "epochs" or state.epoch >= config.epochs
+            if callback is not None and (state.epoch % callback_every == 0 or finished):
+                state.model_state, state.optimizer_state = _snapshot(model), _snapshot(optimizer)
+                callback(copy.deepcopy(state))
+            if stop_reason != "epochs":
+                break
+    finally:
+        bar.close()
+
+    # The state stays that of the last epoch, so it can be resumed; the model gets the best parameters.
+    state.model_state, state.optimizer_state = _snapshot(model), _snapshot(optimizer)
+    final_epoch = state.epoch
+    if validation_size and state.best_model_state is not None:
+        model.load_state_dict(state.best_model_state)
+        final_epoch = state.best_epoch
+    return FitResult(history=state.history, stop_reason=stop_reason, best_epoch=final_epoch, state=state)
+
+
+def _check_resume(resume: FitState, config: TrainingConfig, seed: int, frozen: list[str]) -> None:
+    """A resumed run must be the same run: same seed, frozen set and config (epochs may grow)."""
+    if resume.seed != seed:
+        raise ValueError(f"resume: the state was trained with seed {resume.seed}, not {seed}")
+    if sorted(resume.frozen) != frozen:
+        raise ValueError(f"resume: the state froze {resume.frozen}, not {frozen}")
+    for name, value in dataclasses.asdict(config).items():
+        if name != "epochs" and resume.config.get(name) != value:
+            raise ValueError(f"resume: the state used {name}={resume.config.get(name)!r}, not {value!r}")
+    if config.epochs < resume.epoch:
+        raise ValueError(f"resume: the state has already run {resume.epoch} epochs, more than epochs={config.epochs}")
