@@ -1,0 +1,88 @@
+"""The controller registry: a name (or name:PATH) -> a controller with the common `predict()`.
+
+| spec | controller |
+|---|---|
+| `fuzzy` | the paper's Mamdani fuzzy controller, Table 2, centroid defuzzification |
+| `fnn-table2` | the paper's FNN, untrained (Table 2): same rules, weighted-average defuzzifier |
+| `fnn-paper` | the paper's 26-parameter FNN trained by the paper's procedure (shipped) |
+| `fnn` / `fnn:PATH` | the best trained FNN (shipped: the behaviour-fusion FNN) or any FNN checkpoint |
+| `ppo` / `ppo:PATH` | the shipped PPO baseline, or a train-ppo run / model directory |
+| `expert` | the planner + pure-pursuit expert with the true map and pose (reference upper bound) |
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from ugv_gym.config import suggest
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+SHIPPED = {
+    "fnn": MODELS_DIR / "fnn" / "model.pt",
+    "fnn-paper": MODELS_DIR / "fnn_paper" / "model.pt",
+    "ppo": MODELS_DIR / "ppo",
+}
+NAMES = ("fuzzy", "fnn-table2", "fnn-paper", "fnn", "ppo", "expert")
+WITH_PATH = ("fnn", "ppo")
+
+
+def parse_spec(spec: str) -> tuple[str, Path | None]:
+    """Split `name[:PATH]`, raising ValueError for an unknown name or a path where none is taken."""
+    name, sep, path = spec.partition(":")
+    if name not in NAMES:
+        raise ValueError(f"unknown controller {name!r}{suggest(name, NAMES)}; choose from {list(NAMES)}")
+    if sep and name not in WITH_PATH:
+        raise ValueError(f"controller {name!r} takes no path (only {list(WITH_PATH)} do)")
+    if sep and not path:
+        raise ValueError(f"controller {spec!r}: empty path")
+    return name, Path(path) if sep else None
+
+
+def load_fnn(path: str | Path):
+    """Load an FNN checkpoint of either kind (the paper's FNN or the behaviour-fusion FNN)."""
+    from fnn_torch.behaviour import FORMAT as BEHAVIOUR_FORMAT
+    from fnn_torch.behaviour import BehaviourFusionFNN
+    from fnn_torch.fnn import FuzzyNeuralNetwork
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such FNN checkpoint")
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # torch raises many types for a corrupt file
+        raise ValueError(f"{path}: not a readable FNN checkpoint ({type(error).__name__}: {error})") from None
+    if isinstance(checkpoint, dict) and checkpoint.get("format") == BEHAVIOUR_FORMAT:
+        return BehaviourFusionFNN.load(path)
+    return FuzzyNeuralNetwork.load(path)
+
+
+def make_controller(spec: str, env):
+    """Build the controller `spec` (see the module table) for `env`.
+
+    Raises:
+        ValueError: unknown name, or a missing / corrupt model file (naming it, and the command that makes it).
+    """
+    name, path = parse_spec(spec)
+    if name == "fuzzy":
+        from fnn_torch import FuzzyController
+
+        return FuzzyController.from_table2()
+    if name == "fnn-table2":
+        from fnn_torch.fnn import FuzzyNeuralNetwork
+
+        return FuzzyNeuralNetwork.from_table2()
+    if name == "expert":
+        from ugv_gym.expert import ExpertController
+
+        return ExpertController(env)
+    shipped = SHIPPED[name]
+    target = path if path is not None else shipped
+    if path is None and not shipped.exists():
+        raise ValueError(f"shipped model {shipped} is missing; see README 'Reproducing the shipped models'")
+    if name in ("fnn", "fnn-paper"):
+        return load_fnn(target)
+    from ugv_avoid.ppo import PPOController
+
+    return PPOController(target, env=env)
