@@ -1,0 +1,152 @@
+"""fit(): it learns Table 3 from Table 2, is deterministic, resumes exactly, honours frozen and anchored parameters."""
+
+import numpy as np
+import pytest
+import torch
+
+from fnn_torch import FitState, FuzzyNeuralNetwork, fit
+from fnn_torch.training import PRESETS, loss_fn
+
+
+@pytest.fixture(scope="module")
+def table3_labels():
+    rng = np.random.default_rng(0)
+    inputs = torch.tensor(np.column_stack([rng.uniform(0, 100, (1500, 5)), rng.uniform(-80, 80, 1500)]),
+                          dtype=torch.float32)
+    with torch.no_grad():
+        targets = FuzzyNeuralNetwork.from_table3()(inputs)
+    return inputs, targets
+
+
+def distance(model: FuzzyNeuralNetwork, other: FuzzyNeuralNetwork) -> float:
+    ours, theirs = model.parameter_values(), other.parameter_values()
+    return float(np.sqrt(sum((ours[name] - theirs[name]) ** 2 for name in ours)))
+
+
+def parameters_of(model) -> dict:
+    return {name: tensor.clone() for name, tensor in model.state_dict().items()}
+
+
+def test_training_on_table3_labels_from_table2_moves_toward_table3_and_reduces_the_loss(table3_labels):
+    inputs, targets = table3_labels
+    model, table3 = FuzzyNeuralNetwork.from_table2(), FuzzyNeuralNetwork.from_table3()
+    start = distance(model, table3)
+    result = fit(model, inputs, targets, preset="adam", epochs=150, progress=False)
+    history = result.history
+    assert len(history["train_loss"]) == len(history["val_loss"]) == 150
+    assert history["train_loss"][-1] < 0.01 * history["train_loss"][0]
+    assert history["val_loss"][result.best_epoch - 1] == min(history["val_loss"])
+    assert distance(model, table3) < 0.7 * start
+    values = model.parameter_values()
+    # The bearing centres and outputs are identifiable and land on Table 3. (The distance shoulders are
+    # not: normalisation leaves N/(N+F) unchanged along some directions, so they only approach it.)
+    for name in ("c61", "c62", "c63", "c64", "c65", "w1", "w2", "w3", "w4", "w5"):
+        assert values[name] == pytest.approx(table3.parameter_values()[name], abs=0.05), name
+    with torch.no_grad():
+        assert loss_fn(model(inputs), targets) < 1e-3 * loss_fn(FuzzyNeuralNetwork.from_table2()(inputs), targets)
+
+
+def test_the_same_seed_gives_the_same_result_and_another_seed_another(table3_labels):
+    inputs, targets = table3_labels
+    runs = []
+    for seed in (5, 5, 6):
+        model = FuzzyNeuralNetwork.from_table2()
+        result = fit(model, inputs, targets, seed=seed, epochs=12, batch_size=256, progress=False)
+        runs.append((parameters_of(model), result.history))
+    (first, first_history), (second, second_history), (third, third_history) = runs
+    assert all(torch.equal(first[name], second[name]) for name in first) and first_history == second_history
+    assert first_history != third_history
+
+
+def test_a_fit_resumed_from_a_callback_state_continues_exactly(table3_labels, tmp_path):
+    inputs, targets = table3_labels
+    options = dict(seed=3, batch_size=300, progress=False, patience=50)
+    straight = FuzzyNeuralNetwork.from_table2()
+    straight_result = fit(straight, inputs, targets, epochs=20, **options)
+
+    saved = []
+    interrupted = FuzzyNeuralNetwork.from_table2()
+    fit(interrupted, inputs, targets, epochs=10, callback=saved.append, callback_every=5, **options)
+    assert [state.epoch for state in saved] == [5, 10]
+    # Through torch.save / torch.load(weights_only=True), as a checkpointing CLI would.
+    torch.save(saved[-1].to_dict(), tmp_path / "fit.pt")
+    state = FitState.from_dict(torch.load(tmp_path / "fit.pt", weights_only=True))
+
+    resumed = FuzzyNeuralNetwork.from_table2()  # fresh: everything comes from the state
+    resumed_result = fit(resumed, inputs, targets, epochs=20, resume=state, **options)
+    assert resumed_result.history == straight_result.history
+    assert resumed_result.best_epoch == straight_result.best_epoch
+    straight_parameters, resumed_parameters = parameters_of(straight), parameters_of(resumed)
+    assert all(torch.equal(straight_parameters[name], resumed_parameters[name]) for name in straight_parameters)
+
+
+def test_the_paper_preset_is_plain_gradient_descent_stopping_at_loss_0_001(table3_labels):
+    inputs, targets = table3_labels
+    assert PRESETS["paper"].optimizer == "sgd" and PRESETS["paper"].learning_rate == 0.001
+    assert PRESETS["paper"].epochs == 3000 and PRESETS["paper"].target_loss == 0.001
+    # Table 2 is already within the paper's allowable error of Table 3's labels: it stops at once.
+    result = fit(FuzzyNeuralNetwork.from_table2(), inputs, targets, preset="paper", progress=False)
+    assert result.stop_reason == "target_loss" and result.state.epoch == 1
+    # One epoch is one full-batch step p <- p - 0.001 * dE/dp (Eqs. 14-16).
+    model, reference = FuzzyNeuralNetwork.from_table2(), FuzzyNeuralNetwork.from_table2()
+    loss_fn(reference(inputs), targets * 3).backward()
+    result = fit(model, inputs, targets * 3, preset="paper", epochs=1, target_loss=None, progress=False)
+    assert result.stop_reason == "epochs" and result.history["val_loss"] == []
+    for name, parameter in reference.named_parameters():
+        expected = parameter.detach() - 0.001 * parameter.grad
+        torch.testing.assert_close(model.state_dict()[name], expected, rtol=0, atol=1e-6)
+
+
+def test_early_stopping_keeps_the_best_validation_parameters(table3_labels):
+    inputs, targets = table3_labels
+    noisy = targets + torch.randn(len(targets), generator=torch.Generator().manual_seed(0)) * 30
+    model = FuzzyNeuralNetwork.from_table2(consequents="per_rule")
+    result = fit(model, inputs, noisy, epochs=400, patience=15, learning_rate=1.0, progress=False)
+    assert result.stop_reason == "early_stopping"
+    best = result.best_epoch
+    assert result.state.epoch == best + 15
+    validation = result.history["val_loss"]
+    assert validation[best - 1] == min(validation)
+    torch.testing.assert_close(model.state_dict()["rule_outputs"], result.state.best_model_state["rule_outputs"])
+
+
+def test_frozen_parameters_stay_and_an_anchor_pulls(table3_labels):
+    inputs, targets = table3_labels
+    table2_values = FuzzyNeuralNetwork.from_table2().parameter_values()
+    frozen = ["sigma6", "w1", "w2", "w3", "w4", "w5"]
+    model = FuzzyNeuralNetwork.from_table2()
+    fit(model, inputs, targets, epochs=30, frozen=frozen, progress=False)
+    values = model.parameter_values()
+    assert all(values[name] == table2_values[name] for name in frozen)
+    assert values["c63"] != table2_values["c63"]
+
+    free = FuzzyNeuralNetwork.from_table2()
+    fit(free, inputs, targets, epochs=60, progress=False)
+    anchored = FuzzyNeuralNetwork.from_table2()
+    anchor = {name: torch.tensor(value) for name, value in table2_values.items()}
+    fit(anchored, inputs, targets, epochs=60, anchor=anchor, anchor_weight=1.0, progress=False)
+    start = FuzzyNeuralNetwork.from_table2()
+    assert distance(anchored, start) < 0.2 * distance(free, start)
+
+
+def test_bad_arguments_are_rejected_with_a_hint(table3_labels):
+    inputs, targets = table3_labels
+    model = FuzzyNeuralNetwork.from_table2()
+    with pytest.raises(ValueError, match="unknown key 'learning_rat'; did you mean 'learning_rate'"):
+        fit(model, inputs, targets, learning_rat=0.1, progress=False)
+    with pytest.raises(ValueError, match="preset must be one of 'paper', 'adam'"):
+        fit(model, inputs, targets, preset="sgd", progress=False)
+    with pytest.raises(ValueError, match="frozen: unknown key 'sigma7'"):
+        fit(model, inputs, targets, frozen=["sigma7"], progress=False)
+    with pytest.raises(ValueError, match="anchor and anchor_weight go together"):
+        fit(model, inputs, targets, anchor={"w1": -80.0}, progress=False)
+    with pytest.raises(ValueError, match=r"targets_deg \(n,\)"):
+        fit(model, inputs, targets[:-1], progress=False)
+    with pytest.raises(ValueError, match="validation_fraction must be in"):
+        fit(model, inputs, targets, validation_fraction=1.0, progress=False)
+    saved = []
+    fit(model, inputs, targets, epochs=2, seed=1, callback=saved.append, progress=False)
+    with pytest.raises(ValueError, match="resume: the state was trained with seed 1, not 2"):
+        fit(model, inputs, targets, epochs=4, seed=2, resume=saved[-1], progress=False)
+    with pytest.raises(ValueError, match="resume: the state used learning_rate=0.05, not 0.1"):
+        fit(model, inputs, targets, epochs=4, seed=1, learning_rate=0.1, resume=saved[-1], progress=False)
