@@ -1,0 +1,440 @@
+"""train-fnn: fit an FNN by imitating the planning expert, optionally with DAgger and closed-loop selection.
+
+    train-fnn --config configs/train_fnn.yaml [--set key=value ...] [--out DIR] [--resume DIR]
+
+Presets (`preset=`), each a documented recipe:
+
+| preset | model | data | fit | selection |
+|---|---|---|---|---|
+| `paper` | the paper's 26-parameter FNN from Table 2 | expert paths | full-batch gradient descent, lr 0.001, stop at loss 0.001 or 3000 epochs | the final parameters |
+| `adam` | the paper's FNN (or `model=paper_per_rule`) | expert paths | Adam, 20% validation split, early stopping | best validation loss |
+| `dagger` | the per-rule-consequent FNN (160 singletons) | expert paths + DAgger rounds | as `adam` | best validation loss |
+| `anchored` (default) | the behaviour-fusion FNN from its written design | expert paths with DART noise + DAgger rounds | Adam anchored to the design, structural parameters frozen | closed-loop success on validation fields |
+
+Why the default is better than the paper's recipe: expert paths hold almost no avoiding turns, so plain
+squared-error imitation learns "drive straight" (DESIGN.md 7); the behaviour design carries the avoidance,
+the anchor keeps training from unlearning it, DAgger shows the expert's answer on the states the model
+itself reaches, and only closed-loop success (never imitation loss) decides which parameters are kept.
+
+Seeds: training data from `seeds.TRAIN`, selection on `seeds.VALIDATION`, the final short evaluation on
+`seeds.TEST` (held out; the benchmark uses the same range). The run directory holds config.yaml,
+datasets/, dataset_summary.json, training_curve.png, parameters.txt (the Table 3 layout), model.pt (+ its
+.yaml twin), selection.csv, evaluation.json / evaluation.md and checkpoints/ (resumable state).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from ugv_avoid import seeds
+from ugv_avoid.cli import OneLineParser, UsageError, load_config, new_run_dir, run_cli
+from ugv_avoid.datasets import Dataset, collect_expert, collect_on_policy
+from ugv_avoid.evaluation import run_episode, summarize
+from ugv_avoid.io import atomic_path, write_json, write_text, write_yaml
+from ugv_gym.config import ConfigError, check_choice, to_dict
+from ugv_gym.env import load_env_config
+
+DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "train_fnn.yaml"
+MODELS = ("behaviour", "paper", "paper_per_rule")
+# Parameters of the behaviour design that training leaves alone: the bearing sets (the geometry of the
+# goal's direction), the steepness of the side choice (what makes it decisive) and the straight-on output.
+BEHAVIOUR_FROZEN = ("theta_L", "theta_LF", "theta_FR", "theta_RF", "theta_R", "theta_width", "side_steepness", "out_straight")
+
+
+@dataclass(frozen=True)
+class Recipe:
+    model: str
+    fit_preset: str
+    fit_overrides: dict[str, Any]
+    dagger_rounds: int
+    dart_noise_deg: float
+    closed_loop_selection: bool
+    anchor_weight: float
+
+
+PRESETS = {
+    "paper": Recipe("paper", "paper", {}, 0, 0.0, False, 0.0),
+    "adam": Recipe("paper", "adam", {}, 0, 0.0, False, 0.0),
+    "dagger": Recipe("paper_per_rule", "adam", {}, 2, 0.0, False, 0.0),
+    "anchored": Recipe("behaviour", "adam", {"learning_rate": 0.02, "epochs": 300, "patience": 100}, 3, 10.0, True, 1e-3),
+}
+
+
+@dataclass(frozen=True)
+class TrainFNNConfig:
+    """Settings of a train-fnn run; `None` means "the preset's value".
+
+    Attributes:
+        preset: the recipe (see the module table): anchored, adam, dagger or paper.
+        model: behaviour, paper (26 parameters) or paper_per_rule (160 output singletons).
+        seed: seeds the fit (split, batch order) and the DART noise; fields come from the seed ranges.
+        env: UGVAvoid-v0 settings for data and evaluation (EnvConfig keys; scenario is random).
+        train_fields: expert-rollout fields (from seeds.TRAIN).
+        include_paper_field: also roll the expert out on the paper field.
+        dart_noise_deg: DART noise on the expert's executed deflection [deg].
+        dagger_rounds: DAgger rounds after the expert data.
+        dagger_fields: fields the model drives per DAgger round (next seeds of TRAIN).
+        validation_fields: closed-loop selection fields (from seeds.VALIDATION).
+        test_fields: fields of the final short evaluation (from seeds.TEST, held out).
+        epochs, learning_rate, anchor_weight: fit overrides.
+        checkpoint_every: epochs between resumable fit checkpoints.
+        progress: show progress bars.
+    """
+
+    preset: str = "anchored"
+    model: str | None = None
+    seed: int = 0
+    env: dict[str, Any] = field(default_factory=dict)
+    train_fields: int = 40
+    include_paper_field: bool = False
+    dart_noise_deg: float | None = None
+    dagger_rounds: int | None = None
+    dagger_fields: int = 20
+    validation_fields: int = 30
+    test_fields: int = 30
+    epochs: int | None = None
+    learning_rate: float | None = None
+    anchor_weight: float | None = None
+    checkpoint_every: int = 50
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        check_choice("preset", self.preset, PRESETS)
+        if self.model is not None:
+            check_choice("model", self.model, MODELS)
+        for name in ("train_fields", "dagger_fields", "validation_fields", "test_fields", "checkpoint_every"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name}: must be >= 1, got {getattr(self, name)}")
+        for name in ("dagger_rounds", "epochs"):
+            value = getattr(self, name)
+            if value is not None and value < (0 if name == "dagger_rounds" else 1):
+                raise ConfigError(f"{name}: must be >= {0 if name == 'dagger_rounds' else 1}, got {value}")
+        for name in ("dart_noise_deg", "anchor_weight"):
+            value = getattr(self, name)
+            if value is not None and not value >= 0:
+                raise ConfigError(f"{name}: must be >= 0, got {value}")
+        if self.learning_rate is not None and not self.learning_rate > 0:
+            raise ConfigError(f"learning_rate: must be > 0, got {self.learning_rate}")
+        if self.seed < 0:
+            raise ConfigError(f"seed: must be >= 0, got {self.seed}")
+        load_env_config(None, **self.env_overrides)  # reject bad env keys now
+        if self.resolved_model != "behaviour" and self.recipe.anchor_weight == 0 and (self.anchor_weight or 0) > 0:
+            raise ConfigError("anchor_weight: anchoring needs model=behaviour (the design it is anchored to)")
+
+    @property
+    def env_overrides(self) -> dict[str, Any]:
+        return {**self.env, "scenario": "random"}
+
+    @property
+    def recipe(self) -> Recipe:
+        return PRESETS[self.preset]
+
+    @property
+    def resolved_model(self) -> str:
+        return self.model or self.recipe.model
+
+    def resolved(self, name: str):
+        value = getattr(self, name)
+        return value if value is not None else getattr(self.recipe, name)
+
+
+# --------------------------------------------------------------------------------------------- models
+def new_model(name: str):
+    if name == "behaviour":
+        from fnn_torch.behaviour import BehaviourFusionFNN
+
+        return BehaviourFusionFNN(dtype=torch.float64)
+    from fnn_torch.fnn import FuzzyNeuralNetwork
+
+    return FuzzyNeuralNetwork.from_table2(consequents="per_rule" if name == "paper_per_rule" else "shared", dtype=torch.float64)
+
+
+def uses_memory(model) -> bool:
+    from fnn_torch.behaviour import BehaviourFusionFNN
+
+    return isinstance(model, BehaviourFusionFNN)
+
+
+def steering_function(model):
+    """(observation, previous_deg) -> TG [deg] for DAgger rollouts."""
+    if uses_memory(model):
+        return lambda obs, previous: float(model.deflection_deg(np.asarray(obs, np.float64)[None], np.array([previous]))[0])
+    return lambda obs, previous: float(model.deflection_deg(np.asarray(obs, np.float64)[None])[0])
+
+
+def closed_loop(model_or_controller, field_seeds: list[int], env_overrides: dict[str, Any], name: str = "") -> dict[str, float]:
+    """Success / collision / timeout rates of a controller on the given fields."""
+    import gymnasium as gym
+
+    import ugv_gym  # noqa: F401
+
+    env = gym.make("UGVAvoid-v0", **env_overrides)
+    results = [run_episode(env, model_or_controller, seed=s, name=name) for s in field_seeds]
+    env.close()
+    return summarize(results)
+
+
+# --------------------------------------------------------------------------------------------- the run
+class Run:
+    """A train-fnn run directory and its resumable progress (`checkpoints/state.json`)."""
+
+    def __init__(self, directory: Path, config: TrainFNNConfig):
+        self.directory, self.config = directory, config
+        self.state_path = directory / "checkpoints" / "state.json"
+        if self.state_path.exists():
+            self.state = json.loads(self.state_path.read_text())
+        else:
+            self.state = {"rounds": [], "best": None, "history": {"train_loss": [], "val_loss": [], "round_starts": []}}
+
+    def save_state(self) -> None:
+        write_json(self.state_path, self.state)
+
+    def say(self, text: str) -> None:
+        print(f"train-fnn: {text}", file=sys.stderr)
+
+    # Fields: expert data takes TRAIN[0:train_fields]; DAgger round k takes the next dagger_fields.
+    def expert_seeds(self) -> list[int]:
+        chosen = seeds.take(seeds.TRAIN, self.config.train_fields)
+        return ([-1] if self.config.include_paper_field else []) + chosen
+
+    def dagger_seeds(self, round_index: int) -> list[int]:
+        return seeds.take(seeds.TRAIN, self.config.dagger_fields, self.config.train_fields + (round_index - 1) * self.config.dagger_fields)
+
+    def dataset(self, round_index: int, model) -> Dataset:
+        """The aggregated dataset up to `round_index`, collecting the missing rounds (saved as they come)."""
+        config = self.config
+        parts = []
+        for k in range(round_index + 1):
+            path = self.directory / "datasets" / f"round_{k}.npz"
+            if path.exists():
+                parts.append(Dataset.load(path))
+                continue
+            if k == 0:
+                field_seeds = self.expert_seeds()
+                data = collect_expert(field_seeds, config.env_overrides, dart_noise_deg=config.resolved("dart_noise_deg"),
+                                      noise_seed=config.seed, progress=config.progress)
+                extra = {"kind": "expert", "dart_noise_deg": config.resolved("dart_noise_deg")}
+            else:
+                field_seeds = self.dagger_seeds(k)
+                data, outcomes = collect_on_policy(steering_function(model), field_seeds, config.env_overrides,
+                                                   progress=config.progress, description=f"DAgger round {k}")
+                extra = {"kind": "dagger", "round": k, "driver_outcomes": outcomes}
+            data.save(path, {"config": to_dict(config), "seeds": field_seeds, **extra})
+            parts.append(data)
+        return Dataset.concatenate(parts)
+
+    def fit_round(self, round_index: int, model, data: Dataset, design_values: dict[str, float] | None):
+        from fnn_torch.training import FitState, fit
+
+        config, recipe = self.config, self.config.recipe
+        overrides = dict(recipe.fit_overrides)
+        for name in ("epochs", "learning_rate"):
+            if getattr(config, name) is not None:
+                overrides[name] = getattr(config, name)
+        anchor_weight = config.resolved("anchor_weight")
+        anchor, frozen = None, ()
+        if design_values is not None:
+            frozen = BEHAVIOUR_FROZEN
+            if anchor_weight > 0:
+                anchor = {name: value for name, value in design_values.items() if name not in frozen}
+                overrides["anchor_weight"] = anchor_weight
+        checkpoint = self.directory / "checkpoints" / f"fit_round_{round_index}.pt"
+        resume = None
+        if checkpoint.exists():
+            resume = FitState.from_dict(torch.load(checkpoint, map_location="cpu", weights_only=False))
+
+        def save(state: FitState) -> None:
+            with atomic_path(checkpoint) as tmp:
+                torch.save(state.to_dict(), tmp)
+
+        inputs = torch.as_tensor(data.inputs(uses_memory(model)))
+        targets = torch.as_tensor(data.labels_deg.astype(np.float64))
+        result = fit(model, inputs, targets, preset=recipe.fit_preset, seed=config.seed + round_index, anchor=anchor,
+                     frozen=frozen, resume=resume, callback=save, callback_every=config.checkpoint_every,
+                     progress=config.progress, **overrides)
+        return result
+
+    def execute(self) -> dict[str, Any]:
+        config, recipe = self.config, self.config.recipe
+        model = new_model(config.resolved_model)
+        design_values = {k: v.item() for k, v in model.named_parameters()} if config.resolved_model == "behaviour" else None
+        validation = seeds.take(seeds.VALIDATION, config.validation_fields)
+        rounds = config.resolved("dagger_rounds")
+        selected_state = {k: v.clone() for k, v in model.state_dict().items()}
+        if recipe.closed_loop_selection and self.state["best"] is None:
+            # The design itself is candidate 0, so training can only be kept if it drives better.
+            score = closed_loop(model, validation, config.env_overrides)
+            self.state["best"] = {"round": "design", "success_rate": score["success_rate"], "collision_rate": score["collision_rate"]}
+            self.state["candidates"] = [{"round": "design", **score}]
+            self.save_state()
+            self.say(f"design: validation success {score['success_rate']:.0%} collision {score['collision_rate']:.0%}")
+        best_path = self.directory / "checkpoints" / "best_model.pt"
+        if best_path.exists():
+            selected_state = torch.load(best_path, map_location="cpu", weights_only=True)
+        for round_index in range(rounds + 1):
+            done = {r["round"] for r in self.state["rounds"]}
+            if round_index in done:
+                continue
+            model.load_state_dict(selected_state)  # DAgger drives, and training warm-starts, with the selected model
+            data = self.dataset(round_index, model)
+            fitted = self.directory / "checkpoints" / f"fitted_round_{round_index}.pt"
+            if fitted.exists():  # the fit finished before an interruption: do not train past its stop
+                saved = torch.load(fitted, map_location="cpu", weights_only=False)
+                model.load_state_dict(saved["model_state"])
+                record, history = saved["record"], saved["history"]
+            else:
+                result = self.fit_round(round_index, model, data, design_values)
+                record = {"round": round_index, "samples": len(data), "epochs": result.state.epoch,
+                          "stop_reason": result.stop_reason, "best_epoch": result.best_epoch,
+                          "final_train_loss": result.history["train_loss"][-1],
+                          "final_val_loss": result.history["val_loss"][-1] if result.history["val_loss"] else None}
+                history = result.history
+                with atomic_path(fitted) as tmp:
+                    torch.save({"model_state": model.state_dict(), "record": record, "history": history}, tmp)
+            self.state["history"]["round_starts"].append(len(self.state["history"]["train_loss"]))
+            self.state["history"]["train_loss"].extend(history["train_loss"])
+            self.state["history"]["val_loss"].extend(history["val_loss"])
+            if recipe.closed_loop_selection:
+                score = closed_loop(model, validation, config.env_overrides)
+                record.update({"validation_" + k: v for k, v in score.items()})
+                self.state["candidates"].append({"round": round_index, **score})
+                self.say(f"round {round_index}: {len(data)} samples, validation success {score['success_rate']:.0%} "
+                         f"collision {score['collision_rate']:.0%}")
+                best = self.state["best"]
+                if (score["success_rate"], -score["collision_rate"]) > (best["success_rate"], -best["collision_rate"]):
+                    self.state["best"] = {"round": round_index, "success_rate": score["success_rate"], "collision_rate": score["collision_rate"]}
+                    selected_state = {k: v.clone() for k, v in model.state_dict().items()}
+            else:
+                selected_state = {k: v.clone() for k, v in model.state_dict().items()}
+                self.say(f"round {round_index}: {len(data)} samples, {record['epochs']} epochs ({record['stop_reason']})")
+            with atomic_path(best_path) as tmp:
+                torch.save(selected_state, tmp)
+            self.state["rounds"].append(record)
+            self.save_state()
+        model.load_state_dict(selected_state)
+        return self.finish(model)
+
+    def finish(self, model) -> dict[str, Any]:
+        config = self.config
+        directory = self.directory
+        model.save(directory / "model.pt")
+        table = model.to_table()
+        write_text(directory / "parameters.txt", table + "\n")
+        print(table)
+        data = Dataset.concatenate(Dataset.load(p) for p in sorted((directory / "datasets").glob("round_*.npz")))
+        write_json(directory / "dataset_summary.json", {"all_rounds": data.summary(),
+                                                         "rounds": [json.loads(p.with_suffix(".json").read_text())["summary"]
+                                                                    for p in sorted((directory / "datasets").glob("round_*.npz"))]})
+        write_selection(directory, self.state)
+        plot_training_curve(directory, self.state)
+        evaluation = self.evaluate(model)
+        write_json(directory / "evaluation.json", evaluation)
+        write_text(directory / "evaluation.md", evaluation_table(evaluation))
+        print(evaluation_table(evaluation))
+        return evaluation
+
+    def evaluate(self, model) -> dict[str, Any]:
+        """The short held-out evaluation: the trained FNN vs the Table 2 FNN and the fuzzy controller."""
+        from fnn_torch import FuzzyController
+        from fnn_torch.fnn import FuzzyNeuralNetwork
+
+        test = seeds.take(seeds.TEST, self.config.test_fields)
+        rows = {"trained FNN": closed_loop(model, test, self.config.env_overrides),
+                "FNN, Table 2 (untrained)": closed_loop(FuzzyNeuralNetwork.from_table2(), test, self.config.env_overrides),
+                "fuzzy controller (Table 2, centroid)": closed_loop(FuzzyController.from_table2(), test, self.config.env_overrides)}
+        if uses_memory(model):
+            rows["behaviour design (untrained)"] = closed_loop(new_model("behaviour"), test, self.config.env_overrides)
+        return {"fields": f"seeds.TEST[0:{len(test)}]", "model": self.config.resolved_model, "preset": self.config.preset, "results": rows}
+
+
+def evaluation_table(evaluation: dict[str, Any]) -> str:
+    lines = [f"Held-out evaluation on {evaluation['fields']} (model {evaluation['model']}, preset {evaluation['preset']}):", "",
+             "| controller | success | collision | timeout |", "|---|---|---|---|"]
+    for name, row in evaluation["results"].items():
+        lines.append(f"| {name} | {row['success_rate']:.0%} | {row['collision_rate']:.0%} | {row['timeout_rate']:.0%} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_selection(directory: Path, state: dict[str, Any]) -> None:
+    rows = state.get("candidates") or state["rounds"]
+    if not rows:
+        return
+    fields = sorted({key for row in rows for key in row}, key=lambda k: (k != "round", k))
+    with atomic_path(directory / "selection.csv") as tmp, open(tmp, "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def plot_training_curve(directory: Path, state: dict[str, Any]) -> None:
+    """training_curve.png: training and validation loss (MSE of TG / 80) over all epochs of all rounds."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    history = state["history"]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(np.arange(1, len(history["train_loss"]) + 1), history["train_loss"], label="training loss")
+    if history["val_loss"]:
+        ax.plot(np.arange(1, len(history["val_loss"]) + 1), history["val_loss"], label="validation loss")
+    for start in history["round_starts"][1:]:
+        ax.axvline(start, color="gray", lw=0.8, ls="--")
+    ax.set_yscale("log")
+    ax.set_xlabel("epoch (all rounds; dashed lines: a new DAgger round)")
+    ax.set_ylabel("MSE of TG / 80")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    with atomic_path(directory / "training_curve.png") as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = OneLineParser(prog="train-fnn", description="Train an FNN by imitating the planning expert (see the presets in the module docs).")
+    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="YAML config (default: configs/train_fnn.yaml)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config key, e.g. --set preset=paper or --set train_fields=80 (repeatable)")
+    parser.add_argument("--out", default="runs", help="parent directory of the new run directory (default: runs/)")
+    parser.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its checkpoints (its config is reused)")
+
+    def body() -> int:
+        args = parser.parse_args(argv)
+        torch.set_num_threads(1)
+        if args.resume:
+            run_dir = Path(args.resume)
+            if not (run_dir / "config.yaml").exists():
+                raise UsageError(f"--resume {run_dir}: not a train-fnn run directory (no config.yaml)")
+            if args.overrides:
+                raise UsageError("--resume continues a run with its own config; --set cannot change it")
+            config = load_config(TrainFNNConfig, run_dir / "config.yaml")
+        else:
+            config = load_config(TrainFNNConfig, args.config, args.overrides)
+            run_dir = new_run_dir(args.out, "fnn")
+            write_yaml(run_dir / "config.yaml", to_dict(config))
+        print(f"train-fnn: run directory {run_dir}", file=sys.stderr)
+        start = time.perf_counter()
+        try:
+            Run(run_dir, config).execute()
+        except KeyboardInterrupt:
+            print(f"\ntrain-fnn: interrupted; resume with: train-fnn --resume {run_dir}", file=sys.stderr)
+            raise
+        print(f"train-fnn: done in {time.perf_counter() - start:.0f} s; model: {run_dir / 'model.pt'}", file=sys.stderr)
+        return 0
+
+    return run_cli("train-fnn", body)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
