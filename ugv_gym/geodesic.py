@@ -1,0 +1,88 @@
+"""Geodesic distance to the goal on a grid: the length of the shortest obstacle-free way, not the straight line.
+
+Used by `reward.progress_metric="geodesic"`: progress measured along the way round obstacles has no local
+minima in front of an obstacle or in a dead end, so a learner is never paid for approaching the goal
+through a wall it then has to back out of (the source of the "wandering loops near the goal" of plain
+progress rewards). It shapes training only; no controller observes it.
+
+The grid (cell `cell_m`) marks as blocked every cell centre closer than `inflation_m` to an obstacle or a
+wall (shapely, exact), and Dijkstra (scipy.sparse.csgraph) on the 8-connected free cells gives each cell's
+distance to the goal. A position's distance is bilinear in its cell's corners; positions whose cells are
+blocked take the nearest free cell's value plus the straight distance to it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import shapely
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from ugv_gym.geometry import core_and_radius
+from ugv_gym.layout import Layout
+
+_NEIGHBOURS = [(0, 1, 1.0), (1, 0, 1.0), (1, 1, math.sqrt(2.0)), (1, -1, math.sqrt(2.0))]
+
+
+class GeodesicField:
+    """Shortest-way distance [m] from any point of the field to the layout's goal.
+
+    Args:
+        layout: field, obstacles and goal.
+        inflation_m: clearance a cell centre needs from obstacles and walls to count as free [m].
+        cell_m: grid spacing [m].
+    """
+
+    def __init__(self, layout: Layout, inflation_m: float, cell_m: float = 0.05):
+        self.cell = cell_m
+        nx, ny = int(math.ceil(layout.width / cell_m)) + 1, int(math.ceil(layout.height / cell_m)) + 1
+        xs, ys = np.arange(nx) * cell_m, np.arange(ny) * cell_m
+        grid_x, grid_y = np.meshgrid(xs, ys, indexing="ij")
+        free = (grid_x >= inflation_m) & (grid_x <= layout.width - inflation_m) & (grid_y >= inflation_m) & (grid_y <= layout.height - inflation_m)
+        points = shapely.points(grid_x.ravel(), grid_y.ravel())
+        for obstacle in layout.obstacles:
+            core, radius = core_and_radius(obstacle)
+            shapely.prepare(core)
+            free &= ~shapely.dwithin(core, points, radius + inflation_m).reshape(nx, ny)
+        index = np.full((nx, ny), -1, dtype=np.int64)
+        index[free] = np.arange(int(free.sum()))
+        rows, cols, weights = [], [], []
+        for dx, dy, length in _NEIGHBOURS:  # dx >= 0: each undirected edge once
+            a = index[0:nx - dx, max(0, -dy):ny - max(0, dy)]
+            b = index[dx:nx, max(0, dy):ny - max(0, -dy)]
+            both = (a >= 0) & (b >= 0)
+            rows.append(a[both])
+            cols.append(b[both])
+            weights.append(np.full(int(both.sum()), length * cell_m))
+        count = int(free.sum())
+        graph = coo_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(count, count)).tocsr()
+        goal_cell = self._nearest_free(free, layout.goal, cell_m)
+        goal_offset = math.hypot(layout.goal[0] - goal_cell[0] * cell_m, layout.goal[1] - goal_cell[1] * cell_m)
+        distances = dijkstra(graph, directed=False, indices=int(index[goal_cell])) + goal_offset
+        field = np.full((nx, ny), np.inf)
+        field[free] = distances
+        # Blocked or unreachable cells: the nearest reachable cell's value plus the way to it.
+        reachable = np.isfinite(field)
+        gap, (near_i, near_j) = ndimage.distance_transform_edt(~reachable, return_indices=True)
+        self.values = np.where(reachable, field, field[near_i, near_j] + gap * cell_m)
+        self.shape = (nx, ny)
+
+    @staticmethod
+    def _nearest_free(free: np.ndarray, point, cell_m: float) -> tuple[int, int]:
+        cells = np.argwhere(free)
+        if not len(cells):
+            raise ValueError("geodesic field: no free cell in the field")
+        target = np.asarray(point, dtype=float) / cell_m
+        return tuple(int(v) for v in cells[np.argmin(((cells - target) ** 2).sum(axis=1))])
+
+    def distance(self, x: float, y: float) -> float:
+        """Geodesic distance [m] from (x, y) to the goal (bilinear between grid points)."""
+        fx = min(max(x / self.cell, 0.0), self.shape[0] - 1.000001)
+        fy = min(max(y / self.cell, 0.0), self.shape[1] - 1.000001)
+        i, j = int(fx), int(fy)
+        tx, ty = fx - i, fy - j
+        v = self.values
+        return float((v[i, j] * (1 - tx) + v[i + 1, j] * tx) * (1 - ty) + (v[i, j + 1] * (1 - tx) + v[i + 1, j + 1] * tx) * ty)
