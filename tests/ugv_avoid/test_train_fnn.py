@@ -1,0 +1,128 @@
+"""Imitation datasets and the train-fnn CLI: artefacts, determinism, resume, bad input."""
+
+import contextlib
+import json
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+import ugv_avoid.train_fnn as train_fnn
+from ugv_avoid import seeds
+from ugv_avoid.controllers import load_fnn
+from ugv_avoid.datasets import Dataset, collect_expert, collect_on_policy
+
+TINY = ["--set", "train_fields=3", "--set", "dagger_fields=2", "--set", "dagger_rounds=1", "--set", "validation_fields=2",
+        "--set", "test_fields=2", "--set", "epochs=12", "--set", "checkpoint_every=4", "--set", "progress=false",
+        "--set", "env={sensors: ideal}"]
+
+
+def run_dir_of(parent):
+    (run,) = [p for p in parent.iterdir() if p.is_dir()]
+    return run
+
+
+def test_expert_dataset_is_byte_identical_for_the_same_seeds(tmp_path):
+    field_seeds = seeds.take(seeds.TRAIN, 3)
+    first = collect_expert(field_seeds, {"sensors": "realistic"}, dart_noise_deg=5.0, progress=False)
+    second = collect_expert(field_seeds, {"sensors": "realistic"}, dart_noise_deg=5.0, progress=False)
+    first.save(tmp_path / "a.npz", {"seeds": field_seeds})
+    second.save(tmp_path / "b.npz", {"seeds": field_seeds})
+    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+    loaded = Dataset.load(tmp_path / "a.npz")
+    assert np.array_equal(loaded.observations, first.observations) and len(loaded) > 100
+    assert set(np.unique(loaded.seeds)) == set(field_seeds)
+    assert np.all(np.abs(loaded.labels_deg) <= 80.0)
+    metadata = json.loads((tmp_path / "a.json").read_text())
+    assert metadata["seeds"] == field_seeds and "package_version" in metadata and metadata["summary"]["samples"] == len(first)
+    # DART perturbs what is executed, not the labels: the previous executed deflection differs from the label.
+    assert not np.allclose(loaded.previous_deg[1:], loaded.labels_deg[:-1])
+
+
+def test_on_policy_rollout_is_labelled_by_the_replanning_expert():
+    straight = lambda obs, previous: 0.0  # noqa: E731 - drives straight into whatever is ahead
+    data, outcomes = collect_on_policy(straight, seeds.take(seeds.TRAIN, 2), {"sensors": "ideal"}, progress=False)
+    assert len(outcomes) == 2 and len(data) > 0
+    assert np.all(data.previous_deg == 0.0)
+    assert np.any(np.abs(data.labels_deg) > 5.0), "the expert should correct a straight-driving robot"
+
+
+def test_corrupt_dataset_names_the_file(tmp_path):
+    path = tmp_path / "broken.npz"
+    path.write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="broken.npz: not a dataset"):
+        Dataset.load(path)
+
+
+def test_tiny_end_to_end_run_writes_every_artefact(tmp_path, capsys):
+    assert train_fnn.main([*TINY, "--out", str(tmp_path)]) == 0
+    run = run_dir_of(tmp_path)
+    for name in ("config.yaml", "dataset_summary.json", "training_curve.png", "parameters.txt", "model.pt", "model.yaml",
+                 "selection.csv", "evaluation.json", "evaluation.md", "datasets/round_0.npz", "datasets/round_1.npz"):
+        assert (run / name).exists(), name
+    evaluation = json.loads((run / "evaluation.json").read_text())
+    assert set(evaluation["results"]) >= {"trained FNN", "FNN, Table 2 (untrained)", "fuzzy controller (Table 2, centroid)"}
+    model = load_fnn(run / "model.pt")
+    action, _ = model.predict(np.array([50.0, 60.0, 70.0, 80.0, 90.0, 10.0]))
+    assert action.shape == (1,) and -1.0 <= action[0] <= 1.0
+    assert "side_free_gain" in capsys.readouterr().out  # the learned parameters are printed
+
+
+def test_paper_preset_trains_the_26_parameter_fnn_and_prints_table3_layout(tmp_path, capsys):
+    args = [*TINY, "--set", "preset=paper", "--set", "epochs=5", "--out", str(tmp_path)]
+    assert train_fnn.main(args) == 0
+    run = run_dir_of(tmp_path)
+    config = yaml.safe_load((run / "config.yaml").read_text())
+    assert config["preset"] == "paper"
+    model = load_fnn(run / "model.pt")
+    assert sum(p.numel() for p in model.parameters()) == 26
+    assert "c11" in capsys.readouterr().out and "c11" in (run / "parameters.txt").read_text()
+
+
+class Interrupt:
+    """Patch train_fnn.atomic_path so that Ctrl-C arrives right after the first fit checkpoint of round 1."""
+
+    def __init__(self, real):
+        self.real, self.fired = real, False
+
+    @contextlib.contextmanager
+    def __call__(self, path):
+        with self.real(path) as tmp:
+            yield tmp
+        if not self.fired and path.name == "fit_round_1.pt":
+            self.fired = True
+            raise KeyboardInterrupt
+
+
+def test_resume_after_ctrl_c_equals_an_uninterrupted_run(tmp_path, monkeypatch):
+    whole, broken = tmp_path / "whole", tmp_path / "broken"
+    assert train_fnn.main([*TINY, "--out", str(whole)]) == 0
+    interrupt = Interrupt(train_fnn.atomic_path)
+    monkeypatch.setattr(train_fnn, "atomic_path", interrupt)
+    assert train_fnn.main([*TINY, "--out", str(broken)]) == 130
+    assert interrupt.fired and not (run_dir_of(broken) / "model.pt").exists()
+    monkeypatch.undo()
+    assert train_fnn.main(["--resume", str(run_dir_of(broken))]) == 0
+    reference = torch.load(run_dir_of(whole) / "model.pt", weights_only=True)["values"]
+    resumed = torch.load(run_dir_of(broken) / "model.pt", weights_only=True)["values"]
+    assert reference == resumed
+    assert (run_dir_of(whole) / "selection.csv").read_text() == (run_dir_of(broken) / "selection.csv").read_text()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--set", "preset=papr"], "preset: unknown value 'papr' \\(did you mean 'paper'\\?\\)"),
+    (["--set", "train_feilds=3"], "unknown config key 'train_feilds' \\(did you mean 'train_fields'\\?\\)"),
+    (["--set", "train_fields=0"], "train_fields: must be >= 1"),
+    (["--set", "env={step_lenght_m: 0.1}"], "step_lenght_m"),
+    (["--config", "/nonexistent.yaml"], "cannot read config file"),
+    (["--resume", "/nonexistent"], "not a train-fnn run directory"),
+    (["--bogus"], "unrecognized arguments"),
+])
+def test_bad_config_exits_2_with_one_line(args, message, capsys, tmp_path):
+    assert train_fnn.main([*args, "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("train-fnn: error:")
+    import re
+
+    assert re.search(message, err), err

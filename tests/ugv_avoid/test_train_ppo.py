@@ -1,0 +1,60 @@
+"""train-ppo: a tiny-budget run writes a loadable model; predictions repeat; resume continues; bad config exits 2."""
+
+import json
+
+import numpy as np
+import pytest
+
+import ugv_avoid.train_ppo as train_ppo
+from ugv_avoid.ppo import PPOController
+
+TINY = ["--set", "total_timesteps=512", "--set", "n_envs=2", "--set", "n_steps=128", "--set", "batch_size=128",
+        "--set", "n_epochs=2", "--set", "eval_every_steps=256", "--set", "eval_episodes=2", "--set", "checkpoint_every_steps=256",
+        "--set", "progress_bar=false", "--set", "policy_layers=[16, 16]", "--set", "env={sensors: ideal}"]
+
+
+def test_tiny_run_writes_a_loadable_deterministic_model_and_resumes(tmp_path):
+    assert train_ppo.main([*TINY, "--out", str(tmp_path)]) == 0
+    (run,) = list(tmp_path.iterdir())
+    for name in ("config.yaml", "best/model.zip", "best/vecnormalize.pkl", "final/model.zip", "evaluations.csv",
+                 "learning_curve.png", "summary.json", "checkpoints/latest/state.json"):
+        assert (run / name).exists(), name
+    controller = PPOController(run)
+    observations = np.random.default_rng(0).uniform([0, 0, 0, 0, 0, -180], [100, 100, 100, 100, 100, 180], (20, 6)).astype(np.float32)
+    first = [controller.predict(o)[0] for o in observations]
+    again = [PPOController(run).predict(o)[0] for o in observations]
+    assert all(a.shape == (1,) and -1 <= a[0] <= 1 for a in first)
+    assert np.array_equal(np.array(first), np.array(again))
+    # Resume to a larger budget continues from the checkpoint's step count.
+    config = (run / "config.yaml").read_text().replace("total_timesteps: 512", "total_timesteps: 1024")
+    (run / "config.yaml").write_text(config)
+    assert train_ppo.main(["--resume", str(run)]) == 0
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["timesteps"] >= 1024
+    state = json.loads((run / "checkpoints" / "latest" / "state.json").read_text())
+    assert [e["timesteps"] for e in state["evaluations"]][:2] == [256, 512]  # the first run's evaluations are kept
+
+
+def test_missing_or_corrupt_model_gives_a_clear_error(tmp_path):
+    with pytest.raises(ValueError, match="no PPO model found"):
+        PPOController(tmp_path)
+    (tmp_path / "model.zip").write_bytes(b"garbage")
+    (tmp_path / "controller.json").write_text(json.dumps({"observation": "standard"}))
+    with pytest.raises(ValueError, match="model.zip: not a loadable PPO model"):
+        PPOController(tmp_path)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--set", "n_env=2"], "unknown config key 'n_env' \\(did you mean 'n_envs'\\?\\)"),
+    (["--set", "vec_env=threads"], "vec_env: unknown value 'threads'"),
+    (["--set", "learning_rate=-1"], "learning_rate: must be > 0"),
+    (["--set", "env={rewrad: {}}"], "rewrad"),
+    (["--resume", "/nonexistent"], "no checkpoint found"),
+])
+def test_bad_config_exits_2_with_one_line(args, message, capsys, tmp_path):
+    assert train_ppo.main([*args, "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("train-ppo: error:")
+    import re
+
+    assert re.search(message, err), err
