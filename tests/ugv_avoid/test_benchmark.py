@@ -1,0 +1,231 @@
+"""ugv-benchmark through `main(argv)`: every output with its documented columns, external layouts, workers, bad input.
+
+Controllers that need no shipped model (fuzzy, fnn-table2, expert) and a few small scenarios keep it fast.
+"""
+
+import csv
+import json
+import math
+import re
+
+import numpy as np
+import pytest
+
+from ugv_avoid import benchmark, controllers, seeds
+from ugv_avoid.benchmark import CSV_COLUMNS, load_traces, main
+from ugv_avoid.evaluation import OUTCOMES
+from ugv_gym.layout import load_layout
+from ugv_gym.planner import shortest_path_length
+
+# Pinned literally: these are the documented columns of results.csv (README, module docstring).
+DOCUMENTED_COLUMNS = [
+    "controller", "scenario", "faults", "seed", "outcome", "steps", "time_s", "path_length_m", "shortest_path_m", "spl",
+    "min_clearance_m", "fraction_sensed_above_10cm", "heading_changes", "total_abs_steering_deg", "median_latency_us",
+]
+FIGURES = ["trajectories_random.png", "trajectories_walls.png", "min_distance_vs_step.png", "min_distance_histogram.png"]
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+LAYOUT_TEXT = """\
+field: {width: 3.0, height: 3.0}
+start: {x: 0.4, y: 0.4, heading_deg: 45}
+goal: {x: 2.6, y: 2.6}
+obstacles:
+  - {type: rectangle, center: [1.5, 1.5], size: [0.7, 0.3], angle_deg: -45}
+  - {type: circle, center: [2.3, 0.9], radius: 0.2}
+"""
+
+
+@pytest.fixture(scope="module")
+def layout_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("layouts") / "walls.yaml"
+    path.write_text(LAYOUT_TEXT)
+    return path
+
+
+def base_args(layout_file, out):
+    return ["--controllers", "fuzzy,expert", "--scenarios", f"random:2,{layout_file}", "--episodes", "1", "--out", str(out)]
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory, layout_file):
+    out = tmp_path_factory.mktemp("bench") / "run"
+    assert main(base_args(layout_file, out)) == 0
+    return out
+
+
+def read_rows(path):
+    with open(path, newline="") as handle:
+        reader = csv.DictReader(handle)
+        return reader.fieldnames, list(reader)
+
+
+def test_results_csv_has_the_documented_columns_and_one_row_per_episode(run_dir):
+    columns, rows = read_rows(run_dir / "results.csv")
+    assert columns == DOCUMENTED_COLUMNS == list(CSV_COLUMNS)
+    # 2 controllers x (2 random fields + 1 episode of the layout file).
+    assert len(rows) == 6
+    assert sorted((r["scenario"], r["controller"]) for r in rows) == sorted(
+        [(s, c) for s in ("random", "random", "walls") for c in ("fuzzy", "expert")])
+    assert {int(r["seed"]) for r in rows if r["scenario"] == "random"} == set(seeds.TEST[:2])
+    for row in rows:
+        assert row["outcome"] in OUTCOMES
+        assert row["faults"] == "none"
+        steps, path, shortest, spl = int(row["steps"]), float(row["path_length_m"]), float(row["shortest_path_m"]), float(row["spl"])
+        assert steps >= 1 and path > 0 and shortest > 0
+        expected_spl = shortest / max(path, shortest) if row["outcome"] == "success" else 0.0
+        assert spl == pytest.approx(expected_spl)
+        assert 0.0 <= float(row["fraction_sensed_above_10cm"]) <= 1.0
+        assert float(row["min_clearance_m"]) >= 0.0
+        assert int(row["heading_changes"]) <= steps
+        assert float(row["total_abs_steering_deg"]) <= 80.0 * steps + 1e-9
+        assert float(row["median_latency_us"]) > 0
+    # The reference controller reaches the goal on these feasible fields; its SPL is then positive.
+    assert all(r["outcome"] == "success" and float(r["spl"]) > 0.5 for r in rows if r["controller"] == "expert")
+
+
+def test_traces_match_the_results_row_by_row(run_dir):
+    _, rows = read_rows(run_dir / "results.csv")
+    episodes = load_traces(run_dir / "traces.npz")
+    assert len(episodes) == len(rows)
+    for row, episode in zip(rows, episodes):
+        assert (episode["controller"], episode["scenario"], episode["faults"], episode["seed"]) == (
+            row["controller"], row["scenario"], row["faults"], int(row["seed"]))
+        steps = int(row["steps"])
+        assert episode["pose"].shape == (steps + 1, 3)
+        assert episode["sensed"].shape == (steps + 1, 5)
+        assert episode["action"].shape == (steps,)
+        assert episode["clearance"].shape == (steps + 1,)
+        assert np.all(np.abs(episode["action"]) <= 80.0)
+        assert float(episode["clearance"].min()) == pytest.approx(float(row["min_clearance_m"]))
+        # The pose trace is the path that was measured (every step advances along a straight segment).
+        travelled = np.linalg.norm(np.diff(episode["pose"][:, :2], axis=0), axis=1).sum()
+        assert travelled == pytest.approx(float(row["path_length_m"]), rel=0.02, abs=0.01)
+        assert tuple(episode["pose"][0, :2]) == pytest.approx((episode["layout"].start.x, episode["layout"].start.y), abs=1e-9)
+
+
+def test_external_layout_is_honoured(run_dir, layout_file):
+    _, rows = read_rows(run_dir / "results.csv")
+    layout = load_layout(layout_file)
+    walls = [r for r in rows if r["scenario"] == "walls"]
+    assert len(walls) == 2
+    for episode in (e for e in load_traces(run_dir / "traces.npz") if e["scenario"] == "walls"):
+        assert episode["layout"].obstacles == layout.obstacles
+        assert (episode["layout"].width, episode["layout"].height) == (3.0, 3.0)
+        assert np.all(episode["pose"][:, :2] <= 3.0)
+    # SPL's reference length is the planner's, to the env's goal disc (0.2 m by default).
+    assert float(walls[0]["shortest_path_m"]) == pytest.approx(shortest_path_length(layout, goal_radius_m=0.2))
+
+
+def test_summary_has_rates_with_intervals_per_scenario_group(run_dir):
+    # Strict JSON: an undefined mean (e.g. the path length of successes when there are none) is null, not NaN.
+    summary = json.loads((run_dir / "summary.json").read_text(), parse_constant=lambda c: pytest.fail(f"{c} in summary.json"))
+    assert [g["scenario"] for g in summary["groups"]] == ["random", "walls"]
+    _, rows = read_rows(run_dir / "results.csv")
+    for group in summary["groups"]:
+        assert list(group["controllers"]) == ["fuzzy", "expert"]
+        for spec, stats in group["controllers"].items():
+            mine = [r for r in rows if r["scenario"] == group["scenario"] and r["controller"] == spec]
+            assert stats["episodes"] == len(mine)
+            assert sum(stats[f"{o}_rate"] for o in OUTCOMES) == pytest.approx(1.0)
+            for outcome in OUTCOMES:
+                low, high = stats[f"{outcome}_ci95"]
+                assert low <= stats[f"{outcome}_rate"] <= high
+            assert stats["success_rate"] == sum(r["outcome"] == "success" for r in mine) / len(mine)
+            assert stats["mean_spl"] == pytest.approx(np.mean([float(r["spl"]) for r in mine]))
+            assert stats["min_clearance_m"] == pytest.approx(min(float(r["min_clearance_m"]) for r in mine))
+            for key in ("mean_heading_changes", "median_latency_us", "mean_min_clearance_m"):
+                assert math.isfinite(stats[key])
+    markdown = (run_dir / "summary.md").read_text()
+    assert "## random\n" in markdown and "## walls\n" in markdown
+    assert markdown.count("| controller | episodes | success |") == 2
+    assert set(summary["figures"]) == set(FIGURES)
+
+
+def test_figures_are_pngs(run_dir):
+    for name in FIGURES:
+        data = (run_dir / name).read_bytes()
+        assert data.startswith(PNG_MAGIC) and len(data) > 10_000, name
+    assert not (run_dir / "success_vs_faults.png").exists()
+
+
+def test_workers_2_equal_workers_1(run_dir, layout_file, tmp_path):
+    out = tmp_path / "parallel"
+    assert main(base_args(layout_file, out) + ["--workers", "2"]) == 0
+    columns, serial = read_rows(run_dir / "results.csv")
+    _, parallel = read_rows(out / "results.csv")
+    # median_latency_us is wall time, the one column that may differ between two runs; every other is exact.
+    exact = [c for c in columns if c not in benchmark.WALL_TIME_COLUMNS]
+    assert [[r[c] for c in exact] for r in parallel] == [[r[c] for c in exact] for r in serial]
+    for a, b in zip(load_traces(run_dir / "traces.npz"), load_traces(out / "traces.npz")):
+        for field in benchmark.TRACE_FIELDS:
+            np.testing.assert_array_equal(a[field], b[field])
+
+
+def test_faults_run_adds_the_baseline_and_the_severity_figure(tmp_path):
+    out = tmp_path / "faults"
+    assert main(["--controllers", "fnn-table2", "--scenarios", "random:1", "--faults", "mild", "--out", str(out)]) == 0
+    _, rows = read_rows(out / "results.csv")
+    assert [r["faults"] for r in rows] == ["none", "mild"]
+    assert rows[0]["seed"] == rows[1]["seed"]
+    assert (out / "success_vs_faults.png").read_bytes().startswith(PNG_MAGIC)
+    summary = json.loads((out / "summary.json").read_text())
+    assert [(g["scenario"], g["faults"]) for g in summary["groups"]] == [("random", "none"), ("random", "mild")]
+
+
+@pytest.fixture()
+def bad_layout(tmp_path):
+    path = tmp_path / "broken.yaml"
+    path.write_text(LAYOUT_TEXT.replace("radius: 0.2", "radius: -0.2"))
+    return path
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--scenarios", "no/such/layout.yaml"], r"--scenarios: 'no/such/layout.yaml': no such layout file or directory"),
+    (["--scenarios", "papr"], r"did you mean 'paper'"),
+    (["--scenarios", "random:0"], r"expected random:N with N >= 1"),
+    (["--scenarios", "BAD_LAYOUT"], r"broken\.yaml: obstacles\[1\]\.radius: must be > 0, got -0\.2"),
+    (["--controllers", "fuzzzy"], r"unknown controller 'fuzzzy' \(did you mean 'fuzzy'\?\)"),
+    (["--controllers", "fnn:no/such/model.pt"], r"fnn:no/such/model\.pt: no/such/model\.pt: no such FNN checkpoint"),
+    (["--controllers", "fuzzy,fuzzy"], r"'fuzzy' is given twice"),
+    (["--faults", "mid"], r"unknown fault preset 'mid' \(did you mean 'mild'\?\)"),
+    (["--episodes", "0"], r"--episodes: must be >= 1"),
+    (["--workers", "0"], r"--workers: must be >= 1"),
+    (["--frobnicate"], r"unrecognized arguments: --frobnicate"),
+])
+def test_bad_arguments_exit_2_with_one_line(args, message, bad_layout, tmp_path, capsys):
+    out = tmp_path / "never"
+    args = [str(bad_layout) if a == "BAD_LAYOUT" else a for a in args]
+    assert main(args + ["--out", str(out)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith("ugv-benchmark: error: ")
+    assert re.search(message, lines[0]), lines[0]
+    assert not out.exists()
+
+
+def test_missing_shipped_model_is_one_line_when_asked_and_skipped_by_default(monkeypatch, tmp_path, capsys):
+    missing = tmp_path / "models" / "ppo"
+    monkeypatch.setitem(controllers.SHIPPED, "ppo", missing)
+    assert main(["--controllers", "ppo", "--scenarios", "random:1", "--out", str(tmp_path / "out")]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and f"shipped model {missing} is missing" in lines[0]
+    specs, skipped = benchmark.parse_controllers(None)
+    assert "ppo" not in specs and skipped["ppo"] == f"shipped model {missing} is missing"
+    assert {"fuzzy", "fnn-table2", "expert"} <= set(specs)
+
+
+def test_seed_offsets_and_full_pick_held_out_seeds(layout_file):
+    scenarios = benchmark.parse_scenarios(f"random:3,{layout_file},paper", full=False, episodes=2, seed=5)
+    assert [s.label for s in scenarios] == ["paper", "random", "walls"]  # the paper field first
+    by_label = {s.label: s for s in scenarios}
+    assert by_label["random"].seeds == tuple(seeds.TEST[5:8])
+    assert by_label["paper"].seeds == by_label["walls"].seeds == tuple(seeds.TEST[5:7])
+    full = benchmark.parse_scenarios("paper", full=True, episodes=1, seed=0)
+    assert [(s.label, len(s.seeds)) for s in full] == [("paper", 1), ("random", benchmark.FULL_RANDOM_FIELDS)]
+
+
+def test_spl():
+    assert benchmark.spl(True, 10.0, 5.0) == 0.5
+    assert benchmark.spl(True, 4.9, 5.0) == 1.0  # a run may cut the planner's margin; SPL stays <= 1
+    assert benchmark.spl(False, 5.0, 5.0) == 0.0
+    assert math.isnan(benchmark.spl(True, 5.0, math.nan))
