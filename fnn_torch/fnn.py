@@ -41,6 +41,7 @@ from fnn_torch.parameters import (
     NEAR_CENTRE_NAMES,
     OUTPUT_NAMES,
     PARAMETER_NAMES,
+    SHOULDER_CENTRE_NAMES,
     FuzzyParameters,
     format_parameter_table,
 )
@@ -89,6 +90,9 @@ class FuzzyNeuralNetwork(nn.Module, DeflectionPolicy):
             self.rule_outputs = nn.Parameter(torch.tensor(initial, dtype=dtype))
         self._scalar_names = scalar_names
 
+        # Slope sign of the N and F shoulders (Eq. 8: falling, Eq. 9: rising); a float buffer so it
+        # follows the module's dtype.
+        self.register_buffer("shoulder_slope_signs", torch.tensor([1.0, -1.0], dtype=dtype), persistent=False)
         # Index tensors of the rule base; not persistent: they are the rule base, which the checkpoint
         # names by its fingerprint.
         self.register_buffer("distance_index", torch.as_tensor(self.rule_base.distance_index), persistent=False)
@@ -126,12 +130,13 @@ class FuzzyNeuralNetwork(nn.Module, DeflectionPolicy):
         """
         distances = membership.distance_to_domain(inputs[:, :5].T, self.distance_unit)
         bearing = membership.bearing_to_domain(inputs[:, 5])
-        widths = self._stacked(DISTANCE_WIDTH_NAMES)[:, None]
-        near = membership.near_shoulder(distances, self._stacked(NEAR_CENTRE_NAMES)[:, None], widths)
-        far = membership.far_shoulder(distances, self._stacked(FAR_CENTRE_NAMES)[:, None], widths)
+        # All ten N/F degrees in one expression: (5, 1, batch) against (5, 2, 1) centres and slopes.
+        centres = self._stacked(SHOULDER_CENTRE_NAMES).reshape(len(DISTANCE_WIDTH_NAMES), 2)
+        slopes = self.shoulder_slope_signs / self._stacked(DISTANCE_WIDTH_NAMES)[:, None]
+        distance_memberships = membership.shoulder(distances[:, None, :], centres[:, :, None], slopes[:, :, None])
         bearing_memberships = membership.triangle(bearing[None, :], self._stacked(BEARING_CENTRE_NAMES)[:, None],
                                                   self._parameters[BEARING_WIDTH_NAME], self.triangle)
-        return torch.stack([near, far], dim=1), bearing_memberships
+        return distance_memberships, bearing_memberships
 
     def rule_output_values(self) -> torch.Tensor:
         """(160,) output singleton [deg] of each rule in rule-base order (Eq. 13's w_j)."""
@@ -174,10 +179,12 @@ class FuzzyNeuralNetwork(nn.Module, DeflectionPolicy):
         Equal to :meth:`forward` (tested); one observation takes tens of microseconds where a tensor
         forward pass takes hundreds. For large batches call the module instead.
         """
-        values = {name: self._parameters[name].item() for name in self._scalar_names}
+        # The scalars are registered first, in _scalar_names order (per_rule's vector comes last).
+        values = {name: parameter.item() for name, parameter in zip(self._scalar_names, self._parameters.values())}
         near_centres = [values[name] for name in NEAR_CENTRE_NAMES]
         far_centres = [values[name] for name in FAR_CENTRE_NAMES]
-        widths = [values[name] for name in DISTANCE_WIDTH_NAMES]
+        near_slopes = [1 / values[name] for name in DISTANCE_WIDTH_NAMES]
+        far_slopes = [-slope for slope in near_slopes]
         bearing_centres = [values[name] for name in BEARING_CENTRE_NAMES]
         bearing_width = values[BEARING_WIDTH_NAME]
         # Output singleton of rule j: outputs[labels[j]], by label (shared) or by rule (per_rule).
@@ -189,8 +196,8 @@ class FuzzyNeuralNetwork(nn.Module, DeflectionPolicy):
         for *distances_cm, bearing_deg in observations.tolist():
             distances = [membership.distance_to_domain(value, self.distance_unit) for value in distances_cm]
             bearing = membership.bearing_to_domain(bearing_deg)
-            near = [membership.near_shoulder(x, c, s) for x, c, s in zip(distances, near_centres, widths)]
-            far = [membership.far_shoulder(x, c, s) for x, c, s in zip(distances, far_centres, widths)]
+            near = [membership.shoulder(x, c, slope) for x, c, slope in zip(distances, near_centres, near_slopes)]
+            far = [membership.shoulder(x, c, slope) for x, c, slope in zip(distances, far_centres, far_slopes)]
             bearing_memberships = [membership.triangle(bearing, c, bearing_width, self.triangle)
                                    for c in bearing_centres]
             deflections.append(_weighted_average_one(near, far, bearing_memberships, outputs, labels))

@@ -48,12 +48,11 @@ def fuzzify(observations: np.ndarray, parameters: FuzzyParameters, triangle_form
     """
     distances = membership.distance_to_domain(observations[:, :5].T, distance_unit)
     bearing = membership.bearing_to_domain(observations[:, 5])
-    widths = parameters.distance_widths[:, None]
-    near = membership.near_shoulder(distances, parameters.near_centres[:, None], widths)
-    far = membership.far_shoulder(distances, parameters.far_centres[:, None], widths)
+    distance_memberships = membership.shoulder(distances[:, None, :], parameters.shoulder_centres[:, :, None],
+                                               parameters.shoulder_slopes[:, :, None])
     bearing_memberships = membership.triangle(bearing[None, :], parameters.bearing_centres[:, None],
                                               parameters.bearing_width, triangle_form)
-    return np.stack([near, far], axis=1), bearing_memberships
+    return distance_memberships, bearing_memberships
 
 
 def centroid_weights(universe: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

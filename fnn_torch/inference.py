@@ -5,7 +5,7 @@ Written once for numpy arrays and torch tensors: only operators, indexing, ``res
 batch-last so that every elementwise operation runs along contiguous rows of samples (on CPU this made
 forward + backward twice as fast as batch-first, where the innermost dimension has 2 or 5 entries):
 
-* ``distance_memberships``: (5, 2, batch), the N and F degrees of d1..d5;
+* ``distance_memberships``: (5, 2, batch), the N and F degrees of d1..d5 (exactly five sensors);
 * ``bearing_memberships``: (5, batch), the degrees of L, LF, FR, RF, R.
 
 No rule fires when every firing strength is 0 (the literal Eq. 10 leaves such gaps in the bearing, and
@@ -56,11 +56,14 @@ def weighted_average(strengths, rule_outputs):
 def factorised_weighted_average(distance_memberships, bearing_memberships, grid_outputs):
     """Eqs. 11-13 at once, using that the rule grid is full (every combination is a rule).
 
-    The firing strength of the rule with distance combination c and bearing set k is
-    ``P[c] * bearing[k]`` with ``P`` the outer product of the five N/F pairs, so the 160 products need
-    only 4 + 8 + 16 + 32 multiplications per sample, the numerator is one matrix product with the
-    (32, 5) grid of outputs, and the denominator is ``sum(P) * sum(bearing)``. Equal to
-    ``weighted_average(rule_firing_strengths(...), ...)`` up to rounding (tested).
+    The rule with distance combination ``c = (l, r)`` (l: the N/F labels of d1, d2; r: those of d3..d5)
+    and bearing set k fires with ``L[l] * R[r] * bearing[k]``, where L (4 values) and R (8) are outer
+    products of the N/F pairs. So the numerator of Eq. 12-13 is
+    ``sum_l L[l] * sum_r R[r] * Q[l, r]`` with ``Q = grid_outputs @ bearing`` (the bearing-weighted output
+    of each distance combination), and the denominator, the sum of all 160 strengths, is
+    ``prod_i (N_i + F_i) * sum_k bearing[k]``. No (160, batch) tensor is formed; the split into 4 x 8
+    keeps the largest intermediate at (32, batch) and was the fastest forward + backward measured on CPU.
+    Equal to ``weighted_average(rule_firing_strengths(...), ...)`` up to rounding (tested).
 
     Args:
         distance_memberships: (5, 2, batch) N/F degrees.
@@ -71,10 +74,12 @@ def factorised_weighted_average(distance_memberships, bearing_memberships, grid_
     Returns:
         (batch,) deflection [deg]; 0 where no rule fires.
     """
-    batch = distance_memberships.shape[-1]
-    strengths = distance_memberships[0]
-    for pair in distance_memberships[1:]:
-        strengths = (strengths[:, None, :] * pair[None, :, :]).reshape(2 * len(strengths), batch)
-    numerator = ((grid_outputs.T @ strengths) * bearing_memberships).sum(0)
-    denominator = strengths.sum(0) * bearing_memberships.sum(0)
+    d1, d2, d3, d4, d5 = distance_memberships
+    batch = d1.shape[-1]
+    left = (d1[:, None, :] * d2[None, :, :]).reshape(4, batch)
+    right = (d3[:, None, :] * d4[None, :, :]).reshape(4, batch)
+    right = (right[:, None, :] * d5[None, :, :]).reshape(8, batch)
+    by_combination = (grid_outputs @ bearing_memberships).reshape(4, 8, batch)
+    numerator = ((by_combination * right[None, :, :]).sum(1) * left).sum(0)
+    denominator = distance_memberships.sum(1).prod(0) * bearing_memberships.sum(0)
     return numerator / _nonzero(denominator)

@@ -3,7 +3,9 @@
 Each function is written with arithmetic operators, ``abs`` and a clip only, so one definition serves
 Python floats, numpy arrays and torch tensors alike, and is differentiable in torch with respect to the
 input, the centre and the width. Arguments broadcast against each other. This module imports neither
-numpy nor torch, so the numpy controller never pulls torch in.
+numpy nor torch, so the numpy controller never pulls torch in. Divisions by a width are written as a
+product with ``1 / width``: the reciprocal is taken on the small parameter array, and the batch-sized
+work (and its backward pass) is then multiplications, which are much cheaper than divisions.
 
 The two readings of Eq. 10 (DESIGN.md 4.2) are the ``form`` option of :func:`triangle`:
 
@@ -31,10 +33,10 @@ TRIANGLE_FORMS = ("half_width", "literal")
 
 def clip(value, low, high=None):
     """Clip to ``[low, high]`` (no upper bound when ``high`` is None) for floats, arrays and tensors."""
-    if hasattr(value, "clip"):
-        return value.clip(low, high)
-    value = max(value, low)
-    return value if high is None else min(value, high)
+    if isinstance(value, (float, int)):
+        value = max(value, low)
+        return value if high is None else min(value, high)
+    return value.clip(low, high)
 
 
 def distance_to_domain(distances_cm, distance_unit: str = "cm"):
@@ -52,6 +54,25 @@ def bearing_to_domain(bearing_deg):
     return clip(bearing_deg, *BEARING_DOMAIN_DEG)
 
 
+def shoulder(x, centre, slope):
+    """Eqs. 8 and 9 as one formula: ``clip(1 - (x - centre) * slope, 0, 1)``.
+
+    With ``slope = 1 / sigma`` this is Eq. 8 (the N set: 1 below ``centre``, 0 from ``centre + sigma``);
+    with ``slope = -1 / sigma`` it is Eq. 9 (the F set: 0 below ``centre - sigma``, 1 from ``centre``),
+    since ``1 - (c - x) / sigma = 1 - (x - c) * (-1 / sigma)``. One formula lets a caller compute all ten
+    N/F degrees in one broadcast expression.
+
+    Args:
+        x: distance in domain units.
+        centre: c_i1 (N) or c_i2 (F).
+        slope: ``1 / sigma_i`` (N) or ``-1 / sigma_i`` (F), per domain unit.
+
+    Returns:
+        Membership in [0, 1], broadcast shape of the arguments.
+    """
+    return clip(1 - (x - centre) * slope, 0.0, 1.0)
+
+
 def near_shoulder(x, centre, width):
     """Eq. 8, the N (near) set of a distance: 1 below ``centre``, falling linearly to 0 at ``centre + width``.
 
@@ -63,7 +84,7 @@ def near_shoulder(x, centre, width):
     Returns:
         Membership in [0, 1], broadcast shape of the arguments.
     """
-    return clip(1 - (x - centre) / width, 0.0, 1.0)
+    return shoulder(x, centre, 1 / width)
 
 
 def far_shoulder(x, centre, width):
@@ -77,7 +98,7 @@ def far_shoulder(x, centre, width):
     Returns:
         Membership in [0, 1], broadcast shape of the arguments.
     """
-    return clip(1 - (centre - x) / width, 0.0, 1.0)
+    return shoulder(x, centre, -1 / width)
 
 
 def triangle(x, centre, width, form: str = "half_width"):
@@ -97,7 +118,7 @@ def triangle(x, centre, width, form: str = "half_width"):
         ValueError: unknown ``form``.
     """
     offset = abs(x - centre)
-    value = 1 - offset / width
+    value = 1 - offset * (1 / width)
     if form == "half_width":
         return clip(value, 0.0)
     if form == "literal":

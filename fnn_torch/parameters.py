@@ -28,9 +28,11 @@ DISTANCE_WIDTH_NAMES = ("sigma1", "sigma2", "sigma3", "sigma4", "sigma5")
 BEARING_WIDTH_NAME = "sigma6"
 OUTPUT_NAMES = ("w1", "w2", "w3", "w4", "w5")
 WIDTH_NAMES = (*DISTANCE_WIDTH_NAMES, BEARING_WIDTH_NAME)
+#: The N and F centre of each distance in turn (c11, c12, c21, ...): a (5, 2) array when reshaped.
+SHOULDER_CENTRE_NAMES = tuple(name for pair in zip(NEAR_CENTRE_NAMES, FAR_CENTRE_NAMES) for name in pair)
 #: The 26 names in the order the paper's tables list them.
 PARAMETER_NAMES = (
-    *(name for pair in zip(NEAR_CENTRE_NAMES, FAR_CENTRE_NAMES) for name in pair),
+    *SHOULDER_CENTRE_NAMES,
     *BEARING_CENTRE_NAMES,
     *WIDTH_NAMES,
     *OUTPUT_NAMES,
@@ -135,6 +137,19 @@ class FuzzyParameters:
     def far_centres(self) -> np.ndarray:
         """(5,) c_i2, end of the rise of the F sets [distance unit]."""
         return self._array(FAR_CENTRE_NAMES)
+
+    @cached_property
+    def shoulder_centres(self) -> np.ndarray:
+        """(5, 2) the N and F centres of each distance [distance unit]."""
+        return self._array(SHOULDER_CENTRE_NAMES).reshape(len(NEAR_CENTRE_NAMES), 2)
+
+    @cached_property
+    def shoulder_slopes(self) -> np.ndarray:
+        """(5, 2) slopes of the N and F shoulders for :func:`fnn_torch.membership.shoulder`: 1/sigma, -1/sigma."""
+        widths = self.distance_widths[:, None]
+        slopes = np.concatenate([1 / widths, -1 / widths], axis=1)
+        slopes.flags.writeable = False
+        return slopes
 
     @cached_property
     def distance_widths(self) -> np.ndarray:

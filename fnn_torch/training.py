@@ -265,7 +265,11 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
             for start in range(0, len(order), batch_size):
                 batch = order[start : start + batch_size]
                 optimizer.zero_grad(set_to_none=True)
-                data_loss = loss_fn(model(train_inputs[batch]), train_targets[batch])
+                if len(batch) == len(train_inputs):  # full batch: no copy of the data per epoch
+                    batch_inputs, batch_targets = train_inputs, train_targets
+                else:
+                    batch_inputs, batch_targets = train_inputs[batch], train_targets[batch]
+                data_loss = loss_fn(model(batch_inputs), batch_targets)
                 (data_loss + anchor_penalty()).backward()
                 optimizer.step()
                 weighted_loss += data_loss.item() * len(batch)
