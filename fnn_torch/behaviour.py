@@ -5,7 +5,7 @@ part is there. In short: zero-order TSK rules with product AND (Eq. 11) over the
 (Eqs. 8-9) and bearing triangles (Eq. 10), normalised per behaviour (Eq. 12) and weighted-summed (Eq. 13);
 behaviours blend in order, ``y = (1 - a) * y_before + a * y_behaviour``, where the activation ``a`` is the
 fuzzy (probabilistic) OR of the memberships it lists. A derived set, "side is L" / "side is R", is a
-sigmoid of the free space on either side, the goal's side and the previous turn, which makes an obstacle
+ramp of the free space on either side, the goal's side and the previous turn, which makes an obstacle
 straight ahead be passed on one side decisively.
 
 Inputs: (batch, 6) ``[d1..d5 cm, theta deg]`` or (batch, 7) with the previous deflection TG_prev [deg] as
@@ -20,7 +20,6 @@ Every number of the design is an ``nn.Parameter`` named ``<group>_<set>_centre``
 from __future__ import annotations
 
 import io
-import math
 import os
 import re
 from collections.abc import Mapping
@@ -168,8 +167,13 @@ class BehaviourDesign:
         return values
 
 
-def _sigmoid(x):
-    return torch.sigmoid(x) if isinstance(x, torch.Tensor) else 1.0 / (1.0 + math.exp(-min(max(x, -60.0), 60.0)))
+def _ramp(x):
+    """The side-choice membership: a linear ramp from 0 to 1 around x = 0 with the logistic's slope (1/4).
+
+    A ramp instead of a logistic keeps the whole controller piecewise polynomial, so it ports exactly to
+    C without libm (export-fnn), and it is as decisive: both saturate a few units away from the tie.
+    """
+    return membership.clip(0.5 + x / 4.0, 0.0, 1.0)
 
 
 def _ratio(numerator, denominator):
@@ -224,7 +228,7 @@ class BehaviourFusionFNN(nn.Module):
                 elif variable == "side":
                     d1, d2, _, d4, d5 = distances
                     memory = membership.clip(previous / p["out_avoid_front"], -1.0, 1.0)
-                    left = _sigmoid(p["side_steepness"] * (p["side_free_gain"] * ((d1 + d2) - (d4 + d5)) / 100.0
+                    left = _ramp(p["side_steepness"] * (p["side_free_gain"] * ((d1 + d2) - (d4 + d5)) / 100.0
                                                           - p["side_goal_gain"] * theta / 80.0 + p["side_bias"]
                                                           - p["side_memory_gain"] * memory))
                     cache[("side", "L")], cache[("side", "R")] = left, 1.0 - left

@@ -35,8 +35,9 @@ groups: {d1: side, d2: mid, d3: front, d4: mid, d5: side}
 # Bearing sets (Eq. 10, half-width sigma): the paper's Table 2 values.
 bearing: {L: -80.0, LF: -40.0, FR: 0.0, RF: 40.0, R: 80.0, width: 40.0}
 
-# "side is L" (pass the obstacle on the left) = sigmoid(steepness * (free_gain * (d1 + d2 - d4 - d5) / 100
-#   - goal_gain * theta / 80 + bias - memory_gain * clip(TG_prev / avoid_front, -1, 1))); "side is R" = 1 - L.
+# "side is L" (pass the obstacle on the left) = ramp(steepness * (free_gain * (d1 + d2 - d4 - d5) / 100
+#   - goal_gain * theta / 80 + bias - memory_gain * clip(TG_prev / avoid_front, -1, 1))); "side is R" = 1 - L,
+# where ramp(z) = clip(0.5 + z / 4, 0, 1), a linear ramp with the logistic's slope at the tie.
 # More free space on a side, the goal on that side, and the previous turn's direction all pull toward it;
 # the memory term keeps a manoeuvre going the way it started instead of dithering; on a tie the bias
 # picks the right, as the paper's rule base does for a goal straight ahead.
