@@ -11,11 +11,13 @@ import gymnasium as gym
 import numpy as np
 
 from ugv_gym.config import CONFIG_DIR, ConfigError, check_choice, check_positive, check_range, from_dict, load_yaml, merge, to_dict
+from ugv_gym.faults import FaultConfig, check_fault_spec, resolve_faults
+from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusionConfig
 from ugv_gym.geometry import ClearanceField, RobotBody
 from ugv_gym.kinematics import Pose, relative_bearing_deg, wrap_angle_deg
 from ugv_gym.layout import Layout
 from ugv_gym.scenarios import RandomFieldConfig, random_layout, resolve_layout
-from ugv_gym.sensors import IdealSensors, Measurement
+from ugv_gym.sensors import IdealSensors, Measurement, RealisticSensors, SensorConfig
 from ugv_gym.world import World
 
 OBS_DISTANCE_MAX_CM = 100.0  # the paper's distance domain: farther readings are treated as 100
@@ -60,8 +62,16 @@ class EnvConfig:
         turn_rate_deg_s: angular speed of the turn in place [deg/s].
         speed_m_s: linear speed of the advance [m/s].
         max_substep_displacement_m: largest motion of any body point between two contact checks [m].
-        sensors: "ideal" (exact rays, perfect compass).
+        sensors: "realistic" (ultrasonic + infrared pairs with noise, faults and fusion, and a noisy compass)
+            or "ideal" (exact rays, perfect compass; for ablations).
         ideal_max_range_m: beam length of the ideal sensors [m].
+        sensor_models: parameters of the realistic sensor models (`ultrasonic`, `infrared`, `compass`).
+        samples_per_step: readings per sensor and control step (the paper's multiple sampling, k); the
+            robot stands still while sampling.
+        fusion: "adaptive" (default) or "paper" (section 3.1's Eqs. 2-7 literally).
+        adaptive_fusion: settings of the adaptive fusion.
+        faults: a preset name from `configs/faults/` ("none", "mild", "harsh", "ir_dead", "us_dead"), a YAML
+            path, or a mapping of `FaultConfig` fields.
         on_collision: "terminate" ends the episode at the first contact; "continue" puts the body back at
             its last contact-free sub-step, counts the contact and goes on.
         goal_mode: "point" (reach the goal point) or "heading" (the paper's real-robot run: hold
@@ -81,8 +91,14 @@ class EnvConfig:
     turn_rate_deg_s: float = 180.0
     speed_m_s: float = 0.25
     max_substep_displacement_m: float = 0.01
-    sensors: str = "ideal"
+    sensors: str = "realistic"
     ideal_max_range_m: float = 4.0
+    sensor_models: SensorConfig = field(default_factory=SensorConfig)
+    samples_per_step: int = 5
+    fusion: str = "adaptive"
+    adaptive_fusion: AdaptiveFusionConfig = field(default_factory=AdaptiveFusionConfig)
+    # FaultConfig first: a bad mapping then reports its own error, not "expected a string".
+    faults: FaultConfig | str = "none"
     on_collision: str = "terminate"
     goal_mode: str = "point"
     goal_radius_m: float = 0.2
@@ -95,7 +111,11 @@ class EnvConfig:
                      "max_substep_displacement_m", "ideal_max_range_m", "goal_radius_m", "far_side_margin_m"):
             check_positive(name, getattr(self, name))
         check_range("max_turn_deg", self.max_turn_deg, 1e-6, 180.0)
-        check_choice("sensors", self.sensors, ("ideal",))
+        check_choice("sensors", self.sensors, ("realistic", "ideal"))
+        if not 1 <= self.samples_per_step <= 100:
+            raise ConfigError(f"samples_per_step: must be in [1, 100], got {self.samples_per_step}")
+        check_choice("fusion", self.fusion, FUSION_METHODS)
+        check_fault_spec("faults", self.faults)
         check_choice("on_collision", self.on_collision, ("terminate", "continue"))
         check_choice("goal_mode", self.goal_mode, ("point", "heading"))
         if self.scenario not in ("paper", "random") and not self.scenario.lower().endswith((".yaml", ".yml", ".json")):
@@ -150,7 +170,28 @@ class UGVAvoidEnv(gym.Env):
     | 5 | theta: bearing of the goal relative to the heading, negative = left | deg | -180 - 180 |
 
     Distances beyond 100 cm read as 100 (the paper's domain). In heading mode theta is the bearing of
-    the goal heading.
+    the goal heading. With `sensors="realistic"` (default) d1..d5 are the fused distances of each group's
+    ultrasonic + infrared pair (`fusion="adaptive"` or `"paper"`) and theta uses the compass heading; with
+    `sensors="ideal"` they are exact ray distances and the true heading.
+
+    ## Info
+    Every step: `pose`, `clearance_m`, `collision`, `contacts`, `reached_goal`, `distance_to_goal_m`,
+    `path_length_m`, `time_s`, `ray_distances_m` (true axis distances, (5,) m), `sensed_distances_cm` (what
+    the observation was clipped from, (5,) cm), `reward_terms`, `scenario`; after `step` also
+    `deflection_deg` and `substeps`. With realistic sensors also (group axis first, d1..d5; sensor columns
+    0 = ultrasonic, 1 = infrared; k = `samples_per_step`):
+
+    | key | shape, unit | meaning |
+    |---|---|---|
+    | range_readings_cm | (5, 2, k) float, cm | raw readings: ultrasonic timeouts read 400, -1 = no answer (dropout) |
+    | range_valid | (5, 2, k) bool | the driver's validity flag of each reading |
+    | fusion_weights | (5, 2) float | weight of each sensor in the fused value (rows sum to 1, or 0 without a reading) |
+    | fused_distance_cm | (5,) float, cm | fused distance per group (before the clip to 0-100) |
+    | fused_variance_cm2 | (5,) float, cm^2 | its variance (Eq. 5, or the hold / out-of-range rule) |
+    | fusion_gated | (5,) bool | the pair disagreed beyond the consistency gate; the nearer reading was taken |
+    | fusion_no_reading | (5,) bool | no valid reading: out-of-range evidence, a held value or far |
+    | compass_heading_deg | float, deg | the compass reading (counter-clockwise from +x, in [-180, 180)) |
+    | faults_active | dict | dropout, stuck, spike, drift: (5, 2) bool; group_loss: (5,) bool; compass: bool |
 
     ## Rewards
     - progress: `reward.progress` x metres gained toward the goal this step
@@ -171,10 +212,12 @@ class UGVAvoidEnv(gym.Env):
     `gym.make("UGVAvoid-v0", config=None, render_mode=None, **overrides)`: `config` is a preset name from
     `configs/env/`, a YAML path, a mapping or an `EnvConfig`; keyword overrides are `EnvConfig` fields
     (unknown keys raise ValueError with a suggestion). `reset(options={"layout": {...}})` runs one episode
-    on a given layout mapping.
+    on a given layout mapping. Sensor options: `sensors="realistic" | "ideal"`, `sensor_models={...}` (every
+    model parameter with its unit), `samples_per_step`, `fusion="adaptive" | "paper"`, `adaptive_fusion={...}`
+    and `faults=` a preset name (`none`, `mild`, `harsh`, `ir_dead`, `us_dead`), a YAML path or a mapping.
 
     ## Version History
-    - v0: initial release.
+    - v0: initial release (realistic sensors with fusion and fault injection the default; ideal for ablations).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
@@ -188,7 +231,7 @@ class UGVAvoidEnv(gym.Env):
         self.body = self.config.body
         # A fixed scenario is read (and checked) once; the layout file itself is never written.
         self.fixed_layout = None if self.config.scenario == "random" else resolve_layout(self.config.scenario, self.body)
-        self.sensors = IdealSensors(self.body, self.config.ideal_max_range_m)
+        self.sensors = self._make_sensors()
         self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
         low = np.array([0.0] * 5 + [-OBS_BEARING_MAX_DEG], dtype=np.float32)
         high = np.array([OBS_DISTANCE_MAX_CM] * 5 + [OBS_BEARING_MAX_DEG], dtype=np.float32)
@@ -267,6 +310,13 @@ class UGVAvoidEnv(gym.Env):
         return observation, float(sum(reward_terms.values())), terminated, False, info
 
     # -- helpers --------------------------------------------------------------------------------------
+    def _make_sensors(self) -> IdealSensors | RealisticSensors:
+        cfg = self.config
+        if cfg.sensors == "ideal":
+            return IdealSensors(self.body, cfg.ideal_max_range_m)
+        return RealisticSensors(self.body, cfg.sensor_models, cfg.samples_per_step, cfg.fusion, cfg.adaptive_fusion,
+                                resolve_faults(cfg.faults))
+
     @staticmethod
     def _action_fraction(action) -> float:
         values = np.asarray(action, dtype=np.float64)

@@ -1,5 +1,6 @@
 # UGVAvoid-v0 defaults (the EnvConfig dataclass defaults; a test keeps them equal).
-# Units: metres, degrees, seconds, as the key names say.
+# Units: metres, degrees, seconds, as the key names say; the sensor models use centimetres, volts and
+# degrees Celsius (`_cm`, `_v`, `_c`); probabilities are per sample unless the name says otherwise.
 scenario: paper
 random_field:
   width_m: 5.0
@@ -29,8 +30,50 @@ max_turn_deg: 80.0
 turn_rate_deg_s: 180.0
 speed_m_s: 0.25
 max_substep_displacement_m: 0.01
-sensors: ideal
+sensors: realistic
 ideal_max_range_m: 4.0
+sensor_models:
+  ultrasonic:
+    min_range_cm: 2.0
+    max_range_cm: 400.0
+    cone_width_deg: 15.0
+    cone_rays: 3
+    max_incidence_deg: 30.0
+    noise_sd_cm: 0.2
+    noise_sd_per_cm: 0.005
+    resolution_cm: 0.3
+    loss_probability: 0.01
+    loss_probability_at_max: 0.3
+    ghost_probability: 0.002
+    temperature_c: 20.0
+    temperature_sd_c: 5.0
+  infrared:
+    min_range_cm: 10.0
+    max_range_cm: 80.0
+    curve_gain_v_cm: 21.0
+    curve_offset_v: 0.19
+    foldover_cm: 7.0
+    noise_sd_v: 0.01
+    adc_resolution_v: 0.0049
+    adc_full_scale_v: 5.0
+    gain_sd: 0.02
+    spike_probability: 0.005
+    spike_sd_v: 0.5
+    saturation_cm: 150.0
+  compass:
+    noise_sd_deg: 1.0
+    bias_sd_deg: 2.0
+samples_per_step: 5
+fusion: adaptive
+adaptive_fusion:
+  gate_sigma: 3.0
+  outlier_sigma: 3.0
+  min_agreeing_fraction: 0.5
+  residual_memory: 0.1
+  stuck_samples: 10
+  hold_steps: 5
+  hold_variance_growth_cm2: 25.0
+faults: none
 on_collision: terminate
 goal_mode: point
 goal_radius_m: 0.2

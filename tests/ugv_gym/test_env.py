@@ -144,7 +144,7 @@ def test_reaching_the_goal_terminates_with_bonus():
 
 def test_goal_bearing_sign_negative_means_left():
     # Facing +x with the goal straight up (+y) the goal is to the left: theta = -90.
-    env = gym.make("UGVAvoid-v0")
+    env = gym.make("UGVAvoid-v0", sensors="ideal")  # exact bearing: a perfect compass
     obs, _ = env.reset(seed=0, options={"layout": empty_layout(start=(1.0, 1.0, 0.0), goal=(1.0, 4.0))})
     assert obs[5] == pytest.approx(-90.0)
     # The turn is clipped to 80 deg left; after the 5 cm advance the goal is still a little to the left.
@@ -185,7 +185,7 @@ def test_terminate_mode_ends_at_first_contact():
 
 
 def test_heading_goal_mode_succeeds_on_the_far_side():
-    env = gym.make("UGVAvoid-v0", goal_mode="heading", goal_heading_deg=90.0)
+    env = gym.make("UGVAvoid-v0", goal_mode="heading", goal_heading_deg=90.0, sensors="ideal")  # exact bearing
     obs, _ = env.reset(seed=0, options={"layout": empty_layout(width=3.0, height=3.0, start=(1.5, 0.5, 45.0), goal=(1.5, 2.5))})
     assert obs[5] == pytest.approx(-45.0)  # the goal heading (up) is 45 deg to the left
     env.step(np.array([-45.0 / 80.0], dtype=np.float32))

@@ -48,7 +48,7 @@ def test_turn_takes_time_at_the_bounded_rate():
 
 def test_ideal_sensor_distances_to_walls_are_exact():
     # Facing +y at (2, 1) in an empty 5 x 5 m field; the body is 0.28 m long, 0.26 m wide.
-    env = make_env(empty_layout(start=(2.0, 1.0, 90.0), goal=(2.0, 4.5)), ideal_max_range_m=10.0)
+    env = make_env(empty_layout(start=(2.0, 1.0, 90.0), goal=(2.0, 4.5)), sensors="ideal", ideal_max_range_m=10.0)
     distances = env.measurement.true_distances_m
     expected = [
         2.0 - 0.13,                               # d1 left: looks along -x from x = 1.87
@@ -63,7 +63,7 @@ def test_ideal_sensor_distances_to_walls_are_exact():
 
 def test_ideal_sensor_distance_to_an_obstacle_face_is_exact():
     layout = empty_layout(start=(1.0, 1.0, 0.0), obstacles=[{"type": "rectangle", "center": [2.0, 1.0], "size": [0.2, 2.0]}])
-    env = make_env(layout)
+    env = make_env(layout, sensors="ideal")
     assert env.measurement.true_distances_m[2] == pytest.approx(1.9 - 1.14, abs=1e-6)
     obs, *_ = env.step(np.array([0.0], dtype=np.float32))
     assert obs[2] == pytest.approx((1.9 - 1.19) * 100.0, abs=1e-4)

@@ -1,0 +1,2 @@
+# No faults (the default): every fault kind is off.
+{}
