@@ -13,6 +13,7 @@ import numpy as np
 from ugv_gym.config import CONFIG_DIR, ConfigError, check_choice, check_positive, check_range, from_dict, load_yaml, merge, to_dict
 from ugv_gym.faults import FaultConfig, check_fault_spec, resolve_faults
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusionConfig
+from ugv_gym.geodesic import GeodesicField
 from ugv_gym.geometry import ClearanceField, RobotBody
 from ugv_gym.kinematics import Pose, relative_bearing_deg, wrap_angle_deg
 from ugv_gym.layout import Layout
@@ -35,6 +36,10 @@ class RewardConfig:
         step: every step (use a negative value for a time cost).
         clearance: per metre the clearance is below `clearance_threshold_m` (use a negative value).
         clearance_threshold_m: clearance under which the clearance term applies [m].
+        progress_metric: how progress is measured: "euclidean" (straight-line distance to the goal) or
+            "geodesic" (length of the shortest way round the obstacles, on a grid; no local minima in front
+            of obstacles, so no reward for approaching the goal into a dead end). Shapes the reward only.
+        geodesic_cell_m: grid spacing of the geodesic distance [m].
     """
 
     progress: float = 1.0
@@ -43,9 +48,13 @@ class RewardConfig:
     step: float = -0.01
     clearance: float = 0.0
     clearance_threshold_m: float = 0.10
+    progress_metric: str = "euclidean"
+    geodesic_cell_m: float = 0.10
 
     def __post_init__(self) -> None:
         check_positive("reward.clearance_threshold_m", self.clearance_threshold_m, allow_zero=True)
+        check_choice("reward.progress_metric", self.progress_metric, ("euclidean", "geodesic"))
+        check_positive("reward.geodesic_cell_m", self.geodesic_cell_m)
 
 
 @dataclass(frozen=True)
@@ -118,6 +127,8 @@ class EnvConfig:
         check_fault_spec("faults", self.faults)
         check_choice("on_collision", self.on_collision, ("terminate", "continue"))
         check_choice("goal_mode", self.goal_mode, ("point", "heading"))
+        if self.goal_mode == "heading" and self.reward.progress_metric == "geodesic":
+            raise ConfigError("reward.progress_metric: 'geodesic' needs a goal point; use 'euclidean' with goal_mode='heading'")
         if self.scenario not in ("paper", "random") and not self.scenario.lower().endswith((".yaml", ".yml", ".json")):
             raise ConfigError(f"scenario: expected 'paper', 'random' or a .yaml/.json layout path, got {self.scenario!r}")
 
@@ -194,7 +205,8 @@ class UGVAvoidEnv(gym.Env):
     | faults_active | dict | dropout, stuck, spike, drift: (5, 2) bool; group_loss: (5,) bool; compass: bool |
 
     ## Rewards
-    - progress: `reward.progress` x metres gained toward the goal this step
+    - progress: `reward.progress` x metres gained toward the goal this step (straight-line, or along the
+      shortest way round the obstacles with `reward.progress_metric="geodesic"`)
     - goal: `reward.goal` when the goal is reached
     - collision: `reward.collision` on a step with a contact
     - step: `reward.step` every step
@@ -261,6 +273,11 @@ class UGVAvoidEnv(gym.Env):
         self.time_s = 0.0
         self.trail = [(self.layout.start.x, self.layout.start.y)]
         self.goal_distance_m = self._goal_distance(self.world.pose)
+        self.geodesic = None
+        if self.config.reward.progress_metric == "geodesic":
+            # Free cells keep half the body width (plus 2 cm) from everything: where the centre can drive.
+            self.geodesic = GeodesicField(self.layout, self.body.width_m / 2 + 0.02, self.config.reward.geodesic_cell_m)
+        self.progress_distance_m = self._progress_distance(self.world.pose)
         self.clearance_m = self.clearance_field.distance(*self.world.pose)
         observation, info = self._observe(collided=False, reached=False, reward_terms=dict.fromkeys(self._reward_names, 0.0))
         if self.render_mode == "human":
@@ -290,12 +307,13 @@ class UGVAvoidEnv(gym.Env):
         self.time_s += result.time_s
         pose = self.world.pose
         self.trail.append((pose.x, pose.y))
-        previous_distance, self.goal_distance_m = self.goal_distance_m, self._goal_distance(pose)
+        self.goal_distance_m = self._goal_distance(pose)
+        previous_distance, self.progress_distance_m = self.progress_distance_m, self._progress_distance(pose)
         reached = self._reached(pose) and not (result.collided and cfg.on_collision == "terminate")
         clearance = self.clearance_m = 0.0 if result.collided else self.clearance_field.distance(*pose)
         weights = cfg.reward
         reward_terms = {
-            "progress": weights.progress * (previous_distance - self.goal_distance_m),
+            "progress": weights.progress * (previous_distance - self.progress_distance_m),
             "goal": weights.goal if reached else 0.0,
             "collision": weights.collision if result.collided else 0.0,
             "step": weights.step,
@@ -343,6 +361,10 @@ class UGVAvoidEnv(gym.Env):
         elif sin < -1e-9:
             limits.append(-pose.y / sin)
         return max(0.0, min(limits))
+
+    def _progress_distance(self, pose: Pose) -> float:
+        """The distance whose decrease the progress term pays [m]."""
+        return self.geodesic.distance(pose.x, pose.y) if self.geodesic is not None else self.goal_distance_m
 
     def _reached(self, pose: Pose) -> bool:
         if self.config.goal_mode == "point":

@@ -86,3 +86,5 @@ reward:
   step: -0.01
   clearance: 0.0
   clearance_threshold_m: 0.1
+  progress_metric: euclidean
+  geodesic_cell_m: 0.1
