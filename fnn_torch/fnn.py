@@ -176,11 +176,11 @@ class FuzzyNeuralNetwork(nn.Module, DeflectionPolicy):
     def deflection_deg(self, observations: np.ndarray) -> np.ndarray:
         """(n, 6) checked observations -> (n,) deflection [deg], in float64 pure Python, no autograd.
 
-        Equal to :meth:`forward` (tested); one observation takes tens of microseconds where a tensor
-        forward pass takes hundreds. For large batches call the module instead.
+        Equal to :meth:`forward` (tested). One observation takes about 80 us here against about 460 us
+        for a tensor forward pass of batch 1 (per-operation overheads dominate at that size); for large
+        batches call the module instead.
         """
-        # The scalars are registered first, in _scalar_names order (per_rule's vector comes last).
-        values = {name: parameter.item() for name, parameter in zip(self._scalar_names, self._parameters.values())}
+        values = self.parameter_values()
         near_centres = [values[name] for name in NEAR_CENTRE_NAMES]
         far_centres = [values[name] for name in FAR_CENTRE_NAMES]
         near_slopes = [1 / values[name] for name in DISTANCE_WIDTH_NAMES]
@@ -296,6 +296,9 @@ class FuzzyNeuralNetwork(nn.Module, DeflectionPolicy):
 
         Returns:
             The path of the YAML twin.
+
+        Raises:
+            ValueError: ``path`` ends in ``.yaml``.
         """
         path = Path(path)
         if path.suffix == ".yaml":

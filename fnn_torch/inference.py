@@ -56,14 +56,15 @@ def weighted_average(strengths, rule_outputs):
 def factorised_weighted_average(distance_memberships, bearing_memberships, grid_outputs):
     """Eqs. 11-13 at once, using that the rule grid is full (every combination is a rule).
 
-    The rule with distance combination ``c = (l, r)`` (l: the N/F labels of d1, d2; r: those of d3..d5)
-    and bearing set k fires with ``L[l] * R[r] * bearing[k]``, where L (4 values) and R (8) are outer
-    products of the N/F pairs. So the numerator of Eq. 12-13 is
-    ``sum_l L[l] * sum_r R[r] * Q[l, r]`` with ``Q = grid_outputs @ bearing`` (the bearing-weighted output
-    of each distance combination), and the denominator, the sum of all 160 strengths, is
-    ``prod_i (N_i + F_i) * sum_k bearing[k]``. No (160, batch) tensor is formed; the split into 4 x 8
-    keeps the largest intermediate at (32, batch) and was the fastest forward + backward measured on CPU.
-    Equal to ``weighted_average(rule_firing_strengths(...), ...)`` up to rounding (tested).
+    Split the distance combination c into l (the N/F labels of d1, d2: 4 values) and r (those of d3..d5:
+    8 values). The rule (l, r, k) fires with ``L[l] * R[r] * bearing[k]``, where L and R are outer
+    products of the N/F pairs, so the numerator of Eqs. 12-13 is
+    ``sum_l L[l] * sum_k bearing[k] * sum_r W[l, k, r] * R[r]`` with W the (4 x 5, 8) rearranged grid of
+    outputs (one small matrix product), and the denominator, the sum of all 160 strengths, is
+    ``prod_i (N_i + F_i) * sum_k bearing[k]``. No (160, batch) tensor is formed and the largest
+    intermediate is (20, batch): this order was the fastest forward + backward of those measured on CPU,
+    where the cost is memory traffic. Equal to ``weighted_average(rule_firing_strengths(...), ...)`` up
+    to rounding (tested).
 
     Args:
         distance_memberships: (5, 2, batch) N/F degrees.
@@ -79,7 +80,10 @@ def factorised_weighted_average(distance_memberships, bearing_memberships, grid_
     left = (d1[:, None, :] * d2[None, :, :]).reshape(4, batch)
     right = (d3[:, None, :] * d4[None, :, :]).reshape(4, batch)
     right = (right[:, None, :] * d5[None, :, :]).reshape(8, batch)
-    by_combination = (grid_outputs @ bearing_memberships).reshape(4, 8, batch)
-    numerator = ((by_combination * right[None, :, :]).sum(1) * left).sum(0)
-    denominator = distance_memberships.sum(1).prod(0) * bearing_memberships.sum(0)
+    outputs = grid_outputs.reshape(4, 8, 5).swapaxes(1, 2).reshape(20, 8)  # [5 l + k, r]
+    by_left_and_bearing = (outputs @ right).reshape(4, 5, batch)
+    numerator = ((by_left_and_bearing * bearing_memberships[None, :, :]).sum(1) * left).sum(0)
+    # prod_i (N_i + F_i) as explicit products: prod()'s backward takes a slow path wherever a factor is 0.
+    n1, n2, n3, n4, n5 = distance_memberships.sum(1)
+    denominator = n1 * n2 * n3 * n4 * n5 * bearing_memberships.sum(0)
     return numerator / _nonzero(denominator)

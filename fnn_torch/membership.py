@@ -46,7 +46,8 @@ def distance_to_domain(distances_cm, distance_unit: str = "cm"):
         distances_cm: d1..d5 [cm], any shape.
         distance_unit: what the 0..100 domain counts, a key of :data:`DISTANCE_UNITS`.
     """
-    return clip(distances_cm * DISTANCE_UNITS[distance_unit], *DISTANCE_DOMAIN)
+    scale = DISTANCE_UNITS[distance_unit]
+    return clip(distances_cm * scale if scale != 1.0 else distances_cm, *DISTANCE_DOMAIN)
 
 
 def bearing_to_domain(bearing_deg):

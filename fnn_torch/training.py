@@ -20,6 +20,10 @@ continues from it as if never interrupted.
 
 For imitation with an anchor, ``anchor`` maps parameter names to target values and the loss gains
 ``anchor_weight * sum((p - anchor)^2)``; ``frozen`` names parameters that the optimiser leaves alone.
+
+Threads: :func:`fit` leaves torch's thread settings alone. For this model one intra-op thread
+(``torch.set_num_threads(1)``) is the fastest on the project's 2-core machines, and two threads are
+dozens of times slower whenever another process holds the second core (scripts/bench_fnn.py measures it).
 """
 
 from __future__ import annotations
@@ -169,7 +173,7 @@ def _epoch_generator(seed: int, epoch: int) -> torch.Generator:
 
 def loss_fn(predicted_deg: torch.Tensor, target_deg: torch.Tensor) -> torch.Tensor:
     """The training loss: mean squared error of the deflections divided by 80 (action units)."""
-    return torch.mean(((predicted_deg - target_deg) / MAX_DEFLECTION_DEG) ** 2)
+    return torch.mean((predicted_deg - target_deg) ** 2) / MAX_DEFLECTION_DEG**2
 
 
 def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, preset: str = "adam", seed: int = 0,
@@ -259,22 +263,20 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
     try:
         while state.epoch < config.epochs:
             model.train()
-            order = (torch.arange(len(train_inputs)) if batch_size >= len(train_inputs) else
-                     torch.randperm(len(train_inputs), generator=_epoch_generator(seed, state.epoch)))
+            if batch_size >= len(train_inputs):
+                batches = [(train_inputs, train_targets)]  # full batch: no copy of the data per epoch
+            else:
+                order = torch.randperm(len(train_inputs), generator=_epoch_generator(seed, state.epoch))
+                batches = [(train_inputs[index], train_targets[index]) for index in order.split(batch_size)]
             weighted_loss = 0.0
-            for start in range(0, len(order), batch_size):
-                batch = order[start : start + batch_size]
+            for batch_inputs, batch_targets in batches:
                 optimizer.zero_grad(set_to_none=True)
-                if len(batch) == len(train_inputs):  # full batch: no copy of the data per epoch
-                    batch_inputs, batch_targets = train_inputs, train_targets
-                else:
-                    batch_inputs, batch_targets = train_inputs[batch], train_targets[batch]
                 data_loss = loss_fn(model(batch_inputs), batch_targets)
                 (data_loss + anchor_penalty()).backward()
                 optimizer.step()
-                weighted_loss += data_loss.item() * len(batch)
+                weighted_loss += data_loss.item() * len(batch_inputs)
             state.epoch += 1
-            train_loss = weighted_loss / len(order)
+            train_loss = weighted_loss / len(train_inputs)
             state.history["train_loss"].append(train_loss)
             monitored = train_loss
             if validation_size:

@@ -42,15 +42,20 @@ def random_observations(count: int, seed: int) -> np.ndarray:
     return np.column_stack([rng.uniform(0.0, 100.0, (count, 5)), rng.uniform(-80.0, 80.0, count)])
 
 
-def best_of(function, repeats: int, inner: int) -> float:
-    """Smallest mean time of ``inner`` calls over ``repeats`` rounds [s]: the least disturbed by other load."""
+def best_of(function, repeats: int, round_s: float = 0.2) -> float:
+    """Smallest mean time of one call [s] over ``repeats`` rounds of about ``round_s`` each.
+
+    The minimum is the round least disturbed by other load on the machine.
+    """
+    start = time.perf_counter()
     function()
+    calls = max(1, int(round_s / max(time.perf_counter() - start, 1e-7)))
     rounds = []
     for _ in range(repeats):
         start = time.perf_counter()
-        for _ in range(inner):
+        for _ in range(calls):
             function()
-        rounds.append((time.perf_counter() - start) / inner)
+        rounds.append((time.perf_counter() - start) / calls)
     return min(rounds)
 
 
@@ -82,8 +87,7 @@ def main(argv: list[str] | None = None) -> int:
     with torch.no_grad():
         for batch in (1, 256, 65536):
             inputs = torch.from_numpy(random_observations(batch, seed=batch)).float()
-            inner = max(1, 200_000 // batch) if not args.quick else max(1, 50_000 // batch)
-            seconds = best_of(lambda: model(inputs), repeats, inner)
+            seconds = best_of(lambda: model(inputs), repeats)
             throughput[batch] = batch / seconds
             print(f"  batch {batch:>6}: {throughput[batch]:>13,.0f} samples/s  ({seconds * 1e6:,.1f} us per call)")
     print(f"  -> {verdict(throughput[65536] >= 1e6)} {TARGETS['batched forward']}\n")
@@ -93,8 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     open_field = np.array([100.0, 100.0, 100.0, 100.0, 100.0, 25.0])
     latency = {}
     for name, controller, target in (("FNN predict", model, 50.0), ("Mamdani predict", mamdani, 500.0)):
-        per_observation = [best_of(lambda o=o: controller.predict(o), repeats, 20) * 1e6 for o in observations]
-        open_field_us = best_of(lambda: controller.predict(open_field), repeats, 200) * 1e6
+        per_observation = [best_of(lambda o=o: controller.predict(o), repeats, 0.005) * 1e6 for o in observations]
+        open_field_us = best_of(lambda: controller.predict(open_field), repeats) * 1e6
         latency[name] = statistics.median(per_observation)
         print(f"  {name:<16}: median {latency[name]:6.1f} us, worst {max(per_observation):6.1f} us over 200 random "
               f"observations; {open_field_us:6.1f} us all sensors far -> {verdict(latency[name] <= target)} "
@@ -113,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
 
     for threads in range(1, len(os.sched_getaffinity(0)) + 1):
         torch.set_num_threads(threads)
-        per_epoch = best_of(forward_backward, repeats, 10)
+        per_epoch = best_of(forward_backward, repeats)
         print(f"  forward+backward with {threads} thread(s): {per_epoch * 1e3:.2f} ms per epoch")
     torch.set_num_threads(args.threads)
     # The paper preset (gradient descent, lr 0.001) with its 0.001 loss stop switched off, so all epochs run.
@@ -139,8 +143,8 @@ def main(argv: list[str] | None = None) -> int:
         difference = (double.forward_plain(batch) - double(batch)).abs().max().item()
         print(f"  65536 random inputs, float64: max |plain - factorised| = {difference:.1e} deg")
         batch = batch.float()
-        plain_s = best_of(lambda: model.forward_plain(batch), repeats, 1)
-        factorised_s = best_of(lambda: model(batch), repeats, 1)
+        plain_s = best_of(lambda: model.forward_plain(batch), repeats)
+        factorised_s = best_of(lambda: model(batch), repeats)
         print(f"  batch 65536, float32: plain {plain_s * 1e3:.1f} ms, factorised {factorised_s * 1e3:.1f} ms "
               f"({plain_s / factorised_s:.1f}x)")
     return 0
