@@ -19,7 +19,6 @@ where tensor and array call overheads would dominate).
 from __future__ import annotations
 
 import io
-import math
 import os
 from collections.abc import Mapping
 from pathlib import Path

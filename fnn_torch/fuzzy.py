@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from fnn_torch.inference import rule_firing_strengths, weighted_average
 from fnn_torch import membership
+from fnn_torch.inference import rule_firing_strengths, weighted_average
 from fnn_torch.membership import DEFLECTION_DOMAIN_DEG, DISTANCE_UNITS, TRIANGLE_FORMS
 from fnn_torch.parameters import FuzzyParameters
 from fnn_torch.policy import DeflectionPolicy

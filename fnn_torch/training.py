@@ -183,9 +183,9 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
     """Fit ``model`` (inputs -> deflection [deg]) to ``targets_deg``; the model is updated in place.
 
     Args:
-        model: any module mapping (batch, 6) inputs to (batch,) deflection [deg], e.g.
+        model: any module mapping (batch, features) inputs to (batch,) deflection [deg], e.g.
             :class:`~fnn_torch.fnn.FuzzyNeuralNetwork`.
-        inputs: (n, 6) ``[d1..d5 cm, theta deg]``.
+        inputs: (n, features), for the FNN (n, 6) ``[d1..d5 cm, theta deg]``.
         targets_deg: (n,) wanted deflection [deg].
         preset: ``"adam"`` or ``"paper"``; see the module docstring.
         seed: seeds the validation split and the batch order.
@@ -214,8 +214,7 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
                          f"and {tuple(targets_deg.shape)}")
     named = dict(model.named_parameters())
     frozen = sorted(set(frozen))
-    for name in frozen:
-        reject_unknown_keys("frozen", [name], named)
+    reject_unknown_keys("frozen", frozen, named)
     anchor = dict(anchor or {})
     reject_unknown_keys("anchor", anchor, named)
     if bool(anchor) != (config.anchor_weight > 0):
