@@ -4,30 +4,37 @@ from __future__ import annotations
 
 import os
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically.
+def _default_mode() -> int:
+    """The permissions a plain `open(path, "w")` would give (mkstemp makes files private, 0600)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
 
-    The bytes go to a temporary file in the same directory (so the final rename stays on one file
-    system), are flushed and fsynced, and the file is then moved over ``path`` with ``os.replace``.
-    The directory is fsynced as well so the rename itself survives a power loss.
+
+@contextmanager
+def atomic_target(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path beside `path`; when the block succeeds it replaces `path` in one rename.
+
+    The temporary file lives in the same directory (so the rename stays on one file system); it is
+    fsynced before the rename and the directory after it, so the new file survives a power loss. On any
+    exception (Ctrl-C included) the temporary file is removed and `path` is left as it was.
 
     Args:
         path: destination; its parent directory is created if missing.
-        data: the complete file content.
-
-    Returns:
-        The destination as a Path.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     descriptor, temporary_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.fchmod(descriptor, _default_mode())
+    os.close(descriptor)
     try:
-        with os.fdopen(descriptor, "wb") as file:
-            file.write(data)
-            file.flush()
+        yield Path(temporary_name)
+        with open(temporary_name, "rb+") as file:
             os.fsync(file.fileno())
         os.replace(temporary_name, path)
     except BaseException:
@@ -39,7 +46,13 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
         os.fsync(directory)
     finally:
         os.close(directory)
-    return path
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (see :func:`atomic_target`); returns the destination."""
+    with atomic_target(path) as temporary:
+        temporary.write_bytes(data)
+    return Path(path)
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
