@@ -52,6 +52,9 @@ CONSEQUENT_MODES = ("shared", "per_rule")
 #: The 21 membership parameters, common to both consequent modes, in table order.
 MEMBERSHIP_PARAMETER_NAMES = tuple(name for name in PARAMETER_NAMES if name not in OUTPUT_NAMES)
 CHECKPOINT_FORMAT = "fnn_torch.FuzzyNeuralNetwork/1"
+#: Batches up to this size are evaluated in plain Python by ``deflection_deg`` / ``predict``; beyond it the
+#: tensor forward pass is faster (it costs ~460 us plus ~0.2 us per sample, the Python path ~80 us each).
+PYTHON_PATH_MAX_BATCH = 8
 _OPTION_KEYS = ("consequents", "triangle", "distance_unit")
 
 
@@ -173,12 +176,17 @@ class FuzzyNeuralNetwork(nn.Module, DeflectionPolicy):
 
     # ----------------------------------------------------------------- control loop
     def deflection_deg(self, observations: np.ndarray) -> np.ndarray:
-        """(n, 6) checked observations -> (n,) deflection [deg], in float64 pure Python, no autograd.
+        """(n, 6) checked observations -> (n,) deflection [deg], without autograd.
 
-        Equal to :meth:`forward` (tested). One observation takes about 80 us here against about 460 us
-        for a tensor forward pass of batch 1 (per-operation overheads dominate at that size); for large
-        batches call the module instead.
+        Up to :data:`PYTHON_PATH_MAX_BATCH` observations are evaluated in float64 plain Python: one takes
+        about 80 us on the project's 2-core machines against about 460 us for a tensor forward pass of
+        batch 1, where per-operation overheads dominate. Larger batches go through :meth:`forward` in the
+        module's dtype. Both equal :meth:`forward` (tested).
         """
+        if len(observations) > PYTHON_PATH_MAX_BATCH:
+            with torch.no_grad():
+                inputs = torch.as_tensor(np.asarray(observations), dtype=self._parameters[BEARING_WIDTH_NAME].dtype)
+                return self(inputs).double().numpy()
         values = self.parameter_values()
         near_centres = [values[name] for name in NEAR_CENTRE_NAMES]
         far_centres = [values[name] for name in FAR_CENTRE_NAMES]

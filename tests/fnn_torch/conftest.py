@@ -2,8 +2,19 @@
 
 import numpy as np
 import pytest
+import torch
 
 from fnn_torch import RuleBase
+
+
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """Run each test on one intra-op thread: on a 2-core machine with other load, two threads make these
+    small-tensor workloads dozens of times slower (see scripts/bench_fnn.py). Restored afterwards."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
 
 
 @pytest.fixture(scope="session")
