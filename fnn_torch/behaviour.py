@@ -8,9 +8,10 @@ fuzzy (probabilistic) OR of the memberships it lists. A derived set, "side is L"
 ramp of the free space on either side, the goal's side and the previous turn, which makes an obstacle
 straight ahead be passed on one side decisively.
 
-Inputs: (batch, 6) ``[d1..d5 cm, theta deg]`` or (batch, 7) with the previous deflection TG_prev [deg] as
-the seventh column (the memory of the side choice; 0 when absent). The control loop's ``predict`` keeps
-TG_prev as its recurrent state. Output: (batch,) deflection TG [deg], negative = left.
+Inputs: (batch, 6) ``[d1..d5 cm, theta deg]`` or (batch, 7) with the steering memory m [deg] as the seventh
+column (0 when absent): ``m_k = decay * m_(k-1) + (1 - decay) * TG_(k-1)``, an exponential average of the
+recent deflections (:func:`steering_memory`). The control loop's ``predict`` keeps m as its recurrent
+state. Output: (batch,) deflection TG [deg], negative = left.
 
 Every number of the design is an ``nn.Parameter`` named ``<group>_<set>_centre`` / ``_width``,
 ``theta_<set>`` / ``theta_width``, ``side_<gain>`` and ``out_<name>``; the same function runs on tensors
@@ -41,7 +42,7 @@ FORMAT = "fnn_torch.BehaviourFusionFNN/1"
 DISTANCE_INPUTS = ("d1", "d2", "d3", "d4", "d5")
 BEARING_SETS = ("L", "LF", "FR", "RF", "R")
 SIDE_CHOICE_KEYS = ("steepness", "free_gain", "goal_gain", "bias", "memory_gain")
-_LITERAL = re.compile(r"^(d[1-5]|theta|side) is (not )?([A-Z]+)$")
+_LITERAL = re.compile(r"^(d[1-5]|theta|side|memory) is (not )?([A-Z]+)$")
 _RULE = re.compile(r"^IF (.+) THEN (-?)([a-z_]+)$")
 
 
@@ -79,7 +80,7 @@ class Behaviour:
 def _parse_literal(text: str, where: str) -> Literal:
     match = _LITERAL.match(text.strip())
     if not match:
-        raise ValueError(f"{where}: cannot read {text.strip()!r}; expected '<d1..d5|theta|side> is [not] <SET>'")
+        raise ValueError(f"{where}: cannot read {text.strip()!r}; expected '<d1..d5|theta|side|memory> is [not] <SET>'")
     return Literal(match.group(1), match.group(3), bool(match.group(2)))
 
 
@@ -92,7 +93,7 @@ class BehaviourDesign:
 
     def __init__(self, document: Mapping[str, Any], source: str = "design"):
         self.source = source
-        known = {"format", "memberships", "groups", "bearing", "side_choice", "outputs", "behaviours"}
+        known = {"format", "memberships", "groups", "bearing", "side_choice", "memory_decay", "outputs", "behaviours"}
         for key in document:
             if key not in known:
                 raise ValueError(f"{source}: unknown key {key!r}; known keys: {sorted(known)}")
@@ -112,6 +113,9 @@ class BehaviourDesign:
         self.bearing = {label: float(document["bearing"][label]) for label in BEARING_SETS}
         self.bearing_width = float(document["bearing"]["width"])
         self.side_choice = {key: float(document["side_choice"][key]) for key in SIDE_CHOICE_KEYS}
+        self.memory_decay = float(document["memory_decay"])
+        if not 0.0 <= self.memory_decay < 1.0:
+            raise ValueError(f"{source}: memory_decay must be in [0, 1), got {self.memory_decay}")
         self.outputs = {name: float(value) for name, value in document["outputs"].items()}
         self.behaviours = []
         for b_index, spec in enumerate(document["behaviours"]):
@@ -139,6 +143,8 @@ class BehaviourDesign:
             ok = literal.label in BEARING_SETS
         elif literal.variable == "side":
             ok = literal.label in ("L", "R")
+        elif literal.variable == "memory":
+            ok = ("memory", literal.label) in self.memberships
         else:
             ok = (self.groups[literal.variable], literal.label) in self.memberships
         if not ok:
@@ -165,6 +171,25 @@ class BehaviourDesign:
         values.update({f"side_{key}": value for key, value in self.side_choice.items()})
         values.update({f"out_{name}": value for name, value in self.outputs.items()})
         return values
+
+
+def steering_memory(previous_deg: np.ndarray, episode_steps: np.ndarray, decay: float) -> np.ndarray:
+    """The memory input for logged data: m_k from the previous deflections TG_(k-1) of each row.
+
+    Args:
+        previous_deg: (n,) deflection executed at the step before each row [deg] (0 at an episode start).
+        episode_steps: (n,) step index of each row within its episode; rows of an episode are consecutive.
+        decay: the design's memory decay.
+
+    Returns:
+        (n,) memory m [deg], as the controller's own state would have held it.
+    """
+    memory = np.zeros(len(previous_deg))
+    value = 0.0
+    for i, (previous, step) in enumerate(zip(np.asarray(previous_deg, float).tolist(), np.asarray(episode_steps).tolist())):
+        value = 0.0 if step == 0 else decay * value + (1.0 - decay) * previous
+        memory[i] = value
+    return memory
 
 
 def _ramp(x):
@@ -217,7 +242,7 @@ class BehaviourFusionFNN(nn.Module):
         design = self.design
         distances = [membership.distance_to_domain(columns[i]) for i in range(5)]
         theta = membership.bearing_to_domain(columns[5])
-        previous = columns[6]
+        memory_deg = columns[6]
         cache: dict[tuple[str, str], Any] = {}
 
         def mu(variable: str, label: str):
@@ -225,9 +250,13 @@ class BehaviourFusionFNN(nn.Module):
             if key not in cache:
                 if variable == "theta":
                     cache[key] = membership.triangle(theta, p[f"theta_{label}"], p["theta_width"])
+                elif variable == "memory":
+                    shape = design.memberships[("memory", label)][0]
+                    function = membership.near_shoulder if shape == "near" else membership.far_shoulder
+                    cache[key] = function(memory_deg, p[f"memory_{label}_centre"], p[f"memory_{label}_width"])
                 elif variable == "side":
                     d1, d2, _, d4, d5 = distances
-                    memory = membership.clip(previous / p["out_avoid_front"], -1.0, 1.0)
+                    memory = membership.clip(memory_deg / p["out_avoid_front"], -1.0, 1.0)
                     left = _ramp(p["side_steepness"] * (p["side_free_gain"] * ((d1 + d2) - (d4 + d5)) / 100.0
                                                           - p["side_goal_gain"] * theta / 80.0 + p["side_bias"]
                                                           - p["side_memory_gain"] * memory))
@@ -282,38 +311,44 @@ class BehaviourFusionFNN(nn.Module):
         """Parameter values by name, as floats."""
         return {name: self._parameters[name].item() for name in self._names}
 
-    def deflection_deg(self, observations: np.ndarray, previous_deg: np.ndarray | None = None) -> np.ndarray:
-        """(n, 6) checked observations (+ optional (n,) TG_prev [deg]) -> (n,) TG [deg], plain floats, no autograd."""
+    @property
+    def memory_decay(self) -> float:
+        return self.design.memory_decay
+
+    def deflection_deg(self, observations: np.ndarray, memory_deg: np.ndarray | None = None) -> np.ndarray:
+        """(n, 6) checked observations (+ optional (n,) memory m [deg]) -> (n,) TG [deg], plain floats, no autograd."""
         p = self.values()
-        previous = np.zeros(len(observations)) if previous_deg is None else np.asarray(previous_deg, dtype=float).reshape(-1)
-        return np.array([self._evaluate(p, [*row, prev]) for row, prev in zip(observations.tolist(), previous.tolist())])
+        memory = np.zeros(len(observations)) if memory_deg is None else np.asarray(memory_deg, dtype=float).reshape(-1)
+        return np.array([self._evaluate(p, [*row, m]) for row, m in zip(observations.tolist(), memory.tolist())])
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        """The common call: ``state`` is the previous deflection TG_prev [deg] (None or a new episode: 0).
+        """The common call: ``state`` is the steering memory m [deg] (None or a new episode: 0).
 
         Returns:
-            ``(action, state)``: float32 TG / 80 in [-1, 1], shape (1,) or (n, 1), and the new TG_prev.
+            ``(action, state)``: float32 TG / 80 in [-1, 1], shape (1,) or (n, 1), and the memory for the
+            next step, ``decay * m + (1 - decay) * TG``.
 
         Raises:
             ValueError: wrong shape, or a NaN / infinite entry.
         """
         batch, single = as_observation_batch(observation)
-        previous = np.zeros(len(batch)) if state is None else np.asarray(state, dtype=float).reshape(-1)
+        memory = np.zeros(len(batch)) if state is None else np.asarray(state, dtype=float).reshape(-1)
         if episode_start is not None:
-            previous = np.where(np.asarray(episode_start, dtype=bool).reshape(-1), 0.0, previous)
-        deflection = np.clip(self.deflection_deg(batch, previous), -MAX_DEFLECTION_DEG, MAX_DEFLECTION_DEG)
-        return deflection_to_action(deflection, single), deflection
+            memory = np.where(np.asarray(episode_start, dtype=bool).reshape(-1), 0.0, memory)
+        deflection = np.clip(self.deflection_deg(batch, memory), -MAX_DEFLECTION_DEG, MAX_DEFLECTION_DEG)
+        decay = self.design.memory_decay
+        return deflection_to_action(deflection, single), decay * memory + (1.0 - decay) * deflection
 
-    def explain(self, observation, previous_deg: float = 0.0, top_k: int = 3) -> str:
+    def explain(self, observation, memory_deg: float = 0.0, top_k: int = 3) -> str:
         """Which behaviours act and which rules fire for one observation, as readable text."""
         batch, single = as_observation_batch(observation)
         if not single:
             raise ValueError(f"explain() takes one observation of shape (6,), got shape {np.shape(observation)}")
         trace: list = []
-        deflection = self._evaluate(self.values(), [*batch[0].tolist(), float(previous_deg)], trace)
+        deflection = self._evaluate(self.values(), [*batch[0].tolist(), float(memory_deg)], trace)
         distances = ", ".join(f"{v:g}" for v in batch[0, :5])
         lines = [f"TG = {deflection:.2f} deg (action {deflection / MAX_DEFLECTION_DEG:+.3f}) for d1..d5 = [{distances}] cm, "
-                 f"theta = {batch[0, 5]:g} deg, TG_prev = {previous_deg:g} deg"]
+                 f"theta = {batch[0, 5]:g} deg, memory = {memory_deg:g} deg"]
         for name, activation, rules in trace:
             lines.append(f"{name} (activation {activation:.2f}):")
             for share, value, rule in sorted(rules, key=lambda r: -r[0])[:top_k]:

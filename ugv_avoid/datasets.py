@@ -19,7 +19,7 @@ import math
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Iterable
 
 import gymnasium as gym
 import numpy as np
@@ -64,11 +64,15 @@ class Dataset:
             return cls.empty()
         return cls(*(np.concatenate([getattr(p, name) for p in parts]) for name in COLUMNS))
 
-    def inputs(self, with_memory: bool) -> np.ndarray:
-        """Model inputs: (n, 6) observations, or (n, 7) with the previous deflection appended."""
-        if not with_memory:
+    def inputs(self, memory_decay: float | None = None) -> np.ndarray:
+        """Model inputs: (n, 6) observations, or with `memory_decay` (n, 7) with the steering memory appended
+        (the exponential average of the previous deflections that the behaviour FNN keeps as its state)."""
+        if memory_decay is None:
             return self.observations.astype(np.float64)
-        return np.concatenate([self.observations, self.previous_deg[:, None]], axis=1).astype(np.float64)
+        from fnn_torch.behaviour import steering_memory
+
+        memory = steering_memory(self.previous_deg, self.steps, memory_decay)
+        return np.concatenate([self.observations.astype(np.float64), memory[:, None]], axis=1)
 
     def summary(self) -> dict[str, Any]:
         """Counts and label statistics (for the run directory's dataset summary)."""
@@ -161,11 +165,10 @@ def collect_expert(seeds: Iterable[int], env_overrides: dict[str, Any] | None = 
     return Dataset.concatenate(parts)
 
 
-def collect_on_policy(policy: Callable[[np.ndarray, float], float], seeds: Iterable[int],
-                      env_overrides: dict[str, Any] | None = None, progress: bool = True,
-                      description: str = "DAgger data") -> tuple[Dataset, list[str]]:
-    """DAgger: `policy(observation, previous_deg) -> TG deg` drives; the expert, replanned from each visited
-    pose, labels every state. Returns the dataset and each episode's outcome.
+def collect_on_policy(controller, seeds: Iterable[int], env_overrides: dict[str, Any] | None = None,
+                      progress: bool = True, description: str = "DAgger data") -> tuple[Dataset, list[str]]:
+    """DAgger: `controller` (anything with the common `predict()`) drives; the expert, replanned from each
+    visited pose, labels every state. Returns the dataset and each episode's outcome.
 
     States from which no route exists any more (the body squeezed into a pocket) get no label and end the
     episode, as they teach nothing the expert can show.
@@ -181,6 +184,7 @@ def collect_on_policy(policy: Callable[[np.ndarray, float], float], seeds: Itera
         obs, info = _reset(env, seed)
         rows, previous, step = [], 0.0, 0
         terminated = truncated = False
+        state = None
         while not (terminated or truncated):
             inner = env.unwrapped
             try:
@@ -188,9 +192,9 @@ def collect_on_policy(policy: Callable[[np.ndarray, float], float], seeds: Itera
             except PlanningError:
                 break
             rows.append((obs, previous, label, step))
-            executed = min(max(float(policy(obs, previous)), -max_turn), max_turn)
-            obs, _, terminated, truncated, info = env.step(np.array([executed / max_turn], dtype=np.float32))
-            previous, step = executed, step + 1
+            action, state = controller.predict(obs, state=state, episode_start=np.array([step == 0]))
+            obs, _, terminated, truncated, info = env.step(action)
+            previous, step = float(np.asarray(action).reshape(-1)[0]) * max_turn, step + 1
         outcomes.append("success" if info["reached_goal"] else "collision" if info["contacts"] else "timeout")
         parts.append(_rows_to_dataset(rows, seed))
     env.close()

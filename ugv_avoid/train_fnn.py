@@ -159,17 +159,9 @@ def new_model(name: str):
     return FuzzyNeuralNetwork.from_table2(consequents="per_rule" if name == "paper_per_rule" else "shared", dtype=torch.float64)
 
 
-def uses_memory(model) -> bool:
-    from fnn_torch.behaviour import BehaviourFusionFNN
-
-    return isinstance(model, BehaviourFusionFNN)
-
-
-def steering_function(model):
-    """(observation, previous_deg) -> TG [deg] for DAgger rollouts."""
-    if uses_memory(model):
-        return lambda obs, previous: float(model.deflection_deg(np.asarray(obs, np.float64)[None], np.array([previous]))[0])
-    return lambda obs, previous: float(model.deflection_deg(np.asarray(obs, np.float64)[None])[0])
+def memory_decay(model) -> float | None:
+    """The steering-memory decay of a model with memory (the behaviour FNN), else None."""
+    return getattr(model, "memory_decay", None)
 
 
 def closed_loop(model_or_controller, field_seeds: list[int], env_overrides: dict[str, Any], name: str = "") -> dict[str, float]:
@@ -226,7 +218,7 @@ class Run:
                 extra = {"kind": "expert", "dart_noise_deg": config.resolved("dart_noise_deg")}
             else:
                 field_seeds = self.dagger_seeds(k)
-                data, outcomes = collect_on_policy(steering_function(model), field_seeds, config.env_overrides,
+                data, outcomes = collect_on_policy(model, field_seeds, config.env_overrides,
                                                    progress=config.progress, description=f"DAgger round {k}")
                 extra = {"kind": "dagger", "round": k, "driver_outcomes": outcomes}
             data.save(path, {"config": to_dict(config), "seeds": field_seeds, **extra})
@@ -257,7 +249,7 @@ class Run:
             with atomic_path(checkpoint) as tmp:
                 torch.save(state.to_dict(), tmp)
 
-        inputs = torch.as_tensor(data.inputs(uses_memory(model)))
+        inputs = torch.as_tensor(data.inputs(memory_decay(model)))
         targets = torch.as_tensor(data.labels_deg.astype(np.float64))
         result = fit(model, inputs, targets, preset=recipe.fit_preset, seed=config.seed + round_index, anchor=anchor,
                      frozen=frozen, resume=resume, callback=save, callback_every=config.checkpoint_every,
@@ -352,7 +344,7 @@ class Run:
         rows = {"trained FNN": closed_loop(model, test, self.config.env_overrides),
                 "FNN, Table 2 (untrained)": closed_loop(FuzzyNeuralNetwork.from_table2(), test, self.config.env_overrides),
                 "fuzzy controller (Table 2, centroid)": closed_loop(FuzzyController.from_table2(), test, self.config.env_overrides)}
-        if uses_memory(model):
+        if memory_decay(model) is not None:
             rows["behaviour design (untrained)"] = closed_loop(new_model("behaviour"), test, self.config.env_overrides)
         return {"fields": f"seeds.TEST[0:{len(test)}]", "model": self.config.resolved_model, "preset": self.config.preset, "results": rows}
 

@@ -30,13 +30,23 @@ memberships:
     F: {shape: far, centre: 56.0, width: 24.0}
   front:  # d3
     N: {shape: near, centre: 24.0, width: 35.0}
+  memory: # the steering memory m [deg] (below): TL = the robot has just been turning left, TR = right
+    TL: {shape: near, centre: -20.0, width: 15.0}
+    TR: {shape: far, centre: 20.0, width: 15.0}
 groups: {d1: side, d2: mid, d3: front, d4: mid, d5: side}
+
+# The steering memory m, the controller's one state: m_k = decay * m_(k-1) + (1 - decay) * TG_(k-1) [deg],
+# an exponential average of the recent deflections (0 at an episode start). After an avoiding turn the
+# sensors look away from what was avoided, so a sector that reads free may not be; the memory keeps the
+# goal behaviour from turning straight back into it ("memory is TR" blocks goal turns to the left, and
+# the other way round) and keeps the side choice of an avoidance manoeuvre.
+memory_decay: 0.75
 
 # Bearing sets (Eq. 10, half-width sigma): the paper's Table 2 values.
 bearing: {L: -80.0, LF: -40.0, FR: 0.0, RF: 40.0, R: 80.0, width: 40.0}
 
 # "side is L" (pass the obstacle on the left) = ramp(steepness * (free_gain * (d1 + d2 - d4 - d5) / 100
-#   - goal_gain * theta / 80 + bias - memory_gain * clip(TG_prev / avoid_front, -1, 1))); "side is R" = 1 - L,
+#   - goal_gain * theta / 80 + bias - memory_gain * clip(m / avoid_front, -1, 1))); "side is R" = 1 - L,
 # where ramp(z) = clip(0.5 + z / 4, 0, 1), a linear ramp with the logistic's slope at the tie.
 # More free space on a side, the goal on that side, and the previous turn's direction all pull toward it;
 # the memory term keeps a manoeuvre going the way it started instead of dithering; on a tie the bias
@@ -44,24 +54,28 @@ bearing: {L: -80.0, LF: -40.0, FR: 0.0, RF: 40.0, R: 80.0, width: 40.0}
 side_choice: {steepness: 10.0, free_gain: 3.6, goal_gain: 2.5, bias: -0.87, memory_gain: 2.7}
 
 # Output singletons [deg].
-outputs: {straight: 0.0, goal_mid: 40.0, goal_wide: 80.0, avoid_front: 58.0, avoid_side: 72.0, keep: 36.0}
+outputs: {straight: 0.0, goal_mid: 40.0, goal_wide: 80.0, avoid_front: 58.0, avoid_side: 45.0, keep: 36.0}
 
 behaviours:
   - name: goal
     rules:
       - IF theta is FR THEN straight
-      - IF theta is LF AND d2 is F AND d1 is not N THEN -goal_mid
+      - IF theta is LF AND d2 is F AND d1 is not N AND memory is not TR THEN -goal_mid
       - IF theta is LF AND d2 is not F THEN straight
       - IF theta is LF AND d2 is F AND d1 is N THEN straight
-      - IF theta is L AND d1 is F AND d2 is F THEN -goal_wide
-      - IF theta is L AND d1 is not F AND d2 is F THEN -goal_mid
+      - IF theta is L AND d1 is F AND d2 is F AND memory is not TR THEN -goal_wide
+      - IF theta is L AND d1 is not F AND d2 is F AND memory is not TR THEN -goal_mid
       - IF theta is L AND d2 is not F THEN straight
-      - IF theta is RF AND d4 is F AND d5 is not N THEN goal_mid
+      - IF theta is RF AND d4 is F AND d5 is not N AND memory is not TL THEN goal_mid
       - IF theta is RF AND d4 is not F THEN straight
       - IF theta is RF AND d4 is F AND d5 is N THEN straight
-      - IF theta is R AND d5 is F AND d4 is F THEN goal_wide
-      - IF theta is R AND d5 is not F AND d4 is F THEN goal_mid
+      - IF theta is R AND d5 is F AND d4 is F AND memory is not TL THEN goal_wide
+      - IF theta is R AND d5 is not F AND d4 is F AND memory is not TL THEN goal_mid
       - IF theta is R AND d4 is not F THEN straight
+      - IF theta is L AND memory is TR THEN straight
+      - IF theta is LF AND memory is TR THEN straight
+      - IF theta is R AND memory is TL THEN straight
+      - IF theta is RF AND memory is TL THEN straight
   - name: avoid
     activation: [d2 is N, d3 is N, d4 is N]
     rules:

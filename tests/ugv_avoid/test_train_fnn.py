@@ -41,8 +41,11 @@ def test_expert_dataset_is_byte_identical_for_the_same_seeds(tmp_path):
 
 
 def test_on_policy_rollout_is_labelled_by_the_replanning_expert():
-    straight = lambda obs, previous: 0.0  # noqa: E731 - drives straight into whatever is ahead
-    data, outcomes = collect_on_policy(straight, seeds.take(seeds.TRAIN, 2), {"sensors": "ideal"}, progress=False)
+    class Straight:  # drives straight into whatever is ahead
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.zeros(1, dtype=np.float32), state
+
+    data, outcomes = collect_on_policy(Straight(), seeds.take(seeds.TRAIN, 2), {"sensors": "ideal"}, progress=False)
     assert len(outcomes) == 2 and len(data) > 0
     assert np.all(data.previous_deg == 0.0)
     assert np.any(np.abs(data.labels_deg) > 5.0), "the expert should correct a straight-driving robot"
