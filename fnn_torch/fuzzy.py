@@ -154,7 +154,11 @@ class FuzzyController(DeflectionPolicy):
         return fuzzify(observations, self.parameters, self.triangle, self.distance_unit)
 
     def rule_strengths(self, observations: np.ndarray) -> np.ndarray:
-        """(n, 6) observations -> (160, n) firing strength of each rule (AND of its six memberships)."""
+        """(n, 6) observations -> (n, 160) firing strength of each rule (AND of its six memberships)."""
+        return self._rule_strengths(np.asarray(observations, dtype=np.float64).reshape(-1, 6)).T
+
+    def _rule_strengths(self, observations: np.ndarray) -> np.ndarray:
+        """(n, 6) observations -> (160, n) firing strengths, batch-last like the memberships."""
         distance_memberships, bearing_memberships = self.fuzzify(observations)
         if self.and_operator == "product":
             return rule_firing_strengths(distance_memberships, bearing_memberships,
@@ -166,7 +170,7 @@ class FuzzyController(DeflectionPolicy):
     def deflection_deg(self, observations: np.ndarray) -> np.ndarray:
         """(n, 6) ``[d1..d5 cm, theta deg]`` -> (n,) deflection TG [deg]; 0 (ST) where no rule fires."""
         observations = np.asarray(observations, dtype=np.float64).reshape(-1, 6)
-        strengths = self.rule_strengths(observations)
+        strengths = self._rule_strengths(observations)
         if self.defuzzifier == "centre_average":
             return weighted_average(strengths, self._rule_output_centres)
         # Max over the rules of each output set, then clip (min implication) and aggregate (max).

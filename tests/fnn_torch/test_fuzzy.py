@@ -182,3 +182,13 @@ def test_the_distance_unit_mm_reads_the_domain_as_millimetres():
     observations = np.array([[1.0, 3.0, 5.0, 7.0, 12.0, -25.0]])  # cm
     np.testing.assert_allclose(in_mm.deflection_deg(observations),
                                in_cm.deflection_deg(observations * [10, 10, 10, 10, 10, 1]), atol=1e-12)
+
+
+def test_rule_strengths_are_per_observation_and_match_the_fnn_with_product_and(draw_observations):
+    observations = draw_observations(40, seed=12)
+    product = FuzzyController.from_table3(and_operator="product").rule_strengths(observations)
+    fnn = FuzzyNeuralNetwork.from_table3(dtype=torch.float64).firing_strengths(torch.from_numpy(observations))
+    assert product.shape == (40, 160)
+    np.testing.assert_allclose(product, fnn.detach().numpy(), rtol=0, atol=1e-14)
+    minimum = FuzzyController.from_table3().rule_strengths(observations)
+    assert np.all(minimum >= product - 1e-15)  # min of degrees in [0, 1] is never below their product
