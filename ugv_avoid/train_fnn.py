@@ -88,6 +88,11 @@ class TrainFNNConfig:
         test_fields: fields of the final short evaluation (from seeds.TEST, held out).
         epochs, learning_rate, anchor_weight: fit overrides.
         checkpoint_every: epochs between resumable fit checkpoints.
+        search_generations: generations of a closed-loop cross-entropy search after the DAgger rounds
+            (behaviour model; 0 = off). Each generation drives `search_population` parameter vectors drawn
+            around the current mean (relative spread `search_sigma`) on `search_fields` fresh training
+            fields and moves the mean to the best quarter; the result is kept only if it also drives
+            better on the validation fields.
         progress: show progress bars.
     """
 
@@ -106,13 +111,18 @@ class TrainFNNConfig:
     learning_rate: float | None = None
     anchor_weight: float | None = None
     checkpoint_every: int = 50
+    search_generations: int = 0
+    search_population: int = 12
+    search_fields: int = 40
+    search_sigma: float = 0.1
     progress: bool = True
 
     def __post_init__(self) -> None:
         check_choice("preset", self.preset, PRESETS)
         if self.model is not None:
             check_choice("model", self.model, MODELS)
-        for name in ("train_fields", "dagger_fields", "validation_fields", "test_fields", "checkpoint_every"):
+        for name in ("train_fields", "dagger_fields", "validation_fields", "test_fields", "checkpoint_every",
+                     "search_population", "search_fields"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name}: must be >= 1, got {getattr(self, name)}")
         for name in ("dagger_rounds", "epochs"):
@@ -123,6 +133,12 @@ class TrainFNNConfig:
             value = getattr(self, name)
             if value is not None and not value >= 0:
                 raise ConfigError(f"{name}: must be >= 0, got {value}")
+        if self.search_generations < 0:
+            raise ConfigError(f"search_generations: must be >= 0, got {self.search_generations}")
+        if not self.search_sigma > 0:
+            raise ConfigError(f"search_sigma: must be > 0, got {self.search_sigma}")
+        if self.search_generations and self.resolved_model != "behaviour":
+            raise ConfigError("search_generations: the closed-loop search tunes the behaviour model only")
         if self.learning_rate is not None and not self.learning_rate > 0:
             raise ConfigError(f"learning_rate: must be > 0, got {self.learning_rate}")
         if self.seed < 0:
@@ -313,8 +329,64 @@ class Run:
                 torch.save(selected_state, tmp)
             self.state["rounds"].append(record)
             self.save_state()
+        if config.search_generations:
+            selected_state = self.search(model, selected_state, validation)
         model.load_state_dict(selected_state)
         return self.finish(model)
+
+    def search(self, model, selected_state: dict, validation: list[int]) -> dict:
+        """Closed-loop cross-entropy search around the selected parameters (resumable per generation)."""
+        config = self.config
+        model.load_state_dict(selected_state)
+        names = [name for name, _ in model.named_parameters() if name not in BEHAVIOUR_FROZEN]
+        search = self.state.setdefault("search", {"generation": 0, "generations": []})
+        if "mean" not in search:
+            values = model.values()
+            search["mean"] = {n: values[n] for n in names}
+            search["std"] = {n: config.search_sigma * max(abs(values[n]), 1.0) for n in names}
+        first_field = config.train_fields + config.resolved("dagger_rounds") * config.dagger_fields
+        elite_count = max(2, config.search_population // 4)
+        while search["generation"] < config.search_generations:
+            g = search["generation"]
+            rng = np.random.default_rng([config.seed, 7919, g])
+            mean = np.array([search["mean"][n] for n in names])
+            std = np.array([search["std"][n] for n in names])
+            candidates = [mean] + [mean + std * rng.standard_normal(len(names)) for _ in range(config.search_population - 1)]
+            # Widths stay positive; fresh training fields every generation, the same for all candidates.
+            floor = np.array([1.0 if n.endswith("_width") else -np.inf for n in names])
+            candidates = [np.maximum(c, floor) for c in candidates]
+            fields = seeds.take(seeds.TRAIN, config.search_fields, first_field + g * config.search_fields)
+            scores = []
+            for candidate in candidates:
+                self._set_values(model, dict(zip(names, candidate.tolist())))
+                score = closed_loop(model, fields, config.env_overrides)
+                scores.append((score["success_rate"], -score["collision_rate"]))
+            order = sorted(range(len(candidates)), key=lambda i: scores[i], reverse=True)
+            elite = np.array([candidates[i] for i in order[:elite_count]])
+            search["mean"] = dict(zip(names, elite.mean(axis=0).tolist()))
+            search["std"] = dict(zip(names, np.maximum(elite.std(axis=0), 0.2 * std).tolist()))
+            search["generations"].append({"generation": g, "best_success_rate": scores[order[0]][0],
+                                          "mean_candidate_success_rate": scores[0][0],
+                                          "elite_success_rate": float(np.mean([scores[i][0] for i in order[:elite_count]]))})
+            search["generation"] = g + 1
+            self.save_state()
+            self.say(f"search generation {g}: best {scores[order[0]][0]:.0%}, mean candidate {scores[0][0]:.0%} on {len(fields)} training fields")
+        self._set_values(model, search["mean"])
+        score = closed_loop(model, validation, config.env_overrides)
+        self.state["candidates"].append({"round": "search", **score})
+        self.say(f"search result: validation success {score['success_rate']:.0%} collision {score['collision_rate']:.0%}")
+        best = self.state["best"]
+        if (score["success_rate"], -score["collision_rate"]) > (best["success_rate"], -best["collision_rate"]):
+            self.state["best"] = {"round": "search", "success_rate": score["success_rate"], "collision_rate": score["collision_rate"]}
+            selected_state = {k: v.clone() for k, v in model.state_dict().items()}
+        self.save_state()
+        return selected_state
+
+    @staticmethod
+    def _set_values(model, values: dict[str, float]) -> None:
+        with torch.no_grad():
+            for name, value in values.items():
+                getattr(model, name).fill_(value)
 
     def finish(self, model) -> dict[str, Any]:
         config = self.config
