@@ -14,7 +14,6 @@ metadata file (the resolved config, the seeds, the package version).
 from __future__ import annotations
 
 import io
-import json
 import math
 import zipfile
 from dataclasses import dataclass

@@ -25,7 +25,6 @@ datasets/, dataset_summary.json, training_curve.png, parameters.txt (the Table 3
 from __future__ import annotations
 
 import csv
-import dataclasses
 import json
 import sys
 import time
@@ -87,6 +86,8 @@ class TrainFNNConfig:
         validation_fields: closed-loop selection fields (from seeds.VALIDATION).
         test_fields: fields of the final short evaluation (from seeds.TEST, held out).
         epochs, learning_rate, anchor_weight: fit overrides.
+        selection: "closed_loop" (keep the round that drives best on the validation fields) or
+            "imitation" (keep the last round's fit, selected by imitation loss).
         checkpoint_every: epochs between resumable fit checkpoints.
         search_generations: generations of a closed-loop cross-entropy search after the DAgger rounds
             (behaviour model; 0 = off). Each generation drives `search_population` parameter vectors drawn
@@ -110,6 +111,7 @@ class TrainFNNConfig:
     epochs: int | None = None
     learning_rate: float | None = None
     anchor_weight: float | None = None
+    selection: str | None = None
     checkpoint_every: int = 50
     search_generations: int = 0
     search_population: int = 12
@@ -121,6 +123,8 @@ class TrainFNNConfig:
         check_choice("preset", self.preset, PRESETS)
         if self.model is not None:
             check_choice("model", self.model, MODELS)
+        if self.selection is not None:
+            check_choice("selection", self.selection, ("closed_loop", "imitation"))
         for name in ("train_fields", "dagger_fields", "validation_fields", "test_fields", "checkpoint_every",
                      "search_population", "search_fields"):
             if getattr(self, name) < 1:
@@ -139,6 +143,8 @@ class TrainFNNConfig:
             raise ConfigError(f"search_sigma: must be > 0, got {self.search_sigma}")
         if self.search_generations and self.resolved_model != "behaviour":
             raise ConfigError("search_generations: the closed-loop search tunes the behaviour model only")
+        if self.search_generations and not self.closed_loop_selection:
+            raise ConfigError("search_generations: the closed-loop search needs selection=closed_loop")
         if self.learning_rate is not None and not self.learning_rate > 0:
             raise ConfigError(f"learning_rate: must be > 0, got {self.learning_rate}")
         if self.seed < 0:
@@ -162,6 +168,10 @@ class TrainFNNConfig:
     def resolved(self, name: str):
         value = getattr(self, name)
         return value if value is not None else getattr(self.recipe, name)
+
+    @property
+    def closed_loop_selection(self) -> bool:
+        return self.selection == "closed_loop" if self.selection is not None else self.recipe.closed_loop_selection
 
 
 # --------------------------------------------------------------------------------------------- models
@@ -273,13 +283,13 @@ class Run:
         return result
 
     def execute(self) -> dict[str, Any]:
-        config, recipe = self.config, self.config.recipe
+        config = self.config
         model = new_model(config.resolved_model)
         design_values = {k: v.item() for k, v in model.named_parameters()} if config.resolved_model == "behaviour" else None
         validation = seeds.take(seeds.VALIDATION, config.validation_fields)
         rounds = config.resolved("dagger_rounds")
         selected_state = {k: v.clone() for k, v in model.state_dict().items()}
-        if recipe.closed_loop_selection and self.state["best"] is None:
+        if config.closed_loop_selection and self.state["best"] is None:
             # The design itself is candidate 0, so training can only be kept if it drives better.
             score = closed_loop(model, validation, config.env_overrides)
             self.state["best"] = {"round": "design", "success_rate": score["success_rate"], "collision_rate": score["collision_rate"]}
@@ -312,7 +322,7 @@ class Run:
             self.state["history"]["round_starts"].append(len(self.state["history"]["train_loss"]))
             self.state["history"]["train_loss"].extend(history["train_loss"])
             self.state["history"]["val_loss"].extend(history["val_loss"])
-            if recipe.closed_loop_selection:
+            if config.closed_loop_selection:
                 score = closed_loop(model, validation, config.env_overrides)
                 record.update({"validation_" + k: v for k, v in score.items()})
                 self.state["candidates"].append({"round": round_index, **score})
@@ -389,7 +399,6 @@ class Run:
                 getattr(model, name).fill_(value)
 
     def finish(self, model) -> dict[str, Any]:
-        config = self.config
         directory = self.directory
         model.save(directory / "model.pt")
         table = model.to_table()

@@ -24,7 +24,7 @@ import numpy as np
 from ugv_avoid import seeds
 from ugv_avoid.cli import OneLineParser, UsageError, load_config, new_run_dir, run_cli
 from ugv_avoid.evaluation import run_episode, summarize
-from ugv_avoid.io import atomic_path, write_json, write_text, write_yaml
+from ugv_avoid.io import atomic_path, write_json, write_yaml
 from ugv_avoid.ppo import META_FILE, MODEL_FILE, NORMALIZER_FILE, OBSERVATIONS, PPOController, make_env, save_normalizer
 from ugv_gym.config import ConfigError, check_choice, check_positive, to_dict
 from ugv_gym.env import load_env_config
@@ -228,7 +228,7 @@ def plot_learning_curve(run_dir: Path, state: dict[str, Any]) -> None:
         top.plot(steps, [e["success_rate"] for e in evaluations], "o-", label="success")
         top.plot(steps, [e["collision_rate"] for e in evaluations], "s-", label="collision")
         top.plot(steps, [e["timeout_rate"] for e in evaluations], "^-", label="timeout")
-    top.set_ylabel(f"rate on validation fields")
+    top.set_ylabel("rate on validation fields")
     top.set_ylim(-0.02, 1.02)
     top.legend(loc="center right")
     top.grid(alpha=0.3)
