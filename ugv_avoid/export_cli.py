@@ -1,0 +1,123 @@
+"""export-fnn: write a trained FNN in a form the robot runs: C, ONNX, or readable YAML.
+
+    export-fnn CHECKPOINT --format c|onnx|yaml --out PATH [--env-config PRESET|YAML] [--no-fusion]
+               [--max-samples N]
+
+CHECKPOINT is an FNN checkpoint of either kind (train-fnn's model.pt: the paper's FNN or the behaviour-fusion
+FNN), or a built-in model: `table2` / `table3` (the paper's FNN with Table 2 / Table 3 values) or `behaviour`
+(the behaviour design's initial values).
+
+- `c`: `PATH.h` + `PATH.c` (a `.c` / `.h` suffix of PATH is dropped): C99, float32, no heap, no library
+  call; `float fnn_steer(const float in[6])` (in: d1..d5 [cm], theta [deg]; out: TG [deg], negative = left),
+  `fnn_reset()`, and for the behaviour FNN the pure `fnn_steer_with_memory(const float in[7])`. Unless
+  `--no-fusion`, the same pair holds the adaptive fusion of one ultrasonic + infrared pair
+  (`ugv_fuse_pair`), with the sensor models and fusion settings of `--env-config`.
+- `onnx`: PATH, an ONNX model (input `inputs` (batch, 6) or (batch, 7) with TG_prev, output
+  `deflection_deg` (batch,)).
+- `yaml`: PATH, every parameter with units, the sets as breakpoints and the rules as text.
+
+The output depends only on the model (and for C on the fusion settings): the same checkpoint gives the same
+bytes. Exit status 0, or 2 with one line for bad input.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from ugv_avoid.cli import OneLineParser, UsageError, run_cli
+from ugv_gym.fusion_c import DEFAULT_MAX_SAMPLES
+
+PROG = "export-fnn"
+BUILT_IN = ("table2", "table3", "behaviour")
+
+
+def build_parser() -> OneLineParser:
+    from fnn_torch.export import EXPORT_FORMATS
+
+    parser = OneLineParser(
+        prog=PROG,
+        description="Export a trained FNN for the robot: a C99 header + source pair (float32, no heap, no libm; with "
+                    "the adaptive pair fusion), an ONNX model, or the parameters as readable YAML.")
+    parser.add_argument("checkpoint", metavar="CHECKPOINT",
+                        help="an FNN checkpoint of either kind (train-fnn's model.pt), or a built-in model: "
+                             f"{', '.join(BUILT_IN)} (the paper's FNN from Table 2 / Table 3, the behaviour design as written)")
+    parser.add_argument("--format", required=True, choices=EXPORT_FORMATS,
+                        help="c: PATH.h + PATH.c; onnx: an ONNX model at PATH; yaml: the parameters at PATH")
+    parser.add_argument("--out", required=True, metavar="PATH",
+                        help="where to write (for c, the stem: a .c or .h suffix is dropped; parent folders are created)")
+    parser.add_argument("--env-config", metavar="PRESET|YAML", default="default",
+                        help="c only: env config whose sensor models and adaptive_fusion settings the C fusion gets "
+                             "(a preset of configs/env/ or a YAML file; default: default)")
+    parser.add_argument("--no-fusion", action="store_true", help="c only: leave the pair fusion out of the C")
+    parser.add_argument("--max-samples", type=int, default=None, metavar="N",
+                        help="c only: most samples per sensor and step the C fusion accepts (its stack buffers); "
+                             f"default: the larger of {DEFAULT_MAX_SAMPLES} and the env config's samples_per_step")
+    return parser
+
+
+def load_model(spec: str):
+    """A built-in model name or a checkpoint path -> the FNN module."""
+    if spec in BUILT_IN:
+        if spec == "behaviour":
+            from fnn_torch.behaviour import BehaviourFusionFNN
+
+            return BehaviourFusionFNN()
+        from fnn_torch.fnn import FuzzyNeuralNetwork
+
+        return FuzzyNeuralNetwork.from_table2() if spec == "table2" else FuzzyNeuralNetwork.from_table3()
+    from ugv_avoid.controllers import load_fnn
+
+    try:
+        return load_fnn(spec)
+    except ValueError as error:
+        # torch's reasons for refusing a file run over several lines; the CLI reports one.
+        raise UsageError(" ".join(str(error).split())) from None
+
+
+def fusion_section(env_config: str, max_samples: int | None):
+    """The C of the adaptive pair fusion with the sensor models and settings of `env_config`."""
+    from fnn_torch.export import CSection
+    from ugv_gym.env import load_env_config
+    from ugv_gym.fusion_c import pair_fusion_c
+    from ugv_gym.sensors import RealisticSensors
+
+    config = load_env_config(env_config)
+    if config.fusion != "adaptive":
+        raise UsageError(f"--env-config {env_config} sets fusion={config.fusion!r}; the C port is of the adaptive "
+                         "estimator (pass an adaptive config, or --no-fusion)")
+    if max_samples is None:
+        max_samples = max(DEFAULT_MAX_SAMPLES, config.samples_per_step)
+    elif max_samples < config.samples_per_step:
+        raise UsageError(f"--max-samples {max_samples} is below the env config's samples_per_step "
+                         f"{config.samples_per_step}")
+    # The fusion exactly as the env builds it (UGVAvoidEnv._make_sensors), so the C gets the same models.
+    fusion = RealisticSensors(config.body, config.sensor_models, config.samples_per_step, "adaptive",
+                              config.adaptive_fusion).fusion
+    header, source = pair_fusion_c(fusion, max_samples)
+    return CSection(f"adaptive fusion of one ultrasonic + infrared pair (ugv_fuse_pair; env config {Path(env_config).name})",
+                    header, source)
+
+
+def _run(argv: list[str] | None) -> int:
+    from fnn_torch.export import write_export
+
+    args = build_parser().parse_args(argv)
+    if args.max_samples is not None and args.max_samples < 1:
+        raise UsageError(f"--max-samples must be >= 1, got {args.max_samples}")
+    if args.format != "c" and (args.no_fusion or args.max_samples is not None):
+        raise UsageError("--no-fusion and --max-samples apply to --format c only")
+    model = load_model(args.checkpoint)
+    sections = [] if args.format != "c" or args.no_fusion else [fusion_section(args.env_config, args.max_samples)]
+    paths = write_export(model, args.format, args.out, sections)
+    print(f"{PROG}: {type(model).__name__} -> {', '.join(map(str, paths))}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point `export-fnn`; returns the exit status (2 for bad input, one line)."""
+    return run_cli(PROG, lambda: _run(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,313 @@
+"""ugv-replay: run a recorded sensor log through the same fusion and controller as the simulator.
+
+    ugv-replay LOG --controller SPEC --out DIR [--env-config PRESET|YAML] [--set key=value ...]
+               [--goal-heading DEG] [--on-malformed reject|skip] [--no-plot]
+
+The log holds raw readings (format: `ugv_gym.sensor_log`, one row per sample). For each control step the
+replay fuses the k samples of every sensor pair with the env's fusion (`fusion` and `adaptive_fusion` of the
+env config, the fusion state carried from step to step as in an episode), builds the observation the env
+would (d1..d5 clipped to 0..100 cm, then the goal bearing), asks the controller for its command (its
+recurrent state carried too) and turns it into the deflection exactly as `UGVAvoidEnv.step` does. A log
+recorded with `ugv_gym.sensor_log.SensorLogRecorder` therefore replays to the simulator's commands bit for
+bit.
+
+The env config (sensor models, fusion settings, `max_turn_deg`) is the one the log names in its
+`# env_config:` comment, else `default`; `--env-config` and `--set` replace it. The goal bearing is the log's
+`goal_bearing_deg` column; `--goal-heading DEG` (or a heading-mode env config) instead derives it from the
+compass, as the paper's real robot held a heading of 90 deg.
+
+Outputs in DIR:
+
+- `replay.csv`, one row per control step: `step`, `time_s` [s], `first_line`, `last_line` (its rows in the
+  log), `samples` (k); `fused_d1_cm` .. `fused_d5_cm` (fused distance before the clip to 0..100) and
+  `variance_d1_cm2` ..; `weight_us_d1` .. `weight_us_d5`, `weight_ir_d1` .. (each sensor's weight; a group's
+  two sum to 1, or 0 without a reading); `valid_us_d1` .. `valid_ir_d5` (valid samples of k); `gated_d1` ..,
+  `no_reading_d1` .. (0/1, see `ugv_gym.fusion`); `theta_deg` (the observation's goal bearing); `tg_deg` (the
+  controller's deflection, negative = left); `logged_tg_deg` (the log's command, empty if none).
+- `replay.png`: fused distances, ultrasonic weights and the deflection against time (unless `--no-plot`).
+- `summary.json`: the log, controller, env config, counts, the malformed rows skipped (line and reason) and,
+  where the log has commands, the largest difference from them.
+- `malformed.csv` (`line,reason`), when rows were skipped. Every skipped row is also printed.
+
+Exit status: 0, or 2 with one line for a bad argument, a bad file, missing columns, or (with the default
+`--on-malformed reject`) a malformed row.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ugv_avoid.cli import OneLineParser, UsageError, run_cli
+from ugv_avoid.controllers import NAMES, make_controller, parse_spec
+from ugv_avoid.io import write_bytes, write_json, write_text
+from ugv_gym.config import ConfigError, apply_overrides, to_dict
+from ugv_gym.env import OBS_DISTANCE_MAX_CM, EnvConfig, load_env_config
+from ugv_gym.kinematics import relative_bearing_deg
+from ugv_gym.sensor_log import GROUPS, ON_MALFORMED, SENSOR_PREFIXES, SensorLog, derive_validity, read_sensor_log
+from ugv_gym.sensors import RealisticSensors
+
+PROG = "ugv-replay"
+#: Columns of replay.csv, in order (the module docstring says what each holds).
+REPLAY_COLUMNS = (
+    "step", "time_s", "first_line", "last_line", "samples",
+    *(f"fused_{g}_cm" for g in GROUPS), *(f"variance_{g}_cm2" for g in GROUPS),
+    *(f"weight_{s}_{g}" for s in SENSOR_PREFIXES for g in GROUPS),
+    *(f"valid_{s}_{g}" for s in SENSOR_PREFIXES for g in GROUPS),
+    *(f"gated_{g}" for g in GROUPS), *(f"no_reading_{g}" for g in GROUPS),
+    "theta_deg", "tg_deg", "logged_tg_deg",
+)
+
+
+@dataclass
+class ReplayStep:
+    """What the replay computed for one control step (arrays over the groups d1..d5)."""
+
+    step: int
+    time_s: float
+    first_line: int
+    last_line: int
+    samples: int
+    fused_distance_cm: np.ndarray  # (5,) before the clip to the observation range
+    fused_variance_cm2: np.ndarray  # (5,)
+    weights: np.ndarray  # (5, 2): ultrasonic, infrared
+    valid_samples: np.ndarray  # (5, 2) int
+    gated: np.ndarray  # (5,) bool
+    no_reading: np.ndarray  # (5,) bool
+    observation: np.ndarray  # (6,) float32, what the controller saw
+    deflection_deg: float
+    logged_deflection_deg: float | None
+
+    def row(self) -> list[str]:
+        cells: list[Any] = [self.step, repr(self.time_s), self.first_line, self.last_line, self.samples]
+        cells += [repr(float(x)) for x in self.fused_distance_cm] + [repr(float(x)) for x in self.fused_variance_cm2]
+        cells += [repr(float(self.weights[g, s])) for s in range(2) for g in range(len(GROUPS))]
+        cells += [int(self.valid_samples[g, s]) for s in range(2) for g in range(len(GROUPS))]
+        cells += [int(x) for x in self.gated] + [int(x) for x in self.no_reading]
+        cells += [repr(float(self.observation[5])), repr(self.deflection_deg),
+                  "" if self.logged_deflection_deg is None else repr(self.logged_deflection_deg)]
+        return [str(cell) for cell in cells]
+
+
+def replay_fusion(config: EnvConfig):
+    """A fresh fusion of the kind and settings the env builds for `config` (its state starts empty)."""
+    if config.sensors != "realistic":
+        raise UsageError("the env config has sensors='ideal', which fuse nothing; a log replays through sensors='realistic'")
+    # The env's own construction (UGVAvoidEnv._make_sensors) minus the faults: the log holds them already.
+    return RealisticSensors(config.body, config.sensor_models, config.samples_per_step, config.fusion,
+                            config.adaptive_fusion).fusion
+
+
+def resolve_goal_heading(log: SensorLog, config: EnvConfig, goal_heading_deg: float | None) -> float | None:
+    """The compass heading to hold [deg], or None to use the log's goal bearing.
+
+    A given heading wins; else the log's `goal_bearing_deg`; else a heading-mode env config's heading.
+
+    Raises:
+        UsageError: none of them.
+    """
+    if goal_heading_deg is not None or log.has_goal_bearing:
+        return goal_heading_deg
+    if config.goal_mode == "heading":
+        return config.goal_heading_deg
+    raise UsageError(f"{log.path} has no goal_bearing_deg column: pass --goal-heading DEG (the compass heading to "
+                     "hold, counter-clockwise from +x)")
+
+
+def replay(log: SensorLog, controller, config: EnvConfig, goal_heading_deg: float | None = None) -> list[ReplayStep]:
+    """Fuse every step of `log` and run `controller` on it, as one episode of the simulator would.
+
+    Args:
+        log: the parsed log.
+        controller: anything with the common `predict()`; its recurrent state is carried across the steps.
+        config: the env config (sensor models, fusion, `max_turn_deg`).
+        goal_heading_deg: hold this compass heading [deg, counter-clockwise from +x] instead of the log's
+            goal bearing (see `resolve_goal_heading`).
+
+    Raises:
+        UsageError: no goal bearing in the log and no goal heading.
+    """
+    goal_heading_deg = resolve_goal_heading(log, config, goal_heading_deg)
+    fusion = replay_fusion(config)
+    results = []
+    state, episode_start = None, True
+    for step in log.steps:
+        valid = step.valid if step.valid is not None else derive_validity(step.readings_cm, config.sensor_models)
+        fused = fusion.fuse(step.readings_cm, valid)
+        if goal_heading_deg is not None:
+            bearing = relative_bearing_deg(math.radians(step.compass_deg), math.radians(goal_heading_deg))
+        else:
+            bearing = step.goal_bearing_deg
+        # The observation exactly as UGVAvoidEnv._observe builds it.
+        observation = np.empty(6, dtype=np.float32)
+        observation[:5] = np.clip(fused.distance_cm, 0.0, OBS_DISTANCE_MAX_CM)
+        observation[5] = bearing
+        action, state = controller.predict(observation, state=state, episode_start=np.array([episode_start]),
+                                           deterministic=True)
+        episode_start = False
+        # The deflection as UGVAvoidEnv.step makes it: the action clipped to [-1, 1], times max_turn_deg.
+        fraction = min(max(float(np.asarray(action, dtype=np.float64).reshape(-1)[0]), -1.0), 1.0)
+        results.append(ReplayStep(
+            step=step.step, time_s=step.time_s, first_line=step.first_line, last_line=step.last_line,
+            samples=step.samples, fused_distance_cm=fused.distance_cm, fused_variance_cm2=fused.variance_cm2,
+            weights=fused.weights, valid_samples=np.array(valid, dtype=bool).sum(axis=2), gated=fused.gated,
+            no_reading=fused.no_reading, observation=observation, deflection_deg=fraction * config.max_turn_deg,
+            logged_deflection_deg=step.tg_deg))
+    return results
+
+
+def replay_csv(steps: list[ReplayStep]) -> str:
+    """replay.csv's text (columns `REPLAY_COLUMNS`; floats in Python's shortest exact form)."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(REPLAY_COLUMNS)
+    writer.writerows(step.row() for step in steps)
+    return buffer.getvalue()
+
+
+def replay_figure(steps: list[ReplayStep], title: str) -> bytes:
+    """replay.png: fused distances (clipped, as the controller saw them), ultrasonic weights, deflection."""
+    from matplotlib.figure import Figure
+
+    time = np.array([s.time_s for s in steps])
+    figure = Figure(figsize=(9.0, 7.5), dpi=110, layout="constrained")
+    distance_axes, weight_axes, command_axes = figure.subplots(3, 1, sharex=True)
+    observations = np.array([s.observation[:5] for s in steps])
+    weights = np.array([s.weights[:, 0] for s in steps])
+    no_reading = np.array([s.no_reading for s in steps])
+    for g, name in enumerate(GROUPS):
+        distance_axes.plot(time, observations[:, g], label=name, linewidth=1.2)
+        line, = weight_axes.plot(time, weights[:, g], label=name, linewidth=1.0)
+        missing = no_reading[:, g]
+        if missing.any():
+            weight_axes.plot(time[missing], np.full(missing.sum(), -0.08 - 0.03 * g), "|", color=line.get_color(),
+                             markersize=6)
+    distance_axes.set_ylabel("fused distance [cm]")
+    distance_axes.set_ylim(-3, 103)
+    distance_axes.legend(loc="upper right", ncols=5, fontsize="small")
+    distance_axes.set_title(title, fontsize="medium")
+    weight_axes.set_ylabel("ultrasonic weight")
+    weight_axes.set_ylim(-0.25, 1.05)
+    weight_axes.text(0.01, 0.02, "ticks below 0: no reading", transform=weight_axes.transAxes, fontsize="x-small")
+    command_axes.plot(time, [s.deflection_deg for s in steps], label="replayed TG", color="tab:blue", linewidth=1.2)
+    logged = [(t, s.logged_deflection_deg) for t, s in zip(time, steps) if s.logged_deflection_deg is not None]
+    if logged:
+        command_axes.plot(*zip(*logged), label="logged TG", color="tab:orange", linestyle="--", linewidth=1.0)
+    command_axes.axhline(0.0, color="0.6", linewidth=0.6)
+    command_axes.set_ylabel("deflection TG [deg]\n(negative = left)")
+    command_axes.set_xlabel("time [s]")
+    command_axes.legend(loc="upper right", fontsize="small")
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png")
+    return buffer.getvalue()
+
+
+def build_parser() -> OneLineParser:
+    parser = OneLineParser(
+        prog=PROG,
+        description="Replay a recorded sensor log (raw readings, one CSV row per sample) through the simulator's fusion "
+                    "and a controller; write the fused distances, weights, validity and the steering command per control "
+                    "step (replay.csv), a plot (replay.png) and summary.json. Log format: ugv_gym/sensor_log.py.")
+    parser.add_argument("log", metavar="LOG", help="the sensor log (CSV)")
+    parser.add_argument("--controller", required=True, metavar="SPEC",
+                        help=f"the controller: {', '.join(n for n in NAMES if n != 'expert')}, fnn:PATH (an FNN checkpoint) "
+                             "or ppo:PATH; 'expert' needs the true map and pose and cannot replay")
+    parser.add_argument("--out", required=True, metavar="DIR", help="output directory (created; its replay files are replaced)")
+    parser.add_argument("--env-config", metavar="PRESET|YAML", default=None,
+                        help="env config for the sensor models, fusion settings and max_turn_deg: a preset of configs/env/ "
+                             "or a YAML file. Default: the config recorded in the log's '# env_config:' line, else 'default'")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override one env config key (dotted, e.g. adaptive_fusion.gate_sigma=4); repeatable")
+    parser.add_argument("--goal-heading", type=float, default=None, metavar="DEG",
+                        help="hold this compass heading [deg, counter-clockwise from +x] instead of the log's "
+                             "goal_bearing_deg (the paper's real-robot run held 90)")
+    parser.add_argument("--on-malformed", choices=ON_MALFORMED, default="reject",
+                        help="a malformed row: 'reject' the log (exit 2, naming the line; default) or 'skip' it "
+                             "(each one reported on stderr and in malformed.csv / summary.json)")
+    parser.add_argument("--no-plot", action="store_true", help="do not draw replay.png")
+    return parser
+
+
+def _env_config(args, log: SensorLog) -> tuple[EnvConfig, str]:
+    """The env config and where it came from."""
+    try:
+        if args.env_config is not None:
+            base, source = args.env_config, args.env_config
+        elif log.env_config is not None:
+            base, source = log.env_config, "recorded in the log"
+        else:
+            base, source = "default", "default"
+        config = load_env_config(base)
+        if args.overrides:
+            config = load_env_config(apply_overrides(to_dict(config), args.overrides))
+    except ConfigError as error:
+        raise UsageError(f"env config ({source}): {error}") from None
+    return config, source
+
+
+def _run(argv: list[str] | None) -> int:
+    args = build_parser().parse_args(argv)
+    name, _ = parse_spec(args.controller)
+    if name == "expert":
+        raise UsageError("--controller expert plans on the true map and pose, which a sensor log does not hold; it "
+                         f"cannot replay (choose from {', '.join(n for n in NAMES if n != 'expert')})")
+    if args.goal_heading is not None and not math.isfinite(args.goal_heading):
+        raise UsageError(f"--goal-heading must be finite, got {args.goal_heading}")
+    log = read_sensor_log(args.log, args.on_malformed)
+    config, config_source = _env_config(args, log)
+    for row in log.malformed:
+        print(f"{PROG}: skipped {log.path}:{row.line}: {row.reason}", file=sys.stderr)
+    try:
+        controller = make_controller(args.controller, None)
+    except ValueError as error:
+        # torch's reasons for refusing a checkpoint run over several lines; the CLI reports one.
+        raise UsageError(" ".join(str(error).split())) from None
+    if getattr(controller, "observation", "standard") != "standard":
+        raise UsageError(f"--controller {args.controller} observes the distance to the goal (extended observation), "
+                         "which a sensor log does not hold")
+    goal_heading = resolve_goal_heading(log, config, args.goal_heading)
+    steps = replay(log, controller, config, goal_heading)
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_text(out / "replay.csv", replay_csv(steps))
+    if not args.no_plot:
+        write_bytes(out / "replay.png", replay_figure(steps, f"{log.path.name} - {args.controller}"))
+    if log.malformed:
+        write_text(out / "malformed.csv", "line,reason\n" + "".join(
+            f"{row.line},{json.dumps(row.reason)}\n" for row in log.malformed))
+    logged = [(s.deflection_deg, s.logged_deflection_deg) for s in steps if s.logged_deflection_deg is not None]
+    samples = [s.samples for s in steps]
+    summary = {
+        "log": str(log.path), "controller": args.controller, "env_config": config_source,
+        "goal_bearing": "the log's goal_bearing_deg" if goal_heading is None else f"held compass heading {goal_heading:g} deg",
+        "validity": "the log's validity columns" if log.has_validity else "derived from the sensor models' windows",
+        "data_rows": log.data_rows, "control_steps": len(steps), "samples_per_step": [min(samples), max(samples)],
+        "malformed_rows_skipped": [{"line": r.line, "reason": r.reason} for r in log.malformed],
+        "logged_commands": len(logged),
+        "max_abs_difference_from_logged_deg": max((abs(a - b) for a, b in logged), default=None),
+        "outputs": ["replay.csv"] + ([] if args.no_plot else ["replay.png"]) + (["malformed.csv"] if log.malformed else []),
+    }
+    write_json(out / "summary.json", summary)
+    difference = summary["max_abs_difference_from_logged_deg"]
+    compared = f"; largest difference from the logged commands {difference:.3g} deg" if difference is not None else ""
+    skipped = f"; {len(log.malformed)} malformed rows skipped" if log.malformed else ""
+    print(f"{PROG}: {len(steps)} control steps from {log.data_rows} rows{skipped}{compared}; wrote {out}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point `ugv-replay`; returns the exit status (2 for bad input, one line)."""
+    return run_cli(PROG, lambda: _run(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
