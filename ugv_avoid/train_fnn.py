@@ -48,6 +48,8 @@ MODELS = ("behaviour", "paper", "paper_per_rule")
 # Parameters of the behaviour design that training leaves alone: the bearing sets (the geometry of the
 # goal's direction), the steepness of the side choice (what makes it decisive) and the straight-on output.
 BEHAVIOUR_FROZEN = ("theta_L", "theta_LF", "theta_FR", "theta_RF", "theta_R", "theta_width", "side_steepness", "out_straight")
+# The closed-loop search needs no gradient, so it may also tune how decisive the side choice is.
+SEARCH_FROZEN = tuple(name for name in BEHAVIOUR_FROZEN if name != "side_steepness")
 
 
 @dataclass(frozen=True)
@@ -76,6 +78,8 @@ class TrainFNNConfig:
     Attributes:
         preset: the recipe (see the module table): anchored, adam, dagger or paper.
         model: behaviour, paper (26 parameters) or paper_per_rule (160 output singletons).
+        initial_model: a behaviour-FNN checkpoint to start from instead of the written design (the anchor
+            stays the design); e.g. to continue tuning a shipped model.
         seed: seeds the fit (split, batch order) and the DART noise; fields come from the seed ranges.
         env: UGVAvoid-v0 settings for data and evaluation (EnvConfig keys; scenario is random).
         train_fields: expert-rollout fields (from seeds.TRAIN).
@@ -99,6 +103,7 @@ class TrainFNNConfig:
 
     preset: str = "anchored"
     model: str | None = None
+    initial_model: str | None = None
     seed: int = 0
     env: dict[str, Any] = field(default_factory=dict)
     train_fields: int = 40
@@ -143,6 +148,11 @@ class TrainFNNConfig:
             raise ConfigError(f"search_sigma: must be > 0, got {self.search_sigma}")
         if self.search_generations and self.resolved_model != "behaviour":
             raise ConfigError("search_generations: the closed-loop search tunes the behaviour model only")
+        if self.initial_model is not None:
+            if self.resolved_model != "behaviour":
+                raise ConfigError("initial_model: only a behaviour-FNN checkpoint can be the starting point")
+            if not Path(self.initial_model).is_file():
+                raise ConfigError(f"initial_model: no such file {self.initial_model!r}")
         if self.search_generations and not self.closed_loop_selection:
             raise ConfigError("search_generations: the closed-loop search needs selection=closed_loop")
         if self.learning_rate is not None and not self.learning_rate > 0:
@@ -286,16 +296,21 @@ class Run:
         config = self.config
         model = new_model(config.resolved_model)
         design_values = {k: v.item() for k, v in model.named_parameters()} if config.resolved_model == "behaviour" else None
+        if config.initial_model is not None:
+            from fnn_torch.behaviour import BehaviourFusionFNN
+
+            model.load_state_dict(BehaviourFusionFNN.load(config.initial_model).state_dict())
         validation = seeds.take(seeds.VALIDATION, config.validation_fields)
         rounds = config.resolved("dagger_rounds")
         selected_state = {k: v.clone() for k, v in model.state_dict().items()}
         if config.closed_loop_selection and self.state["best"] is None:
-            # The design itself is candidate 0, so training can only be kept if it drives better.
+            # The starting point (the design) is candidate 0, so training is only kept if it drives better.
             score = closed_loop(model, validation, config.env_overrides)
-            self.state["best"] = {"round": "design", "success_rate": score["success_rate"], "collision_rate": score["collision_rate"]}
-            self.state["candidates"] = [{"round": "design", **score}]
+            start = "design" if config.initial_model is None else "initial"
+            self.state["best"] = {"round": start, "success_rate": score["success_rate"], "collision_rate": score["collision_rate"]}
+            self.state["candidates"] = [{"round": start, **score}]
             self.save_state()
-            self.say(f"design: validation success {score['success_rate']:.0%} collision {score['collision_rate']:.0%}")
+            self.say(f"{start}: validation success {score['success_rate']:.0%} collision {score['collision_rate']:.0%}")
         best_path = self.directory / "checkpoints" / "best_model.pt"
         if best_path.exists():
             selected_state = torch.load(best_path, map_location="cpu", weights_only=True)
@@ -348,7 +363,7 @@ class Run:
         """Closed-loop cross-entropy search around the selected parameters (resumable per generation)."""
         config = self.config
         model.load_state_dict(selected_state)
-        names = [name for name, _ in model.named_parameters() if name not in BEHAVIOUR_FROZEN]
+        names = [name for name, _ in model.named_parameters() if name not in SEARCH_FROZEN]
         search = self.state.setdefault("search", {"generation": 0, "generations": []})
         if "mean" not in search:
             values = model.values()

@@ -1,0 +1,36 @@
+# BehaviourFusionFNN parameters (full precision); load() reads the checkpoint beside it.
+format: fnn_torch.BehaviourFusionFNN/1
+values:
+  side_N_centre: 9.587618962725607
+  side_N_width: 26.37750403242833
+  side_F_centre: 71.3754902165471
+  side_F_width: 30.460774566126318
+  side_VN_centre: 5.31654241800332
+  side_VN_width: 15.019078463790967
+  mid_N_centre: 19.221580322722307
+  mid_N_width: 40.508844789448496
+  mid_F_centre: 55.63860264237261
+  mid_F_width: 22.240126159278045
+  front_N_centre: 25.21843397714527
+  front_N_width: 35.18299007086869
+  memory_TL_centre: -19.98499741126382
+  memory_TL_width: 15.72632878735863
+  memory_TR_centre: 19.868481755045305
+  memory_TR_width: 15.183975557410056
+  theta_L: -80.0
+  theta_LF: -40.0
+  theta_FR: 0.0
+  theta_RF: 40.0
+  theta_R: 80.0
+  theta_width: 40.0
+  side_steepness: 10.0
+  side_free_gain: 3.9298961672381147
+  side_goal_gain: 1.9339214209173023
+  side_bias: -1.0160212496128431
+  side_memory_gain: 3.1732914165444233
+  out_straight: 0.0
+  out_goal_mid: 33.6602112569062
+  out_goal_wide: 86.00764513496695
+  out_avoid_front: 54.583460772892145
+  out_avoid_side: 43.96548128848369
+  out_keep: 36.83643572129833
