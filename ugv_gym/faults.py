@@ -248,6 +248,10 @@ class FaultReport:
     injected: bool = False
 
 
+# Per sensor type (ultrasonic, infrared), shaped to broadcast like the windows: is the top of the window valid?
+_TOP_INCLUSIVE = np.array([[False], [True]])
+
+
 class FaultInjector:
     """Applies a FaultConfig to the (groups, 2, k) readings of each control step (columns ultrasonic, infrared).
 
@@ -344,4 +348,7 @@ class FaultInjector:
         return FaultReport(active, compass_offset, injected)
 
     def _in_window(self, values: np.ndarray) -> np.ndarray:
-        return (values >= self._low) & (values <= self._high)
+        # The sensors' own validity rules: an ultrasonic reading at its maximum is a timeout (invalid), an
+        # infrared reading at its maximum is still inside the datasheet's window.
+        below_top = np.where(_TOP_INCLUSIVE, values <= self._high, values < self._high)
+        return (values >= self._low) & below_top

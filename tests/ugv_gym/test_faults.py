@@ -218,3 +218,15 @@ def test_same_seed_same_rollout_bit_for_bit_with_faults_on():
     assert any(r[2]["faults_active"]["dropout"].any() for r in first if len(r) == 3)  # faults did strike
     other = _rollout(12, "harsh", steps=20)
     assert not all(np.array_equal(a[0], b[0]) for a, b in zip(first, other))
+
+
+def test_stuck_ultrasonic_at_its_timeout_value_is_invalid_like_a_real_timeout():
+    """A fault may not make a reading valid that the sensor itself would call invalid (400 cm = timeout)."""
+    import numpy as np
+
+    from ugv_gym.faults import FaultConfig, FaultInjector
+
+    injector = FaultInjector(FaultConfig(), 1, valid_low_cm=(2.0, 10.0), valid_high_cm=(400.0, 80.0))
+    values = np.array([[[400.0, 399.9]], [[80.0, 80.1]]]).transpose(1, 0, 2)  # (groups=1, 2 sensors, k=2)
+    window = injector._in_window(values)
+    assert window.tolist() == [[[False, True], [True, False]]]
