@@ -25,6 +25,17 @@ class OneLineParser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
+def training_parser(prog: str, description: str, default_config: Path, set_example: str, resume_help: str) -> OneLineParser:
+    """The flags every training CLI shares: --config, --set (repeatable), --out, --resume."""
+    parser = OneLineParser(prog=prog, description=description)
+    parser.add_argument("--config", default=str(default_config), help=f"YAML config (default: configs/{default_config.name})")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help=f"override a config key, e.g. {set_example} (repeatable)")
+    parser.add_argument("--out", default="runs", help="parent directory of the new run directory (default: runs/)")
+    parser.add_argument("--resume", metavar="DIR", help=resume_help)
+    return parser
+
+
 def run_cli(prog: str, body: Callable[[], int]) -> int:
     """Run a CLI body; turn user errors (bad config, bad layout, bad arguments) into one line + exit 2."""
     try:

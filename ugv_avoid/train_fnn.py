@@ -36,7 +36,7 @@ import numpy as np
 import torch
 
 from ugv_avoid import seeds
-from ugv_avoid.cli import OneLineParser, UsageError, load_config, new_run_dir, run_cli
+from ugv_avoid.cli import UsageError, load_config, new_run_dir, run_cli, training_parser
 from ugv_avoid.datasets import Dataset, collect_expert, collect_on_policy
 from ugv_avoid.evaluation import run_episode, summarize
 from ugv_avoid.io import atomic_path, write_json, write_text, write_yaml
@@ -490,12 +490,9 @@ def plot_training_curve(directory: Path, state: dict[str, Any]) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = OneLineParser(prog="train-fnn", description="Train an FNN by imitating the planning expert (see the presets in the module docs).")
-    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="YAML config (default: configs/train_fnn.yaml)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a config key, e.g. --set preset=paper or --set train_fields=80 (repeatable)")
-    parser.add_argument("--out", default="runs", help="parent directory of the new run directory (default: runs/)")
-    parser.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its checkpoints (its config is reused)")
+    parser = training_parser("train-fnn", "Train an FNN by imitating the planning expert (see the presets in the module docs).",
+                             DEFAULT_CONFIG, "--set preset=paper or --set train_fields=80",
+                             "continue the run in DIR from its checkpoints (its config is reused)")
 
     def body() -> int:
         args = parser.parse_args(argv)

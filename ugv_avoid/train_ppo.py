@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from ugv_avoid import seeds
-from ugv_avoid.cli import OneLineParser, UsageError, load_config, new_run_dir, run_cli
+from ugv_avoid.cli import UsageError, load_config, new_run_dir, run_cli, training_parser
 from ugv_avoid.evaluation import run_episode, summarize
 from ugv_avoid.io import atomic_path, write_json, write_yaml
 from ugv_avoid.ppo import META_FILE, MODEL_FILE, NORMALIZER_FILE, OBSERVATIONS, PPOController, make_env, save_normalizer
@@ -319,12 +319,9 @@ def train(config: PPOTrainConfig, run_dir: Path, resume: bool = False) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = OneLineParser(prog="train-ppo", description="Train the PPO baseline on UGVAvoid-v0 random fields.")
-    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="YAML config (default: configs/ppo.yaml)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a config key, e.g. --set total_timesteps=500000 or --set env.reward.clearance=-1 (repeatable)")
-    parser.add_argument("--out", default="runs", help="parent directory of the new run directory (default: runs/)")
-    parser.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its latest checkpoint (its config is reused)")
+    parser = training_parser("train-ppo", "Train the PPO baseline on UGVAvoid-v0 random fields.", DEFAULT_CONFIG,
+                             "--set total_timesteps=500000 or --set env.reward.clearance=-1",
+                             "continue the run in DIR from its latest checkpoint (its config is reused)")
 
     def body() -> int:
         args = parser.parse_args(argv)
