@@ -67,6 +67,10 @@ class EnvConfig:
         random_field: settings of the random fields.
         body_length_m, body_width_m: body rectangle; the length lies along the heading [m].
         step_length_m: distance advanced after each turn [m].
+        step_length_action: add a second action component that sets the step length (off by default, so the
+            paper's one-output action stays the standard): a in [-1, 1] maps linearly onto
+            `step_length_range_m`.
+        step_length_range_m: (shortest, longest) step of the step-length action [m].
         max_turn_deg: deflection for action +/-1 [deg] (the paper's TG domain is +/-80).
         turn_rate_deg_s: angular speed of the turn in place [deg/s].
         speed_m_s: linear speed of the advance [m/s].
@@ -96,6 +100,8 @@ class EnvConfig:
     body_length_m: float = 0.28
     body_width_m: float = 0.26
     step_length_m: float = 0.05
+    step_length_action: bool = False
+    step_length_range_m: tuple[float, float] = (0.01, 0.10)
     max_turn_deg: float = 80.0
     turn_rate_deg_s: float = 180.0
     speed_m_s: float = 0.25
@@ -120,6 +126,9 @@ class EnvConfig:
                      "max_substep_displacement_m", "ideal_max_range_m", "goal_radius_m", "far_side_margin_m"):
             check_positive(name, getattr(self, name))
         check_range("max_turn_deg", self.max_turn_deg, 1e-6, 180.0)
+        check_positive("step_length_range_m[0]", self.step_length_range_m[0])
+        if self.step_length_range_m[1] < self.step_length_range_m[0]:
+            raise ConfigError(f"step_length_range_m: longest must be >= shortest, got {list(self.step_length_range_m)}")
         check_choice("sensors", self.sensors, ("realistic", "ideal"))
         if not 1 <= self.samples_per_step <= 100:
             raise ConfigError(f"samples_per_step: must be in [1, 100], got {self.samples_per_step}")
@@ -170,7 +179,8 @@ class UGVAvoidEnv(gym.Env):
     ## Action Space
     `Box(-1, 1, (1,), float32)`: the deflection TG as a fraction of `max_turn_deg` (default 80 deg);
     negative turns left (counter-clockwise), as in the paper. Values outside [-1, 1] are clipped; NaN or
-    inf raises ValueError.
+    inf raises ValueError. With `step_length_action=True` the action is `Box(-1, 1, (2,))`, the second
+    component setting the step length within `step_length_range_m`.
 
     ## Observation Space
     `Box(float32, (6,))`:
@@ -244,7 +254,7 @@ class UGVAvoidEnv(gym.Env):
         # A fixed scenario is read (and checked) once; the layout file itself is never written.
         self.fixed_layout = None if self.config.scenario == "random" else resolve_layout(self.config.scenario, self.body)
         self.sensors = self._make_sensors()
-        self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (2 if self.config.step_length_action else 1,), np.float32)
         low = np.array([0.0] * 5 + [-OBS_BEARING_MAX_DEG], dtype=np.float32)
         high = np.array([OBS_DISTANCE_MAX_CM] * 5 + [OBS_BEARING_MAX_DEG], dtype=np.float32)
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
@@ -289,12 +299,16 @@ class UGVAvoidEnv(gym.Env):
     def step(self, action):
         if self.world is None:
             raise RuntimeError("call reset() before step()")
-        fraction = self._action_fraction(action)
-        deflection_deg = fraction * self.config.max_turn_deg
         cfg = self.config
+        fractions = self._action_fractions(action, 2 if cfg.step_length_action else 1)
+        deflection_deg = fractions[0] * cfg.max_turn_deg
+        step_length_m = cfg.step_length_m
+        if cfg.step_length_action:
+            shortest, longest = cfg.step_length_range_m
+            step_length_m = shortest + (fractions[1] + 1.0) / 2.0 * (longest - shortest)
         result = self.world.move(
             turn_rad=-math.radians(deflection_deg),
-            advance_m=cfg.step_length_m,
+            advance_m=step_length_m,
             turn_rate_rad_s=math.radians(cfg.turn_rate_deg_s),
             speed_m_s=cfg.speed_m_s,
             max_substep_displacement_m=cfg.max_substep_displacement_m,
@@ -336,14 +350,16 @@ class UGVAvoidEnv(gym.Env):
                                 resolve_faults(cfg.faults))
 
     @staticmethod
-    def _action_fraction(action) -> float:
+    def _action_fractions(action, size: int) -> list[float]:
+        """The action's components clipped to [-1, 1]; a wrong size or a non-finite value raises ValueError."""
         values = np.asarray(action, dtype=np.float64)
-        if values.size != 1:
-            raise ValueError(f"action: expected shape (1,), got {values.shape}")
-        value = float(values.reshape(-1)[0])
-        if not math.isfinite(value):
-            raise ValueError(f"action: must be finite, got {value!r}")
-        return min(max(value, -1.0), 1.0)
+        if values.size != size:
+            raise ValueError(f"action: expected shape ({size},), got {values.shape}")
+        fractions = values.reshape(-1).tolist()
+        for value in fractions:
+            if not math.isfinite(value):
+                raise ValueError(f"action: must be finite, got {value!r}")
+        return [min(max(value, -1.0), 1.0) for value in fractions]
 
     def _goal_distance(self, pose: Pose) -> float:
         """Point mode: centre to goal [m]. Heading mode: distance to the field wall ahead along the goal heading [m]."""

@@ -26,6 +26,10 @@ random_field:
 body_length_m: 0.28
 body_width_m: 0.26
 step_length_m: 0.05
+step_length_action: false
+step_length_range_m:
+- 0.01
+- 0.1
 max_turn_deg: 80.0
 turn_rate_deg_s: 180.0
 speed_m_s: 0.25

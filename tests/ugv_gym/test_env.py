@@ -261,3 +261,18 @@ def test_config_presets_load_and_default_yaml_matches_dataclass():
     assert ugv_gym.load_env_config("heading").goal_mode == "heading"
     with pytest.raises(ConfigError, match="unknown env preset 'nope'"):
         ugv_gym.load_env_config("nope")
+
+
+def test_optional_step_length_action():
+    env = gym.make("UGVAvoid-v0", sensors="ideal", step_length_action=True, step_length_range_m=[0.02, 0.10])
+    assert env.action_space.shape == (2,)
+    env.reset(seed=0, options={"layout": empty_layout(start=(1.0, 1.0, 0.0))})
+    _, _, _, _, info = env.step(np.array([0.0, -1.0], dtype=np.float32))
+    assert info["path_length_m"] == pytest.approx(0.02)
+    _, _, _, _, info = env.step(np.array([0.0, 1.0], dtype=np.float32))
+    assert info["path_length_m"] == pytest.approx(0.12)
+    with pytest.raises(ValueError, match="expected shape \\(2,\\)"):
+        env.step(np.array([0.0], dtype=np.float32))
+    from stable_baselines3.common.env_checker import check_env
+
+    check_env(gym.make("UGVAvoid-v0", scenario="random", step_length_action=True), warn=True)
