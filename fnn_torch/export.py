@@ -346,7 +346,7 @@ class _Graph:
 
 
 class _UnsupportedOperation(Exception):
-    pass
+    """An operation of the traced model that the C writer cannot express (the export stops, naming it)."""
 
 
 class _Symbol(torch.Tensor):

@@ -52,8 +52,8 @@ class DeflectionPolicy:
     """Mixin giving a controller the stable-baselines3 ``predict`` from its ``deflection_deg``."""
 
     def deflection_deg(self, observations: np.ndarray) -> np.ndarray:
-        """(n, 6) float64 checked observations -> (n,) deflection TG [deg]."""
-        raise NotImplementedError
+        """(n, 6) float64 checked observations -> (n,) deflection TG [deg]; every controller defines it."""
+        raise NotImplementedError(f"{type(self).__name__} must define deflection_deg()")
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """Act on one observation or a batch, like ``stable_baselines3.BasePolicy.predict``.

@@ -504,7 +504,7 @@ def machine_description() -> str:
                 cpu = line.split(":", 1)[1].strip()
                 break
     except OSError:
-        pass
+        cpu = cpu or "unknown CPU"  # no /proc (not Linux): keep the platform module's answer
     return f"{cpu}, {os.cpu_count()} logical CPUs, {platform.system()} {platform.release()}, Python {platform.python_version()}"
 
 
