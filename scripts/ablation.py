@@ -21,9 +21,9 @@ import torch
 
 from ugv_avoid import seeds
 from ugv_avoid.controllers import SHIPPED, load_fnn
-from ugv_avoid.evaluation import wilson_interval
+from ugv_avoid.evaluation import closed_loop, wilson_interval
 from ugv_avoid.io import atomic_path, write_text
-from ugv_avoid.train_fnn import closed_loop, new_model
+from ugv_avoid.train_fnn import new_model
 from ugv_avoid.train_fnn import main as train_fnn
 
 TRAINED_ROWS = [

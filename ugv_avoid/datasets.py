@@ -20,11 +20,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable
 
-import gymnasium as gym
 import numpy as np
 from tqdm.auto import tqdm
 
 import ugv_avoid
+from ugv_avoid.evaluation import make_env
 from ugv_avoid.io import write_bytes, write_json
 
 COLUMNS = ("observations", "previous_deg", "labels_deg", "seeds", "steps")
@@ -112,12 +112,6 @@ class Dataset:
         return cls(*arrays)
 
 
-def _make_env(env_overrides: dict[str, Any]):
-    import ugv_gym  # noqa: F401  (registers the env)
-
-    return gym.make("UGVAvoid-v0", **{"scenario": "random", **env_overrides})
-
-
 def _reset(env, seed: int):
     if seed == -1:
         from ugv_gym.scenarios import paper_layout
@@ -139,7 +133,7 @@ def collect_expert(seeds: Iterable[int], env_overrides: dict[str, Any] | None = 
     """
     from ugv_gym.expert import ExpertController
 
-    env = _make_env(env_overrides or {})
+    env = make_env({"scenario": "random", **(env_overrides or {})})
     expert = ExpertController(env)
     max_turn = env.unwrapped.config.max_turn_deg
     parts = []
@@ -175,7 +169,7 @@ def collect_on_policy(controller, seeds: Iterable[int], env_overrides: dict[str,
     from ugv_gym.expert import ExpertController
     from ugv_gym.planner import PlanningError
 
-    env = _make_env(env_overrides or {})
+    env = make_env({"scenario": "random", **(env_overrides or {})})
     expert = ExpertController(env)
     max_turn = env.unwrapped.config.max_turn_deg
     parts, outcomes = [], []

@@ -124,6 +124,29 @@ def run_episode(env, controller: Controller, seed: int | None = None, options: d
     )
 
 
+def make_env(env_overrides: dict[str, Any] | None = None):
+    """`gym.make("UGVAvoid-v0", **env_overrides)` (registering the env first, e.g. in a worker process)."""
+    import gymnasium as gym
+
+    import ugv_gym  # noqa: F401  (registers the env)
+
+    return gym.make("UGVAvoid-v0", **(env_overrides or {}))
+
+
+def run_episodes(env, controller: Controller, field_seeds: Iterable[int], name: str = "") -> list[EpisodeResult]:
+    """One episode of `controller` per seed on `env`."""
+    return [run_episode(env, controller, seed=seed, name=name) for seed in field_seeds]
+
+
+def closed_loop(controller: Controller, field_seeds: Iterable[int], env_overrides: dict[str, Any]) -> dict[str, float]:
+    """Success / collision / timeout rates of `controller` on the given fields (a fresh env, closed after)."""
+    env = make_env(env_overrides)
+    try:
+        return summarize(run_episodes(env, controller, field_seeds))
+    finally:
+        env.close()
+
+
 def summarize(results: Iterable[EpisodeResult]) -> dict[str, float]:
     """Success / collision / timeout rates of a batch of episodes, plus the count."""
     results = list(results)

@@ -61,9 +61,9 @@ class ExtendedObservation(gym.ObservationWrapper):
 def make_env(env_overrides: dict[str, Any], observation: str, index: int = 0, count: int = 1,
              seed_offset: int = 0, train_seeds: bool = True):
     """Build one (wrapped) UGVAvoid-v0 for PPO."""
-    import ugv_gym  # noqa: F401  (registers the env in worker processes)
+    from ugv_avoid.evaluation import make_env as make_base_env
 
-    env = gym.make("UGVAvoid-v0", **env_overrides)
+    env = make_base_env(env_overrides)
     if train_seeds:
         env = TrainingSeeds(env, index, count, seed_offset)
     if observation == "extended":

@@ -38,7 +38,7 @@ import torch
 from ugv_avoid import seeds
 from ugv_avoid.cli import UsageError, load_config, new_run_dir, run_cli, training_parser
 from ugv_avoid.datasets import Dataset, collect_expert, collect_on_policy
-from ugv_avoid.evaluation import run_episode, summarize
+from ugv_avoid.evaluation import closed_loop
 from ugv_avoid.io import atomic_path, write_json, write_text, write_yaml
 from ugv_gym.config import ConfigError, check_choice, to_dict
 from ugv_gym.env import load_env_config
@@ -198,18 +198,6 @@ def new_model(name: str):
 def memory_decay(model) -> float | None:
     """The steering-memory decay of a model with memory (the behaviour FNN), else None."""
     return getattr(model, "memory_decay", None)
-
-
-def closed_loop(model_or_controller, field_seeds: list[int], env_overrides: dict[str, Any], name: str = "") -> dict[str, float]:
-    """Success / collision / timeout rates of a controller on the given fields."""
-    import gymnasium as gym
-
-    import ugv_gym  # noqa: F401
-
-    env = gym.make("UGVAvoid-v0", **env_overrides)
-    results = [run_episode(env, model_or_controller, seed=s, name=name) for s in field_seeds]
-    env.close()
-    return summarize(results)
 
 
 # --------------------------------------------------------------------------------------------- the run

@@ -23,7 +23,7 @@ import numpy as np
 
 from ugv_avoid import seeds
 from ugv_avoid.cli import UsageError, load_config, new_run_dir, run_cli, training_parser
-from ugv_avoid.evaluation import run_episode, summarize
+from ugv_avoid.evaluation import run_episodes, summarize
 from ugv_avoid.io import atomic_path, write_json, write_yaml
 from ugv_avoid.ppo import META_FILE, MODEL_FILE, NORMALIZER_FILE, OBSERVATIONS, PPOController, make_env, save_normalizer
 from ugv_gym.config import ConfigError, check_choice, check_positive, to_dict
@@ -109,8 +109,7 @@ def evaluate_policy_on_validation(directory: Path, config: PPOTrainConfig) -> di
     from ugv_avoid.ppo import make_env as make
 
     env = make(config.env_overrides, config.observation, train_seeds=False)
-    controller = PPOController(directory, env=env)
-    results = [run_episode(env, controller, seed=s) for s in seeds.take(seeds.VALIDATION, config.eval_episodes)]
+    results = run_episodes(env, PPOController(directory, env=env), seeds.take(seeds.VALIDATION, config.eval_episodes))
     env.close()
     return {**summarize(results), "mean_return": float(np.mean([r.episode_return for r in results]))}
 
