@@ -17,6 +17,7 @@ from ugv_gym.geodesic import GeodesicField
 from ugv_gym.geometry import ClearanceField, RobotBody
 from ugv_gym.kinematics import Pose, relative_bearing_deg, wrap_angle_deg
 from ugv_gym.layout import Layout
+from ugv_gym.obstacle_memory import ObstacleMemory, ObstacleMemoryConfig
 from ugv_gym.scenarios import RandomFieldConfig, random_layout, resolve_layout
 from ugv_gym.sensors import IdealSensors, Measurement, RealisticSensors, SensorConfig
 from ugv_gym.world import World
@@ -93,6 +94,11 @@ class EnvConfig:
         goal_heading_deg: heading to hold in heading mode [deg, counter-clockwise from +x].
         far_side_margin_m: heading mode succeeds once the wall ahead along the goal heading is this close [m].
         reward: reward term weights.
+        observation: "standard" (d1..d5 are the current fused readings) or "memory" (d1..d5 are the
+            nearest obstacle per sector from the current readings and the recent hits carried along by
+            odometry, `ugv_gym.obstacle_memory`; same six inputs).
+        memory: settings of the obstacle memory (`ObstacleMemoryConfig`: max_age_steps, max_distance_m,
+            max_range_cm, sector_half_width_deg).
     """
 
     scenario: str = "paper"
@@ -120,6 +126,8 @@ class EnvConfig:
     goal_heading_deg: float = 90.0
     far_side_margin_m: float = 0.5
     reward: RewardConfig = field(default_factory=RewardConfig)
+    observation: str = "standard"
+    memory: ObstacleMemoryConfig = field(default_factory=ObstacleMemoryConfig)
 
     def __post_init__(self) -> None:
         for name in ("body_length_m", "body_width_m", "step_length_m", "turn_rate_deg_s", "speed_m_s",
@@ -136,6 +144,7 @@ class EnvConfig:
         check_fault_spec("faults", self.faults)
         check_choice("on_collision", self.on_collision, ("terminate", "continue"))
         check_choice("goal_mode", self.goal_mode, ("point", "heading"))
+        check_choice("observation", self.observation, ("standard", "memory"))
         if self.goal_mode == "heading" and self.reward.progress_metric == "geodesic":
             raise ConfigError("reward.progress_metric: 'geodesic' needs a goal point; use 'euclidean' with goal_mode='heading'")
         if self.scenario not in ("paper", "random") and not self.scenario.lower().endswith((".yaml", ".yml", ".json")):
@@ -260,6 +269,7 @@ class UGVAvoidEnv(gym.Env):
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
         self.world: World | None = None
         self._renderer = None
+        self.memory = ObstacleMemory(self.body, self.config.memory) if self.config.observation == "memory" else None
 
     # -- episode --------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -306,6 +316,7 @@ class UGVAvoidEnv(gym.Env):
         if cfg.step_length_action:
             shortest, longest = cfg.step_length_range_m
             step_length_m = shortest + (fractions[1] + 1.0) / 2.0 * (longest - shortest)
+        self.last_step_length_m = step_length_m
         result = self.world.move(
             turn_rad=-math.radians(deflection_deg),
             advance_m=step_length_m,
@@ -399,7 +410,10 @@ class UGVAvoidEnv(gym.Env):
         self.measurement: Measurement = self.sensors.measure(self.world, pose, self.np_random)
         bearing = self._goal_bearing_deg(pose, self.measurement.heading_rad)
         observation = np.empty(6, dtype=np.float32)
-        observation[:5] = np.clip(self.measurement.distances_cm, 0.0, OBS_DISTANCE_MAX_CM)
+        distances_cm = self.measurement.distances_cm
+        if self.memory is not None:
+            distances_cm = self._remember(distances_cm)
+        observation[:5] = np.clip(distances_cm, 0.0, OBS_DISTANCE_MAX_CM)
         observation[5] = bearing
         info = {
             "pose": (pose.x, pose.y, wrap_angle_deg(math.degrees(pose.heading))),
@@ -417,6 +431,15 @@ class UGVAvoidEnv(gym.Env):
         }
         info.update(self.measurement.details)
         return observation, info
+
+    def _remember(self, distances_cm: np.ndarray) -> np.ndarray:
+        """observation="memory": d1..d5 as the nearest obstacle per sector (readings + recent hits)."""
+        heading = np.array([self.measurement.heading_rad])
+        if self.steps == 0:
+            self.memory.reset(slice(None), np.array([[self.layout.start.x, self.layout.start.y]]), heading)
+        advanced = np.array([self.last_step_length_m if self.steps > 0 else 0.0])
+        no_reading = self.measurement.details.get("fusion_no_reading")
+        return self.memory.observe(distances_cm[None], None if no_reading is None else no_reading[None], heading, advanced)[0]
 
     # -- rendering ------------------------------------------------------------------------------------
     def render(self):

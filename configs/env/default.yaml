@@ -92,3 +92,9 @@ reward:
   clearance_threshold_m: 0.1
   progress_metric: euclidean
   geodesic_cell_m: 0.1
+observation: standard      # or memory: d1..d5 = nearest obstacle per sector, readings + recent hits (ugv_gym/obstacle_memory.py)
+memory:
+  max_age_steps: 20
+  max_distance_m: 1.0
+  max_range_cm: 100.0
+  sector_half_width_deg: 22.5

@@ -1,0 +1,136 @@
+"""A short-term obstacle memory: d1..d5 as the nearest obstacle per sector, from the current readings and
+the recent hits carried along by odometry (`observation="memory"`).
+
+Five beams see only part of the world, and what the robot passed a moment ago leaves their view after a
+turn. The classic answer for ultrasonic robots is a histogram grid in the robot's frame that collects
+recent readings (VFH, Borenstein and Koren, 1991). This memory is its smallest form that keeps the paper's
+six inputs: every hit of the last `max_age_steps` steps (a fused reading placed at its distance along its
+beam, `ugv_gym.hits`) is kept as a point in the odometry frame; at each step the points are brought into
+the body frame of the current odometry pose, and d_k becomes the smallest distance from sensor k's mount to
+a point in sector k (bearings within +/- `sector_half_width_deg` of the sensor's direction, seen from the
+body centre), or the current reading if that is nearer. Points farther than `max_distance_m` from the body
+centre are left out. So an obstacle seen before stays in its sector after a turn, and one that drops
+between two beams is still there for a few steps.
+
+Odometry (`ugv_gym.hits.Odometry`) is the commanded step along the compass heading; the compass's noise and
+bias are the env's, drawn from `env.np_random`, so the memory adds no draws of its own and is deterministic
+for a seed. It clears on reset.
+
+Batch-native: every array has a leading robot axis (n), and the state is arrays only (a ring buffer of
+points and their step stamps), so the single env (n = 1) and a vector env call the same `ObstacleMemory`.
+Units: metres and radians inside, centimetres for readings in and out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ugv_gym.config import ConfigError, check_positive, check_range
+from ugv_gym.geometry import RobotBody
+from ugv_gym.hits import BeamGeometry, Odometry, hit_mask, to_body, to_world
+
+_NEVER = np.iinfo(np.int64).min // 2  # the stamp of an empty slot: older than any age limit
+
+
+@dataclass(frozen=True)
+class ObstacleMemoryConfig:
+    """Settings of `observation="memory"`.
+
+    Attributes:
+        max_age_steps: a hit is forgotten after this many control steps.
+        max_distance_m: hits farther than this from the body centre are left out [m].
+        max_range_cm: readings at or beyond this are no hits [cm] (the paper's 100 cm domain).
+        sector_half_width_deg: half width of each sensor's sector, seen from the body centre [deg]
+            (22.5: the five sectors tile the front half and reach 22.5 deg behind each side).
+    """
+
+    max_age_steps: int = 20
+    max_distance_m: float = 1.0
+    max_range_cm: float = 100.0
+    sector_half_width_deg: float = 22.5
+
+    def __post_init__(self) -> None:
+        if isinstance(self.max_age_steps, bool) or not isinstance(self.max_age_steps, int) or not 1 <= self.max_age_steps <= 1000:
+            raise ConfigError(f"memory.max_age_steps: must be an integer in [1, 1000], got {self.max_age_steps!r}")
+        check_positive("memory.max_distance_m", self.max_distance_m)
+        check_positive("memory.max_range_cm", self.max_range_cm)
+        check_range("memory.sector_half_width_deg", self.sector_half_width_deg, 1.0, 90.0)
+
+
+class ObstacleMemory:
+    """The memory of `count` robots (see the module docstring).
+
+    Args:
+        body: the robot body (beam mounts).
+        config: the memory's settings.
+        count: robots (rows of every array).
+
+    Attributes:
+        points: (count, capacity, 2) remembered hits [m], odometry frame; capacity = 5 * max_age_steps.
+        stamps: (count, capacity) the step each was recorded at (a very old stamp: empty).
+        steps: (count,) control steps since each robot's reset.
+        odometry: the robots' dead-reckoned poses.
+    """
+
+    def __init__(self, body: RobotBody, config: ObstacleMemoryConfig | None = None, count: int = 1):
+        self.config = config or ObstacleMemoryConfig()
+        self.beams = BeamGeometry(body)
+        self.count = count
+        groups = len(self.beams.angles_rad)
+        self.capacity = groups * self.config.max_age_steps
+        self.points = np.zeros((count, self.capacity, 2))
+        self.stamps = np.full((count, self.capacity), _NEVER, dtype=np.int64)
+        self.steps = np.zeros(count, dtype=np.int64)
+        self.odometry = Odometry(count)
+        self._half_width = math.radians(self.config.sector_half_width_deg)
+        self._rows = np.arange(count)[:, None]
+        self._slots = np.arange(groups)[None, :]
+
+    def reset(self, rows, start_xy: np.ndarray, compass_rad: np.ndarray) -> None:
+        """Clear the memory of `rows` (a bool mask or indices) and start their odometry at the known start
+        positions (k, 2) [m] with the heading their compass reads (k,) [rad]."""
+        self.stamps[rows] = _NEVER
+        self.steps[rows] = 0
+        self.odometry.reset(rows, start_xy, compass_rad)
+
+    def observe(self, distance_cm: np.ndarray, no_reading: np.ndarray | None, compass_rad: np.ndarray,
+                advanced_m: np.ndarray) -> np.ndarray:
+        """One control step of every robot: move the odometry, store the new hits, read the sectors.
+
+        Args:
+            distance_cm: (n, 5) fused distances d1..d5 [cm] before the observation's clip.
+            no_reading: (n, 5) the fusion's no-reading flags, or None (ideal sensors).
+            compass_rad: (n,) the compass heading after the step [rad].
+            advanced_m: (n,) commanded advance of the step just taken [m] (0 right after a reset).
+
+        Returns:
+            (n, 5) the nearest obstacle per sector [cm]: the smaller of the reading and the memory.
+        """
+        distance_cm = np.asarray(distance_cm, dtype=float)
+        moved = np.asarray(advanced_m, dtype=float) > 0
+        self.steps += moved
+        self.odometry.advance(np.asarray(advanced_m, dtype=float), np.where(moved, compass_rad, self.odometry.poses[:, 2]))
+        poses = self.odometry.poses
+        hits = hit_mask(distance_cm, no_reading, self.config.max_range_cm)
+        # Ring buffer: each step writes its five beams' slots, so a slot is overwritten after max_age_steps.
+        slots = (self.steps[:, None] % self.config.max_age_steps) * self._slots.shape[1] + self._slots
+        self.points[self._rows, slots] = to_world(self.beams.body_points(np.minimum(distance_cm, 1e6)), poses)
+        self.stamps[self._rows, slots] = np.where(hits, self.steps[:, None], _NEVER)
+        return np.minimum(distance_cm, self.sector_distances_cm())
+
+    def sector_distances_cm(self) -> np.ndarray:
+        """(n, 5) the nearest remembered hit per sector, from each sensor's mount [cm] (inf: none)."""
+        config = self.config
+        fresh = self.steps[:, None] - self.stamps <= config.max_age_steps - 1
+        local = to_body(self.points, self.odometry.poses)  # (n, capacity, 2)
+        near = fresh & (np.hypot(local[..., 0], local[..., 1]) <= config.max_distance_m)
+        bearing = np.arctan2(local[..., 1], local[..., 0])  # counter-clockwise from the heading
+        # Angle to each sensor's direction, wrapped to [-pi, pi): (n, capacity, 5).
+        offset = (bearing[..., None] - self.beams.angles_rad + math.pi) % (2 * math.pi) - math.pi
+        in_sector = near[..., None] & (np.abs(offset) <= self._half_width)
+        gap = local[..., None, :] - self.beams.mounts  # (n, capacity, 5, 2)
+        distance = np.hypot(gap[..., 0], gap[..., 1]) * 100.0
+        return np.where(in_sector, distance, np.inf).min(axis=1)

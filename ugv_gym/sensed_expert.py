@@ -1,0 +1,321 @@
+"""The sensed-map teacher: a planner that knows only what the robot's own readings have returned.
+
+The true-map expert (`ugv_gym.expert`) is the upper bound; its labels depend on obstacles that five beams
+have not seen, so equal observations get contradictory labels and imitation averages them. This teacher
+plans on a `SensedMap` (the hits of the robot's fused readings so far, placed by the true pose or by
+odometry; unknown space free; the field walls known) and replans at every step, so a learner that carries
+a memory of its readings can know what the teacher knew.
+
+Each step:
+
+1. **Map**: add the step's readings (`SensedMap.add_readings`: hits, joined surfaces, beam arcs).
+2. **Cost-to-go** (a navigation function, recomputed only when the map changed, since it does not depend on
+   the pose): Dijkstra (scipy) from the goal over an 8-connected grid whose cell cost grows as the clearance
+   to the nearest hit or wall falls below `circumradius + margin_m` and is prohibitive below
+   `lethal_m` (the circumradius: turning in place there can sweep a corner into the hit). Graded rather than forbidden, the
+   inflated zone never traps the robot: when a late hit puts its own cell inside, the cost falls away from
+   the hit and the route leads out.
+3. **Pure pursuit** along the cost-to-go's route from the robot's cell: TG faces the route point
+   `lookahead_m` ahead (as the true-map expert does), clipped to +/- max_turn_deg.
+4. **Safety filter**, the proper way out: the motion of that TG (the turn in place, sampled every 10 deg,
+   then the advance and one step beyond) is checked against the hit points near the robot with the body
+   rectangle grown by `safety_m`, and against the walls. When it touches, the safe TG nearest to it (5 deg
+   steps) is taken instead; when none is safe with the margin, the margin is dropped; when none is safe at
+   all, the pursuit TG is kept.
+
+Units: metres, radians for poses (counter-clockwise from +x), TG in degrees, negative = turn left.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy import ndimage
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from ugv_gym.config import check_choice, check_positive
+from ugv_gym.hits import Odometry
+from ugv_gym.kinematics import Pose, relative_bearing_deg
+from ugv_gym.sensed_map import SensedMap
+
+POSE_SOURCES = ("true", "odometry")
+_CANDIDATE_STEP_DEG = 5.0
+_TURN_SAMPLE_DEG = 10.0
+_LETHAL_COST = 1e4  # prohibitive but finite: a robot already inside still has a way out
+
+
+@dataclass(frozen=True)
+class SensedExpertConfig:
+    """Settings of the sensed-map teacher (lengths in metres, angles in degrees).
+
+    Attributes:
+        pose_source: "true" (hits placed by the true pose) or "odometry" (dead reckoning with the compass,
+            `ugv_gym.hits.Odometry`: the env's compass noise and bias enter the map and the pursuit).
+        cell_m: grid spacing of the cost-to-go.
+        margin_m: clearance beyond the circumradius below which a cell starts to cost more.
+        lethal_m: clearance below which a cell is prohibitive: the circumradius, inside which the turn in
+            place can sweep a corner into the hit.
+        clearance_weight: how steeply the cost grows inside the margin (cost 1 + weight at `lethal_m`).
+        lookahead_m: pure-pursuit look-ahead along the route.
+        safety_m: growth of the body rectangle in the safety filter.
+        max_range_cm, join_m, arc_half_angle_deg: the map's (`SensedMap`).
+    """
+
+    pose_source: str = "true"
+    cell_m: float = 0.05
+    margin_m: float = 0.10
+    lethal_m: float = 0.19
+    clearance_weight: float = 100.0
+    lookahead_m: float = 0.25
+    safety_m: float = 0.03
+    max_range_cm: float = 150.0
+    join_m: float = 0.2
+    arc_half_angle_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_choice("pose_source", self.pose_source, POSE_SOURCES)
+        for name in ("cell_m", "lethal_m", "lookahead_m", "max_range_cm"):
+            check_positive(name, getattr(self, name))
+        for name in ("margin_m", "clearance_weight", "safety_m", "join_m", "arc_half_angle_deg"):
+            check_positive(name, getattr(self, name), allow_zero=True)
+
+
+@functools.lru_cache(maxsize=4)
+def _grid_graph(rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, csr_matrix, np.ndarray]:
+    """The 8-connected grid as directed edges (src, dst, length in cells) and a CSR matrix whose data
+    order is `order` (so a replan only writes new weights)."""
+    index = np.arange(rows * cols).reshape(rows, cols)
+    src, dst, length = [], [], []
+    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        a = index[max(0, -dr):rows - max(0, dr), max(0, -dc):cols - max(0, dc)]
+        b = index[max(0, dr):rows - max(0, -dr) or None, max(0, dc):cols - max(0, -dc) or None]
+        a, b = a.ravel(), b.ravel()
+        step = math.hypot(dr, dc)
+        src += [a, b]
+        dst += [b, a]
+        length += [np.full(len(a), step)] * 2
+    src, dst, length = np.concatenate(src), np.concatenate(dst), np.concatenate(length)
+    matrix = csr_matrix((np.arange(1, len(src) + 1, dtype=float), (src, dst)), shape=(rows * cols, rows * cols))
+    order = matrix.data.astype(np.int64) - 1
+    return src, dst, length, matrix, order
+
+
+class SensedExpertController:
+    """The sensed-map teacher with the common `predict()`, bound to one env whose readings it collects.
+
+    Call `predict` (or `deflection_deg`) once per step: each call first adds the current step's readings
+    (once per env step) and starts a fresh map at a new episode. The env's true layout is read only for its
+    field size, start and goal.
+
+    Args:
+        env: a `UGVAvoid-v0` env (wrapped or not) in goal mode "point".
+        config: a `SensedExpertConfig`; keyword overrides are its fields.
+    """
+
+    def __init__(self, env: Any, config: SensedExpertConfig | None = None, **overrides: Any):
+        self.env = env.unwrapped
+        if getattr(self.env, "config", None) is None or self.env.config.goal_mode != "point":
+            raise ValueError("env: the sensed-map teacher needs a UGVAvoid-v0 env in goal mode 'point'")
+        if config is None:
+            config = SensedExpertConfig(**overrides)
+        elif overrides:
+            from dataclasses import replace
+
+            config = replace(config, **overrides)
+        self.config = config
+        body = self.env.body
+        self.half_length, self.half_width = body.length_m / 2, body.width_m / 2
+        self.circumradius = body.circumradius_m
+        self.max_turn_deg = float(self.env.config.max_turn_deg)
+        self.step_length_m = float(self.env.config.step_length_m)
+        self.map: SensedMap | None = None
+        self._layout = None
+        self._step = -1
+        self._version = -1
+        self._used_costs: np.ndarray | None = None
+        self._odometry = Odometry(1)
+        self.replans = 0
+        self.last_choice = "pursuit"
+
+    def __repr__(self) -> str:
+        return f"SensedExpertController({self.config})"
+
+    # -- episode and readings -------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget every reading: a fresh map of the env's current field."""
+        env, c = self.env, self.config
+        layout = env.layout
+        self.map = SensedMap(layout.width, layout.height, env.body, c.cell_m, c.max_range_cm, c.join_m, c.arc_half_angle_deg)
+        self._layout = layout
+        self._step = -1
+        self._version = -1
+        self._used_costs = None
+        start = np.array([[layout.start.x, layout.start.y, 0.0]])
+        self._odometry.reset(slice(None), start, np.array([env.measurement.heading_rad]))
+
+    def pose(self) -> Pose:
+        """The pose the teacher believes: the true one, or the odometry estimate."""
+        if self.config.pose_source == "true":
+            return self.env.world.pose
+        x, y, heading = self._odometry.poses[0]
+        return Pose(float(x), float(y), float(heading))
+
+    def observe(self) -> None:
+        """Add the env's current readings to the map (once per env step; a new episode starts a new map)."""
+        env = self.env
+        if env.world is None:
+            raise RuntimeError("env: call reset() before predict()")
+        if env.layout is not self._layout or env.steps < self._step or (env.steps == 0 and self._step > 0):
+            self.reset()
+        if env.steps == self._step:
+            return
+        measurement = env.measurement
+        if self.config.pose_source == "odometry" and env.steps > 0:
+            self._odometry.advance(self.step_length_m * (env.steps - max(self._step, 0)), np.array([measurement.heading_rad]))
+        self._step = env.steps
+        self.map.add_readings(tuple(self.pose()), measurement.distances_cm, measurement.details.get("fusion_no_reading"))
+
+    # -- planning -------------------------------------------------------------------------------------
+    def _cell_costs(self) -> np.ndarray:
+        """(rows * cols,) cost of each cell from its clearance to the nearest hit or wall (recomputed when
+        the map changed)."""
+        if self._version == self.map.version:
+            return self._costs_now
+        c, sensed = self.config, self.map
+        clearance = ndimage.distance_transform_edt(~sensed.occupied) * c.cell_m if sensed.occupied.any() else np.full(sensed.shape, np.inf)
+        xs, ys = sensed.cell_centres()
+        walls = np.minimum.outer(np.minimum(ys, sensed.height_m - ys), np.minimum(xs, sensed.width_m - xs))
+        clearance = np.minimum(clearance, walls)
+        safe = self.circumradius + c.margin_m
+        depth = np.clip((safe - clearance) / (safe - c.lethal_m), 0.0, 1.0)
+        cost = 1.0 + c.clearance_weight * depth**2
+        self._costs_now = np.where(clearance < c.lethal_m, _LETHAL_COST, cost).ravel()
+        self._version = self.map.version
+        return self._costs_now
+
+    def route(self, pose: Pose) -> list[int]:
+        """The cells of the cheapest route from the robot's cell to the goal (grid indices, row * cols + col).
+
+        Adding hits only raises cell costs, so a route none of whose cells changed cost since the last
+        Dijkstra is still the cheapest one: Dijkstra reruns only when the robot's route crosses a changed
+        cell (or the goal is not reached), which gives the same route as replanning every step.
+        """
+        sensed = self.map
+        cols = sensed.shape[1]
+        row, col = sensed.cells(np.array([[pose.x, pose.y]]))
+        start = int(row[0] * cols + col[0])
+        costs = self._cell_costs()
+        for attempt in range(2):
+            if self._used_costs is None or attempt:
+                self._replan(costs)
+            cells, node = [start], start
+            while node != self._goal_cell:
+                node = int(self._next[node])
+                if node < 0:
+                    break
+                cells.append(node)
+            used = self._used_costs
+            if node == self._goal_cell and (used is costs or np.array_equal(used[cells], costs[cells])):
+                return cells
+        return cells
+
+    def _replan(self, costs: np.ndarray) -> None:
+        sensed = self.map
+        rows, cols = sensed.shape
+        src, dst, length, matrix, order = _grid_graph(rows, cols)
+        matrix.data = (length * 0.5 * (costs[src] + costs[dst]))[order]
+        goal_row, goal_col = sensed.cells(np.array([self.env.layout.goal]))
+        self._goal_cell = int(goal_row[0] * cols + goal_col[0])
+        _, self._next = dijkstra(matrix, directed=True, indices=self._goal_cell, return_predecessors=True)
+        self._used_costs = costs
+        self.replans += 1
+
+    def pursuit_point(self, pose: Pose) -> tuple[float, float]:
+        """The route point `lookahead_m` ahead of the robot's cell on the cheapest route [m]."""
+        sensed, goal = self.map, self.env.layout.goal
+        cols = sensed.shape[1]
+        xs, ys = sensed.cell_centres()
+        travelled, previous = 0.0, (pose.x, pose.y)
+        for node in self.route(pose)[1:]:
+            point = (float(xs[node % cols]), float(ys[node // cols]))
+            travelled += math.hypot(point[0] - previous[0], point[1] - previous[1])
+            previous = point
+            if travelled >= self.config.lookahead_m:
+                return previous
+        return float(goal[0]), float(goal[1])
+
+    def deflection_deg(self) -> float:
+        """The teacher's TG [deg] at the env's current state (adds the current readings first)."""
+        self.observe()
+        pose = self.pose()
+        goal = self.env.layout.goal
+        if math.hypot(goal[0] - pose.x, goal[1] - pose.y) <= self.config.lookahead_m:
+            target = (float(goal[0]), float(goal[1]))
+        else:
+            target = self.pursuit_point(pose)
+        bearing = relative_bearing_deg(pose.heading, math.atan2(target[1] - pose.y, target[0] - pose.x))
+        pursuit = min(max(bearing, -self.max_turn_deg), self.max_turn_deg)
+        return self._safe_deflection(pose, pursuit)
+
+    def _safe_deflection(self, pose: Pose, pursuit_deg: float) -> float:
+        """The pursuit TG if its motion is clear of the sensed hits, else the nearest clear TG."""
+        candidates = np.arange(-self.max_turn_deg, self.max_turn_deg + 1e-9, _CANDIDATE_STEP_DEG)
+        candidates = np.concatenate([[pursuit_deg], candidates[np.argsort(np.abs(candidates - pursuit_deg), kind="stable")]])
+        reach = self.circumradius + 2 * self.step_length_m + self.config.safety_m
+        points = self.map.points_near(pose.x, pose.y, reach)
+        for margin in (self.config.safety_m, 0.0):
+            clear = self._clear(pose, candidates, points, margin)
+            if clear.any():
+                choice = int(np.argmax(clear))
+                self.last_choice = "pursuit" if choice == 0 else "safety"
+                return float(candidates[choice])
+        self.last_choice = "blocked"
+        return pursuit_deg
+
+    def _clear(self, pose: Pose, candidates_deg: np.ndarray, points: np.ndarray, margin: float) -> np.ndarray:
+        """(c,) whether each TG's turn, advance and one step beyond keep the grown body off every point
+        and inside the field."""
+        turns = -np.radians(candidates_deg)  # TG < 0 turns left, i.e. counter-clockwise
+        samples = max(2, math.ceil(self.max_turn_deg / _TURN_SAMPLE_DEG) + 1)
+        fractions = np.linspace(0.0, 1.0, samples)
+        headings = pose.heading + turns[:, None] * fractions[None, :]  # (c, s) during the turn
+        final = pose.heading + turns
+        advances = np.array([0.5, 1.0, 2.0]) * self.step_length_m
+        heading_all = np.concatenate([headings, np.repeat(final[:, None], len(advances), axis=1)], axis=1)
+        x = np.concatenate([np.full(headings.shape, pose.x), pose.x + np.cos(final)[:, None] * advances], axis=1)
+        y = np.concatenate([np.full(headings.shape, pose.y), pose.y + np.sin(final)[:, None] * advances], axis=1)
+        cos, sin = np.cos(heading_all), np.sin(heading_all)
+        half_l, half_w = self.half_length + margin, self.half_width + margin
+        clear = np.ones(len(candidates_deg), dtype=bool)
+        if len(points):
+            dx = points[None, None, :, 0] - x[..., None]
+            dy = points[None, None, :, 1] - y[..., None]
+            along = dx * cos[..., None] + dy * sin[..., None]
+            across = -dx * sin[..., None] + dy * cos[..., None]
+            touching = (np.abs(along) <= half_l) & (np.abs(across) <= half_w)
+            clear &= ~touching.any(axis=(1, 2))
+        # The body's corners against the known walls.
+        corner_x = np.abs(cos) * half_l + np.abs(sin) * half_w
+        corner_y = np.abs(sin) * half_l + np.abs(cos) * half_w
+        layout = self.env.layout
+        inside = (x - corner_x >= 0) & (x + corner_x <= layout.width) & (y - corner_y >= 0) & (y + corner_y <= layout.height)
+        return clear & inside.all(axis=1)
+
+    # -- the common call ------------------------------------------------------------------------------
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """The action for the bound env's current state (see `ExpertController.predict`)."""
+        shape = np.shape(observation)
+        if shape != (6,):
+            raise ValueError(f"observation: expected shape (6,), got {shape}; the teacher reads the one env it is bound to")
+        if self.env.world is None:
+            raise RuntimeError("env: call reset() before predict()")
+        if bool(np.any(episode_start)) and self._step != self.env.steps:
+            self.reset()
+        deflection = self.deflection_deg()
+        return np.array([deflection / self.max_turn_deg], dtype=np.float32).clip(-1.0, 1.0), state
