@@ -1,12 +1,14 @@
-# train-fnn default: the behaviour-fusion FNN, anchored imitation + DAgger, closed-loop selection.
-# `--set preset=paper` runs the paper's procedure on its 26-parameter FNN instead (see ugv_avoid/train_fnn.py).
-preset: anchored
+# train-fnn default: the grown FNN (3 sets per distance, 1215 per-rule singletons) from Table 2, on the
+# obstacle memory (env observation "memory"), imitating the sensed-map teacher: DART-noised teacher runs,
+# then DAgger rounds, each candidate judged closed-loop on validation fields (see ugv_avoid/train_fnn.py).
+# `--set preset=paper` runs the paper's procedure on its 26-parameter FNN instead.
+preset: sensed
 seed: 0
 env: {}                  # UGVAvoid-v0 settings (EnvConfig keys); scenario is always random
-train_fields: 40         # expert-rollout fields (seeds.TRAIN)
+train_fields: 40         # teacher-rollout fields (seeds.TRAIN)
 include_paper_field: false
 dagger_fields: 20        # fields per DAgger round (next seeds of TRAIN)
 validation_fields: 30    # closed-loop selection (seeds.VALIDATION)
-test_fields: 30          # short held-out evaluation (seeds.TEST)
+test_fields: 30          # short held-out evaluation (seeds.TEST; 0: none)
 checkpoint_every: 50     # epochs between resumable fit checkpoints
 progress: true

@@ -1,18 +1,15 @@
-# The recipe of the shipped FNN (models/fnn/): the default anchored preset with more data, a larger
-# closed-loop validation set and a closed-loop cross-entropy search after the DAgger rounds.
+# The recipe of the shipped FNN (models/fnn/): the default `sensed` preset (the grown FNN from Table 2 on
+# the obstacle memory, imitating the sensed-map teacher) with more teacher data, more DAgger rounds and a
+# larger closed-loop validation set.
 # train-fnn --config configs/train_fnn_shipped.yaml
-preset: anchored
+preset: sensed
 seed: 0
 env: {}
-train_fields: 60
+train_fields: 80
 include_paper_field: false
-dagger_rounds: 2
-dagger_fields: 30
+dagger_rounds: 5
+dagger_fields: 40
 validation_fields: 100
-test_fields: 50
+test_fields: 0
 checkpoint_every: 50
-search_generations: 8
-search_population: 12
-search_fields: 40
-search_sigma: 0.1
 progress: false

@@ -28,6 +28,9 @@ from ugv_avoid.evaluation import make_env
 from ugv_avoid.io import write_bytes, write_json
 
 COLUMNS = ("observations", "previous_deg", "labels_deg", "seeds", "steps")
+#: Who labels: the planner with the true map (`ugv_gym.expert`), or the sensed-map teacher that knows only
+#: what the robot's readings returned (`ugv_gym.sensed_expert`).
+TEACHERS = ("true_map", "sensed")
 
 
 @dataclass
@@ -121,8 +124,8 @@ def _reset(env, seed: int):
 
 
 def collect_expert(seeds: Iterable[int], env_overrides: dict[str, Any] | None = None, dart_noise_deg: float = 0.0,
-                   noise_seed: int = 0, progress: bool = True) -> Dataset:
-    """Roll the expert out on `seeds` (-1 = the paper field) and record (observation, expert TG) pairs.
+                   noise_seed: int = 0, progress: bool = True, teacher: str = "true_map") -> Dataset:
+    """Roll the teacher out on `seeds` (-1 = the paper field) and record (observation, teacher TG) pairs.
 
     Args:
         seeds: scenario seeds, e.g. `ugv_avoid.seeds.take(seeds.TRAIN, 60)`.
@@ -130,11 +133,10 @@ def collect_expert(seeds: Iterable[int], env_overrides: dict[str, Any] | None = 
         dart_noise_deg: standard deviation of Gaussian noise added to the executed deflection [deg].
         noise_seed: seeds the DART noise (one generator per episode, from (noise_seed, seed)).
         progress: show a progress bar.
+        teacher: "true_map" (the planning expert) or "sensed" (the sensed-map teacher).
     """
-    from ugv_gym.expert import ExpertController
-
     env = make_env({"scenario": "random", **(env_overrides or {})})
-    expert = ExpertController(env)
+    expert = make_teacher(teacher, env)
     max_turn = env.unwrapped.config.max_turn_deg
     parts = []
     seeds = list(seeds)
@@ -158,19 +160,33 @@ def collect_expert(seeds: Iterable[int], env_overrides: dict[str, Any] | None = 
     return Dataset.concatenate(parts)
 
 
-def collect_on_policy(controller, seeds: Iterable[int], env_overrides: dict[str, Any] | None = None,
-                      progress: bool = True, description: str = "DAgger data") -> tuple[Dataset, list[str]]:
-    """DAgger: `controller` (anything with the common `predict()`) drives; the expert, replanned from each
-    visited pose, labels every state. Returns the dataset and each episode's outcome.
+def make_teacher(teacher: str, env):
+    """The labelling controller `teacher` (see `TEACHERS`) bound to `env`."""
+    if teacher == "true_map":
+        from ugv_gym.expert import ExpertController
 
-    States from which no route exists any more (the body squeezed into a pocket) get no label and end the
-    episode, as they teach nothing the expert can show.
+        return ExpertController(env)
+    if teacher == "sensed":
+        from ugv_gym.sensed_expert import SensedExpertController
+
+        return SensedExpertController(env)
+    raise ValueError(f"teacher: expected one of {list(TEACHERS)}, got {teacher!r}")
+
+
+def collect_on_policy(controller, seeds: Iterable[int], env_overrides: dict[str, Any] | None = None,
+                      progress: bool = True, description: str = "DAgger data", teacher: str = "true_map") -> tuple[Dataset, list[str]]:
+    """DAgger: `controller` (anything with the common `predict()`) drives; the teacher labels every state
+    it visits. Returns the dataset and each episode's outcome.
+
+    The true-map expert replans from each visited pose; states from which no route exists any more (the
+    body squeezed into a pocket) get no label and end the episode, as they teach nothing it can show. The
+    sensed-map teacher collects the readings of the run the controller drives, so it knows exactly what
+    the robot has sensed, and labels every state.
     """
-    from ugv_gym.expert import ExpertController
     from ugv_gym.planner import PlanningError
 
     env = make_env({"scenario": "random", **(env_overrides or {})})
-    expert = ExpertController(env)
+    expert = make_teacher(teacher, env)
     max_turn = env.unwrapped.config.max_turn_deg
     parts, outcomes = [], []
     for seed in tqdm(list(seeds), desc=description, unit="field", disable=not progress):
@@ -181,7 +197,7 @@ def collect_on_policy(controller, seeds: Iterable[int], env_overrides: dict[str,
         while not (terminated or truncated):
             inner = env.unwrapped
             try:
-                label = expert.deflection_deg(inner.layout, inner.world.pose)
+                label = expert.deflection_deg() if teacher == "sensed" else expert.deflection_deg(inner.layout, inner.world.pose)
             except PlanningError:
                 break
             rows.append((obs, previous, label, step))

@@ -28,7 +28,7 @@ import csv
 import json
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -44,7 +44,7 @@ from ugv_gym.config import ConfigError, check_choice, to_dict
 from ugv_gym.env import load_env_config
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "train_fnn.yaml"
-MODELS = ("behaviour", "paper", "paper_per_rule")
+MODELS = ("grid", "behaviour", "paper", "paper_per_rule")
 # Parameters of the behaviour design that training leaves alone: the bearing sets (the geometry of the
 # goal's direction), the steepness of the side choice (what makes it decisive) and the straight-on output.
 BEHAVIOUR_FROZEN = ("theta_L", "theta_LF", "theta_FR", "theta_RF", "theta_R", "theta_width", "side_steepness", "out_straight")
@@ -61,6 +61,8 @@ class Recipe:
     dart_noise_deg: float
     closed_loop_selection: bool
     anchor_weight: float
+    teacher: str = "true_map"
+    observation: str = "standard"
 
 
 PRESETS = {
@@ -68,6 +70,9 @@ PRESETS = {
     "adam": Recipe("paper", "adam", {}, 0, 0.0, False, 0.0),
     "dagger": Recipe("paper_per_rule", "adam", {}, 2, 0.0, False, 0.0),
     "anchored": Recipe("behaviour", "adam", {"learning_rate": 0.02, "epochs": 300, "patience": 100}, 3, 10.0, True, 1e-3),
+    # The shipped `fnn`: the grown FNN from Table 2 on the obstacle memory, imitating the sensed-map teacher.
+    "sensed": Recipe("grid", "adam", {"learning_rate": 0.3, "epochs": 60, "batch_size": 512, "patience": 10},
+                     3, 10.0, True, 0.0, teacher="sensed", observation="memory"),
 }
 
 
@@ -88,7 +93,7 @@ class TrainFNNConfig:
         dagger_rounds: DAgger rounds after the expert data.
         dagger_fields: fields the model drives per DAgger round (next seeds of TRAIN).
         validation_fields: closed-loop selection fields (from seeds.VALIDATION).
-        test_fields: fields of the final short evaluation (from seeds.TEST, held out).
+        test_fields: fields of the final short evaluation (from seeds.TEST, held out; 0: none).
         epochs, learning_rate, anchor_weight: fit overrides.
         selection: "closed_loop" (keep the round that drives best on the validation fields) or
             "imitation" (keep the last round's fit, selected by imitation loss).
@@ -101,7 +106,7 @@ class TrainFNNConfig:
         progress: show progress bars.
     """
 
-    preset: str = "anchored"
+    preset: str = "sensed"
     model: str | None = None
     initial_model: str | None = None
     seed: int = 0
@@ -130,7 +135,9 @@ class TrainFNNConfig:
             check_choice("model", self.model, MODELS)
         if self.selection is not None:
             check_choice("selection", self.selection, ("closed_loop", "imitation"))
-        for name in ("train_fields", "dagger_fields", "validation_fields", "test_fields", "checkpoint_every",
+        if self.test_fields < 0:
+            raise ConfigError(f"test_fields: must be >= 0 (0: no held-out evaluation), got {self.test_fields}")
+        for name in ("train_fields", "dagger_fields", "validation_fields", "checkpoint_every",
                      "search_population", "search_fields"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name}: must be >= 1, got {getattr(self, name)}")
@@ -165,7 +172,7 @@ class TrainFNNConfig:
 
     @property
     def env_overrides(self) -> dict[str, Any]:
-        return {**self.env, "scenario": "random"}
+        return {"observation": self.recipe.observation, **self.env, "scenario": "random"}
 
     @property
     def recipe(self) -> Recipe:
@@ -186,6 +193,10 @@ class TrainFNNConfig:
 
 # --------------------------------------------------------------------------------------------- models
 def new_model(name: str):
+    if name == "grid":
+        from fnn_torch.grid_fnn import GridFNN
+
+        return GridFNN(3, dtype=torch.float64)
     if name == "behaviour":
         from fnn_torch.behaviour import BehaviourFusionFNN
 
@@ -238,12 +249,12 @@ class Run:
             if k == 0:
                 field_seeds = self.expert_seeds()
                 data = collect_expert(field_seeds, config.env_overrides, dart_noise_deg=config.resolved("dart_noise_deg"),
-                                      noise_seed=config.seed, progress=config.progress)
+                                      noise_seed=config.seed, progress=config.progress, teacher=config.recipe.teacher)
                 extra = {"kind": "expert", "dart_noise_deg": config.resolved("dart_noise_deg")}
             else:
                 field_seeds = self.dagger_seeds(k)
-                data, outcomes = collect_on_policy(model, field_seeds, config.env_overrides,
-                                                   progress=config.progress, description=f"DAgger round {k}")
+                data, outcomes = collect_on_policy(model, field_seeds, config.env_overrides, progress=config.progress,
+                                                   description=f"DAgger round {k}", teacher=config.recipe.teacher)
                 extra = {"kind": "dagger", "round": k, "driver_outcomes": outcomes}
             data.save(path, {"config": to_dict(config), "seeds": field_seeds, **extra})
             parts.append(data)
@@ -294,7 +305,7 @@ class Run:
         if config.closed_loop_selection and self.state["best"] is None:
             # The starting point (the design) is candidate 0, so training is only kept if it drives better.
             score = closed_loop(model, validation, config.env_overrides)
-            start = "design" if config.initial_model is None else "initial"
+            start = ("table2" if config.resolved_model == "grid" else "design") if config.initial_model is None else "initial"
             self.state["best"] = {"round": start, "success_rate": score["success_rate"], "collision_rate": score["collision_rate"]}
             self.state["candidates"] = [{"round": start, **score}]
             self.save_state()
@@ -403,6 +414,9 @@ class Run:
 
     def finish(self, model) -> dict[str, Any]:
         directory = self.directory
+        if hasattr(model, "recipe"):  # the checkpoint records how it was trained
+            model.recipe = {"train_fnn_config": to_dict(self.config), "recipe": asdict(self.config.recipe),
+                            "selected": self.state.get("best"), "candidates": self.state.get("candidates", [])}
         model.save(directory / "model.pt")
         table = model.to_table()
         write_text(directory / "parameters.txt", table + "\n")
@@ -413,6 +427,10 @@ class Run:
                                                                     for p in sorted((directory / "datasets").glob("round_*.npz"))]})
         write_selection(directory, self.state)
         plot_training_curve(directory, self.state)
+        if self.state.get("candidates"):
+            plot_learning_curve(directory / "learning_curve.png", self.state["candidates"])
+        if not self.config.test_fields:
+            return {}
         evaluation = self.evaluate(model)
         write_json(directory / "evaluation.json", evaluation)
         write_text(directory / "evaluation.md", evaluation_table(evaluation))
@@ -430,6 +448,8 @@ class Run:
                 "fuzzy controller (Table 2, centroid)": closed_loop(FuzzyController.from_table2(), test, self.config.env_overrides)}
         if memory_decay(model) is not None:
             rows["behaviour design (untrained)"] = closed_loop(new_model("behaviour"), test, self.config.env_overrides)
+        if self.config.resolved_model == "grid":
+            rows["same structure, Table 2 start (untrained)"] = closed_loop(new_model("grid"), test, self.config.env_overrides)
         return {"fields": f"seeds.TEST[0:{len(test)}]", "model": self.config.resolved_model, "preset": self.config.preset, "results": rows}
 
 
@@ -473,6 +493,31 @@ def plot_training_curve(directory: Path, state: dict[str, Any]) -> None:
     ax.grid(alpha=0.3)
     fig.tight_layout()
     with atomic_path(directory / "training_curve.png") as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+
+
+def plot_learning_curve(path: Path, candidates: list[dict[str, Any]]) -> None:
+    """Closed-loop validation success (and collisions) of each candidate: the start, each round, the search."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = [str(c["round"]) for c in candidates]
+    x = np.arange(len(candidates))
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(x, [100 * c["success_rate"] for c in candidates], "o-", label="success")
+    ax.plot(x, [100 * c["collision_rate"] for c in candidates], "s--", label="collision")
+    ax.set_xticks(x, ["start" if lab in ("table2", "design", "initial") else ("imitation" if lab == "0" else
+                      (f"DAgger {lab}" if lab.isdigit() else lab)) for lab in labels])
+    ax.set_ylabel(f"% of {candidates[0].get('episodes', '')} validation fields")
+    ax.set_ylim(0, 100)
+    ax.set_title("closed-loop success vs training stage")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)
 

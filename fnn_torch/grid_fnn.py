@@ -1,0 +1,228 @@
+"""The learned FNN: the paper's five layers grown where measurement asked, every number from Table 2.
+
+Same layers as :mod:`fnn_torch.fnn` (Eqs. 8-13: fuzzify, product AND over a full rule grid, normalise,
+weighted sum of singletons), with two changes of structure:
+
+* **sets per distance** (``distance_sets``): 2 (the paper's N, F) or 3 (N, M, F). The paper has no middle
+  set; M is stated from Table 2: a triangle (Eq. 10, half-width reading) centred halfway between N's and
+  F's centres, ``(c_i1 + c_i2) / 2`` = 50, with half-width half their distance, ``(c_i2 - c_i1) / 2`` = 40,
+  so it rises from N's centre and falls to F's. With 3 sets the grid has 3^5 x 5 = 1215 rules.
+* **per-rule consequents**: one output singleton per rule (Eq. 13's w_j indexed by rule), each starting at
+  the Table 2 output centre (w1..w5 = -80, -40, 0, 40, 80) of the label the 160-rule base gives the rule,
+  reading M as F (free: the principle steers into any direction not near).
+
+Everything else is Table 2 as printed: N/F centres c_i1 = 10, c_i2 = 90 and widths sigma_i = 80 for
+d1..d5, bearing centres -80 .. 80 and width 40. So the model at its start *is* the paper's FNN with a
+finer rule grid; every change from there is training's (`train-fnn`), and the checkpoint says so: it
+records the Table 2 origin (each parameter's initial value and the rule base's fingerprint) and the
+recipe that trained it.
+
+Inputs: (batch, 6) ``[d1..d5 cm, theta deg]`` (the env's ``observation="memory"`` puts the nearest remembered
+obstacle per sector in d1..d5; the model does not care where they come from). Output: (batch,) TG [deg].
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import yaml
+from torch import nn
+
+from fnn_torch import membership
+from fnn_torch.atomic import atomic_write_bytes, atomic_write_text
+from fnn_torch.parameters import FuzzyParameters
+from fnn_torch.policy import DeflectionPolicy
+from fnn_torch.rules import BEARING_LABELS, DEFLECTION_LABELS, RuleBase
+
+FORMAT = "fnn_torch.GridFNN/1"
+DISTANCE_SET_COUNTS = (2, 3)
+#: Labels of the distance sets, near to far.
+SET_LABELS = {2: ("N", "F"), 3: ("N", "M", "F")}
+_VECTOR_PARAMETERS = ("near_centre", "far_centre", "width", "mid_centre", "mid_width", "bearing_centre")
+
+
+def table2_values(distance_sets: int = 3, rule_base: RuleBase | None = None) -> dict[str, np.ndarray]:
+    """Every parameter's starting value by the rules of the module docstring, from Table 2 and the rule base."""
+    if distance_sets not in DISTANCE_SET_COUNTS:
+        raise ValueError(f"distance_sets: must be one of {DISTANCE_SET_COUNTS}, got {distance_sets!r}")
+    table2 = FuzzyParameters.table2()
+    rule_base = rule_base or RuleBase.load()
+    near, far = table2.near_centres, table2.far_centres
+    values = {"near_centre": near, "far_centre": far, "width": table2.distance_widths,
+              "bearing_centre": table2.bearing_centres, "bearing_width": np.array(table2.bearing_width)}
+    if distance_sets == 3:
+        values["mid_centre"] = (near + far) / 2.0
+        values["mid_width"] = (far - near) / 2.0
+    # The label of rule (s1..s5, k): the 160-rule base's, with M read as F.
+    labels = SET_LABELS[distance_sets]
+    grid = np.empty((distance_sets,) * 5 + (len(BEARING_LABELS),))
+    centres = table2.output_centres
+    for index in np.ndindex(grid.shape):
+        *sets, bearing = index
+        distances = ["N" if labels[s] == "N" else "F" for s in sets]
+        rule = rule_base.rule_for(distances, BEARING_LABELS[bearing])
+        grid[index] = centres[DEFLECTION_LABELS.index(rule.deflection)]
+    values["rule_outputs"] = grid
+    return values
+
+
+class GridFNN(nn.Module, DeflectionPolicy):
+    """The grown FNN (see the module docstring): (batch, 6) -> (batch,) TG [deg].
+
+    Args:
+        distance_sets: 2 (N, F) or 3 (N, M, F).
+        values: parameter values by name (default: the Table 2 start, `table2_values`).
+        dtype: parameter dtype.
+    """
+
+    def __init__(self, distance_sets: int = 3, values: Mapping[str, Any] | None = None, dtype: torch.dtype | None = None):
+        super().__init__()
+        start = table2_values(distance_sets)
+        if values is not None:
+            unknown = set(values) - set(start)
+            if unknown:
+                raise ValueError(f"GridFNN: unknown parameters {sorted(unknown)}; expected {sorted(start)}")
+            for name, value in values.items():
+                if np.shape(value) != np.shape(start[name]):
+                    raise ValueError(f"GridFNN: {name} must have shape {np.shape(start[name])}, got {np.shape(value)}")
+            start.update(values)
+        self.distance_sets = distance_sets
+        dtype = torch.get_default_dtype() if dtype is None else dtype
+        self._names = tuple(start)
+        for name, value in start.items():
+            self.register_parameter(name, nn.Parameter(torch.tensor(np.array(value, dtype=float), dtype=dtype)))
+        self.origin: dict[str, Any] = {"parameters": "table2", "rule_base_sha256": RuleBase.load().fingerprint,
+                                       "rules": "per-rule singletons from the 160-rule base's labels, M read as F"}
+        self.recipe: dict[str, Any] = {}
+
+    # ----------------------------------------------------------------- the function
+    def memberships(self, distances, bearing, p: Mapping[str, Any]):
+        """(batch, 5, sets) distance degrees and (batch, 5) bearing degrees (torch or numpy)."""
+        x = membership.distance_to_domain(distances)
+        near = membership.near_shoulder(x, p["near_centre"], p["width"])
+        far = membership.far_shoulder(x, p["far_centre"], p["width"])
+        sets = [near]
+        if self.distance_sets == 3:
+            sets.append(membership.triangle(x, p["mid_centre"], p["mid_width"]))
+        sets.append(far)
+        stack = torch.stack if isinstance(x, torch.Tensor) else np.stack
+        theta = membership.bearing_to_domain(bearing)
+        bearing_degrees = membership.triangle(theta[:, None], p["bearing_centre"], p["bearing_width"])
+        return stack(sets, -1), bearing_degrees
+
+    def _evaluate(self, inputs, p: Mapping[str, Any]):
+        """Eqs. 11-13 over the full grid, contracted one input at a time (no (batch, rules) array)."""
+        mu, beta = self.memberships(inputs[:, :5], inputs[:, 5], p)
+        sets = self.distance_sets
+        batch = inputs.shape[0]
+        outputs = p["rule_outputs"].reshape(-1, len(BEARING_LABELS))
+        table = beta @ outputs.T  # (batch, sets^5): sum over the bearing sets first
+        for i in range(4, -1, -1):  # d5 is the least significant index of the grid
+            table = (table.reshape(batch, -1, sets) * mu[:, i, None, :]).sum(-1)
+        numerator = table.reshape(batch)
+        denominator = mu.sum(-1).prod(-1) * beta.sum(-1)
+        safe = denominator + (denominator == 0)
+        return numerator / safe
+
+    def forward(self, inputs: torch.Tensor) -> torch.Tensor:
+        if inputs.ndim != 2 or inputs.shape[1] != 6:
+            raise ValueError(f"inputs must have shape (batch, 6) = [d1..d5 cm, theta deg], got {tuple(inputs.shape)}")
+        return self._evaluate(inputs.to(self.width.dtype), dict(self.named_parameters()))
+
+    def deflection_deg(self, observations: np.ndarray) -> np.ndarray:
+        """(n, 6) checked observations -> (n,) TG [deg], in numpy (a control step costs microseconds).
+
+        The numpy copy of the parameters is refreshed whenever a parameter changed (torch counts in-place
+        changes per tensor), so training and the control loop never disagree.
+        """
+        versions = tuple(p._version for p in self.parameters()) + tuple(id(p) for p in self.parameters())
+        if self._numpy_versions != versions:
+            self._numpy_values = {name: value.detach().cpu().double().numpy() for name, value in self.named_parameters()}
+            self._numpy_versions = versions
+        return self._evaluate(np.asarray(observations, dtype=float), self._numpy_values)
+
+    _numpy_versions: tuple | None = None
+    _numpy_values: dict | None = None
+
+    # ----------------------------------------------------------------- reading it
+    def values(self) -> dict[str, np.ndarray]:
+        return {name: self._parameters[name].detach().cpu().numpy().copy() for name in self._names}
+
+    def extra_repr(self) -> str:
+        rules = self.distance_sets**5 * len(BEARING_LABELS)
+        count = sum(p.numel() for p in self.parameters())
+        return f"distance_sets={self.distance_sets} ({'/'.join(SET_LABELS[self.distance_sets])}), rules={rules}, parameters={count}"
+
+    def to_table(self) -> str:
+        """Membership parameters per input (Table 3 layout, two decimals) and a summary of the rule outputs."""
+        v = self.values()
+        lines = ["input  c_N     c_F     sigma   " + ("c_M     sigma_M" if self.distance_sets == 3 else "")]
+        for i in range(5):
+            row = f"d{i + 1}     {v['near_centre'][i]:6.2f}  {v['far_centre'][i]:6.2f}  {v['width'][i]:6.2f}"
+            if self.distance_sets == 3:
+                row += f"  {v['mid_centre'][i]:6.2f}  {v['mid_width'][i]:6.2f}"
+            lines.append(row)
+        lines.append("theta  " + "  ".join(f"{c:7.2f}" for c in v["bearing_centre"]) + f"   sigma6 {float(v['bearing_width']):.2f}")
+        outputs = v["rule_outputs"].ravel()
+        start = table2_values(self.distance_sets)["rule_outputs"].ravel()
+        lines.append(f"rule outputs [deg]: {outputs.size} singletons, range {outputs.min():.1f} .. {outputs.max():.1f}, "
+                     f"mean |change| from Table 2 {np.abs(outputs - start).mean():.2f}")
+        return "\n".join(lines)
+
+    # ----------------------------------------------------------------- persistence
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the checkpoint (torch, tensors and plain data only) and its readable YAML twin, atomically.
+
+        The checkpoint holds the parameters, the Table 2 origin (every parameter's starting value, the rule
+        base's fingerprint) and the training recipe (`self.recipe`, set by train-fnn).
+        """
+        path = Path(path)
+        if path.suffix == ".yaml":
+            raise ValueError(f"{path}: give the checkpoint path (e.g. model.pt); the .yaml twin is written beside it")
+        start = {name: torch.tensor(np.array(value)) for name, value in table2_values(self.distance_sets).items()}
+        checkpoint = {"format": FORMAT, "distance_sets": self.distance_sets,
+                      "state_dict": {k: v.detach().cpu().clone() for k, v in self.state_dict().items()},
+                      "origin": {**self.origin, "initial_values": start}, "recipe": self.recipe}
+        buffer = io.BytesIO()
+        torch.save(checkpoint, buffer)
+        values = self.values()
+        document = {"format": FORMAT, "distance_sets": self.distance_sets, "origin": self.origin, "recipe": self.recipe,
+                    "parameters": {name: values[name].tolist() for name in self._names if name != "rule_outputs"},
+                    "rule_outputs_deg": values["rule_outputs"].reshape(-1, len(BEARING_LABELS)).round(4).tolist()}
+        yaml_path = path.with_suffix(".yaml")
+        atomic_write_text(yaml_path, "# GridFNN parameters; load() reads the torch checkpoint beside this file.\n"
+                          "# rule_outputs_deg: one row per distance-set combination (d1 most significant), columns L, LF, FR, RF, R.\n"
+                          + yaml.safe_dump(document, sort_keys=False, width=120))
+        atomic_write_bytes(path, buffer.getvalue())
+        return yaml_path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "GridFNN":
+        """Read a checkpoint written by :meth:`save` (``torch.load(weights_only=True)``: data, never code).
+
+        Raises:
+            ValueError: not such a checkpoint, or parameters that do not fit.
+        """
+        path = Path(path)
+        try:
+            checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as error:  # torch raises many types for a corrupt file
+            raise ValueError(f"{path}: not a readable checkpoint ({type(error).__name__}: {error})") from None
+        if not isinstance(checkpoint, Mapping) or checkpoint.get("format") != FORMAT:
+            raise ValueError(f"{path}: not a {FORMAT} checkpoint")
+        state = checkpoint["state_dict"]
+        some = next(iter(state.values()))
+        try:
+            model = cls(int(checkpoint["distance_sets"]), {k: v.numpy() for k, v in state.items()}, dtype=some.dtype)
+        except ValueError as error:
+            raise ValueError(f"{path}: {error}") from None
+        origin = dict(checkpoint.get("origin", {}))
+        origin.pop("initial_values", None)
+        model.origin, model.recipe = origin, dict(checkpoint.get("recipe", {}))
+        return model
