@@ -79,9 +79,12 @@ class GridFNN(nn.Module, DeflectionPolicy):
         distance_sets: 2 (N, F) or 3 (N, M, F).
         values: parameter values by name (default: the Table 2 start, `table2_values`).
         dtype: parameter dtype.
+        observation: the env observation the model reads, "memory" (default: d1..d5 from the obstacle memory)
+            or "standard"; evaluation loops build the env with it (`ugv_avoid.evaluation.observation_of`).
     """
 
-    def __init__(self, distance_sets: int = 3, values: Mapping[str, Any] | None = None, dtype: torch.dtype | None = None):
+    def __init__(self, distance_sets: int = 3, values: Mapping[str, Any] | None = None, dtype: torch.dtype | None = None,
+                 observation: str = "memory"):
         super().__init__()
         start = table2_values(distance_sets)
         if values is not None:
@@ -92,7 +95,10 @@ class GridFNN(nn.Module, DeflectionPolicy):
                 if np.shape(value) != np.shape(start[name]):
                     raise ValueError(f"GridFNN: {name} must have shape {np.shape(start[name])}, got {np.shape(value)}")
             start.update(values)
+        if observation not in ("memory", "standard"):
+            raise ValueError(f"GridFNN: observation must be 'memory' or 'standard', got {observation!r}")
         self.distance_sets = distance_sets
+        self.observation = observation
         dtype = torch.get_default_dtype() if dtype is None else dtype
         self._names = tuple(start)
         for name, value in start.items():
@@ -157,7 +163,8 @@ class GridFNN(nn.Module, DeflectionPolicy):
     def extra_repr(self) -> str:
         rules = self.distance_sets**5 * len(BEARING_LABELS)
         count = sum(p.numel() for p in self.parameters())
-        return f"distance_sets={self.distance_sets} ({'/'.join(SET_LABELS[self.distance_sets])}), rules={rules}, parameters={count}"
+        return (f"distance_sets={self.distance_sets} ({'/'.join(SET_LABELS[self.distance_sets])}), rules={rules}, "
+                f"parameters={count}, observation={self.observation}")
 
     def to_table(self) -> str:
         """Membership parameters per input (Table 3 layout, two decimals) and a summary of the rule outputs."""
@@ -186,13 +193,13 @@ class GridFNN(nn.Module, DeflectionPolicy):
         if path.suffix == ".yaml":
             raise ValueError(f"{path}: give the checkpoint path (e.g. model.pt); the .yaml twin is written beside it")
         start = {name: torch.tensor(np.array(value)) for name, value in table2_values(self.distance_sets).items()}
-        checkpoint = {"format": FORMAT, "distance_sets": self.distance_sets,
+        checkpoint = {"format": FORMAT, "distance_sets": self.distance_sets, "observation": self.observation,
                       "state_dict": {k: v.detach().cpu().clone() for k, v in self.state_dict().items()},
                       "origin": {**self.origin, "initial_values": start}, "recipe": self.recipe}
         buffer = io.BytesIO()
         torch.save(checkpoint, buffer)
         values = self.values()
-        document = {"format": FORMAT, "distance_sets": self.distance_sets, "origin": self.origin, "recipe": self.recipe,
+        document = {"format": FORMAT, "distance_sets": self.distance_sets, "observation": self.observation, "origin": self.origin, "recipe": self.recipe,
                     "parameters": {name: values[name].tolist() for name in self._names if name != "rule_outputs"},
                     "rule_outputs_deg": values["rule_outputs"].reshape(-1, len(BEARING_LABELS)).round(4).tolist()}
         yaml_path = path.with_suffix(".yaml")
@@ -219,7 +226,8 @@ class GridFNN(nn.Module, DeflectionPolicy):
         state = checkpoint["state_dict"]
         some = next(iter(state.values()))
         try:
-            model = cls(int(checkpoint["distance_sets"]), {k: v.numpy() for k, v in state.items()}, dtype=some.dtype)
+            model = cls(int(checkpoint["distance_sets"]), {k: v.numpy() for k, v in state.items()}, dtype=some.dtype,
+                        observation=str(checkpoint.get("observation", "memory")))
         except ValueError as error:
             raise ValueError(f"{path}: {error}") from None
         origin = dict(checkpoint.get("origin", {}))

@@ -49,7 +49,7 @@ import numpy as np
 from ugv_avoid import figures, seeds
 from ugv_avoid.cli import OneLineParser, UsageError, new_run_dir, run_cli
 from ugv_avoid.controllers import NAMES, SHIPPED, make_controller, parse_spec
-from ugv_avoid.evaluation import OUTCOMES, EpisodeResult, run_episode, summarize, wilson_interval
+from ugv_avoid.evaluation import OUTCOMES, EpisodeResult, observation_of, run_episode, summarize, wilson_interval
 from ugv_avoid.io import atomic_path, write_bytes, write_json, write_text
 from ugv_gym.config import suggest
 from ugv_gym.faults import check_fault_spec, fault_presets, resolve_faults
@@ -350,21 +350,23 @@ class EpisodeRunner:
         self._controllers: dict[tuple[str, str | None, str], Any] = {}
         self._shortest: dict[str, float] = {}
 
-    def env(self, scenario: Scenario, faults: FaultSetting):
-        key = (scenario.source, faults.spec)
+    def env(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard"):
+        key = (scenario.source, faults.spec, observation)
         if key not in self._envs:
             import gymnasium as gym
 
             import ugv_gym  # noqa: F401  (registers UGVAvoid-v0)
 
             kwargs = {} if faults.spec is None else {"faults": faults.spec}
-            self._envs[key] = gym.make("UGVAvoid-v0", scenario=scenario.source, **kwargs)
+            self._envs[key] = gym.make("UGVAvoid-v0", scenario=scenario.source, observation=observation, **kwargs)
         return self._envs[key]
 
     def controller(self, spec: str, scenario: Scenario, faults: FaultSetting):
+        """The controller `spec` and the env it reads (with the observation it was trained on)."""
         key = (scenario.source, faults.spec, spec)
         if key not in self._controllers:
-            self._controllers[key] = make_controller(spec, self.env(scenario, faults))
+            controller = make_controller(spec, self.env(scenario, faults))
+            self._controllers[key] = (controller, self.env(scenario, faults, observation_of(controller)))
         return self._controllers[key]
 
     def check_controllers(self, plan: Plan) -> None:
@@ -389,11 +391,10 @@ class EpisodeRunner:
 
     def run(self, task: Task) -> TaskResult:
         """Every controller of `task` for one episode on its scenario instance."""
-        env = self.env(task.scenario, task.faults)
         episodes = []
         layout = None
         for spec in task.controllers:
-            controller = self.controller(spec, task.scenario, task.faults)
+            controller, env = self.controller(spec, task.scenario, task.faults)
             try:
                 result = run_episode(env, controller, seed=task.seed, name=spec, record_trace=True)
             except Exception as err:

@@ -5,7 +5,8 @@
 | `fuzzy` | the paper's Mamdani fuzzy controller, Table 2, centroid defuzzification |
 | `fnn-table2` | the paper's FNN, untrained (Table 2): same rules, weighted-average defuzzifier |
 | `fnn-paper` | the paper's 26-parameter FNN trained by the paper's procedure (shipped) |
-| `fnn` / `fnn:PATH` | the best trained FNN (shipped: the behaviour-fusion FNN) or any FNN checkpoint |
+| `fnn` / `fnn:PATH` | the shipped learned FNN (the grown FNN from Table 2, trained by DAgger against the sensed-map teacher, on the obstacle memory) or any FNN checkpoint |
+| `fnn-design` | the behaviour-fusion FNN: the hand design, tuned by anchored imitation (the comparison controller) |
 | `ppo` / `ppo:PATH` | the shipped PPO baseline, or a train-ppo run / model directory |
 | `expert` | the planner + pure-pursuit expert with the true map and pose (reference upper bound) |
 """
@@ -21,10 +22,11 @@ from ugv_gym.config import suggest
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 SHIPPED = {
     "fnn": MODELS_DIR / "fnn" / "model.pt",
+    "fnn-design": MODELS_DIR / "fnn_design" / "model.pt",
     "fnn-paper": MODELS_DIR / "fnn_paper" / "model.pt",
     "ppo": MODELS_DIR / "ppo",
 }
-NAMES = ("fuzzy", "fnn-table2", "fnn-paper", "fnn", "ppo", "expert")
+NAMES = ("fuzzy", "fnn-table2", "fnn-paper", "fnn", "fnn-design", "ppo", "expert")
 WITH_PATH = ("fnn", "ppo")
 
 
@@ -41,10 +43,12 @@ def parse_spec(spec: str) -> tuple[str, Path | None]:
 
 
 def load_fnn(path: str | Path):
-    """Load an FNN checkpoint of either kind (the paper's FNN or the behaviour-fusion FNN)."""
+    """Load an FNN checkpoint of any kind (the paper's FNN, the grown FNN or the behaviour-fusion FNN)."""
     from fnn_torch.behaviour import FORMAT as BEHAVIOUR_FORMAT
     from fnn_torch.behaviour import BehaviourFusionFNN
     from fnn_torch.fnn import FuzzyNeuralNetwork
+    from fnn_torch.grid_fnn import FORMAT as GRID_FORMAT
+    from fnn_torch.grid_fnn import GridFNN
 
     path = Path(path)
     if not path.is_file():
@@ -55,6 +59,8 @@ def load_fnn(path: str | Path):
         raise ValueError(f"{path}: not a readable FNN checkpoint ({type(error).__name__}: {error})") from None
     if isinstance(checkpoint, dict) and checkpoint.get("format") == BEHAVIOUR_FORMAT:
         return BehaviourFusionFNN.load(path)
+    if isinstance(checkpoint, dict) and checkpoint.get("format") == GRID_FORMAT:
+        return GridFNN.load(path)
     return FuzzyNeuralNetwork.load(path)
 
 
@@ -81,7 +87,7 @@ def make_controller(spec: str, env):
     target = path if path is not None else shipped
     if path is None and not shipped.exists():
         raise ValueError(f"shipped model {shipped} is missing; see README 'Reproducing the shipped models'")
-    if name in ("fnn", "fnn-paper"):
+    if name in ("fnn", "fnn-design", "fnn-paper"):
         return load_fnn(target)
     from ugv_avoid.ppo import PPOController
 

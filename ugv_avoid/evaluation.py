@@ -138,9 +138,16 @@ def run_episodes(env, controller: Controller, field_seeds: Iterable[int], name: 
     return [run_episode(env, controller, seed=seed, name=name) for seed in field_seeds]
 
 
+def observation_of(controller: Any) -> str:
+    """The env observation a controller reads: its `observation` attribute ("memory" for a model trained on
+    the obstacle memory), else "standard"."""
+    return getattr(controller, "observation", "standard")
+
+
 def closed_loop(controller: Controller, field_seeds: Iterable[int], env_overrides: dict[str, Any]) -> dict[str, float]:
-    """Success / collision / timeout rates of `controller` on the given fields (a fresh env, closed after)."""
-    env = make_env(env_overrides)
+    """Success / collision / timeout rates of `controller` on the given fields (a fresh env, closed after),
+    with the observation the controller reads (`observation_of`)."""
+    env = make_env({**env_overrides, "observation": observation_of(controller)})
     try:
         return summarize(run_episodes(env, controller, field_seeds))
     finally:

@@ -192,11 +192,11 @@ class TrainFNNConfig:
 
 
 # --------------------------------------------------------------------------------------------- models
-def new_model(name: str):
+def new_model(name: str, observation: str = "memory"):
     if name == "grid":
         from fnn_torch.grid_fnn import GridFNN
 
-        return GridFNN(3, dtype=torch.float64)
+        return GridFNN(3, dtype=torch.float64, observation=observation)
     if name == "behaviour":
         from fnn_torch.behaviour import BehaviourFusionFNN
 
@@ -293,7 +293,7 @@ class Run:
 
     def execute(self) -> dict[str, Any]:
         config = self.config
-        model = new_model(config.resolved_model)
+        model = new_model(config.resolved_model, config.env_overrides["observation"])
         design_values = {k: v.item() for k, v in model.named_parameters()} if config.resolved_model == "behaviour" else None
         if config.initial_model is not None:
             from fnn_torch.behaviour import BehaviourFusionFNN
@@ -449,7 +449,7 @@ class Run:
         if memory_decay(model) is not None:
             rows["behaviour design (untrained)"] = closed_loop(new_model("behaviour"), test, self.config.env_overrides)
         if self.config.resolved_model == "grid":
-            rows["same structure, Table 2 start (untrained)"] = closed_loop(new_model("grid"), test, self.config.env_overrides)
+            rows["same structure, Table 2 start (untrained)"] = closed_loop(new_model("grid", self.config.env_overrides["observation"]), test, self.config.env_overrides)
         return {"fields": f"seeds.TEST[0:{len(test)}]", "model": self.config.resolved_model, "preset": self.config.preset, "results": rows}
 
 

@@ -59,17 +59,40 @@ def test_corrupt_dataset_names_the_file(tmp_path):
 
 
 def test_tiny_end_to_end_run_writes_every_artefact(tmp_path, capsys):
+    """The default recipe end to end: sensed-map teacher data on the obstacle memory, a DAgger round labelled
+    by the sensed teacher, closed-loop selection from the Table 2 start, the learning curve, the checkpoint's
+    record of its origin and recipe."""
     assert train_fnn.main([*TINY, "--out", str(tmp_path)]) == 0
     run = run_dir_of(tmp_path)
-    for name in ("config.yaml", "dataset_summary.json", "training_curve.png", "parameters.txt", "model.pt", "model.yaml",
-                 "selection.csv", "evaluation.json", "evaluation.md", "datasets/round_0.npz", "datasets/round_1.npz"):
+    for name in ("config.yaml", "dataset_summary.json", "training_curve.png", "learning_curve.png", "parameters.txt",
+                 "model.pt", "model.yaml", "selection.csv", "evaluation.json", "evaluation.md", "datasets/round_0.npz",
+                 "datasets/round_1.npz"):
         assert (run / name).exists(), name
     evaluation = json.loads((run / "evaluation.json").read_text())
-    assert set(evaluation["results"]) >= {"trained FNN", "FNN, Table 2 (untrained)", "fuzzy controller (Table 2, centroid)"}
+    assert set(evaluation["results"]) >= {"trained FNN", "same structure, Table 2 start (untrained)", "FNN, Table 2 (untrained)",
+                                          "fuzzy controller (Table 2, centroid)"}
+    rounds = [json.loads((run / "datasets" / f"round_{k}.json").read_text()) for k in (0, 1)]
+    assert rounds[0]["config"]["preset"] == "sensed" and rounds[1]["kind"] == "dagger"
+    # The data were seen through the obstacle memory: some reading is smaller than what the sensors alone saw.
+    assert (run / "selection.csv").read_text().splitlines()[1].startswith("table2")
     model = load_fnn(run / "model.pt")
+    assert type(model).__name__ == "GridFNN" and model.observation == "memory"
+    assert model.recipe["recipe"]["teacher"] == "sensed" and model.recipe["train_fnn_config"]["train_fields"] == 3
+    assert [c["round"] for c in model.recipe["candidates"]] == ["table2", 0, 1]
+    checkpoint = torch.load(run / "model.pt", weights_only=True)
+    assert checkpoint["origin"]["parameters"] == "table2"
+    assert float(checkpoint["origin"]["initial_values"]["mid_centre"][0]) == 50.0
     action, _ = model.predict(np.array([50.0, 60.0, 70.0, 80.0, 90.0, 10.0]))
     assert action.shape == (1,) and -1.0 <= action[0] <= 1.0
-    assert "side_free_gain" in capsys.readouterr().out  # the learned parameters are printed
+    assert "c_M" in capsys.readouterr().out  # the learned parameters are printed
+
+
+def test_anchored_preset_still_trains_the_behaviour_design(tmp_path, capsys):
+    assert train_fnn.main([*TINY, "--set", "preset=anchored", "--set", "dagger_rounds=0", "--set", "test_fields=0",
+                           "--out", str(tmp_path)]) == 0
+    model = load_fnn(run_dir_of(tmp_path) / "model.pt")
+    assert type(model).__name__ == "BehaviourFusionFNN"
+    assert "side_free_gain" in capsys.readouterr().out
 
 
 def test_paper_preset_trains_the_26_parameter_fnn_and_prints_table3_layout(tmp_path, capsys):
@@ -107,9 +130,9 @@ def test_resume_after_ctrl_c_equals_an_uninterrupted_run(tmp_path, monkeypatch):
     assert interrupt.fired and not (run_dir_of(broken) / "model.pt").exists()
     monkeypatch.undo()
     assert train_fnn.main(["--resume", str(run_dir_of(broken))]) == 0
-    reference = torch.load(run_dir_of(whole) / "model.pt", weights_only=True)["values"]
-    resumed = torch.load(run_dir_of(broken) / "model.pt", weights_only=True)["values"]
-    assert reference == resumed
+    reference = torch.load(run_dir_of(whole) / "model.pt", weights_only=True)["state_dict"]
+    resumed = torch.load(run_dir_of(broken) / "model.pt", weights_only=True)["state_dict"]
+    assert reference.keys() == resumed.keys() and all(torch.equal(reference[k], resumed[k]) for k in reference)
     assert (run_dir_of(whole) / "selection.csv").read_text() == (run_dir_of(broken) / "selection.csv").read_text()
 
 

@@ -1,0 +1,73 @@
+"""The grown FNN: its Table 2 start, the paper's FNN as its 2-set case, checkpoints that record their origin."""
+
+import numpy as np
+import pytest
+import torch
+
+from fnn_torch.fnn import FuzzyNeuralNetwork
+from fnn_torch.grid_fnn import GridFNN, table2_values
+from fnn_torch.parameters import FuzzyParameters
+
+
+def random_inputs(count=400, seed=0):
+    rng = np.random.default_rng(seed)
+    return rng.uniform([-5, -5, -5, -5, -5, -150], [130, 130, 130, 130, 130, 150], (count, 6))
+
+
+def test_two_sets_at_the_table2_start_is_the_papers_per_rule_fnn():
+    x = random_inputs()
+    grid = GridFNN(2, dtype=torch.float64)
+    paper = FuzzyNeuralNetwork.from_table2(consequents="per_rule", dtype=torch.float64)
+    expected = paper(torch.as_tensor(x)).detach().numpy()
+    assert np.allclose(grid(torch.as_tensor(x)).detach().numpy(), expected, atol=1e-10)
+    assert np.allclose(grid.deflection_deg(x), expected, atol=1e-10)  # the numpy control-loop path
+
+
+def test_every_starting_value_follows_table2_by_a_stated_rule():
+    table2 = FuzzyParameters.table2()
+    values = table2_values(3)
+    assert np.array_equal(values["near_centre"], table2.near_centres) and np.array_equal(values["width"], table2.distance_widths)
+    assert np.array_equal(values["mid_centre"], (table2.near_centres + table2.far_centres) / 2)  # halfway: 50
+    assert np.array_equal(values["mid_width"], (table2.far_centres - table2.near_centres) / 2)  # 40
+    assert set(np.unique(values["rule_outputs"])) <= set(table2.output_centres)
+    model = GridFNN(3, dtype=torch.float64)
+    # All far: the rules of the all-F combination steer to the goal's bearing (linear between the set centres).
+    obs = np.array([[100, 100, 100, 100, 100, b] for b in (-80, -20, 0, 30, 80)], dtype=float)
+    assert np.allclose(model.deflection_deg(obs), obs[:, 5])
+
+
+def test_checkpoint_records_table2_origin_and_recipe_and_round_trips(tmp_path):
+    model = GridFNN(3, dtype=torch.float64)
+    with torch.no_grad():
+        model.rule_outputs += 1.5
+    model.recipe = {"preset": "sensed", "dagger_rounds": 3}
+    model.save(tmp_path / "m.pt")
+    checkpoint = torch.load(tmp_path / "m.pt", weights_only=True)
+    assert checkpoint["origin"]["parameters"] == "table2"
+    assert torch.equal(checkpoint["origin"]["initial_values"]["rule_outputs"], torch.as_tensor(table2_values(3)["rule_outputs"]))
+    assert checkpoint["recipe"] == {"preset": "sensed", "dagger_rounds": 3}
+    loaded = GridFNN.load(tmp_path / "m.pt")
+    x = random_inputs(50)
+    assert np.array_equal(loaded.deflection_deg(x), model.deflection_deg(x)) and loaded.recipe == model.recipe
+    assert "rule_outputs_deg" in (tmp_path / "m.yaml").read_text()
+
+
+def test_the_control_loop_sees_parameter_changes():
+    model = GridFNN(3, dtype=torch.float64)
+    x = random_inputs(5)
+    before = model.deflection_deg(x)
+    with torch.no_grad():
+        model.rule_outputs.mul_(0.5)
+    assert not np.allclose(model.deflection_deg(x), before)
+
+
+def test_bad_input_and_files(tmp_path):
+    with pytest.raises(ValueError, match="distance_sets"):
+        GridFNN(4)
+    with pytest.raises(ValueError, match="shape"):
+        GridFNN(3, values={"width": np.ones(3)})
+    (tmp_path / "bad.pt").write_bytes(b"junk")
+    with pytest.raises(ValueError, match="bad.pt: not a readable checkpoint"):
+        GridFNN.load(tmp_path / "bad.pt")
+    with pytest.raises(ValueError, match="observation"):
+        GridFNN(3, observation="camera")

@@ -1,0 +1,71 @@
+"""The sensed-map teacher: it knows only what the readings returned, reaches goals, and finds a way out."""
+
+import numpy as np
+import pytest
+
+from env_helpers import empty_layout
+from ugv_avoid.evaluation import make_env, run_episode
+from ugv_gym.sensed_expert import SensedExpertController
+
+WALL = {"type": "rectangle", "center": [2.0, 2.5], "size": [0.3, 1.4], "angle_deg": 0.0}
+HIDDEN = {"type": "circle", "center": [2.9, 2.5], "radius": 0.3}  # behind the wall, seen from the start
+
+
+def test_the_teacher_never_plans_around_an_obstacle_no_beam_has_returned():
+    """Two fields that differ only in an obstacle hidden behind another: until a beam returns the hidden
+    one, the readings are equal, so the teacher's decisions must be equal too."""
+    with_hidden = empty_layout(start=(0.6, 2.5, 0.0), goal=(4.5, 2.5), obstacles=[WALL, HIDDEN])
+    without = empty_layout(start=(0.6, 2.5, 0.0), goal=(4.5, 2.5), obstacles=[WALL])
+    env_a, env_b = make_env({"scenario": "random", "sensors": "ideal"}), make_env({"scenario": "random", "sensors": "ideal"})
+    teacher_a, teacher_b = SensedExpertController(env_a), SensedExpertController(env_b)
+    obs_a, _ = env_a.reset(seed=0, options={"layout": with_hidden})
+    obs_b, _ = env_b.reset(seed=0, options={"layout": without})
+    same_steps = 0
+    for _ in range(200):
+        if not np.array_equal(env_a.unwrapped.measurement.distances_cm, env_b.unwrapped.measurement.distances_cm):
+            break  # a beam has returned the hidden obstacle
+        action_a, _ = teacher_a.predict(obs_a)
+        action_b, _ = teacher_b.predict(obs_b)
+        assert np.array_equal(action_a, action_b)
+        assert np.array_equal(teacher_a.map.points, teacher_b.map.points)
+        same_steps += 1
+        obs_a, _, done_a, _, _ = env_a.step(action_a)
+        obs_b, _, done_b, _, _ = env_b.step(action_b)
+        assert not (done_a or done_b)
+    assert same_steps >= 10, "the hidden obstacle was seen at once: the test layout does not hide it"
+    hidden_centre = np.array(HIDDEN["center"])
+    assert not np.any(np.hypot(*(teacher_a.map.points - hidden_centre).T) < 0.35)  # nothing of it was in the map
+
+
+@pytest.mark.parametrize("sensors", ["ideal", "realistic"])
+def test_the_teacher_drives_around_what_it_senses_to_the_goal(sensors):
+    layout = empty_layout(start=(0.6, 2.5, 0.0), goal=(4.5, 2.5), obstacles=[WALL, HIDDEN])
+    env = make_env({"scenario": "random", "sensors": sensors})
+    teacher = SensedExpertController(env)
+    result = run_episode(env, teacher, seed=1, options={"layout": layout})
+    assert result.outcome == "success" and result.min_clearance_m > 0.05
+    assert len(teacher.map.points) > 20
+
+
+def test_a_robot_started_next_to_an_obstacle_finds_a_way_out():
+    """The robot's own cell inside the inflated zone of a hit it sees at once: the graded cost and the safety
+    filter lead it out instead of leaving it stuck."""
+    layout = empty_layout(start=(1.0, 2.5, 0.0), goal=(4.5, 2.5), obstacles=[{"type": "circle", "center": [1.0, 2.78], "radius": 0.1}])
+    env = make_env({"scenario": "random", "sensors": "ideal"})
+    result = run_episode(env, SensedExpertController(env), seed=0, options={"layout": layout})
+    assert result.outcome == "success"
+
+
+def test_odometry_pose_source_and_bad_input():
+    env = make_env({"scenario": "random", "sensors": "realistic"})
+    teacher = SensedExpertController(env, pose_source="odometry")
+    obs, _ = env.reset(seed=5)
+    for _ in range(5):
+        obs, *_ = env.step(teacher.predict(obs)[0])
+    teacher.observe()  # take in the last step (predict does so before deciding)
+    true, believed = env.unwrapped.world.pose, teacher.pose()
+    assert 0 < np.hypot(true.x - believed.x, true.y - believed.y) < 0.05  # compass noise, small drift
+    with pytest.raises(ValueError, match="pose_source"):
+        SensedExpertController(env, pose_source="gps")
+    with pytest.raises(ValueError, match="shape"):
+        teacher.predict(np.zeros((2, 6)))
