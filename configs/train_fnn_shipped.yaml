@@ -7,9 +7,9 @@ seed: 0
 env: {}
 train_fields: 80
 include_paper_field: false
-dagger_rounds: 5
-dagger_fields: 40
-validation_fields: 100
+dagger_rounds: 3
+dagger_fields: 30
+validation_fields: 60
 test_fields: 0
 checkpoint_every: 50
 progress: false

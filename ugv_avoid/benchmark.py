@@ -70,7 +70,7 @@ LAYOUT_SUFFIXES = (".yaml", ".yml", ".json")
 TRAJECTORY_RANDOM_PANELS = 6
 
 RESULT_COLUMNS = {
-    "controller": "the controller spec (fuzzy, fnn-table2, fnn-paper, fnn[:PATH], ppo[:PATH], expert)",
+    "controller": "the controller spec (fuzzy, fnn-table2, fnn-paper, fnn[:PATH], fnn-design, ppo[:PATH], expert, expert-sensed)",
     "scenario": "paper, random, or the layout file's stem",
     "faults": "the fault setting (a preset name or the fault file's stem; none without --faults)",
     "seed": "reset seed: picks a random field and every sensor-noise and fault draw",
@@ -474,6 +474,7 @@ def controller_summary(episodes: Sequence[BenchmarkEpisode]) -> dict[str, Any]:
         "median_min_clearance_m": float(np.median(clearances)),
         "mean_fraction_sensed_above_10cm": _mean(r.fraction_sensed_above_10cm for r in results),
         "mean_heading_changes": _mean(r.heading_changes for r in results),
+        "median_heading_changes": float(np.median([r.heading_changes for r in results])) if results else math.nan,
         "mean_total_abs_steering_deg": _mean(r.total_abs_steering_deg for r in results),
         "median_latency_us": float(np.nanmedian([r.median_latency_us for r in results])),
     })
@@ -536,7 +537,7 @@ def summary_markdown(summary: dict[str, Any]) -> str:
               "the mean share of steps whose smallest sensed distance exceeds 10 cm; heading changes count steps with "
               "|TG| > 10 deg; latency is the median decision time.", ""]
     header = ("| controller | episodes | success | collision | timeout | SPL | clearance min / mean [m] | sensed > 10 cm "
-              "| heading changes | steering [deg] | latency [us] |")
+              "| heading changes mean / median | steering [deg] | latency [us] |")
     for group in summary["groups"]:
         faults = "" if len(summary["faults"]) == 1 else f", faults: {group['faults']}"
         lines += [f"## {group['scenario']}{faults}", "", header, "|" + "---|" * 11]
@@ -545,7 +546,8 @@ def summary_markdown(summary: dict[str, Any]) -> str:
                 f"| {spec} | {s['episodes']} | {_percent(s['success_rate'], s['success_ci95'])} "
                 f"| {_percent(s['collision_rate'], s['collision_ci95'])} | {_percent(s['timeout_rate'], s['timeout_ci95'])} "
                 f"| {_number(s['mean_spl'], 3)} | {_number(s['min_clearance_m'], 3)} / {_number(s['mean_min_clearance_m'], 3)} "
-                f"| {_number(100 * s['mean_fraction_sensed_above_10cm'], 0)}% | {_number(s['mean_heading_changes'], 1)} "
+                f"| {_number(100 * s['mean_fraction_sensed_above_10cm'], 1)}% | {_number(s['mean_heading_changes'], 1)} / "
+                f"{_number(s['median_heading_changes'], 0)} "
                 f"| {_number(s['mean_total_abs_steering_deg'], 0)} | {_number(s['median_latency_us'], 0)} |")
         lines.append("")
     lines += ["## Figures", ""] + [f"![{name}]({name})" for name in summary["figures"]] + [""]

@@ -9,6 +9,7 @@
 | `fnn-design` | the behaviour-fusion FNN: the hand design, tuned by anchored imitation (the comparison controller) |
 | `ppo` / `ppo:PATH` | the shipped PPO baseline, or a train-ppo run / model directory |
 | `expert` | the planner + pure-pursuit expert with the true map and pose (reference upper bound) |
+| `expert-sensed` | the sensed-map teacher: plans only on what the robot's readings returned (the ceiling of this sensor suite) |
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ SHIPPED = {
     "fnn-paper": MODELS_DIR / "fnn_paper" / "model.pt",
     "ppo": MODELS_DIR / "ppo",
 }
-NAMES = ("fuzzy", "fnn-table2", "fnn-paper", "fnn", "fnn-design", "ppo", "expert")
+NAMES = ("fuzzy", "fnn-table2", "fnn-paper", "fnn", "fnn-design", "ppo", "expert", "expert-sensed")
 WITH_PATH = ("fnn", "ppo")
 
 
@@ -83,6 +84,10 @@ def make_controller(spec: str, env):
         from ugv_gym.expert import ExpertController
 
         return ExpertController(env)
+    if name == "expert-sensed":
+        from ugv_gym.sensed_expert import SensedExpertController
+
+        return SensedExpertController(env)
     shipped = SHIPPED[name]
     target = path if path is not None else shipped
     if path is None and not shipped.exists():
