@@ -171,15 +171,19 @@ def _epoch_generator(seed: int, epoch: int) -> torch.Generator:
     return torch.Generator().manual_seed(int(state))
 
 
-def loss_fn(predicted_deg: torch.Tensor, target_deg: torch.Tensor) -> torch.Tensor:
-    """The training loss: mean squared error of the deflections divided by 80 (action units)."""
-    return torch.mean((predicted_deg - target_deg) ** 2) / MAX_DEFLECTION_DEG**2
+def loss_fn(predicted_deg: torch.Tensor, target_deg: torch.Tensor, weights: torch.Tensor | None = None) -> torch.Tensor:
+    """The training loss: mean squared error of the deflections divided by 80 (action units), optionally
+    a weighted mean (``sum(w e^2) / sum(w)``)."""
+    squared = (predicted_deg - target_deg) ** 2
+    if weights is None:
+        return torch.mean(squared) / MAX_DEFLECTION_DEG**2
+    return (weights * squared).sum() / weights.sum() / MAX_DEFLECTION_DEG**2
 
 
 def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, preset: str = "adam", seed: int = 0,
         anchor: Mapping[str, torch.Tensor | float] | None = None, frozen: Iterable[str] = (),
         resume: FitState | None = None, callback: Callable[[FitState], None] | None = None,
-        callback_every: int = 100, progress: bool = True, **overrides) -> FitResult:
+        callback_every: int = 100, progress: bool = True, weights: torch.Tensor | None = None, **overrides) -> FitResult:
     """Fit ``model`` (inputs -> deflection [deg]) to ``targets_deg``; the model is updated in place.
 
     Args:
@@ -199,6 +203,7 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
             end (e.g. to write an atomic checkpoint).
         callback_every: epochs between callbacks.
         progress: show a tqdm progress bar.
+        weights: (n,) positive sample weights of the loss (training and validation); None = all 1.
         **overrides: fields of :class:`TrainingConfig` replacing the preset's.
 
     Returns:
@@ -225,6 +230,10 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
 
     dtype = next(iter(named.values())).dtype
     inputs, targets_deg = inputs.to(dtype), targets_deg.to(dtype)
+    if weights is not None:
+        if weights.shape != (len(inputs),) or not bool((weights > 0).all()):
+            raise ValueError(f"weights must be (n,) = ({len(inputs)},) and positive, got shape {tuple(weights.shape)}")
+        weights = weights.to(dtype)
     anchor = {name: torch.as_tensor(value, dtype=dtype).expand_as(named[name]) for name, value in anchor.items()}
     split = torch.randperm(len(inputs), generator=torch.Generator().manual_seed(seed))
     validation_size = int(round(config.validation_fraction * len(inputs)))
@@ -233,6 +242,8 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
         raise ValueError(f"no training samples left after a validation_fraction of {config.validation_fraction}")
     train_inputs, train_targets = inputs[train_index], targets_deg[train_index]
     validation_inputs, validation_targets = inputs[validation_index], targets_deg[validation_index]
+    train_weights = None if weights is None else weights[train_index]
+    validation_weights = None if weights is None else weights[validation_index]
 
     trainable = [parameter for name, parameter in named.items() if name not in frozen]
     # foreach: one fused call over the parameters instead of a Python loop (26 scalars: 3x faster steps).
@@ -263,14 +274,15 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
         while state.epoch < config.epochs:
             model.train()
             if batch_size >= len(train_inputs):
-                batches = [(train_inputs, train_targets)]  # full batch: no copy of the data per epoch
+                batches = [(train_inputs, train_targets, train_weights)]  # full batch: no copy of the data per epoch
             else:
                 order = torch.randperm(len(train_inputs), generator=_epoch_generator(seed, state.epoch))
-                batches = [(train_inputs[index], train_targets[index]) for index in order.split(batch_size)]
+                batches = [(train_inputs[index], train_targets[index], None if weights is None else train_weights[index])
+                           for index in order.split(batch_size)]
             weighted_loss = 0.0
-            for batch_inputs, batch_targets in batches:
+            for batch_inputs, batch_targets, batch_weights in batches:
                 optimizer.zero_grad(set_to_none=True)
-                data_loss = loss_fn(model(batch_inputs), batch_targets)
+                data_loss = loss_fn(model(batch_inputs), batch_targets, batch_weights)
                 (data_loss + anchor_penalty()).backward()
                 optimizer.step()
                 weighted_loss += data_loss.item() * len(batch_inputs)
@@ -281,7 +293,7 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
             if validation_size:
                 model.eval()
                 with torch.no_grad():
-                    monitored = loss_fn(model(validation_inputs), validation_targets).item()
+                    monitored = loss_fn(model(validation_inputs), validation_targets, validation_weights).item()
                 state.history["val_loss"].append(monitored)
             if monitored < state.best_loss:
                 state.best_loss, state.best_epoch, state.epochs_since_best = monitored, state.epoch, 0

@@ -271,8 +271,8 @@ def _run(argv: list[str] | None) -> int:
         # torch's reasons for refusing a checkpoint run over several lines; the CLI reports one.
         raise UsageError(" ".join(str(error).split())) from None
     if getattr(controller, "observation", "standard") != "standard":
-        raise UsageError(f"--controller {args.controller} observes the distance to the goal (extended observation), "
-                         "which a sensor log does not hold")
+        raise UsageError(f"--controller {args.controller} reads the {controller.observation!r} observation (the goal "
+                         "distance, or the obstacle memory), which replay does not reproduce from a sensor log")
     goal_heading = resolve_goal_heading(log, config, args.goal_heading)
     steps = replay(log, controller, config, goal_heading)
 

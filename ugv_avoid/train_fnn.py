@@ -63,6 +63,9 @@ class Recipe:
     anchor_weight: float
     teacher: str = "true_map"
     observation: str = "standard"
+    # Fit every round afresh from the model's start on all the data so far (DAgger's aggregate-and-refit),
+    # instead of warm-starting from the selected model: measured steadier from round to round.
+    fit_from_start: bool = False
 
 
 PRESETS = {
@@ -72,7 +75,7 @@ PRESETS = {
     "anchored": Recipe("behaviour", "adam", {"learning_rate": 0.02, "epochs": 300, "patience": 100}, 3, 10.0, True, 1e-3),
     # The shipped `fnn`: the grown FNN from Table 2 on the obstacle memory, imitating the sensed-map teacher.
     "sensed": Recipe("grid", "adam", {"learning_rate": 0.3, "epochs": 60, "batch_size": 512, "patience": 10},
-                     3, 10.0, True, 0.0, teacher="sensed", observation="memory"),
+                     3, 10.0, True, 0.0, teacher="sensed", observation="memory", fit_from_start=True),
 }
 
 
@@ -313,12 +316,15 @@ class Run:
         best_path = self.directory / "checkpoints" / "best_model.pt"
         if best_path.exists():
             selected_state = torch.load(best_path, map_location="cpu", weights_only=True)
+        start_state = {k: v.clone() for k, v in model.state_dict().items()}
         for round_index in range(rounds + 1):
             done = {r["round"] for r in self.state["rounds"]}
             if round_index in done:
                 continue
-            model.load_state_dict(selected_state)  # DAgger drives, and training warm-starts, with the selected model
+            model.load_state_dict(selected_state)  # DAgger drives (and training warm-starts) with the selected model
             data = self.dataset(round_index, model)
+            if config.recipe.fit_from_start:
+                model.load_state_dict(start_state)
             fitted = self.directory / "checkpoints" / f"fitted_round_{round_index}.pt"
             if fitted.exists():  # the fit finished before an interruption: do not train past its stop
                 saved = torch.load(fitted, map_location="cpu", weights_only=False)
