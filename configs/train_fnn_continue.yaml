@@ -1,7 +1,7 @@
-# Continue tuning the shipped FNN (models/fnn) with a longer closed-loop search on larger field sets:
+# Continue tuning fnn-design (models/fnn_design) with a longer closed-loop search on larger field sets:
 # train-fnn --config configs/train_fnn_continue.yaml
 preset: anchored
-initial_model: models/fnn/model.pt
+initial_model: models/fnn_design/model.pt
 seed: 1
 env: {}
 train_fields: 60

@@ -7,7 +7,7 @@ seed: 0
 env: {}
 train_fields: 80
 include_paper_field: false
-dagger_rounds: 3
+dagger_rounds: 5
 dagger_fields: 30
 validation_fields: 60
 test_fields: 0

@@ -87,6 +87,12 @@ class ObstacleMemory:
         self.odometry = Odometry(count)
         self._half_width = math.radians(self.config.sector_half_width_deg)
         self._rows = np.arange(count)[:, None]
+        # The beams' directions are evenly spaced (-90 .. 90 deg in the paper's sign, 45 deg apart).
+        angles = self.beams.angles_rad
+        self._first_angle, self._spacing = float(angles[0]), float((angles[-1] - angles[0]) / (len(angles) - 1))
+        if not np.allclose(np.diff(angles), self._spacing):
+            raise ValueError("ObstacleMemory: the sensor directions must be evenly spaced")
+        self._mount_x, self._mount_y = self.beams.mounts[:, 0], self.beams.mounts[:, 1]
         self._slots = np.arange(groups)[None, :]
 
     def reset(self, rows, start_xy: np.ndarray, compass_rad: np.ndarray) -> None:
@@ -122,15 +128,25 @@ class ObstacleMemory:
         return np.minimum(distance_cm, self.sector_distances_cm())
 
     def sector_distances_cm(self) -> np.ndarray:
-        """(n, 5) the nearest remembered hit per sector, from each sensor's mount [cm] (inf: none)."""
+        """(n, 5) the nearest remembered hit per sector, from each sensor's mount [cm] (inf: none).
+
+        Written for few numpy calls (a control step runs it once): the sensors' directions are 45 deg apart,
+        so a point's sector is its bearing rounded to the nearest sensor direction.
+        """
         config = self.config
-        fresh = self.steps[:, None] - self.stamps <= config.max_age_steps - 1
-        local = to_body(self.points, self.odometry.poses)  # (n, capacity, 2)
-        near = fresh & (np.hypot(local[..., 0], local[..., 1]) <= config.max_distance_m)
-        bearing = np.arctan2(local[..., 1], local[..., 0])  # counter-clockwise from the heading
-        # Angle to each sensor's direction, wrapped to [-pi, pi): (n, capacity, 5).
-        offset = (bearing[..., None] - self.beams.angles_rad + math.pi) % (2 * math.pi) - math.pi
-        in_sector = near[..., None] & (np.abs(offset) <= self._half_width)
-        gap = local[..., None, :] - self.beams.mounts  # (n, capacity, 5, 2)
-        distance = np.hypot(gap[..., 0], gap[..., 1]) * 100.0
-        return np.where(in_sector, distance, np.inf).min(axis=1)
+        poses = self.odometry.poses
+        cos, sin = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
+        dx, dy = self.points[..., 0] - poses[:, 0:1], self.points[..., 1] - poses[:, 1:2]
+        along, across = dx * cos + dy * sin, dy * cos - dx * sin  # body frame: x forward, y left
+        bearing = np.arctan2(across, along)  # counter-clockwise from the heading
+        first, spacing = self._first_angle, self._spacing
+        sector = np.rint((bearing - first) / spacing).astype(np.int64)
+        usable = (self.steps[:, None] - self.stamps <= config.max_age_steps - 1) & (sector >= 0) & (sector < len(self._mount_x))
+        usable &= along * along + across * across <= config.max_distance_m**2
+        sector = np.clip(sector, 0, len(self._mount_x) - 1)
+        usable &= np.abs(bearing - self.beams.angles_rad[sector]) <= self._half_width
+        distance = np.hypot(along - self._mount_x[sector], across - self._mount_y[sector]) * 100.0
+        nearest = np.full((len(poses), len(self._mount_x)), np.inf)
+        rows = np.broadcast_to(self._rows, sector.shape)
+        np.minimum.at(nearest, (rows[usable], sector[usable]), distance[usable])
+        return nearest
