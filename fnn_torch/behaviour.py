@@ -35,6 +35,7 @@ from torch import nn
 
 from fnn_torch import membership
 from fnn_torch.atomic import atomic_write_bytes, atomic_write_text
+from fnn_torch.checkpoint import read_checkpoint
 from fnn_torch.policy import MAX_DEFLECTION_DEG, as_observation_batch, deflection_to_action
 
 DESIGN_PATH = Path(__file__).resolve().parent.parent / "configs" / "fnn" / "behaviour.yaml"
@@ -388,12 +389,7 @@ class BehaviourFusionFNN(nn.Module):
             ValueError: not such a checkpoint, or parameters that do not fit the design.
         """
         path = Path(path)
-        try:
-            checkpoint = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as error:  # torch raises many types for a corrupt file
-            raise ValueError(f"{path}: not a readable checkpoint ({type(error).__name__}: {error})") from None
-        if not isinstance(checkpoint, Mapping) or checkpoint.get("format") != FORMAT:
-            raise ValueError(f"{path}: not a {FORMAT} checkpoint")
+        checkpoint = read_checkpoint(path, FORMAT)
         design = design if design is not None else BehaviourDesign.load()
         values = checkpoint["values"]
         expected = set(design.initial_values())

@@ -36,6 +36,7 @@ from torch import nn
 
 from fnn_torch import membership
 from fnn_torch.atomic import atomic_write_bytes, atomic_write_text
+from fnn_torch.checkpoint import read_checkpoint
 from fnn_torch.parameters import FuzzyParameters
 from fnn_torch.policy import DeflectionPolicy
 from fnn_torch.rules import BEARING_LABELS, DEFLECTION_LABELS, RuleBase
@@ -217,12 +218,7 @@ class GridFNN(nn.Module, DeflectionPolicy):
             ValueError: not such a checkpoint, or parameters that do not fit.
         """
         path = Path(path)
-        try:
-            checkpoint = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as error:  # torch raises many types for a corrupt file
-            raise ValueError(f"{path}: not a readable checkpoint ({type(error).__name__}: {error})") from None
-        if not isinstance(checkpoint, Mapping) or checkpoint.get("format") != FORMAT:
-            raise ValueError(f"{path}: not a {FORMAT} checkpoint")
+        checkpoint = read_checkpoint(path, FORMAT)
         state = checkpoint["state_dict"]
         some = next(iter(state.values()))
         try:

@@ -84,12 +84,6 @@ def to_world(points_body: np.ndarray, poses: np.ndarray) -> np.ndarray:
     return rotate(np.broadcast_to(points_body, (len(poses), *np.shape(points_body)[1:])), poses[:, 2]) + poses[:, None, :2]
 
 
-def to_body(points_world: np.ndarray, poses: np.ndarray) -> np.ndarray:
-    """(n, k, 2) world points and (n, 3) poses -> (n, k, 2) points in each pose's body frame [m]."""
-    poses = np.asarray(poses, dtype=float)
-    return rotate(points_world - poses[:, None, :2], -poses[:, 2])
-
-
 class Odometry:
     """Dead reckoning for n robots: the commanded step along the compass heading (see the module docstring).
 

@@ -30,7 +30,7 @@ import numpy as np
 
 from ugv_gym.config import ConfigError, check_positive, check_range
 from ugv_gym.geometry import RobotBody
-from ugv_gym.hits import BeamGeometry, Odometry, hit_mask, to_body, to_world
+from ugv_gym.hits import BeamGeometry, Odometry, hit_mask, to_world
 
 _NEVER = np.iinfo(np.int64).min // 2  # the stamp of an empty slot: older than any age limit
 
