@@ -51,7 +51,7 @@ from ugv_avoid.cli import OneLineParser, UsageError, new_run_dir, run_cli
 from ugv_avoid.controllers import NAMES, SHIPPED, make_controller, parse_spec
 from ugv_avoid.evaluation import OUTCOMES, EpisodeResult, run_episode, summarize, wilson_interval
 from ugv_avoid.io import atomic_path, write_bytes, write_json, write_text
-from ugv_gym.config import suggest
+from ugv_common.config import suggest
 from ugv_gym.faults import check_fault_spec, fault_presets, resolve_faults
 from ugv_gym.geometry import RobotBody
 from ugv_gym.layout import Layout

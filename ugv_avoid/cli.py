@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Sequence, TypeVar
 
-from ugv_gym.config import ConfigError, apply_overrides, from_dict, load_yaml
+from ugv_common.config import ConfigError, apply_overrides, from_dict, load_yaml
 
 T = TypeVar("T")
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import torch
 
-from ugv_gym.config import suggest
+from ugv_common.config import suggest
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 SHIPPED = {

@@ -40,7 +40,7 @@ from ugv_avoid.cli import UsageError, load_config, new_run_dir, run_cli, trainin
 from ugv_avoid.datasets import Dataset, collect_expert, collect_on_policy
 from ugv_avoid.evaluation import closed_loop
 from ugv_avoid.io import atomic_path, write_json, write_text, write_yaml
-from ugv_gym.config import ConfigError, check_choice, to_dict
+from ugv_common.config import ConfigError, check_choice, to_dict
 from ugv_gym.env import load_env_config
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "train_fnn.yaml"

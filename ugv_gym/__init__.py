@@ -5,7 +5,7 @@
 
 from gymnasium.envs.registration import register, registry
 
-from ugv_gym.config import ConfigError
+from ugv_common.config import ConfigError
 from ugv_gym.env import EnvConfig, RewardConfig, UGVAvoidEnv, load_env_config
 from ugv_gym.layout import Layout, LayoutError, load_layout
 from ugv_gym.scenarios import RandomFieldConfig, ScenarioError

@@ -10,7 +10,7 @@ from typing import Any, Mapping
 import gymnasium as gym
 import numpy as np
 
-from ugv_gym.config import CONFIG_DIR, ConfigError, check_choice, check_positive, check_range, from_dict, load_yaml, merge, to_dict
+from ugv_common.config import CONFIG_DIR, ConfigError, check_choice, check_positive, check_range, from_dict, load_yaml, merge, to_dict
 from ugv_gym.faults import FaultConfig, check_fault_spec, resolve_faults
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusionConfig
 from ugv_gym.geodesic import GeodesicField

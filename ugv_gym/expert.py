@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from ugv_gym.config import check_positive, check_range
+from ugv_common.config import check_positive, check_range
 from ugv_gym.kinematics import Pose, relative_bearing_deg
 from ugv_gym.layout import Layout
 from ugv_gym.planner import DEFAULT_CIRCLE_SEGMENTS, DEFAULT_MARGIN_M, Plan, RoutePlanner, body_straight_margin_m, check_circle_segments

@@ -31,7 +31,7 @@ from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
-from ugv_gym.config import CONFIG_DIR, ConfigError, check_choice, check_range, from_dict, load_yaml, suggest
+from ugv_common.config import CONFIG_DIR, ConfigError, check_choice, check_range, from_dict, load_yaml, suggest
 from ugv_gym.fusion import NO_ANSWER_CM
 
 FAULT_PRESET_DIR = CONFIG_DIR / "faults"

@@ -32,7 +32,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from ugv_gym.config import ConfigError, check_positive, check_range
+from ugv_common.config import ConfigError, check_positive, check_range
 
 FUSION_METHODS = ("adaptive", "paper")
 # Variances are floored here so that an exact (noise-free) sensor model still gives finite Eq. 4 weights.

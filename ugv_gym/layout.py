@@ -26,7 +26,7 @@ import numpy as np
 import shapely
 import yaml
 
-from ugv_gym.config import suggest
+from ugv_common.config import suggest
 from ugv_gym.geometry import Circle, ConvexPolygon, Obstacle, Rectangle, RobotBody, polygon_is_convex
 
 

@@ -67,7 +67,7 @@ from shapely.geometry.polygon import orient
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from ugv_gym.config import check_choice, check_positive, check_range
+from ugv_common.config import check_choice, check_positive, check_range
 from ugv_gym.geometry import Obstacle, RobotBody, core_and_radius
 from ugv_gym.layout import Layout
 

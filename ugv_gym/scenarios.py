@@ -16,7 +16,7 @@ from typing import Mapping
 import numpy as np
 import shapely
 
-from ugv_gym.config import CONFIG_DIR, ConfigError, check_positive, check_range, suggest
+from ugv_common.config import CONFIG_DIR, ConfigError, check_positive, check_range, suggest
 from ugv_gym.geometry import Circle, ConvexPolygon, Obstacle, Rectangle, RobotBody, core_and_radius
 from ugv_gym.layout import Layout, LayoutError, StartPose, load_layout
 

@@ -41,7 +41,7 @@ from typing import Any, TextIO
 import gymnasium as gym
 import numpy as np
 
-from ugv_gym.config import suggest, to_dict
+from ugv_common.config import suggest, to_dict
 from ugv_gym.sensors import SensorConfig
 
 LOG_FORMAT = "ugv-avoid sensor log v1"

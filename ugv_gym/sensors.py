@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from ugv_gym.config import ConfigError, check_choice, check_positive, check_range
+from ugv_common.config import ConfigError, check_choice, check_positive, check_range
 from ugv_gym.faults import FaultConfig, FaultInjector
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusion, AdaptiveFusionConfig, PaperFusion, RangeSensorModel
 from ugv_gym.geometry import RobotBody

@@ -10,7 +10,7 @@ import pytest
 from env_helpers import assert_identical, empty_layout, rollout
 
 import ugv_gym
-from ugv_gym.config import ConfigError
+from ugv_common.config import ConfigError
 
 
 def test_gymnasium_env_checker_passes_without_warnings():
@@ -254,7 +254,7 @@ def test_make_kwargs_override_and_unknown_keys_are_rejected():
 
 
 def test_config_presets_load_and_default_yaml_matches_dataclass():
-    from ugv_gym.config import CONFIG_DIR, load_yaml, to_dict
+    from ugv_common.config import CONFIG_DIR, load_yaml, to_dict
 
     assert load_yaml(CONFIG_DIR / "env" / "default.yaml") == to_dict(ugv_gym.EnvConfig())
     assert ugv_gym.load_env_config("random").scenario == "random"

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import yaml
 
-from ugv_gym.config import ConfigError
+from ugv_common.config import ConfigError
 from ugv_gym.faults import FaultConfig, FaultInjector, fault_presets, resolve_faults
 from ugv_gym.fusion import NO_ANSWER_CM
 from ugv_gym.geometry import Rectangle, RobotBody

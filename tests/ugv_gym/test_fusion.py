@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from ugv_gym.config import ConfigError
+from ugv_common.config import ConfigError
 from ugv_gym.fusion import (NO_ANSWER_CM, AdaptiveFusion, AdaptiveFusionConfig, PaperFusion, RangeSensorModel, eq2_fused_value,
                             eq3_fused_variance, eq4_weights, eq5_fused_variance, eq6_sample_mean, eq7_running_variance)
 from ugv_gym.geometry import Rectangle, RobotBody

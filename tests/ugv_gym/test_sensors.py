@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from env_helpers import empty_layout
 
-from ugv_gym.config import ConfigError
+from ugv_common.config import ConfigError
 from ugv_gym.env import EnvConfig
 from ugv_gym.geometry import Rectangle, RobotBody
 from ugv_gym.layout import Layout, StartPose
