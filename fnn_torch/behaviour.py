@@ -36,8 +36,9 @@ from torch import nn
 from fnn_torch import membership
 from fnn_torch.atomic import atomic_write_bytes, atomic_write_text
 from fnn_torch.policy import MAX_DEFLECTION_DEG, as_observation_batch, deflection_to_action
+from fnn_torch.settings import CONFIG_DIR
 
-DESIGN_PATH = Path(__file__).resolve().parent.parent / "configs" / "fnn" / "behaviour.yaml"
+DESIGN_PATH = CONFIG_DIR / "behaviour.yaml"
 FORMAT = "fnn_torch.BehaviourFusionFNN/1"
 DISTANCE_INPUTS = ("d1", "d2", "d3", "d4", "d5")
 BEARING_SETS = ("L", "LF", "FR", "RF", "R")

@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import difflib
 from collections.abc import Iterable
-from pathlib import Path
+from ugv_common.resources import config_path
 
-#: ``configs/fnn/`` of the repository: the rule table and the Table 2 / Table 3 presets.
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs" / "fnn"
+#: The shipped ``configs/fnn/``: the rule table, the Table 2 / Table 3 presets and the behaviour design.
+CONFIG_DIR = config_path("fnn")
 
 
 def _suggestion(value: str, choices: Iterable[str]) -> str:

@@ -17,8 +17,9 @@ from pathlib import Path
 import torch
 
 from ugv_common.config import suggest
+from ugv_common.resources import model_path
 
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
+MODELS_DIR = model_path()
 SHIPPED = {
     "fnn": MODELS_DIR / "fnn" / "model.pt",
     "fnn-paper": MODELS_DIR / "fnn_paper" / "model.pt",

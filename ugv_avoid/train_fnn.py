@@ -41,9 +41,10 @@ from ugv_avoid.datasets import Dataset, collect_expert, collect_on_policy
 from ugv_avoid.evaluation import closed_loop
 from ugv_avoid.io import atomic_path, write_json, write_text, write_yaml
 from ugv_common.config import ConfigError, check_choice, to_dict
+from ugv_common.resources import config_path
 from ugv_gym.env import load_env_config
 
-DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "train_fnn.yaml"
+DEFAULT_CONFIG = config_path("train_fnn.yaml")
 MODELS = ("behaviour", "paper", "paper_per_rule")
 # Parameters of the behaviour design that training leaves alone: the bearing sets (the geometry of the
 # goal's direction), the steepness of the side choice (what makes it decisive) and the straight-on output.

@@ -19,8 +19,6 @@ import yaml
 
 T = TypeVar("T")
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
-
 
 class ConfigError(ValueError):
     """A configuration key or value is invalid; the message names the key and the value."""

@@ -10,7 +10,8 @@ from typing import Any, Mapping
 import gymnasium as gym
 import numpy as np
 
-from ugv_common.config import CONFIG_DIR, ConfigError, check_choice, check_positive, check_range, from_dict, load_yaml, merge, to_dict
+from ugv_common.config import ConfigError, check_choice, check_positive, check_range, from_dict, load_yaml, merge, to_dict
+from ugv_common.resources import preset_file
 from ugv_gym.faults import FaultConfig, check_fault_spec, resolve_faults
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusionConfig
 from ugv_gym.geodesic import GeodesicField
@@ -158,13 +159,7 @@ def load_env_config(config: EnvConfig | Mapping[str, Any] | str | Path | None = 
     elif isinstance(config, Mapping):
         data = config
     else:
-        path = Path(config)
-        if path.suffix not in (".yaml", ".yml"):
-            path = CONFIG_DIR / "env" / f"{config}.yaml"
-            if not path.exists():
-                names = sorted(p.stem for p in (CONFIG_DIR / "env").glob("*.yaml"))
-                raise ConfigError(f"config: unknown env preset {str(config)!r}; presets: {names}")
-        data = load_yaml(path)
+        data = load_yaml(preset_file("config", config, "env", kind="env"))
     return from_dict(EnvConfig, merge(data, overrides))
 
 

@@ -31,10 +31,11 @@ from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
-from ugv_common.config import CONFIG_DIR, ConfigError, check_choice, check_range, from_dict, load_yaml, suggest
+from ugv_common.config import ConfigError, check_choice, check_range, from_dict, load_yaml, suggest
+from ugv_common.resources import config_path
 from ugv_gym.fusion import NO_ANSWER_CM
 
-FAULT_PRESET_DIR = CONFIG_DIR / "faults"
+FAULT_PRESET_DIR = config_path("faults")
 RANGE_FAULT_SENSORS = ("both", "ultrasonic", "infrared")
 ALL_GROUPS = (1, 2, 3, 4, 5)
 _FOREVER = np.iinfo(np.int64).max // 4

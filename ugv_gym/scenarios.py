@@ -16,11 +16,12 @@ from typing import Mapping
 import numpy as np
 import shapely
 
-from ugv_common.config import CONFIG_DIR, ConfigError, check_positive, check_range, suggest
+from ugv_common.config import ConfigError, check_positive, check_range, suggest
+from ugv_common.resources import config_path
 from ugv_gym.geometry import Circle, ConvexPolygon, Obstacle, Rectangle, RobotBody, core_and_radius
 from ugv_gym.layout import Layout, LayoutError, StartPose, load_layout
 
-PAPER_LAYOUT_PATH = CONFIG_DIR / "layouts" / "paper.yaml"
+PAPER_LAYOUT_PATH = config_path("layouts", "paper.yaml")
 SHAPES = ("circle", "rectangle", "polygon")
 # Coarse circle polygons are enough for the feasibility test: their chord error (< 3 mm at 0.6 m) is far
 # below the route margin.

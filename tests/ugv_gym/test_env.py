@@ -254,9 +254,10 @@ def test_make_kwargs_override_and_unknown_keys_are_rejected():
 
 
 def test_config_presets_load_and_default_yaml_matches_dataclass():
-    from ugv_common.config import CONFIG_DIR, load_yaml, to_dict
+    from ugv_common.config import load_yaml, to_dict
+    from ugv_common.resources import config_path
 
-    assert load_yaml(CONFIG_DIR / "env" / "default.yaml") == to_dict(ugv_gym.EnvConfig())
+    assert load_yaml(config_path("env", "default.yaml")) == to_dict(ugv_gym.EnvConfig())
     assert ugv_gym.load_env_config("random").scenario == "random"
     assert ugv_gym.load_env_config("heading").goal_mode == "heading"
     with pytest.raises(ConfigError, match="unknown env preset 'nope'"):
