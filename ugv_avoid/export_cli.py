@@ -78,7 +78,7 @@ def load_model(spec: str):
 def fusion_section(env_config: str, max_samples: int | None):
     """The C of the adaptive pair fusion with the sensor models and settings of `env_config`."""
     from fnn_torch.export import CSection
-    from ugv_gym.env import load_env_config
+    from ugv_gym.env_config import load_env_config
     from ugv_gym.fusion_c import pair_fusion_c
     from ugv_gym.sensors import RealisticSensors
 

@@ -50,7 +50,8 @@ from ugv_avoid.cli import OneLineParser, UsageError, run_cli
 from ugv_avoid.controllers import NAMES, make_controller, parse_spec
 from ugv_avoid.io import write_bytes, write_json, write_text
 from ugv_common.config import ConfigError, apply_overrides, to_dict
-from ugv_gym.env import OBS_DISTANCE_MAX_CM, EnvConfig, load_env_config
+from ugv_gym.env import OBS_DISTANCE_MAX_CM
+from ugv_gym.env_config import EnvConfig, load_env_config
 from ugv_gym.kinematics import relative_bearing_deg
 from ugv_gym.sensor_log import GROUPS, ON_MALFORMED, SENSOR_PREFIXES, SensorLog, derive_validity, read_sensor_log
 from ugv_gym.sensors import RealisticSensors

@@ -42,7 +42,7 @@ from ugv_avoid.evaluation import closed_loop
 from ugv_avoid.io import atomic_path, write_json, write_text, write_yaml
 from ugv_common.config import ConfigError, check_choice, to_dict
 from ugv_common.resources import config_path
-from ugv_gym.env import load_env_config
+from ugv_gym.env_config import load_env_config
 
 DEFAULT_CONFIG = config_path("train_fnn.yaml")
 MODELS = ("behaviour", "paper", "paper_per_rule")

@@ -28,7 +28,7 @@ from ugv_avoid.io import atomic_path, write_json, write_yaml
 from ugv_avoid.ppo import META_FILE, MODEL_FILE, NORMALIZER_FILE, OBSERVATIONS, PPOController, make_env, save_normalizer
 from ugv_common.config import ConfigError, check_choice, check_positive, to_dict
 from ugv_common.resources import config_path
-from ugv_gym.env import load_env_config
+from ugv_gym.env_config import load_env_config
 
 DEFAULT_CONFIG = config_path("ppo.yaml")
 

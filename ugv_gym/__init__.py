@@ -6,7 +6,8 @@
 from gymnasium.envs.registration import register, registry
 
 from ugv_common.config import ConfigError
-from ugv_gym.env import EnvConfig, RewardConfig, UGVAvoidEnv, load_env_config
+from ugv_gym.env import UGVAvoidEnv
+from ugv_gym.env_config import EnvConfig, RewardConfig, load_env_config
 from ugv_gym.layout import Layout, LayoutError, load_layout
 from ugv_gym.scenarios import RandomFieldConfig, ScenarioError
 

@@ -13,7 +13,7 @@ import pytest
 from fnn_torch.behaviour import BehaviourFusionFNN
 from ugv_avoid.controllers import make_controller
 from ugv_avoid.replay import REPLAY_COLUMNS, build_parser, main, replay
-from ugv_gym.env import load_env_config
+from ugv_gym.env_config import load_env_config
 from ugv_gym.sensor_log import COLUMNS, VALID_COLUMNS, SensorLogRecorder, derive_validity, read_sensor_log
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

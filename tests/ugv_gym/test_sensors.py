@@ -9,7 +9,7 @@ import pytest
 from env_helpers import empty_layout
 
 from ugv_common.config import ConfigError
-from ugv_gym.env import EnvConfig
+from ugv_gym.env_config import EnvConfig
 from ugv_gym.geometry import Rectangle, RobotBody
 from ugv_gym.layout import Layout, StartPose
 from ugv_gym.sensors import (Compass, CompassConfig, InfraredConfig, InfraredSensor, RealisticSensors, SensorConfig,
