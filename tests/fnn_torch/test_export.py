@@ -347,14 +347,14 @@ def test_export_refuses_what_it_cannot_write(monkeypatch, tmp_path):
 
 def test_traced_graph_is_checked_against_forward(monkeypatch):
     # If the tracer recorded an operation wrongly, the export must stop rather than write a wrong controller.
-    from fnn_torch import export
+    from fnn_torch.export import tracing
 
-    original = export._Graph.binary
+    original = tracing.Graph.binary
 
     def swapped(self, op, a, b):
         return original(self, "add" if op == "sub" else op, a, b)
 
-    monkeypatch.setattr(export._Graph, "binary", swapped)
+    monkeypatch.setattr(tracing.Graph, "binary", swapped)
     with pytest.raises(ValueError, match="traced graph differs from the model"):
         export_c(BehaviourFusionFNN())
 

@@ -1,0 +1,69 @@
+"""What every export format says about a model: its kind, its inputs and output with units, its fingerprint.
+
+The C banner, the ONNX metadata and the YAML header all take these from here, so the three formats
+describe a model in the same words and name it by the same sha256.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+
+from fnn_torch.behaviour import BehaviourFusionFNN
+from fnn_torch.fnn import FuzzyNeuralNetwork
+
+#: Version of the export formats, written into every file.
+FORMAT = "fnn_torch.export/1"
+INPUT_DESCRIPTIONS = (
+    ("d1", "cm", "left sensor group (-90 deg)"),
+    ("d2", "cm", "left-front sensor group (-45 deg)"),
+    ("d3", "cm", "front sensor group (0 deg)"),
+    ("d4", "cm", "right-front sensor group (+45 deg)"),
+    ("d5", "cm", "right sensor group (+90 deg)"),
+    ("theta", "deg", "bearing of the goal relative to the heading, negative = to the left"),
+)
+MEMORY_INPUT = ("m", "deg", "steering memory: m_k = decay m_(k-1) + (1 - decay) TG_(k-1), 0 at the start")
+OUTPUT_DESCRIPTION = ("TG", "deg", "deflection: turn in place by TG, negative = left (counter-clockwise)")
+
+
+def check_model(model) -> None:
+    if not isinstance(model, (FuzzyNeuralNetwork, BehaviourFusionFNN)):
+        raise ValueError(f"export: expected a FuzzyNeuralNetwork or BehaviourFusionFNN, got {type(model).__name__}")
+
+
+def has_memory(model) -> bool:
+    """Whether the model takes its steering memory as a seventh input (the behaviour FNN)."""
+    return isinstance(model, BehaviourFusionFNN)
+
+
+def input_count(model) -> int:
+    """Inputs of the exported function: 6, or 7 with the steering memory."""
+    return 7 if has_memory(model) else 6
+
+
+def model_fingerprint(model) -> str:
+    """sha256 (hex) of what the export depends on: kind, options, every parameter bit, the rules."""
+    check_model(model)
+    if isinstance(model, FuzzyNeuralNetwork):
+        content = {"model": "FuzzyNeuralNetwork", "options": model.options(),
+                   "rule_base_sha256": model.rule_base.fingerprint,
+                   "parameters": {name: float(value).hex() for name, value in model.parameter_values().items()},
+                   "rule_outputs": [float(v).hex() for v in model.rule_output_values().detach().double().tolist()]}
+    else:
+        design = model.design
+        content = {"model": "BehaviourFusionFNN",
+                   "parameters": {name: float(value).hex() for name, value in model.values().items()},
+                   "groups": design.groups, "memory_decay": float(design.memory_decay).hex(),
+                   "shapes": {f"{group}_{label}": spec[0] for (group, label), spec in design.memberships.items()},
+                   "behaviours": [[b.name, [str(lit) for lit in b.activation], [str(rule) for rule in b.rules]]
+                                  for b in design.behaviours]}
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode("utf-8")).hexdigest()
+
+
+def describe(model) -> str:
+    if isinstance(model, FuzzyNeuralNetwork):
+        return (f"FuzzyNeuralNetwork (the paper's FNN, Eqs. 8-13): {len(model.rule_base)} rules, consequents="
+                f"{model.consequents}, triangle={model.triangle}, distance_unit={model.distance_unit}")
+    rules = sum(len(b.rules) for b in model.design.behaviours)
+    return (f"BehaviourFusionFNN: behaviours {', '.join(b.name for b in model.design.behaviours)}; {rules} rules, "
+            f"{len(model.values())} parameters")
