@@ -1,0 +1,182 @@
+"""Running the plan: one episode per (task, controller), in this process or in worker processes.
+
+One episode is one (fault setting, scenario, seed, controller); the seed alone fixes the field and every
+sensor-noise and fault draw, so a result does not depend on which process runs it or in which order.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+from dataclasses import dataclass, replace
+from typing import Any
+
+from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task
+from ugv_avoid.cli import UsageError
+from ugv_avoid.controllers import make_controller
+from ugv_avoid.evaluation import EpisodeResult, run_episode
+from ugv_gym.layout import Layout
+from ugv_gym.planner import PlanningError, shortest_path_length
+
+RESULT_COLUMNS = {
+    "controller": "the controller spec (fuzzy, fnn-table2, fnn-paper, fnn[:PATH], ppo[:PATH], expert)",
+    "scenario": "paper, random, or the layout file's stem",
+    "faults": "the fault setting (a preset name or the fault file's stem; none without --faults)",
+    "seed": "reset seed: picks a random field and every sensor-noise and fault draw",
+    "outcome": "success, collision or timeout",
+    "steps": "control steps",
+    "time_s": "simulated time [s]",
+    "path_length_m": "distance the body centre travelled [m]",
+    "shortest_path_m": "the planner's shortest safe route to the goal disc [m] (nan: none found)",
+    "spl": "success x shortest_path_m / max(path_length_m, shortest_path_m)",
+    "min_clearance_m": "smallest exact body-to-obstacle distance [m]",
+    "fraction_sensed_above_10cm": "share of steps whose minimum sensed distance exceeds 10 cm",
+    "heading_changes": "steps with |TG| > 10 deg (the paper's smoothness count)",
+    "total_abs_steering_deg": "sum of |TG| [deg]",
+    "median_latency_us": "median wall time of one controller decision [us]",
+}
+CSV_COLUMNS = tuple(RESULT_COLUMNS)
+# Wall time: the one column that differs between two runs of the same command.
+WALL_TIME_COLUMNS = ("median_latency_us",)
+
+
+@dataclass
+class BenchmarkEpisode:
+    """One episode's result with the benchmark's additions (the fault setting, the planner's length, SPL)."""
+
+    result: EpisodeResult
+    faults: str
+    shortest_path_m: float
+    spl: float
+
+    def row(self) -> dict[str, Any]:
+        values = {**self.result.row(), "faults": self.faults, "shortest_path_m": self.shortest_path_m, "spl": self.spl}
+        return {column: values[column] for column in CSV_COLUMNS}
+
+
+@dataclass
+class TaskResult:
+    index: int
+    layout: Layout
+    episodes: list[BenchmarkEpisode]
+
+
+def spl(success: bool, path_length_m: float, shortest_path_m: float) -> float:
+    """Success weighted by path length (Anderson et al. 2018): success x shortest / max(path, shortest)."""
+    if not math.isfinite(shortest_path_m):
+        return math.nan
+    if not success:
+        return 0.0
+    return shortest_path_m / max(path_length_m, shortest_path_m)
+
+
+class EpisodeRunner:
+    """Runs tasks; keeps one env per (scenario, fault setting) and one controller per env and spec.
+
+    Reusing envs and controllers across episodes is safe for reproducibility: `reset(seed=...)` replaces
+    the env's generator and rebuilds its world and sensor state, and every controller is either stateless
+    or (the expert) replans at `episode_start`.
+    """
+
+    def __init__(self):
+        self._envs: dict[tuple[str, str | None], Any] = {}
+        self._controllers: dict[tuple[str, str | None, str], Any] = {}
+        self._shortest: dict[str, float] = {}
+
+    def env(self, scenario: Scenario, faults: FaultSetting):
+        key = (scenario.source, faults.spec)
+        if key not in self._envs:
+            import gymnasium as gym
+
+            import ugv_gym  # noqa: F401  (registers UGVAvoid-v0)
+
+            kwargs = {} if faults.spec is None else {"faults": faults.spec}
+            self._envs[key] = gym.make("UGVAvoid-v0", scenario=scenario.source, **kwargs)
+        return self._envs[key]
+
+    def controller(self, spec: str, scenario: Scenario, faults: FaultSetting):
+        key = (scenario.source, faults.spec, spec)
+        if key not in self._controllers:
+            self._controllers[key] = make_controller(spec, self.env(scenario, faults))
+        return self._controllers[key]
+
+    def check_controllers(self, plan: Plan) -> None:
+        """Build every controller once now, so that a bad model fails in one line before any episode runs."""
+        for spec in plan.controllers:
+            try:
+                self.controller(spec, plan.scenarios[0], plan.faults[0])
+            except ValueError as err:
+                raise UsageError(f"--controllers: {spec}: {err}") from None
+
+    def shortest_path_m(self, env, scenario: Scenario, seed: int) -> float:
+        # A fixed scenario has one layout whatever the seed: plan it once.
+        key = f"{scenario.source}#{seed}" if scenario.is_random else scenario.source
+        if key not in self._shortest:
+            unwrapped = env.unwrapped
+            try:
+                length = shortest_path_length(unwrapped.layout, unwrapped.body, goal_radius_m=unwrapped.config.goal_radius_m)
+            except PlanningError:
+                length = math.nan
+            self._shortest[key] = length
+        return self._shortest[key]
+
+    def run(self, task: Task) -> TaskResult:
+        """Every controller of `task` for one episode on its scenario instance."""
+        env = self.env(task.scenario, task.faults)
+        episodes = []
+        layout = None
+        for spec in task.controllers:
+            controller = self.controller(spec, task.scenario, task.faults)
+            try:
+                result = run_episode(env, controller, seed=task.seed, name=spec, record_trace=True)
+            except Exception as err:
+                # Not a user error: say which episode failed, and keep the traceback.
+                raise RuntimeError(f"{spec} on {task.scenario.label} seed {task.seed} (faults {task.faults.label}): "
+                                   f"{type(err).__name__}: {err}") from err
+            layout = env.unwrapped.layout
+            shortest = self.shortest_path_m(env, task.scenario, task.seed)
+            result = replace(result, scenario=task.scenario.label)
+            episodes.append(BenchmarkEpisode(result, task.faults.label, shortest,
+                                             spl(result.outcome == "success", result.path_length_m, shortest)))
+        return TaskResult(task.index, layout, episodes)
+
+
+_WORKER_RUNNER: EpisodeRunner | None = None
+
+
+def _init_worker() -> None:
+    global _WORKER_RUNNER
+    import torch
+
+    # One process per core already: torch's own threads would only compete for the same cores.
+    torch.set_num_threads(1)
+    _WORKER_RUNNER = EpisodeRunner()
+
+
+def _run_task(task: Task) -> TaskResult:
+    return _WORKER_RUNNER.run(task)
+
+
+def run_plan(plan: Plan, runner: EpisodeRunner, progress: bool = True) -> list[TaskResult]:
+    """Run every task (in `plan.workers` processes when > 1) and return the results in task order."""
+    from tqdm.auto import tqdm
+
+    tasks = plan.tasks()
+    bar = tqdm(total=len(tasks) * len(plan.controllers), desc=PROG, unit="episode", disable=not progress, dynamic_ncols=True)
+    results: list[TaskResult] = []
+    try:
+        workers = min(plan.workers, len(tasks))
+        if workers <= 1:
+            for task in tasks:
+                results.append(runner.run(task))
+                bar.update(len(task.controllers))
+        else:
+            # spawn, not fork: forking a process that has started torch's threads can deadlock.
+            context = multiprocessing.get_context("spawn")
+            with context.Pool(workers, initializer=_init_worker) as pool:
+                for result in pool.imap_unordered(_run_task, tasks):
+                    results.append(result)
+                    bar.update(len(result.episodes))
+    finally:
+        bar.close()
+    return sorted(results, key=lambda r: r.index)

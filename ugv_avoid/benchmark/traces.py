@@ -1,0 +1,52 @@
+"""traces.npz: the per-step traces of every episode, and reading them back."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from ugv_avoid.benchmark.runner import TaskResult
+from ugv_avoid.io import atomic_path
+from ugv_gym.layout import Layout
+
+TRACE_FIELDS = ("pose", "sensed", "action", "clearance")
+
+
+def write_traces(path: Path, task_results: Sequence[TaskResult]) -> None:
+    """traces.npz (see the module docstring for its keys), written atomically."""
+    arrays: dict[str, np.ndarray] = {}
+    keys: dict[str, list] = {"controller": [], "scenario": [], "faults": [], "seed": [], "layout_index": []}
+    row = 0
+    for k, task in enumerate(task_results):
+        arrays[f"layout/{k}"] = np.array(json.dumps(task.layout.to_dict()))
+        for episode in task.episodes:
+            for field in TRACE_FIELDS:
+                arrays[f"episode/{row}/{field}"] = episode.result.trace[field]
+            keys["controller"].append(episode.result.controller)
+            keys["scenario"].append(episode.result.scenario)
+            keys["faults"].append(episode.faults)
+            keys["seed"].append(episode.result.seed)
+            keys["layout_index"].append(k)
+            row += 1
+    for name, values in keys.items():
+        arrays[name] = np.array(values, dtype=np.int64) if name in ("seed", "layout_index") else np.array(values, dtype=str)
+    with atomic_path(path) as tmp, open(tmp, "wb") as handle:
+        np.savez_compressed(handle, **arrays)
+
+
+def load_traces(path: str | Path) -> list[dict[str, Any]]:
+    """Read traces.npz back: per results.csv row, its keys, its Layout and its trace arrays."""
+    with np.load(path) as data:
+        layouts = {}
+        episodes = []
+        for i, k in enumerate(data["layout_index"]):
+            if int(k) not in layouts:
+                layouts[int(k)] = Layout.from_dict(json.loads(str(data[f"layout/{k}"])), source=f"{path}: layout/{k}")
+            episode = {name: data[name][i].item() for name in ("controller", "scenario", "faults", "seed")}
+            episode["layout"] = layouts[int(k)]
+            episode.update({field: data[f"episode/{i}/{field}"] for field in TRACE_FIELDS})
+            episodes.append(episode)
+    return episodes
