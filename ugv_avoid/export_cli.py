@@ -80,7 +80,7 @@ def fusion_section(env_config: str, max_samples: int | None):
     from fnn_torch.export import CSection
     from ugv_gym.env_config import load_env_config
     from ugv_gym.fusion_c import pair_fusion_c
-    from ugv_gym.sensors import RealisticSensors
+    from ugv_gym.sensing import make_fusion
 
     config = load_env_config(env_config)
     if config.fusion != "adaptive":
@@ -91,10 +91,7 @@ def fusion_section(env_config: str, max_samples: int | None):
     elif max_samples < config.samples_per_step:
         raise UsageError(f"--max-samples {max_samples} is below the env config's samples_per_step "
                          f"{config.samples_per_step}")
-    # The fusion exactly as the env builds it (UGVAvoidEnv._make_sensors), so the C gets the same models.
-    fusion = RealisticSensors(config.body, config.sensor_models, config.samples_per_step, "adaptive",
-                              config.adaptive_fusion).fusion
-    header, source = pair_fusion_c(fusion, max_samples)
+    header, source = pair_fusion_c(make_fusion(config), max_samples)
     return CSection(f"adaptive fusion of one ultrasonic + infrared pair (ugv_fuse_pair; env config {Path(env_config).name})",
                     header, source)
 

@@ -54,7 +54,7 @@ from ugv_gym.env import OBS_DISTANCE_MAX_CM
 from ugv_gym.env_config import EnvConfig, load_env_config
 from ugv_gym.kinematics import relative_bearing_deg
 from ugv_gym.sensor_log import GROUPS, ON_MALFORMED, SENSOR_PREFIXES, SensorLog, derive_validity, read_sensor_log
-from ugv_gym.sensors import RealisticSensors
+from ugv_gym.sensing import make_fusion
 
 PROG = "ugv-replay"
 #: Columns of replay.csv, in order (the module docstring says what each holds).
@@ -102,9 +102,7 @@ def replay_fusion(config: EnvConfig):
     """A fresh fusion of the kind and settings the env builds for `config` (its state starts empty)."""
     if config.sensors != "realistic":
         raise UsageError("the env config has sensors='ideal', which fuse nothing; a log replays through sensors='realistic'")
-    # The env's own construction (UGVAvoidEnv._make_sensors) minus the faults: the log holds them already.
-    return RealisticSensors(config.body, config.sensor_models, config.samples_per_step, config.fusion,
-                            config.adaptive_fusion).fusion
+    return make_fusion(config)
 
 
 def resolve_goal_heading(log: SensorLog, config: EnvConfig, goal_heading_deg: float | None) -> float | None:

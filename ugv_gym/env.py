@@ -10,13 +10,13 @@ import gymnasium as gym
 import numpy as np
 
 from ugv_gym.env_config import EnvConfig, RewardConfig, load_env_config
-from ugv_gym.faults import resolve_faults
 from ugv_gym.geodesic import GeodesicField
 from ugv_gym.geometry import ClearanceField
 from ugv_gym.kinematics import Pose, relative_bearing_deg, wrap_angle_deg
 from ugv_gym.layout import Layout
 from ugv_gym.scenarios import random_layout, resolve_layout
-from ugv_gym.sensors import IdealSensors, Measurement, RealisticSensors
+from ugv_gym.sensing import make_sensors
+from ugv_gym.sensors import Measurement
 from ugv_gym.world import World
 
 # Re-exported: the config lived here before it got its own module (ugv_gym.env_config).
@@ -111,7 +111,7 @@ class UGVAvoidEnv(gym.Env):
         self.body = self.config.body
         # A fixed scenario is read (and checked) once; the layout file itself is never written.
         self.fixed_layout = None if self.config.scenario == "random" else resolve_layout(self.config.scenario, self.body)
-        self.sensors = self._make_sensors()
+        self.sensors = make_sensors(self.config)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2 if self.config.step_length_action else 1,), np.float32)
         low = np.array([0.0] * 5 + [-OBS_BEARING_MAX_DEG], dtype=np.float32)
         high = np.array([OBS_DISTANCE_MAX_CM] * 5 + [OBS_BEARING_MAX_DEG], dtype=np.float32)
@@ -200,13 +200,6 @@ class UGVAvoidEnv(gym.Env):
         return observation, float(sum(reward_terms.values())), terminated, False, info
 
     # -- helpers --------------------------------------------------------------------------------------
-    def _make_sensors(self) -> IdealSensors | RealisticSensors:
-        cfg = self.config
-        if cfg.sensors == "ideal":
-            return IdealSensors(self.body, cfg.ideal_max_range_m)
-        return RealisticSensors(self.body, cfg.sensor_models, cfg.samples_per_step, cfg.fusion, cfg.adaptive_fusion,
-                                resolve_faults(cfg.faults))
-
     @staticmethod
     def _action_fractions(action, size: int) -> list[float]:
         """The action's components clipped to [-1, 1]; a wrong size or a non-finite value raises ValueError."""
