@@ -38,7 +38,7 @@ from scipy import ndimage
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from ugv_gym.config import check_choice, check_positive
+from ugv_common.config import check_choice, check_positive
 from ugv_gym.hits import Odometry
 from ugv_gym.kinematics import Pose, relative_bearing_deg
 from ugv_gym.sensed_map import SensedMap
