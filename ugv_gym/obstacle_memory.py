@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ugv_gym.config import ConfigError, check_positive, check_range
+from ugv_common.config import ConfigError, check_positive, check_range
 from ugv_gym.geometry import RobotBody
 from ugv_gym.hits import BeamGeometry, Odometry, hit_mask, to_world
 

@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from ugv_gym.config import check_positive, check_range
+from ugv_common.config import check_positive, check_range
 from ugv_gym.hits import BeamGeometry, hit_mask
 from ugv_gym.geometry import RobotBody
 

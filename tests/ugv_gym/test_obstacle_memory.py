@@ -7,7 +7,7 @@ import pytest
 
 from env_helpers import empty_layout
 from ugv_avoid.evaluation import make_env
-from ugv_gym.config import ConfigError
+from ugv_common.config import ConfigError
 from ugv_gym.geometry import RobotBody
 from ugv_gym.obstacle_memory import ObstacleMemory, ObstacleMemoryConfig
 
