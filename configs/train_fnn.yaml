@@ -5,9 +5,10 @@
 preset: sensed
 seed: 0
 env: {}                  # UGVAvoid-v0 settings (EnvConfig keys); scenario is always random
-train_fields: 40         # teacher-rollout fields (seeds.TRAIN)
+train_fields: 30         # teacher-rollout fields (seeds.TRAIN)
 include_paper_field: false
-dagger_fields: 20        # fields per DAgger round (next seeds of TRAIN)
+dagger_rounds: 2         # DAgger rounds after the teacher data (the preset's 3 would not fit 10 minutes)
+dagger_fields: 15        # fields per DAgger round (next seeds of TRAIN)
 validation_fields: 30    # closed-loop selection (seeds.VALIDATION)
 test_fields: 30          # short held-out evaluation (seeds.TEST; 0: none)
 checkpoint_every: 50     # epochs between resumable fit checkpoints

@@ -1,4 +1,4 @@
-"""train-fnn: fit an FNN by imitating the planning expert, optionally with DAgger and closed-loop selection.
+"""train-fnn: fit an FNN by imitating a planning teacher, optionally with DAgger and closed-loop selection.
 
     train-fnn --config configs/train_fnn.yaml [--set key=value ...] [--out DIR] [--resume DIR]
 
@@ -6,18 +6,21 @@ Presets (`preset=`), each a documented recipe:
 
 | preset | model | data | fit | selection |
 |---|---|---|---|---|
+| `sensed` (default) | the grown FNN (`GridFNN`, 3 sets per distance, per-rule singletons) from Table 2, on the obstacle memory | sensed-map teacher runs with DART noise + DAgger rounds labelled by the sensed-map teacher | Adam in batches, refitted from the Table 2 start each round | closed-loop success on validation fields |
 | `paper` | the paper's 26-parameter FNN from Table 2 | expert paths | full-batch gradient descent, lr 0.001, stop at loss 0.001 or 3000 epochs | the final parameters |
 | `adam` | the paper's FNN (or `model=paper_per_rule`) | expert paths | Adam, 20% validation split, early stopping | best validation loss |
 | `dagger` | the per-rule-consequent FNN (160 singletons) | expert paths + DAgger rounds | as `adam` | best validation loss |
-| `anchored` (default) | the behaviour-fusion FNN from its written design | expert paths with DART noise + DAgger rounds | Adam anchored to the design, structural parameters frozen | closed-loop success on validation fields |
+| `anchored` | the behaviour-fusion FNN from its written design | expert paths with DART noise + DAgger rounds | Adam anchored to the design, structural parameters frozen | closed-loop success on validation fields |
 
-Why the default is better than the paper's recipe: expert paths hold almost no avoiding turns, so plain
-squared-error imitation learns "drive straight" (DESIGN.md 7); the behaviour design carries the avoidance,
-the anchor keeps training from unlearning it, DAgger shows the expert's answer on the states the model
-itself reaches, and only closed-loop success (never imitation loss) decides which parameters are kept.
+Why the default differs from the paper's recipe: the true-map expert's labels depend on obstacles the five
+beams have not seen, so squared-error imitation averages contradictory labels and learns "drive straight";
+the sensed-map teacher knows only what the readings returned and the learner sees the obstacle memory, so
+both know nearly the same; DAgger shows the teacher's answer on the states the model itself reaches, and
+only closed-loop success (never imitation loss) decides which candidate is kept. The `anchored` preset is
+how `fnn-design` (the behaviour-fusion hand design) was tuned.
 
 Seeds: training data from `seeds.TRAIN`, selection on `seeds.VALIDATION`, the final short evaluation on
-`seeds.TEST` (held out; the benchmark uses the same range). The run directory holds config.yaml,
+`seeds.TEST` (held out; the benchmark uses the same range; `test_fields=0` skips it). The run directory holds config.yaml,
 datasets/, dataset_summary.json, training_curve.png, parameters.txt (the Table 3 layout), model.pt (+ its
 .yaml twin), selection.csv, evaluation.json / evaluation.md and checkpoints/ (resumable state).
 """
