@@ -136,13 +136,13 @@ def fusion_inputs(directory: Path) -> None:
 
     rng = np.random.default_rng(1)
     ultrasonic, infrared = UltrasonicSensor(UltrasonicConfig(), 1), InfraredSensor(InfraredConfig(), 1)
-    ultrasonic.reset(rng)
-    infrared.reset(rng)
+    ultrasonic.reset([rng])
+    infrared.reset([rng])
     readings, valid = np.zeros((64, 2, 5), np.float32), np.zeros((64, 2, 5), np.uint8)
     for step, distance in enumerate(np.linspace(5.0, 150.0, 64)):
-        us, us_valid = ultrasonic.sample([float(distance)], [True], 5, rng)
-        ir, ir_valid = infrared.sample([float(distance)], 5, rng)
-        readings[step], valid[step] = [us[0], ir[0]], [us_valid[0], ir_valid[0]]
+        us, us_valid = ultrasonic.sample(np.array([[distance]]), np.array([[True]]), 5, [rng])
+        ir, ir_valid = infrared.sample(np.array([[distance]]), 5, [rng])
+        readings[step], valid[step] = [us[0, 0], ir[0, 0]], [us_valid[0, 0], ir_valid[0, 0]]
     readings.tofile(directory / "fusion.bin")
     valid.tofile(directory / "valid.bin")
 

@@ -35,7 +35,7 @@ from ugv_gym.faults import resolve_faults
 from ugv_gym.fusion import AdaptiveFusion, PaperFusion
 from ugv_gym.geometry import Rectangle, RobotBody
 from ugv_gym.layout import Layout, StartPose
-from ugv_gym.sensors import RealisticSensors
+from ugv_gym.sensors import RealisticSensors, measure_in_world
 from ugv_gym.world import World
 
 DISTANCES_CM = np.arange(5.0, 150.0, 5.0)  # start of each 5 cm cell; each episode draws its distance within it
@@ -77,19 +77,19 @@ def run_cells(faults: str, trials: int, steps: int, seed: int) -> dict[str, np.n
                 # Uniform within the cell, so that no result hangs on a distance at a sensor's range limit.
                 world = wall_world(body, float(cell + 5.0 * rng.random()), angle)
                 pose = world.pose
-                suite.reset(rng)
+                suite.reset([rng])
                 for estimator in single.values():
                     estimator.reset()
                 for step in range(steps):
-                    measurement = suite.measure(world, pose, rng)
+                    measurement = measure_in_world(suite, world, pose, rng)
                     truth = measurement.true_distances_m[FRONT] * 100.0
                     readings, valid = measurement.details["range_readings_cm"], measurement.details["range_valid"]
                     results = {"adaptive": (measurement.distances_cm, measurement.details["fusion_no_reading"]),
-                               "paper": _value(paper.fuse(readings.tolist()))}
+                               "paper": _value(paper.fuse(readings[None]))}
                     for column, name in enumerate(("ultrasonic", "infrared")):
                         masked = valid.copy()
                         masked[:, 1 - column] = False
-                        results[name] = _value(single[name].fuse(readings.tolist(), masked.tolist()))
+                        results[name] = _value(single[name].fuse(readings[None], masked[None]))
                     for name, (values, missing) in results.items():
                         errors[name][i, j, trial * steps + step] = values[FRONT] - truth
                         no_reading[name][i, j, trial * steps + step] = missing[FRONT]
@@ -97,7 +97,8 @@ def run_cells(faults: str, trials: int, steps: int, seed: int) -> dict[str, np.n
 
 
 def _value(result):
-    return result.distance_cm, result.no_reading
+    """One robot's fused distances and no-reading flags (the fusions here serve a batch of one)."""
+    return result.distance_cm[0], result.no_reading[0]
 
 
 def rmse(values: np.ndarray) -> float:

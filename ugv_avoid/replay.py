@@ -50,8 +50,9 @@ from ugv_avoid.cli import OneLineParser, UsageError, run_cli
 from ugv_avoid.controllers import NAMES, make_controller, parse_spec
 from ugv_avoid.io import write_bytes, write_json, write_text
 from ugv_gym.config import ConfigError, apply_overrides, to_dict
-from ugv_gym.env import OBS_DISTANCE_MAX_CM, EnvConfig, load_env_config
+from ugv_gym.env import EnvConfig, load_env_config
 from ugv_gym.kinematics import relative_bearing_deg
+from ugv_gym.observation import build_observations
 from ugv_gym.sensor_log import GROUPS, ON_MALFORMED, SENSOR_PREFIXES, SensorLog, derive_validity, read_sensor_log
 from ugv_gym.sensors import RealisticSensors
 
@@ -140,16 +141,15 @@ def replay(log: SensorLog, controller, config: EnvConfig, goal_heading_deg: floa
     results = []
     state, episode_start = None, True
     for step in log.steps:
-        valid = step.valid if step.valid is not None else derive_validity(step.readings_cm, config.sensor_models)
-        fused = fusion.fuse(step.readings_cm, valid)
+        readings = np.array(step.readings_cm, dtype=float)
+        valid = np.array(step.valid, dtype=bool) if step.valid is not None else derive_validity(readings, config.sensor_models)
+        fused = fusion.fuse(readings[None], valid[None])
         if goal_heading_deg is not None:
             bearing = relative_bearing_deg(math.radians(step.compass_deg), math.radians(goal_heading_deg))
         else:
             bearing = step.goal_bearing_deg
         # The observation exactly as UGVAvoidEnv._observe builds it.
-        observation = np.empty(6, dtype=np.float32)
-        observation[:5] = np.clip(fused.distance_cm, 0.0, OBS_DISTANCE_MAX_CM)
-        observation[5] = bearing
+        observation = build_observations(fused.distance_cm, np.array([bearing]))[0]
         action, state = controller.predict(observation, state=state, episode_start=np.array([episode_start]),
                                            deterministic=True)
         episode_start = False
@@ -157,9 +157,9 @@ def replay(log: SensorLog, controller, config: EnvConfig, goal_heading_deg: floa
         fraction = min(max(float(np.asarray(action, dtype=np.float64).reshape(-1)[0]), -1.0), 1.0)
         results.append(ReplayStep(
             step=step.step, time_s=step.time_s, first_line=step.first_line, last_line=step.last_line,
-            samples=step.samples, fused_distance_cm=fused.distance_cm, fused_variance_cm2=fused.variance_cm2,
-            weights=fused.weights, valid_samples=np.array(valid, dtype=bool).sum(axis=2), gated=fused.gated,
-            no_reading=fused.no_reading, observation=observation, deflection_deg=fraction * config.max_turn_deg,
+            samples=step.samples, fused_distance_cm=fused.distance_cm[0], fused_variance_cm2=fused.variance_cm2[0],
+            weights=fused.weights[0], valid_samples=valid.sum(axis=2), gated=fused.gated[0],
+            no_reading=fused.no_reading[0], observation=observation, deflection_deg=fraction * config.max_turn_deg,
             logged_deflection_deg=step.tg_deg))
     return results
 

@@ -1,6 +1,8 @@
 """ugv_gym: a Gymnasium environment of the paper's UGV, with pymunk physics and ray casts.
 
 `import ugv_gym` registers `UGVAvoid-v0`; `gym.make("ugv_gym:UGVAvoid-v0")` works without the import.
+`gym.make_vec("UGVAvoid-v0", num_envs=N, vectorization_mode="vector_entry_point")` builds the native vector
+env (`ugv_gym.vector_env.UGVAvoidVectorEnv`), N robots stepped at once.
 """
 
 from gymnasium.envs.registration import register, registry
@@ -14,7 +16,8 @@ __version__ = "0.1.0"
 MAX_EPISODE_STEPS = 600
 
 if "UGVAvoid-v0" not in registry:
-    register(id="UGVAvoid-v0", entry_point="ugv_gym.env:UGVAvoidEnv", max_episode_steps=MAX_EPISODE_STEPS)
+    register(id="UGVAvoid-v0", entry_point="ugv_gym.env:UGVAvoidEnv", max_episode_steps=MAX_EPISODE_STEPS,
+             vector_entry_point="ugv_gym.vector_env:UGVAvoidVectorEnv")
 
 __all__ = [
     "ConfigError",

@@ -13,16 +13,16 @@ import numpy as np
 from ugv_gym.config import CONFIG_DIR, ConfigError, check_choice, check_positive, check_range, from_dict, load_yaml, merge, to_dict
 from ugv_gym.faults import FaultConfig, check_fault_spec, resolve_faults
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusionConfig
+from ugv_gym.batch_geometry import ClearanceField
 from ugv_gym.geodesic import GeodesicField
-from ugv_gym.geometry import ClearanceField, RobotBody
-from ugv_gym.kinematics import Pose, relative_bearing_deg, wrap_angle_deg
+from ugv_gym.geometry import RobotBody
+from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached
+from ugv_gym.kinematics import Pose, wrap_angle_deg
 from ugv_gym.layout import Layout
+from ugv_gym.observation import OBS_DISTANCE_MAX_CM, build_observations, observation_space  # noqa: F401 (re-exported)
 from ugv_gym.scenarios import RandomFieldConfig, random_layout, resolve_layout
-from ugv_gym.sensors import IdealSensors, Measurement, RealisticSensors, SensorConfig
+from ugv_gym.sensors import IdealSensors, Measurement, RealisticSensors, SensorConfig, measure_in_world
 from ugv_gym.world import World
-
-OBS_DISTANCE_MAX_CM = 100.0  # the paper's distance domain: farther readings are treated as 100
-OBS_BEARING_MAX_DEG = 180.0
 
 
 @dataclass(frozen=True)
@@ -255,9 +255,7 @@ class UGVAvoidEnv(gym.Env):
         self.fixed_layout = None if self.config.scenario == "random" else resolve_layout(self.config.scenario, self.body)
         self.sensors = self._make_sensors()
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2 if self.config.step_length_action else 1,), np.float32)
-        low = np.array([0.0] * 5 + [-OBS_BEARING_MAX_DEG], dtype=np.float32)
-        high = np.array([OBS_DISTANCE_MAX_CM] * 5 + [OBS_BEARING_MAX_DEG], dtype=np.float32)
-        self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
+        self.observation_space = observation_space()
         self.world: World | None = None
         self._renderer = None
 
@@ -275,8 +273,8 @@ class UGVAvoidEnv(gym.Env):
         else:
             self.layout = random_layout(self.np_random, self.config.random_field, self.body)
         self.world = World(self.layout, self.body)
-        self.clearance_field = ClearanceField(self.layout.obstacles, (self.layout.width, self.layout.height), self.body)
-        self.sensors.reset(self.np_random)
+        self.clearance_field = ClearanceField(self.layout, self.body)
+        self.sensors.reset([self.np_random])
         self.steps = 0
         self.contacts = 0
         self.path_length_m = 0.0
@@ -363,44 +361,24 @@ class UGVAvoidEnv(gym.Env):
 
     def _goal_distance(self, pose: Pose) -> float:
         """Point mode: centre to goal [m]. Heading mode: distance to the field wall ahead along the goal heading [m]."""
-        if self.config.goal_mode == "point":
-            return math.hypot(self.layout.goal[0] - pose.x, self.layout.goal[1] - pose.y)
-        direction = math.radians(self.config.goal_heading_deg)
-        cos, sin = math.cos(direction), math.sin(direction)
-        limits = []
-        if cos > 1e-9:
-            limits.append((self.layout.width - pose.x) / cos)
-        elif cos < -1e-9:
-            limits.append(-pose.x / cos)
-        if sin > 1e-9:
-            limits.append((self.layout.height - pose.y) / sin)
-        elif sin < -1e-9:
-            limits.append(-pose.y / sin)
-        return max(0.0, min(limits))
+        cfg = self.config
+        return float(goal_distance_m(np.array([pose.x]), np.array([pose.y]), np.array([self.layout.goal], dtype=float),
+                                     np.array([[self.layout.width, self.layout.height]]), cfg.goal_mode, cfg.goal_heading_deg)[0])
 
     def _progress_distance(self, pose: Pose) -> float:
         """The distance whose decrease the progress term pays [m]."""
         return self.geodesic.distance(pose.x, pose.y) if self.geodesic is not None else self.goal_distance_m
 
     def _reached(self, pose: Pose) -> bool:
-        if self.config.goal_mode == "point":
-            return self.goal_distance_m <= self.config.goal_radius_m
-        return self.goal_distance_m <= self.config.far_side_margin_m
-
-    def _goal_bearing_deg(self, pose: Pose, heading_rad: float) -> float:
-        if self.config.goal_mode == "point":
-            direction = math.atan2(self.layout.goal[1] - pose.y, self.layout.goal[0] - pose.x)
-        else:
-            direction = math.radians(self.config.goal_heading_deg)
-        return relative_bearing_deg(heading_rad, direction)
+        return bool(goal_reached(self.goal_distance_m, self.config.goal_mode, self.config.goal_radius_m, self.config.far_side_margin_m))
 
     def _observe(self, collided: bool, reached: bool, reward_terms: dict[str, float]):
         pose = self.world.pose
-        self.measurement: Measurement = self.sensors.measure(self.world, pose, self.np_random)
-        bearing = self._goal_bearing_deg(pose, self.measurement.heading_rad)
-        observation = np.empty(6, dtype=np.float32)
-        observation[:5] = np.clip(self.measurement.distances_cm, 0.0, OBS_DISTANCE_MAX_CM)
-        observation[5] = bearing
+        self.measurement: Measurement = measure_in_world(self.sensors, self.world, pose, self.np_random)
+        cfg = self.config
+        bearing = goal_bearing_deg(np.array([pose.x]), np.array([pose.y]), np.array([self.measurement.heading_rad]),
+                                   np.array([self.layout.goal], dtype=float), cfg.goal_mode, cfg.goal_heading_deg)
+        observation = build_observations(self.measurement.distances_cm[None], bearing)[0]
         info = {
             "pose": (pose.x, pose.y, wrap_angle_deg(math.degrees(pose.heading))),
             "clearance_m": self.clearance_m,

@@ -27,12 +27,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Mapping
+from typing import Any, ClassVar, Mapping, Sequence
 
 import numpy as np
 
 from ugv_gym.config import CONFIG_DIR, ConfigError, check_choice, check_range, from_dict, load_yaml, suggest
 from ugv_gym.fusion import NO_ANSWER_CM
+from ugv_gym.slots import slots
+from ugv_gym.validity import Windows, valid_readings
 
 FAULT_PRESET_DIR = CONFIG_DIR / "faults"
 RANGE_FAULT_SENSORS = ("both", "ultrasonic", "infrared")
@@ -234,40 +236,38 @@ def resolve_faults(spec: FaultConfig | Mapping[str, Any] | str | None) -> FaultC
 
 @dataclass
 class FaultReport:
-    """Which faults are active this control step.
+    """Which faults are active this control step, for a batch of M robots.
 
     Attributes:
-        active: kind -> mask: (groups, 2) bool for dropout, stuck, spike and drift (columns ultrasonic,
-            infrared), (groups,) bool for group_loss, bool for compass.
-        compass_offset_rad: heading error the compass adds this step [rad].
-        injected: whether any range reading was changed this step.
+        active: kind -> mask: (M, groups, 2) bool for dropout, stuck, spike and drift (columns ultrasonic,
+            infrared), (M, groups) bool for group_loss, (M,) bool for compass.
+        compass_offset_rad: (M,) heading error the compass adds this step [rad].
     """
 
     active: dict[str, Any]
-    compass_offset_rad: float = 0.0
-    injected: bool = False
-
-
-# Per sensor type (ultrasonic, infrared), shaped to broadcast like the windows: is the top of the window valid?
-_TOP_INCLUSIVE = np.array([[False], [True]])
+    compass_offset_rad: np.ndarray
 
 
 class FaultInjector:
-    """Applies a FaultConfig to the (groups, 2, k) readings of each control step (columns ultrasonic, infrared).
+    """Applies a FaultConfig to the (groups, 2, k) readings of each control step (columns ultrasonic,
+    infrared) of each robot of a batch; each robot has its own timers and its own step count.
 
     Args:
         config: the faults.
         groups: number of sensor groups.
-        valid_low_cm, valid_high_cm: each sensor type's valid reading window (ultrasonic, infrared) [cm].
+        windows: the sensors' validity windows (`ugv_gym.validity.Windows`), for re-flagging changed readings.
+        count: robots in the batch.
     """
 
-    def __init__(self, config: FaultConfig, groups: int, valid_low_cm: tuple[float, float], valid_high_cm: tuple[float, float]):
+    def __init__(self, config: FaultConfig, groups: int, windows: Windows, count: int = 1):
         self.config = config
         self.enabled = config.enabled
         self.groups = groups
-        # Shaped (2, 1) to broadcast over (groups, 2, k) readings.
-        self._low = np.asarray(valid_low_cm, dtype=float).reshape(2, 1)
-        self._high = np.asarray(valid_high_cm, dtype=float).reshape(2, 1)
+        self.count = count
+        self.windows = windows
+        # Shaped (2, 1) to broadcast over (..., groups, 2, k) readings.
+        self._low = np.asarray(windows.low, dtype=float).reshape(2, 1)
+        self._high = np.asarray(windows.high, dtype=float).reshape(2, 1)
         self._targets = {}
         for kind in RANGE_FAULT_KINDS:
             spec = getattr(config, kind)
@@ -279,76 +279,83 @@ class FaultInjector:
             self._targets[kind] = mask
         self._targets["group_loss"] = np.isin(np.arange(1, groups + 1), config.group_loss.groups)
         self._targets["compass"] = np.ones((), dtype=bool)
-        self.reset()
+        self.step = np.zeros(count, dtype=np.int64)
+        self._remaining = {kind: np.zeros((count,) + self._targets[kind].shape, dtype=np.int64) for kind in FAULT_KINDS}
+        self._was_active = {kind: np.zeros((count,) + self._targets[kind].shape, dtype=bool) for kind in FAULT_KINDS}
+        self._stuck_value = np.zeros((count, groups, 2))
+        self._drift_steps = np.zeros((count, groups, 2))
 
-    def reset(self) -> None:
-        """Start an episode: control step 0, nothing active."""
-        self.step = 0
-        self._remaining = {kind: np.zeros(self._targets[kind].shape, dtype=np.int64) for kind in FAULT_KINDS}
-        self._was_active = {kind: np.zeros(self._targets[kind].shape, dtype=bool) for kind in FAULT_KINDS}
-        self._stuck_value = np.zeros((self.groups, 2))
-        self._drift_steps = np.zeros((self.groups, 2))
+    def reset(self, index=None) -> None:
+        """Start an episode of each robot in `index`: control step 0, nothing active."""
+        index = slots(index, self.count)
+        self.step[index] = 0
+        for kind in FAULT_KINDS:
+            self._remaining[kind][index] = 0
+            self._was_active[kind][index] = False
+        self._stuck_value[index] = 0.0
+        self._drift_steps[index] = 0.0
 
-    def _activity(self, kind: str, rng: np.random.Generator) -> np.ndarray:
-        """Which targets of `kind` are faulty this step (and advance its timers)."""
+    def _activity(self, kind: str, index: np.ndarray, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+        """Which targets of `kind` are faulty this step for each robot (and advance its timers)."""
         spec = getattr(self.config, kind)
         targets = self._targets[kind]
         if spec.start_step is not None:
-            on = self.step >= spec.start_step and (spec.duration_steps == 0 or self.step < spec.start_step + spec.duration_steps)
-            return targets.copy() if on else np.zeros(targets.shape, dtype=bool)
-        remaining = self._remaining[kind]
+            step = self.step[index].reshape((-1,) + (1,) * targets.ndim)
+            on = (step >= spec.start_step) & ((spec.duration_steps == 0) | (step < spec.start_step + spec.duration_steps))
+            return on & targets
+        remaining = self._remaining[kind][index]
         if spec.probability > 0.0:
-            starts = (remaining == 0) & targets & (rng.random(targets.shape) < spec.probability)
+            draws = np.array([rng.random(targets.shape) for rng in rngs]).reshape(remaining.shape)
+            starts = (remaining == 0) & targets & (draws < spec.probability)
             remaining = np.where(starts, spec.duration_steps or _FOREVER, remaining)
         active = remaining > 0
-        self._remaining[kind] = np.maximum(remaining - 1, 0)
+        self._remaining[kind][index] = np.maximum(remaining - 1, 0)
         return active
 
-    def apply(self, readings: np.ndarray, valid: np.ndarray, rng: np.random.Generator) -> FaultReport:
-        """Inject this step's faults into `readings` [cm] and `valid`, both (groups, 2, k), in place; count the step."""
+    def apply(self, readings: np.ndarray, valid: np.ndarray, rngs: Sequence[np.random.Generator], index=None) -> FaultReport:
+        """Inject this step's faults into `readings` [cm] and `valid`, both (M, groups, 2, k), in place; count
+        the step of each robot in `index`."""
         cfg = self.config
+        index = slots(index, len(readings))
+        count = len(index)
         if not self.enabled:
-            self.step += 1
+            self.step[index] += 1
             # Fresh masks every step (`info` must never share objects between steps): views of one new block.
-            idle = dict(zip(RANGE_FAULT_KINDS, np.zeros((len(RANGE_FAULT_KINDS), self.groups, 2), dtype=bool)))
-            idle["group_loss"] = np.zeros(self.groups, dtype=bool)
-            idle["compass"] = False
-            return FaultReport(idle)
-        active = {kind: self._activity(kind, rng) if getattr(cfg, kind).enabled else np.zeros(self._targets[kind].shape, dtype=bool)
-                  for kind in FAULT_KINDS}
-        began = {kind: active[kind] & ~self._was_active[kind] for kind in FAULT_KINDS}
-        self._was_active = active
+            idle = dict(zip(RANGE_FAULT_KINDS, np.zeros((len(RANGE_FAULT_KINDS), count, self.groups, 2), dtype=bool)))
+            idle["group_loss"] = np.zeros((count, self.groups), dtype=bool)
+            idle["compass"] = np.zeros(count, dtype=bool)
+            return FaultReport(idle, np.zeros(count))
+        active = {kind: self._activity(kind, index, rngs) if getattr(cfg, kind).enabled
+                  else np.zeros((count,) + self._targets[kind].shape, dtype=bool) for kind in FAULT_KINDS}
+        began = {kind: active[kind] & ~self._was_active[kind][index] for kind in FAULT_KINDS}
+        for kind in FAULT_KINDS:
+            self._was_active[kind][index] = active[kind]
 
         stuck = active["stuck"]
         if stuck.any():
             fresh = began["stuck"]
-            self._stuck_value = np.where(fresh, readings[:, :, 0] if cfg.stuck.value_cm is None else cfg.stuck.value_cm, self._stuck_value)
-            readings[stuck] = self._stuck_value[stuck][:, None]
-            valid[stuck] = self._in_window(self._stuck_value[:, :, None])[stuck]
+            value = self._stuck_value[index]
+            value = np.where(fresh, readings[..., 0] if cfg.stuck.value_cm is None else cfg.stuck.value_cm, value)
+            self._stuck_value[index] = value
+            readings[stuck] = value[stuck][:, None]
+            valid[stuck] = valid_readings(value[..., None], self.windows)[stuck]
         spike = active["spike"]
-        if spike.any():
-            uniform = rng.random((2,) + readings.shape)
-            hit = spike[:, :, None] & (uniform[0] < cfg.spike.sample_probability)
-            readings[hit] = (self._low + (self._high - self._low) * uniform[1])[hit]
-            valid[hit] = True
+        for j in np.flatnonzero(spike.any(axis=(1, 2))):
+            uniform = rngs[j].random((2,) + readings.shape[1:])
+            hit = spike[j][:, :, None] & (uniform[0] < cfg.spike.sample_probability)
+            readings[j][hit] = (self._low + (self._high - self._low) * uniform[1])[hit]
+            valid[j][hit] = True
         drift = active["drift"]
-        self._drift_steps = np.where(drift, self._drift_steps + 1.0, 0.0)
-        if drift.any():
-            shifted = valid & drift[:, :, None]
-            readings += np.where(shifted, (cfg.drift.rate_cm_per_step * self._drift_steps)[:, :, None], 0.0)
-            valid &= self._in_window(readings)
-        lost = active["dropout"] | active["group_loss"][:, None]
+        drift_steps = self._drift_steps[index] = np.where(drift, self._drift_steps[index] + 1.0, 0.0)
+        drifting = drift.any(axis=(1, 2))
+        if drifting.any():
+            shifted = valid & drift[..., None]
+            readings += np.where(shifted, (cfg.drift.rate_cm_per_step * drift_steps)[..., None], 0.0)
+            valid[drifting] &= valid_readings(readings[drifting], self.windows)
+        lost = active["dropout"] | active["group_loss"][..., None]
         if lost.any():
             readings[lost] = NO_ANSWER_CM
             valid[lost] = False
-        self.step += 1
-        compass_offset = math.radians(cfg.compass.offset_deg) if active["compass"] else 0.0
-        active["compass"] = bool(active["compass"])
-        injected = bool(stuck.any() or spike.any() or drift.any() or lost.any())
-        return FaultReport(active, compass_offset, injected)
-
-    def _in_window(self, values: np.ndarray) -> np.ndarray:
-        # The sensors' own validity rules: an ultrasonic reading at its maximum is a timeout (invalid), an
-        # infrared reading at its maximum is still inside the datasheet's window.
-        below_top = np.where(_TOP_INCLUSIVE, values <= self._high, values < self._high)
-        return (values >= self._low) & below_top
+        self.step[index] += 1
+        compass_offset = np.where(active["compass"], math.radians(cfg.compass.offset_deg), 0.0)
+        return FaultReport(active, compass_offset)

@@ -1,8 +1,8 @@
 """Section 3.1 of the paper: adaptive weighted fusion of the sensor pairs (Eqs. 2-7), and an estimator that adapts.
 
 - Eqs. 2-7 are pure functions named by their equation (`eq2_fused_value` ... `eq7_running_variance`), written
-  over the n sensors of one group as the paper writes them, on plain sequences of floats: with n = 2 sensors
-  and k = 5 samples, Python floats are several times faster than numpy calls on such tiny arrays.
+  over the n sensors of one group as the paper writes them. Eqs. 2, 4 and 5 are compiled (numba) and the
+  adaptive estimator's kernel calls the same compiled functions.
 - `PaperFusion` applies them literally over the k samples of a control step. With n = 2 sensors, every
   sample's deviations from the pair's mean (Eq. 6) are equal in magnitude, so Eq. 7 gives both sensors the
   same variance and Eq. 4 always weighs them 0.5 / 0.5 (DESIGN.md 4.7): the paper's estimator cannot adapt.
@@ -15,24 +15,29 @@
   fold-over below its range; the ultrasonic cone seeing an object off the axis). The rule for a group with
   no valid reading is in `AdaptiveFusion`'s docstring.
 
-Readings arrive per group as n sensors x k samples [cm]. `NO_ANSWER_CM` (-1) marks a sample the sensor did
-not deliver at all (a dropout: the driver got no answer), as opposed to an invalid reading (a timeout, a
-value out of range); NaN is taken the same way (a log with gaps), and never reaches the output. A sentinel
-rather than NaN in the simulated readings keeps `info` comparable with ==, which Gymnasium's env checker
-relies on. Units: distances in cm, variances in cm^2.
+Both are batch-native: one `fuse` call fuses one control step of M robots (slots `index` of a fusion built
+for `count` robots; `ugv_gym.slots`), readings (M, groups, n sensors, k samples) [cm]; the single env and the
+replay of a sensor log are the batch of one. The adaptive estimator runs as one numba kernel over robots
+and groups, its running state (residual ratios, stuck counters, held values) in arrays with the robot axis
+first.
+
+`NO_ANSWER_CM` (-1) marks a sample the sensor did not deliver at all (a dropout: the driver got no answer),
+as opposed to an invalid reading (a timeout, a value out of range); NaN is taken the same way (a log with
+gaps), and never reaches the output. A sentinel rather than NaN in the simulated readings keeps `info`
+comparable with ==, which Gymnasium's env checker relies on. Units: distances in cm, variances in cm^2.
 """
 
 from __future__ import annotations
 
 import math
-from bisect import bisect_left, bisect_right
 from dataclasses import dataclass
-from operator import mul
-from typing import Callable, Sequence
+from typing import Sequence
 
 import numpy as np
+from numba import njit
 
 from ugv_gym.config import ConfigError, check_positive, check_range
+from ugv_gym.slots import slots
 
 FUSION_METHODS = ("adaptive", "paper")
 # Variances are floored here so that an exact (noise-free) sensor model still gives finite Eq. 4 weights.
@@ -43,12 +48,48 @@ NO_ANSWER_CM = -1.0  # a reading the sensor did not deliver (dropout); any negat
 
 
 # -- Eqs. 2-7 ---------------------------------------------------------------------------------------------
+@njit(cache=True)
+def _eq2(values, weights):
+    total = 0.0
+    for i in range(values.shape[0]):
+        if weights[i]:
+            total += weights[i] * values[i]
+    return total
+
+
+@njit(cache=True)
+def _eq4(variances, out):
+    exact = 0
+    for v in variances:
+        if v == 0.0:
+            exact += 1
+    if exact:
+        for i in range(variances.shape[0]):
+            out[i] = 1.0 / exact if variances[i] == 0.0 else 0.0
+        return
+    total = 0.0
+    for v in variances:
+        total += 1.0 / v
+    for i in range(variances.shape[0]):
+        out[i] = (1.0 / variances[i]) / total if total > 0.0 else 0.0
+
+
+@njit(cache=True)
+def _eq5(variances):
+    total = 0.0
+    for v in variances:
+        if v == 0.0:
+            return 0.0
+        total += 1.0 / v
+    return 1.0 / total if total > 0.0 else np.inf
+
+
 def eq2_fused_value(values: Sequence[float], weights: Sequence[float]) -> float:
     """Eq. 2: the fused value X = sum_i phi_i X_i (weights summing to 1).
 
     Sensors with weight 0 do not take part (their value may be anything, even inf).
     """
-    return sum([w * x for x, w in zip(values, weights) if w])
+    return float(_eq2(np.asarray(values, dtype=float), np.asarray(weights, dtype=float)))
 
 
 def eq3_fused_variance(weights: Sequence[float], variances: Sequence[float]) -> float:
@@ -67,13 +108,10 @@ def eq4_weights(variances: Sequence[float]) -> list[float]:
         variances are 0, those sensors share the weight equally (Eq. 4's limit); all 0 when no sensor has
         a reading.
     """
-    if 0.0 in variances:
-        exact = [v == 0.0 for v in variances]
-        share = 1.0 / sum(exact)
-        return [share if e else 0.0 for e in exact]
-    inverse = [1.0 / v for v in variances]
-    total = sum(inverse)
-    return [i / total for i in inverse] if total > 0.0 else [0.0] * len(inverse)
+    variances = np.asarray(variances, dtype=float)
+    out = np.empty(len(variances))
+    _eq4(variances, out)
+    return out.tolist()
 
 
 def eq5_fused_variance(variances: Sequence[float]) -> float:
@@ -82,10 +120,7 @@ def eq5_fused_variance(variances: Sequence[float]) -> float:
     Never larger than the smallest input variance. `inf` inputs (no reading) add nothing; the result is
     `inf` when no sensor has a reading and 0 when one is exact.
     """
-    if 0.0 in variances:
-        return 0.0
-    total = sum([1.0 / v for v in variances])
-    return 1.0 / total if total > 0.0 else _INF
+    return float(_eq5(np.asarray(variances, dtype=float)))
 
 
 def eq6_sample_mean(samples: Sequence[Sequence[float]]) -> list[float]:
@@ -114,18 +149,19 @@ def eq7_running_variance(samples: Sequence[Sequence[float]]) -> list[list[float]
     return rows
 
 
+
 # -- results ---------------------------------------------------------------------------------------------------
 @dataclass
 class FusionResult:
-    """One control step's fused output for all groups.
+    """One control step's fused output for all groups of M robots.
 
     Attributes:
-        distance_cm: (groups,) fused distance [cm]; always finite.
-        variance_cm2: (groups,) its variance (Eq. 5 over the sensors used) [cm^2]; finite.
-        weights: (groups, n) weight of each sensor (0 for sensors not used); each row sums to 1 where the
+        distance_cm: (M, groups) fused distance [cm]; always finite.
+        variance_cm2: (M, groups) its variance (Eq. 5 over the sensors used) [cm^2]; finite.
+        weights: (M, groups, n) weight of each sensor (0 for sensors not used); each row sums to 1 where the
             group had a reading, to 0 where it had none.
-        gated: (groups,) the pair disagreed beyond the consistency gate and the nearer reading was taken.
-        no_reading: (groups,) no sensor had a valid reading (see the estimator for what it reads then).
+        gated: (M, groups) the pair disagreed beyond the consistency gate and the nearer reading was taken.
+        no_reading: (M, groups) no sensor had a valid reading (see the estimator for what it reads then).
     """
 
     distance_cm: np.ndarray
@@ -133,12 +169,6 @@ class FusionResult:
     weights: np.ndarray
     gated: np.ndarray
     no_reading: np.ndarray
-
-
-def _result(distances: list[float], variances: list[float], weights: list[list[float]], gated: list[bool], no_reading: list[bool]) -> FusionResult:
-    values = np.array([distances, variances])
-    flags = np.array([gated, no_reading], dtype=bool)
-    return FusionResult(values[0], values[1], np.array(weights), flags[0], flags[1])
 
 
 class PaperFusion:
@@ -151,43 +181,44 @@ class PaperFusion:
     out-of-range values included: the paper defines no validity test. Two minimal extensions keep the output
     defined: a sensor that did not deliver every sample this step (a dropout: negative or NaN) is left out,
     and a group where no sensor delivered reads `far_cm`; when every sample of the sensors agrees exactly, Eq. 7 gives 0
-    and Eq. 4's limit (equal weights) applies.
+    and Eq. 4's limit (equal weights) applies. The equations run robot by robot and group by group (the
+    paper's method is a reference, not a throughput path).
 
     Args:
         far_cm: what a group reads when none of its sensors delivered a sample [cm].
+        groups, count: kept for the common interface (the method is stateless).
     """
 
-    def __init__(self, far_cm: float = 400.0):
+    def __init__(self, far_cm: float = 400.0, groups: int = 5, count: int = 1):
         self.far_cm = far_cm
+        self.groups = groups
+        self.count = count
 
-    def reset(self) -> None:
+    def reset(self, index=None) -> None:
         """Stateless: Eq. 7 restarts with every control step."""
 
-    def fuse(self, readings: Sequence[Sequence[Sequence[float]]], valid=None) -> FusionResult:
-        """Fuse readings [cm] given as groups x n sensors x k samples (nested lists or an array's `tolist()`);
-        `valid` is accepted for the common interface and ignored."""
-        distances, variances, weights, missing = [], [], [], []
-        for sensors in readings:
-            answered = [i for i, column in enumerate(sensors) if all(x >= 0.0 for x in column)]  # False for NaN
-            group_weights = [0.0] * len(sensors)
-            if not answered:
-                distances.append(self.far_cm)
-                variances.append(self.far_cm**2)
-                weights.append(group_weights)
-                missing.append(True)
-                continue
-            columns = [sensors[i] for i in answered]
-            samples = list(zip(*columns))  # k rows of n readings, as Eqs. 6-7 index them
-            sensor_variances = eq7_running_variance(samples)[-1]
-            answered_weights = eq4_weights(sensor_variances)
-            sensor_means = [math.fsum(column) / len(column) for column in columns]
-            for i, w in zip(answered, answered_weights):
-                group_weights[i] = w
-            distances.append(eq2_fused_value(sensor_means, answered_weights))
-            variances.append(eq5_fused_variance(sensor_variances))
-            weights.append(group_weights)
-            missing.append(False)
-        return _result(distances, variances, weights, [False] * len(distances), missing)
+    def fuse(self, readings: np.ndarray, valid: np.ndarray | None = None, index=None) -> FusionResult:
+        """Fuse readings [cm] given as (M, groups, n sensors, k samples); `valid` and `index` are accepted
+        for the common interface and ignored."""
+        readings = np.asarray(readings, dtype=float)
+        shape = readings.shape
+        distances, variances = np.empty(shape[:2]), np.empty(shape[:2])
+        weights, missing = np.zeros(shape[:3]), np.zeros(shape[:2], dtype=bool)
+        for m, robot in enumerate(readings.tolist()):
+            for g, sensors in enumerate(robot):
+                answered = [i for i, column in enumerate(sensors) if all(x >= 0.0 for x in column)]  # False for NaN
+                if not answered:
+                    distances[m, g], variances[m, g], missing[m, g] = self.far_cm, self.far_cm**2, True
+                    continue
+                columns = [sensors[i] for i in answered]
+                samples = list(zip(*columns))  # k rows of n readings, as Eqs. 6-7 index them
+                sensor_variances = eq7_running_variance(samples)[-1]
+                answered_weights = eq4_weights(sensor_variances)
+                sensor_means = [math.fsum(column) / len(column) for column in columns]
+                weights[m, g, answered] = answered_weights
+                distances[m, g] = eq2_fused_value(sensor_means, answered_weights)
+                variances[m, g] = eq5_fused_variance(sensor_variances)
+        return FusionResult(distances, variances, weights, np.zeros(shape[:2], dtype=bool), missing)
 
 
 # -- the adaptive estimator ---------------------------------------------------------------------------------
@@ -219,23 +250,23 @@ class RangeSensorModel:
     resolution_squared: tuple[float, float, float, float, float]
 
 
-def polynomial(coefficients: Sequence[float]) -> Callable[[float], float]:
-    """The function d -> sum_i c_i d^i, with Horner's rule cut at the highest non-zero coefficient (it runs
-    three times per sensor and step, so the zero terms of a degree-4 form are worth skipping)."""
+
+def polynomial_coefficients(coefficients: Sequence[float]) -> list[float]:
+    """The coefficients c_0 .. c_m of d -> sum_i c_i d^i cut at the highest non-zero one (at least c_0): the
+    estimator (and its C port, `ugv_gym.fusion_c`) evaluates them by Horner's rule from c_m down, so the
+    zero terms of a degree-4 form cost nothing."""
     c = [float(x) for x in coefficients]
     while len(c) > 1 and c[-1] == 0.0:
         c.pop()
-    c += [0.0] * (5 - len(c))
-    c0, c1, c2, c3, c4 = c
-    if c4:
-        return lambda d: c0 + d * (c1 + d * (c2 + d * (c3 + d * c4)))
-    if c3:
-        return lambda d: c0 + d * (c1 + d * (c2 + d * c3))
-    if c2:
-        return lambda d: c0 + d * (c1 + d * c2)
-    if c1:
-        return lambda d: c0 + d * c1
-    return lambda d: c0
+    return c
+
+
+@njit(cache=True)
+def _horner(coefficients, degree, d):
+    value = coefficients[degree]
+    for i in range(degree - 1, -1, -1):
+        value = coefficients[i] + d * value
+    return value
 
 
 @dataclass(frozen=True)
@@ -282,124 +313,181 @@ class AdaptiveFusionConfig:
         check_positive(p + "hold_variance_growth_cm2", self.hold_variance_growth_cm2, allow_zero=True)
 
 
-# One sensor's contribution to its group for one control step: (mean of the samples kept [cm], variance of
-# that mean [cm^2]); (nan, inf) when the sensor has no reading. A plain tuple: ten are made per control step.
-SensorEstimate = tuple[float, float]
-_NO_ESTIMATE: SensorEstimate = (_NAN, _INF)
+
+_BELOW, _BEYOND, _NONE = 1, 2, 0
 
 
-class SensorEstimator:
-    """The adaptive fusion's running view of one range sensor: its model, residual ratio and stuck counter.
+@njit(cache=True)
+def _estimate(samples, flags, ratio, run, value, lost, min_agreeing, stuck_samples, memory, outlier2,
+              noise_c, noise_deg, systematic_c, systematic_deg, resolution_c, resolution_deg, scratch):
+    """One sensor's robust mean [cm] and its variance [cm^2] from one step's k samples.
 
-    Args:
-        model: the sensor's model.
-        config: the fusion settings.
+    Drops invalid samples (and all of a sensor found stuck), takes the median, rejects samples beyond
+    `outlier_sigma` (plus one resolution step) of it and averages the rest. Returns (mean, variance, ratio,
+    run, value): the running residual ratio and stuck counter (run, value) updated; (nan, inf, ...) when
+    the sensor has no reading this step (too few valid samples that agree, or judged stuck).
     """
+    k = samples.shape[0]
+    all_valid = True
+    for i in range(k):
+        if not flags[i]:
+            all_valid = False
+    if not all_valid:
+        run = 0
+        m = 0
+        for i in range(k):
+            if flags[i]:
+                scratch[m] = samples[i]
+                m += 1
+        needed = min_agreeing * (m if lost else k)
+        if m == 0 or m < needed:
+            return np.nan, np.inf, ratio, run, value
+    else:
+        if stuck_samples:
+            same = True
+            for i in range(1, k):
+                if not samples[i] == samples[0]:
+                    same = False
+            if same:
+                # All-valid samples that repeat one value continue a run; only a sensor whose noise exceeds
+                # its resolution cannot repeat itself by chance.
+                first = samples[0]
+                run = run + k if first == value else k
+                value = first
+                if run >= stuck_samples and _horner(noise_c, noise_deg, first) > _horner(resolution_c, resolution_deg, first):
+                    return np.nan, np.inf, ratio, run, value
+            else:
+                run = 0
+        m = k
+        for i in range(k):
+            scratch[i] = samples[i]
+        needed = min_agreeing * k
+    readings = np.sort(scratch[:m])
+    median = readings[(m - 1) // 2]
+    noise_var = _horner(noise_c, noise_deg, median)
+    if noise_var < MIN_VARIANCE_CM2:
+        noise_var = MIN_VARIANCE_CM2
+    scaled_noise_var = noise_var * ratio if ratio > 1.0 else noise_var
+    # Spikes and ghost echoes: keep the samples within outlier_sigma of the median (plus one resolution
+    # step, so that quantised neighbours are never rejected); they are contiguous in sorted order.
+    half_width = math.sqrt(outlier2 * scaled_noise_var + _horner(resolution_c, resolution_deg, median))
+    low, high = median - half_width, median + half_width
+    count = 0
+    total = 0.0
+    squares = 0.0
+    for x in readings:
+        if low <= x <= high:
+            total += x
+            squares += x * x
+            count += 1
+    if count < needed:
+        return np.nan, np.inf, ratio, run, value
+    mean = total / count
+    if memory and count >= 2:
+        squares = squares - count * mean * mean
+        ratio += memory * ((squares if squares > 0.0 else 0.0) / ((count - 1) * noise_var) - ratio)
+    variance = scaled_noise_var / count + _horner(systematic_c, systematic_deg, mean)
+    return mean, (variance if variance > MIN_VARIANCE_CM2 else MIN_VARIANCE_CM2), ratio, run, value
 
-    def __init__(self, model: RangeSensorModel, config: AdaptiveFusionConfig):
-        self.model = model
-        self.config = config
-        self._outlier2 = config.outlier_sigma**2
-        self._memory, self._stuck_samples, self._min_agreeing = config.residual_memory, config.stuck_samples, config.min_agreeing_fraction
-        self._low, self._high = model.valid_range_cm
-        self._lost = model.invalid_is_lost
-        self._build_polynomials()
-        self.reset()
 
-    def _build_polynomials(self) -> None:
-        self._noise = polynomial(self.model.noise_variance)
-        self._systematic = polynomial(self.model.systematic_variance)
-        self._resolution = polynomial(self.model.resolution_squared)
+@njit(cache=True)
+def _out_of_range(samples, low, high):
+    """Evidence from a step without a reading: (_BELOW, low) or (_BEYOND, high) when most samples read below
+    or beyond the valid window (an ultrasonic timeout reads its maximum range: nothing heard within it),
+    (_NONE, 0) otherwise (no answer, or no clear majority)."""
+    half = samples.shape[0] / 2.0
+    below = 0
+    beyond = 0
+    for x in samples:
+        if 0.0 <= x < low:  # negative: no answer, not a reading
+            below += 1
+        if x >= high:
+            beyond += 1
+    if below > half:
+        return _BELOW, low
+    if beyond > half:
+        return _BEYOND, high
+    return _NONE, 0.0
 
-    def __getstate__(self) -> dict:
-        # The polynomials are closures (fast, not picklable): rebuild them from the model on unpickling.
-        return {k: v for k, v in self.__dict__.items() if k not in ("_noise", "_systematic", "_resolution")}
 
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
-        self._build_polynomials()
-
-    def reset(self) -> None:
-        self.residual_ratio = 1.0  # running mean of observed / modelled per-sample variance
-        self.flat_run = 0  # samples in a row that repeated `flat_value` exactly
-        self.flat_value = _INF
-
-    def estimate(self, samples: list[float], valid: list[bool]) -> SensorEstimate:
-        """Robust mean [cm] and its variance [cm^2] from one control step's samples, updating the running state.
-
-        Args:
-            samples: the k readings of the step [cm] (negative or NaN: not delivered, and never valid).
-            valid: their validity flags.
-
-        Returns:
-            (mean, variance); (nan, inf) when the sensor has no reading this step (too few valid samples
-            that agree, or judged stuck).
-        """
-        if False in valid:
-            self.flat_run = 0
-            readings = sorted([x for x, ok in zip(samples, valid) if ok])
-            needed = self._min_agreeing * (len(readings) if self._lost else len(samples))
-            if not readings or len(readings) < needed:
-                return _NO_ESTIMATE
-        else:
-            if self._stuck_samples:
-                if samples.count(samples[0]) == len(samples):
-                    if self._is_stuck(samples):
-                        return _NO_ESTIMATE
+@njit(cache=True)
+def _adaptive_fuse(readings, valid, index, ratio, run, value, last_distance, last_variance, has_last, steps_without,
+                   low, high, lost, noise_c, noise_deg, systematic_c, systematic_deg, resolution_c, resolution_deg,
+                   min_agreeing, stuck_samples, memory, outlier2, gate2, hold_steps, hold_growth, far_cm,
+                   distance_out, variance_out, weights_out, gated_out, missing_out):
+    scratch = np.empty(readings.shape[3])
+    pair_values, pair_variances, pair_weights = np.empty(2), np.empty(2), np.empty(2)
+    estimates = np.empty((2, 2))
+    for j in range(readings.shape[0]):
+        n = index[j]
+        for g in range(readings.shape[1]):
+            for s in range(2):
+                mean, var, ratio[n, g, s], run[n, g, s], value[n, g, s] = _estimate(
+                    readings[j, g, s], valid[j, g, s], ratio[n, g, s], run[n, g, s], value[n, g, s], lost[s], min_agreeing,
+                    stuck_samples, memory, outlier2, noise_c[s], noise_deg[s], systematic_c[s], systematic_deg[s],
+                    resolution_c[s], resolution_deg[s], scratch)
+                estimates[s, 0], estimates[s, 1] = mean, var
+            mean_a, var_a = estimates[0, 0], estimates[0, 1]
+            mean_b, var_b = estimates[1, 0], estimates[1, 1]
+            gate = missing = held = False
+            w_a = w_b = 0.0
+            if var_a != np.inf and var_b != np.inf:
+                difference = mean_b - mean_a
+                if difference * difference > gate2 * (var_a + var_b):
+                    # Consistency gate (fold-over guard): the pair disagrees; take the nearer reading alone.
+                    gate = True
+                    if difference >= 0.0:
+                        w_a, distance, variance = 1.0, mean_a, var_a
+                    else:
+                        w_b, distance, variance = 1.0, mean_b, var_b
                 else:
-                    self.flat_run = 0
-            readings = sorted(samples)
-            needed = self._min_agreeing * len(samples)
-        median = readings[(len(readings) - 1) // 2]
-        noise_var = self._noise(median)
-        if noise_var < MIN_VARIANCE_CM2:
-            noise_var = MIN_VARIANCE_CM2
-        scaled_noise_var = noise_var * self.residual_ratio if self.residual_ratio > 1.0 else noise_var
-        # Spikes and ghost echoes: keep the samples within outlier_sigma of the median (plus one resolution
-        # step, so that quantised neighbours are never rejected); the readings are sorted, so bisect.
-        half_width = math.sqrt(self._outlier2 * scaled_noise_var + self._resolution(median))
-        kept = readings[bisect_left(readings, median - half_width):bisect_right(readings, median + half_width)]
-        count = len(kept)
-        if count < needed:
-            return _NO_ESTIMATE
-        mean = sum(kept) / count
-        if self._memory and count >= 2:
-            squares = sum(map(mul, kept, kept)) - count * mean * mean
-            self.residual_ratio += self._memory * ((squares if squares > 0.0 else 0.0) / ((count - 1) * noise_var) - self.residual_ratio)
-        variance = scaled_noise_var / count + self._systematic(mean)
-        return mean, (variance if variance > MIN_VARIANCE_CM2 else MIN_VARIANCE_CM2)
-
-    def out_of_range(self, samples: list[float]) -> tuple[str, float] | None:
-        """Evidence from a step without a reading: ("below", low) or ("beyond", high) when most samples read
-        below or beyond the valid window (an ultrasonic timeout reads its maximum range: nothing heard within
-        it), None otherwise (no answer, or no clear majority)."""
-        half = len(samples) / 2.0
-        if sum(1 for x in samples if 0.0 <= x < self._low) > half:  # negative: no answer, not a reading
-            return "below", self._low
-        if sum(1 for x in samples if x >= self._high) > half:
-            return "beyond", self._high
-        return None
-
-    def _is_stuck(self, samples: list[float]) -> bool:
-        """Whether all-valid samples that repeat one value continue a run long enough to call the sensor stuck."""
-        first = samples[0]
-        self.flat_run = self.flat_run + len(samples) if first == self.flat_value else len(samples)
-        self.flat_value = first
-        # Only a sensor whose noise exceeds its resolution cannot repeat itself by chance.
-        return self.flat_run >= self._stuck_samples and self._noise(first) > self._resolution(first)
+                    pair_values[0], pair_values[1] = mean_a, mean_b
+                    pair_variances[0], pair_variances[1] = var_a, var_b
+                    _eq4(pair_variances, pair_weights)
+                    w_a, w_b = pair_weights[0], pair_weights[1]
+                    distance, variance = _eq2(pair_values, pair_weights), _eq5(pair_variances)
+            elif var_a != np.inf:
+                w_a, distance, variance = 1.0, mean_a, var_a
+            elif var_b != np.inf:
+                w_b, distance, variance = 1.0, mean_b, var_b
+            else:
+                # No reading: out-of-range evidence (below wins: the conservative value), else hold, else far.
+                missing = True
+                kind_a, limit_a = _out_of_range(readings[j, g, 0], low[0], high[0])
+                kind_b, limit_b = _out_of_range(readings[j, g, 1], low[1], high[1])
+                if kind_a == _BELOW or kind_b == _BELOW:
+                    distance = min(limit_a if kind_a == _BELOW else np.inf, limit_b if kind_b == _BELOW else np.inf)
+                    variance = distance**2
+                elif kind_a == _BEYOND or kind_b == _BEYOND:
+                    distance = max(limit_a if kind_a == _BEYOND else -np.inf, limit_b if kind_b == _BEYOND else -np.inf)
+                    variance = distance**2
+                else:
+                    held = True
+                    steps_without[n, g] += 1
+                    steps = steps_without[n, g]
+                    if has_last[n, g] and steps <= hold_steps:
+                        distance, variance = last_distance[n, g], last_variance[n, g] + hold_growth * steps
+                    else:
+                        distance, variance = far_cm, far_cm**2
+            if not missing or not held:
+                last_distance[n, g], last_variance[n, g], has_last[n, g] = distance, variance, True
+                steps_without[n, g] = 0
+            distance_out[j, g], variance_out[j, g] = distance, variance
+            weights_out[j, g, 0], weights_out[j, g, 1] = w_a, w_b
+            gated_out[j, g], missing_out[j, g] = gate, missing
 
 
 class AdaptiveFusion:
     """Pair fusion (one ultrasonic and one infrared sensor per group) that adapts to each sensor's
-    distance-dependent noise, to validity and to faults.
+    distance-dependent noise, to validity and to faults, for a batch of `count` robots.
 
     One `fuse` call is one control step. Per group:
 
-    1. each sensor's `SensorEstimator` drops invalid samples (all of them for a sensor found stuck), takes the
-       median, rejects samples beyond `outlier_sigma` of it and averages the rest; the sensor has a reading
-       only if at least `min_agreeing_fraction` of its k samples survive. The mean's variance is the model's
-       per-sample variance at that distance (times the sensor's residual ratio) over the number kept, plus
-       the model's systematic variance;
+    1. each sensor drops invalid samples (all of them for a sensor found stuck), takes the median, rejects
+       samples beyond `outlier_sigma` of it and averages the rest; the sensor has a reading only if at least
+       `min_agreeing_fraction` of its k samples survive. The mean's variance is the model's per-sample
+       variance at that distance (times the sensor's residual ratio) over the number kept, plus the model's
+       systematic variance;
     2. with both readings: when they differ by more than `gate_sigma` standard deviations of their
        difference, the nearer reading is taken alone (flag `gated`): the infrared fold-over makes a very near
        object read farther, never nearer, and a nearer echo from the wider ultrasonic cone is a real
@@ -419,86 +507,79 @@ class AdaptiveFusion:
         config: the settings.
         far_cm: what a group reads with no reading, no evidence and no value to hold [cm].
         groups: number of sensor groups.
+        count: robots in the batch.
+
+    Attributes (the running state, robot axis first):
+        residual_ratio: (count, groups, 2) each sensor's running mean of observed / modelled sample variance.
+        flat_run, flat_value: (count, groups, 2) samples in a row that repeated `flat_value` exactly.
+        last_distance_cm, last_variance_cm2, has_last: (count, groups) the last fused value (for holding).
+        steps_without: (count, groups) steps in a row without a reading or evidence.
     """
 
     def __init__(self, models: Sequence[RangeSensorModel], config: AdaptiveFusionConfig | None = None,
-                 far_cm: float = 400.0, groups: int = 5):
+                 far_cm: float = 400.0, groups: int = 5, count: int = 1):
         if len(models) != 2:
             raise ValueError(f"models: the adaptive fusion fuses pairs, got {len(models)} models")
         self.config = config or AdaptiveFusionConfig()
         self.models = tuple(models)
         self.far_cm = far_cm
         self.groups = groups
-        self._gate2 = self.config.gate_sigma**2
-        self.estimators = [[SensorEstimator(m, self.config) for m in self.models] for _ in range(groups)]
-        self.reset()
+        self.count = count
+        self._low = np.array([m.valid_range_cm[0] for m in self.models], dtype=float)
+        self._high = np.array([m.valid_range_cm[1] for m in self.models], dtype=float)
+        self._lost = np.array([m.invalid_is_lost for m in self.models], dtype=bool)
+        for name in ("noise_variance", "systematic_variance", "resolution_squared"):
+            trimmed = [polynomial_coefficients(getattr(m, name)) for m in self.models]
+            coefficients = np.zeros((2, 5))
+            for s, c in enumerate(trimmed):
+                coefficients[s, :len(c)] = c
+            setattr(self, f"_{name}", (coefficients, np.array([len(c) - 1 for c in trimmed], dtype=np.int64)))
+        shape = (count, groups)
+        self.residual_ratio = np.ones(shape + (2,))
+        self.flat_run = np.zeros(shape + (2,), dtype=np.int64)
+        self.flat_value = np.full(shape + (2,), _INF)
+        self.last_distance_cm = np.zeros(shape)
+        self.last_variance_cm2 = np.zeros(shape)
+        self.has_last = np.zeros(shape, dtype=bool)
+        self.steps_without = np.zeros(shape, dtype=np.int64)
 
-    def reset(self) -> None:
-        """Forget everything learnt in the episode (held values, residual ratios, stuck counters)."""
-        for pair in self.estimators:
-            for estimator in pair:
-                estimator.reset()
-        self._last: list[tuple[float, float] | None] = [None] * self.groups  # last fused (distance, variance)
-        self._steps_without = [0] * self.groups
+    def reset(self, index=None) -> None:
+        """Forget everything learnt in the episode of each robot in `index` (held values, residual ratios,
+        stuck counters)."""
+        index = slots(index, self.count)
+        self.residual_ratio[index] = 1.0
+        self.flat_run[index] = 0
+        self.flat_value[index] = _INF
+        self.has_last[index] = False
+        self.steps_without[index] = 0
 
-    def fuse(self, readings: Sequence[Sequence[Sequence[float]]], valid: Sequence[Sequence[Sequence[bool]]]) -> FusionResult:
-        """Fuse one control step.
+    def fuse(self, readings: np.ndarray, valid: np.ndarray, index=None) -> FusionResult:
+        """Fuse one control step of M robots.
 
         Args:
-            readings: groups x 2 sensors x k samples [cm], nested lists (an array's `tolist()`);
-                `NO_ANSWER_CM` (or NaN) where a sensor delivered nothing.
+            readings: (M, groups, 2 sensors, k samples) [cm]; `NO_ANSWER_CM` (or NaN) where a sensor
+                delivered nothing.
             valid: validity flags of the readings, the same shape.
+            index: the robots' slots (default: 0 .. M-1).
 
         Returns:
             The fused result (new arrays; nothing aliases the estimator's state).
         """
-        gate2 = self._gate2
-        distances, variances, weights, gated, no_reading = [], [], [], [], []
-        for g, (pair, samples, flags) in enumerate(zip(self.estimators, readings, valid)):
-            mean_a, var_a = pair[0].estimate(samples[0], flags[0])
-            mean_b, var_b = pair[1].estimate(samples[1], flags[1])
-            gate = missing = held = False
-            if var_a != _INF and var_b != _INF:
-                difference = mean_b - mean_a
-                if difference * difference > gate2 * (var_a + var_b):
-                    # Consistency gate (fold-over guard): the pair disagrees; take the nearer reading alone.
-                    gate = True
-                    pair_weights = [1.0, 0.0] if difference >= 0.0 else [0.0, 1.0]
-                    distance, variance = (mean_a, var_a) if difference >= 0.0 else (mean_b, var_b)
-                else:
-                    pair_weights = eq4_weights((var_a, var_b))
-                    distance, variance = eq2_fused_value((mean_a, mean_b), pair_weights), eq5_fused_variance((var_a, var_b))
-            elif var_a != _INF:
-                pair_weights, distance, variance = [1.0, 0.0], mean_a, var_a
-            elif var_b != _INF:
-                pair_weights, distance, variance = [0.0, 1.0], mean_b, var_b
-            else:
-                missing = True
-                pair_weights = [0.0, 0.0]
-                distance, variance, held = self._without_reading(g, pair, samples)
-            if not missing or not held:
-                self._last[g] = (distance, variance)
-                self._steps_without[g] = 0
-            distances.append(distance)
-            variances.append(variance)
-            weights.append(pair_weights)
-            gated.append(gate)
-            no_reading.append(missing)
-        return _result(distances, variances, weights, gated, no_reading)
-
-    def _without_reading(self, g: int, pair: list[SensorEstimator], samples: Sequence[Sequence[float]]) -> tuple[float, float, bool]:
-        """Group g has no reading (rule 3): (distance, variance, whether it is a held or far value rather
-        than this step's out-of-range evidence)."""
-        evidence = [e.out_of_range(s) for e, s in zip(pair, samples)]
-        below = [limit for kind, limit in filter(None, evidence) if kind == "below"]
-        if below:
-            return min(below), min(below) ** 2, False
-        beyond = [limit for kind, limit in filter(None, evidence) if kind == "beyond"]
-        if beyond:
-            return max(beyond), max(beyond) ** 2, False
-        self._steps_without[g] += 1
-        steps = self._steps_without[g]
-        last = self._last[g]
-        if last is not None and steps <= self.config.hold_steps:
-            return last[0], last[1] + self.config.hold_variance_growth_cm2 * steps, True
-        return self.far_cm, self.far_cm**2, True
+        readings = np.ascontiguousarray(readings, dtype=float)
+        valid = np.ascontiguousarray(valid, dtype=bool)
+        if readings.ndim != 4 or readings.shape[1:3] != (self.groups, 2) or valid.shape != readings.shape:
+            raise ValueError(f"readings, valid: expected shape (M, {self.groups}, 2, k), got {readings.shape} and {valid.shape}")
+        index = slots(index, len(readings))
+        cfg = self.config
+        shape = readings.shape[:2]
+        distance, variance = np.empty(shape), np.empty(shape)
+        weights, gated, missing = np.empty(shape + (2,)), np.empty(shape, dtype=bool), np.empty(shape, dtype=bool)
+        (noise_c, noise_deg), (systematic_c, systematic_deg), (resolution_c, resolution_deg) = (
+            self._noise_variance, self._systematic_variance, self._resolution_squared)
+        _adaptive_fuse(readings, valid, index, self.residual_ratio, self.flat_run, self.flat_value, self.last_distance_cm,
+                       self.last_variance_cm2, self.has_last, self.steps_without, self._low, self._high, self._lost,
+                       noise_c, noise_deg, systematic_c, systematic_deg, resolution_c, resolution_deg,
+                       float(cfg.min_agreeing_fraction), int(cfg.stuck_samples), float(cfg.residual_memory),
+                       float(cfg.outlier_sigma) ** 2, float(cfg.gate_sigma) ** 2, int(cfg.hold_steps),
+                       float(cfg.hold_variance_growth_cm2), float(self.far_cm), distance, variance, weights, gated, missing)
+        return FusionResult(distance, variance, weights, gated, missing)

@@ -2,7 +2,7 @@
 
 `pair_fusion_c(fusion)` writes the C of one group's fusion (one ultrasonic + one infrared sensor) with the
 sensor models and settings of `fusion` as constants; `export-fnn --format c` puts it in the same header +
-source pair as the controller. It is a line-by-line port of `SensorEstimator` and of one group of
+source pair as the controller. It is a line-by-line port of the estimator's kernel (`_estimate`) and of one group of
 `AdaptiveFusion.fuse` (same validity rules, median and outlier window, stuck test, consistency gate, Eq. 4
 weights, out-of-range evidence, hold and far rules, same state), kept beside the module it ports so that a
 change there is seen here; tests/ugv_gym/test_fusion_c.py holds the two to each other on long random
@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-from ugv_gym.fusion import MIN_VARIANCE_CM2, AdaptiveFusion, RangeSensorModel
+from ugv_gym.fusion import MIN_VARIANCE_CM2, AdaptiveFusion, RangeSensorModel, polynomial_coefficients
 
 #: Largest number of samples per sensor and step the C accepts (its sort buffers live on the stack).
 DEFAULT_MAX_SAMPLES = 16
@@ -41,11 +41,9 @@ def _real(value: float) -> str:
 
 
 def _polynomial(name: str, coefficients: Sequence[float]) -> str:
-    """A C function of d with the same Horner evaluation as `ugv_gym.fusion.polynomial` (same cut at the
-    highest non-zero coefficient, same order of operations, so double results are bit for bit Python's)."""
-    c = [float(x) for x in coefficients]
-    while len(c) > 1 and c[-1] == 0.0:
-        c.pop()
+    """A C function of d with the same Horner evaluation as `ugv_gym.fusion` (`polynomial_coefficients`: the
+    same cut at the highest non-zero coefficient, same order of operations, so double results are bit for bit Python's)."""
+    c = polynomial_coefficients(coefficients)
     expression = _real(c[-1])
     for coefficient in reversed(c[:-1]):
         expression = f"{_real(coefficient)} + d * ({expression})"
@@ -198,7 +196,7 @@ static int ugv_insert_sorted(ugv_real *x, int n, ugv_real value)
     return n + 1;
 }}
 
-/* SensorEstimator._is_stuck: all-valid samples that repeat one value continue a run long enough to call
+/* the estimator's stuck test: all-valid samples that repeat one value continue a run long enough to call
  * the sensor stuck; only a sensor whose noise exceeds its resolution cannot repeat itself by chance. */
 static int ugv_is_stuck(ugv_sensor_state *s, int sensor, const ugv_real *samples, int k)
 {{
@@ -208,7 +206,7 @@ static int ugv_is_stuck(ugv_sensor_state *s, int sensor, const ugv_real *samples
     return s->flat_run >= ugv_stuck_samples && ugv_noise(sensor, first) > ugv_resolution2(sensor, first);
 }}
 
-/* SensorEstimator.estimate: robust mean [cm] and its variance [cm^2] of one step's samples; 0 when the
+/* the estimator (_estimate): robust mean [cm] and its variance [cm^2] of one step's samples; 0 when the
  * sensor has no reading (too few valid samples that agree, or stuck). Updates the sensor's state. */
 static int ugv_estimate(ugv_sensor_state *s, int sensor, const ugv_real *samples, const unsigned char *valid, int k,
                         ugv_real *mean_out, ugv_real *variance_out)
@@ -294,7 +292,7 @@ static int ugv_estimate(ugv_sensor_state *s, int sensor, const ugv_real *samples
     return 1;
 }}
 
-/* SensorEstimator.out_of_range: 1 when most samples read below the valid window (limit = its low end),
+/* _out_of_range: 1 when most samples read below the valid window (limit = its low end),
  * 2 when most read at or beyond its high end (an ultrasonic timeout: nothing heard within it), else 0. */
 static int ugv_out_of_range(const ugv_sensor_model *m, const ugv_real *samples, int k, ugv_real *limit)
 {{

@@ -2,10 +2,8 @@
 
 All lengths in metres, angles counter-clockwise from +x. Obstacles are circles or convex polygons
 (rectangles are polygons with a centre, a size and a rotation); each knows its shapely geometry (used for
-planning and feasibility) and its pymunk shape (used for motion, contacts and ray casts). Clearance is
-computed in closed form with numpy because it runs on every step: for disjoint convex shapes the distance is
-the smallest vertex-to-edge distance in either direction, and a circle's is its centre's distance to the
-body rectangle minus the radius. Tests check it against shapely's `distance`.
+planning and feasibility) and its pymunk shape (used for motion, contacts and ray casts). The closed-form
+geometry that runs every step (rays, contacts, the exact clearance) is in `ugv_gym.batch_geometry`.
 """
 
 from __future__ import annotations
@@ -129,71 +127,3 @@ class RobotBody:
         half_l, half_w = self.length_m / 2.0, self.width_m / 2.0
         scale = min(half_l / abs(cos) if abs(cos) > 1e-12 else math.inf, half_w / abs(sin) if abs(sin) > 1e-12 else math.inf)
         return cos * scale, sin * scale
-
-
-class ClearanceField:
-    """Exact distance from the body rectangle to a fixed set of obstacles and the field walls.
-
-    Built once per scenario; `distance` runs every step. Each obstacle has a bounding circle, which gives a
-    lower bound on its distance to the body (centre distance minus both radii); obstacles are evaluated
-    exactly in order of that bound until the bound exceeds the best distance found, so usually only the one
-    or two nearest obstacles cost anything. Plain floats beat numpy on these few-element computations.
-    All inputs and outputs in metres.
-    """
-
-    def __init__(self, obstacles: Sequence[Obstacle], field_size: tuple[float, float], body: RobotBody):
-        self.field_width, self.field_height = field_size
-        self.half_length, self.half_width = body.length_m / 2.0, body.width_m / 2.0
-        self.body_radius = body.circumradius_m
-        # (bounding centre x, y, bounding radius, circle radius or None, polygon vertices or None)
-        self.obstacles = []
-        for obstacle in obstacles:
-            if isinstance(obstacle, Circle):
-                cx, cy = obstacle.center
-                self.obstacles.append((float(cx), float(cy), float(obstacle.radius), float(obstacle.radius), None))
-            else:
-                vertices = [(float(vx), float(vy)) for vx, vy in obstacle.vertices]
-                cx = sum(v[0] for v in vertices) / len(vertices)
-                cy = sum(v[1] for v in vertices) / len(vertices)
-                radius = max(math.hypot(vx - cx, vy - cy) for vx, vy in vertices)
-                edges = [(ax, ay, bx - ax, by - ay, 1.0 / max((bx - ax) ** 2 + (by - ay) ** 2, 1e-300))
-                         for (ax, ay), (bx, by) in zip(vertices, vertices[1:] + vertices[:1])]
-                self.obstacles.append((cx, cy, radius, None, (vertices, edges)))
-
-    def distance(self, x: float, y: float, heading: float) -> float:
-        """Minimum distance [m] from the body contour at the pose to any obstacle or wall.
-
-        Exact for a body that does not overlap anything; an overlapping pose returns 0 or a small positive
-        number, so callers report 0 when the world reports a contact.
-        """
-        cos, sin = math.cos(heading), math.sin(heading)
-        hl, hw = self.half_length, self.half_width
-        corners = [(x + sx * hl * cos - sy * hw * sin, y + sx * hl * sin + sy * hw * cos)
-                   for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
-        xs = [c[0] for c in corners]
-        ys = [c[1] for c in corners]
-        best = min(min(xs), min(ys), self.field_width - max(xs), self.field_height - max(ys))
-        bounds = sorted((math.hypot(cx - x, cy - y) - radius - self.body_radius, i)
-                        for i, (cx, cy, radius, _, _) in enumerate(self.obstacles))
-        for lower_bound, i in bounds:
-            if lower_bound >= best:
-                break
-            cx, cy, _, circle_radius, polygon = self.obstacles[i]
-            if circle_radius is not None:
-                best = min(best, self._point_to_body(cx - x, cy - y, cos, sin) - circle_radius)
-                continue
-            vertices, edges = polygon
-            for vx, vy in vertices:
-                best = min(best, self._point_to_body(vx - x, vy - y, cos, sin))
-            for px, py in corners:
-                for ax, ay, dx, dy, inv_len_sq in edges:
-                    rx, ry = px - ax, py - ay
-                    t = min(max((rx * dx + ry * dy) * inv_len_sq, 0.0), 1.0)
-                    best = min(best, math.hypot(rx - t * dx, ry - t * dy))
-        return max(best, 0.0)
-
-    def _point_to_body(self, rel_x: float, rel_y: float, cos: float, sin: float) -> float:
-        """Distance from a point (relative to the body centre, world axes) to the body rectangle."""
-        out_x = max(abs(rel_x * cos + rel_y * sin) - self.half_length, 0.0)
-        out_y = max(abs(rel_y * cos - rel_x * sin) - self.half_width, 0.0)
-        return math.hypot(out_x, out_y)

@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numpy as np
+
 
 class Pose(NamedTuple):
     """Robot pose: centre of the body [m] and heading [rad], counter-clockwise from +x."""
@@ -53,12 +55,12 @@ def turn_then_advance(pose: Pose, deflection_deg: float, step_length_m: float) -
     return eq1_step(turned, step_length_m, 0.0, 1.0)
 
 
-def wrap_angle_deg(angle_deg: float) -> float:
-    """Wrap an angle to [-180, 180) degrees."""
+def wrap_angle_deg(angle_deg: float | np.ndarray) -> float | np.ndarray:
+    """Wrap an angle (or an array of them) to [-180, 180) degrees."""
     return (angle_deg + 180.0) % 360.0 - 180.0
 
 
-def relative_bearing_deg(heading_rad: float, target_direction_rad: float) -> float:
+def relative_bearing_deg(heading_rad: float | np.ndarray, target_direction_rad: float | np.ndarray) -> float | np.ndarray:
     """Bearing of a direction relative to the heading, in the paper's sign: negative = to the left.
 
     Args:
@@ -66,6 +68,6 @@ def relative_bearing_deg(heading_rad: float, target_direction_rad: float) -> flo
         target_direction_rad: world direction of the target, counter-clockwise from +x [rad].
 
     Returns:
-        Angle in [-180, 180) degrees; the robot must deflect by this TG to face the target.
+        Angle in [-180, 180) degrees; the robot must deflect by this TG to face the target (arrays for arrays).
     """
-    return wrap_angle_deg(-math.degrees(target_direction_rad - heading_rad))
+    return wrap_angle_deg(-np.degrees(target_direction_rad - heading_rad))

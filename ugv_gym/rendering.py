@@ -68,8 +68,8 @@ class Renderer:
         pg.draw.line(canvas, _COLORS["goal"], (goal[0] - 7, goal[1] - 7), (goal[0] + 7, goal[1] + 7), 3)
         pg.draw.line(canvas, _COLORS["goal"], (goal[0] - 7, goal[1] + 7), (goal[0] + 7, goal[1] - 7), 3)
         pose = env.world.pose
-        origins, directions = env.sensors.mounts.world_rays(pose)
-        for origin, direction, distance_m in zip(origins, directions, env.measurement.distances_cm / 100.0):
+        origins, directions = env.sensors.mounts.world_rays(np.array([pose]))
+        for origin, direction, distance_m in zip(origins[0], directions[0], env.measurement.distances_cm / 100.0):
             end = (origin[0] + direction[0] * min(distance_m, 1.0), origin[1] + direction[1] * min(distance_m, 1.0))
             pg.draw.line(canvas, _COLORS["beam"], px(origin), px(end), 1)
         color = _COLORS["body_hit"] if env.contacts else _COLORS["body"]

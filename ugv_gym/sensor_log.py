@@ -43,6 +43,7 @@ import numpy as np
 
 from ugv_gym.config import suggest, to_dict
 from ugv_gym.sensors import SensorConfig
+from ugv_gym.validity import Windows, valid_readings
 
 LOG_FORMAT = "ugv-avoid sensor log v1"
 GROUPS = ("d1", "d2", "d3", "d4", "d5")
@@ -286,22 +287,23 @@ def _group_steps(rows: list[tuple[int, dict[str, Any]]], has_step: bool) -> list
     return steps
 
 
-def derive_validity(readings_cm: list[list[list[float]]], sensors: SensorConfig) -> list[list[list[bool]]]:
+def derive_validity(readings_cm: np.ndarray, sensors: SensorConfig) -> np.ndarray:
     """The validity flags of readings by the sensor models' windows, for logs without validity columns.
 
-    The simulated drivers' rules (`ugv_gym.sensors`): an ultrasonic reading is valid in
+    The simulated drivers' rule (`ugv_gym.validity`): an ultrasonic reading is valid in
     `[min_range_cm, max_range_cm)` (a timeout reads `max_range_cm`), an infrared one in
     `[min_range_cm, max_range_cm]`; a sample not delivered (NaN, negative) never is. Equal to the simulator's
     flags without faults; a stuck ultrasonic repeating its timeout is flagged valid by the fault injector,
     which only recorded validity columns reproduce.
 
     Args:
-        readings_cm: groups x 2 sensors (ultrasonic, infrared) x k [cm].
+        readings_cm: (groups, 2 sensors (ultrasonic, infrared), k) [cm].
         sensors: the sensor models (their windows).
+
+    Returns:
+        The flags, the same shape (bool).
     """
-    us_low, us_high = sensors.ultrasonic.min_range_cm, sensors.ultrasonic.max_range_cm
-    ir_low, ir_high = sensors.infrared.min_range_cm, sensors.infrared.max_range_cm
-    return [[[us_low <= x < us_high for x in us], [ir_low <= x <= ir_high for x in ir]] for us, ir in readings_cm]
+    return valid_readings(np.asarray(readings_cm, dtype=float), Windows.of(sensors))
 
 
 # ------------------------------------------------------------------------------------------ recording

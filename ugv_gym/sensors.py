@@ -6,7 +6,7 @@ rectangle, so its reading is the gap between the body and the obstacle in that d
 realistic suite holds one ultrasonic and one infrared sensor on that mount point (DESIGN.md section 5):
 
 - `UltrasonicSensor` (HC-SR04 class): a cone of rays (3 over 15 deg), the nearest echo that returns wins; an
-  echo is lost on a ray meeting the surface beyond `max_incidence_deg` (pymunk's hit normal gives the
+  echo is lost on a ray meeting the surface beyond `max_incidence_deg` (the ray's hit normal gives the
   incidence), inside the blind zone, and at random, more often at long range; lost echoes read as a timeout
   (`max_range_cm`, invalid). Timing jitter grows with range, readings are quantised to `resolution_cm`,
   ghost echoes appear at random, and the air temperature of the episode scales every reading (speed of
@@ -16,6 +16,15 @@ realistic suite holds one ultrasonic and one infrared sensor on that mount point
   10-80 cm are flagged invalid; nearer than the curve's peak (about 7 cm) the voltage falls again, so a very
   near object reads farther away (fold-over); occasional voltage spikes.
 - `Compass`: heading with per-step noise and a per-episode bias.
+
+**Batch-native.** Every model works on a batch of robots (a leading axis of M robots, which are slots
+`index` of a suite built for `count` robots); the single env is the batch of one (slot 0), the vector env
+(`ugv_gym.vector_env`) the batch of N. The suites do not cast rays: they say which rays they need
+(`rays(poses)`), the caller casts them (pymunk for the single env, the closed-form kernels of
+`ugv_gym.batch_geometry` for the vector env) and hands the hit distances and normals to `measure`. Each
+robot draws its noise from its own generator (`rngs[j]` for slot `index[j]`), in the same order whatever
+the batch, so a robot's readings never depend on how many others there are or which slot it has. The
+per-sample arithmetic runs in numba kernels (numpy's per-call cost dominates at 5 groups x k samples).
 
 `RealisticSensors` casts all rays of a step at once (the robot stands still while it samples), draws
 `samples_per_step` readings per sensor, injects faults (`ugv_gym.faults`) and fuses each pair
@@ -30,20 +39,39 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
-from itertools import chain
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
+from numba import njit
 
 from ugv_gym.config import ConfigError, check_choice, check_positive, check_range
 from ugv_gym.faults import FaultConfig, FaultInjector
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusion, AdaptiveFusionConfig, PaperFusion, RangeSensorModel
 from ugv_gym.geometry import RobotBody
 from ugv_gym.kinematics import Pose, wrap_angle_deg
+from ugv_gym.slots import slots
+from ugv_gym.validity import TOP_INCLUSIVE, Windows, in_window
 
 SENSOR_ANGLES_DEG = (-90.0, -45.0, 0.0, 45.0, 90.0)
 SENSOR_NAMES = ("d1_left", "d2_left_front", "d3_front", "d4_right_front", "d5_right")
 RANGE_SENSOR_NAMES = ("ultrasonic", "infrared")  # column order of every (..., 5, 2) array in `info`
+_US_TOP, _IR_TOP = TOP_INCLUSIVE
+
+
+@njit(cache=True)
+def _world_rays(poses, mounts, body_directions, rays_per_mount, origins, directions):
+    for n in range(poses.shape[0]):
+        x, y, heading = poses[n, 0], poses[n, 1], poses[n, 2]
+        cos, sin = math.cos(heading), math.sin(heading)
+        for m in range(mounts.shape[0]):
+            px, py = mounts[m, 0], mounts[m, 1]
+            ox, oy = x + px * cos - py * sin, y + px * sin + py * cos
+            for k in range(rays_per_mount):
+                r = m * rays_per_mount + k
+                bx, by = body_directions[r, 0], body_directions[r, 1]
+                origins[n, r, 0], origins[n, r, 1] = ox, oy
+                # Rotate the body-frame beam direction by the heading (two products each, no cos/sin per ray).
+                directions[n, r, 0], directions[n, r, 1] = bx * cos - by * sin, bx * sin + by * cos
 
 
 @dataclass(frozen=True)
@@ -59,48 +87,74 @@ class SensorMounts:
         angles = tuple(-math.radians(a) for a in angles_deg)
         return cls(tuple(body.contour_point(a) for a in angles), angles)
 
-    def world_rays(self, pose: Pose, offsets_rad: tuple[float, ...] = (0.0,)) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
+    def world_rays(self, poses: np.ndarray, offsets_rad: tuple[float, ...] = (0.0,)) -> tuple[np.ndarray, np.ndarray]:
         """Origins [m] and unit directions of the beams in the world frame.
 
         Args:
-            pose: robot pose.
+            poses: (M, 3) robot poses: x [m], y [m], heading [rad].
             offsets_rad: beam directions relative to each mount's axis [rad, counter-clockwise]; every mount
                 casts one ray per offset (a cone).
 
         Returns:
-            origins, directions: one (x, y) pair per ray, mount-major (all offsets of mount 1, then mount 2...).
+            origins, directions: (M, R, 2) each, mount-major (all offsets of mount 1, then mount 2...).
         """
-        cos, sin = math.cos(pose.heading), math.sin(pose.heading)
-        repeat = len(offsets_rad)
-        mounts = [(pose.x + px * cos - py * sin, pose.y + px * sin + py * cos) for px, py in self.positions]
-        origins = mounts if repeat == 1 else [origin for origin in mounts for _ in range(repeat)]
-        # Rotate the body-frame beam directions by the heading (two products each instead of a cos and a sin).
-        directions = [(bx * cos - by * sin, bx * sin + by * cos) for bx, by in _body_directions(self.angles_rad, offsets_rad)]
+        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
+        body_directions = _body_directions(self.angles_rad, tuple(offsets_rad))
+        rays = len(body_directions)
+        origins, directions = np.empty((len(poses), rays, 2)), np.empty((len(poses), rays, 2))
+        _world_rays(poses, np.asarray(self.positions, dtype=float), body_directions, len(offsets_rad), origins, directions)
         return origins, directions
 
 
 @functools.lru_cache(maxsize=16)
-def _body_directions(angles_rad: tuple[float, ...], offsets_rad: tuple[float, ...]) -> tuple[tuple[float, float], ...]:
-    """Unit beam directions in the body frame, mount-major (cached: mounts and cones never change)."""
-    return tuple((math.cos(a + d), math.sin(a + d)) for a in angles_rad for d in offsets_rad)
+def _body_directions(angles_rad: tuple[float, ...], offsets_rad: tuple[float, ...]) -> np.ndarray:
+    """Unit beam directions (R, 2) in the body frame, mount-major (cached: mounts and cones never change)."""
+    directions = np.array([(math.cos(a + d), math.sin(a + d)) for a in angles_rad for d in offsets_rad])
+    directions.flags.writeable = False
+    return directions
 
 
 @dataclass
 class Measurement:
-    """What the sensor suite reports for one control step.
+    """What the sensor suite reports for one control step of M robots.
 
     Attributes:
-        distances_cm: (5,) distance per group [cm], d1..d5, before clipping to the observation range.
-        heading_rad: heading as the compass reads it [rad, counter-clockwise from +x].
-        true_distances_m: (5,) exact beam distances along each group's axis [m] (for info and metrics,
+        distances_cm: (M, 5) distance per group [cm], d1..d5, before clipping to the observation range.
+        heading_rad: (M,) heading as the compass reads it [rad, counter-clockwise from +x].
+        true_distances_m: (M, 5) exact beam distances along each group's axis [m] (for info and metrics,
             never for controllers).
-        details: per-sensor extras for `info` (raw readings, validity, fusion weights, ...).
+        details: per-sensor extras for `info`, each with the robot axis first (raw readings, validity,
+            fusion weights, ...).
     """
 
     distances_cm: np.ndarray
-    heading_rad: float
+    heading_rad: np.ndarray
     true_distances_m: np.ndarray
     details: dict[str, Any] = field(default_factory=dict)
+
+    def robot(self, j: int) -> "Measurement":
+        """Robot j's measurement as one env's holds it: arrays without the robot axis, the compass heading and
+        scalar details as Python floats and bools (what `info` reports)."""
+        details: dict[str, Any] = {}
+        for key, value in self.details.items():
+            if isinstance(value, dict):
+                details[key] = {k: (bool(v[j]) if v.ndim == 1 else v[j]) for k, v in value.items()}
+            else:
+                details[key] = float(value[j]) if value.ndim == 1 else value[j]
+        return Measurement(self.distances_cm[j], float(self.heading_rad[j]), self.true_distances_m[j], details)
+
+
+def measure_in_world(sensors, world, pose: Pose, rng: np.random.Generator) -> Measurement:
+    """One robot's measurement in a pymunk world (`ugv_gym.world.World`): the suite's rays cast with pymunk,
+    then the suite's models (slot 0). What the single env does every step.
+
+    Returns:
+        The measurement without the robot axis (`Measurement.robot`).
+    """
+    poses = np.array([[pose.x, pose.y, pose.heading]])
+    origins, directions = sensors.rays(poses)
+    distances_m, normals = world.cast_rays(origins[0].tolist(), directions[0].tolist(), sensors.max_range_m)
+    return sensors.measure(poses, distances_m[None], normals[None], directions, [rng]).robot(0)
 
 
 class IdealSensors:
@@ -109,23 +163,29 @@ class IdealSensors:
     Args:
         body: robot body, for the mount points.
         max_range_m: beam length; nothing within it reads as this value [m].
+        count: robots in the batch (kept for the common interface: ideal sensors keep no state).
     """
 
     rays_per_step = len(SENSOR_ANGLES_DEG)
+    ray_offsets_rad = (0.0,)
 
-    def __init__(self, body: RobotBody, max_range_m: float):
+    def __init__(self, body: RobotBody, max_range_m: float, count: int = 1):
         self.mounts = SensorMounts.on_contour(body)
         self.max_range_m = max_range_m
+        self.count = count
 
-    def reset(self, rng: np.random.Generator) -> None:
+    def reset(self, rngs: Sequence[np.random.Generator], index=None) -> None:
         """Start an episode (ideal sensors keep no state and draw nothing)."""
 
-    def measure(self, world, pose: Pose, rng: np.random.Generator) -> Measurement:
-        """Exact distances along the five beams [cm] and the true heading."""
-        origins, directions = self.mounts.world_rays(pose)
-        distances_m, _ = world.cast_rays(origins, directions, self.max_range_m)
-        return Measurement(distances_m * 100.0, pose.heading, distances_m)
+    def rays(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The rays to cast at the poses (M, 3): origins and directions (M, 5, 2)."""
+        return self.mounts.world_rays(poses, self.ray_offsets_rad)
 
+    def measure(self, poses: np.ndarray, distances_m: np.ndarray, normals: np.ndarray, directions: np.ndarray,
+                rngs: Sequence[np.random.Generator], index=None) -> Measurement:
+        """Exact distances along the five beams [cm] and the true heading, from the hit distances (M, 5) [m]."""
+        distances_m = np.asarray(distances_m, dtype=float)
+        return Measurement(distances_m * 100.0, np.asarray(poses, dtype=float).reshape(-1, 3)[:, 2].copy(), distances_m)
 
 # -- configuration ----------------------------------------------------------------------------------------
 def _check_probability(key: str, value: float) -> None:
@@ -264,114 +324,177 @@ class SensorConfig:
     compass: CompassConfig = field(default_factory=CompassConfig)
 
 
+
 # -- sensor models --------------------------------------------------------------------------------------------
-# Per control step the models handle 5 groups x k samples: numpy's per-call overhead dominates at that size
-# (measured here: a numpy version of this step cost 2.8x the ideal-sensor step), so the per-sample work runs on
-# plain floats and numpy only draws each model's random numbers in one call. Readings travel as nested lists
-# (groups x samples) between the models, the faults and the fusion; `info` gets them as arrays.
+# Per control step the models handle M robots x 5 groups x k samples. Each robot's random numbers are drawn
+# in one call per model from its own generator (the same calls, in the same order, as a robot alone), and
+# the per-sample arithmetic runs in the numba kernels below.
 def _speed_of_sound_m_s(temperature_c: float) -> float:
     """Speed of sound in dry air [m/s] (the usual linearisation around 0 degC)."""
     return 331.3 + 0.606 * temperature_c
 
 
+@njit(cache=True)
+def _ultrasonic_echoes(distances_cm, normals, directions, rays_per_cone, cos_max_incidence, far_cm, echo_cm, returned):
+    for n in range(distances_cm.shape[0]):
+        for g in range(echo_cm.shape[1]):
+            best = far_cm
+            for k in range(rays_per_cone):
+                r = g * rays_per_cone + k
+                d = distances_cm[n, r]
+                # The echo returns while the incidence (ray against the surface normal) stays within the
+                # limit; a ray whose echo does not return counts as the timeout range.
+                heard = d if -(normals[n, r, 0] * directions[n, r, 0] + normals[n, r, 1] * directions[n, r, 1]) >= cos_max_incidence and d < far_cm else far_cm
+                best = min(best, heard)
+            echo_cm[n, g] = best
+            returned[n, g] = best < far_cm
+
+
+@njit(cache=True)
+def _ultrasonic_sample(echo_cm, returned, scale, uniforms, normals, low, high, ghost_p, noise_sd_cm, noise_sd_per_cm,
+                       resolution_cm, loss_probability, loss_growth, readings, valid):
+    ghost_scale = (high - low) / ghost_p if ghost_p else 0.0
+    q = resolution_cm
+    inv_q = 1.0 / q if q else 0.0
+    for n in range(echo_cm.shape[0]):
+        for g in range(echo_cm.shape[1]):
+            # Time of flight measured with the wrong speed of sound: every reading of the episode is scaled.
+            distance = echo_cm[n, g] * scale[n]
+            sd = noise_sd_cm + noise_sd_per_cm * distance
+            # The echo weakens with the square of the range, so a lost echo is more likely far away.
+            loss_p = loss_probability + loss_growth * distance * distance
+            audible = returned[n, g] and distance >= low
+            for k in range(readings.shape[2]):
+                u_loss, u_ghost = uniforms[n, g, 0, k], uniforms[n, g, 1, k]
+                if u_ghost < ghost_p:
+                    # Given u < p, u / p is uniform on [0, 1): the ghost's range needs no draw of its own.
+                    reading, ok = low + ghost_scale * u_ghost, True
+                elif not audible:
+                    reading, ok = high, False
+                else:
+                    reading = distance + sd * normals[n, g, k]
+                    if q:
+                        reading = np.rint(reading * inv_q) * q
+                    ok = u_loss >= loss_p and in_window(reading, low, high, _US_TOP)
+                    if not ok:
+                        reading = high
+                readings[n, g, k] = reading
+                valid[n, g, k] = ok
+
+
+@njit(cache=True)
+def _infrared_voltage(distance_cm, curve_gain_v_cm, curve_offset_v, foldover_cm, peak_v):
+    if distance_cm >= foldover_cm:
+        return curve_gain_v_cm / distance_cm + curve_offset_v
+    return peak_v * max(distance_cm, 0.0) / foldover_cm
+
+
+@njit(cache=True)
+def _infrared_to_distance(voltage_v, curve_gain_v_cm, curve_offset_v, min_excess_v):
+    excess = voltage_v - curve_offset_v
+    return curve_gain_v_cm / (excess if excess > min_excess_v else min_excess_v)
+
+
+@njit(cache=True)
+def _infrared_sample(distance_cm, gains, normals, uniforms, low, high, curve_gain_v_cm, curve_offset_v, foldover_cm,
+                     peak_v, min_excess_v, full_scale_v, noise_sd_v, spike_p, spike_sd_v, adc_v, readings, valid):
+    inv_adc = 1.0 / adc_v if adc_v else 0.0
+    for n in range(distance_cm.shape[0]):
+        for g in range(distance_cm.shape[1]):
+            clean_v = _infrared_voltage(distance_cm[n, g], curve_gain_v_cm, curve_offset_v, foldover_cm, peak_v) * gains[n, g]
+            for k in range(readings.shape[2]):
+                volts = clean_v + noise_sd_v * normals[n, g, 0, k]
+                if uniforms[n, g, k] < spike_p:
+                    volts += spike_sd_v * normals[n, g, 1, k]
+                if adc_v:
+                    volts = np.rint(volts * inv_adc) * adc_v
+                # Below the curve offset the inversion saturates; only the ADC's top needs clipping.
+                reading = _infrared_to_distance(min(volts, full_scale_v), curve_gain_v_cm, curve_offset_v, min_excess_v)
+                readings[n, g, k] = reading
+                valid[n, g, k] = in_window(reading, low, high, _IR_TOP)
+
+
 class UltrasonicSensor:
-    """HC-SR04-class rangers, one per group (see `UltrasonicConfig`).
+    """HC-SR04-class rangers, one per group and robot (see `UltrasonicConfig`).
 
     Args:
         config: the model's parameters.
-        groups: number of sensors of this type (one per group).
+        groups: number of sensors of this type per robot (one per group).
+        count: robots in the batch.
+
+    Attributes:
+        scale: (count,) this episode's reading scale of each robot (speed of sound assumed / actual).
     """
 
-    def __init__(self, config: UltrasonicConfig, groups: int = len(SENSOR_ANGLES_DEG)):
+    def __init__(self, config: UltrasonicConfig, groups: int = len(SENSOR_ANGLES_DEG), count: int = 1):
         self.config = config
         self.groups = groups
+        self.count = count
         half = math.radians(config.cone_width_deg) / 2.0
         self.ray_offsets_rad = tuple(np.linspace(-half, half, config.cone_rays).tolist()) if config.cone_rays > 1 else (0.0,)
         self._cos_max_incidence = math.cos(math.radians(config.max_incidence_deg))
         self._loss_growth = (config.loss_probability_at_max - config.loss_probability) / config.max_range_cm**2
-        self.scale = 1.0
+        self.scale = np.ones(count)
 
     @property
     def max_range_m(self) -> float:
         return self.config.max_range_cm / 100.0
 
-    def reset(self, rng: np.random.Generator) -> None:
-        """Draw the episode's air temperature; the driver assumes `temperature_c`."""
+    def reset(self, rngs: Sequence[np.random.Generator], index=None) -> None:
+        """Draw the episode's air temperature of each robot in `index`; the driver assumes `temperature_c`."""
         c = self.config
-        actual = c.temperature_c + c.temperature_sd_c * rng.standard_normal() if c.temperature_sd_c else c.temperature_c
-        self.scale = _speed_of_sound_m_s(c.temperature_c) / _speed_of_sound_m_s(actual)
+        for rng, n in zip(rngs, slots(index, self.count)):
+            actual = c.temperature_c + c.temperature_sd_c * rng.standard_normal() if c.temperature_sd_c else c.temperature_c
+            self.scale[n] = _speed_of_sound_m_s(c.temperature_c) / _speed_of_sound_m_s(actual)
 
-    def echoes(self, ray_distances_cm: list[float], normals: list[list[float]], directions: list[tuple[float, float]]) -> tuple[list[float], list[bool]]:
+    def echoes(self, ray_distances_cm: np.ndarray, normals: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The nearest echo that returns from each cone.
 
         Args:
-            ray_distances_cm: (groups * cone_rays,) hit distance of each ray [cm], cone by cone
+            ray_distances_cm: (M, cones * cone_rays) hit distance of each ray [cm], cone by cone
                 (`max_range_cm` or more for no hit).
-            normals: (groups * cone_rays, 2) surface normal at each hit, pointing out of the surface
+            normals: (M, cones * cone_rays, 2) surface normal at each hit, pointing out of the surface
                 (zeros for no hit), as pymunk's segment query returns it.
-            directions: (groups * cone_rays, 2) unit direction of each ray.
+            directions: (M, cones * cone_rays, 2) unit direction of each ray.
 
         Returns:
-            echo_cm: (groups,) nearest returning echo of each cone [cm], `max_range_cm` where none returns.
-            returned: (groups,) whether any ray's echo returns (not too oblique, within range).
+            echo_cm: (M, cones) nearest returning echo of each cone [cm], `max_range_cm` where none returns.
+            returned: (M, cones) whether any ray's echo returns (not too oblique, within range).
         """
-        limit, far, rays = self._cos_max_incidence, self.config.max_range_cm, len(self.ray_offsets_rad)
-        # The echo returns while the incidence (ray against the surface normal) stays within the limit; a ray
-        # whose echo does not return counts as the timeout range, so the nearest returning one wins.
-        heard = [d if -(nx * dx + ny * dy) >= limit and d < far else far
-                 for d, (nx, ny), (dx, dy) in zip(ray_distances_cm, normals, directions)]
-        echo_cm = [min(heard[i:i + rays]) for i in range(0, len(heard), rays)]
-        return echo_cm, [d < far for d in echo_cm]
+        distances = np.asarray(ray_distances_cm, dtype=float)
+        count, cones = len(distances), distances.shape[1] // len(self.ray_offsets_rad)
+        echo_cm, returned = np.empty((count, cones)), np.empty((count, cones), dtype=bool)
+        _ultrasonic_echoes(distances, np.asarray(normals, dtype=float), np.asarray(directions, dtype=float),
+                           len(self.ray_offsets_rad), self._cos_max_incidence, float(self.config.max_range_cm), echo_cm, returned)
+        return echo_cm, returned
 
-    def sample(self, echo_cm: list[float], returned: list[bool], count: int, rng: np.random.Generator) -> tuple[list[list[float]], list[list[bool]]]:
-        """Draw `count` readings per sensor while the robot stands still.
+    def sample(self, echo_cm: np.ndarray, returned: np.ndarray, samples: int, rngs: Sequence[np.random.Generator],
+               index=None) -> tuple[np.ndarray, np.ndarray]:
+        """Draw `samples` readings per sensor while the robots stand still.
 
         Args:
-            echo_cm: (groups,) true distance of each cone's nearest returning echo [cm] (from `echoes`).
-            returned: (groups,) whether an echo returns at all.
-            count: samples per sensor.
-            rng: the episode's generator.
+            echo_cm: (M, groups) true distance of each cone's nearest returning echo [cm] (from `echoes`).
+            returned: (M, groups) whether an echo returns at all.
+            samples: samples per sensor (k).
+            rngs: each robot's generator.
+            index: the robots' slots (default: 0 .. M-1).
 
         Returns:
-            readings_cm: groups x count readings [cm]; `max_range_cm` (the timeout) where invalid.
-            valid: groups x count: whether a reading is an echo within the valid range.
+            readings_cm: (M, groups, k) readings [cm]; `max_range_cm` (the timeout) where invalid.
+            valid: (M, groups, k): whether a reading is an echo within the valid range.
         """
         c = self.config
-        low, high, ghost_p = c.min_range_cm, c.max_range_cm, c.ghost_probability
-        ghost_scale = (high - low) / ghost_p if ghost_p else 0.0
-        q = c.resolution_cm
-        inv_q = 1.0 / q if q else 0.0
-        uniforms = rng.random((len(echo_cm), 2, count)).tolist()
-        normals = rng.standard_normal((len(echo_cm), count)).tolist()
-        readings, valid = [], []
-        for true_cm, echo_returns, (loss_u, ghost_u), noise in zip(echo_cm, returned, uniforms, normals):
-            # Time of flight measured with the wrong speed of sound: every reading of the episode is scaled.
-            distance = true_cm * self.scale
-            sd = c.noise_sd_cm + c.noise_sd_per_cm * distance
-            # The echo weakens with the square of the range, so a lost echo is more likely far away.
-            loss_p = c.loss_probability + self._loss_growth * distance * distance
-            audible = echo_returns and distance >= low
-            if not audible:
-                # Only ghost echoes can come back (the same arithmetic as below, without the dead branch).
-                readings.append([low + ghost_scale * u if u < ghost_p else high for u in ghost_u])
-                valid.append([u < ghost_p for u in ghost_u])
-                continue
-            group_readings, group_valid = [], []
-            for z, u_loss, u_ghost in zip(noise, loss_u, ghost_u):
-                if u_ghost < ghost_p:
-                    # Given u < p, u / p is uniform on [0, 1): the ghost's range needs no draw of its own.
-                    reading, ok = low + ghost_scale * u_ghost, True
-                else:
-                    reading = distance + sd * z
-                    if q:
-                        reading = round(reading * inv_q) * q
-                    ok = audible and u_loss >= loss_p and low <= reading < high
-                    if not ok:
-                        reading = high
-                group_readings.append(reading)
-                group_valid.append(ok)
-            readings.append(group_readings)
-            valid.append(group_valid)
+        echo_cm = np.asarray(echo_cm, dtype=float)
+        count, groups = echo_cm.shape
+        uniforms, normals = np.empty((count, groups, 2, samples)), np.empty((count, groups, samples))
+        for j, rng in enumerate(rngs):
+            uniforms[j] = rng.random((groups, 2, samples))
+            normals[j] = rng.standard_normal((groups, samples))
+        readings, valid = np.empty((count, groups, samples)), np.empty((count, groups, samples), dtype=bool)
+        _ultrasonic_sample(echo_cm, np.asarray(returned, dtype=bool), self.scale[slots(index, count)], uniforms, normals,
+                           float(c.min_range_cm), float(c.max_range_cm), float(c.ghost_probability), float(c.noise_sd_cm),
+                           float(c.noise_sd_per_cm), float(c.resolution_cm), float(c.loss_probability), self._loss_growth,
+                           readings, valid)
         return readings, valid
 
     def fusion_model(self) -> RangeSensorModel:
@@ -409,74 +532,67 @@ class UltrasonicSensor:
 
 
 class InfraredSensor:
-    """Sharp GP2Y0A21-class rangers, one per group (see `InfraredConfig`).
+    """Sharp GP2Y0A21-class rangers, one per group and robot (see `InfraredConfig`).
 
     Args:
         config: the model's parameters.
-        groups: number of sensors of this type (one per group).
+        groups: number of sensors of this type per robot (one per group).
+        count: robots in the batch.
+
+    Attributes:
+        gains: (count, groups) this episode's calibration gain of each unit.
     """
 
-    def __init__(self, config: InfraredConfig, groups: int = len(SENSOR_ANGLES_DEG)):
+    def __init__(self, config: InfraredConfig, groups: int = len(SENSOR_ANGLES_DEG), count: int = 1):
         self.config = config
         self.groups = groups
+        self.count = count
         self.peak_v = config.curve_gain_v_cm / config.foldover_cm + config.curve_offset_v
         # The smallest excess over the curve offset that still converts to a distance within saturation.
         self._min_excess_v = config.curve_gain_v_cm / config.saturation_cm
-        self.gains = [1.0] * groups
+        self.gains = np.ones((count, groups))
 
-    def reset(self, rng: np.random.Generator) -> None:
-        """Draw the per-unit calibration error of the episode."""
+    def reset(self, rngs: Sequence[np.random.Generator], index=None) -> None:
+        """Draw the per-unit calibration error of the episode of each robot in `index`."""
         sd = self.config.gain_sd
-        self.gains = (1.0 + sd * rng.standard_normal(self.groups)).tolist() if sd else [1.0] * self.groups
+        for rng, n in zip(rngs, slots(index, self.count)):
+            self.gains[n] = 1.0 + sd * rng.standard_normal(self.groups) if sd else 1.0
 
     def voltage(self, distance_cm: float) -> float:
         """Noise-free output voltage at a true distance [V]: the datasheet curve, folding over below its peak."""
         c = self.config
-        if distance_cm >= c.foldover_cm:
-            return c.curve_gain_v_cm / distance_cm + c.curve_offset_v
-        return self.peak_v * max(distance_cm, 0.0) / c.foldover_cm
+        return _infrared_voltage(float(distance_cm), c.curve_gain_v_cm, c.curve_offset_v, c.foldover_cm, self.peak_v)
 
     def to_distance(self, voltage_v: float) -> float:
         """The driver's inversion of the curve [cm], clipped to `saturation_cm` (it cannot see the fold-over)."""
         c = self.config
-        return c.curve_gain_v_cm / max(voltage_v - c.curve_offset_v, self._min_excess_v)
+        return _infrared_to_distance(float(voltage_v), c.curve_gain_v_cm, c.curve_offset_v, self._min_excess_v)
 
-    def sample(self, distance_cm: list[float], count: int, rng: np.random.Generator) -> tuple[list[list[float]], list[list[bool]]]:
-        """Draw `count` readings per sensor while the robot stands still.
+    def sample(self, distance_cm: np.ndarray, samples: int, rngs: Sequence[np.random.Generator], index=None) -> tuple[np.ndarray, np.ndarray]:
+        """Draw `samples` readings per sensor while the robots stand still.
 
         Args:
-            distance_cm: (groups,) true distance along each axis [cm].
-            count: samples per sensor.
-            rng: the episode's generator.
+            distance_cm: (M, groups) true distance along each axis [cm].
+            samples: samples per sensor (k).
+            rngs: each robot's generator.
+            index: the robots' slots (default: 0 .. M-1).
 
         Returns:
-            readings_cm: groups x count converted readings [cm], within (0, saturation_cm].
-            valid: groups x count: whether a reading lies in [min_range_cm, max_range_cm].
+            readings_cm: (M, groups, k) converted readings [cm], within (0, saturation_cm].
+            valid: (M, groups, k): whether a reading lies in [min_range_cm, max_range_cm].
         """
         c = self.config
-        low, high, full_scale = c.min_range_cm, c.max_range_cm, c.adc_full_scale_v
-        noise_sd, spike_p, spike_sd = c.noise_sd_v, c.spike_probability, c.spike_sd_v
-        adc = c.adc_resolution_v
-        inv_adc = 1.0 / adc if adc else 0.0
-        # The driver's inversion (`to_distance`), inlined: it runs for every sample.
-        gain_v_cm, offset_v, min_excess = c.curve_gain_v_cm, c.curve_offset_v, self._min_excess_v
-        normals = rng.standard_normal((len(distance_cm), 2, count)).tolist()
-        uniforms = rng.random((len(distance_cm), count)).tolist()
-        readings, valid = [], []
-        for true_cm, gain, (noise, spike_size), spike_u in zip(distance_cm, self.gains, normals, uniforms):
-            clean_v = self.voltage(true_cm) * gain
-            group_readings = []
-            for z, z_spike, u in zip(noise, spike_size, spike_u):
-                volts = clean_v + noise_sd * z
-                if u < spike_p:
-                    volts += spike_sd * z_spike
-                if adc:
-                    volts = round(volts * inv_adc) * adc
-                # Below the curve offset the inversion saturates; only the ADC's top needs clipping.
-                excess = (volts if volts < full_scale else full_scale) - offset_v
-                group_readings.append(gain_v_cm / (excess if excess > min_excess else min_excess))
-            readings.append(group_readings)
-            valid.append([low <= r <= high for r in group_readings])
+        distance_cm = np.asarray(distance_cm, dtype=float)
+        count, groups = distance_cm.shape
+        normals, uniforms = np.empty((count, groups, 2, samples)), np.empty((count, groups, samples))
+        for j, rng in enumerate(rngs):
+            normals[j] = rng.standard_normal((groups, 2, samples))
+            uniforms[j] = rng.random((groups, samples))
+        readings, valid = np.empty((count, groups, samples)), np.empty((count, groups, samples), dtype=bool)
+        _infrared_sample(distance_cm, self.gains[slots(index, count)], normals, uniforms, float(c.min_range_cm), float(c.max_range_cm),
+                         float(c.curve_gain_v_cm), float(c.curve_offset_v), float(c.foldover_cm), self.peak_v, self._min_excess_v,
+                         float(c.adc_full_scale_v), float(c.noise_sd_v), float(c.spike_probability), float(c.spike_sd_v),
+                         float(c.adc_resolution_v), readings, valid)
         return readings, valid
 
     def fusion_model(self) -> RangeSensorModel:
@@ -500,27 +616,37 @@ class InfraredSensor:
 
 
 class Compass:
-    """Electronic compass: true heading + per-episode bias + per-step noise (see `CompassConfig`)."""
+    """Electronic compass: true heading + per-episode bias + per-step noise (see `CompassConfig`), per robot.
 
-    def __init__(self, config: CompassConfig):
+    Attributes:
+        bias_rad: (count,) this episode's bias of each robot [rad].
+    """
+
+    def __init__(self, config: CompassConfig, count: int = 1):
         self.config = config
-        self.bias_rad = 0.0
+        self.count = count
+        self.bias_rad = np.zeros(count)
 
-    def reset(self, rng: np.random.Generator) -> None:
+    def reset(self, rngs: Sequence[np.random.Generator], index=None) -> None:
         sd = self.config.bias_sd_deg
-        self.bias_rad = math.radians(sd * rng.standard_normal()) if sd else 0.0
+        for rng, n in zip(rngs, slots(index, self.count)):
+            self.bias_rad[n] = math.radians(sd * rng.standard_normal()) if sd else 0.0
 
-    def read(self, heading_rad: float, rng: np.random.Generator, disturbance_rad: float = 0.0) -> float:
-        """The heading the compass reports [rad, counter-clockwise from +x, not wrapped]."""
-        noise = math.radians(self.config.noise_sd_deg) * rng.standard_normal() if self.config.noise_sd_deg else 0.0
-        return heading_rad + self.bias_rad + noise + disturbance_rad
+    def read(self, heading_rad: np.ndarray, rngs: Sequence[np.random.Generator], index=None,
+             disturbance_rad: np.ndarray | float = 0.0) -> np.ndarray:
+        """The headings (M,) the compasses report [rad, counter-clockwise from +x, not wrapped]."""
+        heading_rad = np.asarray(heading_rad, dtype=float).reshape(-1)
+        sd = math.radians(self.config.noise_sd_deg)
+        noise = np.array([sd * rng.standard_normal() for rng in rngs]) if self.config.noise_sd_deg else np.zeros(len(heading_rad))
+        return heading_rad + self.bias_rad[slots(index, len(heading_rad))] + noise + disturbance_rad
 
 
 # -- the suite ------------------------------------------------------------------------------------------------
 class RealisticSensors:
-    """Five groups of one ultrasonic and one infrared sensor, a compass, fault injection and pair fusion.
+    """Five groups of one ultrasonic and one infrared sensor, a compass, fault injection and pair fusion, for
+    a batch of `count` robots.
 
-    One `measure` call is one control step: the robot stands still while every sensor takes
+    One `measure` call is one control step: each robot stands still while every sensor takes
     `samples_per_step` readings (the paper's multiple sampling), so the rays are cast once (all groups in
     one call) and only the noise is drawn per sample. The infrared sensor looks along the ultrasonic cone's
     axis ray, and that ray's distance is the truth reported in `true_distances_m`.
@@ -532,72 +658,79 @@ class RealisticSensors:
         fusion: "adaptive" (default) or "paper" (Eqs. 2-7 literally).
         fusion_config: settings of the adaptive fusion.
         faults: fault settings (`ugv_gym.faults.resolve_faults` turns a preset name into one).
+        count: robots in the batch.
     """
 
     def __init__(self, body: RobotBody, config: SensorConfig | None = None, samples_per_step: int = 5,
-                 fusion: str = "adaptive", fusion_config: AdaptiveFusionConfig | None = None, faults: FaultConfig | None = None):
+                 fusion: str = "adaptive", fusion_config: AdaptiveFusionConfig | None = None, faults: FaultConfig | None = None,
+                 count: int = 1):
         config = config or SensorConfig()
         self.config = config
+        self.count = count
         self.mounts = SensorMounts.on_contour(body)
         groups = len(self.mounts.angles_rad)
         self.samples_per_step = samples_per_step
-        self.ultrasonic = UltrasonicSensor(config.ultrasonic, groups)
-        self.infrared = InfraredSensor(config.infrared, groups)
-        self.compass = Compass(config.compass)
+        self.ultrasonic = UltrasonicSensor(config.ultrasonic, groups, count)
+        self.infrared = InfraredSensor(config.infrared, groups, count)
+        self.compass = Compass(config.compass, count)
         self.ray_offsets_rad = self.ultrasonic.ray_offsets_rad
         self._axis_ray = len(self.ray_offsets_rad) // 2
         self.rays_per_step = groups * len(self.ray_offsets_rad)
         self.max_range_m = self.ultrasonic.max_range_m
-        lows = (config.ultrasonic.min_range_cm, config.infrared.min_range_cm)
-        highs = (config.ultrasonic.max_range_cm, config.infrared.max_range_cm)
-        self.faults = FaultInjector(faults or FaultConfig(), groups, lows, highs)
+        self.faults = FaultInjector(faults or FaultConfig(), groups, Windows.of(config), count)
         check_choice("fusion", fusion, FUSION_METHODS)
         # Without any reading or evidence a group reads the ultrasonic timeout range: nothing seen.
         far_cm = config.ultrasonic.max_range_cm
         if fusion == "paper":
-            self.fusion = PaperFusion(far_cm)
+            self.fusion = PaperFusion(far_cm, groups, count)
         else:
             self.fusion = AdaptiveFusion((self.ultrasonic.fusion_model(), self.infrared.fusion_model()),
-                                         fusion_config or AdaptiveFusionConfig(), far_cm=far_cm, groups=groups)
+                                         fusion_config or AdaptiveFusionConfig(), far_cm=far_cm, groups=groups, count=count)
 
-    def reset(self, rng: np.random.Generator) -> None:
-        """Start an episode: draw the per-episode biases and clear fault and fusion state."""
-        self.ultrasonic.reset(rng)
-        self.infrared.reset(rng)
-        self.compass.reset(rng)
-        self.faults.reset()
-        self.fusion.reset()
+    def reset(self, rngs: Sequence[np.random.Generator], index=None) -> None:
+        """Start an episode of each robot in `index`: draw its per-episode biases, clear its fault and fusion state."""
+        index = slots(index, self.count)
+        # One robot at a time in the single env's order (ultrasonic, infrared, compass): each robot's draws
+        # come from its own generator, so their order across robots does not matter.
+        self.ultrasonic.reset(rngs, index)
+        self.infrared.reset(rngs, index)
+        self.compass.reset(rngs, index)
+        self.faults.reset(index)
+        self.fusion.reset(index)
 
-    def measure(self, world, pose: Pose, rng: np.random.Generator) -> Measurement:
-        """One control step of sensing: rays, k samples per sensor, faults, fusion, compass.
+    def rays(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The rays to cast at the poses (M, 3): origins and directions (M, 5 * cone_rays, 2), cone by cone."""
+        return self.mounts.world_rays(poses, self.ray_offsets_rad)
+
+    def measure(self, poses: np.ndarray, distances_m: np.ndarray, normals: np.ndarray, directions: np.ndarray,
+                rngs: Sequence[np.random.Generator], index=None) -> Measurement:
+        """One control step of sensing for M robots: k samples per sensor, faults, fusion, compass.
 
         Args:
-            world: the pymunk world (`ugv_gym.world.World`), for the ray casts.
-            pose: the robot's pose.
-            rng: the episode's generator (`env.np_random`).
+            poses: (M, 3) the robots' poses (x [m], y [m], heading [rad]).
+            distances_m, normals, directions: the rays of `rays(poses)` as cast: (M, R) hit distances [m]
+                (`max_range_m` for no hit), (M, R, 2) hit normals and the rays' directions.
+            rngs: each robot's generator (`env.np_random` for the single env).
+            index: the robots' slots (default: 0 .. M-1).
 
         Returns:
-            The fused distances (d1..d5 [cm]), the compass heading, the true axis distances and the
-            per-sensor details for `info` (keys in the env card of `UGVAvoidEnv`).
+            The fused distances (d1..d5 [cm]), the compass headings, the true axis distances and the
+            per-sensor details for `info` (keys in the env card of `UGVAvoidEnv`), robot axis first.
         """
-        origins, directions = self.mounts.world_rays(pose, self.ray_offsets_rad)
-        distances_m, normals = world.cast_rays(origins, directions, self.max_range_m)
+        index = slots(index, len(poses))
+        distances_m = np.asarray(distances_m, dtype=float)
         rays = len(self.ray_offsets_rad)
-        distances_cm = (distances_m * 100.0).tolist()
-        echo_cm, returned = self.ultrasonic.echoes(distances_cm, normals.tolist(), directions)
+        distances_cm = distances_m * 100.0
+        echo_cm, returned = self.ultrasonic.echoes(distances_cm, normals, directions)
         count = self.samples_per_step
-        us_readings, us_valid = self.ultrasonic.sample(echo_cm, returned, count, rng)
-        ir_readings, ir_valid = self.infrared.sample(distances_cm[self._axis_ray::rays], count, rng)
-        groups = len(us_readings)
-        # groups x (ultrasonic, infrared) x k; fromiter skips np.array's nested-list shape discovery.
-        readings = np.fromiter(chain.from_iterable(us_readings + ir_readings), float, 2 * groups * count).reshape(2, groups, count).transpose(1, 0, 2)
-        valid = np.array([us_valid, ir_valid], dtype=bool).transpose(1, 0, 2)
-        faults = self.faults.apply(readings, valid, rng)
-        if faults.injected:
-            fused = self.fusion.fuse(readings.tolist(), valid.tolist())
-        else:
-            fused = self.fusion.fuse([list(pair) for pair in zip(us_readings, ir_readings)], [list(pair) for pair in zip(us_valid, ir_valid)])
-        heading = self.compass.read(pose.heading, rng, faults.compass_offset_rad)
+        us_readings, us_valid = self.ultrasonic.sample(echo_cm, returned, count, rngs, index)
+        ir_readings, ir_valid = self.infrared.sample(distances_cm[:, self._axis_ray::rays], count, rngs, index)
+        # robots x groups x (ultrasonic, infrared) x k
+        readings = np.stack([us_readings, ir_readings], axis=2)
+        valid = np.stack([us_valid, ir_valid], axis=2)
+        faults = self.faults.apply(readings, valid, rngs, index)
+        fused = self.fusion.fuse(readings, valid, index)
+        heading = self.compass.read(np.asarray(poses, dtype=float).reshape(-1, 3)[:, 2], rngs, index, faults.compass_offset_rad)
         details = {
             "range_readings_cm": readings,
             "range_valid": valid,
@@ -606,7 +739,7 @@ class RealisticSensors:
             "fused_variance_cm2": fused.variance_cm2,
             "fusion_gated": fused.gated,
             "fusion_no_reading": fused.no_reading,
-            "compass_heading_deg": wrap_angle_deg(math.degrees(heading)),
+            "compass_heading_deg": wrap_angle_deg(np.degrees(heading)),
             "faults_active": faults.active,
         }
-        return Measurement(fused.distance_cm, heading, distances_m[self._axis_ray::rays], details)
+        return Measurement(fused.distance_cm, heading, distances_m[:, self._axis_ray::rays], details)

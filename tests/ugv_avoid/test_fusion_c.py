@@ -17,7 +17,8 @@ from fnn_torch.fnn import FuzzyNeuralNetwork
 from ugv_gym.faults import FaultInjector, resolve_faults
 from ugv_gym.fusion import NO_ANSWER_CM, AdaptiveFusion, AdaptiveFusionConfig, PaperFusion
 from ugv_gym.fusion_c import pair_fusion_c
-from ugv_gym.sensors import InfraredConfig, InfraredSensor, UltrasonicConfig, UltrasonicSensor
+from ugv_gym.sensors import InfraredConfig, InfraredSensor, SensorConfig, UltrasonicConfig, UltrasonicSensor
+from ugv_gym.validity import Windows
 
 US_CONFIG, IR_CONFIG = UltrasonicConfig(), InfraredConfig()
 HARNESS = """\
@@ -64,21 +65,21 @@ def pair_sequence(rng: np.random.Generator, steps: int, k: int, faults: str = "h
     injector: a wandering distance, mostly within 100 cm, sometimes jumping anywhere up to 450 cm (fold-over
     below 7 cm, beyond every range), lost echoes."""
     ultrasonic, infrared = UltrasonicSensor(US_CONFIG, 1), InfraredSensor(IR_CONFIG, 1)
-    ultrasonic.reset(rng)
-    infrared.reset(rng)
-    injector = FaultInjector(resolve_faults(faults), 1, (US_CONFIG.min_range_cm, IR_CONFIG.min_range_cm),
-                             (US_CONFIG.max_range_cm, IR_CONFIG.max_range_cm))
+    ultrasonic.reset([rng])
+    infrared.reset([rng])
+    injector = FaultInjector(resolve_faults(faults), 1, Windows.of(SensorConfig(US_CONFIG, IR_CONFIG)))
     readings, valid = np.zeros((steps, 2, k)), np.zeros((steps, 2, k), dtype=bool)
     far = rng.random() < 0.3  # most sequences stay where both sensors see (the infrared: 10-80 cm)
     distance = rng.uniform(0.0, 450.0 if far else 100.0)
     for t in range(steps):
         jump = rng.random() < 0.05
         distance = float(np.clip(rng.uniform(0.0, 450.0) if jump else distance + rng.normal(0.0, 5.0), 0.0, 450.0))
-        us, us_valid = ultrasonic.sample([distance], [bool(rng.random() > 0.15)], k, rng)
-        ir, ir_valid = infrared.sample([distance], k, rng)
-        step_readings, step_valid = np.array([[us[0], ir[0]]]), np.array([[us_valid[0], ir_valid[0]]])
-        injector.apply(step_readings, step_valid, rng)
-        readings[t], valid[t] = step_readings[0], step_valid[0]
+        us, us_valid = ultrasonic.sample(np.array([[distance]]), np.array([[rng.random() > 0.15]]), k, [rng])
+        ir, ir_valid = infrared.sample(np.array([[distance]]), k, [rng])
+        # one robot, one group: (1, 1, 2, k)
+        step_readings, step_valid = np.stack([us, ir], axis=2), np.stack([us_valid, ir_valid], axis=2)
+        injector.apply(step_readings, step_valid, [rng])
+        readings[t], valid[t] = step_readings[0, 0], step_valid[0, 0]
     return readings, valid
 
 
@@ -86,9 +87,9 @@ def python_fusion(config, readings, valid) -> tuple[np.ndarray, np.ndarray]:
     fusion = make_fusion(config)
     values, flags = [], []
     for step_readings, step_valid in zip(readings, valid):
-        result = fusion.fuse([step_readings.tolist()], [step_valid.tolist()])
-        values.append([result.distance_cm[0], result.variance_cm2[0], *result.weights[0]])
-        flags.append([result.gated[0], result.no_reading[0]])
+        result = fusion.fuse(step_readings[None, None], step_valid[None, None])
+        values.append([result.distance_cm[0, 0], result.variance_cm2[0, 0], *result.weights[0, 0]])
+        flags.append([result.gated[0, 0], result.no_reading[0, 0]])
     return np.array(values), np.array(flags, dtype=int)
 
 

@@ -129,7 +129,7 @@ def test_validity_derived_from_the_windows_replays_a_fault_free_log_exactly(reco
     assert not parsed.has_validity
     config = load_env_config(parsed.env_config)
     for step, info in zip(parsed.steps, infos):
-        assert derive_validity(step.readings_cm, config.sensor_models) == info["range_valid"].tolist()
+        assert derive_validity(step.readings_cm, config.sensor_models).tolist() == info["range_valid"].tolist()
     code, _, _ = run([bare, "--controller", spec, "--out", tmp_path / "out", "--no-plot"], capsys)
     assert code == 0
     assert [float(r["tg_deg"]) for r in read_rows(tmp_path / "out" / "replay.csv")[:-1]] == commands

@@ -13,12 +13,14 @@ from ugv_gym.faults import FaultConfig, FaultInjector, fault_presets, resolve_fa
 from ugv_gym.fusion import NO_ANSWER_CM
 from ugv_gym.geometry import Rectangle, RobotBody
 from ugv_gym.layout import Layout, StartPose
-from ugv_gym.sensors import RealisticSensors
+from ugv_gym.sensors import RealisticSensors, measure_in_world
+from ugv_gym.validity import Windows, valid_readings
 from ugv_gym.world import World
 
 BODY = RobotBody(0.28, 0.26)
 FRONT = 2
 US, IR = 0, 1
+WINDOWS = Windows(np.array([2.0, 10.0]), np.array([400.0, 80.0]), np.array([False, True]))
 
 
 def wall_world(distance_cm: float) -> World:
@@ -33,8 +35,8 @@ def run(faults: dict, steps: int = 12, distance_cm: float = 40.0, seed: int = 0,
     suite = RealisticSensors(BODY, faults=resolve_faults(faults), **suite_kwargs)
     world = wall_world(distance_cm)
     rng = np.random.default_rng(seed)
-    suite.reset(rng)
-    return [suite.measure(world, world.pose, rng) for _ in range(steps)]
+    suite.reset([rng])
+    return [measure_in_world(suite, world, world.pose, rng) for _ in range(steps)]
 
 
 def front(measurement, key):
@@ -79,30 +81,30 @@ def test_bad_fault_settings_raise_config_errors_naming_the_key(faults, message):
 # -- timing --------------------------------------------------------------------------------------------------
 def test_schedule_is_active_from_step_k_for_its_duration():
     injector = FaultInjector(resolve_faults({"dropout": {"start_step": 3, "duration_steps": 2, "groups": [3], "sensors": "infrared"}}),
-                             5, (2.0, 10.0), (400.0, 80.0))
+                             5, WINDOWS)
     rng = np.random.default_rng(0)
     active = []
     for _ in range(7):
-        readings, valid = np.full((5, 2, 4), 50.0), np.ones((5, 2, 4), dtype=bool)
-        active.append(bool(injector.apply(readings, valid, rng).active["dropout"][FRONT, IR]))
-        assert np.all(valid[:FRONT]) and np.all(valid[FRONT, US])  # other targets untouched
+        readings, valid = np.full((1, 5, 2, 4), 50.0), np.ones((1, 5, 2, 4), dtype=bool)
+        active.append(bool(injector.apply(readings, valid, [rng]).active["dropout"][0, FRONT, IR]))
+        assert np.all(valid[0, :FRONT]) and np.all(valid[0, FRONT, US])  # other targets untouched
     assert active == [False, False, False, True, True, False, False]
 
 
 def test_random_onset_matches_its_probability():
-    injector = FaultInjector(resolve_faults({"spike": {"probability": 0.2, "duration_steps": 1}}), 5, (2.0, 10.0), (400.0, 80.0))
+    injector = FaultInjector(resolve_faults({"spike": {"probability": 0.2, "duration_steps": 1}}), 5, WINDOWS)
     rng = np.random.default_rng(1)
-    hits = np.mean([injector.apply(np.full((5, 2, 3), 50.0), np.ones((5, 2, 3), bool), rng).active["spike"] for _ in range(2000)])
+    hits = np.mean([injector.apply(np.full((1, 5, 2, 3), 50.0), np.ones((1, 5, 2, 3), bool), [rng]).active["spike"] for _ in range(2000)])
     assert abs(hits - 0.2) < 4.5 * math.sqrt(0.2 * 0.8 / 20000)
 
 
 def test_a_started_fault_lasts_its_duration_and_zero_means_forever():
-    injector = FaultInjector(resolve_faults({"group_loss": {"probability": 1.0, "duration_steps": 0, "groups": [1]}}), 5, (2.0, 10.0), (400.0, 80.0))
+    injector = FaultInjector(resolve_faults({"group_loss": {"probability": 1.0, "duration_steps": 0, "groups": [1]}}), 5, WINDOWS)
     rng = np.random.default_rng(2)
-    masks = [injector.apply(np.full((5, 2, 3), 50.0), np.ones((5, 2, 3), bool), rng).active["group_loss"] for _ in range(20)]
+    masks = [injector.apply(np.full((1, 5, 2, 3), 50.0), np.ones((1, 5, 2, 3), bool), [rng]).active["group_loss"][0] for _ in range(20)]
     assert all(m.tolist() == [True, False, False, False, False] for m in masks)
     injector.reset()
-    assert injector.step == 0
+    assert injector.step.tolist() == [0]
 
 
 # -- each fault kind ---------------------------------------------------------------------------------------
@@ -222,11 +224,10 @@ def test_same_seed_same_rollout_bit_for_bit_with_faults_on():
 
 def test_stuck_ultrasonic_at_its_timeout_value_is_invalid_like_a_real_timeout():
     """A fault may not make a reading valid that the sensor itself would call invalid (400 cm = timeout)."""
-    import numpy as np
-
-    from ugv_gym.faults import FaultConfig, FaultInjector
-
-    injector = FaultInjector(FaultConfig(), 1, valid_low_cm=(2.0, 10.0), valid_high_cm=(400.0, 80.0))
     values = np.array([[[400.0, 399.9]], [[80.0, 80.1]]]).transpose(1, 0, 2)  # (groups=1, 2 sensors, k=2)
-    window = injector._in_window(values)
-    assert window.tolist() == [[[False, True], [True, False]]]
+    assert valid_readings(values, WINDOWS).tolist() == [[[False, True], [True, False]]]
+    # The stuck fault re-flags its value with the same windows.
+    injector = FaultInjector(resolve_faults({"stuck": {"start_step": 0, "sensors": "ultrasonic", "value_cm": 400.0}}), 1, WINDOWS)
+    readings, valid = np.full((1, 1, 2, 2), 50.0), np.ones((1, 1, 2, 2), dtype=bool)
+    injector.apply(readings, valid, [np.random.default_rng(0)])
+    assert readings[0, 0, US].tolist() == [400.0, 400.0] and not valid[0, 0, US].any() and valid[0, 0, IR].all()

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from ugv_gym.config import ConfigError
-from ugv_gym.fusion import (NO_ANSWER_CM, AdaptiveFusion, AdaptiveFusionConfig, PaperFusion, RangeSensorModel, eq2_fused_value,
+from ugv_gym.fusion import (NO_ANSWER_CM, AdaptiveFusion, AdaptiveFusionConfig, FusionResult, PaperFusion, RangeSensorModel, eq2_fused_value,
                             eq3_fused_variance, eq4_weights, eq5_fused_variance, eq6_sample_mean, eq7_running_variance)
 from ugv_gym.geometry import Rectangle, RobotBody
 from ugv_gym.layout import Layout, StartPose
-from ugv_gym.sensors import InfraredConfig, InfraredSensor, RealisticSensors, UltrasonicConfig, UltrasonicSensor
+from ugv_gym.sensors import InfraredConfig, InfraredSensor, RealisticSensors, UltrasonicConfig, UltrasonicSensor, measure_in_world
 from ugv_gym.world import World
 
 BODY = RobotBody(0.28, 0.26)
@@ -24,6 +24,15 @@ def pair_step(us, ir, us_valid=None, ir_valid=None, groups=1):
     us_valid = [True] * len(us) if us_valid is None else us_valid
     ir_valid = [True] * len(ir) if ir_valid is None else ir_valid
     return [[list(us), list(ir)]] * groups, [[list(us_valid), list(ir_valid)]] * groups
+
+
+def fuse(method, readings, valid=None) -> FusionResult:
+    """One robot's step through a fusion built for one robot: readings and validity (groups, 2, k), the
+    result without the robot axis."""
+    readings = np.asarray(readings, dtype=float)[None]
+    valid = np.ones(readings.shape, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)[None]
+    result = method.fuse(readings, valid)
+    return FusionResult(result.distance_cm[0], result.variance_cm2[0], result.weights[0], result.gated[0], result.no_reading[0])
 
 
 # -- Eqs. 2-7 ----------------------------------------------------------------------------------------------
@@ -70,7 +79,7 @@ def test_paper_method_gives_a_pair_equal_weights_whatever_the_readings():
         # Each sample's two deviations from Eq. 6's mean are +-(us - ir) / 2: Eq. 7 gives both the same variance.
         variances = eq7_running_variance(list(zip(us, ir)))[-1]
         assert variances[0] == pytest.approx(variances[1])
-        result = paper.fuse(*pair_step(us, ir)[:1])
+        result = fuse(paper, *pair_step(us, ir)[:1])
         assert result.weights[0].tolist() == pytest.approx([0.5, 0.5])
         assert result.distance_cm[0] == pytest.approx((np.mean(us) + np.mean(ir)) / 2)
 
@@ -78,81 +87,79 @@ def test_paper_method_gives_a_pair_equal_weights_whatever_the_readings():
 def test_paper_method_is_literal_about_invalid_readings_but_skips_sensors_that_did_not_answer():
     paper = PaperFusion(far_cm=400.0)
     # A timeout (400) is averaged in: the paper has no validity test.
-    assert paper.fuse([[[400.0] * 5, [50.0] * 5]]).distance_cm[0] == pytest.approx(225.0)
+    assert fuse(paper, [[[400.0] * 5, [50.0] * 5]]).distance_cm[0] == pytest.approx(225.0)
     # A sensor that gave no answer is left out; with none, the group reads far.
-    assert paper.fuse([[[NO_ANSWER_CM] * 5, [50.0] * 5]]).distance_cm[0] == pytest.approx(50.0)
-    result = paper.fuse([[[NO_ANSWER_CM] * 3, [math.nan] * 3]])
+    assert fuse(paper, [[[NO_ANSWER_CM] * 5, [50.0] * 5]]).distance_cm[0] == pytest.approx(50.0)
+    result = fuse(paper, [[[NO_ANSWER_CM] * 3, [math.nan] * 3]])
     assert result.distance_cm[0] == 400.0 and result.no_reading[0] and np.all(np.isfinite(result.variance_cm2))
 
 
 # -- the adaptive estimator --------------------------------------------------------------------------------
 def test_adaptive_weights_follow_each_sensors_noise_with_distance():
     fusion = AdaptiveFusion((US_MODEL, IR_MODEL), groups=1)
-    near = fusion.fuse(*pair_step([20.1, 19.8, 20.1, 20.4, 19.8], [20.0, 20.02, 19.98, 20.01, 19.99]))
+    near = fuse(fusion, *pair_step([20.1, 19.8, 20.1, 20.4, 19.8], [20.0, 20.02, 19.98, 20.01, 19.99]))
     fusion.reset()
-    far = fusion.fuse(*pair_step([75.0, 74.7, 75.3, 75.0, 75.3], [74.0, 77.0, 73.0, 76.0, 75.5]))
+    far = fuse(fusion, *pair_step([75.0, 74.7, 75.3, 75.0, 75.3], [74.0, 77.0, 73.0, 76.0, 75.5]))
     # The infrared's distance noise grows with d^2 (voltage noise through V = 21 / d + 0.19), the
     # ultrasonic's about with d: the infrared leads near and loses weight with distance.
     assert near.weights[0, 1] > 0.7 and far.weights[0, 1] < near.weights[0, 1] - 0.1
     assert near.weights[0].sum() == pytest.approx(1.0) and far.weights[0].sum() == pytest.approx(1.0)
     # Eq. 5: the fused variance is below each sensor's own.
     fusion.reset()
-    estimators = fusion.estimators[0]
-    us_est = estimators[0].estimate([75.0, 74.7, 75.3, 75.0, 75.3], [True] * 5)
-    estimators[0].reset()
-    ir_est = estimators[1].estimate([74.0, 77.0, 73.0, 76.0, 75.5], [True] * 5)
-    estimators[1].reset()
-    assert far.variance_cm2[0] <= min(us_est[1], ir_est[1])
+    us_alone = fuse(fusion, *pair_step([75.0, 74.7, 75.3, 75.0, 75.3], [74.0, 77.0, 73.0, 76.0, 75.5], ir_valid=[False] * 5))
+    fusion.reset()
+    ir_alone = fuse(fusion, *pair_step([75.0, 74.7, 75.3, 75.0, 75.3], [74.0, 77.0, 73.0, 76.0, 75.5], us_valid=[False] * 5))
+    assert far.variance_cm2[0] <= min(us_alone.variance_cm2[0], ir_alone.variance_cm2[0])
 
 
 def test_invalid_readings_get_weight_zero():
     fusion = AdaptiveFusion((US_MODEL, IR_MODEL), groups=1)
-    result = fusion.fuse(*pair_step([120.0, 120.3, 119.7, 120.0, 120.3], [150.0, 148.0, 150.0, 141.0, 150.0], ir_valid=[False] * 5))
+    result = fuse(fusion, *pair_step([120.0, 120.3, 119.7, 120.0, 120.3], [150.0, 148.0, 150.0, 141.0, 150.0], ir_valid=[False] * 5))
     assert result.weights[0].tolist() == [1.0, 0.0] and result.distance_cm[0] == pytest.approx(120.06)
     # Two of five valid infrared samples straddling 80 cm are a biased subset: no reading from the infrared.
-    result = fusion.fuse(*pair_step([81.0, 81.3, 80.7, 81.0, 81.3], [79.0, 83.0, 79.5, 84.0, 82.0], ir_valid=[True, False, True, False, False]))
+    result = fuse(fusion, *pair_step([81.0, 81.3, 80.7, 81.0, 81.3], [79.0, 83.0, 79.5, 84.0, 82.0], ir_valid=[True, False, True, False, False]))
     assert result.weights[0].tolist() == [1.0, 0.0]
     # Lost ultrasonic echoes say nothing about the valid ones: two agreeing echoes out of five are a reading.
-    result = fusion.fuse(*pair_step([400.0, 93.9, 400.0, 93.6, 400.0], [96.0, 109.0, 96.0, 94.0, 99.0],
+    result = fuse(fusion, *pair_step([400.0, 93.9, 400.0, 93.6, 400.0], [96.0, 109.0, 96.0, 94.0, 99.0],
                                     us_valid=[False, True, False, True, False], ir_valid=[False] * 5))
     assert result.weights[0].tolist() == [1.0, 0.0] and result.distance_cm[0] == pytest.approx(93.75)
 
 
 def test_spikes_and_ghosts_are_rejected_by_the_median():
     fusion = AdaptiveFusion((US_MODEL, IR_MODEL), groups=1)
-    result = fusion.fuse(*pair_step([50.1, 312.0, 49.8, 50.1, 7.5], [50.0, 50.1, 49.9, 50.05, 49.95]))
+    result = fuse(fusion, *pair_step([50.1, 312.0, 49.8, 50.1, 7.5], [50.0, 50.1, 49.9, 50.05, 49.95]))
     assert result.distance_cm[0] == pytest.approx(50.0, abs=0.1) and not result.gated[0]
     # Scattered samples that do not agree are no reading.
-    result = fusion.fuse(*pair_step([400.0] * 5, [12.0, 47.0, 150.0, 150.0, 70.0], us_valid=[False] * 5, ir_valid=[True, True, False, False, True]))
+    result = fuse(fusion, *pair_step([400.0] * 5, [12.0, 47.0, 150.0, 150.0, 70.0], us_valid=[False] * 5, ir_valid=[True, True, False, False, True]))
     assert result.no_reading[0]
 
 
 def test_consistency_gate_takes_the_nearer_reading_and_flags_it():
     fusion = AdaptiveFusion((US_MODEL, IR_MODEL), groups=1)
     # IR fold-over: an object at 3 cm reads about 18 cm on the infrared.
-    result = fusion.fuse(*pair_step([3.0, 3.3, 3.0, 2.7, 3.0], [17.9, 17.85, 17.95, 17.9, 17.9]))
+    result = fuse(fusion, *pair_step([3.0, 3.3, 3.0, 2.7, 3.0], [17.9, 17.85, 17.95, 17.9, 17.9]))
     assert result.gated[0] and result.weights[0].tolist() == [1.0, 0.0] and result.distance_cm[0] == pytest.approx(3.0)
     # Within the gate both are weighed.
-    result = fusion.fuse(*pair_step([30.0, 30.3, 30.0, 29.7, 30.0], [30.2, 30.25, 30.15, 30.2, 30.2]))
+    result = fuse(fusion, *pair_step([30.0, 30.3, 30.0, 29.7, 30.0], [30.2, 30.25, 30.15, 30.2, 30.2]))
     assert not result.gated[0] and 0.0 < result.weights[0, 0] < 1.0
 
 
 def test_group_without_a_reading_uses_evidence_then_holds_then_reads_far():
     config = AdaptiveFusionConfig(hold_steps=2, hold_variance_growth_cm2=25.0)
     fusion = AdaptiveFusion((US_MODEL, IR_MODEL), config, far_cm=400.0, groups=1)
-    first = fusion.fuse(*pair_step([40.2, 39.9, 40.2, 40.2, 39.9], [40.0] * 5))
+    first = fuse(fusion, *pair_step([40.2, 39.9, 40.2, 40.2, 39.9], [40.0] * 5))
     silent = pair_step([NO_ANSWER_CM] * 5, [math.nan] * 5, [False] * 5, [False] * 5)
-    held = [fusion.fuse(*silent) for _ in range(3)]
+    held = [fuse(fusion, *silent) for _ in range(3)]
     assert held[0].no_reading[0] and held[0].distance_cm[0] == first.distance_cm[0]
     assert held[1].variance_cm2[0] == pytest.approx(first.variance_cm2[0] + 50.0)
     assert held[2].distance_cm[0] == 400.0 and held[2].variance_cm2[0] == 400.0**2
     assert all(r.weights[0].tolist() == [0.0, 0.0] for r in held)
     # Out-of-range evidence: the infrared beyond 80 cm (ultrasonic silent) -> 80; below 10 cm -> 10; a timeout -> 400.
-    beyond = fusion.fuse(*pair_step([NO_ANSWER_CM] * 5, [95.0, 97.0, 93.0, 96.0, 99.0], [False] * 5, [False] * 5))
+    beyond = fuse(fusion, *pair_step([NO_ANSWER_CM] * 5, [95.0, 97.0, 93.0, 96.0, 99.0], [False] * 5, [False] * 5))
     assert beyond.distance_cm[0] == 80.0 and beyond.no_reading[0]
-    below = fusion.fuse(*pair_step([400.0] * 5, [8.0, 8.1, 7.9, 8.0, 8.2], [False] * 5, [False] * 5))
+    below = fuse(fusion, *pair_step([400.0] * 5, [8.0, 8.1, 7.9, 8.0, 8.2], [False] * 5, [False] * 5))
     assert below.distance_cm[0] == 10.0
-    timeout = fusion.fuse(*pair_step([400.0] * 5, [120.0] * 5, [False] * 5, [False] * 5))
+    timeout = fuse(fusion, *pair_step([400.0] * 5, [120.0] * 5, [False] * 5, [False] * 5))
     assert timeout.distance_cm[0] == 400.0
 
 
@@ -163,7 +170,7 @@ def test_no_nan_input_reaches_the_output():
         readings = rng.uniform(-1, 400, (3, 2, 5))
         readings[rng.random((3, 2, 5)) < 0.3] = math.nan
         valid = (rng.random((3, 2, 5)) < 0.7) & np.isfinite(readings) & (readings >= 0)
-        result = fusion.fuse(readings.tolist(), valid.tolist())
+        result = fuse(fusion, readings, valid)
         assert np.all(np.isfinite(result.distance_cm)) and np.all(np.isfinite(result.variance_cm2)) and np.all(np.isfinite(result.weights))
 
 
@@ -174,19 +181,19 @@ def test_residual_ratio_learns_a_sensor_noisier_than_its_model():
     for _ in range(60):
         us = (60.0 + rng.normal(0, 0.5, 5)).tolist()
         ir = (60.0 + rng.normal(0, 3.0, 5)).tolist()  # the model expects about 1.7 cm per sample at 60 cm
-        weights.append(fusion.fuse(*pair_step(us, ir)).weights[0, 1])
-    assert fusion.estimators[0][1].residual_ratio > 2.0
-    assert 0.8 < fusion.estimators[0][0].residual_ratio < 1.3
+        weights.append(fuse(fusion, *pair_step(us, ir)).weights[0, 1])
+    assert fusion.residual_ratio[0, 0, 1] > 2.0
+    assert 0.8 < fusion.residual_ratio[0, 0, 0] < 1.3
     assert np.mean(weights[-20:]) < np.mean(weights[:3])
 
 
 def test_stuck_sensor_is_dropped_but_an_exact_model_never_is():
     fusion = AdaptiveFusion((US_MODEL, IR_MODEL), AdaptiveFusionConfig(stuck_samples=10), groups=1)
-    results = [fusion.fuse(*pair_step([50.1, 49.8, 50.4, 50.1, 49.8], [50.3] * 5)) for _ in range(3)]
+    results = [fuse(fusion, *pair_step([50.1, 49.8, 50.4, 50.1, 49.8], [50.3] * 5)) for _ in range(3)]
     assert results[0].weights[0, 1] > 0.0 and results[1].weights[0, 1] == 0.0 and results[2].weights[0, 1] == 0.0
     exact = RangeSensorModel((10.0, 80.0), False, (0.0,) * 5, (0.0,) * 5, (0.0,) * 5)
     fusion = AdaptiveFusion((exact, exact), groups=1)
-    results = [fusion.fuse(*pair_step([50.0] * 5, [50.0] * 5)) for _ in range(5)]
+    results = [fuse(fusion, *pair_step([50.0] * 5, [50.0] * 5)) for _ in range(5)]
     assert results[-1].weights[0].tolist() == [0.5, 0.5] and results[-1].distance_cm[0] == 50.0
 
 
@@ -194,10 +201,10 @@ def test_fusion_state_survives_pickling():
     import pickle
 
     fusion = AdaptiveFusion((US_MODEL, IR_MODEL), groups=1)
-    fusion.fuse(*pair_step([50.1, 49.8, 50.4, 50.1, 49.8], [50.0, 50.3, 49.9, 50.1, 50.0]))
+    fuse(fusion, *pair_step([50.1, 49.8, 50.4, 50.1, 49.8], [50.0, 50.3, 49.9, 50.1, 50.0]))
     twin = pickle.loads(pickle.dumps(fusion))
     step = pair_step([51.0, 50.7, 51.3, 51.0, 51.3], [51.0, 50.8, 51.1, 51.2, 50.9])
-    assert fusion.fuse(*step).distance_cm[0] == twin.fuse(*step).distance_cm[0]
+    assert fuse(fusion, *step).distance_cm[0] == fuse(twin, *step).distance_cm[0]
 
 
 @pytest.mark.parametrize("overrides, message", [
@@ -231,19 +238,19 @@ def test_adaptive_fusion_beats_either_sensor_alone_and_the_paper_method_over_5_t
     for cell in np.arange(5.0, 150.0, 5.0):
         for incidence in (0.0, 15.0, 30.0):
             world = _wall(float(cell + 5.0 * rng.random()), incidence)
-            suite.reset(rng)
+            suite.reset([rng])
             for fusion in alone:
                 fusion.reset()
             for _ in range(3):
-                measurement = suite.measure(world, world.pose, rng)
+                measurement = measure_in_world(suite, world, world.pose, rng)
                 truth = measurement.true_distances_m[FRONT] * 100.0
                 readings, valid = measurement.details["range_readings_cm"], measurement.details["range_valid"]
                 errors["adaptive"].append(measurement.distances_cm[FRONT] - truth)
-                errors["paper"].append(paper.fuse(readings.tolist()).distance_cm[FRONT] - truth)
+                errors["paper"].append(fuse(paper, readings).distance_cm[FRONT] - truth)
                 for column, (name, fusion) in enumerate(zip(("ultrasonic", "infrared"), alone)):
                     masked = valid.copy()
                     masked[:, 1 - column] = False
-                    errors[name].append(fusion.fuse(readings.tolist(), masked.tolist()).distance_cm[FRONT] - truth)
+                    errors[name].append(fuse(fusion, readings, masked).distance_cm[FRONT] - truth)
     rmse = {name: float(np.sqrt(np.mean(np.square(e)))) for name, e in errors.items()}
     assert rmse["adaptive"] < rmse["ultrasonic"] and rmse["adaptive"] < rmse["infrared"], rmse
     assert rmse["adaptive"] * 2.0 < rmse["paper"], rmse

@@ -13,7 +13,7 @@ from ugv_gym.env import EnvConfig
 from ugv_gym.geometry import Rectangle, RobotBody
 from ugv_gym.layout import Layout, StartPose
 from ugv_gym.sensors import (Compass, CompassConfig, InfraredConfig, InfraredSensor, RealisticSensors, SensorConfig,
-                             UltrasonicConfig, UltrasonicSensor)
+                             UltrasonicConfig, UltrasonicSensor, measure_in_world)
 from ugv_gym.world import World
 
 BODY = RobotBody(0.28, 0.26)
@@ -34,7 +34,7 @@ def wall_world(distance_cm: float, incidence_deg: float = 0.0) -> World:
 
 
 def front_readings(suite: RealisticSensors, world: World, rng) -> tuple[np.ndarray, np.ndarray, dict]:
-    measurement = suite.measure(world, world.pose, rng)
+    measurement = measure_in_world(suite, world, world.pose, rng)
     details = measurement.details
     return details["range_readings_cm"][FRONT], details["range_valid"][FRONT], details
 
@@ -44,7 +44,7 @@ def front_readings(suite: RealisticSensors, world: World, rng) -> tuple[np.ndarr
 def test_noise_free_readings_are_the_exact_distance(distance_cm):
     suite = RealisticSensors(BODY, QUIET)
     rng = np.random.default_rng(0)
-    suite.reset(rng)
+    suite.reset([rng])
     readings, valid, details = front_readings(suite, wall_world(distance_cm), rng)
     # Facing the wall squarely, the cone's edge rays are longer, so the axis echo wins: exact.
     assert np.all(readings[0] == pytest.approx(distance_cm, abs=1e-9)) and valid[0].all()
@@ -73,7 +73,7 @@ def test_noise_free_walls_of_an_empty_field_read_the_analytic_distances():
 def test_ultrasonic_cone_reports_the_nearest_returning_ray(incidence_deg):
     suite = RealisticSensors(BODY, QUIET)
     rng = np.random.default_rng(0)
-    suite.reset(rng)
+    suite.reset([rng])
     readings, valid, _ = front_readings(suite, wall_world(100.0, incidence_deg), rng)
     # Rays at -7.5, 0, +7.5 deg; a ray returns while it meets the wall within 30 deg of its normal, and
     # the one nearest the normal is the shortest: perpendicular distance / cos(its angle off the normal).
@@ -88,7 +88,7 @@ def test_ultrasonic_cone_reports_the_nearest_returning_ray(incidence_deg):
 def test_ultrasonic_echo_is_lost_beyond_the_incidence_cut_off(incidence_deg):
     suite = RealisticSensors(BODY, QUIET)
     rng = np.random.default_rng(0)
-    suite.reset(rng)
+    suite.reset([rng])
     readings, valid, details = front_readings(suite, wall_world(60.0, incidence_deg), rng)
     assert not valid[0].any() and np.all(readings[0] == 400.0)  # a timeout: max range, flagged invalid
     # The infrared does not depend on the incidence: the pair falls back on it.
@@ -98,7 +98,7 @@ def test_ultrasonic_echo_is_lost_beyond_the_incidence_cut_off(incidence_deg):
 def test_ultrasonic_blind_zone_reads_a_timeout():
     suite = RealisticSensors(BODY, QUIET)
     rng = np.random.default_rng(0)
-    suite.reset(rng)
+    suite.reset([rng])
     readings, valid, _ = front_readings(suite, wall_world(1.5), rng)
     assert not valid[0].any() and np.all(readings[0] == 400.0)
     readings, valid, _ = front_readings(suite, wall_world(2.5), rng)
@@ -112,8 +112,9 @@ def test_ultrasonic_echo_selection_from_rays():
     distances = [50.0, 80.0, 80.0, 90.0, 60.0, 55.0, 400.0, 40.0, 400.0]
     normals = [[-1.0, 0.0]] * 6 + [[0.0, 0.0], [0.0, -1.0], [0.0, 0.0]]
     directions = [(1.0, 0.0)] * 4 + [(limit - 1e-6, math.sqrt(1 - (limit - 1e-6) ** 2))] * 2 + [(1.0, 0.0)] * 3
-    echo, returned = sensor.echoes(distances, normals, directions)
-    assert echo == [50.0, 90.0, 400.0] and returned == [True, True, False]
+    # Three cones; a batch of two robots, the second seeing the same as the first.
+    echo, returned = sensor.echoes(np.array([distances] * 2), np.array([normals] * 2), np.array([directions] * 2))
+    assert echo.tolist() == [[50.0, 90.0, 400.0]] * 2 and returned.tolist() == [[True, True, False]] * 2
 
 
 # -- infrared: voltage curve and fold-over -----------------------------------------------------------------------
@@ -132,7 +133,7 @@ def test_infrared_voltage_follows_the_datasheet_curve_and_folds_over():
 def test_infrared_fold_over_reads_farther_and_the_gate_takes_the_nearer_ultrasonic():
     suite = RealisticSensors(BODY, QUIET)
     rng = np.random.default_rng(0)
-    suite.reset(rng)
+    suite.reset([rng])
     readings, valid, details = front_readings(suite, wall_world(3.0), rng)
     peak = 21.0 / 7.0 + 0.19
     folded = 21.0 / (peak * 3.0 / 7.0 - 0.19)  # the reading the driver computes from the folded voltage
@@ -158,10 +159,10 @@ def test_ultrasonic_noise_statistics(distance_cm):
     config = UltrasonicConfig(loss_probability=0.0, loss_probability_at_max=0.0, ghost_probability=0.0, temperature_sd_c=0.0)
     sensor = UltrasonicSensor(config, groups=1)
     rng = np.random.default_rng(1)
-    sensor.reset(rng)
-    readings, valid = sensor.sample([distance_cm], [True], 20000, rng)
-    readings = np.array(readings[0])
-    assert all(valid[0])
+    sensor.reset([rng])
+    readings, valid = sensor.sample(np.array([[distance_cm]]), np.array([[True]]), 20000, [rng])
+    readings = readings[0, 0]
+    assert valid[0, 0].all()
     # Jitter sd0 + sd1 d, then quantisation to 3 mm (uniform error, variance q^2 / 12).
     sd = math.sqrt((config.noise_sd_cm + config.noise_sd_per_cm * distance_cm) ** 2 + config.resolution_cm**2 / 12)
     _check_mean_and_sd(readings, distance_cm, sd)
@@ -173,9 +174,9 @@ def test_ultrasonic_echo_loss_grows_with_range():
     config = UltrasonicConfig(ghost_probability=0.0)
     sensor = UltrasonicSensor(config, groups=2)
     rng = np.random.default_rng(2)
-    sensor.reset(rng)
-    _, valid = sensor.sample([50.0, 350.0], [True, True], 20000, rng)
-    for d, flags in zip((50.0 * sensor.scale, 350.0 * sensor.scale), valid):
+    sensor.reset([rng])
+    _, valid = sensor.sample(np.array([[50.0, 350.0]]), np.array([[True, True]]), 20000, [rng])
+    for d, flags in zip((50.0 * sensor.scale[0], 350.0 * sensor.scale[0]), valid[0]):
         p = config.loss_probability + (config.loss_probability_at_max - config.loss_probability) * (d / config.max_range_cm) ** 2
         lost = 1.0 - np.mean(flags)
         assert abs(lost - p) <= 4.5 * math.sqrt(p * (1 - p) / len(flags)), (d, lost, p)
@@ -185,17 +186,17 @@ def test_ultrasonic_ghosts_and_temperature_bias():
     config = UltrasonicConfig(ghost_probability=0.05, loss_probability=0.0, loss_probability_at_max=0.0)
     sensor = UltrasonicSensor(config, groups=1)
     rng = np.random.default_rng(3)
-    sensor.reset(rng)
+    sensor.reset([rng])
     # No echo at all: only ghosts come back, valid and uniform over the range.
-    readings, valid = sensor.sample([400.0], [False], 20000, rng)
-    ghosts = np.array(readings[0])[np.array(valid[0])]
+    readings, valid = sensor.sample(np.array([[400.0]]), np.array([[False]]), 20000, [rng])
+    ghosts = readings[0, 0][valid[0, 0]]
     assert abs(ghosts.size / 20000 - 0.05) <= 4.5 * math.sqrt(0.05 * 0.95 / 20000)
     assert ghosts.min() >= 2.0 and ghosts.max() < 400.0 and abs(ghosts.mean() - 201.0) < 10.0
     # The episode's air temperature scales every reading: sd of the scale = 0.606 sd_T / c(20 degC).
     scales = []
     for _ in range(4000):
-        sensor.reset(rng)
-        scales.append(sensor.scale)
+        sensor.reset([rng])
+        scales.append(sensor.scale[0])
     expected = 0.606 * config.temperature_sd_c / (331.3 + 0.606 * 20.0)
     _check_mean_and_sd(np.array(scales), 1.0, expected, z=5.0)
 
@@ -205,8 +206,8 @@ def test_infrared_noise_is_voltage_noise(distance_cm):
     config = InfraredConfig(gain_sd=0.0, spike_probability=0.0)
     sensor = InfraredSensor(config, groups=1)
     rng = np.random.default_rng(4)
-    sensor.reset(rng)
-    readings = np.array(sensor.sample([distance_cm], 20000, rng)[0][0])
+    sensor.reset([rng])
+    readings = sensor.sample(np.array([[distance_cm]]), 20000, [rng])[0][0, 0]
     volts = 21.0 / readings + 0.19
     _check_mean_and_sd(volts, 21.0 / distance_cm + 0.19, math.sqrt(config.noise_sd_v**2 + config.adc_resolution_v**2 / 12))
     # In distance the noise grows about with d^2: sd_V d^2 / 21 to first order.
@@ -218,35 +219,35 @@ def test_infrared_spikes_and_calibration_gain():
     config = InfraredConfig(spike_probability=0.02, noise_sd_v=0.0, adc_resolution_v=0.0, gain_sd=0.0)
     sensor = InfraredSensor(config, groups=1)
     rng = np.random.default_rng(5)
-    sensor.reset(rng)
-    readings = np.array(sensor.sample([40.0], 20000, rng)[0][0])
+    sensor.reset([rng])
+    readings = sensor.sample(np.array([[40.0]]), 20000, [rng])[0][0, 0]
     spiked = np.abs(readings - 40.0) > 1e-6
     assert abs(spiked.mean() - 0.02) <= 4.5 * math.sqrt(0.02 * 0.98 / 20000)
     gains = []
     sensor = InfraredSensor(InfraredConfig(), groups=5)
     for _ in range(1000):
-        sensor.reset(rng)
-        gains.extend(sensor.gains)
+        sensor.reset([rng])
+        gains.extend(sensor.gains[0])
     _check_mean_and_sd(np.array(gains), 1.0, InfraredConfig().gain_sd)
 
 
 def test_compass_noise_and_bias_statistics():
     compass = Compass(CompassConfig(noise_sd_deg=1.0, bias_sd_deg=2.0))
     rng = np.random.default_rng(6)
-    compass.reset(rng)
-    errors = np.degrees([compass.read(0.5, rng) - 0.5 for _ in range(20000)])
-    _check_mean_and_sd(errors, math.degrees(compass.bias_rad), 1.0)
+    compass.reset([rng])
+    errors = np.degrees([compass.read(np.array([0.5]), [rng])[0] - 0.5 for _ in range(20000)])
+    _check_mean_and_sd(errors, math.degrees(compass.bias_rad[0]), 1.0)
     biases = []
     for _ in range(4000):
-        compass.reset(rng)
-        biases.append(math.degrees(compass.bias_rad))
+        compass.reset([rng])
+        biases.append(math.degrees(compass.bias_rad[0]))
     _check_mean_and_sd(np.array(biases), 0.0, 2.0)
 
 
 def test_the_observed_bearing_uses_the_compass_heading():
     env = gym.make("UGVAvoid-v0", sensor_models={"compass": {"noise_sd_deg": 0.0, "bias_sd_deg": 10.0}}).unwrapped
     obs, info = env.reset(seed=3, options={"layout": empty_layout(start=(1.0, 1.0, 0.0), goal=(1.0, 4.0))})
-    bias_deg = math.degrees(env.sensors.compass.bias_rad)
+    bias_deg = math.degrees(env.sensors.compass.bias_rad[0])
     assert abs(bias_deg) > 0.1
     # The compass reads the heading bias_deg too far counter-clockwise, so the goal seems that much further right.
     assert obs[5] == pytest.approx(-90.0 + bias_deg, abs=1e-4)

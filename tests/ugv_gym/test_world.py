@@ -8,9 +8,10 @@ import pytest
 import shapely
 from env_helpers import empty_layout
 
-from ugv_gym.geometry import Circle, ClearanceField, ConvexPolygon, Rectangle, RobotBody
+from ugv_gym.batch_geometry import ClearanceField
+from ugv_gym.geometry import Circle, ConvexPolygon, Rectangle, RobotBody
 from ugv_gym.kinematics import Pose, eq1_step, relative_bearing_deg, turn_then_advance, wrap_angle_deg
-from ugv_gym.layout import Layout
+from ugv_gym.layout import Layout, StartPose
 
 
 def make_env(layout: dict, **overrides):
@@ -143,7 +144,7 @@ def test_clearance_is_exact_against_shapely():
     checked = 0
     for _ in range(20):
         obstacles = random_obstacles(rng, 6)
-        clearance = ClearanceField(obstacles, (5.0, 5.0), body)
+        clearance = ClearanceField(Layout(5.0, 5.0, StartPose(0.5, 0.5), (4.5, 4.5), tuple(obstacles)), body)
         # Exact shapely oracle: circles as points with a radius, polygons as themselves.
         for _ in range(40):
             x, y, heading = rng.uniform(0.3, 4.7), rng.uniform(0.3, 4.7), rng.uniform(-math.pi, math.pi)
