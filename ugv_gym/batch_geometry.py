@@ -27,6 +27,7 @@ points out of the surface, toward the ray's origin for a wall.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -42,72 +43,100 @@ _SLOT0 = np.zeros(1, dtype=np.int64)
 
 
 # -- scenes as arrays --------------------------------------------------------------------------------------
+def _outward_normals(vertices: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """Outward unit normal of each edge v_i -> v_i+1 of a counter-clockwise polygon (both faces of a segment)."""
+    normals = []
+    for (ax, ay), (bx, by) in zip(vertices, vertices[1:] + vertices[:1]):
+        length = math.hypot(bx - ax, by - ay)
+        normals.append(((by - ay) / length, -(bx - ax) / length) if length > 0.0 else (0.0, 0.0))
+    return normals
+
+
 @dataclass(frozen=True)
 class ObstacleArrays:
     """One scene's walls and obstacles as arrays (see the module docstring for the layout).
 
     Attributes:
         polygons: (P, V, 2) vertices [m].
+        normals: (P, V, 2) outward unit normal of each edge (vertex i to i + 1).
         sizes: (P,) vertex counts.
         circles: (C, 3) centre and radius [m].
         bounds: (P + C, 3) bounding circles [m].
     """
 
     polygons: np.ndarray
+    normals: np.ndarray
     sizes: np.ndarray
     circles: np.ndarray
     bounds: np.ndarray
 
     @classmethod
     def from_layout(cls, layout: Layout) -> "ObstacleArrays":
-        w, h = float(layout.width), float(layout.height)
-        # The walls as segments, like the pymunk world's; a segment's vertex order does not matter.
-        shapes = [((0.0, 0.0), (w, 0.0)), ((w, 0.0), (w, h)), ((w, h), (0.0, h)), ((0.0, h), (0.0, 0.0))]
-        circles = []
-        for obstacle in layout.obstacles:
-            if isinstance(obstacle, Circle):
-                circles.append((float(obstacle.center[0]), float(obstacle.center[1]), float(obstacle.radius)))
-            else:
-                shapes.append(tuple((float(x), float(y)) for x, y in obstacle.vertices))
-        width = max(len(s) for s in shapes)
-        polygons = np.empty((len(shapes), width, 2))
-        sizes = np.empty(len(shapes), dtype=np.int64)
-        bounds = []
-        for i, shape in enumerate(shapes):
-            vertices = np.asarray(shape, dtype=float)
-            polygons[i, :len(shape)] = vertices
-            polygons[i, len(shape):] = vertices[-1]
-            sizes[i] = len(shape)
-            centre = vertices.mean(axis=0)
-            bounds.append((centre[0], centre[1], float(np.sqrt(((vertices - centre) ** 2).sum(axis=1)).max())))
-        bounds += circles
-        return cls(polygons, sizes, np.asarray(circles, dtype=float).reshape(-1, 3), np.asarray(bounds, dtype=float).reshape(-1, 3))
+        """The arrays of a layout (cached per layout: fixed scenarios are converted once)."""
+        return _scene_arrays(layout)
+
+
+@functools.lru_cache(maxsize=1024)
+def _scene_arrays(layout: Layout) -> ObstacleArrays:
+    w, h = float(layout.width), float(layout.height)
+    # The walls as segments, like the pymunk world's; a segment's vertex order does not matter.
+    shapes = [[(0.0, 0.0), (w, 0.0)], [(w, 0.0), (w, h)], [(w, h), (0.0, h)], [(0.0, h), (0.0, 0.0)]]
+    circles = []
+    for i, obstacle in enumerate(layout.obstacles):
+        if isinstance(obstacle, Circle):
+            circles.append((float(obstacle.center[0]), float(obstacle.center[1]), float(obstacle.radius)))
+        elif hasattr(obstacle, "vertices"):
+            shapes.append([(float(x), float(y)) for x, y in obstacle.vertices])
+        else:
+            raise ValueError(f"{layout.name}: obstacles[{i}]: the closed-form geometry takes circles and convex polygons, "
+                             f"not {type(obstacle).__name__}")
+    width = max(len(shape) for shape in shapes)
+    polygons, normals, bounds = [], [], []
+    for shape in shapes:
+        padding = width - len(shape)
+        polygons.append(shape + [shape[-1]] * padding)
+        normals.append(_outward_normals(shape) + [(0.0, 0.0)] * padding)
+        cx = sum(x for x, _ in shape) / len(shape)
+        cy = sum(y for _, y in shape) / len(shape)
+        bounds.append((cx, cy, max(math.hypot(x - cx, y - cy) for x, y in shape)))
+    arrays = ObstacleArrays(np.array(polygons), np.array(normals), np.array([len(s) for s in shapes], dtype=np.int64),
+                            np.array(circles, dtype=float).reshape(-1, 3), np.array(bounds + circles, dtype=float).reshape(-1, 3))
+    for array in (arrays.polygons, arrays.normals, arrays.sizes, arrays.circles, arrays.bounds):
+        array.flags.writeable = False
+    return arrays
 
 
 @dataclass
 class SceneBatch:
-    """N scenes padded to common sizes (the leading axis is the robot): `polygons` (N, P, V, 2), `sizes`
-    (N, P), `circles` (N, C, 3), `bounds` (N, P + C, 3); see `ObstacleArrays`. Slots are replaced in place
-    with `set`; the arrays grow when a scene needs more room."""
+    """N scenes padded to common sizes (the leading axis is the robot): `polygons` and `normals` (N, P, V, 2),
+    `sizes` (N, P), `circles` (N, C, 3), `bounds` (N, P + C, 3); see `ObstacleArrays`. Slots are replaced
+    in place with `set`; the arrays grow when a scene needs more room."""
 
     polygons: np.ndarray
+    normals: np.ndarray
     sizes: np.ndarray
     circles: np.ndarray
     bounds: np.ndarray
 
     @classmethod
     def empty(cls, count: int) -> "SceneBatch":
-        return cls(np.zeros((count, 4, 2, 2)), np.zeros((count, 4), dtype=np.int64), np.zeros((count, 0, 3)),
-                   np.zeros((count, 4, 3)))
+        return cls(np.zeros((count, 4, 2, 2)), np.zeros((count, 4, 2, 2)), np.zeros((count, 4), dtype=np.int64),
+                   np.zeros((count, 0, 3)), np.zeros((count, 4, 3)))
+
+    @property
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """(polygons, normals, sizes, circles, bounds), the order the kernels take them in."""
+        return self.polygons, self.normals, self.sizes, self.circles, self.bounds
 
     def set(self, index: int, scene: ObstacleArrays) -> None:
         """Put `scene` in slot `index` (growing the padding if needed)."""
         p, v = scene.polygons.shape[:2]
         c = len(scene.circles)
         self._grow(p, v, c)
-        self.polygons[index] = 0.0
         self.polygons[index, :p, :v] = scene.polygons
         self.polygons[index, :p, v:] = scene.polygons[:, -1:]
+        self.normals[index, :p, :v] = scene.normals
+        self.normals[index, :p, v:] = 0.0
         self.sizes[index] = 0
         self.sizes[index, :p] = scene.sizes
         self.circles[index] = (0.0, 0.0, -1.0)
@@ -125,6 +154,8 @@ class SceneBatch:
         polygons = np.zeros((n, new_p, new_v, 2))
         polygons[:, :old_p, :old_v] = self.polygons
         polygons[:, :old_p, old_v:] = self.polygons[:, :, -1:]
+        normals = np.zeros((n, new_p, new_v, 2))
+        normals[:, :old_p, :old_v] = self.normals
         sizes = np.zeros((n, new_p), dtype=np.int64)
         sizes[:, :old_p] = self.sizes
         circles = np.zeros((n, new_c, 3))
@@ -134,7 +165,7 @@ class SceneBatch:
         bounds[:, :, 2] = -1.0
         bounds[:, :old_p] = self.bounds[:, :old_p]
         bounds[:, new_p:new_p + old_c] = self.bounds[:, old_p:]
-        self.polygons, self.sizes, self.circles, self.bounds = polygons, sizes, circles, bounds
+        self.polygons, self.normals, self.sizes, self.circles, self.bounds = polygons, normals, sizes, circles, bounds
 
 
 def stack_scenes(scenes: Sequence[ObstacleArrays]) -> SceneBatch:
@@ -154,6 +185,11 @@ def body_arrays(body: RobotBody) -> tuple[np.ndarray, float]:
     return np.array([[half_l, -half_w], [half_l, half_w], [-half_l, half_w], [-half_l, -half_w]]), 0.0
 
 
+def body_normals(body_vertices: np.ndarray) -> np.ndarray:
+    """Outward unit edge normals (B, 2) of the body polygon in its own frame ((0, 2) for a circle)."""
+    return np.array(_outward_normals([tuple(v) for v in body_vertices.tolist()]), dtype=float).reshape(-1, 2)
+
+
 class ClearanceField:
     """Exact distance from the body to one scene's obstacles and walls (the single env's `info["clearance_m"]`;
     the vector env calls `body_clearance` on all its robots at once). All lengths in metres.
@@ -166,6 +202,7 @@ class ClearanceField:
     def __init__(self, layout: Layout, body: RobotBody):
         self.scene = stack_scenes([ObstacleArrays.from_layout(layout)])
         self.body_vertices, self.body_radius = body_arrays(body)
+        self.body_normals = body_normals(self.body_vertices)
         self._pose = np.empty((1, 3))
         self._out = np.empty(1)
 
@@ -173,57 +210,52 @@ class ClearanceField:
         """Minimum distance [m] from the body contour at the pose to any obstacle or wall (see `body_clearance`)."""
         self._pose[0] = x, y, heading
         scene = self.scene
-        body_clearance(_SLOT0, self._pose, self.body_vertices, self.body_radius, scene.polygons, scene.sizes, scene.circles,
-                       scene.bounds, self._out)
+        body_clearance(_SLOT0, self._pose, self.body_vertices, self.body_normals, self.body_radius, *scene.arrays, self._out)
         return float(self._out[0])
 
 
 # -- primitives --------------------------------------------------------------------------------------------
-@njit(cache=_CACHE, inline="always")
-def _edge_normal(ax, ay, bx, by):
-    """Outward unit normal of the edge a -> b of a counter-clockwise polygon."""
-    ex, ey = bx - ax, by - ay
-    length = math.sqrt(ex * ex + ey * ey)
-    if length == 0.0:
-        return 0.0, 0.0
-    return ey / length, -ex / length
-
-
 @njit(cache=_CACHE)
-def _point_segment_distance(px, py, ax, ay, bx, by):
+def _point_segment_distance_sq(px, py, ax, ay, bx, by):
+    """Squared distance [m^2] from a point to a segment (squares: one square root per query, not per edge)."""
     dx, dy = bx - ax, by - ay
     rx, ry = px - ax, py - ay
     length_sq = dx * dx + dy * dy
     t = (rx * dx + ry * dy) / length_sq if length_sq > 0.0 else 0.0
     t = min(max(t, 0.0), 1.0)
-    return math.hypot(rx - t * dx, ry - t * dy)
+    ex, ey = rx - t * dx, ry - t * dy
+    return ex * ex + ey * ey
 
 
 @njit(cache=_CACHE)
-def _point_polygon_distance(px, py, vertices, size):
-    """Distance [m] from a point to a convex polygon (counter-clockwise); 0 inside or on it."""
+def _point_polygon_distance_sq(px, py, vertices, normals, size):
+    """Squared distance [m^2] from a point to a convex polygon (counter-clockwise, outward edge normals); 0
+    inside or on it."""
     inside = size >= 3
     best = np.inf
     for i in range(size):
         ax, ay = vertices[i, 0], vertices[i, 1]
-        j = i + 1 if i + 1 < size else 0
-        bx, by = vertices[j, 0], vertices[j, 1]
-        nx, ny = _edge_normal(ax, ay, bx, by)
-        if (px - ax) * nx + (py - ay) * ny > 0.0:
+        following = i + 1 if i + 1 < size else 0
+        if (px - ax) * normals[i, 0] + (py - ay) * normals[i, 1] > 0.0:
             inside = False
-        best = min(best, _point_segment_distance(px, py, ax, ay, bx, by))
+        best = min(best, _point_segment_distance_sq(px, py, ax, ay, vertices[following, 0], vertices[following, 1]))
     return 0.0 if inside else best
 
 
 @njit(cache=_CACHE)
-def _separated(a, a_size, b, b_size):
+def _point_polygon_distance(px, py, vertices, normals, size):
+    """Distance [m] from a point to a convex polygon; 0 inside or on it."""
+    return math.sqrt(_point_polygon_distance_sq(px, py, vertices, normals, size))
+
+
+@njit(cache=_CACHE)
+def _separated(a, a_normals, a_size, b, b_size):
     """Whether some edge of convex polygon `a` separates it from `b` (all of b strictly beyond the edge)."""
     for i in range(a_size):
-        ax, ay = a[i, 0], a[i, 1]
-        j = i + 1 if i + 1 < a_size else 0
-        nx, ny = _edge_normal(ax, ay, a[j, 0], a[j, 1])
+        nx, ny = a_normals[i, 0], a_normals[i, 1]
         if nx == 0.0 and ny == 0.0:
             continue
+        ax, ay = a[i, 0], a[i, 1]
         gap = np.inf
         for k in range(b_size):
             gap = min(gap, (b[k, 0] - ax) * nx + (b[k, 1] - ay) * ny)
@@ -233,19 +265,22 @@ def _separated(a, a_size, b, b_size):
 
 
 @njit(cache=_CACHE)
-def _transform(body_vertices, x, y, heading, out):
-    """Body-frame vertices -> world frame at the pose (pymunk's rigid transform), into `out`."""
+def _transform(body_vertices, body_normals, x, y, heading, out, out_normals):
+    """Body-frame vertices and edge normals -> world frame at the pose (pymunk's rigid transform)."""
     c, s = math.cos(heading), math.sin(heading)
     for i in range(body_vertices.shape[0]):
         vx, vy = body_vertices[i, 0], body_vertices[i, 1]
         out[i, 0] = c * vx - s * vy + x
         out[i, 1] = s * vx + c * vy + y
+        nx, ny = body_normals[i, 0], body_normals[i, 1]
+        out_normals[i, 0] = c * nx - s * ny
+        out_normals[i, 1] = s * nx + c * ny
 
 
 @njit(cache=_CACHE)
-def _body_overlaps_scene(world_body, body_radius, x, y, polygons, sizes, circles, candidates, count):
-    """Whether the body (world-frame vertices, or a circle at (x, y)) overlaps or touches any candidate
-    obstacle (indices into polygons, then circles offset by the polygon count)."""
+def _body_overlaps_scene(world_body, world_normals, body_radius, x, y, polygons, normals, sizes, circles, candidates, count):
+    """Whether the body (world-frame vertices and normals, or a circle at (x, y)) overlaps or touches any
+    candidate obstacle (indices into polygons, then circles offset by the polygon count)."""
     b_size = world_body.shape[0]
     n_polygons = polygons.shape[0]
     for c in range(count):
@@ -253,16 +288,17 @@ def _body_overlaps_scene(world_body, body_radius, x, y, polygons, sizes, circles
         if index < n_polygons:
             size = sizes[index]
             if body_radius > 0.0:
-                if _point_polygon_distance(x, y, polygons[index], size) <= body_radius:
+                if _point_polygon_distance(x, y, polygons[index], normals[index], size) <= body_radius:
                     return True
-            elif not _separated(world_body, b_size, polygons[index], size) and not _separated(polygons[index], size, world_body, b_size):
+            elif (not _separated(world_body, world_normals, b_size, polygons[index], size)
+                  and not _separated(polygons[index], normals[index], size, world_body, b_size)):
                 return True
         else:
             cx, cy, r = circles[index - n_polygons, 0], circles[index - n_polygons, 1], circles[index - n_polygons, 2]
             if body_radius > 0.0:
                 if math.hypot(cx - x, cy - y) <= r + body_radius:
                     return True
-            elif _point_polygon_distance(cx, cy, world_body, b_size) <= r:
+            elif _point_polygon_distance(cx, cy, world_body, world_normals, b_size) <= r:
                 return True
     return False
 
@@ -278,26 +314,36 @@ def _candidates(bounds, n_polygons, sizes, circles, x, y, reach, out):
                 continue
         elif circles[i - n_polygons, 2] < 0.0:
             continue
-        if math.hypot(bounds[i, 0] - x, bounds[i, 1] - y) - r <= reach:
+        dx, dy = bounds[i, 0] - x, bounds[i, 1] - y
+        if math.sqrt(dx * dx + dy * dy) - r <= reach:
             out[count] = i
             count += 1
     return count
 
 
+@njit(cache=_CACHE)
+def _circumradius(body_vertices, body_radius):
+    radius = body_radius
+    for i in range(body_vertices.shape[0]):
+        radius = max(radius, math.hypot(body_vertices[i, 0], body_vertices[i, 1]))
+    return radius
+
+
 # -- kernels -----------------------------------------------------------------------------------------------
 @njit(cache=_CACHE)
-def cast_rays(robots, origins, directions, max_range_m, polygons, sizes, circles, distances, normals):
+def cast_rays(robots, origins, directions, max_range_m, polygons, normals, sizes, circles, bounds, distances, hit_normals):
     """First hit of every ray, like pymunk's `segment_query_first` on the same shapes.
 
     Args:
         robots: (M,) the scenes (slots of the batch) the rays are cast in.
         origins, directions: (M, R, 2) ray starts [m] and unit directions, world frame.
         max_range_m: ray length [m].
-        polygons, sizes, circles: the scenes (`SceneBatch` arrays).
+        polygons, normals, sizes, circles, bounds: the scenes (`SceneBatch.arrays`).
         distances: (M, R) out: distance to the first hit [m], `max_range_m` where nothing is hit.
-        normals: (M, R, 2) out: surface normal at the hit (zeros where nothing is hit).
+        hit_normals: (M, R, 2) out: surface normal at the hit (zeros where nothing is hit).
     """
     n_rays = origins.shape[1]
+    n_polygons = polygons.shape[1]
     for j in range(robots.shape[0]):
         n = robots[j]
         for r in range(n_rays):
@@ -305,17 +351,22 @@ def cast_rays(robots, origins, directions, max_range_m, polygons, sizes, circles
             dx, dy = directions[j, r, 0], directions[j, r, 1]
             best, best_nx, best_ny = 1.0, 0.0, 0.0
             hit = False
-            for p in range(polygons.shape[1]):
+            for p in range(n_polygons):
                 size = sizes[n, p]
                 if size == 0:
                     continue
+                # Cull: the ray (within its current best length) must pass within the bounding circle.
+                bx, by, br = bounds[n, p, 0] - ox, bounds[n, p, 1] - oy, bounds[n, p, 2]
+                along = bx * dx + by * dy
+                reach = best * max_range_m
+                if along < -br or along > reach + br or abs(bx * dy - by * dx) > br:
+                    if bx * bx + by * by > br * br:
+                        continue
                 vertices = polygons[n, p]
                 inside = size >= 3
                 for i in range(size):
                     ax, ay = vertices[i, 0], vertices[i, 1]
-                    following = i + 1 if i + 1 < size else 0
-                    bx, by = vertices[following, 0], vertices[following, 1]
-                    nx, ny = _edge_normal(ax, ay, bx, by)
+                    nx, ny = normals[n, p, i, 0], normals[n, p, i, 1]
                     # Chipmunk's rule: a ray enters a convex shape through a face its origin lies in front of.
                     ahead = (ox - ax) * nx + (oy - ay) * ny
                     if ahead > 0.0:
@@ -326,12 +377,13 @@ def cast_rays(robots, origins, directions, max_range_m, polygons, sizes, circles
                     if closing <= 0.0:
                         continue
                     t = ahead / closing
-                    if t < 0.0 or t > 1.0 or t >= best and hit:
+                    if t < 0.0 or t > 1.0 or (hit and t >= best):
                         continue
+                    following = i + 1 if i + 1 < size else 0
+                    ex, ey = vertices[following, 0] - ax, vertices[following, 1] - ay
                     hx, hy = ox + dx * max_range_m * t, oy + dy * max_range_m * t
-                    ex, ey = bx - ax, by - ay
-                    along = (hx - ax) * ex + (hy - ay) * ey
-                    if along < 0.0 or along > ex * ex + ey * ey:
+                    position = (hx - ax) * ex + (hy - ay) * ey
+                    if position < 0.0 or position > ex * ex + ey * ey:
                         continue
                     best, best_nx, best_ny, hit = t, nx, ny, True
                 if inside:
@@ -358,12 +410,12 @@ def cast_rays(robots, origins, directions, max_range_m, polygons, sizes, circles
                 length = math.sqrt(px * px + py * py)
                 best, best_nx, best_ny, hit = t, px / length, py / length, True
             distances[j, r] = best * max_range_m if hit else max_range_m
-            normals[j, r, 0] = best_nx
-            normals[j, r, 1] = best_ny
+            hit_normals[j, r, 0] = best_nx
+            hit_normals[j, r, 1] = best_ny
 
 
 @njit(cache=_CACHE)
-def body_clearance(robots, poses, body_vertices, body_radius, polygons, sizes, circles, bounds, out):
+def body_clearance(robots, poses, body_vertices, body_normals, body_radius, polygons, normals, sizes, circles, bounds, out):
     """Exact distance [m] from the body at each pose to the nearest wall or obstacle (0 when touching).
 
     Exact for a body that overlaps nothing (for disjoint convex shapes the distance is the smallest
@@ -377,72 +429,77 @@ def body_clearance(robots, poses, body_vertices, body_radius, polygons, sizes, c
     """
     b_size = body_vertices.shape[0]
     world_body = np.empty((max(b_size, 1), 2))
+    world_normals = np.empty((max(b_size, 1), 2))
     n_polygons = polygons.shape[1]
-    reach = body_radius
-    for i in range(b_size):
-        reach = max(reach, math.hypot(body_vertices[i, 0], body_vertices[i, 1]))
+    reach = _circumradius(body_vertices, body_radius)
     for j in range(robots.shape[0]):
         n = robots[j]
         x, y, heading = poses[j, 0], poses[j, 1], poses[j, 2]
-        _transform(body_vertices, x, y, heading, world_body)
+        _transform(body_vertices, body_normals, x, y, heading, world_body, world_normals)
         best = np.inf
         for o in range(bounds.shape[1]):
             # Bounding circles give a lower bound: skip obstacles that cannot beat the best so far.
             radius = bounds[n, o, 2]
             if radius < 0.0 or (o < n_polygons and sizes[n, o] == 0):
                 continue
-            if math.hypot(bounds[n, o, 0] - x, bounds[n, o, 1] - y) - radius - reach >= best:
+            dx, dy = bounds[n, o, 0] - x, bounds[n, o, 1] - y
+            if math.sqrt(dx * dx + dy * dy) - radius - reach >= best:
                 continue
             if o < n_polygons:
                 size = sizes[n, o]
                 vertices = polygons[n, o]
                 if body_radius > 0.0:
-                    d = _point_polygon_distance(x, y, vertices, size) - body_radius
+                    d = _point_polygon_distance(x, y, vertices, normals[n, o], size) - body_radius
                 else:
-                    d = np.inf
+                    d2 = np.inf
                     for k in range(size):
-                        d = min(d, _point_polygon_distance(vertices[k, 0], vertices[k, 1], world_body, b_size))
+                        d2 = min(d2, _point_polygon_distance_sq(vertices[k, 0], vertices[k, 1], world_body, world_normals, b_size))
                     for k in range(b_size):
-                        d = min(d, _point_polygon_distance(world_body[k, 0], world_body[k, 1], vertices, size))
+                        d2 = min(d2, _point_polygon_distance_sq(world_body[k, 0], world_body[k, 1], vertices, normals[n, o], size))
+                    d = math.sqrt(d2)
             else:
                 cx, cy, r = circles[n, o - n_polygons, 0], circles[n, o - n_polygons, 1], circles[n, o - n_polygons, 2]
                 if body_radius > 0.0:
                     d = math.hypot(cx - x, cy - y) - r - body_radius
                 else:
-                    d = _point_polygon_distance(cx, cy, world_body, b_size) - r
+                    d = _point_polygon_distance(cx, cy, world_body, world_normals, b_size) - r
             best = min(best, d)
         out[j] = max(best, 0.0)
 
 
 @njit(cache=_CACHE)
-def body_overlaps(robots, poses, body_vertices, body_radius, polygons, sizes, circles, bounds, out):
+def body_overlaps(robots, poses, body_vertices, body_normals, body_radius, polygons, normals, sizes, circles, bounds, out):
     """Whether the body at each pose (M, 3) overlaps or touches a wall or an obstacle of its scene (slot
     `robots[j]`), into `out` (M,)."""
     b_size = body_vertices.shape[0]
     world_body = np.empty((max(b_size, 1), 2))
+    world_normals = np.empty((max(b_size, 1), 2))
     candidates = np.empty(bounds.shape[1], dtype=np.int64)
-    reach = body_radius
-    for i in range(b_size):
-        reach = max(reach, math.hypot(body_vertices[i, 0], body_vertices[i, 1]))
+    reach = _circumradius(body_vertices, body_radius)
     for j in range(robots.shape[0]):
         n = robots[j]
         x, y = poses[j, 0], poses[j, 1]
-        _transform(body_vertices, x, y, poses[j, 2], world_body)
+        _transform(body_vertices, body_normals, x, y, poses[j, 2], world_body, world_normals)
         count = _candidates(bounds[n], polygons.shape[1], sizes[n], circles[n], x, y, reach, candidates)
-        out[j] = _body_overlaps_scene(world_body[:b_size], body_radius, x, y, polygons[n], sizes[n], circles[n], candidates, count)
+        out[j] = _body_overlaps_scene(world_body[:b_size], world_normals[:b_size], body_radius, x, y, polygons[n], normals[n],
+                                      sizes[n], circles[n], candidates, count)
 
 
 @njit(cache=_CACHE)
 def turn_then_advance(robots, poses, turns_rad, advances_m, turn_rate_rad_s, speed_m_s, max_substep_m, stop_before_contact,
-                      clearances, body_vertices, body_radius, polygons, sizes, circles, bounds,
+                      clearances, body_vertices, body_normals, body_radius, polygons, normals, sizes, circles, bounds,
                       collided, elapsed_s, distances_m, substeps):
-    """The single env's motion (`ugv_gym.world.World.move`) for N robots, with the same sub-step schedule.
+    """The single env's motion (`ugv_gym.world.World.move`) for M robots, with the same sub-step schedule.
 
-    Each robot turns in place by `turns_rad[n]` (counter-clockwise positive) at `turn_rate_rad_s`, then
-    advances `advances_m[n]` at `speed_m_s`; the pose is integrated like pymunk integrates a kinematic body
+    Each robot turns in place by `turns_rad[j]` (counter-clockwise positive) at `turn_rate_rad_s`, then
+    advances `advances_m[j]` at `speed_m_s`; the pose is integrated like pymunk integrates a kinematic body
     (p += v dt, angle += omega dt per sub-step) and the body is tested for contact after every sub-step.
     Sub-steps move no body point more than `max_substep_m`, unless the robot's clearance exceeds the
     whole sweep (the turn's arc at the circumradius plus the advance): then each phase is one step.
+
+    A contact test is skipped where it cannot succeed: while no body point can have moved as far as the
+    clearance at the start of the step (its arc at the circumradius plus the advance so far, a bound on the
+    motion of every point), the body cannot touch anything, which is what pymunk's test would find.
 
     Args:
         robots: (M,) the scenes (slots of the batch) the robots move in.
@@ -455,22 +512,23 @@ def turn_then_advance(robots, poses, turns_rad, advances_m, turn_rate_rad_s, spe
     """
     b_size = body_vertices.shape[0]
     world_body = np.empty((max(b_size, 1), 2))
+    world_normals = np.empty((max(b_size, 1), 2))
     candidates = np.empty(bounds.shape[1], dtype=np.int64)
-    circumradius = body_radius
-    for i in range(b_size):
-        circumradius = max(circumradius, math.hypot(body_vertices[i, 0], body_vertices[i, 1]))
+    circumradius = _circumradius(body_vertices, body_radius)
     for j in range(robots.shape[0]):
         n = robots[j]
         turn, advance = turns_rad[j], advances_m[j]
         x0, y0, heading0 = poses[j, 0], poses[j, 1], poses[j, 2]
+        clearance = clearances[j]
         sweep = abs(turn) * circumradius + abs(advance)
-        step_length = max_substep_m if clearances[j] <= sweep else np.inf
+        step_length = max_substep_m if clearance <= sweep else np.inf
         # Only obstacles within reach of the whole sweep can be touched.
         count = _candidates(bounds[n], polygons.shape[1], sizes[n], circles[n], x0, y0, sweep + circumradius, candidates)
         x, y, heading = x0, y0, heading0
         elapsed = 0.0
         taken = 0
         hit = False
+        turned = 0.0  # bound on the turn's motion of any body point so far [m]
         for phase in range(2):
             if phase == 0:
                 if turn == 0.0:
@@ -481,6 +539,7 @@ def turn_then_advance(robots, poses, turns_rad, advances_m, turn_rate_rad_s, spe
             else:
                 if advance == 0.0:
                     continue
+                turned = abs(heading - heading0) * circumradius
                 direction = heading0 + turn
                 steps = max(1, int(math.ceil(advance / step_length)))
                 vx, vy, omega = math.cos(direction) * speed_m_s, math.sin(direction) * speed_m_s, 0.0
@@ -492,8 +551,14 @@ def turn_then_advance(robots, poses, turns_rad, advances_m, turn_rate_rad_s, spe
                 heading = heading + omega * dt
                 elapsed += dt
                 taken += 1
-                _transform(body_vertices, x, y, heading, world_body)
-                if count and _body_overlaps_scene(world_body[:b_size], body_radius, x, y, polygons[n], sizes[n], circles[n], candidates, count):
+                if count == 0:
+                    continue
+                moved = (abs(heading - heading0) * circumradius if phase == 0 else turned + math.sqrt((x - x0) ** 2 + (y - y0) ** 2))
+                if moved < clearance * (1.0 - 1e-9):
+                    continue
+                _transform(body_vertices, body_normals, x, y, heading, world_body, world_normals)
+                if _body_overlaps_scene(world_body[:b_size], world_normals[:b_size], body_radius, x, y, polygons[n], normals[n],
+                                        sizes[n], circles[n], candidates, count):
                     hit = True
                     if stop_before_contact:
                         x, y, heading = bx, by, bh

@@ -362,7 +362,15 @@ def _estimate(samples, flags, ratio, run, value, lost, min_agreeing, stuck_sampl
         for i in range(k):
             scratch[i] = samples[i]
         needed = min_agreeing * k
-    readings = np.sort(scratch[:m])
+    # Insertion sort in place (k is a handful of samples; no allocation in the kernel's inner loop).
+    for i in range(1, m):
+        x = scratch[i]
+        p = i - 1
+        while p >= 0 and scratch[p] > x:
+            scratch[p + 1] = scratch[p]
+            p -= 1
+        scratch[p + 1] = x
+    readings = scratch[:m]
     median = readings[(m - 1) // 2]
     noise_var = _horner(noise_c, noise_deg, median)
     if noise_var < MIN_VARIANCE_CM2:

@@ -487,9 +487,9 @@ class UltrasonicSensor:
         echo_cm = np.asarray(echo_cm, dtype=float)
         count, groups = echo_cm.shape
         uniforms, normals = np.empty((count, groups, 2, samples)), np.empty((count, groups, samples))
-        for j, rng in enumerate(rngs):
-            uniforms[j] = rng.random((groups, 2, samples))
-            normals[j] = rng.standard_normal((groups, samples))
+        for j, rng in enumerate(rngs):  # each robot from its own generator, straight into the batch's arrays
+            rng.random(out=uniforms[j])
+            rng.standard_normal(out=normals[j])
         readings, valid = np.empty((count, groups, samples)), np.empty((count, groups, samples), dtype=bool)
         _ultrasonic_sample(echo_cm, np.asarray(returned, dtype=bool), self.scale[slots(index, count)], uniforms, normals,
                            float(c.min_range_cm), float(c.max_range_cm), float(c.ghost_probability), float(c.noise_sd_cm),
@@ -585,9 +585,9 @@ class InfraredSensor:
         distance_cm = np.asarray(distance_cm, dtype=float)
         count, groups = distance_cm.shape
         normals, uniforms = np.empty((count, groups, 2, samples)), np.empty((count, groups, samples))
-        for j, rng in enumerate(rngs):
-            normals[j] = rng.standard_normal((groups, 2, samples))
-            uniforms[j] = rng.random((groups, samples))
+        for j, rng in enumerate(rngs):  # each robot from its own generator, straight into the batch's arrays
+            rng.standard_normal(out=normals[j])
+            rng.random(out=uniforms[j])
         readings, valid = np.empty((count, groups, samples)), np.empty((count, groups, samples), dtype=bool)
         _infrared_sample(distance_cm, self.gains[slots(index, count)], normals, uniforms, float(c.min_range_cm), float(c.max_range_cm),
                          float(c.curve_gain_v_cm), float(c.curve_offset_v), float(c.foldover_cm), self.peak_v, self._min_excess_v,

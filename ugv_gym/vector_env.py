@@ -44,7 +44,8 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ugv_gym.batch_geometry import ObstacleArrays, SceneBatch, body_arrays, body_clearance, cast_rays, turn_then_advance
+from ugv_gym.batch_geometry import (ObstacleArrays, SceneBatch, body_arrays, body_clearance, body_normals, cast_rays,
+                                    turn_then_advance)
 from ugv_gym.env import EnvConfig, load_env_config
 from ugv_gym.faults import resolve_faults
 from ugv_gym.geodesic import GeodesicField
@@ -138,6 +139,7 @@ class UGVAvoidVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.body = cfg.body
         self.body_vertices, self.body_radius = body_arrays(self.body)
+        self.body_normals = body_normals(self.body_vertices)
         self.fixed_layout = None if cfg.scenario == "random" else resolve_layout(cfg.scenario, self.body)
         if self.fixed_layout is not None:
             ObstacleArrays.from_layout(self.fixed_layout)  # an obstacle the kernels cannot take fails here
@@ -150,6 +152,7 @@ class UGVAvoidVectorEnv(VectorEnv):
         self.scenes = SceneBatch.empty(count)
         self.rngs: list[np.random.Generator | None] = [None] * count
         self.layouts: list[Layout | None] = [None] * count
+        self._scenario_names = np.full(count, "", dtype=object)
         self.geodesics: list[GeodesicField | None] = [None] * count
         self.poses = np.zeros((count, 3))
         self.goal_xy = np.zeros((count, 2))
@@ -201,13 +204,15 @@ class UGVAvoidVectorEnv(VectorEnv):
         self._started = True
         observations = self._last_obs.copy()
         chosen = None if layouts is None else [layouts[i] for i in index]
-        obs, info = self._reset_robots(index, [seeds[i] for i in index], chosen)
+        self._start_episodes(index, [seeds[i] for i in index], chosen)
+        obs, info = self._observe(index, *self._idle_outcome(len(index)))
         observations[index] = obs
         self._last_obs = observations.copy()
         return observations, self._vector_info(info, index)
 
-    def _reset_robots(self, index: np.ndarray, seeds: Sequence[int | None], layouts: Sequence[Any] | None):
-        """Start a new episode of each robot in `index`; returns their observations and per-robot info arrays."""
+    def _start_episodes(self, index: np.ndarray, seeds: Sequence[int | None], layouts: Sequence[Any] | None) -> None:
+        """Start a new episode of each robot in `index` (its layout, pose, sensors and counters; not its
+        observation, which `_observe` takes for all robots of a step at once)."""
         cfg = self.config
         for j, n in enumerate(index):
             seed = seeds[j]
@@ -224,6 +229,7 @@ class UGVAvoidVectorEnv(VectorEnv):
             else:
                 layout = random_layout(self.rngs[n], cfg.random_field, self.body)
             self.layouts[n] = layout
+            self._scenario_names[n] = layout.name
             self.scenes.set(int(n), ObstacleArrays.from_layout(layout))
             self.poses[n] = layout.start.x, layout.start.y, math.radians(layout.start.heading_deg)
             self.goal_xy[n] = layout.goal
@@ -242,10 +248,12 @@ class UGVAvoidVectorEnv(VectorEnv):
         self.goal_distance_m[index] = self._goal_distance(index, poses)
         self.progress_distance_m[index] = self._progress_distance(index, poses)
         self.clearance_m[index] = self._clearance(index, poses)
-        count = len(index)
+
+    @staticmethod
+    def _idle_outcome(count: int) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """(collided, reached, reward terms) of robots that did not move (a reset): all False and 0."""
         zeros = np.zeros(count)
-        terms = {name: zeros.copy() for name in REWARD_TERMS}
-        return self._observe(index, np.zeros(count, dtype=bool), np.zeros(count, dtype=bool), terms)
+        return np.zeros(count, dtype=bool), np.zeros(count, dtype=bool), {name: zeros for name in REWARD_TERMS}
 
     def step(self, actions):
         """Step every robot (resetting, in NEXT_STEP mode, those whose episode ended on the previous step).
@@ -271,68 +279,75 @@ class UGVAvoidVectorEnv(VectorEnv):
             bad = np.argwhere(~np.isfinite(actions))[0]
             raise ValueError(f"actions[{bad[0]}]: must be finite, got {actions[tuple(bad)]!r}")
         fractions = np.clip(actions, -1.0, 1.0)
-        observations = np.empty((self.num_envs, 6), dtype=np.float32)
-        rewards = np.zeros(self.num_envs)
-        terminated = np.zeros(self.num_envs, dtype=bool)
-        truncated = np.zeros(self.num_envs, dtype=bool)
-        info: dict[str, Any] = {}
-        ended = self._ended.copy()
+        count = self.num_envs
+        ended = self._ended
         if ended.any() and self.autoreset_mode == AutoresetMode.DISABLED:
             raise RuntimeError(f"robots {np.flatnonzero(ended).tolist()} ended their episodes: reset them with "
                                "reset(options={'reset_mask': ...}) before stepping (autoreset_mode=DISABLED)")
-        moving = np.flatnonzero(~ended)
-        if ended.any():
-            index = np.flatnonzero(ended)
-            obs, reset_info = self._reset_robots(index, [None] * len(index), None)
-            observations[index] = obs
-            info = self._vector_info(reset_info, index)
-        if len(moving):
-            obs, reward, term, trunc, step_info = self._step_robots(moving, fractions[moving])
-            observations[moving], rewards[moving], terminated[moving], truncated[moving] = obs, reward, term, trunc
-            info = self._merge_info(info, self._vector_info(step_info, moving))
+        # NEXT_STEP: robots whose episode ended on the previous step start a new one instead of moving.
+        restarting = np.flatnonzero(ended)
+        if len(restarting):
+            self._start_episodes(restarting, [None] * len(restarting), None)
+        moved = np.ones(count, dtype=bool)
+        moved[restarting] = False
+        collided, reached, terms, deflection_deg, substeps = self._move(self._all, fractions, moved)
+        observations, info = self._observe(self._all, collided, reached, terms)
+        info["deflection_deg"], info["substeps"] = deflection_deg, substeps
+        rewards = np.zeros(count)
+        for name in REWARD_TERMS:  # the single env sums the terms in this order (a Python sum of floats)
+            rewards = rewards + terms[name]
+        terminated = (reached | (collided & (self.config.on_collision == "terminate"))) & moved
+        truncated = (self.steps >= self.max_episode_steps) & moved
+        info = self._vector_info(info, self._all)
+        if len(restarting):
+            info["_deflection_deg"] = info["_substeps"] = moved
         done = terminated | truncated
-        self._ended = done.copy()
+        self._ended = done
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
             index = np.flatnonzero(done)
-            final_obs = np.zeros_like(observations)
-            final_obs[index] = observations[index]
-            info["final_obs"], info["_final_obs"] = final_obs, done.copy()
-            info["final_info"], info["_final_info"] = self._subset_info(info, done), done.copy()
-            obs, reset_info = self._reset_robots(index, [None] * len(index), None)
+            info["final_obs"] = np.where(done[:, None], observations, 0.0).astype(np.float32)
+            info["_final_obs"] = done
+            info["final_info"] = self._subset_info(info, done)
+            info["_final_info"] = done
+            self._start_episodes(index, [None] * len(index), None)
+            obs, reset_info = self._observe(index, *self._idle_outcome(len(index)))
             observations[index] = obs
-            info = self._merge_info(info, self._vector_info(reset_info, index), overwrite=True)
-            self._ended[:] = False
-        self._last_obs = observations.copy()
+            info = self._merge_info(info, self._vector_info(reset_info, index))
+            info["_deflection_deg"] = info["_substeps"] = moved & ~done  # the reset robots' info is their reset's
+            self._ended = np.zeros(count, dtype=bool)
+        self._last_obs = observations
         return observations, rewards, terminated, truncated, info
 
-    def _step_robots(self, index: np.ndarray, fractions: np.ndarray):
+    def _move(self, index: np.ndarray, fractions: np.ndarray, moved: np.ndarray):
+        """Turn and advance the robots `index` (those with `moved` False stand still: they were just reset)
+        and update their episode counters; returns collided, reached, reward terms, deflection [deg] and
+        sub-steps, per robot."""
         cfg = self.config
-        deflection_deg = fractions[:, 0] * cfg.max_turn_deg
+        deflection_deg = np.where(moved, fractions[:, 0] * cfg.max_turn_deg, 0.0)
         if cfg.step_length_action:
             shortest, longest = cfg.step_length_range_m
             step_length_m = shortest + (fractions[:, 1] + 1.0) / 2.0 * (longest - shortest)
         else:
             step_length_m = np.full(len(index), cfg.step_length_m)
+        step_length_m = np.where(moved, step_length_m, 0.0)
         count = len(index)
         poses = self.poses[index]
         collided, elapsed, distance, substeps = (np.empty(count, dtype=bool), np.empty(count), np.empty(count),
                                                  np.empty(count, dtype=np.int64))
-        scenes = self.scenes
         turn_then_advance(index, poses, -np.radians(deflection_deg), step_length_m, math.radians(cfg.turn_rate_deg_s),
                           float(cfg.speed_m_s), float(cfg.max_substep_displacement_m), cfg.on_collision == "continue",
-                          self.clearance_m[index], self.body_vertices, self.body_radius, scenes.polygons, scenes.sizes,
-                          scenes.circles, scenes.bounds, collided, elapsed, distance, substeps)
+                          self.clearance_m[index], self.body_vertices, self.body_normals, self.body_radius,
+                          *self.scenes.arrays, collided, elapsed, distance, substeps)
         self.poses[index] = poses
-        self.steps[index] += 1
+        self.steps[index] += moved
         self.contacts[index] += collided
         self.path_length_m[index] += distance
         self.time_s[index] += elapsed
         self.goal_distance_m[index] = self._goal_distance(index, poses)
         previous = self.progress_distance_m[index]
         progress = self.progress_distance_m[index] = self._progress_distance(index, poses)
-        terminate_on_contact = cfg.on_collision == "terminate"
-        stopped = collided & terminate_on_contact
-        reached = goal_reached(self.goal_distance_m[index], cfg.goal_mode, cfg.goal_radius_m, cfg.far_side_margin_m) & ~stopped
+        stopped = collided & (cfg.on_collision == "terminate")
+        reached = goal_reached(self.goal_distance_m[index], cfg.goal_mode, cfg.goal_radius_m, cfg.far_side_margin_m) & ~stopped & moved
         clearance = np.where(collided, 0.0, self._clearance(index, poses))
         self.clearance_m[index] = clearance
         weights = cfg.reward
@@ -340,19 +355,10 @@ class UGVAvoidVectorEnv(VectorEnv):
             "progress": weights.progress * (previous - progress),
             "goal": np.where(reached, weights.goal, 0.0),
             "collision": np.where(collided, weights.collision, 0.0),
-            "step": np.full(count, weights.step),
-            "clearance": weights.clearance * np.maximum(0.0, weights.clearance_threshold_m - clearance),
+            "step": np.where(moved, weights.step, 0.0),
+            "clearance": np.where(moved, weights.clearance * np.maximum(0.0, weights.clearance_threshold_m - clearance), 0.0),
         }
-        observations, info = self._observe(index, collided, reached, terms)
-        info["deflection_deg"] = deflection_deg
-        info["substeps"] = substeps
-        # The single env sums the terms in this order (a Python sum of floats).
-        reward = np.zeros(count)
-        for name in REWARD_TERMS:
-            reward = reward + terms[name]
-        terminated = reached | stopped
-        truncated = self.steps[index] >= self.max_episode_steps
-        return observations, reward, terminated, truncated, info
+        return collided, reached, terms, deflection_deg, substeps
 
     # -- sensing, goal, clearance --------------------------------------------------------------------
     def _observe(self, index: np.ndarray, collided: np.ndarray, reached: np.ndarray, terms: dict[str, np.ndarray]):
@@ -361,10 +367,9 @@ class UGVAvoidVectorEnv(VectorEnv):
         origins, directions = self.sensors.rays(poses)
         distances = np.empty(origins.shape[:2])
         normals = np.empty(origins.shape)
-        scenes = self.scenes
-        cast_rays(index, origins, directions, float(self.sensors.max_range_m), scenes.polygons, scenes.sizes, scenes.circles,
-                  distances, normals)
-        measurement = self.sensors.measure(poses, distances, normals, directions, [self.rngs[n] for n in index], index)
+        cast_rays(index, origins, directions, float(self.sensors.max_range_m), *self.scenes.arrays, distances, normals)
+        rngs = self.rngs if len(index) == self.num_envs else [self.rngs[n] for n in index]
+        measurement = self.sensors.measure(poses, distances, normals, directions, rngs, index)
         bearing = goal_bearing_deg(poses[:, 0], poses[:, 1], measurement.heading_rad, self.goal_xy[index], cfg.goal_mode,
                                    cfg.goal_heading_deg)
         observations = build_observations(measurement.distances_cm, bearing)
@@ -380,7 +385,7 @@ class UGVAvoidVectorEnv(VectorEnv):
             "ray_distances_m": measurement.true_distances_m,
             "sensed_distances_cm": measurement.distances_cm,
             "reward_terms": terms,
-            "scenario": np.array([self.layouts[n].name for n in index], dtype=object),
+            "scenario": self._scenario_names[index],
         }
         info.update(measurement.details)
         return observations, info
@@ -397,9 +402,7 @@ class UGVAvoidVectorEnv(VectorEnv):
 
     def _clearance(self, index: np.ndarray, poses: np.ndarray) -> np.ndarray:
         out = np.empty(len(index))
-        scenes = self.scenes
-        body_clearance(index, poses, self.body_vertices, self.body_radius, scenes.polygons, scenes.sizes, scenes.circles,
-                       scenes.bounds, out)
+        body_clearance(index, poses, self.body_vertices, self.body_normals, self.body_radius, *self.scenes.arrays, out)
         return out
 
     # -- info ------------------------------------------------------------------------------------------
@@ -407,10 +410,13 @@ class UGVAvoidVectorEnv(VectorEnv):
         """Per-robot arrays (M, ...) of the robots `index` -> Gymnasium's vector info (N, ...) with masks."""
         mask = np.zeros(self.num_envs, dtype=bool)
         mask[index] = True
+        everyone = len(index) == self.num_envs
         out: dict[str, Any] = {}
         for key, value in robot_info.items():
             if isinstance(value, dict):
                 out[key] = self._vector_info(value, index)
+            elif everyone:
+                out[key] = value  # the robots in slot order: the arrays are already the vector info's
             else:
                 full = np.zeros((self.num_envs,) + value.shape[1:], dtype=value.dtype)
                 full[index] = value
