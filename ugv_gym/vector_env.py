@@ -302,7 +302,7 @@ class UGVAvoidVectorEnv(VectorEnv):
         if len(restarting):
             info["_deflection_deg"] = info["_substeps"] = moved
         done = terminated | truncated
-        self._ended = done
+        self._ended = done.copy()
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
             index = np.flatnonzero(done)
             info["final_obs"] = np.where(done[:, None], observations, 0.0).astype(np.float32)
