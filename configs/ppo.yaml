@@ -2,7 +2,7 @@
 # Steps are environment steps summed over all envs.
 total_timesteps: 3000000
 n_envs: 8
-vec_env: dummy              # measured faster than subproc on 2 cores (README)
+vec_env: vector             # the native vector env (dummy and subproc: gym.make envs; README)
 normalize_observations: true
 observation: standard       # the six inputs the fuzzy controllers get
 env:

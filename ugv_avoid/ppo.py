@@ -25,6 +25,11 @@ OBSERVATIONS = ("standard", "extended")
 DISTANCE_SCALE_M = 7.1  # the diagonal of the 5 x 5 m field: the extended input stays within [0, 1]
 
 
+def training_seed(index: int, count: int, offset: int, resets: int) -> int:
+    """The seed of the `resets`-th reset of env (or robot) `index` of `count`: TRAIN[offset + index + resets * count]."""
+    return seeds.TRAIN[(offset + index + resets * count) % len(seeds.TRAIN)]
+
+
 class TrainingSeeds(gym.Wrapper):
     """Reset on the training seeds only: env `index` of `count` takes TRAIN[offset + index + k * count] at its
     k-th reset, so every field PPO learns on is a training field and runs are reproducible."""
@@ -39,9 +44,9 @@ class TrainingSeeds(gym.Wrapper):
         self.resets = int(resets)
 
     def reset(self, *, seed=None, options=None):
-        position = self.offset + self.index + self.resets * self.count
+        seed = training_seed(self.index, self.count, self.offset, self.resets)
         self.resets += 1
-        return self.env.reset(seed=seeds.TRAIN[position % len(seeds.TRAIN)], options=options)
+        return self.env.reset(seed=seed, options=options)
 
 
 class ExtendedObservation(gym.ObservationWrapper):

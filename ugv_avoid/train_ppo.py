@@ -38,8 +38,9 @@ class PPOTrainConfig:
 
     Attributes:
         total_timesteps: training budget.
-        n_envs: parallel envs.
-        vec_env: "dummy" (all envs in this process) or "subproc" (one process each).
+        n_envs: parallel envs (robots of the vector env).
+        vec_env: "vector" (the native vector env, all robots stepped at once; `ugv_avoid.sb3_vec_env`),
+            "dummy" (gym.make envs in this process) or "subproc" (one process each).
         normalize_observations: running mean/variance normalisation (VecNormalize), saved with the model.
         observation: "standard" (the controllers' six inputs) or "extended" (plus distance to the goal).
         env: UGVAvoid-v0 settings (EnvConfig keys), e.g. reward weights; `scenario` defaults to random.
@@ -56,7 +57,7 @@ class PPOTrainConfig:
 
     total_timesteps: int = 3_000_000
     n_envs: int = 8
-    vec_env: str = "dummy"
+    vec_env: str = "vector"
     normalize_observations: bool = True
     observation: str = "standard"
     env: dict[str, Any] = field(default_factory=lambda: {"scenario": "random"})
@@ -90,7 +91,7 @@ class PPOTrainConfig:
             check_positive(name, getattr(self, name))
         for name in ("ent_coef", "ent_coef_final", "vf_coef"):
             check_positive(name, getattr(self, name), allow_zero=True)
-        check_choice("vec_env", self.vec_env, ("dummy", "subproc"))
+        check_choice("vec_env", self.vec_env, ("vector", "dummy", "subproc"))
         check_choice("observation", self.observation, OBSERVATIONS)
         if not self.policy_layers or any(n < 1 for n in self.policy_layers):
             raise ConfigError(f"policy_layers: need positive sizes, got {list(self.policy_layers)}")
@@ -250,7 +251,12 @@ def plot_learning_curve(run_dir: Path, state: dict[str, Any]) -> None:
 
 def build_vec_env(config: PPOTrainConfig, seed_offset: int):
     from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+
+    if config.vec_env == "vector":
+        from ugv_avoid.sb3_vec_env import training_vec_env
+
+        return VecMonitor(training_vec_env(config.env_overrides, config.observation, config.n_envs, seed_offset))
 
     def factory(index: int):
         return lambda: Monitor(make_env(config.env_overrides, config.observation, index, config.n_envs, seed_offset))
