@@ -36,7 +36,7 @@ from typing import Sequence
 import numpy as np
 from numba import njit
 
-from ugv_gym.config import ConfigError, check_positive, check_range
+from ugv_common.config import ConfigError, check_positive, check_range
 from ugv_gym.slots import slots
 
 FUSION_METHODS = ("adaptive", "paper")

@@ -46,15 +46,14 @@ from gymnasium.vector.utils import batch_space
 
 from ugv_gym.batch_geometry import (ObstacleArrays, SceneBatch, body_arrays, body_clearance, body_normals, cast_rays,
                                     turn_then_advance)
-from ugv_gym.env import EnvConfig, load_env_config
-from ugv_gym.faults import resolve_faults
+from ugv_gym.env_config import EnvConfig, load_env_config
 from ugv_gym.geodesic import GeodesicField
 from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached
 from ugv_gym.kinematics import wrap_angle_deg
 from ugv_gym.layout import Layout
 from ugv_gym.observation import build_observations, observation_space
 from ugv_gym.scenarios import random_layout, resolve_layout
-from ugv_gym.sensors import IdealSensors, RealisticSensors
+from ugv_gym.sensing import make_sensors
 
 #: EnvConfig fields the vector env serves; a field not listed that differs from its default is refused.
 SERVED_SETTINGS = frozenset({
@@ -144,11 +143,7 @@ class UGVAvoidVectorEnv(VectorEnv):
         if self.fixed_layout is not None:
             ObstacleArrays.from_layout(self.fixed_layout)  # an obstacle the kernels cannot take fails here
         count = self.num_envs
-        if cfg.sensors == "ideal":
-            self.sensors = IdealSensors(self.body, cfg.ideal_max_range_m, count)
-        else:
-            self.sensors = RealisticSensors(self.body, cfg.sensor_models, cfg.samples_per_step, cfg.fusion,
-                                            cfg.adaptive_fusion, resolve_faults(cfg.faults), count)
+        self.sensors = make_sensors(cfg, count=count)
         self.scenes = SceneBatch.empty(count)
         self.rngs: list[np.random.Generator | None] = [None] * count
         self.layouts: list[Layout | None] = [None] * count
