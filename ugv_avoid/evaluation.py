@@ -94,9 +94,24 @@ def run_episode(env, controller: Controller, seed: int | None = None, options: d
         poses.append(info["pose"])
         sensed.append(obs[:5].copy())
         clearances.append(info["clearance_m"])
-    if info["reached_goal"]:
+    return episode_result(name, info["scenario"], seed, poses, sensed, actions, clearances, latencies_ns, total_reward,
+                          info, record_trace, heading_change_threshold_deg)
+
+
+def episode_result(name: str, scenario: str, seed: int | None, poses: list, sensed: list, actions: list, clearances: list,
+                   latencies_ns: list, total_reward: float, last_info: dict, record_trace: bool,
+                   heading_change_threshold_deg: float) -> EpisodeResult:
+    """The metrics of one finished episode from its per-step records (the one definition `run_episode` and the
+    vector env's `ugv_avoid.batch_evaluation.run_batch` share).
+
+    Args:
+        poses, sensed, clearances: per observation (n + 1): pose [x m, y m, heading deg], the observation's
+            distances [cm], clearance [m]; actions: per step (n): TG [deg]; latencies_ns: per `predict` call.
+        last_info: the last step's info (`reached_goal`, `collision`, `contacts`, `time_s`, `path_length_m`).
+    """
+    if last_info["reached_goal"]:
         outcome = "success"
-    elif info["collision"] or info["contacts"]:
+    elif last_info["collision"] or last_info["contacts"]:
         outcome = "collision"
     else:
         outcome = "timeout"
@@ -107,12 +122,12 @@ def run_episode(env, controller: Controller, seed: int | None = None, options: d
         trace = {"pose": np.array(poses), "sensed": sensed_arr, "action": actions_arr, "clearance": np.array(clearances)}
     return EpisodeResult(
         controller=name,
-        scenario=info["scenario"],
+        scenario=scenario,
         seed=seed,
         outcome=outcome,
         steps=len(actions),
-        time_s=float(info["time_s"]),
-        path_length_m=float(info["path_length_m"]),
+        time_s=float(last_info["time_s"]),
+        path_length_m=float(last_info["path_length_m"]),
         min_clearance_m=float(min(clearances)),
         # The observation seen before each decision (the paper measures before every advance).
         fraction_sensed_above_10cm=float(np.mean(sensed_arr[:-1].min(axis=1) > 10.0)) if len(actions) else 1.0,

@@ -23,7 +23,8 @@ Auto-reset (`autoreset_mode`): `NEXT_STEP` (Gymnasium's default: the step after 
 resets it and returns its first observation with reward 0), `SAME_STEP` (the ending step returns the reset
 observation; the last one is in `info["final_obs"]`, its info in `info["final_info"]`: what
 stable-baselines3 expects, see `ugv_avoid.sb3_vec_env`), or `DISABLED` (reset robots yourself with
-`reset(options={"reset_mask": mask})`; `run_batch` below runs given (seed, layout) episodes that way).
+`reset(options={"reset_mask": mask})`; ended robots stand still meanwhile; `ugv_avoid.batch_evaluation`
+runs given (seed, layout) episodes that way).
 
 What it does not serve is refused when it is made (`VectorEnvError`), never silently replaced: rendering
 (use `gym.make` for one robot) and any env setting it does not know (a new option added to `EnvConfig`
@@ -275,29 +276,35 @@ class UGVAvoidVectorEnv(VectorEnv):
             raise ValueError(f"actions[{bad[0]}]: must be finite, got {actions[tuple(bad)]!r}")
         fractions = np.clip(actions, -1.0, 1.0)
         count = self.num_envs
-        ended = self._ended
-        if ended.any() and self.autoreset_mode == AutoresetMode.DISABLED:
-            raise RuntimeError(f"robots {np.flatnonzero(ended).tolist()} ended their episodes: reset them with "
-                               "reset(options={'reset_mask': ...}) before stepping (autoreset_mode=DISABLED)")
-        # NEXT_STEP: robots whose episode ended on the previous step start a new one instead of moving.
-        restarting = np.flatnonzero(ended)
+        ended = self._ended.copy()  # _start_episodes clears the restarting robots' flags
+        # NEXT_STEP and SAME_STEP: robots whose episode ended on the previous step start a new one instead of
+        # moving. DISABLED: they stand still, unobserved (their last observation is returned, their info
+        # masked out), until `reset(options={"reset_mask": ...})` starts them again.
+        idle = ended if self.autoreset_mode == AutoresetMode.DISABLED else np.zeros(count, dtype=bool)
+        restarting = np.flatnonzero(ended & ~idle)
         if len(restarting):
             self._start_episodes(restarting, [None] * len(restarting), None)
-        moved = np.ones(count, dtype=bool)
-        moved[restarting] = False
-        collided, reached, terms, deflection_deg, substeps = self._move(self._all, fractions, moved)
-        observations, info = self._observe(self._all, collided, reached, terms)
-        info["deflection_deg"], info["substeps"] = deflection_deg, substeps
+        index = self._all if not idle.any() else np.flatnonzero(~idle)
+        moved = ~ended[index]
+        collided, reached, terms, deflection_deg, substeps = self._move(index, fractions[index], moved)
+        obs, robot_info = self._observe(index, collided, reached, terms)
+        robot_info["deflection_deg"], robot_info["substeps"] = deflection_deg, substeps
+        observations = self._last_obs.copy()
+        observations[index] = obs
         rewards = np.zeros(count)
+        terminated = np.zeros(count, dtype=bool)
+        truncated = np.zeros(count, dtype=bool)
         for name in REWARD_TERMS:  # the single env sums the terms in this order (a Python sum of floats)
-            rewards = rewards + terms[name]
-        terminated = (reached | (collided & (self.config.on_collision == "terminate"))) & moved
-        truncated = (self.steps >= self.max_episode_steps) & moved
-        info = self._vector_info(info, self._all)
+            rewards[index] = rewards[index] + terms[name]
+        terminated[index] = (reached | (collided & (self.config.on_collision == "terminate"))) & moved
+        truncated[index] = (self.steps[index] >= self.max_episode_steps) & moved
+        info = self._vector_info(robot_info, index)
+        moved_mask = np.zeros(count, dtype=bool)
+        moved_mask[index] = moved
         if len(restarting):
-            info["_deflection_deg"] = info["_substeps"] = moved
+            info["_deflection_deg"] = info["_substeps"] = moved_mask
         done = terminated | truncated
-        self._ended = done.copy()
+        self._ended = done | idle
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
             index = np.flatnonzero(done)
             info["final_obs"] = np.where(done[:, None], observations, 0.0).astype(np.float32)
@@ -308,7 +315,7 @@ class UGVAvoidVectorEnv(VectorEnv):
             obs, reset_info = self._observe(index, *self._idle_outcome(len(index)))
             observations[index] = obs
             info = self._merge_info(info, self._vector_info(reset_info, index))
-            info["_deflection_deg"] = info["_substeps"] = moved & ~done  # the reset robots' info is their reset's
+            info["_deflection_deg"] = info["_substeps"] = moved_mask & ~done  # the reset robots' info is their reset's
             self._ended = np.zeros(count, dtype=bool)
         self._last_obs = observations
         return observations, rewards, terminated, truncated, info

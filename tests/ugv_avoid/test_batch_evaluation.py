@@ -1,0 +1,43 @@
+"""Batched episodes on the vector env: the per-episode loop's results, whatever the number of robots."""
+
+import dataclasses
+
+import pytest
+
+from ugv_avoid.batch_evaluation import run_batch
+from ugv_avoid.controllers import make_controller
+from ugv_avoid.evaluation import make_env, run_episode
+
+SEEDS = list(range(1_000_000, 1_000_010))
+
+
+def _without_latency(result):
+    return dataclasses.replace(result, median_latency_us=0.0)
+
+
+@pytest.fixture(scope="module")
+def fnn():
+    return make_controller("fnn", make_env({"sensors": "ideal"}))
+
+
+def test_batched_episodes_measure_like_the_per_episode_loop(fnn):
+    overrides = {"scenario": "random", "sensors": "ideal"}
+    env = make_env(overrides)
+    single = [run_episode(env, fnn, seed=seed, name="fnn") for seed in SEEDS]
+    batched = run_batch(fnn, [(seed, None) for seed in SEEDS], overrides, robots=4, name="fnn")
+    assert [r.seed for r in batched] == SEEDS
+    same = sum(a.outcome == b.outcome and a.steps == b.steps for a, b in zip(single, batched))
+    assert same >= len(SEEDS) - 1  # ideal sensors: the same episodes, up to the vector env's equivalence
+    for a, b in zip(single, batched):
+        if a.steps == b.steps:
+            assert b.min_clearance_m == pytest.approx(a.min_clearance_m, abs=1e-6)
+            assert b.path_length_m == pytest.approx(a.path_length_m, abs=1e-6)
+            assert b.heading_changes == a.heading_changes
+
+
+def test_results_do_not_depend_on_the_number_of_robots(fnn):
+    overrides = {"scenario": "random", "faults": "mild"}
+    episodes = [(seed, None) for seed in SEEDS[:6]]
+    few = [_without_latency(r) for r in run_batch(fnn, episodes, overrides, robots=2, name="fnn")]
+    many = [_without_latency(r) for r in run_batch(fnn, episodes, overrides, robots=6, name="fnn")]
+    assert few == many

@@ -1,0 +1,107 @@
+"""Seeded episodes run batched on the native vector env, measured exactly as `ugv_avoid.evaluation.run_episode`.
+
+`run_batch(controller, episodes, env_overrides, robots)` runs each (seed, layout) episode on a robot of one
+`UGVAvoidVectorEnv` (auto-reset disabled: a robot that finishes takes the next episode of the list), asks
+the controller for all running robots at once (`predict(obs (M, 6), state, episode_start)`; a recurrent
+state with the robot axis first, like the FNN's steering memory, is kept per robot) and returns one
+`EpisodeResult` per episode, in the order given, computed by the same `episode_result` as the per-episode
+loop. An episode's result does not depend on which robot ran it or how many ran beside it (each robot's
+generator is seeded by its episode's seed), so `robots` only changes the speed; with ideal sensors the
+results equal the pymunk env's up to the vector env's equivalence (see tests/ugv_gym/test_vector_env.py).
+`median_latency_us` is the wall time of one batched `predict` call divided by the robots it served.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Sequence
+
+import numpy as np
+from gymnasium.vector import AutoresetMode
+
+from ugv_avoid.evaluation import Controller, EpisodeResult, episode_result
+from ugv_gym.vector_env import UGVAvoidVectorEnv
+
+Episode = tuple[int | None, Any]  # (seed, layout: a Layout, a layout mapping, or None for the scenario's)
+
+
+class _Record:
+    """The per-step records of one running episode (what `episode_result` measures)."""
+
+    def __init__(self, episode: int, seed: int | None, observation: np.ndarray, info_pose, clearance: float):
+        self.episode, self.seed = episode, seed
+        self.poses, self.sensed, self.clearances = [info_pose], [observation[:5].copy()], [clearance]
+        self.actions: list[float] = []
+        self.latencies_ns: list[float] = []
+        self.total_reward = 0.0
+
+
+def run_batch(controller: Controller, episodes: Sequence[Episode], env_overrides: dict[str, Any] | None = None,
+              robots: int = 64, name: str = "", record_trace: bool = False,
+              heading_change_threshold_deg: float = 10.0) -> list[EpisodeResult]:
+    """Run `episodes` (seed, layout) of `controller` batched on `robots` robots; results in episode order.
+
+    Args:
+        controller: anything with the batched common `predict`.
+        episodes: (seed, layout) pairs; the seed picks a random field (scenario "random") and drives the noise.
+        env_overrides: `EnvConfig` settings, as for `gym.make`.
+        robots: robots stepped at once (at most the number of episodes).
+        name, record_trace, heading_change_threshold_deg: as for `run_episode`.
+    """
+    episodes = list(episodes)
+    if not episodes:
+        return []
+    count = max(1, min(robots, len(episodes)))
+    env = UGVAvoidVectorEnv(count, autoreset_mode=AutoresetMode.DISABLED, **(env_overrides or {}))
+    max_turn = env.config.max_turn_deg
+    results: list[EpisodeResult | None] = [None] * len(episodes)
+    seeds = [episodes[i][0] for i in range(count)]
+    observations, info = env.reset(seed=seeds, options={"layouts": [episodes[i][1] for i in range(count)]})
+    records: list[_Record | None] = [_Record(i, seeds[i], observations[i], info["pose"][i], info["clearance_m"][i]) for i in range(count)]
+    following = count
+    state = None
+    starting = np.ones(count, dtype=bool)
+    while any(r is not None for r in records):
+        running = np.array([r is not None for r in records])
+        index = np.flatnonzero(running)
+        start = time.perf_counter_ns()
+        sub_state = None if state is None else state[index]
+        action, new_state = controller.predict(observations[index], state=sub_state, episode_start=starting[index], deterministic=True)
+        elapsed = (time.perf_counter_ns() - start) / len(index)
+        actions = np.zeros((count,) + env.single_action_space.shape, dtype=np.float32)
+        actions[index] = np.asarray(action, dtype=np.float32).reshape(len(index), -1)
+        if new_state is not None:
+            state = np.zeros((count,) + np.shape(new_state)[1:]) if state is None else state
+            state[index] = new_state
+        starting[:] = False
+        observations, rewards, terminated, truncated, info = env.step(actions)
+        finished = []
+        for i in index:
+            record = records[i]
+            record.latencies_ns.append(elapsed)
+            record.total_reward += float(rewards[i])
+            record.actions.append(float(np.clip(actions[i, 0], -1.0, 1.0)) * max_turn)
+            record.poses.append(info["pose"][i])
+            record.sensed.append(observations[i, :5].copy())
+            record.clearances.append(info["clearance_m"][i])
+            if terminated[i] or truncated[i]:
+                last = {key: info[key][i] for key in ("reached_goal", "collision", "contacts", "time_s", "path_length_m")}
+                results[record.episode] = episode_result(
+                    name, info["scenario"][i], record.seed, record.poses, record.sensed, record.actions, record.clearances,
+                    record.latencies_ns, record.total_reward, last, record_trace, heading_change_threshold_deg)
+                records[i] = None
+                finished.append(i)
+        refill = [i for i in finished if following + finished.index(i) < len(episodes)]
+        if refill:
+            mask = np.zeros(count, dtype=bool)
+            mask[refill] = True
+            chosen = {i: following + k for k, i in enumerate(refill)}
+            following += len(refill)
+            new_seeds = [episodes[chosen[i]][0] if i in chosen else None for i in range(count)]
+            layouts = [episodes[chosen[i]][1] if i in chosen else None for i in range(count)]
+            observations, info = env.reset(seed=new_seeds, options={"reset_mask": mask, "layouts": layouts})
+            for i in refill:
+                records[i] = _Record(chosen[i], new_seeds[i], observations[i], info["pose"][i], info["clearance_m"][i])
+                starting[i] = True
+    env.close()
+    return results
