@@ -52,9 +52,10 @@ def _outward_normals(vertices: list[tuple[float, float]]) -> list[tuple[float, f
     return normals
 
 
-@dataclass(frozen=True)
+@dataclass
 class ObstacleArrays:
-    """One scene's walls and obstacles as arrays (see the module docstring for the layout).
+    """One scene's walls and obstacles as arrays (see the module docstring for the layout); a `SceneBatch`
+    holds the same arrays for N scenes, with a leading robot axis.
 
     Attributes:
         polygons: (P, V, 2) vertices [m].
@@ -72,8 +73,13 @@ class ObstacleArrays:
 
     @classmethod
     def from_layout(cls, layout: Layout) -> "ObstacleArrays":
-        """The arrays of a layout (cached per layout: fixed scenarios are converted once)."""
+        """The arrays of a layout (cached per layout: fixed scenarios are converted once; read-only)."""
         return _scene_arrays(layout)
+
+    @property
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """(polygons, normals, sizes, circles, bounds), the order the kernels take them in."""
+        return self.polygons, self.normals, self.sizes, self.circles, self.bounds
 
 
 @functools.lru_cache(maxsize=1024)
@@ -106,27 +112,15 @@ def _scene_arrays(layout: Layout) -> ObstacleArrays:
     return arrays
 
 
-@dataclass
-class SceneBatch:
-    """N scenes padded to common sizes (the leading axis is the robot): `polygons` and `normals` (N, P, V, 2),
-    `sizes` (N, P), `circles` (N, C, 3), `bounds` (N, P + C, 3); see `ObstacleArrays`. Slots are replaced
+class SceneBatch(ObstacleArrays):
+    """N scenes padded to common sizes, the `ObstacleArrays` with a leading robot axis: `polygons` and
+    `normals` (N, P, V, 2), `sizes` (N, P), `circles` (N, C, 3), `bounds` (N, P + C, 3). Slots are replaced
     in place with `set`; the arrays grow when a scene needs more room."""
-
-    polygons: np.ndarray
-    normals: np.ndarray
-    sizes: np.ndarray
-    circles: np.ndarray
-    bounds: np.ndarray
 
     @classmethod
     def empty(cls, count: int) -> "SceneBatch":
         return cls(np.zeros((count, 4, 2, 2)), np.zeros((count, 4, 2, 2)), np.zeros((count, 4), dtype=np.int64),
                    np.zeros((count, 0, 3)), np.zeros((count, 4, 3)))
-
-    @property
-    def arrays(self) -> tuple[np.ndarray, ...]:
-        """(polygons, normals, sizes, circles, bounds), the order the kernels take them in."""
-        return self.polygons, self.normals, self.sizes, self.circles, self.bounds
 
     def set(self, index: int, scene: ObstacleArrays) -> None:
         """Put `scene` in slot `index` (growing the padding if needed)."""
@@ -322,6 +316,13 @@ def _candidates(bounds, n_polygons, sizes, circles, x, y, reach, out):
 
 
 @njit(cache=_CACHE)
+def _scratch(body_vertices, bounds):
+    """A kernel's work arrays: the body's world-frame vertices and normals, and room for candidate obstacles."""
+    size = max(body_vertices.shape[0], 1)
+    return np.empty((size, 2)), np.empty((size, 2)), np.empty(bounds.shape[1], dtype=np.int64)
+
+
+@njit(cache=_CACHE)
 def _circumradius(body_vertices, body_radius):
     radius = body_radius
     for i in range(body_vertices.shape[0]):
@@ -428,8 +429,7 @@ def body_clearance(robots, poses, body_vertices, body_normals, body_radius, poly
         out: (M,) the clearances.
     """
     b_size = body_vertices.shape[0]
-    world_body = np.empty((max(b_size, 1), 2))
-    world_normals = np.empty((max(b_size, 1), 2))
+    world_body, world_normals, _ = _scratch(body_vertices, bounds)
     n_polygons = polygons.shape[1]
     reach = _circumradius(body_vertices, body_radius)
     for j in range(robots.shape[0]):
@@ -472,9 +472,7 @@ def body_overlaps(robots, poses, body_vertices, body_normals, body_radius, polyg
     """Whether the body at each pose (M, 3) overlaps or touches a wall or an obstacle of its scene (slot
     `robots[j]`), into `out` (M,)."""
     b_size = body_vertices.shape[0]
-    world_body = np.empty((max(b_size, 1), 2))
-    world_normals = np.empty((max(b_size, 1), 2))
-    candidates = np.empty(bounds.shape[1], dtype=np.int64)
+    world_body, world_normals, candidates = _scratch(body_vertices, bounds)
     reach = _circumradius(body_vertices, body_radius)
     for j in range(robots.shape[0]):
         n = robots[j]
@@ -511,9 +509,7 @@ def turn_then_advance(robots, poses, turns_rad, advances_m, turn_rate_rad_s, spe
             moved [m], sub-steps taken.
     """
     b_size = body_vertices.shape[0]
-    world_body = np.empty((max(b_size, 1), 2))
-    world_normals = np.empty((max(b_size, 1), 2))
-    candidates = np.empty(bounds.shape[1], dtype=np.int64)
+    world_body, world_normals, candidates = _scratch(body_vertices, bounds)
     circumradius = _circumradius(body_vertices, body_radius)
     for j in range(robots.shape[0]):
         n = robots[j]

@@ -334,6 +334,25 @@ def _speed_of_sound_m_s(temperature_c: float) -> float:
     return 331.3 + 0.606 * temperature_c
 
 
+def _draw(rngs: Sequence[np.random.Generator], draws: tuple[tuple[str, tuple[int, ...]], ...]) -> list[np.ndarray]:
+    """Each robot's random numbers for one step: for every robot in turn, one call per (kind, shape) of
+    `draws` ("random": uniform [0, 1), "normal": standard normal) on its own generator, in that order (a
+    robot's stream never depends on the others), straight into arrays with the robot axis first."""
+    arrays = [np.empty((len(rngs),) + shape) for _, shape in draws]
+    for j, rng in enumerate(rngs):
+        for (kind, _), array in zip(draws, arrays):
+            if kind == "random":
+                rng.random(out=array[j])
+            else:
+                rng.standard_normal(out=array[j])
+    return arrays
+
+
+def _readings(count: int, groups: int, samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """Empty readings [cm] and validity flags (count, groups, samples) for a sampling kernel to fill."""
+    return np.empty((count, groups, samples)), np.empty((count, groups, samples), dtype=bool)
+
+
 @njit(cache=True)
 def _ultrasonic_echoes(distances_cm, normals, directions, rays_per_cone, cos_max_incidence, far_cm, echo_cm, returned):
     for n in range(distances_cm.shape[0]):
@@ -486,11 +505,8 @@ class UltrasonicSensor:
         c = self.config
         echo_cm = np.asarray(echo_cm, dtype=float)
         count, groups = echo_cm.shape
-        uniforms, normals = np.empty((count, groups, 2, samples)), np.empty((count, groups, samples))
-        for j, rng in enumerate(rngs):  # each robot from its own generator, straight into the batch's arrays
-            rng.random(out=uniforms[j])
-            rng.standard_normal(out=normals[j])
-        readings, valid = np.empty((count, groups, samples)), np.empty((count, groups, samples), dtype=bool)
+        uniforms, normals = _draw(rngs, (("random", (groups, 2, samples)), ("normal", (groups, samples))))
+        readings, valid = _readings(count, groups, samples)
         _ultrasonic_sample(echo_cm, np.asarray(returned, dtype=bool), self.scale[slots(index, count)], uniforms, normals,
                            float(c.min_range_cm), float(c.max_range_cm), float(c.ghost_probability), float(c.noise_sd_cm),
                            float(c.noise_sd_per_cm), float(c.resolution_cm), float(c.loss_probability), self._loss_growth,
@@ -584,11 +600,8 @@ class InfraredSensor:
         c = self.config
         distance_cm = np.asarray(distance_cm, dtype=float)
         count, groups = distance_cm.shape
-        normals, uniforms = np.empty((count, groups, 2, samples)), np.empty((count, groups, samples))
-        for j, rng in enumerate(rngs):  # each robot from its own generator, straight into the batch's arrays
-            rng.standard_normal(out=normals[j])
-            rng.random(out=uniforms[j])
-        readings, valid = np.empty((count, groups, samples)), np.empty((count, groups, samples), dtype=bool)
+        normals, uniforms = _draw(rngs, (("normal", (groups, 2, samples)), ("random", (groups, samples))))
+        readings, valid = _readings(count, groups, samples)
         _infrared_sample(distance_cm, self.gains[slots(index, count)], normals, uniforms, float(c.min_range_cm), float(c.max_range_cm),
                          float(c.curve_gain_v_cm), float(c.curve_offset_v), float(c.foldover_cm), self.peak_v, self._min_excess_v,
                          float(c.adc_full_scale_v), float(c.noise_sd_v), float(c.spike_probability), float(c.spike_sd_v),
