@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
-from numba import njit
+from numba import njit, typed
 
 from ugv_common.config import ConfigError, check_choice, check_positive, check_range
 from ugv_gym.faults import FaultConfig, FaultInjector
@@ -334,18 +334,38 @@ def _speed_of_sound_m_s(temperature_c: float) -> float:
     return 331.3 + 0.606 * temperature_c
 
 
+def generator_list(rngs: Sequence[np.random.Generator]):
+    """The robots' generators as a numba typed list (what the draw kernel takes; a typed list passes through)."""
+    if isinstance(rngs, typed.List):
+        return rngs
+    generators = typed.List()
+    for rng in rngs:
+        generators.append(rng)
+    return generators
+
+
+@njit(cache=True)
+def _fill(rngs, first, first_uniform, second, second_uniform):
+    for j in range(len(rngs)):
+        rng = rngs[j]
+        values = first[j].reshape(-1)
+        for i in range(values.size):
+            values[i] = rng.random() if first_uniform else rng.standard_normal()
+        values = second[j].reshape(-1)
+        for i in range(values.size):
+            values[i] = rng.random() if second_uniform else rng.standard_normal()
+
+
 def _draw(rngs: Sequence[np.random.Generator], draws: tuple[tuple[str, tuple[int, ...]], ...]) -> list[np.ndarray]:
-    """Each robot's random numbers for one step: for every robot in turn, one call per (kind, shape) of
-    `draws` ("random": uniform [0, 1), "normal": standard normal) on its own generator, in that order (a
-    robot's stream never depends on the others), straight into arrays with the robot axis first."""
-    arrays = [np.empty((len(rngs),) + shape) for _, shape in draws]
-    for j, rng in enumerate(rngs):
-        for (kind, _), array in zip(draws, arrays):
-            if kind == "random":
-                rng.random(out=array[j])
-            else:
-                rng.standard_normal(out=array[j])
-    return arrays
+    """Each robot's random numbers for one step: for every robot in turn, its (kind, shape) `draws` in that
+    order ("random": uniform [0, 1), "normal": standard normal), from its own generator, into arrays with the
+    robot axis first. numba's Generator support draws exactly numpy's streams (the same as
+    `rng.random(shape)` then `rng.standard_normal(shape)`, on the generator's own state) without a Python call
+    per robot. Two draws (`_fill`'s arity) serve every model here."""
+    (first_kind, first_shape), (second_kind, second_shape) = draws
+    first, second = np.empty((len(rngs),) + first_shape), np.empty((len(rngs),) + second_shape)
+    _fill(generator_list(rngs), first, first_kind == "random", second, second_kind == "random")
+    return [first, second]
 
 
 def _readings(count: int, groups: int, samples: int) -> tuple[np.ndarray, np.ndarray]:
@@ -649,8 +669,10 @@ class Compass:
              disturbance_rad: np.ndarray | float = 0.0) -> np.ndarray:
         """The headings (M,) the compasses report [rad, counter-clockwise from +x, not wrapped]."""
         heading_rad = np.asarray(heading_rad, dtype=float).reshape(-1)
-        sd = math.radians(self.config.noise_sd_deg)
-        noise = np.array([sd * rng.standard_normal() for rng in rngs]) if self.config.noise_sd_deg else np.zeros(len(heading_rad))
+        if self.config.noise_sd_deg:
+            noise = math.radians(self.config.noise_sd_deg) * _draw(rngs, (("normal", (1,)), ("normal", (0,))))[0][:, 0]
+        else:
+            noise = np.zeros(len(heading_rad))
         return heading_rad + self.bias_rad[slots(index, len(heading_rad))] + noise + disturbance_rad
 
 

@@ -55,6 +55,7 @@ from ugv_gym.layout import Layout
 from ugv_gym.observation import build_observations, observation_space
 from ugv_gym.scenarios import random_layout, resolve_layout
 from ugv_gym.sensing import make_sensors
+from ugv_gym.sensors import generator_list
 
 #: EnvConfig fields the vector env serves; a field not listed that differs from its default is refused.
 SERVED_SETTINGS = frozenset({
@@ -147,6 +148,7 @@ class UGVAvoidVectorEnv(VectorEnv):
         self.sensors = make_sensors(cfg, count=count)
         self.scenes = SceneBatch.empty(count)
         self.rngs: list[np.random.Generator | None] = [None] * count
+        self._generators = None  # the same generators as a numba typed list, for the sensors' draw kernel
         self.layouts: list[Layout | None] = [None] * count
         self._scenario_names = np.full(count, "", dtype=object)
         self.geodesics: list[GeodesicField | None] = [None] * count
@@ -217,6 +219,8 @@ class UGVAvoidVectorEnv(VectorEnv):
             self.resets[n] += 1
             if seed is not None or self.rngs[n] is None:
                 self.rngs[n], _ = seeding.np_random(seed)
+                if self._generators is not None:
+                    self._generators[n] = self.rngs[n]
             spec = None if layouts is None else layouts[j]
             if spec is not None:
                 layout = spec if isinstance(spec, Layout) else resolve_layout(spec, self.body)
@@ -233,6 +237,8 @@ class UGVAvoidVectorEnv(VectorEnv):
             self.geodesics[n] = None
             if cfg.reward.progress_metric == "geodesic":
                 self.geodesics[n] = GeodesicField(layout, self.body.width_m / 2 + 0.02, cfg.reward.geodesic_cell_m)
+        if self._generators is None and all(rng is not None for rng in self.rngs):
+            self._generators = generator_list(self.rngs)
         rngs = [self.rngs[n] for n in index]
         self.sensors.reset(rngs, index)
         self.steps[index] = 0
@@ -370,7 +376,7 @@ class UGVAvoidVectorEnv(VectorEnv):
         distances = np.empty(origins.shape[:2])
         normals = np.empty(origins.shape)
         cast_rays(index, origins, directions, float(self.sensors.max_range_m), *self.scenes.arrays, distances, normals)
-        rngs = self.rngs if len(index) == self.num_envs else [self.rngs[n] for n in index]
+        rngs = self._generators if len(index) == self.num_envs else [self.rngs[n] for n in index]
         measurement = self.sensors.measure(poses, distances, normals, directions, rngs, index)
         bearing = goal_bearing_deg(poses[:, 0], poses[:, 1], measurement.heading_rad, self.goal_xy[index], cfg.goal_mode,
                                    cfg.goal_heading_deg)
