@@ -243,8 +243,10 @@ def _point_polygon_distance(px, py, vertices, normals, size):
 
 
 @njit(cache=_CACHE)
-def _separated(a, a_normals, a_size, b, b_size):
-    """Whether some edge of convex polygon `a` separates it from `b` (all of b strictly beyond the edge)."""
+def _axis_gap(a, a_normals, a_size, b, b_size):
+    """The largest gap between convex polygons a and b along a's edge normals (> 0: an edge of a separates
+    them by that much; it is a lower bound on their distance)."""
+    best = -np.inf
     for i in range(a_size):
         nx, ny = a_normals[i, 0], a_normals[i, 1]
         if nx == 0.0 and ny == 0.0:
@@ -253,9 +255,8 @@ def _separated(a, a_normals, a_size, b, b_size):
         gap = np.inf
         for k in range(b_size):
             gap = min(gap, (b[k, 0] - ax) * nx + (b[k, 1] - ay) * ny)
-        if gap > 0.0:
-            return True
-    return False
+        best = max(best, gap)
+    return best
 
 
 @njit(cache=_CACHE)
@@ -272,29 +273,22 @@ def _transform(body_vertices, body_normals, x, y, heading, out, out_normals):
 
 
 @njit(cache=_CACHE)
-def _body_overlaps_scene(world_body, world_normals, body_radius, x, y, polygons, normals, sizes, circles, candidates, count):
-    """Whether the body (world-frame vertices and normals, or a circle at (x, y)) overlaps or touches any
-    candidate obstacle (indices into polygons, then circles offset by the polygon count)."""
-    b_size = world_body.shape[0]
+def _gap(world_body, world_normals, body_radius, x, y, polygons, normals, sizes, circles, index):
+    """A lower bound on the distance [m] from the body (world-frame vertices and normals, or a circle at
+    (x, y)) to obstacle `index` (polygons first, then circles); <= 0 exactly when they overlap or touch.
+    Separating axes for two polygons (the gap along the best edge normal), the exact distance otherwise."""
     n_polygons = polygons.shape[0]
-    for c in range(count):
-        index = candidates[c]
-        if index < n_polygons:
-            size = sizes[index]
-            if body_radius > 0.0:
-                if _point_polygon_distance(x, y, polygons[index], normals[index], size) <= body_radius:
-                    return True
-            elif (not _separated(world_body, world_normals, b_size, polygons[index], size)
-                  and not _separated(polygons[index], normals[index], size, world_body, b_size)):
-                return True
-        else:
-            cx, cy, r = circles[index - n_polygons, 0], circles[index - n_polygons, 1], circles[index - n_polygons, 2]
-            if body_radius > 0.0:
-                if math.hypot(cx - x, cy - y) <= r + body_radius:
-                    return True
-            elif _point_polygon_distance(cx, cy, world_body, world_normals, b_size) <= r:
-                return True
-    return False
+    if index < n_polygons:
+        size = sizes[index]
+        if body_radius > 0.0:
+            return _point_polygon_distance(x, y, polygons[index], normals[index], size) - body_radius
+        b_size = world_body.shape[0]
+        return max(_axis_gap(world_body, world_normals, b_size, polygons[index], size),
+                   _axis_gap(polygons[index], normals[index], size, world_body, b_size))
+    cx, cy, r = circles[index - n_polygons, 0], circles[index - n_polygons, 1], circles[index - n_polygons, 2]
+    if body_radius > 0.0:
+        return math.sqrt((cx - x) ** 2 + (cy - y) ** 2) - r - body_radius
+    return _point_polygon_distance(cx, cy, world_body, world_normals, world_body.shape[0]) - r
 
 
 @njit(cache=_CACHE)
@@ -479,8 +473,13 @@ def body_overlaps(robots, poses, body_vertices, body_normals, body_radius, polyg
         x, y = poses[j, 0], poses[j, 1]
         _transform(body_vertices, body_normals, x, y, poses[j, 2], world_body, world_normals)
         count = _candidates(bounds[n], polygons.shape[1], sizes[n], circles[n], x, y, reach, candidates)
-        out[j] = _body_overlaps_scene(world_body[:b_size], world_normals[:b_size], body_radius, x, y, polygons[n], normals[n],
-                                      sizes[n], circles[n], candidates, count)
+        touching = False
+        for c in range(count):
+            if _gap(world_body[:b_size], world_normals[:b_size], body_radius, x, y, polygons[n], normals[n], sizes[n], circles[n],
+                    candidates[c]) <= 0.0:
+                touching = True
+                break
+        out[j] = touching
 
 
 @njit(cache=_CACHE)
@@ -495,9 +494,10 @@ def turn_then_advance(robots, poses, turns_rad, advances_m, turn_rate_rad_s, spe
     Sub-steps move no body point more than `max_substep_m`, unless the robot's clearance exceeds the
     whole sweep (the turn's arc at the circumradius plus the advance): then each phase is one step.
 
-    A contact test is skipped where it cannot succeed: while no body point can have moved as far as the
-    clearance at the start of the step (its arc at the circumradius plus the advance so far, a bound on the
-    motion of every point), the body cannot touch anything, which is what pymunk's test would find.
+    A contact test is skipped where it cannot succeed: the motion so far is bounded (the arc at the
+    circumradius plus the advance: no body point moved farther), and an obstacle cannot be touched before that
+    bound has grown by its distance at its last test (the clearance, at the start of the step; after a test,
+    the separating-axis gap, a lower bound on the distance). pymunk's test would find no contact there either.
 
     Args:
         robots: (M,) the scenes (slots of the batch) the robots move in.
@@ -510,6 +510,7 @@ def turn_then_advance(robots, poses, turns_rad, advances_m, turn_rate_rad_s, spe
     """
     b_size = body_vertices.shape[0]
     world_body, world_normals, candidates = _scratch(body_vertices, bounds)
+    safe_until = np.empty(candidates.shape[0])
     circumradius = _circumradius(body_vertices, body_radius)
     for j in range(robots.shape[0]):
         n = robots[j]
@@ -525,6 +526,9 @@ def turn_then_advance(robots, poses, turns_rad, advances_m, turn_rate_rad_s, spe
         taken = 0
         hit = False
         turned = 0.0  # bound on the turn's motion of any body point so far [m]
+        # Each candidate is safe until the motion bound reaches what its last test left (the clearance at first).
+        for c in range(count):
+            safe_until[c] = clearance * (1.0 - 1e-9)
         for phase in range(2):
             if phase == 0:
                 if turn == 0.0:
@@ -550,12 +554,20 @@ def turn_then_advance(robots, poses, turns_rad, advances_m, turn_rate_rad_s, spe
                 if count == 0:
                     continue
                 moved = (abs(heading - heading0) * circumradius if phase == 0 else turned + math.sqrt((x - x0) ** 2 + (y - y0) ** 2))
-                if moved < clearance * (1.0 - 1e-9):
-                    continue
-                _transform(body_vertices, body_normals, x, y, heading, world_body, world_normals)
-                if _body_overlaps_scene(world_body[:b_size], world_normals[:b_size], body_radius, x, y, polygons[n], normals[n],
-                                        sizes[n], circles[n], candidates, count):
-                    hit = True
+                transformed = False
+                for c in range(count):
+                    if moved < safe_until[c]:
+                        continue
+                    if not transformed:
+                        _transform(body_vertices, body_normals, x, y, heading, world_body, world_normals)
+                        transformed = True
+                    gap = _gap(world_body[:b_size], world_normals[:b_size], body_radius, x, y, polygons[n], normals[n], sizes[n],
+                               circles[n], candidates[c])
+                    if gap <= 0.0:
+                        hit = True
+                        break
+                    safe_until[c] = moved + gap * (1.0 - 1e-9)
+                if hit:
                     if stop_before_contact:
                         x, y, heading = bx, by, bh
                     break
