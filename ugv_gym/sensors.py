@@ -334,13 +334,24 @@ def _speed_of_sound_m_s(temperature_c: float) -> float:
     return 331.3 + 0.606 * temperature_c
 
 
+_LAST_GENERATORS: list = [(), None]  # (generators, their typed list): the single env asks with the same one each step
+
+
 def generator_list(rngs: Sequence[np.random.Generator]):
-    """The robots' generators as a numba typed list (what the draw kernel takes; a typed list passes through)."""
+    """The robots' generators as a numba typed list (what the draw kernel takes; a typed list passes through).
+
+    Building a typed list costs tens of microseconds, so the last one built is reused while the same
+    generator objects are asked for again (the single env's `np_random`, step after step)."""
     if isinstance(rngs, typed.List):
         return rngs
+    last, generators = _LAST_GENERATORS
+    if len(last) == len(rngs) and (len(rngs) == 1 and last[0] is rngs[0] or all(a is b for a, b in zip(last, rngs))):
+        return generators
+    rngs = tuple(rngs)
     generators = typed.List()
     for rng in rngs:
         generators.append(rng)
+    _LAST_GENERATORS[:] = [rngs, generators]
     return generators
 
 
@@ -753,6 +764,7 @@ class RealisticSensors:
             per-sensor details for `info` (keys in the env card of `UGVAvoidEnv`), robot axis first.
         """
         index = slots(index, len(poses))
+        rngs = generator_list(rngs)  # once for the three models that draw per sample
         distances_m = np.asarray(distances_m, dtype=float)
         rays = len(self.ray_offsets_rad)
         distances_cm = distances_m * 100.0
