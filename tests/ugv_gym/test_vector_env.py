@@ -77,9 +77,15 @@ def test_first_contact_agrees_in_at_least_995_of_1000_random_action_episodes():
     assert agreement >= 0.995, agreement
 
 
-def test_continue_mode_and_the_step_length_action_agree_too():
-    result = first_episodes(12, seed=7, scenario="random", sensors="ideal", on_collision="continue", step_length_action=True)
-    assert result["pose"] < 1e-6 and result["rays"] < 1e-6 and result["contact_agreement"] == 1.0, result
+@pytest.mark.parametrize("settings", [
+    {"on_collision": "continue", "step_length_action": True},
+    {"goal_mode": "heading"},
+    {"reward": {"progress_metric": "geodesic", "clearance": -2.0}},
+])
+def test_other_settings_agree_too(settings):
+    result = first_episodes(8, seed=7, scenario="random", sensors="ideal", **settings)
+    assert result["pose"] < 1e-6 and result["rays"] < 1e-6 and result["reward"] < 1e-6, result
+    assert result["contact_agreement"] == 1.0, result
 
 
 def test_same_seed_same_rollout_bit_for_bit_whatever_n_and_slot():
