@@ -219,6 +219,9 @@ class BehaviourFusionFNN(nn.Module):
         dtype: floating dtype of the parameters.
     """
 
+    #: The env ``max_turn_deg`` [deg] that the actions of ``predict`` are scaled for.
+    max_turn_deg: float = MAX_DEFLECTION_DEG
+
     def __init__(self, design: BehaviourDesign | None = None, values: Mapping[str, float] | None = None,
                  dtype: torch.dtype | None = None):
         super().__init__()

@@ -1,17 +1,23 @@
 """The ``predict`` call every controller of the project offers (the stable-baselines3 shape).
 
-Observation layout (DESIGN.md 2): ``[d1, d2, d3, d4, d5, theta]``, distances in cm (0..100 after the
-env's clipping; larger values read as 100), theta the goal bearing in degrees, negative = goal to the left.
-Sensor order d1 = left (-90 deg) ... d5 = right (+90 deg). Action: the deflection TG scaled to the env's
-[-1, 1] (``TG / 80``), negative = turn left.
+Observation layout (docs/design.md, "One control step"): ``[d1, d2, d3, d4, d5, theta]``, distances in cm
+(0..100 after the env's clipping; larger values read as 100), theta the goal bearing in degrees, negative =
+goal to the left. Sensor order d1 = left (-90 deg) ... d5 = right (+90 deg). Action: the deflection TG scaled
+to the env's [-1, 1] (``TG / 80``), negative = turn left.
+
+The 80 is the controllers' output domain (``membership.DEFLECTION_DOMAIN_DEG``), which must equal the env's
+``max_turn_deg``: fnn_torch cannot import the env, so every controller states its scale as ``max_turn_deg``
+and ``ugv_avoid.evaluation.check_action_scale`` refuses an env whose ``max_turn_deg`` differs.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-#: Deflection [deg] that the env's action 1.0 stands for.
-MAX_DEFLECTION_DEG = 80.0
+from fnn_torch.membership import DEFLECTION_DOMAIN_DEG
+
+#: Deflection [deg] that the env's action 1.0 stands for: the largest deflection of the output sets.
+MAX_DEFLECTION_DEG = DEFLECTION_DOMAIN_DEG[1]
 OBSERVATION_SIZE = 6
 
 
@@ -50,6 +56,9 @@ def deflection_to_action(deflection_deg: np.ndarray, single: bool) -> np.ndarray
 
 class DeflectionPolicy:
     """Mixin giving a controller the stable-baselines3 ``predict`` from its ``deflection_deg``."""
+
+    #: The env ``max_turn_deg`` [deg] that the actions of ``predict`` are scaled for.
+    max_turn_deg: float = MAX_DEFLECTION_DEG
 
     def deflection_deg(self, observations: np.ndarray) -> np.ndarray:
         """(n, 6) float64 checked observations -> (n,) deflection TG [deg]; every controller defines it."""

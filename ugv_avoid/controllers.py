@@ -17,6 +17,7 @@ from pathlib import Path
 import torch
 
 from ugv_common.config import suggest
+from ugv_avoid.evaluation import check_action_scale
 from ugv_common.resources import model_path
 
 MODELS_DIR = model_path()
@@ -63,8 +64,16 @@ def make_controller(spec: str, env):
     """Build the controller `spec` (see the module table) for `env`.
 
     Raises:
-        ValueError: unknown name, or a missing / corrupt model file (naming it, and the command that makes it).
+        ValueError: unknown name, a missing / corrupt model file (naming it, and the command that makes it), or
+            a controller scaled for another `max_turn_deg` than `env`'s.
     """
+    controller = _build(spec, env)
+    if env is not None:
+        check_action_scale(controller, env.unwrapped.config.max_turn_deg, spec)
+    return controller
+
+
+def _build(spec: str, env):
     name, path = parse_spec(spec)
     if name == "fuzzy":
         from fnn_torch import FuzzyController

@@ -24,8 +24,9 @@ import numpy as np
 from tqdm.auto import tqdm
 
 import ugv_avoid
-from ugv_avoid.evaluation import make_env
+from ugv_avoid.evaluation import check_action_scale, make_env
 from ugv_avoid.io import write_bytes, write_json
+from ugv_gym.kinematics import action_to_deflection_deg, deflection_to_action
 
 COLUMNS = ("observations", "previous_deg", "labels_deg", "seeds", "steps")
 
@@ -147,11 +148,11 @@ def collect_expert(seeds: Iterable[int], env_overrides: dict[str, Any] | None = 
         while not (terminated or truncated):
             action, state = expert.predict(obs, state=state, episode_start=np.array([start]))
             start = False
-            label = float(action[0]) * max_turn
+            label = action_to_deflection_deg(action[0], max_turn)
             rows.append((obs, previous, label, step))
             executed = label + (rng.normal(0.0, dart_noise_deg) if dart_noise_deg > 0 else 0.0)
             executed = min(max(executed, -max_turn), max_turn)
-            obs, _, terminated, truncated, _ = env.step(np.array([executed / max_turn], dtype=np.float32))
+            obs, _, terminated, truncated, _ = env.step(np.array([deflection_to_action(executed, max_turn)], dtype=np.float32))
             previous, step = executed, step + 1
         parts.append(_rows_to_dataset(rows, seed))
     env.close()
@@ -170,8 +171,8 @@ def collect_on_policy(controller, seeds: Iterable[int], env_overrides: dict[str,
     from ugv_gym.planner import PlanningError
 
     env = make_env({"scenario": "random", **(env_overrides or {})})
+    check_action_scale(controller, env.unwrapped.config.max_turn_deg)
     expert = ExpertController(env)
-    max_turn = env.unwrapped.config.max_turn_deg
     parts, outcomes = [], []
     for seed in tqdm(list(seeds), desc=description, unit="field", disable=not progress):
         obs, info = _reset(env, seed)
@@ -187,7 +188,7 @@ def collect_on_policy(controller, seeds: Iterable[int], env_overrides: dict[str,
             rows.append((obs, previous, label, step))
             action, state = controller.predict(obs, state=state, episode_start=np.array([step == 0]))
             obs, _, terminated, truncated, info = env.step(action)
-            previous, step = float(np.asarray(action).reshape(-1)[0]) * max_turn, step + 1
+            previous, step = info["deflection_deg"], step + 1
         outcomes.append("success" if info["reached_goal"] else "collision" if info["contacts"] else "timeout")
         parts.append(_rows_to_dataset(rows, seed))
     env.close()

@@ -63,6 +63,23 @@ class EpisodeResult:
         return row
 
 
+def check_action_scale(controller, max_turn_deg: float, name: str = "") -> None:
+    """Refuse a controller whose actions are scaled for another `max_turn_deg` than the env's.
+
+    The env reads action a as the deflection a x `max_turn_deg`; a controller built for another scale would have
+    every command silently scaled (an FNN made for 80 deg in a 60 deg env turns 0.75 times as far).
+
+    Raises:
+        ValueError: the two differ, naming both.
+    """
+    own = getattr(controller, "max_turn_deg", None)
+    if own is not None and float(own) != float(max_turn_deg):
+        label = f"controller {name!r}" if name else type(controller).__name__
+        raise ValueError(f"{label} scales its actions for max_turn_deg={float(own):g} deg, but the env has "
+                         f"max_turn_deg={float(max_turn_deg):g} deg (every command would be scaled by "
+                         f"{float(max_turn_deg) / float(own):.3g}); run it in an env with max_turn_deg={float(own):g}")
+
+
 def run_episode(env, controller: Controller, seed: int | None = None, options: dict | None = None,
                 name: str = "", record_trace: bool = False, heading_change_threshold_deg: float = 10.0) -> EpisodeResult:
     """Run one episode of `controller` on `env` and measure it.
@@ -76,8 +93,8 @@ def run_episode(env, controller: Controller, seed: int | None = None, options: d
         record_trace: keep per-step pose, sensed distances, actions and clearance.
         heading_change_threshold_deg: |TG| above which a step counts as a heading change.
     """
+    check_action_scale(controller, env.unwrapped.config.max_turn_deg, name)
     obs, info = env.reset(seed=seed, options=options)
-    max_turn = env.unwrapped.config.max_turn_deg
     poses, sensed, actions, clearances = [info["pose"]], [obs[:5].copy()], [], [info["clearance_m"]]
     latencies_ns = []
     state, episode_start = None, True
@@ -90,7 +107,7 @@ def run_episode(env, controller: Controller, seed: int | None = None, options: d
         episode_start = False
         obs, reward, terminated, truncated, info = env.step(action)
         total_reward += float(reward)
-        actions.append(float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0)) * max_turn)
+        actions.append(info["deflection_deg"])
         poses.append(info["pose"])
         sensed.append(obs[:5].copy())
         clearances.append(info["clearance_m"])

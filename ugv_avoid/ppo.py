@@ -17,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 from ugv_avoid import seeds
+from ugv_gym.env_config import EnvConfig
 
 MODEL_FILE = "model.zip"
 NORMALIZER_FILE = "vecnormalize.pkl"
@@ -88,7 +89,9 @@ class PPOController:
         try:
             meta = json.loads((directory / META_FILE).read_text())
             self.observation = meta["observation"]
-        except (OSError, ValueError, KeyError) as err:
+            # The actions are fractions of the max_turn_deg of the env it was trained in (the default if unset).
+            self.max_turn_deg = float(meta.get("env", {}).get("max_turn_deg", EnvConfig.max_turn_deg))
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
             raise ValueError(f"{directory / META_FILE}: cannot read the PPO controller metadata ({err})") from None
         if self.observation not in OBSERVATIONS:
             raise ValueError(f"{directory / META_FILE}: unknown observation {self.observation!r}")

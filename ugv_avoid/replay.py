@@ -48,11 +48,12 @@ import numpy as np
 
 from ugv_avoid.cli import OneLineParser, UsageError, run_cli
 from ugv_avoid.controllers import NAMES, make_controller, parse_spec
+from ugv_avoid.evaluation import check_action_scale
 from ugv_avoid.io import write_bytes, write_json, write_text
 from ugv_common.config import ConfigError, apply_overrides, to_dict
 from ugv_gym.env import OBS_DISTANCE_MAX_CM
 from ugv_gym.env_config import EnvConfig, load_env_config
-from ugv_gym.kinematics import relative_bearing_deg
+from ugv_gym.kinematics import action_to_deflection_deg, relative_bearing_deg
 from ugv_gym.sensor_log import GROUPS, ON_MALFORMED, SENSOR_PREFIXES, SensorLog, derive_validity, read_sensor_log
 from ugv_gym.sensing import make_fusion
 
@@ -152,13 +153,13 @@ def replay(log: SensorLog, controller, config: EnvConfig, goal_heading_deg: floa
         action, state = controller.predict(observation, state=state, episode_start=np.array([episode_start]),
                                            deterministic=True)
         episode_start = False
-        # The deflection as UGVAvoidEnv.step makes it: the action clipped to [-1, 1], times max_turn_deg.
-        fraction = min(max(float(np.asarray(action, dtype=np.float64).reshape(-1)[0]), -1.0), 1.0)
+        # The deflection as UGVAvoidEnv.step makes it.
+        deflection_deg = action_to_deflection_deg(np.asarray(action, dtype=np.float64).reshape(-1)[0], config.max_turn_deg)
         results.append(ReplayStep(
             step=step.step, time_s=step.time_s, first_line=step.first_line, last_line=step.last_line,
             samples=step.samples, fused_distance_cm=fused.distance_cm, fused_variance_cm2=fused.variance_cm2,
             weights=fused.weights, valid_samples=np.array(valid, dtype=bool).sum(axis=2), gated=fused.gated,
-            no_reading=fused.no_reading, observation=observation, deflection_deg=fraction * config.max_turn_deg,
+            no_reading=fused.no_reading, observation=observation, deflection_deg=deflection_deg,
             logged_deflection_deg=step.tg_deg))
     return results
 
@@ -272,6 +273,10 @@ def _run(argv: list[str] | None) -> int:
     if getattr(controller, "observation", "standard") != "standard":
         raise UsageError(f"--controller {args.controller} observes the distance to the goal (extended observation), "
                          "which a sensor log does not hold")
+    try:
+        check_action_scale(controller, config.max_turn_deg, args.controller)
+    except ValueError as error:
+        raise UsageError(str(error)) from None
     goal_heading = resolve_goal_heading(log, config, args.goal_heading)
     steps = replay(log, controller, config, goal_heading)
 

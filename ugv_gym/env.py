@@ -12,7 +12,7 @@ import numpy as np
 from ugv_gym.env_config import EnvConfig, RewardConfig, load_env_config
 from ugv_gym.geodesic import GeodesicField
 from ugv_gym.geometry import ClearanceField
-from ugv_gym.kinematics import Pose, relative_bearing_deg, wrap_angle_deg
+from ugv_gym.kinematics import Pose, action_to_deflection_deg, paper_deg_to_ccw_rad, relative_bearing_deg, wrap_angle_deg
 from ugv_gym.layout import Layout
 from ugv_gym.scenarios import random_layout, resolve_layout
 from ugv_gym.sensing import make_sensors
@@ -159,13 +159,13 @@ class UGVAvoidEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         cfg = self.config
         fractions = self._action_fractions(action, 2 if cfg.step_length_action else 1)
-        deflection_deg = fractions[0] * cfg.max_turn_deg
+        deflection_deg = action_to_deflection_deg(fractions[0], cfg.max_turn_deg)
         step_length_m = cfg.step_length_m
         if cfg.step_length_action:
             shortest, longest = cfg.step_length_range_m
             step_length_m = shortest + (fractions[1] + 1.0) / 2.0 * (longest - shortest)
         result = self.world.move(
-            turn_rad=-math.radians(deflection_deg),
+            turn_rad=paper_deg_to_ccw_rad(deflection_deg),
             advance_m=step_length_m,
             turn_rate_rad_s=math.radians(cfg.turn_rate_deg_s),
             speed_m_s=cfg.speed_m_s,

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from ugv_common.config import check_positive, check_range
-from ugv_gym.kinematics import Pose, relative_bearing_deg
+from ugv_gym.kinematics import Pose, deflection_to_action, relative_bearing_deg
 from ugv_gym.layout import Layout
 from ugv_gym.planner import DEFAULT_CIRCLE_SEGMENTS, DEFAULT_MARGIN_M, Plan, RoutePlanner, body_straight_margin_m, check_circle_segments
 
@@ -229,7 +229,7 @@ class ExpertController:
         elif self._follower.track(pose.x, pose.y) > self.stray_threshold_m:
             self._replan(layout, pose)
         deflection = self._follower.deflection_deg(pose)
-        return np.array([deflection / self.max_turn_deg], dtype=np.float32).clip(-1.0, 1.0), state
+        return np.array([deflection_to_action(deflection, self.max_turn_deg)], dtype=np.float32), state
 
     def _replan(self, layout: Layout, pose: Pose) -> None:
         self.plan = self.planner_for(layout).plan((pose.x, pose.y))

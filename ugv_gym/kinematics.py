@@ -1,8 +1,13 @@
-"""Eq. 1 of the paper: the discrete kinematics of the differential-drive UGV, as pure functions.
+"""Eq. 1 of the paper and the project's angle conventions, as pure functions: the one home of both.
 
-Conventions: world frame in metres, origin lower-left, x right, y up; headings in radians (or degrees where
-the name says so) counter-clockwise from +x. The paper's deflection angle TG is negative for a left turn,
-so a deflection lowers... no: a *left* turn is counter-clockwise, i.e. heading += -TG.
+Frames: the world is in metres, origin lower-left, x right, y up; headings are radians (or degrees where the
+name says so) counter-clockwise from +x. The paper measures deflections and bearings the other way round:
+its TG is negative for a left turn, which is counter-clockwise. :func:`paper_deg_to_ccw_rad` and
+:func:`ccw_rad_to_paper_deg` make that sign flip, and nothing else in the project does.
+
+The env's action is the deflection as a fraction of the env's `max_turn_deg`:
+:func:`action_to_deflection_deg` and :func:`deflection_to_action` are the only conversions between the two
+(controllers outside this package read the deflection the env applied from `info["deflection_deg"]`).
 """
 
 from __future__ import annotations
@@ -49,8 +54,33 @@ def turn_then_advance(pose: Pose, deflection_deg: float, step_length_m: float) -
         deflection_deg: TG [deg], negative = turn left (counter-clockwise), as in the paper.
         step_length_m: distance advanced after the turn [m].
     """
-    turned = eq1_step(pose, 0.0, -math.radians(deflection_deg), 1.0)
+    turned = eq1_step(pose, 0.0, paper_deg_to_ccw_rad(deflection_deg), 1.0)
     return eq1_step(turned, step_length_m, 0.0, 1.0)
+
+
+def paper_deg_to_ccw_rad(angle_deg: float) -> float:
+    """A paper angle (deflection TG or sensor bearing, negative = left) [deg] as a counter-clockwise angle [rad]."""
+    return -math.radians(angle_deg)
+
+
+def ccw_rad_to_paper_deg(angle_rad: float) -> float:
+    """A counter-clockwise angle [rad] in the paper's sign (negative = left) [deg]; inverse of paper_deg_to_ccw_rad."""
+    return -math.degrees(angle_rad)
+
+
+def action_to_deflection_deg(action: float, max_turn_deg: float) -> float:
+    """The deflection TG [deg] an action component stands for: the action clipped to [-1, 1], times `max_turn_deg`.
+
+    Args:
+        action: the env's action component (finite; the env rejects NaN and inf before calling this).
+        max_turn_deg: the env's `max_turn_deg` [deg].
+    """
+    return min(max(float(action), -1.0), 1.0) * max_turn_deg
+
+
+def deflection_to_action(deflection_deg: float, max_turn_deg: float) -> float:
+    """The action component that asks the env for the deflection TG [deg]: TG / `max_turn_deg`, clipped to [-1, 1]."""
+    return min(max(float(deflection_deg) / max_turn_deg, -1.0), 1.0)
 
 
 def wrap_angle_deg(angle_deg: float) -> float:
@@ -68,4 +98,4 @@ def relative_bearing_deg(heading_rad: float, target_direction_rad: float) -> flo
     Returns:
         Angle in [-180, 180) degrees; the robot must deflect by this TG to face the target.
     """
-    return wrap_angle_deg(-math.degrees(target_direction_rad - heading_rad))
+    return wrap_angle_deg(ccw_rad_to_paper_deg(target_direction_rad - heading_rad))

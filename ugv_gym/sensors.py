@@ -39,7 +39,7 @@ from ugv_common.config import ConfigError, check_choice, check_positive, check_r
 from ugv_gym.faults import FaultConfig, FaultInjector
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusion, AdaptiveFusionConfig, PaperFusion, RangeSensorModel
 from ugv_gym.geometry import RobotBody
-from ugv_gym.kinematics import Pose, wrap_angle_deg
+from ugv_gym.kinematics import Pose, paper_deg_to_ccw_rad, wrap_angle_deg
 
 SENSOR_ANGLES_DEG = (-90.0, -45.0, 0.0, 45.0, 90.0)
 SENSOR_NAMES = ("d1_left", "d2_left_front", "d3_front", "d4_right_front", "d5_right")
@@ -55,8 +55,7 @@ class SensorMounts:
 
     @classmethod
     def on_contour(cls, body: RobotBody, angles_deg: tuple[float, ...] = SENSOR_ANGLES_DEG) -> "SensorMounts":
-        # Paper angles are clockwise-positive; body-frame angles are counter-clockwise.
-        angles = tuple(-math.radians(a) for a in angles_deg)
+        angles = tuple(paper_deg_to_ccw_rad(a) for a in angles_deg)
         return cls(tuple(body.contour_point(a) for a in angles), angles)
 
     def world_rays(self, pose: Pose, offsets_rad: tuple[float, ...] = (0.0,)) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
