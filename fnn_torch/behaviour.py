@@ -37,6 +37,7 @@ from fnn_torch import membership
 from fnn_torch.atomic import atomic_write_bytes, atomic_write_text
 from fnn_torch.policy import MAX_DEFLECTION_DEG, as_observation_batch, deflection_to_action
 from fnn_torch.settings import CONFIG_DIR
+from ugv_common.config import check_keys
 
 DESIGN_PATH = CONFIG_DIR / "behaviour.yaml"
 FORMAT = "fnn_torch.BehaviourFusionFNN/1"
@@ -95,9 +96,7 @@ class BehaviourDesign:
     def __init__(self, document: Mapping[str, Any], source: str = "design"):
         self.source = source
         known = {"format", "memberships", "groups", "bearing", "side_choice", "memory_decay", "outputs", "behaviours"}
-        for key in document:
-            if key not in known:
-                raise ValueError(f"{source}: unknown key {key!r}; known keys: {sorted(known)}")
+        check_keys(source, document, sorted(known))
         if document.get("format", FORMAT) != FORMAT:
             raise ValueError(f"{source}: format must be {FORMAT!r}, got {document.get('format')!r}")
         self.memberships = {}

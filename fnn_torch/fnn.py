@@ -46,7 +46,7 @@ from fnn_torch.parameters import (
 )
 from fnn_torch.policy import MAX_DEFLECTION_DEG, DeflectionPolicy, as_observation_batch
 from fnn_torch.rules import BEARING_LABELS, DEFLECTION_LABELS, NUM_DISTANCE_COMBINATIONS, RuleBase
-from fnn_torch.settings import check_choice, reject_unknown_keys
+from ugv_common.config import check_choice, check_keys
 
 CONSEQUENT_MODES = ("shared", "per_rule")
 #: The 21 membership parameters, common to both consequent modes, in table order.
@@ -353,7 +353,7 @@ class FuzzyNeuralNetwork(nn.Module, DeflectionPolicy):
                 f"is {rule_base.fingerprint[:12]}; pass rule_base= the table the model was trained with"
             )
         options = checkpoint["options"]
-        reject_unknown_keys(f"{path} options", options, _OPTION_KEYS)
+        check_keys(f"{path} options", options, _OPTION_KEYS)
         state = checkpoint["state_dict"]
         some_tensor = next(iter(state.values()))
         model = cls(rule_base=rule_base, dtype=some_tensor.dtype, **options)

@@ -26,7 +26,7 @@ from fnn_torch.membership import DEFLECTION_DOMAIN_DEG, DISTANCE_UNITS, TRIANGLE
 from fnn_torch.parameters import FuzzyParameters
 from fnn_torch.policy import DeflectionPolicy
 from fnn_torch.rules import DEFLECTION_LABELS, RuleBase
-from fnn_torch.settings import check_choice
+from ugv_common.config import check_choice
 
 AND_OPERATORS = ("min", "product")
 DEFUZZIFIERS = ("centroid", "centre_average")

@@ -18,6 +18,8 @@ The two readings of Eq. 10 (DESIGN.md 4.2) are the ``form`` option of :func:`tri
 
 from __future__ import annotations
 
+from ugv_common.config import ConfigError, unknown
+
 #: Distance domain in the chosen distance unit (section 3.2.1: "greater than 100 ... treated as 100").
 DISTANCE_DOMAIN = (0.0, 100.0)
 #: Bearing domain [deg]; a goal further round than 80 deg reads as fully left or right.
@@ -125,4 +127,4 @@ def triangle(x, centre, width, form: str = "half_width"):
     if form == "literal":
         # A comparison is a constant mask for autograd, so the gradient inside the support is untouched.
         return value * (offset < width / 2)
-    raise ValueError(f"triangle form must be one of {TRIANGLE_FORMS}, got {form!r}")
+    raise ConfigError(f"triangle: {unknown('value', form, TRIANGLE_FORMS)}")

@@ -19,7 +19,8 @@ from types import MappingProxyType
 import numpy as np
 import yaml
 
-from fnn_torch.settings import CONFIG_DIR, reject_unknown_keys
+from fnn_torch.settings import CONFIG_DIR
+from ugv_common.config import check_keys
 
 NEAR_CENTRE_NAMES = ("c11", "c21", "c31", "c41", "c51")
 FAR_CENTRE_NAMES = ("c12", "c22", "c32", "c42", "c52")
@@ -73,7 +74,7 @@ class FuzzyParameters:
     values: Mapping[str, float]
 
     def __post_init__(self) -> None:
-        reject_unknown_keys("fuzzy parameters", self.values, PARAMETER_NAMES)
+        check_keys("fuzzy parameters", self.values, PARAMETER_NAMES)
         missing = [name for name in PARAMETER_NAMES if name not in self.values]
         if missing:
             raise ValueError(f"fuzzy parameters: missing {', '.join(missing)}")

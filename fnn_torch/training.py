@@ -39,7 +39,7 @@ from torch import nn
 from tqdm import tqdm
 
 from fnn_torch.policy import MAX_DEFLECTION_DEG
-from fnn_torch.settings import check_choice, reject_unknown_keys
+from ugv_common.config import check_choice, check_keys
 
 OPTIMIZERS = ("sgd", "adam")
 STOP_REASONS = ("epochs", "target_loss", "early_stopping")
@@ -98,7 +98,7 @@ PRESETS = {
 def training_config(preset: str = "adam", **overrides) -> TrainingConfig:
     """A preset with some fields overridden; unknown field names are rejected with a suggestion."""
     check_choice("preset", preset, PRESETS)
-    reject_unknown_keys(f"fit(preset={preset!r})", overrides, [f.name for f in dataclasses.fields(TrainingConfig)])
+    check_keys(f"fit(preset={preset!r})", overrides, [f.name for f in dataclasses.fields(TrainingConfig)])
     return dataclasses.replace(PRESETS[preset], **overrides)
 
 
@@ -139,7 +139,7 @@ class FitState:
     @classmethod
     def from_dict(cls, data: Mapping) -> FitState:
         """Inverse of :meth:`to_dict`."""
-        reject_unknown_keys("FitState", data, [f.name for f in dataclasses.fields(cls)])
+        check_keys("FitState", data, [f.name for f in dataclasses.fields(cls)])
         return cls(**data)
 
 
@@ -214,9 +214,9 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
                          f"and {tuple(targets_deg.shape)}")
     named = dict(model.named_parameters())
     frozen = sorted(set(frozen))
-    reject_unknown_keys("frozen", frozen, named)
+    check_keys("frozen", frozen, named)
     anchor = dict(anchor or {})
-    reject_unknown_keys("anchor", anchor, named)
+    check_keys("anchor", anchor, named)
     if bool(anchor) != (config.anchor_weight > 0):
         raise ValueError("anchor and anchor_weight go together: give anchor={name: value} and anchor_weight > 0"
                          f" (got {len(anchor)} anchored parameters, anchor_weight={config.anchor_weight})")

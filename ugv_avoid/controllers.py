@@ -16,7 +16,7 @@ from pathlib import Path
 
 import torch
 
-from ugv_common.config import suggest
+from ugv_common.config import unknown
 from ugv_avoid.evaluation import check_action_scale
 from ugv_common.resources import model_path
 
@@ -34,7 +34,7 @@ def parse_spec(spec: str) -> tuple[str, Path | None]:
     """Split `name[:PATH]`, raising ValueError for an unknown name or a path where none is taken."""
     name, sep, path = spec.partition(":")
     if name not in NAMES:
-        raise ValueError(f"unknown controller {name!r}{suggest(name, NAMES)}; choose from {list(NAMES)}")
+        raise ValueError(unknown("controller", name, NAMES))
     if sep and name not in WITH_PATH:
         raise ValueError(f"controller {name!r} takes no path (only {list(WITH_PATH)} do)")
     if sep and not path:

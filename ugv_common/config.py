@@ -24,17 +24,50 @@ class ConfigError(ValueError):
     """A configuration key or value is invalid; the message names the key and the value."""
 
 
-def suggest(name: str, choices: typing.Iterable[str]) -> str:
-    """Return ' (did you mean 'x'?)' for the closest choice, or '' when none is close."""
+def suggest(name: str, choices: typing.Iterable[str], prefix: str = "") -> str:
+    """Return ' (did you mean 'x'?)' for the closest choice (written after `prefix`), or '' when none is close."""
     close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.6)
-    return f" (did you mean {close[0]!r}?)" if close else ""
+    return f" (did you mean {prefix + close[0]!r}?)" if close else ""
 
 
-def check_choice(key: str, value: Any, choices: typing.Iterable[str]) -> None:
-    """Raise ConfigError unless `value` is one of `choices`, suggesting the nearest one."""
+def unknown(what: str, name: Any, choices: typing.Iterable[Any], listed: str = "choose from", prefix: str = "") -> str:
+    """The one phrase of the project for a name that is not among `choices`, with the nearest one and the list.
+
+    ``unknown("value", "papr", ["paper", "adam"])`` is ``"unknown value 'papr' (did you mean 'paper'?); choose
+    from ['paper', 'adam']"``; callers put the key or file in front (``f"{key}: {unknown(...)}"``).
+
+    Args:
+        what: what the name is (``"value"``, ``"config key"``, ``"fault preset"``, ``"controller"``).
+        name: the name given.
+        choices: the names allowed.
+        listed: the words before the list (``"choose from"``, ``"known keys:"``, ``"presets:"``).
+        prefix: where the name sits in a larger config (``"env."``): shown before the name and the suggestion.
+    """
+    choices = list(choices)
+    shown = f"{prefix}{name}" if prefix else name
+    return f"unknown {what} {shown!r}{suggest(str(name), [str(c) for c in choices], prefix)}; {listed} {choices}"
+
+
+def check_choice(key: str, value: Any, choices: typing.Iterable[Any]) -> Any:
+    """Return `value` if it is one of `choices`, else raise ConfigError naming `key`, the nearest choice and all."""
     choices = list(choices)
     if value not in choices:
-        raise ConfigError(f"{key}: unknown value {value!r}{suggest(str(value), choices)}; choose from {choices}")
+        raise ConfigError(f"{key}: {unknown('value', value, choices)}")
+    return value
+
+
+def check_keys(where: str, keys: typing.Iterable[str], known: typing.Iterable[str]) -> None:
+    """Raise ConfigError naming the first of `keys` that is not in `known` (with the nearest and the list).
+
+    Args:
+        where: what the keys belong to, for the message (e.g. ``"table2.yaml: fuzzy parameters"``).
+        keys: the keys given.
+        known: the keys allowed.
+    """
+    known = list(known)
+    for key in keys:
+        if key not in known:
+            raise ConfigError(f"{where}: {unknown('key', key, known, 'known keys:')}")
 
 
 def check_positive(key: str, value: float, allow_zero: bool = False) -> None:
@@ -136,9 +169,7 @@ def from_dict(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
     kwargs = {}
     for key, value in data.items():
         if key not in fields:
-            close = difflib.get_close_matches(str(key), list(fields), n=1, cutoff=0.6)
-            hint = f" (did you mean {prefix + close[0]!r}?)" if close else f"; known keys: {sorted(fields)}"
-            raise ConfigError(f"unknown config key {prefix + str(key)!r}{hint}")
+            raise ConfigError(unknown("config key", key, sorted(fields), "known keys:", prefix))
         kwargs[key] = _coerce(f"{prefix}{key}", value, hints[key])
     try:
         return cls(**kwargs)

@@ -26,16 +26,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
-from ugv_common.config import ConfigError, check_choice, check_range, from_dict, load_yaml, suggest
-from ugv_common.resources import config_path
+from ugv_common.config import ConfigError, check_choice, check_range, from_dict, load_yaml
+from ugv_common.resources import preset_file, preset_names
 from ugv_gym.fusion import NO_ANSWER_CM
 
-FAULT_PRESET_DIR = config_path("faults")
+FAULT_PRESET_FOLDER = "faults"  # in the shipped configs/
 RANGE_FAULT_SENSORS = ("both", "ultrasonic", "infrared")
 ALL_GROUPS = (1, 2, 3, 4, 5)
 _FOREVER = np.iinfo(np.int64).max // 4
@@ -207,17 +206,13 @@ RANGE_FAULT_KINDS = ("dropout", "stuck", "spike", "drift")
 
 def fault_presets() -> list[str]:
     """Names of the fault presets in `configs/faults/`."""
-    return sorted(p.stem for p in FAULT_PRESET_DIR.glob("*.yaml"))
+    return preset_names(FAULT_PRESET_FOLDER)
 
 
 def check_fault_spec(key: str, spec: Any) -> None:
     """Raise ConfigError unless a string `spec` names a preset or an existing YAML file."""
-    if isinstance(spec, str):
-        if spec.lower().endswith((".yaml", ".yml")):
-            if not Path(spec).is_file():
-                raise ConfigError(f"{key}: fault file {spec!r} does not exist")
-        elif spec not in fault_presets():
-            raise ConfigError(f"{key}: unknown fault preset {spec!r}{suggest(spec, fault_presets())}; presets: {fault_presets()}")
+    if isinstance(spec, str) and not preset_file(key, spec, FAULT_PRESET_FOLDER, "fault").is_file():
+        raise ConfigError(f"{key}: fault file {spec!r} does not exist")
 
 
 def resolve_faults(spec: FaultConfig | Mapping[str, Any] | str | None) -> FaultConfig:
@@ -229,8 +224,7 @@ def resolve_faults(spec: FaultConfig | Mapping[str, Any] | str | None) -> FaultC
     if isinstance(spec, Mapping):
         return from_dict(FaultConfig, spec, prefix="faults.")
     check_fault_spec("faults", spec)
-    path = Path(spec) if spec.lower().endswith((".yaml", ".yml")) else FAULT_PRESET_DIR / f"{spec}.yaml"
-    return from_dict(FaultConfig, load_yaml(path), prefix="faults.")
+    return from_dict(FaultConfig, load_yaml(preset_file("faults", spec, FAULT_PRESET_FOLDER, "fault")), prefix="faults.")
 
 
 @dataclass

@@ -41,7 +41,7 @@ from typing import Any, TextIO
 import gymnasium as gym
 import numpy as np
 
-from ugv_common.config import suggest, to_dict
+from ugv_common.config import check_choice, suggest, to_dict
 from ugv_gym.sensors import SensorConfig
 
 LOG_FORMAT = "ugv-avoid sensor log v1"
@@ -212,8 +212,7 @@ def read_sensor_log(path: str | os.PathLike, on_malformed: str = "reject") -> Se
         SensorLogError: the file cannot be read, its header is wrong, it has no usable row, or (reject) a
             row is malformed; the message is one line naming the file and, for a row, its line number.
     """
-    if on_malformed not in ON_MALFORMED:
-        raise ValueError(f"on_malformed must be one of {ON_MALFORMED}, got {on_malformed!r}")
+    check_choice("on_malformed", on_malformed, ON_MALFORMED)
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")

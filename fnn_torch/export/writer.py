@@ -11,6 +11,7 @@ from fnn_torch.atomic import atomic_write_bytes, atomic_write_text
 from fnn_torch.export.c_code import CSection, export_c
 from fnn_torch.export.onnx_graph import export_onnx
 from fnn_torch.export.readable import export_yaml
+from ugv_common.config import ConfigError, unknown
 
 EXPORT_FORMATS = ("c", "onnx", "yaml")
 
@@ -24,7 +25,7 @@ def output_paths(fmt: str, out: str | os.PathLike) -> list[Path]:
         return [stem.with_name(stem.name + ".h"), stem.with_name(stem.name + ".c")]
     if fmt in ("onnx", "yaml"):
         return [out]
-    raise ValueError(f"export format must be one of {', '.join(EXPORT_FORMATS)}, got {fmt!r}")
+    raise ConfigError(f"export format: {unknown('value', fmt, EXPORT_FORMATS)}")
 
 
 def write_export(model, fmt: str, out: str | os.PathLike, sections: Sequence[CSection] = ()) -> list[Path]:

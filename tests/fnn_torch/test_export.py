@@ -330,7 +330,7 @@ def test_yaml_holds_every_parameter_exactly_with_units_and_rules():
 def test_export_refuses_what_it_cannot_write(monkeypatch, tmp_path):
     with pytest.raises(ValueError, match="expected a FuzzyNeuralNetwork or BehaviourFusionFNN"):
         export_c(torch.nn.Linear(6, 1))
-    with pytest.raises(ValueError, match="export format must be one of c, onnx, yaml"):
+    with pytest.raises(ValueError, match=r"export format: unknown value 'json'; choose from \['c', 'onnx', 'yaml'\]"):
         output_paths("json", tmp_path / "x")
     with pytest.raises(ValueError, match="plain identifier"):
         write_export(FuzzyNeuralNetwork.from_table2(), "c", tmp_path / "my fnn.c")

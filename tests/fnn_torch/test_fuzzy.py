@@ -164,7 +164,7 @@ def test_the_controller_runs_without_torch():
 
 
 def test_unknown_options_are_rejected_with_a_suggestion():
-    with pytest.raises(ValueError, match="and_operator must be one of 'min', 'product', got 'mn'; did you mean 'min'"):
+    with pytest.raises(ValueError, match=r"and_operator: unknown value 'mn' \(did you mean 'min'\?\); choose from \['min', 'product'\]"):
         FuzzyController.from_table2(and_operator="mn")
     with pytest.raises(ValueError, match="did you mean 'centroid'"):
         FuzzyController.from_table2(defuzzifier="centroide")

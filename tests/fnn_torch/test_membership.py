@@ -96,5 +96,5 @@ def test_domains_clip_and_the_distance_unit_scales():
 
 
 def test_an_unknown_triangle_form_is_rejected():
-    with pytest.raises(ValueError, match="triangle form must be one of"):
+    with pytest.raises(ValueError, match="triangle: unknown value"):
         triangle(0.0, 0.0, 40.0, "halfwidth")

@@ -42,7 +42,7 @@ def write(tmp_path, mapping):
 def test_a_misspelt_missing_or_bad_value_is_named(tmp_path):
     values = dict(FuzzyParameters.table2().values)
     values["sigma7"] = values.pop("sigma6")
-    with pytest.raises(ValueError, match=r"parameters\.yaml: fuzzy parameters: unknown key 'sigma7'; did you mean"):
+    with pytest.raises(ValueError, match=r"parameters\.yaml: fuzzy parameters: unknown key 'sigma7' \(did you mean"):
         FuzzyParameters.load(write(tmp_path, values))
     values = dict(FuzzyParameters.table2().values)
     del values["w3"]

@@ -132,9 +132,9 @@ def test_frozen_parameters_stay_and_an_anchor_pulls(table3_labels):
 def test_bad_arguments_are_rejected_with_a_hint(table3_labels):
     inputs, targets = table3_labels
     model = FuzzyNeuralNetwork.from_table2()
-    with pytest.raises(ValueError, match="unknown key 'learning_rat'; did you mean 'learning_rate'"):
+    with pytest.raises(ValueError, match=r"unknown key 'learning_rat' \(did you mean 'learning_rate'\?\)"):
         fit(model, inputs, targets, learning_rat=0.1, progress=False)
-    with pytest.raises(ValueError, match="preset must be one of 'paper', 'adam'"):
+    with pytest.raises(ValueError, match=r"preset: unknown value 'sgd'.*; choose from \['paper', 'adam'\]"):
         fit(model, inputs, targets, preset="sgd", progress=False)
     with pytest.raises(ValueError, match="frozen: unknown key 'sigma7'"):
         fit(model, inputs, targets, frozen=["sigma7"], progress=False)
