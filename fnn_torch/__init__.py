@@ -11,6 +11,7 @@ Modules, by the paper's equations: ``membership`` (Eqs. 8-10), ``rules`` (the 16
 from fnn_torch.fuzzy import FuzzyController
 from fnn_torch.parameters import PARAMETER_NAMES, FuzzyParameters
 from fnn_torch.rules import Rule, RuleBase, load_rule_base
+from ugv_common import __version__
 
 _LAZY = {
     "FuzzyNeuralNetwork": "fnn_torch.fnn",
@@ -20,7 +21,7 @@ _LAZY = {
     "TrainingConfig": "fnn_torch.training",
 }
 
-__all__ = ["FuzzyController", "FuzzyParameters", "PARAMETER_NAMES", "Rule", "RuleBase", "load_rule_base", *_LAZY]
+__all__ = ["__version__", "FuzzyController", "FuzzyParameters", "PARAMETER_NAMES", "Rule", "RuleBase", "load_rule_base", *_LAZY]
 
 
 def __getattr__(name: str):

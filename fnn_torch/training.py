@@ -4,15 +4,17 @@ The loss is the mean squared error of the deflection scaled to the env's action,
 averaged over the samples: the paper does not define its error, and on this scale its "allowable error
 0.001" is an RMS error of about 2.5 deg.
 
-Presets (:data:`PRESETS`):
+Presets (YAML files in the shipped ``configs/fnn/training/``; :data:`PRESETS` holds them parsed):
 
 * ``"paper"``: full-batch gradient descent, learning rate 0.001, stop when the training loss falls below
   0.001 or after 3000 epochs; no validation split; the final parameters are kept.
-* ``"adam"`` (default): full-batch Adam, learning rate 0.05 (parameters are cm and deg, so that is a step
-  of about 0.05 cm / deg), 20% validation split, early stopping after 200 epochs without a better
-  validation loss, and the best-validation parameters restored at the end.
+* ``"adam"`` (default, and the defaults of :class:`TrainingConfig`): full-batch Adam, learning rate 0.05
+  (parameters are cm and deg, so that is a step of about 0.05 cm / deg), 20% validation split, early
+  stopping after 200 epochs without a better validation loss, and the best-validation parameters restored
+  at the end.
 
-Any field of :class:`TrainingConfig` can be overridden by keyword. Runs are deterministic for a given
+Any field of :class:`TrainingConfig` can be overridden by keyword; a training config of the CLIs holds one
+as a nested mapping (``fit: {preset: paper, epochs: 500}``). Runs are deterministic for a given
 seed (the split and each epoch's batch order come from generators seeded by ``(seed, epoch)``), and can
 be stopped and resumed exactly: ``callback`` receives a :class:`FitState` (model and optimizer state,
 epoch, history, best checkpoint) every ``callback_every`` epochs, and ``fit(..., resume=state)``
@@ -32,6 +34,7 @@ import copy
 import dataclasses
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -39,7 +42,8 @@ from torch import nn
 from tqdm import tqdm
 
 from fnn_torch.policy import MAX_DEFLECTION_DEG
-from ugv_common.config import check_choice, check_keys
+from ugv_common.config import ConfigError, check_choice, check_keys, check_positive, check_range, from_dict
+from ugv_common.resources import preset_names
 
 OPTIMIZERS = ("sgd", "adam")
 STOP_REASONS = ("epochs", "target_loss", "early_stopping")
@@ -51,6 +55,7 @@ class TrainingConfig:
     """How to fit; see the module docstring for the presets.
 
     Attributes:
+        preset: the preset the other values started from (``configs/fnn/training/<preset>.yaml``).
         optimizer: ``"sgd"`` (plain gradient descent, Eqs. 14-16) or ``"adam"``.
         learning_rate: step size.
         epochs: most passes over the training data.
@@ -61,6 +66,10 @@ class TrainingConfig:
         anchor_weight: weight of the anchor penalty (needs ``anchor`` in :func:`fit`); 0 = off.
     """
 
+    PRESET_FOLDER: ClassVar[str] = "fnn/training"
+    PRESET_KIND: ClassVar[str] = "fit"
+
+    preset: str = "adam"
     optimizer: str = "adam"
     learning_rate: float = 0.05
     epochs: int = 3000
@@ -72,34 +81,30 @@ class TrainingConfig:
 
     def __post_init__(self) -> None:
         check_choice("optimizer", self.optimizer, OPTIMIZERS)
-        if not self.learning_rate > 0:
-            raise ValueError(f"learning_rate must be > 0, got {self.learning_rate}")
-        if not (isinstance(self.epochs, int) and self.epochs >= 1):
-            raise ValueError(f"epochs must be an int >= 1, got {self.epochs!r}")
-        if self.batch_size is not None and not (isinstance(self.batch_size, int) and self.batch_size >= 1):
-            raise ValueError(f"batch_size must be None or an int >= 1, got {self.batch_size!r}")
-        if not 0 <= self.validation_fraction < 1:
-            raise ValueError(f"validation_fraction must be in [0, 1), got {self.validation_fraction}")
-        if self.patience is not None and not (isinstance(self.patience, int) and self.patience >= 1):
-            raise ValueError(f"patience must be None or an int >= 1, got {self.patience!r}")
-        if self.target_loss is not None and not self.target_loss > 0:
-            raise ValueError(f"target_loss must be None or > 0, got {self.target_loss}")
-        if not self.anchor_weight >= 0:
-            raise ValueError(f"anchor_weight must be >= 0, got {self.anchor_weight}")
-
-
-PRESETS = {
-    "paper": TrainingConfig(optimizer="sgd", learning_rate=0.001, epochs=3000, batch_size=None,
-                            validation_fraction=0.0, patience=None, target_loss=0.001),
-    "adam": TrainingConfig(),
-}
+        check_positive("learning_rate", self.learning_rate)
+        for name in ("epochs", "batch_size", "patience"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+                raise ConfigError(f"{name}: must be an integer >= 1{'' if name == 'epochs' else ' or null'}, got {value!r}")
+        check_range("validation_fraction", self.validation_fraction, 0.0, 1.0)
+        if self.validation_fraction == 1.0:
+            raise ConfigError(f"validation_fraction: must be in [0, 1), got {self.validation_fraction}")
+        if self.target_loss is not None:
+            check_positive("target_loss", self.target_loss)
+        check_positive("anchor_weight", self.anchor_weight, allow_zero=True)
 
 
 def training_config(preset: str = "adam", **overrides) -> TrainingConfig:
-    """A preset with some fields overridden; unknown field names are rejected with a suggestion."""
-    check_choice("preset", preset, PRESETS)
-    check_keys(f"fit(preset={preset!r})", overrides, [f.name for f in dataclasses.fields(TrainingConfig)])
-    return dataclasses.replace(PRESETS[preset], **overrides)
+    """Preset `preset` (a name in ``configs/fnn/training/`` or a YAML path) with some fields overridden.
+
+    Raises:
+        ConfigError: an unknown preset or field name (with a suggestion), or a bad value.
+    """
+    return from_dict(TrainingConfig, {"preset": preset, **overrides})
+
+
+#: The shipped presets, parsed: name -> TrainingConfig.
+PRESETS = {name: training_config(name) for name in preset_names(TrainingConfig.PRESET_FOLDER)}
 
 
 @dataclass
@@ -179,7 +184,7 @@ def loss_fn(predicted_deg: torch.Tensor, target_deg: torch.Tensor) -> torch.Tens
 def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, preset: str = "adam", seed: int = 0,
         anchor: Mapping[str, torch.Tensor | float] | None = None, frozen: Iterable[str] = (),
         resume: FitState | None = None, callback: Callable[[FitState], None] | None = None,
-        callback_every: int = 100, progress: bool = True, **overrides) -> FitResult:
+        callback_every: int = 100, progress: bool = True, config: TrainingConfig | None = None, **overrides) -> FitResult:
     """Fit ``model`` (inputs -> deflection [deg]) to ``targets_deg``; the model is updated in place.
 
     Args:
@@ -199,6 +204,8 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
             end (e.g. to write an atomic checkpoint).
         callback_every: epochs between callbacks.
         progress: show a tqdm progress bar.
+        config: a complete :class:`TrainingConfig` instead of ``preset`` and ``overrides`` (e.g. the ``fit`` of a
+            train-fnn config).
         **overrides: fields of :class:`TrainingConfig` replacing the preset's.
 
     Returns:
@@ -208,7 +215,10 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
         ValueError: bad shapes, an unknown preset, override, parameter name, or a ``resume`` state that
             does not match.
     """
-    config = training_config(preset, **overrides)
+    if config is None:
+        config = training_config(preset, **overrides)
+    elif overrides:
+        raise ValueError(f"fit: give either config or overrides of a preset, not both (got {sorted(overrides)})")
     if inputs.ndim != 2 or targets_deg.shape != (len(inputs),):
         raise ValueError(f"inputs must be (n, features) and targets_deg (n,), got {tuple(inputs.shape)} "
                          f"and {tuple(targets_deg.shape)}")
@@ -321,7 +331,8 @@ def _check_resume(resume: FitState, config: TrainingConfig, seed: int, frozen: l
     if sorted(resume.frozen) != frozen:
         raise ValueError(f"resume: the state froze {resume.frozen}, not {frozen}")
     for name, value in dataclasses.asdict(config).items():
-        if name != "epochs" and resume.config.get(name) != value:
+        # epochs may grow; preset only says where the values came from, the values themselves are compared.
+        if name not in ("epochs", "preset") and resume.config.get(name) != value:
             raise ValueError(f"resume: the state used {name}={resume.config.get(name)!r}, not {value!r}")
     if config.epochs < resume.epoch:
         raise ValueError(f"resume: the state has already run {resume.epoch} epochs, more than epochs={config.epochs}")

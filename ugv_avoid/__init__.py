@@ -4,4 +4,6 @@ Command-line tools (train-fnn, train-ppo, ugv-benchmark, export-fnn, ugv-replay)
 shared evaluation loop and the controller registry live here, so that neither library imports the other.
 """
 
-__version__ = "0.1.0"
+from ugv_common import __version__
+
+__all__ = ["__version__"]

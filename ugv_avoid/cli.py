@@ -1,5 +1,11 @@
-"""What every console entry point shares: argument parsing that fails in one line, config files with
-`--set key=value` overrides, and run directories."""
+"""What every console entry point shares: argument parsing that fails in one line, `--version`, the
+`--config` / `--set key=value` pair, and run directories.
+
+Every CLI takes `--config` (the config it runs on: a training config for train-fnn / train-ppo, an env config
+for ugv-benchmark, ugv-replay, export-fnn and the demo) and repeatable `--set KEY=VALUE` overrides of its
+keys, parsed by the same `ugv_common.config.from_dict`. A bad key is reported where it was written: in the
+file, or as a `--set` error.
+"""
 
 from __future__ import annotations
 
@@ -7,9 +13,11 @@ import argparse
 import sys
 import time
 from pathlib import Path
-from typing import Any, Callable, Sequence, TypeVar
+from typing import Any, Callable, Mapping, Sequence, TypeVar
 
-from ugv_common.config import ConfigError, apply_overrides, from_dict, load_yaml
+from ugv_common import __version__
+from ugv_common.config import ConfigError, apply_overrides, from_dict, load_yaml, to_dict
+from ugv_common.resources import preset_file
 
 T = TypeVar("T")
 
@@ -19,18 +27,39 @@ class UsageError(Exception):
 
 
 class OneLineParser(argparse.ArgumentParser):
-    """argparse that reports a bad argument as a single line (`prog: error: ...`) and exits 2."""
+    """argparse that reports a bad argument as a single line (`prog: error: ...`) and exits 2; every CLI built
+    on it answers `--version`."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.add_argument("--version", action="version", version=f"%(prog)s {__version__}",
+                          help="print the version of ugv-avoid and exit")
 
     def error(self, message: str):  # noqa: D401 - argparse API
         raise UsageError(message)
 
 
-def training_parser(prog: str, description: str, default_config: Path, set_example: str, resume_help: str) -> OneLineParser:
+def add_config_arguments(parser: argparse.ArgumentParser, what: str, default: str | None, set_example: str,
+                         aliases: Sequence[str] = (), default_help: str | None = None) -> None:
+    """--config and --set, the same on every CLI.
+
+    Args:
+        what: the config, for the help ("the training config", "the env config").
+        default: the --config default (a preset name or a path).
+        set_example: a KEY=VALUE for the help.
+        aliases: older names of --config that still work (e.g. "--env-config").
+        default_help: how the help describes the default, when not simply `default`.
+    """
+    parser.add_argument("--config", *aliases, dest="config", default=default, metavar="PRESET|YAML",
+                        help=f"{what}: a preset of the shipped configs/ or a YAML file (default: {default_help or default})")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help=f"override one key of {what}, dotted for nested keys, e.g. {set_example} (repeatable)")
+
+
+def training_parser(prog: str, description: str, default_config: str, set_example: str, resume_help: str) -> OneLineParser:
     """The flags every training CLI shares: --config, --set (repeatable), --out, --resume."""
     parser = OneLineParser(prog=prog, description=description)
-    parser.add_argument("--config", default=str(default_config), help=f"YAML config (default: configs/{default_config.name})")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help=f"override a config key, e.g. {set_example} (repeatable)")
+    add_config_arguments(parser, "the training config", default_config, set_example)
     parser.add_argument("--out", default="runs", help="parent directory of the new run directory (default: runs/)")
     parser.add_argument("--resume", metavar="DIR", help=resume_help)
     return parser
@@ -48,14 +77,42 @@ def run_cli(prog: str, body: Callable[[], int]) -> int:
         return 130
 
 
-def load_config(cls: type[T], path: str | Path | None, overrides: Sequence[str] = ()) -> T:
-    """Build config dataclass `cls` from a YAML file (or its defaults) plus `--set key=value` overrides."""
-    data: dict[str, Any] = load_yaml(path) if path else {}
+def with_overrides(cls: type[T], data: Mapping[str, Any], overrides: Sequence[str], source: str) -> T:
+    """Config dataclass `cls` from plain `data` (read from `source`) with `--set key=value` overrides.
+
+    Raises:
+        ConfigError: naming where the bad key or value was written: `source`, or the first `--set` that
+            makes the config invalid.
+    """
     try:
         return from_dict(cls, apply_overrides(data, overrides))
-    except ConfigError as err:
-        source = f"{path}: " if path else ""
-        raise ConfigError(f"{source}{err}") from None
+    except ConfigError as error:
+        combined = error
+    try:
+        from_dict(cls, data)
+    except ConfigError as error:
+        raise ConfigError(f"{source}: {error}") from None
+    for count, text in enumerate(overrides, start=1):
+        try:
+            from_dict(cls, apply_overrides(data, overrides[:count]))
+        except ConfigError as error:
+            raise ConfigError(f"--set {text}: {error}") from None
+    raise combined
+
+
+def load_config(cls: type[T], spec: str | Path, overrides: Sequence[str] = ()) -> T:
+    """Config dataclass `cls` from `--config` (a YAML file, or the name of one at the top of the shipped
+    configs/, e.g. ``train_fnn_shipped``) plus `--set key=value` overrides (see :func:`with_overrides`)."""
+    path = preset_file("--config", spec, "", "config")
+    return with_overrides(cls, load_yaml(path), overrides, str(path))
+
+
+def load_env_settings(spec: str | Path | None, overrides: Sequence[str] = ()):
+    """The `EnvConfig` of `--config` (an env preset name or a YAML file; None: the defaults) and `--set`."""
+    from ugv_gym.env_config import EnvConfig, load_env_config
+
+    base = load_env_config(spec)
+    return with_overrides(EnvConfig, to_dict(base), overrides, f"--config {spec}")
 
 
 def new_run_dir(base: str | Path, prefix: str) -> Path:

@@ -18,7 +18,7 @@ import math
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Mapping
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -26,6 +26,7 @@ from tqdm.auto import tqdm
 import ugv_avoid
 from ugv_avoid.evaluation import check_action_scale, make_env
 from ugv_avoid.io import write_bytes, write_json
+from ugv_gym.env_config import EnvConfig
 from ugv_gym.kinematics import action_to_deflection_deg, deflection_to_action
 
 COLUMNS = ("observations", "previous_deg", "labels_deg", "seeds", "steps")
@@ -121,20 +122,20 @@ def _reset(env, seed: int):
     return env.reset(seed=seed)
 
 
-def collect_expert(seeds: Iterable[int], env_overrides: dict[str, Any] | None = None, dart_noise_deg: float = 0.0,
+def collect_expert(seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = None, dart_noise_deg: float = 0.0,
                    noise_seed: int = 0, progress: bool = True) -> Dataset:
     """Roll the expert out on `seeds` (-1 = the paper field) and record (observation, expert TG) pairs.
 
     Args:
         seeds: scenario seeds, e.g. `ugv_avoid.seeds.take(seeds.TRAIN, 60)`.
-        env_overrides: UGVAvoid-v0 settings (scenario defaults to random).
+        env: the UGVAvoid-v0 config, or a mapping of its fields (the scenario is always random).
         dart_noise_deg: standard deviation of Gaussian noise added to the executed deflection [deg].
         noise_seed: seeds the DART noise (one generator per episode, from (noise_seed, seed)).
         progress: show a progress bar.
     """
     from ugv_gym.expert import ExpertController
 
-    env = make_env({"scenario": "random", **(env_overrides or {})})
+    env = make_env(env, scenario="random")
     expert = ExpertController(env)
     max_turn = env.unwrapped.config.max_turn_deg
     parts = []
@@ -159,7 +160,7 @@ def collect_expert(seeds: Iterable[int], env_overrides: dict[str, Any] | None = 
     return Dataset.concatenate(parts)
 
 
-def collect_on_policy(controller, seeds: Iterable[int], env_overrides: dict[str, Any] | None = None,
+def collect_on_policy(controller, seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = None,
                       progress: bool = True, description: str = "DAgger data") -> tuple[Dataset, list[str]]:
     """DAgger: `controller` (anything with the common `predict()`) drives; the expert, replanned from each
     visited pose, labels every state. Returns the dataset and each episode's outcome.
@@ -170,7 +171,7 @@ def collect_on_policy(controller, seeds: Iterable[int], env_overrides: dict[str,
     from ugv_gym.expert import ExpertController
     from ugv_gym.planner import PlanningError
 
-    env = make_env({"scenario": "random", **(env_overrides or {})})
+    env = make_env(env, scenario="random")
     check_action_scale(controller, env.unwrapped.config.max_turn_deg)
     expert = ExpertController(env)
     parts, outcomes = [], []

@@ -6,12 +6,15 @@ A controller is anything with the stable-baselines3 call
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import asdict, dataclass, field
-from typing import Any, Iterable, Protocol
+from typing import Any, Callable, Iterable, Mapping, Protocol
 
 import numpy as np
+
+from ugv_gym.env_config import EnvConfig
 
 OUTCOMES = ("success", "collision", "timeout")
 
@@ -81,7 +84,8 @@ def check_action_scale(controller, max_turn_deg: float, name: str = "") -> None:
 
 
 def run_episode(env, controller: Controller, seed: int | None = None, options: dict | None = None,
-                name: str = "", record_trace: bool = False, heading_change_threshold_deg: float = 10.0) -> EpisodeResult:
+                name: str = "", record_trace: bool = False, heading_change_threshold_deg: float = 10.0,
+                after_step: Callable[[], None] | None = None) -> EpisodeResult:
     """Run one episode of `controller` on `env` and measure it.
 
     Args:
@@ -92,9 +96,12 @@ def run_episode(env, controller: Controller, seed: int | None = None, options: d
         name: controller label stored in the result.
         record_trace: keep per-step pose, sensed distances, actions and clearance.
         heading_change_threshold_deg: |TG| above which a step counts as a heading change.
+        after_step: called after the reset and after every step (e.g. to keep a rendered frame).
     """
     check_action_scale(controller, env.unwrapped.config.max_turn_deg, name)
     obs, info = env.reset(seed=seed, options=options)
+    if after_step is not None:
+        after_step()
     poses, sensed, actions, clearances = [info["pose"]], [obs[:5].copy()], [], [info["clearance_m"]]
     latencies_ns = []
     state, episode_start = None, True
@@ -106,6 +113,8 @@ def run_episode(env, controller: Controller, seed: int | None = None, options: d
         latencies_ns.append(time.perf_counter_ns() - start)
         episode_start = False
         obs, reward, terminated, truncated, info = env.step(action)
+        if after_step is not None:
+            after_step()
         total_reward += float(reward)
         actions.append(info["deflection_deg"])
         poses.append(info["pose"])
@@ -141,13 +150,21 @@ def run_episode(env, controller: Controller, seed: int | None = None, options: d
     )
 
 
-def make_env(env_overrides: dict[str, Any] | None = None):
-    """`gym.make("UGVAvoid-v0", **env_overrides)` (registering the env first, e.g. in a worker process)."""
+def make_env(env: EnvConfig | Mapping[str, Any] | None = None, **overrides: Any):
+    """UGVAvoid-v0 for `env` (registering it first, e.g. in a worker process).
+
+    Args:
+        env: an `EnvConfig`, used as it is (a training config parses its env once), or a mapping of EnvConfig
+            fields (None: the defaults).
+        overrides: EnvConfig fields replacing `env`'s (e.g. ``scenario="random"``).
+    """
     import gymnasium as gym
 
     import ugv_gym  # noqa: F401  (registers the env)
 
-    return gym.make("UGVAvoid-v0", **(env_overrides or {}))
+    if isinstance(env, EnvConfig):
+        return gym.make("UGVAvoid-v0", config=dataclasses.replace(env, **overrides) if overrides else env)
+    return gym.make("UGVAvoid-v0", **{**(env or {}), **overrides})
 
 
 def run_episodes(env, controller: Controller, field_seeds: Iterable[int], name: str = "") -> list[EpisodeResult]:
@@ -155,9 +172,9 @@ def run_episodes(env, controller: Controller, field_seeds: Iterable[int], name: 
     return [run_episode(env, controller, seed=seed, name=name) for seed in field_seeds]
 
 
-def closed_loop(controller: Controller, field_seeds: Iterable[int], env_overrides: dict[str, Any]) -> dict[str, float]:
-    """Success / collision / timeout rates of `controller` on the given fields (a fresh env, closed after)."""
-    env = make_env(env_overrides)
+def closed_loop(controller: Controller, field_seeds: Iterable[int], env: EnvConfig | Mapping[str, Any]) -> dict[str, float]:
+    """Success / collision / timeout rates of `controller` on the given fields (a fresh env of `env`, closed after)."""
+    env = make_env(env)
     try:
         return summarize(run_episodes(env, controller, field_seeds))
     finally:

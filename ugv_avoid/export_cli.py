@@ -1,6 +1,6 @@
 """export-fnn: write a trained FNN in a form the robot runs: C, ONNX, or readable YAML.
 
-    export-fnn CHECKPOINT --format c|onnx|yaml --out PATH [--env-config PRESET|YAML] [--no-fusion]
+    export-fnn CHECKPOINT --format c|onnx|yaml --out PATH [--config PRESET|YAML] [--set KEY=VALUE ...] [--no-fusion]
                [--max-samples N]
 
 CHECKPOINT is an FNN checkpoint of either kind (train-fnn's model.pt: the paper's FNN or the behaviour-fusion
@@ -11,7 +11,8 @@ FNN), or a built-in model: `table2` / `table3` (the paper's FNN with Table 2 / T
   call; `float fnn_steer(const float in[6])` (in: d1..d5 [cm], theta [deg]; out: TG [deg], negative = left),
   `fnn_reset()`, and for the behaviour FNN the pure `fnn_steer_with_memory(const float in[7])`. Unless
   `--no-fusion`, the same pair holds the adaptive fusion of one ultrasonic + infrared pair
-  (`ugv_fuse_pair`), with the sensor models and fusion settings of `--env-config`.
+  (`ugv_fuse_pair`), with the sensor models and fusion settings of the env config `--config` (alias
+  `--env-config`) as `--set` changes it.
 - `onnx`: PATH, an ONNX model (input `inputs` (batch, 6) or (batch, 7) with TG_prev, output
   `deflection_deg` (batch,)).
 - `yaml`: PATH, every parameter with units, the sets as breakpoints and the rules as text.
@@ -24,8 +25,9 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Sequence
 
-from ugv_avoid.cli import OneLineParser, UsageError, run_cli
+from ugv_avoid.cli import OneLineParser, UsageError, add_config_arguments, load_env_settings, run_cli
 from ugv_gym.fusion_c import DEFAULT_MAX_SAMPLES
 
 PROG = "export-fnn"
@@ -46,9 +48,8 @@ def build_parser() -> OneLineParser:
                         help="c: PATH.h + PATH.c; onnx: an ONNX model at PATH; yaml: the parameters at PATH")
     parser.add_argument("--out", required=True, metavar="PATH",
                         help="where to write (for c, the stem: a .c or .h suffix is dropped; parent folders are created)")
-    parser.add_argument("--env-config", metavar="PRESET|YAML", default="default",
-                        help="c only: env config whose sensor models and adaptive_fusion settings the C fusion gets "
-                             "(a preset of configs/env/ or a YAML file; default: default)")
+    add_config_arguments(parser, "c only: the env config whose sensor models and adaptive_fusion settings the C fusion "
+                                 "gets", "default", "adaptive_fusion.gate_sigma=4", aliases=("--env-config",))
     parser.add_argument("--no-fusion", action="store_true", help="c only: leave the pair fusion out of the C")
     parser.add_argument("--max-samples", type=int, default=None, metavar="N",
                         help="c only: most samples per sensor and step the C fusion accepts (its stack buffers); "
@@ -75,16 +76,15 @@ def load_model(spec: str):
         raise UsageError(" ".join(str(error).split())) from None
 
 
-def fusion_section(env_config: str, max_samples: int | None):
-    """The C of the adaptive pair fusion with the sensor models and settings of `env_config`."""
+def fusion_section(env_config: str, max_samples: int | None, overrides: Sequence[str] = ()):
+    """The C of the adaptive pair fusion with the sensor models and settings of `env_config` and `overrides`."""
     from fnn_torch.export import CSection
-    from ugv_gym.env_config import load_env_config
     from ugv_gym.fusion_c import pair_fusion_c
     from ugv_gym.sensing import make_fusion
 
-    config = load_env_config(env_config)
+    config = load_env_settings(env_config, overrides)
     if config.fusion != "adaptive":
-        raise UsageError(f"--env-config {env_config} sets fusion={config.fusion!r}; the C port is of the adaptive "
+        raise UsageError(f"--config {env_config} sets fusion={config.fusion!r}; the C port is of the adaptive "
                          "estimator (pass an adaptive config, or --no-fusion)")
     if max_samples is None:
         max_samples = max(DEFAULT_MAX_SAMPLES, config.samples_per_step)
@@ -92,8 +92,9 @@ def fusion_section(env_config: str, max_samples: int | None):
         raise UsageError(f"--max-samples {max_samples} is below the env config's samples_per_step "
                          f"{config.samples_per_step}")
     header, source = pair_fusion_c(make_fusion(config), max_samples)
-    return CSection(f"adaptive fusion of one ultrasonic + infrared pair (ugv_fuse_pair; env config {Path(env_config).name})",
-                    header, source)
+    changed = f" with {', '.join(overrides)}" if overrides else ""
+    return CSection(f"adaptive fusion of one ultrasonic + infrared pair (ugv_fuse_pair; env config "
+                    f"{Path(env_config).name}{changed})", header, source)
 
 
 def _run(argv: list[str] | None) -> int:
@@ -102,10 +103,10 @@ def _run(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
     if args.max_samples is not None and args.max_samples < 1:
         raise UsageError(f"--max-samples must be >= 1, got {args.max_samples}")
-    if args.format != "c" and (args.no_fusion or args.max_samples is not None):
-        raise UsageError("--no-fusion and --max-samples apply to --format c only")
+    if args.format != "c" and (args.no_fusion or args.max_samples is not None or args.overrides):
+        raise UsageError("--no-fusion, --max-samples and --set apply to --format c only")
     model = load_model(args.checkpoint)
-    sections = [] if args.format != "c" or args.no_fusion else [fusion_section(args.env_config, args.max_samples)]
+    sections = [] if args.format != "c" or args.no_fusion else [fusion_section(args.config, args.max_samples, args.overrides)]
     paths = write_export(model, args.format, args.out, sections)
     print(f"{PROG}: {type(model).__name__} -> {', '.join(map(str, paths))}")
     return 0

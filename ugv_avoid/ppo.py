@@ -11,7 +11,7 @@ import json
 import pickle
 import zipfile
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import gymnasium as gym
 import numpy as np
@@ -59,12 +59,12 @@ class ExtendedObservation(gym.ObservationWrapper):
         return np.append(observation, np.float32(distance)).astype(np.float32)
 
 
-def make_env(env_overrides: dict[str, Any], observation: str, index: int = 0, count: int = 1,
+def make_env(env_config: EnvConfig | Mapping[str, Any], observation: str, index: int = 0, count: int = 1,
              seed_offset: int = 0, train_seeds: bool = True):
-    """Build one (wrapped) UGVAvoid-v0 for PPO."""
+    """Build one (wrapped) UGVAvoid-v0 for PPO from its env config (or a mapping of EnvConfig fields)."""
     from ugv_avoid.evaluation import make_env as make_base_env
 
-    env = make_base_env(env_overrides)
+    env = make_base_env(env_config)
     if train_seeds:
         env = TrainingSeeds(env, index, count, seed_offset)
     if observation == "extended":

@@ -1,6 +1,6 @@
 """ugv-replay: run a recorded sensor log through the same fusion and controller as the simulator.
 
-    ugv-replay LOG --controller SPEC --out DIR [--env-config PRESET|YAML] [--set key=value ...]
+    ugv-replay LOG --controller SPEC --out DIR [--config PRESET|YAML] [--set key=value ...]
                [--goal-heading DEG] [--on-malformed reject|skip] [--no-plot]
 
 The log holds raw readings (format: `ugv_gym.sensor_log`, one row per sample). For each control step the
@@ -12,7 +12,8 @@ recorded with `ugv_gym.sensor_log.SensorLogRecorder` therefore replays to the si
 bit.
 
 The env config (sensor models, fusion settings, `max_turn_deg`) is the one the log names in its
-`# env_config:` comment, else `default`; `--env-config` and `--set` replace it. The goal bearing is the log's
+`# env_config:` comment, else `default`; `--config` (alias `--env-config`) replaces it and `--set` changes
+its keys. The goal bearing is the log's
 `goal_bearing_deg` column; `--goal-heading DEG` (or a heading-mode env config) instead derives it from the
 compass, as the paper's real robot held a heading of 90 deg.
 
@@ -46,13 +47,13 @@ from typing import Any
 
 import numpy as np
 
-from ugv_avoid.cli import OneLineParser, UsageError, run_cli
+from ugv_avoid.cli import OneLineParser, UsageError, add_config_arguments, load_env_settings, run_cli
 from ugv_avoid.controllers import NAMES, make_controller, parse_spec
 from ugv_avoid.evaluation import check_action_scale
 from ugv_avoid.io import write_bytes, write_json, write_text
-from ugv_common.config import ConfigError, apply_overrides, to_dict
+from ugv_common.config import ConfigError
 from ugv_gym.env import OBS_DISTANCE_MAX_CM
-from ugv_gym.env_config import EnvConfig, load_env_config
+from ugv_gym.env_config import EnvConfig
 from ugv_gym.kinematics import action_to_deflection_deg, relative_bearing_deg
 from ugv_gym.sensor_log import GROUPS, ON_MALFORMED, SENSOR_PREFIXES, SensorLog, derive_validity, read_sensor_log
 from ugv_gym.sensing import make_fusion
@@ -221,11 +222,9 @@ def build_parser() -> OneLineParser:
                         help=f"the controller: {', '.join(n for n in NAMES if n != 'expert')}, fnn:PATH (an FNN checkpoint) "
                              "or ppo:PATH; 'expert' needs the true map and pose and cannot replay")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory (created; its replay files are replaced)")
-    parser.add_argument("--env-config", metavar="PRESET|YAML", default=None,
-                        help="env config for the sensor models, fusion settings and max_turn_deg: a preset of configs/env/ "
-                             "or a YAML file. Default: the config recorded in the log's '# env_config:' line, else 'default'")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override one env config key (dotted, e.g. adaptive_fusion.gate_sigma=4); repeatable")
+    add_config_arguments(parser, "the env config (sensor models, fusion settings, max_turn_deg)", None,
+                         "adaptive_fusion.gate_sigma=4", aliases=("--env-config",),
+                         default_help="the config recorded in the log's '# env_config:' line, else 'default'")
     parser.add_argument("--goal-heading", type=float, default=None, metavar="DEG",
                         help="hold this compass heading [deg, counter-clockwise from +x] instead of the log's "
                              "goal_bearing_deg (the paper's real-robot run held 90)")
@@ -238,19 +237,16 @@ def build_parser() -> OneLineParser:
 
 def _env_config(args, log: SensorLog) -> tuple[EnvConfig, str]:
     """The env config and where it came from."""
+    if args.config is not None:
+        base, source = args.config, args.config
+    elif log.env_config is not None:
+        base, source = log.env_config, "recorded in the log"
+    else:
+        base, source = "default", "default"
     try:
-        if args.env_config is not None:
-            base, source = args.env_config, args.env_config
-        elif log.env_config is not None:
-            base, source = log.env_config, "recorded in the log"
-        else:
-            base, source = "default", "default"
-        config = load_env_config(base)
-        if args.overrides:
-            config = load_env_config(apply_overrides(to_dict(config), args.overrides))
+        return load_env_settings(base, args.overrides), source
     except ConfigError as error:
         raise UsageError(f"env config ({source}): {error}") from None
-    return config, source
 
 
 def _run(argv: list[str] | None) -> int:

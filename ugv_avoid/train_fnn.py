@@ -1,8 +1,9 @@
 """train-fnn: fit an FNN by imitating the planning expert, optionally with DAgger and closed-loop selection.
 
-    train-fnn --config configs/train_fnn.yaml [--set key=value ...] [--out DIR] [--resume DIR]
+    train-fnn [--config train_fnn|YAML] [--set key=value ...] [--out DIR] [--resume DIR]
 
-Presets (`preset=`), each a documented recipe:
+Presets (`preset: NAME`, the files `configs/train_fnn/NAME.yaml`), each a documented recipe; the other keys of
+a config change the preset's values key by key (e.g. `--set fit.epochs=500`):
 
 | preset | model | data | fit | selection |
 |---|---|---|---|---|
@@ -12,7 +13,7 @@ Presets (`preset=`), each a documented recipe:
 | `anchored` (default) | the behaviour-fusion FNN from its written design | expert paths with DART noise + DAgger rounds | Adam anchored to the design, structural parameters frozen | closed-loop success on validation fields |
 
 Why the default is better than the paper's recipe: expert paths hold almost no avoiding turns, so plain
-squared-error imitation learns "drive straight" (DESIGN.md 7); the behaviour design carries the avoidance,
+squared-error imitation learns "drive straight" (docs/design.md, "Reading the paper"); the behaviour design carries the avoidance,
 the anchor keeps training from unlearning it, DAgger shows the expert's answer on the states the model
 itself reaches, and only closed-loop success (never imitation loss) decides which parameters are kept.
 
@@ -30,7 +31,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -40,11 +41,12 @@ from ugv_avoid.cli import UsageError, load_config, new_run_dir, run_cli, trainin
 from ugv_avoid.datasets import Dataset, collect_expert, collect_on_policy
 from ugv_avoid.evaluation import closed_loop
 from ugv_avoid.io import atomic_path, write_json, write_text, write_yaml
-from ugv_common.config import ConfigError, check_choice, to_dict
-from ugv_common.resources import config_path
-from ugv_gym.env_config import load_env_config
+from fnn_torch.training import TrainingConfig
+from ugv_common.config import ConfigError, check_choice, check_positive, to_dict
+from ugv_gym.env_config import EnvConfig
 
-DEFAULT_CONFIG = config_path("train_fnn.yaml")
+#: --config's default: configs/train_fnn.yaml.
+DEFAULT_CONFIG = "train_fnn"
 MODELS = ("behaviour", "paper", "paper_per_rule")
 # Parameters of the behaviour design that training leaves alone: the bearing sets (the geometry of the
 # goal's direction), the steepness of the side choice (what makes it decisive) and the straight-on output.
@@ -54,35 +56,17 @@ SEARCH_FROZEN = tuple(name for name in BEHAVIOUR_FROZEN if name != "side_steepne
 
 
 @dataclass(frozen=True)
-class Recipe:
-    model: str
-    fit_preset: str
-    fit_overrides: dict[str, Any]
-    dagger_rounds: int
-    dart_noise_deg: float
-    closed_loop_selection: bool
-    anchor_weight: float
-
-
-PRESETS = {
-    "paper": Recipe("paper", "paper", {}, 0, 0.0, False, 0.0),
-    "adam": Recipe("paper", "adam", {}, 0, 0.0, False, 0.0),
-    "dagger": Recipe("paper_per_rule", "adam", {}, 2, 0.0, False, 0.0),
-    "anchored": Recipe("behaviour", "adam", {"learning_rate": 0.02, "epochs": 300, "patience": 100}, 3, 10.0, True, 1e-3),
-}
-
-
-@dataclass(frozen=True)
 class TrainFNNConfig:
-    """Settings of a train-fnn run; `None` means "the preset's value".
+    """Settings of a train-fnn run. The defaults are the `anchored` preset; `preset: NAME` starts from
+    `configs/train_fnn/NAME.yaml` instead, and the other keys change it key by key.
 
     Attributes:
-        preset: the recipe (see the module table): anchored, adam, dagger or paper.
+        preset: the recipe the values started from (see the module table): anchored, adam, dagger or paper.
         model: behaviour, paper (26 parameters) or paper_per_rule (160 output singletons).
         initial_model: a behaviour-FNN checkpoint to start from instead of the written design (the anchor
             stays the design); e.g. to continue tuning a shipped model.
         seed: seeds the fit (split, batch order) and the DART noise; fields come from the seed ranges.
-        env: UGVAvoid-v0 settings for data and evaluation (EnvConfig keys; scenario is random).
+        env: the UGVAvoid-v0 config for data and evaluation (EnvConfig keys; the scenario must be random).
         train_fields: expert-rollout fields (from seeds.TRAIN).
         include_paper_field: also roll the expert out on the paper field.
         dart_noise_deg: DART noise on the expert's executed deflection [deg].
@@ -90,7 +74,8 @@ class TrainFNNConfig:
         dagger_fields: fields the model drives per DAgger round (next seeds of TRAIN).
         validation_fields: closed-loop selection fields (from seeds.VALIDATION).
         test_fields: fields of the final short evaluation (from seeds.TEST, held out).
-        epochs, learning_rate, anchor_weight: fit overrides.
+        fit: how each round is fitted (`fnn_torch.training.TrainingConfig`: `preset` adam or paper, epochs,
+            learning_rate, ...); `fit.anchor_weight` > 0 anchors the behaviour model to its design.
         selection: "closed_loop" (keep the round that drives best on the validation fields) or
             "imitation" (keep the last round's fit, selected by imitation loss).
         checkpoint_every: epochs between resumable fit checkpoints.
@@ -102,22 +87,24 @@ class TrainFNNConfig:
         progress: show progress bars.
     """
 
+    PRESET_FOLDER: ClassVar[str] = "train_fnn"
+    PRESET_KIND: ClassVar[str] = "train-fnn"
+
     preset: str = "anchored"
-    model: str | None = None
+    model: str = "behaviour"
     initial_model: str | None = None
     seed: int = 0
-    env: dict[str, Any] = field(default_factory=dict)
+    env: EnvConfig = field(default_factory=lambda: EnvConfig(scenario="random"))
     train_fields: int = 40
     include_paper_field: bool = False
-    dart_noise_deg: float | None = None
-    dagger_rounds: int | None = None
+    dart_noise_deg: float = 10.0
+    dagger_rounds: int = 3
     dagger_fields: int = 20
     validation_fields: int = 30
     test_fields: int = 30
-    epochs: int | None = None
-    learning_rate: float | None = None
-    anchor_weight: float | None = None
-    selection: str | None = None
+    fit: TrainingConfig = field(default_factory=lambda: TrainingConfig(learning_rate=0.02, epochs=300, patience=100,
+                                                                       anchor_weight=1e-3))
+    selection: str = "closed_loop"
     checkpoint_every: int = 50
     search_generations: int = 0
     search_population: int = 12
@@ -126,63 +113,35 @@ class TrainFNNConfig:
     progress: bool = True
 
     def __post_init__(self) -> None:
-        check_choice("preset", self.preset, PRESETS)
-        if self.model is not None:
-            check_choice("model", self.model, MODELS)
-        if self.selection is not None:
-            check_choice("selection", self.selection, ("closed_loop", "imitation"))
+        check_choice("model", self.model, MODELS)
+        check_choice("selection", self.selection, ("closed_loop", "imitation"))
         for name in ("train_fields", "dagger_fields", "validation_fields", "test_fields", "checkpoint_every",
                      "search_population", "search_fields"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name}: must be >= 1, got {getattr(self, name)}")
-        for name in ("dagger_rounds", "epochs"):
-            value = getattr(self, name)
-            if value is not None and value < (0 if name == "dagger_rounds" else 1):
-                raise ConfigError(f"{name}: must be >= {0 if name == 'dagger_rounds' else 1}, got {value}")
-        for name in ("dart_noise_deg", "anchor_weight"):
-            value = getattr(self, name)
-            if value is not None and not value >= 0:
-                raise ConfigError(f"{name}: must be >= 0, got {value}")
-        if self.search_generations < 0:
-            raise ConfigError(f"search_generations: must be >= 0, got {self.search_generations}")
-        if not self.search_sigma > 0:
-            raise ConfigError(f"search_sigma: must be > 0, got {self.search_sigma}")
-        if self.search_generations and self.resolved_model != "behaviour":
+        for name in ("dagger_rounds", "search_generations", "seed"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"{name}: must be >= 0, got {getattr(self, name)}")
+        check_positive("dart_noise_deg", self.dart_noise_deg, allow_zero=True)
+        check_positive("search_sigma", self.search_sigma)
+        if self.env.scenario != "random":
+            raise ConfigError(f"env.scenario: train-fnn draws its fields from the seed ranges, so it must be 'random', "
+                              f"got {self.env.scenario!r}")
+        if self.search_generations and self.model != "behaviour":
             raise ConfigError("search_generations: the closed-loop search tunes the behaviour model only")
+        if self.search_generations and not self.closed_loop_selection:
+            raise ConfigError("search_generations: the closed-loop search needs selection=closed_loop")
         if self.initial_model is not None:
-            if self.resolved_model != "behaviour":
+            if self.model != "behaviour":
                 raise ConfigError("initial_model: only a behaviour-FNN checkpoint can be the starting point")
             if not Path(self.initial_model).is_file():
                 raise ConfigError(f"initial_model: no such file {self.initial_model!r}")
-        if self.search_generations and not self.closed_loop_selection:
-            raise ConfigError("search_generations: the closed-loop search needs selection=closed_loop")
-        if self.learning_rate is not None and not self.learning_rate > 0:
-            raise ConfigError(f"learning_rate: must be > 0, got {self.learning_rate}")
-        if self.seed < 0:
-            raise ConfigError(f"seed: must be >= 0, got {self.seed}")
-        load_env_config(None, **self.env_overrides)  # reject bad env keys now
-        if self.resolved_model != "behaviour" and self.recipe.anchor_weight == 0 and (self.anchor_weight or 0) > 0:
-            raise ConfigError("anchor_weight: anchoring needs model=behaviour (the design it is anchored to)")
-
-    @property
-    def env_overrides(self) -> dict[str, Any]:
-        return {**self.env, "scenario": "random"}
-
-    @property
-    def recipe(self) -> Recipe:
-        return PRESETS[self.preset]
-
-    @property
-    def resolved_model(self) -> str:
-        return self.model or self.recipe.model
-
-    def resolved(self, name: str):
-        value = getattr(self, name)
-        return value if value is not None else getattr(self.recipe, name)
+        if self.model != "behaviour" and self.fit.anchor_weight > 0:
+            raise ConfigError("fit.anchor_weight: anchoring needs model=behaviour (the design it is anchored to)")
 
     @property
     def closed_loop_selection(self) -> bool:
-        return self.selection == "closed_loop" if self.selection is not None else self.recipe.closed_loop_selection
+        return self.selection == "closed_loop"
 
 
 # --------------------------------------------------------------------------------------------- models
@@ -238,12 +197,12 @@ class Run:
                 continue
             if k == 0:
                 field_seeds = self.expert_seeds()
-                data = collect_expert(field_seeds, config.env_overrides, dart_noise_deg=config.resolved("dart_noise_deg"),
+                data = collect_expert(field_seeds, config.env, dart_noise_deg=config.dart_noise_deg,
                                       noise_seed=config.seed, progress=config.progress)
-                extra = {"kind": "expert", "dart_noise_deg": config.resolved("dart_noise_deg")}
+                extra = {"kind": "expert", "dart_noise_deg": config.dart_noise_deg}
             else:
                 field_seeds = self.dagger_seeds(k)
-                data, outcomes = collect_on_policy(model, field_seeds, config.env_overrides,
+                data, outcomes = collect_on_policy(model, field_seeds, config.env,
                                                    progress=config.progress, description=f"DAgger round {k}")
                 extra = {"kind": "dagger", "round": k, "driver_outcomes": outcomes}
             data.save(path, {"config": to_dict(config), "seeds": field_seeds, **extra})
@@ -253,18 +212,12 @@ class Run:
     def fit_round(self, round_index: int, model, data: Dataset, design_values: dict[str, float] | None):
         from fnn_torch.training import FitState, fit
 
-        config, recipe = self.config, self.config.recipe
-        overrides = dict(recipe.fit_overrides)
-        for name in ("epochs", "learning_rate"):
-            if getattr(config, name) is not None:
-                overrides[name] = getattr(config, name)
-        anchor_weight = config.resolved("anchor_weight")
+        config = self.config
         anchor, frozen = None, ()
         if design_values is not None:
             frozen = BEHAVIOUR_FROZEN
-            if anchor_weight > 0:
+            if config.fit.anchor_weight > 0:
                 anchor = {name: value for name, value in design_values.items() if name not in frozen}
-                overrides["anchor_weight"] = anchor_weight
         checkpoint = self.directory / "checkpoints" / f"fit_round_{round_index}.pt"
         resume = None
         if checkpoint.exists():
@@ -276,25 +229,25 @@ class Run:
 
         inputs = torch.as_tensor(data.inputs(memory_decay(model)))
         targets = torch.as_tensor(data.labels_deg.astype(np.float64))
-        result = fit(model, inputs, targets, preset=recipe.fit_preset, seed=config.seed + round_index, anchor=anchor,
+        result = fit(model, inputs, targets, config=config.fit, seed=config.seed + round_index, anchor=anchor,
                      frozen=frozen, resume=resume, callback=save, callback_every=config.checkpoint_every,
-                     progress=config.progress, **overrides)
+                     progress=config.progress)
         return result
 
     def execute(self) -> dict[str, Any]:
         config = self.config
-        model = new_model(config.resolved_model)
-        design_values = {k: v.item() for k, v in model.named_parameters()} if config.resolved_model == "behaviour" else None
+        model = new_model(config.model)
+        design_values = {k: v.item() for k, v in model.named_parameters()} if config.model == "behaviour" else None
         if config.initial_model is not None:
             from fnn_torch.behaviour import BehaviourFusionFNN
 
             model.load_state_dict(BehaviourFusionFNN.load(config.initial_model).state_dict())
         validation = seeds.take(seeds.VALIDATION, config.validation_fields)
-        rounds = config.resolved("dagger_rounds")
+        rounds = config.dagger_rounds
         selected_state = {k: v.clone() for k, v in model.state_dict().items()}
         if config.closed_loop_selection and self.state["best"] is None:
             # The starting point (the design) is candidate 0, so training is only kept if it drives better.
-            score = closed_loop(model, validation, config.env_overrides)
+            score = closed_loop(model, validation, config.env)
             start = "design" if config.initial_model is None else "initial"
             self.state["best"] = {"round": start, "success_rate": score["success_rate"], "collision_rate": score["collision_rate"]}
             self.state["candidates"] = [{"round": start, **score}]
@@ -327,7 +280,7 @@ class Run:
             self.state["history"]["train_loss"].extend(history["train_loss"])
             self.state["history"]["val_loss"].extend(history["val_loss"])
             if config.closed_loop_selection:
-                score = closed_loop(model, validation, config.env_overrides)
+                score = closed_loop(model, validation, config.env)
                 record.update({"validation_" + k: v for k, v in score.items()})
                 self.state["candidates"].append({"round": round_index, **score})
                 self.say(f"round {round_index}: {len(data)} samples, validation success {score['success_rate']:.0%} "
@@ -358,7 +311,7 @@ class Run:
             values = model.values()
             search["mean"] = {n: values[n] for n in names}
             search["std"] = {n: config.search_sigma * max(abs(values[n]), 1.0) for n in names}
-        first_field = config.train_fields + config.resolved("dagger_rounds") * config.dagger_fields
+        first_field = config.train_fields + config.dagger_rounds * config.dagger_fields
         elite_count = max(2, config.search_population // 4)
         while search["generation"] < config.search_generations:
             g = search["generation"]
@@ -373,7 +326,7 @@ class Run:
             scores = []
             for candidate in candidates:
                 self._set_values(model, dict(zip(names, candidate.tolist())))
-                score = closed_loop(model, fields, config.env_overrides)
+                score = closed_loop(model, fields, config.env)
                 scores.append((score["success_rate"], -score["collision_rate"]))
             order = sorted(range(len(candidates)), key=lambda i: scores[i], reverse=True)
             elite = np.array([candidates[i] for i in order[:elite_count]])
@@ -386,7 +339,7 @@ class Run:
             self.save_state()
             self.say(f"search generation {g}: best {scores[order[0]][0]:.0%}, mean candidate {scores[0][0]:.0%} on {len(fields)} training fields")
         self._set_values(model, search["mean"])
-        score = closed_loop(model, validation, config.env_overrides)
+        score = closed_loop(model, validation, config.env)
         self.state["candidates"].append({"round": "search", **score})
         self.say(f"search result: validation success {score['success_rate']:.0%} collision {score['collision_rate']:.0%}")
         best = self.state["best"]
@@ -426,12 +379,12 @@ class Run:
         from fnn_torch.fnn import FuzzyNeuralNetwork
 
         test = seeds.take(seeds.TEST, self.config.test_fields)
-        rows = {"trained FNN": closed_loop(model, test, self.config.env_overrides),
-                "FNN, Table 2 (untrained)": closed_loop(FuzzyNeuralNetwork.from_table2(), test, self.config.env_overrides),
-                "fuzzy controller (Table 2, centroid)": closed_loop(FuzzyController.from_table2(), test, self.config.env_overrides)}
+        rows = {"trained FNN": closed_loop(model, test, self.config.env),
+                "FNN, Table 2 (untrained)": closed_loop(FuzzyNeuralNetwork.from_table2(), test, self.config.env),
+                "fuzzy controller (Table 2, centroid)": closed_loop(FuzzyController.from_table2(), test, self.config.env)}
         if memory_decay(model) is not None:
-            rows["behaviour design (untrained)"] = closed_loop(new_model("behaviour"), test, self.config.env_overrides)
-        return {"fields": f"seeds.TEST[0:{len(test)}]", "model": self.config.resolved_model, "preset": self.config.preset, "results": rows}
+            rows["behaviour design (untrained)"] = closed_loop(new_model("behaviour"), test, self.config.env)
+        return {"fields": f"seeds.TEST[0:{len(test)}]", "model": self.config.model, "preset": self.config.preset, "results": rows}
 
 
 def evaluation_table(evaluation: dict[str, Any]) -> str:

@@ -1,6 +1,6 @@
 """train-ppo: stable-baselines3 PPO on UGVAvoid-v0 random fields, with held-out validation and resumable runs.
 
-    train-ppo --config configs/ppo.yaml [--set key=value ...] [--out DIR] [--resume DIR]
+    train-ppo [--config ppo|YAML] [--set key=value ...] [--out DIR] [--resume DIR]
 
 A run directory holds: `config.yaml` (the resolved config), `checkpoints/latest/` (model, normaliser and
 counters, written atomically every `checkpoint_every_steps` and on Ctrl-C), `best/` (the model with the best
@@ -27,10 +27,11 @@ from ugv_avoid.evaluation import run_episodes, summarize
 from ugv_avoid.io import atomic_path, write_json, write_yaml
 from ugv_avoid.ppo import META_FILE, MODEL_FILE, NORMALIZER_FILE, OBSERVATIONS, PPOController, make_env, save_normalizer
 from ugv_common.config import ConfigError, check_choice, check_positive, to_dict
-from ugv_common.resources import config_path
-from ugv_gym.env_config import load_env_config
+from ugv_common.optional import install_hint, is_installed
+from ugv_gym.env_config import EnvConfig
 
-DEFAULT_CONFIG = config_path("ppo.yaml")
+#: --config's default: configs/ppo.yaml.
+DEFAULT_CONFIG = "ppo"
 
 
 @dataclass(frozen=True)
@@ -43,7 +44,8 @@ class PPOTrainConfig:
         vec_env: "dummy" (all envs in this process) or "subproc" (one process each).
         normalize_observations: running mean/variance normalisation (VecNormalize), saved with the model.
         observation: "standard" (the controllers' six inputs) or "extended" (plus distance to the goal).
-        env: UGVAvoid-v0 settings (EnvConfig keys), e.g. reward weights; `scenario` defaults to random.
+        env: the UGVAvoid-v0 config (EnvConfig keys, e.g. reward weights), parsed once; `scenario` defaults to
+            random, the training fields (PPO resets on seeds.TRAIN, validates on seeds.VALIDATION).
         policy_layers: hidden layer sizes of the policy and value networks.
         learning_rate, learning_rate_final: linear schedule from the first to the second.
         ent_coef, ent_coef_final: entropy bonus, linearly annealed.
@@ -51,7 +53,7 @@ class PPOTrainConfig:
         eval_every_steps, eval_episodes: validation on VALIDATION seeds; the best success rate is kept.
         checkpoint_every_steps: resumable checkpoint period.
         seed: seeds the networks, the sampling and the training-field offset.
-        tensorboard: write TensorBoard logs to <run>/tensorboard.
+        tensorboard: write TensorBoard logs to <run>/tensorboard (needs the `tensorboard` extra).
         progress_bar: show a progress bar.
     """
 
@@ -60,7 +62,7 @@ class PPOTrainConfig:
     vec_env: str = "dummy"
     normalize_observations: bool = True
     observation: str = "standard"
-    env: dict[str, Any] = field(default_factory=lambda: {"scenario": "random"})
+    env: EnvConfig = field(default_factory=lambda: EnvConfig(scenario="random"))
     policy_layers: tuple[int, ...] = (128, 128)
     learning_rate: float = 3e-4
     learning_rate_final: float = 3e-5
@@ -97,19 +99,15 @@ class PPOTrainConfig:
             raise ConfigError(f"policy_layers: need positive sizes, got {list(self.policy_layers)}")
         if self.seed < 0:
             raise ConfigError(f"seed: must be >= 0, got {self.seed}")
-        # Validate the env settings now, not after minutes of set-up.
-        load_env_config(None, **self.env_overrides)
-
-    @property
-    def env_overrides(self) -> dict[str, Any]:
-        return {"scenario": "random", **self.env}
+        if self.tensorboard and not is_installed("tensorboard"):
+            raise ConfigError(f"tensorboard: {install_hint('tensorboard', 'tensorboard', 'tensorboard=true')}")
 
 
 def evaluate_policy_on_validation(directory: Path, config: PPOTrainConfig) -> dict[str, float]:
     """Success/collision/timeout rates and mean return of a saved model on the first VALIDATION fields."""
     from ugv_avoid.ppo import make_env as make
 
-    env = make(config.env_overrides, config.observation, train_seeds=False)
+    env = make(config.env, config.observation, train_seeds=False)
     results = run_episodes(env, PPOController(directory, env=env), seeds.take(seeds.VALIDATION, config.eval_episodes))
     env.close()
     return {**summarize(results), "mean_return": float(np.mean([r.episode_return for r in results]))}
@@ -123,7 +121,7 @@ def save_model(model, vec_normalize, directory: Path, config: PPOTrainConfig) ->
         tmp.with_suffix(".zip").replace(tmp)
     if vec_normalize is not None:
         save_normalizer(vec_normalize, directory / NORMALIZER_FILE)
-    write_json(directory / META_FILE, {"observation": config.observation, "env": config.env_overrides,
+    write_json(directory / META_FILE, {"observation": config.observation, "env": to_dict(config.env),
                                        "policy_layers": list(config.policy_layers)})
 
 
@@ -254,7 +252,7 @@ def build_vec_env(config: PPOTrainConfig, seed_offset: int):
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     def factory(index: int):
-        return lambda: Monitor(make_env(config.env_overrides, config.observation, index, config.n_envs, seed_offset))
+        return lambda: Monitor(make_env(config.env, config.observation, index, config.n_envs, seed_offset))
 
     cls = DummyVecEnv if config.vec_env == "dummy" else SubprocVecEnv
     return cls([factory(i) for i in range(config.n_envs)])

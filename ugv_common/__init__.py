@@ -6,4 +6,5 @@ imports nothing beyond the standard library and PyYAML, so that both libraries m
 (which must not import torch) and ``fnn_torch`` (which must not import the env stack).
 """
 
+#: The toolkit's version: the one home of it (pyproject.toml reads it; every package re-exports it).
 __version__ = "0.1.0"

@@ -1,8 +1,17 @@
 """Typed, validated configuration: dataclasses built from dicts / YAML with unknown keys rejected.
 
-Every config in the project (env, sensors, training, benchmark) is a frozen dataclass. `from_dict` builds
-one from plain data (a YAML file, `gym.make` kwargs, `--set key=value` overrides) and rejects any key the
-dataclass does not declare, with a "did you mean" suggestion: a misspelt option is never silently ignored.
+Every config in the project (env, sensors, faults, training) is a frozen dataclass, and `from_dict` is the
+one way plain data (a YAML file, `gym.make` kwargs, `--set key=value` overrides) becomes one. It rejects any
+key the dataclass does not declare, with a "did you mean" suggestion: a misspelt option is never silently
+ignored. Its rules, the same at every depth:
+
+- a mapping for a nested config changes that field's default key by key (`env: {sensors: ideal}` keeps
+  every other env setting the training config's default has);
+- a config class with presets (a `PRESET_FOLDER` class attribute naming its folder in the shipped
+  `configs/`) reads `preset: NAME` as "start from configs/<folder>/NAME.yaml" (or a YAML path), and the other
+  keys of the mapping change that preset key by key.
+
+The messages of the whole project for an unknown name come from :func:`unknown`.
 """
 
 from __future__ import annotations
@@ -86,6 +95,30 @@ def check_range(key: str, value: float, low: float, high: float) -> None:
         raise ConfigError(f"{key}: must be in [{low}, {high}], got {value!r}")
 
 
+#: The key that names a preset in the mapping of a config class with presets.
+PRESET_KEY = "preset"
+
+
+def _preset_data(cls: type, name: Any, prefix: str) -> dict[str, Any]:
+    """The plain data of preset `name` of `cls` (a shipped name, or a user's YAML path)."""
+    from ugv_common.resources import preset_file  # resources builds on this module
+
+    path = preset_file(f"{prefix}{PRESET_KEY}", name, cls.PRESET_FOLDER, cls.PRESET_KIND)
+    data = load_yaml(path)
+    check_keys(str(path), data, [f.name for f in dataclasses.fields(cls) if f.init])
+    return data
+
+
+def _over_default(field: dataclasses.Field, hint: Any, value: Any) -> Any:
+    """A mapping for a nested config field, completed from the field's default (unless it names a preset)."""
+    if not (dataclasses.is_dataclass(hint) and isinstance(value, Mapping)):
+        return value
+    if hasattr(hint, "PRESET_FOLDER") and PRESET_KEY in value:
+        return value
+    default = field.default_factory() if field.default_factory is not dataclasses.MISSING else field.default
+    return merge(to_dict(default), value) if isinstance(default, hint) else value
+
+
 def _coerce(key: str, value: Any, hint: Any) -> Any:
     """Convert plain data to the annotated type `hint`, or raise ConfigError naming `key`."""
     origin = typing.get_origin(hint)
@@ -155,7 +188,8 @@ def from_dict(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
 
     Args:
         cls: a dataclass type whose fields carry type annotations.
-        data: plain data; nested dataclass fields take nested mappings.
+        data: plain data; nested dataclass fields take nested mappings (see the module docstring for
+            defaults and presets).
         prefix: dotted path of `data` inside a larger config, used in error messages.
 
     Raises:
@@ -164,13 +198,15 @@ def from_dict(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
     """
     if not isinstance(data, Mapping):
         raise ConfigError(f"{prefix.rstrip('.') or cls.__name__}: expected a mapping, got {data!r}")
+    if hasattr(cls, "PRESET_FOLDER") and PRESET_KEY in data:
+        data = merge(_preset_data(cls, data[PRESET_KEY], prefix), data)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     hints = typing.get_type_hints(cls)
     kwargs = {}
     for key, value in data.items():
         if key not in fields:
             raise ConfigError(unknown("config key", key, sorted(fields), "known keys:", prefix))
-        kwargs[key] = _coerce(f"{prefix}{key}", value, hints[key])
+        kwargs[key] = _coerce(f"{prefix}{key}", _over_default(fields[key], hints[key], value), hints[key])
     try:
         return cls(**kwargs)
     except ConfigError as err:

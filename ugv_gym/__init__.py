@@ -5,19 +5,21 @@
 
 from gymnasium.envs.registration import register, registry
 
+from ugv_common import __version__
+
 from ugv_common.config import ConfigError
 from ugv_gym.env import UGVAvoidEnv
 from ugv_gym.env_config import EnvConfig, RewardConfig, load_env_config
 from ugv_gym.layout import Layout, LayoutError, load_layout
 from ugv_gym.scenarios import RandomFieldConfig, ScenarioError
 
-__version__ = "0.1.0"
 MAX_EPISODE_STEPS = 600
 
 if "UGVAvoid-v0" not in registry:
     register(id="UGVAvoid-v0", entry_point="ugv_gym.env:UGVAvoidEnv", max_episode_steps=MAX_EPISODE_STEPS)
 
 __all__ = [
+    "__version__",
     "ConfigError",
     "EnvConfig",
     "Layout",

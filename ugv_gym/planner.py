@@ -19,7 +19,7 @@ Which library does what:
   and merged obstacles are just polygon vertices. The vertex graph is built once per component and
   margin (about 30 ms for a nine-obstacle field); a replan only adds the edges of the start and the goal
   (about 2 ms).
-- extremitypathfinder is the alternative (`search="extremitypathfinder"`): a reduced visibility graph on
+- extremitypathfinder (the `extremity` extra) is the alternative (`search="extremitypathfinder"`): a reduced visibility graph on
   the extremities and A*. It finds the same routes (the tests check both agree to 1e-9 m), but in pure
   Python (numba is not a dependency) its graph takes about 0.4 s per layout and each query about 10 ms,
   12x and 5x the shapely graph. That decides it: a dataset rolls the expert over hundreds of fields and
@@ -62,12 +62,12 @@ from typing import Sequence
 
 import numpy as np
 import shapely
-from extremitypathfinder import PolygonEnvironment
 from shapely.geometry.polygon import orient
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from ugv_common.config import check_choice, check_positive, check_range
+from ugv_common.optional import require
 from ugv_gym.geometry import Obstacle, RobotBody, core_and_radius
 from ugv_gym.layout import Layout
 
@@ -195,7 +195,7 @@ class _Component:
         shapely.prepare(self.polygon)
         shapely.prepare(self.cover)
         self._interior: shapely.Geometry | None = None
-        self._extremity_env: PolygonEnvironment | None = None
+        self._extremity_env = None  # an extremitypathfinder.PolygonEnvironment, built on first use
         self._extremity_error: str | None = None
         self._visibility: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
@@ -221,7 +221,7 @@ class _Component:
         if self._extremity_error is None and self._extremity_env is None:
             try:
                 rings = self.rings()
-                environment = PolygonEnvironment()
+                environment = require("extremitypathfinder", "extremity", 'search="extremitypathfinder"').PolygonEnvironment()
                 environment.store(rings[0], rings[1:], validate=False)
                 self._extremity_env = environment
             # A third-party numeric library may fail in ways it does not document (index errors,
@@ -311,6 +311,8 @@ class RoutePlanner:
         body = body or RobotBody()
         check_range("min_margin_m", min_margin_m, -body.circumradius_m, 0.0)
         check_choice("search", search, SEARCHES)
+        if search == METHOD_EXTREMITY:
+            require("extremitypathfinder", "extremity", f"search={search!r}")  # now, not at the first route
         self.search = search
         self.layout = layout
         self.body = body

@@ -121,10 +121,6 @@ class SensorLog:
     def has_validity(self) -> bool:
         return VALID_COLUMNS[0] in self.columns
 
-    @property
-    def has_commands(self) -> bool:
-        return "tg_deg" in self.columns
-
 
 # ------------------------------------------------------------------------------------------ reading
 def _finite(text: str, column: str) -> float:

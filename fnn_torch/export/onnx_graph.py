@@ -1,7 +1,7 @@
 """The FNN as an ONNX model: the paper's FNN gathers its 160 firing strengths, the behaviour FNN is its trace.
 
-Named ``onnx_graph`` so that ``import onnx`` inside it is the onnx package; onnx is imported on first use
-(it is a dev extra), with an install hint when missing.
+Named ``onnx_graph`` so that it is never mistaken for the onnx package, which is imported on first use (it
+is the ``onnx`` extra), with the install line when missing.
 """
 
 from __future__ import annotations
@@ -24,21 +24,16 @@ from fnn_torch.parameters import (
     NEAR_CENTRE_NAMES,
     OUTPUT_NAMES,
 )
+from ugv_common.optional import require
 
 #: ONNX operator set of the exported graphs (onnxruntime >= 1.12 runs it).
 ONNX_OPSET = 17
-_ONNX_HINT = "the ONNX export needs the onnx package: pip install -e '.[dev]' (or pip install onnx)"
-
 
 class _OnnxBuilder:
     """Nodes and initializers of one graph, named in the order they are made (deterministic)."""
 
     def __init__(self) -> None:
-        try:
-            import onnx
-        except ImportError:
-            raise ValueError(_ONNX_HINT) from None
-        self.onnx = onnx
+        self.onnx = require("onnx", "onnx", "the ONNX export")
         self.nodes: list = []
         self.initializers: list = []
         self._constants: dict[tuple, str] = {}

@@ -1,17 +1,12 @@
 preset: anchored
-model: null
 seed: 0
 env: {}
 train_fields: 60
 include_paper_field: false
-dart_noise_deg: null
 dagger_rounds: 2
 dagger_fields: 30
 validation_fields: 100
 test_fields: 50
-epochs: null
-learning_rate: null
-anchor_weight: null
 checkpoint_every: 50
 search_generations: 8
 search_population: 12

@@ -1,16 +1,10 @@
 preset: paper
-model: null
 seed: 0
 env: {}
 train_fields: 40
 include_paper_field: false
-dart_noise_deg: null
-dagger_rounds: null
 dagger_fields: 20
 validation_fields: 30
 test_fields: 30
-epochs: null
-learning_rate: null
-anchor_weight: null
 checkpoint_every: 50
 progress: false

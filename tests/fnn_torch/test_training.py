@@ -1,5 +1,7 @@
 """fit(): it learns Table 3 from Table 2, is deterministic, resumes exactly, honours frozen and anchored parameters."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -132,9 +134,9 @@ def test_frozen_parameters_stay_and_an_anchor_pulls(table3_labels):
 def test_bad_arguments_are_rejected_with_a_hint(table3_labels):
     inputs, targets = table3_labels
     model = FuzzyNeuralNetwork.from_table2()
-    with pytest.raises(ValueError, match=r"unknown key 'learning_rat' \(did you mean 'learning_rate'\?\)"):
+    with pytest.raises(ValueError, match=r"unknown config key 'learning_rat' \(did you mean 'learning_rate'\?\)"):
         fit(model, inputs, targets, learning_rat=0.1, progress=False)
-    with pytest.raises(ValueError, match=r"preset: unknown value 'sgd'.*; choose from \['paper', 'adam'\]"):
+    with pytest.raises(ValueError, match=r"preset: unknown fit preset 'sgd'; presets: \['adam', 'paper'\]"):
         fit(model, inputs, targets, preset="sgd", progress=False)
     with pytest.raises(ValueError, match="frozen: unknown key 'sigma7'"):
         fit(model, inputs, targets, frozen=["sigma7"], progress=False)
@@ -142,7 +144,7 @@ def test_bad_arguments_are_rejected_with_a_hint(table3_labels):
         fit(model, inputs, targets, anchor={"w1": -80.0}, progress=False)
     with pytest.raises(ValueError, match=r"targets_deg \(n,\)"):
         fit(model, inputs, targets[:-1], progress=False)
-    with pytest.raises(ValueError, match="validation_fraction must be in"):
+    with pytest.raises(ValueError, match=r"validation_fraction: must be in \[0, 1\)"):
         fit(model, inputs, targets, validation_fraction=1.0, progress=False)
     saved = []
     fit(model, inputs, targets, epochs=2, seed=1, callback=saved.append, progress=False)
@@ -150,3 +152,15 @@ def test_bad_arguments_are_rejected_with_a_hint(table3_labels):
         fit(model, inputs, targets, epochs=4, seed=2, resume=saved[-1], progress=False)
     with pytest.raises(ValueError, match="resume: the state used learning_rate=0.05, not 0.1"):
         fit(model, inputs, targets, epochs=4, seed=1, learning_rate=0.1, resume=saved[-1], progress=False)
+
+
+def test_the_presets_are_the_shipped_yaml_files_and_adam_is_the_default():
+    from fnn_torch.training import TrainingConfig, training_config
+    from ugv_common.config import load_yaml
+    from ugv_common.resources import config_path, preset_names
+
+    assert set(PRESETS) == set(preset_names("fnn/training")) == {"adam", "paper"}
+    assert PRESETS["adam"] == TrainingConfig()  # the dataclass defaults are the adam preset
+    assert load_yaml(config_path("fnn", "training", "paper.yaml"))["optimizer"] == "sgd"
+    # A preset with overrides: the preset's values, changed key by key.
+    assert training_config("paper", epochs=7) == dataclasses.replace(PRESETS["paper"], epochs=7)

@@ -14,7 +14,7 @@ from ugv_avoid.controllers import load_fnn
 from ugv_avoid.datasets import Dataset, collect_expert, collect_on_policy
 
 TINY = ["--set", "train_fields=3", "--set", "dagger_fields=2", "--set", "dagger_rounds=1", "--set", "validation_fields=2",
-        "--set", "test_fields=2", "--set", "epochs=12", "--set", "checkpoint_every=4", "--set", "progress=false",
+        "--set", "test_fields=2", "--set", "fit.epochs=12", "--set", "checkpoint_every=4", "--set", "progress=false",
         "--set", "env={sensors: ideal}"]
 
 
@@ -73,7 +73,7 @@ def test_tiny_end_to_end_run_writes_every_artefact(tmp_path, capsys):
 
 
 def test_paper_preset_trains_the_26_parameter_fnn_and_prints_table3_layout(tmp_path, capsys):
-    args = [*TINY, "--set", "preset=paper", "--set", "epochs=5", "--out", str(tmp_path)]
+    args = [*TINY, "--set", "preset=paper", "--set", "fit.epochs=5", "--out", str(tmp_path)]
     assert train_fnn.main(args) == 0
     run = run_dir_of(tmp_path)
     config = yaml.safe_load((run / "config.yaml").read_text())
@@ -114,8 +114,8 @@ def test_resume_after_ctrl_c_equals_an_uninterrupted_run(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--set", "preset=papr"], "preset: unknown value 'papr' \\(did you mean 'paper'\\?\\)"),
-    (["--set", "train_feilds=3"], "unknown config key 'train_feilds' \\(did you mean 'train_fields'\\?\\)"),
+    (["--set", "preset=papr"], "--set preset=papr: preset: unknown train-fnn preset 'papr' \\(did you mean 'paper'\\?\\)"),
+    (["--set", "train_feilds=3"], "--set train_feilds=3: unknown config key 'train_feilds' \\(did you mean 'train_fields'\\?\\)"),
     (["--set", "train_fields=0"], "train_fields: must be >= 1"),
     (["--set", "env={step_lenght_m: 0.1}"], "step_lenght_m"),
     (["--config", "/nonexistent.yaml"], "cannot read config file"),
@@ -129,3 +129,19 @@ def test_bad_config_exits_2_with_one_line(args, message, capsys, tmp_path):
     import re
 
     assert re.search(message, err), err
+
+
+def test_the_presets_are_yaml_files_and_anchored_is_the_default():
+    from ugv_common.config import from_dict
+    from ugv_common.resources import preset_names
+
+    assert preset_names("train_fnn") == ["adam", "anchored", "dagger", "paper"]
+    assert from_dict(train_fnn.TrainFNNConfig, {"preset": "anchored"}) == train_fnn.TrainFNNConfig()
+    paper = from_dict(train_fnn.TrainFNNConfig, {"preset": "paper", "fit": {"epochs": 5}})
+    assert (paper.model, paper.dagger_rounds, paper.selection) == ("paper", 0, "imitation")
+    assert (paper.fit.preset, paper.fit.optimizer, paper.fit.learning_rate, paper.fit.epochs) == ("paper", "sgd", 0.001, 5)
+    # The env is typed and parsed once; a mapping changes the training default (random fields) key by key.
+    config = from_dict(train_fnn.TrainFNNConfig, {"env": {"sensors": "ideal"}})
+    assert (config.env.scenario, config.env.sensors) == ("random", "ideal")
+    with pytest.raises(ValueError, match="env.scenario: train-fnn draws its fields from the seed ranges"):
+        from_dict(train_fnn.TrainFNNConfig, {"env": {"scenario": "paper"}})

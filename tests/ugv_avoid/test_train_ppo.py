@@ -58,3 +58,12 @@ def test_bad_config_exits_2_with_one_line(args, message, capsys, tmp_path):
     import re
 
     assert re.search(message, err), err
+
+
+def test_tensorboard_without_its_extra_is_a_one_line_usage_error(monkeypatch, capsys, tmp_path):
+    monkeypatch.setattr(train_ppo, "is_installed", lambda module: module != "tensorboard")
+    assert train_ppo.main(["--set", "tensorboard=true", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "tensorboard=true needs the tensorboard package: pip install 'ugv-avoid[tensorboard]'" in err
+    assert not any(tmp_path.iterdir())  # no run directory for a run that cannot start

@@ -87,6 +87,15 @@ def test_failing_extremitypathfinder_falls_back_to_the_visibility_graph(monkeypa
     assert plan.length_m == pytest.approx(expected.length_m, abs=1e-9)
 
 
+def test_extremitypathfinder_is_an_optional_extra(monkeypatch):
+    from ugv_common import optional
+
+    monkeypatch.setattr(optional, "is_installed", lambda module: module != "extremitypathfinder")
+    with pytest.raises(ImportError, match=r"search='extremitypathfinder' needs the extremitypathfinder package: "
+                                          r"pip install 'ugv-avoid\[extremity\]'"):
+        RoutePlanner(paper_layout(), search="extremitypathfinder")
+
+
 REPLAN_STARTS = [(0.5, 0.5), (1.0, 2.0), (2.0, 3.3), (3.0, 2.5)]  # the last one lies inside the margin
 
 

@@ -1,7 +1,10 @@
 """ugv-benchmark: every controller on the same held-out seeded scenarios, with the paper's figures (Figs. 7-10).
 
     ugv-benchmark [--controllers SPECS] [--scenarios SPECS] [--faults SPECS] [--episodes N] [--seed N]
-                  [--workers N] [--out DIR] [--full]
+                  [--workers N] [--out DIR] [--full] [--config PRESET|YAML] [--set KEY=VALUE ...]
+
+`--config` / `--set` give the env config every episode starts from (e.g. `--set sensors=ideal`); the
+scenario and the faults of each episode come from `--scenarios` and `--faults`.
 
 One episode is one (fault setting, scenario, seed, controller); the seed alone fixes the field (random
 scenarios) and every sensor-noise and fault draw, so an episode's result does not depend on which process

@@ -12,7 +12,7 @@ from ugv_avoid.benchmark.plan import (BASELINE_FAULTS, DEFAULT_EPISODES, DEFAULT
                                       PROG, Plan, parse_controllers, parse_faults, parse_scenarios)
 from ugv_avoid.benchmark.report import summary_markdown, write_outputs
 from ugv_avoid.benchmark.runner import EpisodeRunner, run_plan
-from ugv_avoid.cli import OneLineParser, UsageError, new_run_dir, run_cli
+from ugv_avoid.cli import OneLineParser, UsageError, add_config_arguments, load_env_settings, new_run_dir, run_cli
 from ugv_avoid.controllers import NAMES
 from ugv_gym.faults import fault_presets
 
@@ -44,6 +44,8 @@ def build_parser() -> OneLineParser:
                         help="output directory (created; existing files in it are replaced). Default: runs/benchmark-<timestamp>")
     parser.add_argument("--full", action="store_true",
                         help=f"the full benchmark: {FULL_RANDOM_FIELDS} random fields (replaces random:N, or adds it)")
+    add_config_arguments(parser, "the env config of every episode (scenario and faults come from --scenarios and "
+                                 "--faults)", "default", "sensors=ideal")
     return parser
 
 
@@ -57,12 +59,16 @@ def make_plan(args: argparse.Namespace) -> Plan:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")
     if args.seed + args.episodes > len(seeds.TEST):
         raise UsageError(f"--seed {args.seed} + --episodes {args.episodes} exceeds the {len(seeds.TEST):,} held-out seeds")
+    env = load_env_settings(args.config, args.overrides)
+    if env.faults != BASELINE_FAULTS and args.faults is None:
+        raise UsageError(f"the env config sets faults={env.faults!r}: give fault settings with --faults, which also runs "
+                         f"the '{BASELINE_FAULTS}' baseline and labels every result with its setting")
     controllers, skipped = parse_controllers(args.controllers)
     if not controllers:
         raise UsageError(f"no controller left to run ({'; '.join(f'{k}: {v}' for k, v in skipped.items())})")
-    scenarios = parse_scenarios(args.scenarios, args.full, args.episodes, args.seed)
+    scenarios = parse_scenarios(args.scenarios, args.full, args.episodes, args.seed, env.body)
     faults = parse_faults(args.faults)
-    return Plan(controllers, skipped, scenarios, faults, args.episodes, args.seed, args.workers)
+    return Plan(controllers, skipped, scenarios, faults, args.episodes, args.seed, args.workers, env)
 
 
 def _run(argv: list[str] | None) -> int:
@@ -73,7 +79,7 @@ def _run(argv: list[str] | None) -> int:
         raise UsageError(f"--out: {args.out} exists and is not a directory")
     for name, why in plan.skipped.items():
         print(f"{PROG}: skipping {name}: {why}", file=sys.stderr)
-    runner = EpisodeRunner()
+    runner = EpisodeRunner(plan.env)
     runner.check_controllers(plan)
     # Created only once every argument and model has been checked: a failed start leaves no empty run folder.
     out = Path(args.out) if args.out else new_run_dir("runs", "benchmark")

@@ -7,13 +7,14 @@ key by key), so a bad argument fails in one line naming it.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ugv_avoid import seeds
 from ugv_avoid.cli import UsageError
 from ugv_avoid.controllers import NAMES, SHIPPED, parse_spec
 from ugv_common.config import suggest
+from ugv_gym.env_config import EnvConfig
 from ugv_gym.faults import check_fault_spec, fault_presets, resolve_faults
 from ugv_gym.geometry import RobotBody
 from ugv_gym.scenarios import resolve_layout
@@ -68,6 +69,8 @@ class Task:
 
 @dataclass(frozen=True)
 class Plan:
+    """Everything a run does; `env` is the env config every episode starts from (--config / --set)."""
+
     controllers: tuple[str, ...]
     skipped: dict[str, str]
     scenarios: tuple[Scenario, ...]
@@ -75,6 +78,7 @@ class Plan:
     episodes: int
     seed: int
     workers: int
+    env: EnvConfig = field(default_factory=EnvConfig)
 
     def tasks(self) -> list[Task]:
         items = [(f, s, seed) for f in self.faults for s in self.scenarios for seed in s.seeds]

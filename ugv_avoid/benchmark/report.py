@@ -19,6 +19,7 @@ from ugv_avoid.benchmark.runner import CSV_COLUMNS, RESULT_COLUMNS, BenchmarkEpi
 from ugv_avoid.benchmark.traces import write_traces
 from ugv_avoid.evaluation import OUTCOMES, summarize, wilson_interval
 from ugv_avoid.io import write_bytes, write_json, write_text
+from ugv_common.config import to_dict
 from ugv_gym.layout import Layout
 
 # Random fields drawn in the trajectory figure: a grid of a few is enough to see how each controller moves.
@@ -213,6 +214,7 @@ def write_outputs(out: Path, plan: Plan, task_results: Sequence[TaskResult], com
         "scenarios": {s.label: s.source for s in plan.scenarios},
         "faults": [f.label for f in plan.faults],
         "episodes_per_fixed_scenario": plan.episodes,
+        "env": to_dict(plan.env),
         "seed_start": seeds.TEST.start + plan.seed,
         "result_columns": RESULT_COLUMNS,
         "groups": group_episodes(plan, episodes),

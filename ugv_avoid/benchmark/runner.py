@@ -15,6 +15,7 @@ from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task
 from ugv_avoid.cli import UsageError
 from ugv_avoid.controllers import make_controller
 from ugv_avoid.evaluation import EpisodeResult, run_episode
+from ugv_gym.env_config import EnvConfig
 from ugv_gym.layout import Layout
 from ugv_gym.planner import PlanningError, shortest_path_length
 
@@ -78,7 +79,8 @@ class EpisodeRunner:
     or (the expert) replans at `episode_start`.
     """
 
-    def __init__(self):
+    def __init__(self, env_config: EnvConfig | None = None):
+        self.env_config = env_config or EnvConfig()
         self._envs: dict[tuple[str, str | None], Any] = {}
         self._controllers: dict[tuple[str, str | None, str], Any] = {}
         self._shortest: dict[str, float] = {}
@@ -91,7 +93,7 @@ class EpisodeRunner:
             import ugv_gym  # noqa: F401  (registers UGVAvoid-v0)
 
             kwargs = {} if faults.spec is None else {"faults": faults.spec}
-            self._envs[key] = gym.make("UGVAvoid-v0", scenario=scenario.source, **kwargs)
+            self._envs[key] = gym.make("UGVAvoid-v0", config=self.env_config, scenario=scenario.source, **kwargs)
         return self._envs[key]
 
     def controller(self, spec: str, scenario: Scenario, faults: FaultSetting):
@@ -144,13 +146,13 @@ class EpisodeRunner:
 _WORKER_RUNNER: EpisodeRunner | None = None
 
 
-def _init_worker() -> None:
+def _init_worker(env_config: EnvConfig) -> None:
     global _WORKER_RUNNER
     import torch
 
     # One process per core already: torch's own threads would only compete for the same cores.
     torch.set_num_threads(1)
-    _WORKER_RUNNER = EpisodeRunner()
+    _WORKER_RUNNER = EpisodeRunner(env_config)
 
 
 def _run_task(task: Task) -> TaskResult:
@@ -173,7 +175,7 @@ def run_plan(plan: Plan, runner: EpisodeRunner, progress: bool = True) -> list[T
         else:
             # spawn, not fork: forking a process that has started torch's threads can deadlock.
             context = multiprocessing.get_context("spawn")
-            with context.Pool(workers, initializer=_init_worker) as pool:
+            with context.Pool(workers, initializer=_init_worker, initargs=(runner.env_config,)) as pool:
                 for result in pool.imap_unordered(_run_task, tasks):
                     results.append(result)
                     bar.update(len(result.episodes))

@@ -1,0 +1,7 @@
+# train-fnn preset "adam": the paper's FNN (or model: paper_per_rule) fitted to expert paths with Adam, a
+# validation split and early stopping; the best-validation parameters kept.
+model: paper
+dart_noise_deg: 0.0
+dagger_rounds: 0
+fit: {preset: adam}
+selection: imitation

@@ -1,0 +1,7 @@
+# train-fnn preset "paper": the paper's procedure on its 26-parameter FNN from Table 2: imitation of expert
+# paths by full-batch gradient descent (lr 0.001, stop at loss 0.001 or 3000 epochs), the final parameters kept.
+model: paper
+dart_noise_deg: 0.0
+dagger_rounds: 0
+fit: {preset: paper}
+selection: imitation
