@@ -1,7 +1,7 @@
 """The paper's plain fuzzy controller (section 3.2): Mamdani inference with centroid defuzzification.
 
 numpy only: importing this module does not import torch. Same rule base and membership functions as the
-FNN. The options separate the paper's ingredients (DESIGN.md 4.6):
+FNN. The options separate the paper's ingredients (docs/design.md 5.6):
 
 * ``and_operator``: ``"min"`` (classic Mamdani) or ``"product"`` (the FNN's Eq. 11).
 * ``defuzzifier``: ``"centroid"`` (the paper's section 3.2.3: clip each output triangle at its rule

@@ -1,6 +1,6 @@
 """Where fnn_torch's shipped files live: the rule table, Tables 2-3, the behaviour design and the fit presets.
 
-Every reading of the paper that is a choice (docs/design.md, "Reading the paper") is a named string option,
+Every reading of the paper that is a choice (docs/design.md 5) is a named string option,
 checked with ``ugv_common.config.check_choice``: a misspelt option fails with a suggestion, never ignored.
 """
 

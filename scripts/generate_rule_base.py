@@ -1,4 +1,4 @@
-"""Write the 160-rule table ``configs/fnn/rules_160.csv`` from the principle of DESIGN.md 4.4.
+"""Write the 160-rule table ``configs/fnn/rules_160.csv`` from the principle of docs/design.md 5.4.
 
 The paper has 160 rules but prints only 15 (Table 1). This principle reproduces all 15 exactly and fills
 in the other 145:
@@ -34,7 +34,7 @@ from fnn_torch.rules import (
 #: Direction of each sensor and centre of each bearing set, in the deflection scale [deg].
 SET_CENTRES_DEG = (-80.0, -40.0, 0.0, 40.0, 80.0)
 
-#: The paper's Table 1 (No., d1..d5, theta, TG) with its "LR" written as RF (DESIGN.md 4.3).
+#: The paper's Table 1 (No., d1..d5, theta, TG) with its "LR" written as RF (docs/design.md 5.3).
 TABLE_1 = (
     (1, "F", "N", "F", "F", "F", "L", "TL"),
     (2, "F", "N", "F", "F", "F", "LF", "TL"),

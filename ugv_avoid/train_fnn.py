@@ -13,7 +13,7 @@ a config change the preset's values key by key (e.g. `--set fit.epochs=500`):
 | `anchored` (default) | the behaviour-fusion FNN from its written design | expert paths with DART noise + DAgger rounds | Adam anchored to the design, structural parameters frozen | closed-loop success on validation fields |
 
 Why the default is better than the paper's recipe: expert paths hold almost no avoiding turns, so plain
-squared-error imitation learns "drive straight" (docs/design.md, "Reading the paper"); the behaviour design carries the avoidance,
+squared-error imitation learns "drive straight" (docs/design.md 5.11); the behaviour design carries the avoidance,
 the anchor keeps training from unlearning it, DAgger shows the expert's answer on the states the model
 itself reaches, and only closed-loop success (never imitation loss) decides which parameters are kept.
 

@@ -5,7 +5,7 @@
   and k = 5 samples, Python floats are several times faster than numpy calls on such tiny arrays.
 - `PaperFusion` applies them literally over the k samples of a control step. With n = 2 sensors, every
   sample's deviations from the pair's mean (Eq. 6) are equal in magnitude, so Eq. 7 gives both sensors the
-  same variance and Eq. 4 always weighs them 0.5 / 0.5 (DESIGN.md 4.7): the paper's estimator cannot adapt.
+  same variance and Eq. 4 always weighs them 0.5 / 0.5 (docs/design.md 5.7): the paper's estimator cannot adapt.
   It has no notion of an invalid reading either: timeouts and out-of-range values are averaged in.
 - `AdaptiveFusion` (the default) weighs each sensor by a variance taken from its own model as a function of
   the distance (per-sample noise over the number of samples kept, plus the per-episode systematic error

@@ -6,8 +6,10 @@ its TG is negative for a left turn, which is counter-clockwise. :func:`paper_deg
 :func:`ccw_rad_to_paper_deg` make that sign flip, and nothing else in the project does.
 
 The env's action is the deflection as a fraction of the env's `max_turn_deg`:
-:func:`action_to_deflection_deg` and :func:`deflection_to_action` are the only conversions between the two
-(controllers outside this package read the deflection the env applied from `info["deflection_deg"]`).
+:func:`action_to_deflection_deg` and :func:`deflection_to_action` are the only conversions between the two;
+code that needs the deflection an action produced reads `info["deflection_deg"]`. fnn_torch, which may not
+import the env, scales its controllers' actions by their own output range, and the two scales are checked
+against each other where a controller meets an env (docs/design.md 7).
 """
 
 from __future__ import annotations

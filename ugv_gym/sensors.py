@@ -3,7 +3,7 @@
 Five sensor groups look at -90, -45, 0, 45 and 90 degrees from the heading (the paper's sign: negative is
 left, so d1 is the left sensor). Each sits where a ray from the body centre in its direction leaves the body
 rectangle, so its reading is the gap between the body and the obstacle in that direction. Each group of the
-realistic suite holds one ultrasonic and one infrared sensor on that mount point (DESIGN.md section 5):
+realistic suite holds one ultrasonic and one infrared sensor on that mount point (docs/design.md 6):
 
 - `UltrasonicSensor` (HC-SR04 class): a cone of rays (3 over 15 deg), the nearest echo that returns wins; an
   echo is lost on a ray meeting the surface beyond `max_incidence_deg` (pymunk's hit normal gives the
@@ -133,7 +133,7 @@ def _check_probability(key: str, value: float) -> None:
 
 @dataclass(frozen=True)
 class UltrasonicConfig:
-    """HC-SR04-class ultrasonic ranger (DESIGN.md section 5; HC-SR04 datasheet: 2-400 cm, 15 deg, 3 mm).
+    """HC-SR04-class ultrasonic ranger (docs/design.md 6; HC-SR04 datasheet: 2-400 cm, 15 deg, 3 mm).
 
     Attributes:
         min_range_cm: blind zone: nearer echoes are masked by the transducer's ringing and read as a timeout [cm].

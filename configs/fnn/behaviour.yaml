@@ -1,7 +1,7 @@
 # The behaviour-fusion FNN: its written design, which is also its initial parameters (fnn_torch.behaviour).
 #
 # Why it exists: the paper's 160 rules average "turn away" with "turn toward the goal", so an obstacle
-# ahead and a goal behind it cancel to "straight on" (DESIGN.md 7). This design keeps the paper's inputs,
+# ahead and a goal behind it cancel to "straight on" (docs/design.md 5.11). This design keeps the paper's inputs,
 # fuzzy sets and zero-order TSK rules but fuses three behaviours by priority instead of averaging them:
 #   1. goal: turn toward the goal, but only into sectors seen free (a 40 deg turn needs the front-side
 #      reading far and the side not near; an 80 deg turn also needs the side far); otherwise go straight
