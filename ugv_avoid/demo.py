@@ -12,7 +12,6 @@ torch-free ugv_gym, whose `__main__` only calls it.
 from __future__ import annotations
 
 import os
-import sys
 from pathlib import Path
 
 from ugv_avoid.cli import OneLineParser, UsageError, add_config_arguments, load_env_settings, run_cli
@@ -91,7 +90,3 @@ def _run(argv: list[str] | None) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of `python -m ugv_gym`; returns the exit status (2 for bad arguments, one line)."""
     return run_cli(PROG, lambda: _run(argv))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -21,14 +21,8 @@ from fnn_torch.export.model_info import FORMAT, check_model, describe, has_memor
 from fnn_torch.export.tracing import BOOLEAN_OPS, INPUT_NAMES, trace_behaviour
 from fnn_torch.fnn import FuzzyNeuralNetwork
 from fnn_torch.membership import BEARING_DOMAIN_DEG, DISTANCE_DOMAIN, DISTANCE_UNITS
-from fnn_torch.parameters import (
-    BEARING_CENTRE_NAMES,
-    BEARING_WIDTH_NAME,
-    DISTANCE_WIDTH_NAMES,
-    FAR_CENTRE_NAMES,
-    NEAR_CENTRE_NAMES,
-    OUTPUT_NAMES,
-)
+from fnn_torch.parameters import (BEARING_CENTRE_NAMES, BEARING_WIDTH_NAME, DISTANCE_WIDTH_NAMES, FAR_CENTRE_NAMES,
+                                  NEAR_CENTRE_NAMES, OUTPUT_NAMES)
 from fnn_torch.policy import MAX_DEFLECTION_DEG
 from fnn_torch.rules import NUM_DISTANCE_COMBINATIONS
 

@@ -16,14 +16,8 @@ from fnn_torch.export.model_info import (FORMAT, INPUT_DESCRIPTIONS, MEMORY_INPU
 from fnn_torch.export.tracing import INPUT_NAMES, trace_behaviour
 from fnn_torch.fnn import FuzzyNeuralNetwork
 from fnn_torch.membership import BEARING_DOMAIN_DEG, DISTANCE_DOMAIN, DISTANCE_UNITS
-from fnn_torch.parameters import (
-    BEARING_CENTRE_NAMES,
-    BEARING_WIDTH_NAME,
-    DISTANCE_WIDTH_NAMES,
-    FAR_CENTRE_NAMES,
-    NEAR_CENTRE_NAMES,
-    OUTPUT_NAMES,
-)
+from fnn_torch.parameters import (BEARING_CENTRE_NAMES, BEARING_WIDTH_NAME, DISTANCE_WIDTH_NAMES, FAR_CENTRE_NAMES,
+                                  NEAR_CENTRE_NAMES, OUTPUT_NAMES)
 from ugv_common.optional import require
 
 #: ONNX operator set of the exported graphs (onnxruntime >= 1.12 runs it).

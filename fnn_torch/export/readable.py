@@ -9,14 +9,8 @@ import yaml
 from fnn_torch.export.model_info import (FORMAT, INPUT_DESCRIPTIONS, MEMORY_INPUT, OUTPUT_DESCRIPTION, check_model,
                                          has_memory, model_fingerprint)
 from fnn_torch.fnn import FuzzyNeuralNetwork
-from fnn_torch.parameters import (
-    BEARING_CENTRE_NAMES,
-    BEARING_WIDTH_NAME,
-    DISTANCE_WIDTH_NAMES,
-    FAR_CENTRE_NAMES,
-    NEAR_CENTRE_NAMES,
-    OUTPUT_NAMES,
-)
+from fnn_torch.parameters import (BEARING_CENTRE_NAMES, BEARING_WIDTH_NAME, DISTANCE_WIDTH_NAMES, FAR_CENTRE_NAMES,
+                                  NEAR_CENTRE_NAMES, OUTPUT_NAMES)
 from fnn_torch.rules import BEARING_LABELS, DEFLECTION_LABELS, DISTANCE_NAMES
 
 
