@@ -32,7 +32,7 @@ TRAINED_ROWS = [
     ("per-rule FNN (160 singletons), Adam, plain imitation", ["preset=adam", "model=paper_per_rule"]),
     ("per-rule FNN (160 singletons), plain imitation + 2 DAgger rounds", ["preset=dagger"]),
     ("behaviour FNN, plain MSE imitation + 3 DAgger rounds (no anchor, last round kept)",
-     ["preset=anchored", "anchor_weight=0", "selection=imitation", "dart_noise_deg=0"]),
+     ["preset=anchored", "fit.anchor_weight=0", "selection=imitation", "dart_noise_deg=0"]),
     ("behaviour FNN, anchored imitation + DART + 3 DAgger rounds, closed-loop selection (train-fnn default)", ["preset=anchored"]),
 ]
 
