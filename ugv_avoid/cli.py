@@ -93,8 +93,9 @@ def with_overrides(cls: type[T], data: Mapping[str, Any], overrides: Sequence[st
     except ConfigError as error:
         raise ConfigError(f"{source}: {error}") from None
     for count, text in enumerate(overrides, start=1):
+        patched = apply_overrides(data, overrides[:count])  # a malformed --set names itself
         try:
-            from_dict(cls, apply_overrides(data, overrides[:count]))
+            from_dict(cls, patched)
         except ConfigError as error:
             raise ConfigError(f"--set {text}: {error}") from None
     raise combined
@@ -112,7 +113,7 @@ def load_env_settings(spec: str | Path | None, overrides: Sequence[str] = ()):
     from ugv_gym.env_config import EnvConfig, load_env_config
 
     base = load_env_config(spec)
-    return with_overrides(EnvConfig, to_dict(base), overrides, f"--config {spec}")
+    return with_overrides(EnvConfig, to_dict(base), overrides, f"--config {spec}" if spec is not None else "the defaults")
 
 
 def new_run_dir(base: str | Path, prefix: str) -> Path:

@@ -56,3 +56,8 @@ def test_config_takes_a_shipped_name_or_a_path():
     assert env.goal_mode == "heading" and env.sensors == "ideal"
     with pytest.raises(ConfigError, match=r"^--set sensors=perfect: sensors: unknown value 'perfect'"):
         load_env_settings("default", ["sensors=perfect"])
+
+
+def test_a_malformed_set_is_named_once(tmp_path):
+    with pytest.raises(ConfigError, match=r"^--set 'seed': expected key=value$"):
+        load_env_settings("default", ["seed"])
