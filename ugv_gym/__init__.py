@@ -1,6 +1,7 @@
 """ugv_gym: a Gymnasium environment of the paper's UGV, with pymunk physics and ray casts.
 
 `import ugv_gym` registers `UGVAvoid-v0`; `gym.make("ugv_gym:UGVAvoid-v0")` works without the import.
+`python -m ugv_gym --controller fnn` shows a controller driving the paper field (`--record` writes a video).
 """
 
 from gymnasium.envs.registration import register, registry
