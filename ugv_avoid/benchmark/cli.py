@@ -95,7 +95,3 @@ def _run(argv: list[str] | None) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Console entry point `ugv-benchmark`; returns the exit status (2 for bad arguments)."""
     return run_cli(PROG, lambda: _run(argv))
-
-
-if __name__ == "__main__":
-    sys.exit(main())
