@@ -5,7 +5,7 @@ strengths (Eq. 11, product AND, 160 rules), 4 normalisation (Eq. 12), 5 weighted
 singletons (Eq. 13). The trainable numbers are the paper's 26, each its own scalar ``nn.Parameter``
 named as in Tables 2-3 (``c11`` .. ``c65``, ``sigma1`` .. ``sigma6``, ``w1`` .. ``w5``); the output
 singleton of a rule is the ``w`` of its consequent label, so the five are shared by all rules with the
-same label (DESIGN.md 4.5).
+same label (docs/design.md 5.5).
 
 ``consequents="per_rule"`` replaces ``w1`` .. ``w5`` by one (160,) parameter ``rule_outputs``, a singleton
 per rule in rule-base order, initialised from the ``w`` of each rule's label (181 trainable numbers).
@@ -46,7 +46,7 @@ from fnn_torch.parameters import (
 )
 from fnn_torch.policy import MAX_DEFLECTION_DEG, DeflectionPolicy, as_observation_batch
 from fnn_torch.rules import BEARING_LABELS, DEFLECTION_LABELS, NUM_DISTANCE_COMBINATIONS, RuleBase
-from fnn_torch.settings import check_choice, reject_unknown_keys
+from ugv_common.config import check_choice, check_keys
 
 CONSEQUENT_MODES = ("shared", "per_rule")
 #: The 21 membership parameters, common to both consequent modes, in table order.
@@ -353,7 +353,7 @@ class FuzzyNeuralNetwork(nn.Module, DeflectionPolicy):
                 f"is {rule_base.fingerprint[:12]}; pass rule_base= the table the model was trained with"
             )
         options = checkpoint["options"]
-        reject_unknown_keys(f"{path} options", options, _OPTION_KEYS)
+        check_keys(f"{path} options", options, _OPTION_KEYS)
         state = checkpoint["state_dict"]
         some_tensor = next(iter(state.values()))
         model = cls(rule_base=rule_base, dtype=some_tensor.dtype, **options)

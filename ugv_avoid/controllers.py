@@ -16,7 +16,8 @@ from pathlib import Path
 
 import torch
 
-from ugv_common.config import suggest
+from ugv_common.config import unknown
+from ugv_avoid.evaluation import check_action_scale
 from ugv_common.resources import model_path
 
 MODELS_DIR = model_path()
@@ -33,7 +34,7 @@ def parse_spec(spec: str) -> tuple[str, Path | None]:
     """Split `name[:PATH]`, raising ValueError for an unknown name or a path where none is taken."""
     name, sep, path = spec.partition(":")
     if name not in NAMES:
-        raise ValueError(f"unknown controller {name!r}{suggest(name, NAMES)}; choose from {list(NAMES)}")
+        raise ValueError(unknown("controller", name, NAMES))
     if sep and name not in WITH_PATH:
         raise ValueError(f"controller {name!r} takes no path (only {list(WITH_PATH)} do)")
     if sep and not path:
@@ -63,8 +64,16 @@ def make_controller(spec: str, env):
     """Build the controller `spec` (see the module table) for `env`.
 
     Raises:
-        ValueError: unknown name, or a missing / corrupt model file (naming it, and the command that makes it).
+        ValueError: unknown name, a missing / corrupt model file (naming it, and the command that makes it), or
+            a controller scaled for another `max_turn_deg` than `env`'s.
     """
+    controller = _build(spec, env)
+    if env is not None:
+        check_action_scale(controller, env.unwrapped.config.max_turn_deg, spec)
+    return controller
+
+
+def _build(spec: str, env):
     name, path = parse_spec(spec)
     if name == "fuzzy":
         from fnn_torch import FuzzyController

@@ -50,7 +50,7 @@ from ugv_gym.batch_geometry import (ObstacleArrays, SceneBatch, body_arrays, bod
 from ugv_gym.env_config import EnvConfig, load_env_config
 from ugv_gym.geodesic import GeodesicField
 from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached
-from ugv_gym.kinematics import wrap_angle_deg
+from ugv_gym.kinematics import action_to_deflection_deg, paper_deg_to_ccw_rad, wrap_angle_deg
 from ugv_gym.layout import Layout
 from ugv_gym.observation import build_observations, observation_space
 from ugv_gym.scenarios import random_layout, resolve_layout
@@ -331,7 +331,7 @@ class UGVAvoidVectorEnv(VectorEnv):
         and update their episode counters; returns collided, reached, reward terms, deflection [deg] and
         sub-steps, per robot."""
         cfg = self.config
-        deflection_deg = np.where(moved, fractions[:, 0] * cfg.max_turn_deg, 0.0)
+        deflection_deg = np.where(moved, action_to_deflection_deg(fractions[:, 0], cfg.max_turn_deg), 0.0)
         if cfg.step_length_action:
             shortest, longest = cfg.step_length_range_m
             step_length_m = shortest + (fractions[:, 1] + 1.0) / 2.0 * (longest - shortest)
@@ -342,7 +342,7 @@ class UGVAvoidVectorEnv(VectorEnv):
         poses = self.poses[index]
         collided, elapsed, distance, substeps = (np.empty(count, dtype=bool), np.empty(count), np.empty(count),
                                                  np.empty(count, dtype=np.int64))
-        turn_then_advance(index, poses, -np.radians(deflection_deg), step_length_m, math.radians(cfg.turn_rate_deg_s),
+        turn_then_advance(index, poses, paper_deg_to_ccw_rad(deflection_deg), step_length_m, math.radians(cfg.turn_rate_deg_s),
                           float(cfg.speed_m_s), float(cfg.max_substep_displacement_m), cfg.on_collision == "continue",
                           self.clearance_m[index], self.body_vertices, self.body_normals, self.body_radius,
                           *self.scenes.arrays, collided, elapsed, distance, substeps)
