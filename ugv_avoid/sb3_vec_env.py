@@ -13,7 +13,7 @@ of training fields as `ugv_avoid.ppo.TrainingSeeds` gives env i of n.
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -21,6 +21,7 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from ugv_avoid.ppo import DISTANCE_SCALE_M, training_seed
+from ugv_gym.env_config import EnvConfig
 from ugv_gym.vector_env import UGVAvoidVectorEnv
 
 INFO_KEYS = ("reached_goal", "collision", "distance_to_goal_m")
@@ -108,9 +109,14 @@ class SB3VecEnv(VecEnv):
         raise NotImplementedError("the vector env does not render; render one robot with gym.make('UGVAvoid-v0', render_mode=...)")
 
 
-def training_vec_env(env_overrides: dict[str, Any], observation: str, count: int, seed_offset: int = 0) -> SB3VecEnv:
-    """The vector env `train-ppo` trains on: `count` robots on the training fields' disjoint schedules."""
-    env = UGVAvoidVectorEnv(count, autoreset_mode=AutoresetMode.SAME_STEP,
-                            seed_schedule=lambda robot, resets: training_seed(robot, count, seed_offset, resets),
-                            **env_overrides)
-    return SB3VecEnv(env, extended_observation=observation == "extended")
+def training_vec_env(env: EnvConfig | Mapping[str, Any], observation: str, count: int, seed_offset: int = 0) -> SB3VecEnv:
+    """The vector env `train-ppo` trains on: `count` robots on the training fields' disjoint schedules.
+
+    Args:
+        env: the env config, or a mapping of `EnvConfig` settings.
+    """
+    settings = {"config": env} if isinstance(env, EnvConfig) else dict(env)
+    vector = UGVAvoidVectorEnv(count, autoreset_mode=AutoresetMode.SAME_STEP,
+                               seed_schedule=lambda robot, resets: training_seed(robot, count, seed_offset, resets),
+                               **settings)
+    return SB3VecEnv(vector, extended_observation=observation == "extended")

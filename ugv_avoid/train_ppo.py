@@ -255,7 +255,7 @@ def build_vec_env(config: PPOTrainConfig, seed_offset: int):
     if config.vec_env == "vector":
         from ugv_avoid.sb3_vec_env import training_vec_env
 
-        return VecMonitor(training_vec_env(config.env_overrides, config.observation, config.n_envs, seed_offset))
+        return VecMonitor(training_vec_env(config.env, config.observation, config.n_envs, seed_offset))
 
     def factory(index: int):
         return lambda: Monitor(make_env(config.env, config.observation, index, config.n_envs, seed_offset))
