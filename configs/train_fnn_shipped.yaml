@@ -4,7 +4,6 @@
 # train-fnn --config configs/train_fnn_shipped.yaml
 preset: sensed
 seed: 0
-env: {}
 train_fields: 80
 include_paper_field: false
 dagger_rounds: 5

@@ -43,6 +43,8 @@ RECIPE_ROWS = [
     ("paper FNN (26), Adam, plain imitation of the true-map expert", ["preset=adam"]),
     ("per-rule FNN (160 singletons), Adam, plain imitation of the true-map expert", ["preset=adam", "model=paper_per_rule"]),
     ("per-rule FNN (160 singletons), imitation + 2 DAgger rounds on the true-map expert", ["preset=dagger"]),
+    ("behaviour design, plain MSE imitation + 3 DAgger rounds on the true-map expert (no anchor, last round kept)",
+     ["preset=anchored", "fit.anchor_weight=0", "selection=imitation", "dart_noise_deg=0"]),
     ("behaviour design, anchored imitation + DART + 3 DAgger rounds on the true-map expert, closed-loop selection",
      ["preset=anchored"]),
 ]

@@ -6,12 +6,15 @@ A controller is anything with the stable-baselines3 call
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import asdict, dataclass, field
-from typing import Any, Iterable, Protocol
+from typing import Any, Callable, Iterable, Mapping, Protocol
 
 import numpy as np
+
+from ugv_gym.env_config import EnvConfig
 
 OUTCOMES = ("success", "collision", "timeout")
 
@@ -63,8 +66,26 @@ class EpisodeResult:
         return row
 
 
+def check_action_scale(controller, max_turn_deg: float, name: str = "") -> None:
+    """Refuse a controller whose actions are scaled for another `max_turn_deg` than the env's.
+
+    The env reads action a as the deflection a x `max_turn_deg`; a controller built for another scale would have
+    every command silently scaled (an FNN made for 80 deg in a 60 deg env turns 0.75 times as far).
+
+    Raises:
+        ValueError: the two differ, naming both.
+    """
+    own = getattr(controller, "max_turn_deg", None)
+    if own is not None and float(own) != float(max_turn_deg):
+        label = f"controller {name!r}" if name else type(controller).__name__
+        raise ValueError(f"{label} scales its actions for max_turn_deg={float(own):g} deg, but the env has "
+                         f"max_turn_deg={float(max_turn_deg):g} deg (every command would be scaled by "
+                         f"{float(max_turn_deg) / float(own):.3g}); run it in an env with max_turn_deg={float(own):g}")
+
+
 def run_episode(env, controller: Controller, seed: int | None = None, options: dict | None = None,
-                name: str = "", record_trace: bool = False, heading_change_threshold_deg: float = 10.0) -> EpisodeResult:
+                name: str = "", record_trace: bool = False, heading_change_threshold_deg: float = 10.0,
+                after_step: Callable[[], None] | None = None) -> EpisodeResult:
     """Run one episode of `controller` on `env` and measure it.
 
     Args:
@@ -75,9 +96,12 @@ def run_episode(env, controller: Controller, seed: int | None = None, options: d
         name: controller label stored in the result.
         record_trace: keep per-step pose, sensed distances, actions and clearance.
         heading_change_threshold_deg: |TG| above which a step counts as a heading change.
+        after_step: called after the reset and after every step (e.g. to keep a rendered frame).
     """
+    check_action_scale(controller, env.unwrapped.config.max_turn_deg, name)
     obs, info = env.reset(seed=seed, options=options)
-    max_turn = env.unwrapped.config.max_turn_deg
+    if after_step is not None:
+        after_step()
     poses, sensed, actions, clearances = [info["pose"]], [obs[:5].copy()], [], [info["clearance_m"]]
     latencies_ns = []
     state, episode_start = None, True
@@ -89,14 +113,31 @@ def run_episode(env, controller: Controller, seed: int | None = None, options: d
         latencies_ns.append(time.perf_counter_ns() - start)
         episode_start = False
         obs, reward, terminated, truncated, info = env.step(action)
+        if after_step is not None:
+            after_step()
         total_reward += float(reward)
-        actions.append(float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0)) * max_turn)
+        actions.append(info["deflection_deg"])
         poses.append(info["pose"])
         sensed.append(obs[:5].copy())
         clearances.append(info["clearance_m"])
-    if info["reached_goal"]:
+    return episode_result(name, info["scenario"], seed, poses, sensed, actions, clearances, latencies_ns, total_reward,
+                          info, record_trace, heading_change_threshold_deg)
+
+
+def episode_result(name: str, scenario: str, seed: int | None, poses: list, sensed: list, actions: list, clearances: list,
+                   latencies_ns: list, total_reward: float, last_info: dict, record_trace: bool,
+                   heading_change_threshold_deg: float) -> EpisodeResult:
+    """The metrics of one finished episode from its per-step records (the one definition `run_episode` and the
+    vector env's `ugv_avoid.batch_evaluation.run_batch` share).
+
+    Args:
+        poses, sensed, clearances: per observation (n + 1): pose [x m, y m, heading deg], the observation's
+            distances [cm], clearance [m]; actions: per step (n): TG [deg]; latencies_ns: per `predict` call.
+        last_info: the last step's info (`reached_goal`, `collision`, `contacts`, `time_s`, `path_length_m`).
+    """
+    if last_info["reached_goal"]:
         outcome = "success"
-    elif info["collision"] or info["contacts"]:
+    elif last_info["collision"] or last_info["contacts"]:
         outcome = "collision"
     else:
         outcome = "timeout"
@@ -107,12 +148,12 @@ def run_episode(env, controller: Controller, seed: int | None = None, options: d
         trace = {"pose": np.array(poses), "sensed": sensed_arr, "action": actions_arr, "clearance": np.array(clearances)}
     return EpisodeResult(
         controller=name,
-        scenario=info["scenario"],
+        scenario=scenario,
         seed=seed,
         outcome=outcome,
         steps=len(actions),
-        time_s=float(info["time_s"]),
-        path_length_m=float(info["path_length_m"]),
+        time_s=float(last_info["time_s"]),
+        path_length_m=float(last_info["path_length_m"]),
         min_clearance_m=float(min(clearances)),
         # The observation seen before each decision (the paper measures before every advance).
         fraction_sensed_above_10cm=float(np.mean(sensed_arr[:-1].min(axis=1) > 10.0)) if len(actions) else 1.0,
@@ -124,13 +165,21 @@ def run_episode(env, controller: Controller, seed: int | None = None, options: d
     )
 
 
-def make_env(env_overrides: dict[str, Any] | None = None):
-    """`gym.make("UGVAvoid-v0", **env_overrides)` (registering the env first, e.g. in a worker process)."""
+def make_env(env: EnvConfig | Mapping[str, Any] | None = None, **overrides: Any):
+    """UGVAvoid-v0 for `env` (registering it first, e.g. in a worker process).
+
+    Args:
+        env: an `EnvConfig`, used as it is (a training config parses its env once), or a mapping of EnvConfig
+            fields (None: the defaults).
+        overrides: EnvConfig fields replacing `env`'s (e.g. ``scenario="random"``).
+    """
     import gymnasium as gym
 
     import ugv_gym  # noqa: F401  (registers the env)
 
-    return gym.make("UGVAvoid-v0", **(env_overrides or {}))
+    if isinstance(env, EnvConfig):
+        return gym.make("UGVAvoid-v0", config=dataclasses.replace(env, **overrides) if overrides else env)
+    return gym.make("UGVAvoid-v0", **{**(env or {}), **overrides})
 
 
 def run_episodes(env, controller: Controller, field_seeds: Iterable[int], name: str = "") -> list[EpisodeResult]:
@@ -139,15 +188,15 @@ def run_episodes(env, controller: Controller, field_seeds: Iterable[int], name: 
 
 
 def observation_of(controller: Any) -> str:
-    """The env observation a controller reads: its `observation` attribute ("memory" for a model trained on
-    the obstacle memory), else "standard"."""
-    return getattr(controller, "observation", "standard")
+    """The env observation a controller reads: "memory" for one trained on the obstacle memory (its
+    `observation` attribute says so), else "standard"."""
+    return "memory" if getattr(controller, "observation", "standard") == "memory" else "standard"
 
 
-def closed_loop(controller: Controller, field_seeds: Iterable[int], env_overrides: dict[str, Any]) -> dict[str, float]:
-    """Success / collision / timeout rates of `controller` on the given fields (a fresh env, closed after),
+def closed_loop(controller: Controller, field_seeds: Iterable[int], env: EnvConfig | Mapping[str, Any]) -> dict[str, float]:
+    """Success / collision / timeout rates of `controller` on the given fields (a fresh env of `env`, closed after),
     with the observation the controller reads (`observation_of`)."""
-    env = make_env({**env_overrides, "observation": observation_of(controller)})
+    env = make_env(env, observation=observation_of(controller))
     try:
         return summarize(run_episodes(env, controller, field_seeds))
     finally:

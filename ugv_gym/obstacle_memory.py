@@ -86,7 +86,6 @@ class ObstacleMemory:
         self.steps = np.zeros(count, dtype=np.int64)
         self.odometry = Odometry(count)
         self._half_width = math.radians(self.config.sector_half_width_deg)
-        self._rows = np.arange(count)[:, None]
         # The beams' directions are evenly spaced (-90 .. 90 deg in the paper's sign, 45 deg apart).
         angles = self.beams.angles_rad
         self._first_angle, self._spacing = float(angles[0]), float((angles[-1] - angles[0]) / (len(angles) - 1))
@@ -103,50 +102,57 @@ class ObstacleMemory:
         self.odometry.reset(rows, start_xy, compass_rad)
 
     def observe(self, distance_cm: np.ndarray, no_reading: np.ndarray | None, compass_rad: np.ndarray,
-                advanced_m: np.ndarray) -> np.ndarray:
-        """One control step of every robot: move the odometry, store the new hits, read the sectors.
+                advanced_m: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """One control step of the robots `rows` (indices; None: all): move the odometry, store the new hits,
+        read the sectors.
 
         Args:
-            distance_cm: (n, 5) fused distances d1..d5 [cm] before the observation's clip.
-            no_reading: (n, 5) the fusion's no-reading flags, or None (ideal sensors).
-            compass_rad: (n,) the compass heading after the step [rad].
-            advanced_m: (n,) commanded advance of the step just taken [m] (0 right after a reset).
+            distance_cm: (m, 5) fused distances d1..d5 [cm] before the observation's clip.
+            no_reading: (m, 5) the fusion's no-reading flags, or None (ideal sensors).
+            compass_rad: (m,) the compass heading after the step [rad].
+            advanced_m: (m,) commanded advance of the step just taken [m] (0 right after a reset).
+            rows: (m,) which robots these are.
 
         Returns:
-            (n, 5) the nearest obstacle per sector [cm]: the smaller of the reading and the memory.
+            (m, 5) the nearest obstacle per sector [cm]: the smaller of the reading and the memory.
         """
+        rows = np.arange(self.count) if rows is None else np.asarray(rows)
         distance_cm = np.asarray(distance_cm, dtype=float)
-        moved = np.asarray(advanced_m, dtype=float) > 0
-        self.steps += moved
-        self.odometry.advance(np.asarray(advanced_m, dtype=float), np.where(moved, compass_rad, self.odometry.poses[:, 2]))
-        poses = self.odometry.poses
+        advanced_m = np.asarray(advanced_m, dtype=float)
+        moved = advanced_m > 0
+        steps = self.steps[rows] = self.steps[rows] + moved
+        self.odometry.advance(advanced_m, np.where(moved, compass_rad, self.odometry.poses[rows, 2]), rows)
         hits = hit_mask(distance_cm, no_reading, self.config.max_range_cm)
         # Ring buffer: each step writes its five beams' slots, so a slot is overwritten after max_age_steps.
-        slots = (self.steps[:, None] % self.config.max_age_steps) * self._slots.shape[1] + self._slots
-        self.points[self._rows, slots] = to_world(self.beams.body_points(np.minimum(distance_cm, 1e6)), poses)
-        self.stamps[self._rows, slots] = np.where(hits, self.steps[:, None], _NEVER)
-        return np.minimum(distance_cm, self.sector_distances_cm())
+        slots = (steps[:, None] % self.config.max_age_steps) * self._slots.shape[1] + self._slots
+        column = rows[:, None]
+        self.points[column, slots] = to_world(self.beams.body_points(np.minimum(distance_cm, 1e6)), self.odometry.poses[rows])
+        self.stamps[column, slots] = np.where(hits, steps[:, None], _NEVER)
+        return np.minimum(distance_cm, self.sector_distances_cm(rows))
 
-    def sector_distances_cm(self) -> np.ndarray:
-        """(n, 5) the nearest remembered hit per sector, from each sensor's mount [cm] (inf: none).
+    def sector_distances_cm(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """(m, 5) the nearest remembered hit per sector of the robots `rows` (None: all), from each sensor's
+        mount [cm] (inf: none).
 
         Written for few numpy calls (a control step runs it once): the sensors' directions are 45 deg apart,
         so a point's sector is its bearing rounded to the nearest sensor direction.
         """
+        rows = np.arange(self.count) if rows is None else np.asarray(rows)
         config = self.config
-        poses = self.odometry.poses
+        poses = self.odometry.poses[rows]
+        points, stamps = self.points[rows], self.stamps[rows]
         cos, sin = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
-        dx, dy = self.points[..., 0] - poses[:, 0:1], self.points[..., 1] - poses[:, 1:2]
+        dx, dy = points[..., 0] - poses[:, 0:1], points[..., 1] - poses[:, 1:2]
         along, across = dx * cos + dy * sin, dy * cos - dx * sin  # body frame: x forward, y left
         bearing = np.arctan2(across, along)  # counter-clockwise from the heading
         first, spacing = self._first_angle, self._spacing
         sector = np.rint((bearing - first) / spacing).astype(np.int64)
-        usable = (self.steps[:, None] - self.stamps <= config.max_age_steps - 1) & (sector >= 0) & (sector < len(self._mount_x))
+        usable = (self.steps[rows, None] - stamps <= config.max_age_steps - 1) & (sector >= 0) & (sector < len(self._mount_x))
         usable &= along * along + across * across <= config.max_distance_m**2
         sector = np.clip(sector, 0, len(self._mount_x) - 1)
         usable &= np.abs(bearing - self.beams.angles_rad[sector]) <= self._half_width
         distance = np.hypot(along - self._mount_x[sector], across - self._mount_y[sector]) * 100.0
-        nearest = np.full((len(poses), len(self._mount_x)), np.inf)
-        rows = np.broadcast_to(self._rows, sector.shape)
-        np.minimum.at(nearest, (rows[usable], sector[usable]), distance[usable])
+        nearest = np.full((len(rows), len(self._mount_x)), np.inf)
+        local = np.broadcast_to(np.arange(len(rows))[:, None], sector.shape)
+        np.minimum.at(nearest, (local[usable], sector[usable]), distance[usable])
         return nearest

@@ -40,7 +40,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from ugv_common.config import check_choice, check_positive
 from ugv_gym.hits import Odometry
-from ugv_gym.kinematics import Pose, relative_bearing_deg
+from ugv_gym.kinematics import Pose, paper_deg_to_ccw_rad, relative_bearing_deg
 from ugv_gym.sensed_map import SensedMap
 
 POSE_SOURCES = ("true", "odometry")
@@ -280,7 +280,7 @@ class SensedExpertController:
     def _clear(self, pose: Pose, candidates_deg: np.ndarray, points: np.ndarray, margin: float) -> np.ndarray:
         """(c,) whether each TG's turn, advance and one step beyond keep the grown body off every point
         and inside the field."""
-        turns = -np.radians(candidates_deg)  # TG < 0 turns left, i.e. counter-clockwise
+        turns = paper_deg_to_ccw_rad(candidates_deg)
         samples = max(2, math.ceil(self.max_turn_deg / _TURN_SAMPLE_DEG) + 1)
         fractions = np.linspace(0.0, 1.0, samples)
         headings = pose.heading + turns[:, None] * fractions[None, :]  # (c, s) during the turn

@@ -41,8 +41,9 @@ from typing import Any, TextIO
 import gymnasium as gym
 import numpy as np
 
-from ugv_common.config import suggest, to_dict
+from ugv_common.config import check_choice, suggest, to_dict
 from ugv_gym.sensors import SensorConfig
+from ugv_gym.validity import Windows, valid_readings
 
 LOG_FORMAT = "ugv-avoid sensor log v1"
 GROUPS = ("d1", "d2", "d3", "d4", "d5")
@@ -120,10 +121,6 @@ class SensorLog:
     @property
     def has_validity(self) -> bool:
         return VALID_COLUMNS[0] in self.columns
-
-    @property
-    def has_commands(self) -> bool:
-        return "tg_deg" in self.columns
 
 
 # ------------------------------------------------------------------------------------------ reading
@@ -212,8 +209,7 @@ def read_sensor_log(path: str | os.PathLike, on_malformed: str = "reject") -> Se
         SensorLogError: the file cannot be read, its header is wrong, it has no usable row, or (reject) a
             row is malformed; the message is one line naming the file and, for a row, its line number.
     """
-    if on_malformed not in ON_MALFORMED:
-        raise ValueError(f"on_malformed must be one of {ON_MALFORMED}, got {on_malformed!r}")
+    check_choice("on_malformed", on_malformed, ON_MALFORMED)
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -286,22 +282,23 @@ def _group_steps(rows: list[tuple[int, dict[str, Any]]], has_step: bool) -> list
     return steps
 
 
-def derive_validity(readings_cm: list[list[list[float]]], sensors: SensorConfig) -> list[list[list[bool]]]:
+def derive_validity(readings_cm: np.ndarray, sensors: SensorConfig) -> np.ndarray:
     """The validity flags of readings by the sensor models' windows, for logs without validity columns.
 
-    The simulated drivers' rules (`ugv_gym.sensors`): an ultrasonic reading is valid in
+    The simulated drivers' rule (`ugv_gym.validity`): an ultrasonic reading is valid in
     `[min_range_cm, max_range_cm)` (a timeout reads `max_range_cm`), an infrared one in
     `[min_range_cm, max_range_cm]`; a sample not delivered (NaN, negative) never is. Equal to the simulator's
     flags without faults; a stuck ultrasonic repeating its timeout is flagged valid by the fault injector,
     which only recorded validity columns reproduce.
 
     Args:
-        readings_cm: groups x 2 sensors (ultrasonic, infrared) x k [cm].
+        readings_cm: (groups, 2 sensors (ultrasonic, infrared), k) [cm].
         sensors: the sensor models (their windows).
+
+    Returns:
+        The flags, the same shape (bool).
     """
-    us_low, us_high = sensors.ultrasonic.min_range_cm, sensors.ultrasonic.max_range_cm
-    ir_low, ir_high = sensors.infrared.min_range_cm, sensors.infrared.max_range_cm
-    return [[[us_low <= x < us_high for x in us], [ir_low <= x <= ir_high for x in ir]] for us, ir in readings_cm]
+    return valid_readings(np.asarray(readings_cm, dtype=float), Windows.of(sensors))
 
 
 # ------------------------------------------------------------------------------------------ recording

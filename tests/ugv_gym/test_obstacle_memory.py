@@ -86,7 +86,7 @@ def test_memory_observation_is_deterministic_for_a_seed_and_clears_on_reset():
     assert np.all(first[:, :5] <= plain[:, :5]) and np.any(first[:, :5] < plain[:, :5] - 5.0)  # it remembers
     # After a reset the memory is empty again: the first observation is the sensors' alone.
     again, _ = env.reset(seed=11, options={"layout": layout})
-    assert np.array_equal(again, plain[0]) and np.all(env.unwrapped.memory.sector_distances_cm()[0] >= again[:5])
+    assert np.array_equal(again, plain[0]) and np.all(env.unwrapped.observer.memory.sector_distances_cm()[0] >= again[:5])
 
 
 def test_bad_memory_settings_are_rejected():
