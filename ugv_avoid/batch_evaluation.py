@@ -25,6 +25,17 @@ from ugv_gym.vector_env import UGVAvoidVectorEnv
 Episode = tuple[int | None, Any]  # (seed, layout: a Layout, a layout mapping, or None for the scenario's)
 
 
+def can_batch(controller: Any) -> bool:
+    """Whether `controller` acts on a batch of observations alone. The experts read the true state of the one
+    env they are bound to, and the extended-observation PPO its goal distance: they run episode by episode."""
+    from ugv_gym.expert import ExpertController
+    from ugv_gym.sensed_expert import SensedExpertController
+
+    if isinstance(controller, (ExpertController, SensedExpertController)):
+        return False
+    return getattr(controller, "observation", "standard") != "extended"
+
+
 class _Record:
     """The per-step records of one running episode (what `episode_result` measures)."""
 

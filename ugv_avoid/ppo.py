@@ -2,7 +2,10 @@
 
 PPO sees exactly what the fuzzy controllers see (the six inputs d1..d5 [cm], theta [deg]) and acts on the
 same one-dimensional action (TG / 80). `observation="extended"` appends the distance to the goal, a
-clearly named separate variant.
+clearly named separate variant. Two variants give the policy a memory of what it just passed, which six
+inputs do not show: frame stacking (`frame_stack`: the last k normalised observations) and a recurrent
+policy (`policy="lstm"`, sb3-contrib's RecurrentPPO). Either keeps its memory in `predict`'s state, one row
+per robot, so a batched evaluation runs many episodes at once.
 """
 
 from __future__ import annotations
@@ -23,6 +26,8 @@ MODEL_FILE = "model.zip"
 NORMALIZER_FILE = "vecnormalize.pkl"
 META_FILE = "controller.json"
 OBSERVATIONS = ("standard", "extended")
+#: The policy kinds: SB3's PPO with a feed-forward policy, or sb3-contrib's RecurrentPPO (an LSTM policy).
+POLICIES = ("mlp", "lstm")
 DISTANCE_SCALE_M = 7.1  # the diagonal of the 5 x 5 m field: the extended input stays within [0, 1]
 
 
@@ -77,8 +82,23 @@ def make_env(env_config: EnvConfig | Mapping[str, Any], observation: str, index:
     return env
 
 
+def algorithm(policy: str):
+    """The SB3 algorithm class of a policy kind ("mlp": PPO, "lstm": sb3-contrib's RecurrentPPO)."""
+    if policy == "lstm":
+        from sb3_contrib import RecurrentPPO
+
+        return RecurrentPPO
+    from stable_baselines3 import PPO
+
+    return PPO
+
+
 class PPOController:
     """A saved PPO policy behind the common `predict()`; normalises observations with the saved statistics.
+
+    A frame-stacked or recurrent policy keeps its memory in `predict`'s state, one row per robot: the stack
+    of the last `frame_stack` normalised observations (M, frame_stack x inputs), or the LSTM's hidden and
+    cell state (M, 2, layers, units); `episode_start` clears a robot's row.
 
     Args:
         path: a run directory (uses its `best/` model, else `final/`) or a model directory holding
@@ -94,16 +114,20 @@ class PPOController:
         try:
             meta = json.loads((directory / META_FILE).read_text())
             self.observation = meta["observation"]
+            self.policy_kind = meta.get("policy", "mlp")
+            self.frame_stack = int(meta.get("frame_stack", 1))
             # The actions are fractions of the max_turn_deg of the env it was trained in (the default if unset).
             self.max_turn_deg = float(meta.get("env", {}).get("max_turn_deg", EnvConfig.max_turn_deg))
         except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
             raise ValueError(f"{directory / META_FILE}: cannot read the PPO controller metadata ({err})") from None
         if self.observation not in OBSERVATIONS:
             raise ValueError(f"{directory / META_FILE}: unknown observation {self.observation!r}")
-        from stable_baselines3 import PPO
-
+        if self.policy_kind not in POLICIES:
+            raise ValueError(f"{directory / META_FILE}: policy: unknown value {self.policy_kind!r}; choose from {list(POLICIES)}")
+        if self.frame_stack < 1:
+            raise ValueError(f"{directory / META_FILE}: frame_stack: must be >= 1, got {self.frame_stack}")
         try:
-            self.model = PPO.load(directory / MODEL_FILE, device="cpu")
+            self.model = algorithm(self.policy_kind).load(directory / MODEL_FILE, device="cpu")
         except (OSError, ValueError, KeyError, zipfile.BadZipFile, RuntimeError, EOFError, pickle.UnpicklingError) as err:
             raise ValueError(f"{directory / MODEL_FILE}: not a loadable PPO model ({type(err).__name__}: {err})") from None
         self.obs_mean = self.obs_var = None
@@ -139,18 +163,39 @@ class PPOController:
         return np.clip(scaled, -self.clip_obs, self.clip_obs).astype(np.float32)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """Actions (1,) for one observation (6,), or (n, 1) for (n, 6); the new state (see the class)."""
         observation = np.asarray(observation, dtype=np.float32)
-        if observation.shape[-1] != 6 or observation.ndim not in (1, 2):
+        if observation.shape[-1:] != (6,) or observation.ndim not in (1, 2):
             raise ValueError(f"observation: expected shape (6,) or (n, 6), got {observation.shape}")
         if not np.all(np.isfinite(observation)):
             raise ValueError("observation: must be finite")
+        single = observation.ndim == 1
+        batch = observation.reshape(-1, 6)
         if self.observation == "extended":
-            if self.env is None or observation.ndim != 1:
+            if self.env is None or not single:
                 raise ValueError("the extended-observation PPO needs its env and one observation at a time")
             distance = min(self.env.unwrapped.goal_distance_m / DISTANCE_SCALE_M, 1.0)
-            observation = np.append(observation, np.float32(distance)).astype(np.float32)
-        action, _ = self.model.predict(self.normalize(observation), deterministic=deterministic)
-        return np.clip(action, -1.0, 1.0).astype(np.float32), state
+            batch = np.append(batch, [[distance]], axis=1).astype(np.float32)
+        inputs = self.normalize(batch)
+        count = len(inputs)
+        starting = np.ones(count, dtype=bool) if episode_start is None or state is None else \
+            np.asarray(episode_start, dtype=bool).reshape(count)
+        if self.frame_stack > 1:
+            stack = np.zeros((count, self.frame_stack * inputs.shape[1]), np.float32) if state is None else \
+                np.array(state, dtype=np.float32).reshape(count, -1)
+            stack[starting] = 0.0  # VecFrameStack's start of an episode: zeros before the first observation
+            state = inputs = np.concatenate([stack[:, inputs.shape[1]:], inputs], axis=1)
+        if self.policy_kind == "lstm":
+            lstm = self.model.policy.lstm_actor
+            hidden = np.zeros((count, 2, lstm.num_layers, lstm.hidden_size), np.float32) if state is None else \
+                np.asarray(state, dtype=np.float32).reshape(count, 2, lstm.num_layers, lstm.hidden_size)
+            carried = tuple(np.ascontiguousarray(hidden[:, k].transpose(1, 0, 2)) for k in range(2))  # (layers, M, units)
+            action, (h, c) = self.model.policy.predict(inputs, state=carried, episode_start=starting, deterministic=deterministic)
+            state = np.stack([h, c], axis=0).transpose(2, 0, 1, 3).astype(np.float32)
+        else:
+            action, _ = self.model.predict(inputs, deterministic=deterministic)
+        action = np.clip(np.asarray(action, np.float32).reshape(count, -1), -1.0, 1.0)
+        return (action[0] if single else action), state
 
 
 def save_normalizer(vec_normalize, path: Path) -> None:

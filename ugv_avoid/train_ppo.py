@@ -23,9 +23,11 @@ import numpy as np
 
 from ugv_avoid import seeds
 from ugv_avoid.cli import UsageError, load_config, new_run_dir, run_cli, training_parser
+from ugv_avoid.batch_evaluation import run_batch
 from ugv_avoid.evaluation import run_episodes, summarize
 from ugv_avoid.io import atomic_path, write_json, write_yaml
-from ugv_avoid.ppo import META_FILE, MODEL_FILE, NORMALIZER_FILE, OBSERVATIONS, PPOController, make_env, save_normalizer
+from ugv_avoid.ppo import (META_FILE, MODEL_FILE, NORMALIZER_FILE, OBSERVATIONS, POLICIES, PPOController, algorithm,
+                           make_env, save_normalizer)
 from ugv_common.config import ConfigError, check_choice, check_positive, to_dict
 from ugv_common.optional import install_hint, is_installed
 from ugv_gym.env_config import EnvConfig
@@ -47,6 +49,11 @@ class PPOTrainConfig:
         observation: "standard" (the controllers' six inputs) or "extended" (plus distance to the goal).
         env: the UGVAvoid-v0 config (EnvConfig keys, e.g. reward weights), parsed once; `scenario` defaults to
             random, the training fields (PPO resets on seeds.TRAIN, validates on seeds.VALIDATION).
+        policy: "mlp" (SB3's PPO, a feed-forward policy) or "lstm" (sb3-contrib's RecurrentPPO: an LSTM
+            before the policy and value layers, its state carried from step to step).
+        frame_stack: the policy reads the last `frame_stack` (normalised) observations, oldest first (SB3's
+            VecFrameStack; zeros before the episode's first): 1 = only the current one.
+        lstm_hidden_size: units of the LSTM (policy "lstm").
         policy_layers: hidden layer sizes of the policy and value networks.
         learning_rate, learning_rate_final: linear schedule from the first to the second.
         ent_coef, ent_coef_final: entropy bonus, linearly annealed.
@@ -64,6 +71,9 @@ class PPOTrainConfig:
     normalize_observations: bool = True
     observation: str = "standard"
     env: EnvConfig = field(default_factory=lambda: EnvConfig(scenario="random"))
+    policy: str = "mlp"
+    frame_stack: int = 1
+    lstm_hidden_size: int = 64
     policy_layers: tuple[int, ...] = (128, 128)
     learning_rate: float = 3e-4
     learning_rate_final: float = 3e-5
@@ -86,7 +96,7 @@ class PPOTrainConfig:
 
     def __post_init__(self) -> None:
         for name in ("total_timesteps", "n_envs", "n_steps", "batch_size", "n_epochs", "eval_every_steps",
-                     "eval_episodes", "checkpoint_every_steps"):
+                     "eval_episodes", "checkpoint_every_steps", "frame_stack", "lstm_hidden_size"):
             value = getattr(self, name)
             if value < 1:
                 raise ConfigError(f"{name}: must be >= 1, got {value}")
@@ -96,6 +106,7 @@ class PPOTrainConfig:
             check_positive(name, getattr(self, name), allow_zero=True)
         check_choice("vec_env", self.vec_env, ("vector", "dummy", "subproc"))
         check_choice("observation", self.observation, OBSERVATIONS)
+        check_choice("policy", self.policy, POLICIES)
         if not self.policy_layers or any(n < 1 for n in self.policy_layers):
             raise ConfigError(f"policy_layers: need positive sizes, got {list(self.policy_layers)}")
         if self.seed < 0:
@@ -105,12 +116,21 @@ class PPOTrainConfig:
 
 
 def evaluate_policy_on_validation(directory: Path, config: PPOTrainConfig) -> dict[str, float]:
-    """Success/collision/timeout rates and mean return of a saved model on the first VALIDATION fields."""
-    from ugv_avoid.ppo import make_env as make
+    """Success/collision/timeout rates and mean return of a saved model on the first VALIDATION fields.
 
-    env = make(config.env, config.observation, train_seeds=False)
-    results = run_episodes(env, PPOController(directory, env=env), seeds.take(seeds.VALIDATION, config.eval_episodes))
-    env.close()
+    Batched on the vector env (`run_batch`, the same episodes and metrics as one env per episode), except
+    for the extended observation, which reads the goal distance from its env one step at a time.
+    """
+    field_seeds = seeds.take(seeds.VALIDATION, config.eval_episodes)
+    if config.observation == "extended":
+        from ugv_avoid.ppo import make_env as make
+
+        env = make(config.env, config.observation, train_seeds=False)
+        results = run_episodes(env, PPOController(directory, env=env), field_seeds)
+        env.close()
+    else:
+        results = run_batch(PPOController(directory), [(seed, None) for seed in field_seeds], {"config": config.env},
+                            robots=len(field_seeds))
     return {**summarize(results), "mean_return": float(np.mean([r.episode_return for r in results]))}
 
 
@@ -123,6 +143,7 @@ def save_model(model, vec_normalize, directory: Path, config: PPOTrainConfig) ->
     if vec_normalize is not None:
         save_normalizer(vec_normalize, directory / NORMALIZER_FILE)
     write_json(directory / META_FILE, {"observation": config.observation, "env": to_dict(config.env),
+                                       "policy": config.policy, "frame_stack": config.frame_stack,
                                        "policy_layers": list(config.policy_layers)})
 
 
@@ -264,17 +285,25 @@ def build_vec_env(config: PPOTrainConfig, seed_offset: int):
     return cls([factory(i) for i in range(config.n_envs)])
 
 
+def policy_kwargs(config: PPOTrainConfig) -> dict[str, Any]:
+    layers = list(config.policy_layers)
+    kwargs: dict[str, Any] = {"net_arch": {"pi": layers, "vf": layers}}
+    if config.policy == "lstm":
+        kwargs.update(lstm_hidden_size=config.lstm_hidden_size, n_lstm_layers=1)
+    return kwargs
+
+
 def train(config: PPOTrainConfig, run_dir: Path, resume: bool = False) -> Path:
     """Train (or continue training) in `run_dir`; returns the directory of the best model."""
     import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecNormalize
+    from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
     torch.set_num_threads(1)
     latest = run_dir / "checkpoints" / "latest"
     # Training fields start at an offset set by the seed, so two seeds see different training fields.
     seed_offset = (config.seed * 7919) % len(seeds.TRAIN)
     venv = build_vec_env(config, seed_offset)
+    Algorithm = algorithm(config.policy)
     if resume:
         state = json.loads((latest / "state.json").read_text())
         # Continue each env's seed schedule where the checkpoint left it (episodes in flight at the
@@ -283,19 +312,23 @@ def train(config: PPOTrainConfig, run_dir: Path, resume: bool = False) -> Path:
             venv.env_method("set_reset_count", resets, indices=[env_index])
         if config.normalize_observations:
             venv = VecNormalize.load(str(latest / "vecnormalize_full.pkl"), venv)
-        model = PPO.load(latest / MODEL_FILE, env=venv, device="cpu")
+        if config.frame_stack > 1:
+            venv = VecFrameStack(venv, config.frame_stack)
+        model = Algorithm.load(latest / MODEL_FILE, env=venv, device="cpu")
     else:
         state = {"evaluations": [], "train_returns": [], "best": [-1.0, -math.inf], "next_eval": config.eval_every_steps,
                  "next_checkpoint": config.checkpoint_every_steps, "wall_before": 0.0}
         if config.normalize_observations:
             venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0)
-        model = PPO(
-            "MlpPolicy", venv, seed=config.seed, device="cpu", verbose=0,
+        if config.frame_stack > 1:
+            # After the normaliser: the statistics stay those of one observation, which the controller stacks.
+            venv = VecFrameStack(venv, config.frame_stack)
+        model = Algorithm(
+            "MlpLstmPolicy" if config.policy == "lstm" else "MlpPolicy", venv, seed=config.seed, device="cpu", verbose=0,
             learning_rate=_linear(config.learning_rate, config.learning_rate_final),
             n_steps=config.n_steps, batch_size=config.batch_size, n_epochs=config.n_epochs, gamma=config.gamma,
             gae_lambda=config.gae_lambda, clip_range=config.clip_range, ent_coef=config.ent_coef,
-            vf_coef=config.vf_coef, max_grad_norm=config.max_grad_norm,
-            policy_kwargs={"net_arch": {"pi": list(config.policy_layers), "vf": list(config.policy_layers)}},
+            vf_coef=config.vf_coef, max_grad_norm=config.max_grad_norm, policy_kwargs=policy_kwargs(config),
             tensorboard_log=str(run_dir / "tensorboard") if config.tensorboard else None,
         )
     state["wall_start"] = time.perf_counter()

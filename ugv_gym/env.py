@@ -10,13 +10,13 @@ import gymnasium as gym
 import numpy as np
 
 from ugv_gym.batch_geometry import ClearanceField
-from ugv_gym.env_config import EnvConfig, RewardConfig, load_env_config
+from ugv_gym.env_config import REWARD_TERMS, EnvConfig, RewardConfig, load_env_config
 from ugv_gym.geodesic import GeodesicField
 from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached
 from ugv_gym.kinematics import Pose, action_to_deflection_deg, paper_deg_to_ccw_rad, wrap_angle_deg
 from ugv_gym.layout import Layout
 from ugv_gym.observation import OBS_BEARING_MAX_DEG, OBS_DISTANCE_MAX_CM, Observer, observation_space
-from ugv_gym.scenarios import random_layout, resolve_layout
+from ugv_gym.scenarios import random_layout, resolve_layout, seeded_random_layout
 from ugv_gym.sensing import make_sensors
 from ugv_gym.sensors import Measurement, measure_in_world
 from ugv_gym.world import World
@@ -80,6 +80,10 @@ class UGVAvoidEnv(gym.Env):
     - collision: `reward.collision` on a step with a contact
     - step: `reward.step` every step
     - clearance: `reward.clearance` x metres of clearance below `reward.clearance_threshold_m`
+    - smoothness: `reward.smoothness` x |TG - previous TG| / `max_turn_deg` (action smoothness; the previous
+      TG is 0 at the start of an episode)
+    - steering: `reward.steering` x max(0, |TG| - `reward.steering_threshold_deg`) / `max_turn_deg` (the
+      steering the benchmark counts as heading changes)
 
     ## Starting State
     The scenario's start pose: fixed for "paper" and layout files, drawn from `reset(seed=...)` for
@@ -119,6 +123,7 @@ class UGVAvoidEnv(gym.Env):
         self.world: World | None = None
         self._renderer = None
         self.last_step_length_m = 0.0
+        self.last_deflection_deg = 0.0
 
     # -- episode --------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -131,6 +136,8 @@ class UGVAvoidEnv(gym.Env):
             self.layout = layout_spec if isinstance(layout_spec, Layout) else resolve_layout(layout_spec, self.body)
         elif self.fixed_layout is not None:
             self.layout = self.fixed_layout
+        elif seed is not None:  # a freshly seeded generator: its field (and its state after it) may be cached
+            self.layout, self.np_random.bit_generator.state = seeded_random_layout(seed, self.config.random_field, self.body)
         else:
             self.layout = random_layout(self.np_random, self.config.random_field, self.body)
         self.world = World(self.layout, self.body)
@@ -141,6 +148,7 @@ class UGVAvoidEnv(gym.Env):
         self.path_length_m = 0.0
         self.time_s = 0.0
         self.trail = [(self.layout.start.x, self.layout.start.y)]
+        self.last_deflection_deg = 0.0
         self.goal_distance_m = self._goal_distance(self.world.pose)
         self.geodesic = None
         if self.config.reward.progress_metric == "geodesic":
@@ -153,7 +161,7 @@ class UGVAvoidEnv(gym.Env):
             self.render()
         return observation, info
 
-    _reward_names = ("progress", "goal", "collision", "step", "clearance")
+    _reward_names = REWARD_TERMS
 
     def step(self, action):
         if self.world is None:
@@ -192,7 +200,10 @@ class UGVAvoidEnv(gym.Env):
             "collision": weights.collision if result.collided else 0.0,
             "step": weights.step,
             "clearance": weights.clearance * max(0.0, weights.clearance_threshold_m - clearance),
+            "smoothness": weights.smoothness * abs(deflection_deg - self.last_deflection_deg) / cfg.max_turn_deg,
+            "steering": weights.steering * max(0.0, abs(deflection_deg) - weights.steering_threshold_deg) / cfg.max_turn_deg,
         }
+        self.last_deflection_deg = deflection_deg
         observation, info = self._observe(result.collided, reached, reward_terms)
         info["deflection_deg"] = deflection_deg
         info["substeps"] = result.substeps

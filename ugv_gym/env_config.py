@@ -20,6 +20,10 @@ from ugv_gym.scenarios import RandomFieldConfig
 from ugv_gym.sensors import SensorConfig
 
 
+#: The named reward terms, in the order the env sums them (`info["reward_terms"]`; one weight each in RewardConfig).
+REWARD_TERMS = ("progress", "goal", "collision", "step", "clearance", "smoothness", "steering")
+
+
 @dataclass(frozen=True)
 class RewardConfig:
     """Weights of the named reward terms (each reported in `info["reward_terms"]`).
@@ -31,6 +35,13 @@ class RewardConfig:
         step: every step (use a negative value for a time cost).
         clearance: per metre the clearance is below `clearance_threshold_m` (use a negative value).
         clearance_threshold_m: clearance under which the clearance term applies [m].
+        smoothness: per unit of change of the steering action since the previous step, |TG_t - TG_t-1| /
+            `max_turn_deg` (the previous TG is 0 at the start of an episode; use a negative value): a penalty
+            on swinging from one side to the other.
+        steering: per unit of steering beyond `steering_threshold_deg`, max(0, |TG| - threshold) /
+            `max_turn_deg` (use a negative value): a penalty on the heading changes the benchmark counts.
+        steering_threshold_deg: |TG| under which the steering term is 0 [deg] (the benchmark counts a heading
+            change above 10 deg).
         progress_metric: how progress is measured: "euclidean" (straight-line distance to the goal) or
             "geodesic" (length of the shortest way round the obstacles, on a grid; no local minima in front
             of obstacles, so no reward for approaching the goal into a dead end). Shapes the reward only.
@@ -43,11 +54,15 @@ class RewardConfig:
     step: float = -0.01
     clearance: float = 0.0
     clearance_threshold_m: float = 0.10
+    smoothness: float = 0.0
+    steering: float = 0.0
+    steering_threshold_deg: float = 10.0
     progress_metric: str = "euclidean"
     geodesic_cell_m: float = 0.10
 
     def __post_init__(self) -> None:
         check_positive("reward.clearance_threshold_m", self.clearance_threshold_m, allow_zero=True)
+        check_positive("reward.steering_threshold_deg", self.steering_threshold_deg, allow_zero=True)
         check_choice("reward.progress_metric", self.progress_metric, ("euclidean", "geodesic"))
         check_positive("reward.geodesic_cell_m", self.geodesic_cell_m)
 

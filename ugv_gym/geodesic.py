@@ -42,11 +42,17 @@ class GeodesicField:
         xs, ys = np.arange(nx) * cell_m, np.arange(ny) * cell_m
         grid_x, grid_y = np.meshgrid(xs, ys, indexing="ij")
         free = (grid_x >= inflation_m) & (grid_x <= layout.width - inflation_m) & (grid_y >= inflation_m) & (grid_y <= layout.height - inflation_m)
-        points = shapely.points(grid_x.ravel(), grid_y.ravel())
+        points = shapely.points(grid_x, grid_y)
         for obstacle in layout.obstacles:
             core, radius = core_and_radius(obstacle)
-            shapely.prepare(core)
-            free &= ~shapely.dwithin(core, points, radius + inflation_m).reshape(nx, ny)
+            reach = radius + inflation_m
+            # Only the grid points inside the obstacle's bounding box grown by `reach` can be that near.
+            minx, miny, maxx, maxy = core.bounds
+            i0, j0 = max(0, math.floor((minx - reach) / cell_m)), max(0, math.floor((miny - reach) / cell_m))
+            i1, j1 = min(nx, math.ceil((maxx + reach) / cell_m) + 1), min(ny, math.ceil((maxy + reach) / cell_m) + 1)
+            if i0 < i1 and j0 < j1:
+                shapely.prepare(core)
+                free[i0:i1, j0:j1] &= ~shapely.dwithin(core, points[i0:i1, j0:j1], reach)
         index = np.full((nx, ny), -1, dtype=np.int64)
         index[free] = np.arange(int(free.sum()))
         rows, cols, weights = [], [], []

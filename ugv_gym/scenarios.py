@@ -9,7 +9,9 @@ certainly impossible (no gap as wide as the body connects start and goal).
 
 from __future__ import annotations
 
+import copy
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Mapping
 
@@ -182,6 +184,34 @@ def random_layout(rng: np.random.Generator, config: RandomFieldConfig, body: Rob
         f"size {list(config.size_range_m)} m on {w} x {h} m (route margin {config.route_margin_m} m); "
         "use fewer or smaller obstacles or a larger field"
     )
+
+
+# Seed -> (field, its generator's state after drawing it): the benchmark runs every controller on the same
+# fields, and validation returns to the same fields at every evaluation; each one is drawn once per process.
+_SEEDED_FIELDS: OrderedDict[tuple, tuple[Layout, dict]] = OrderedDict()
+SEEDED_FIELD_CACHE_SIZE = 4096
+
+
+def seeded_random_layout(seed: int, config: RandomFieldConfig, body: RobotBody) -> tuple[Layout, dict]:
+    """The random field that `random_layout` draws from a generator freshly seeded with `seed` (Gymnasium's
+    `seeding.np_random(seed)`, which every `reset(seed=...)` makes), and that generator's state after the draw.
+
+    Setting a freshly seeded generator's `bit_generator.state` to the returned state continues its stream bit
+    for bit as if it had drawn the field itself, so a cached field changes nothing downstream (the sensor
+    noise). Fields are kept per process, for the last `SEEDED_FIELD_CACHE_SIZE` seeds (layouts are frozen).
+    """
+    from gymnasium.utils import seeding
+
+    key = (int(seed), repr(config), repr(body))
+    cached = _SEEDED_FIELDS.get(key)
+    if cached is None:
+        rng, _ = seeding.np_random(int(seed))
+        cached = _SEEDED_FIELDS[key] = (random_layout(rng, config, body), rng.bit_generator.state)
+        if len(_SEEDED_FIELDS) > SEEDED_FIELD_CACHE_SIZE:
+            _SEEDED_FIELDS.popitem(last=False)
+    else:
+        _SEEDED_FIELDS.move_to_end(key)
+    return cached[0], copy.deepcopy(cached[1])
 
 
 def _random_obstacle(rng: np.random.Generator, shape: str, config: RandomFieldConfig) -> Obstacle:

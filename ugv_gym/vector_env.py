@@ -47,13 +47,13 @@ from gymnasium.vector.utils import batch_space
 
 from ugv_gym.batch_geometry import (ObstacleArrays, SceneBatch, body_arrays, body_clearance, body_normals, cast_rays,
                                     turn_then_advance)
-from ugv_gym.env_config import EnvConfig, load_env_config
+from ugv_gym.env_config import REWARD_TERMS, EnvConfig, load_env_config
 from ugv_gym.geodesic import GeodesicField
 from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached
 from ugv_gym.kinematics import action_to_deflection_deg, paper_deg_to_ccw_rad, wrap_angle_deg
 from ugv_gym.layout import Layout
 from ugv_gym.observation import Observer, observation_space
-from ugv_gym.scenarios import random_layout, resolve_layout
+from ugv_gym.scenarios import random_layout, resolve_layout, seeded_random_layout
 from ugv_gym.sensing import make_sensors
 from ugv_gym.sensors import generator_list
 
@@ -64,7 +64,6 @@ SERVED_SETTINGS = frozenset({
     "ideal_max_range_m", "sensor_models", "samples_per_step", "fusion", "adaptive_fusion", "faults", "on_collision",
     "goal_mode", "goal_radius_m", "goal_heading_deg", "far_side_margin_m", "reward", "observation", "memory",
 })
-REWARD_TERMS = ("progress", "goal", "collision", "step", "clearance")
 
 
 class VectorEnvError(ValueError):
@@ -148,6 +147,7 @@ class UGVAvoidVectorEnv(VectorEnv):
         self.sensors = make_sensors(cfg, count=count)
         self.observer = Observer(cfg, count)
         self.commanded_step_m = np.zeros(count)  # the last step length commanded (what odometry knows)
+        self.last_deflection_deg = np.zeros(count)  # the last TG commanded (the smoothness term)
         self.scenes = SceneBatch.empty(count)
         self.rngs: list[np.random.Generator | None] = [None] * count
         self._generators = None  # the same generators as a numba typed list, for the sensors' draw kernel
@@ -228,6 +228,8 @@ class UGVAvoidVectorEnv(VectorEnv):
                 layout = spec if isinstance(spec, Layout) else resolve_layout(spec, self.body)
             elif self.fixed_layout is not None:
                 layout = self.fixed_layout
+            elif seed is not None:  # a freshly seeded generator: its field (and its state after it) may be cached
+                layout, self.rngs[n].bit_generator.state = seeded_random_layout(seed, cfg.random_field, self.body)
             else:
                 layout = random_layout(self.rngs[n], cfg.random_field, self.body)
             self.layouts[n] = layout
@@ -244,6 +246,7 @@ class UGVAvoidVectorEnv(VectorEnv):
         rngs = [self.rngs[n] for n in index]
         self.sensors.reset(rngs, index)
         self.steps[index] = 0
+        self.last_deflection_deg[index] = 0.0
         self.contacts[index] = 0
         self.path_length_m[index] = 0.0
         self.time_s[index] = 0.0
@@ -368,7 +371,10 @@ class UGVAvoidVectorEnv(VectorEnv):
             "collision": np.where(collided, weights.collision, 0.0),
             "step": np.where(moved, weights.step, 0.0),
             "clearance": np.where(moved, weights.clearance * np.maximum(0.0, weights.clearance_threshold_m - clearance), 0.0),
+            "smoothness": weights.smoothness * np.abs(deflection_deg - self.last_deflection_deg[index]) / cfg.max_turn_deg,
+            "steering": weights.steering * np.maximum(0.0, np.abs(deflection_deg) - weights.steering_threshold_deg) / cfg.max_turn_deg,
         }
+        self.last_deflection_deg[index] = np.where(moved, deflection_deg, self.last_deflection_deg[index])
         return collided, reached, terms, deflection_deg, substeps
 
     # -- sensing, goal, clearance --------------------------------------------------------------------

@@ -90,6 +90,9 @@ reward:
   step: -0.01
   clearance: 0.0
   clearance_threshold_m: 0.1
+  smoothness: 0.0            # x |TG - previous TG| / max_turn_deg (an action-smoothness penalty when negative)
+  steering: 0.0              # x max(0, |TG| - steering_threshold_deg) / max_turn_deg
+  steering_threshold_deg: 10.0
   progress_metric: euclidean
   geodesic_cell_m: 0.1
 observation: standard      # or memory: d1..d5 = nearest obstacle per sector, readings + recent hits (ugv_gym/obstacle_memory.py)

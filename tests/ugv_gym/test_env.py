@@ -123,9 +123,30 @@ def test_info_has_documented_keys_and_reward_terms_sum_to_reward():
     for key in ("pose", "clearance_m", "collision", "reached_goal", "distance_to_goal_m", "path_length_m",
                 "ray_distances_m", "sensed_distances_cm", "reward_terms", "contacts", "time_s"):
         assert key in info
-    assert set(info["reward_terms"]) == {"progress", "goal", "collision", "step", "clearance"}
+    assert tuple(info["reward_terms"]) == ("progress", "goal", "collision", "step", "clearance", "smoothness", "steering")
     assert reward == pytest.approx(sum(info["reward_terms"].values()))
     assert info["path_length_m"] == pytest.approx(0.05)
+
+
+def test_smoothness_and_steering_terms_price_the_change_of_tg_and_tg_beyond_the_threshold():
+    env = gym.make("UGVAvoid-v0", reward={"smoothness": -0.5, "steering": -2.0, "steering_threshold_deg": 10.0})
+    env.reset(seed=0, options={"layout": empty_layout(start=(2.0, 2.0, 0.0), goal=(4.5, 4.5))})
+    expected = []
+    previous = 0.0  # the episode starts from TG = 0
+    for action in (0.5, 0.5, -0.25, 0.1):
+        _, reward, _, _, info = env.step(np.array([action], dtype=np.float32))
+        tg = action * 80.0
+        assert info["reward_terms"]["smoothness"] == pytest.approx(-0.5 * abs(tg - previous) / 80.0)
+        assert info["reward_terms"]["steering"] == pytest.approx(-2.0 * max(0.0, abs(tg) - 10.0) / 80.0)
+        assert reward == pytest.approx(sum(info["reward_terms"].values()))
+        expected.append(info["reward_terms"]["smoothness"])
+        previous = tg
+    assert expected[1] == 0.0 and expected[0] == expected[2] * 40.0 / 60.0  # the same TG twice costs nothing
+    env.reset(seed=0, options={"layout": empty_layout(start=(2.0, 2.0, 0.0), goal=(4.5, 4.5))})
+    _, _, _, _, info = env.step(np.array([0.0], dtype=np.float32))
+    assert info["reward_terms"]["smoothness"] == 0.0 and info["reward_terms"]["steering"] == 0.0  # reset forgets the last TG
+    with pytest.raises(ValueError, match="steering_threshold_deg"):
+        gym.make("UGVAvoid-v0", reward={"steering_threshold_deg": -1.0})
 
 
 def test_reaching_the_goal_terminates_with_bonus():

@@ -11,7 +11,8 @@ from env_helpers import empty_layout
 
 from ugv_gym.geometry import RobotBody
 from ugv_gym.layout import Layout, LayoutError, load_layout
-from ugv_gym.scenarios import RandomFieldConfig, ScenarioError, paper_layout, random_layout, route_exists
+from ugv_gym.scenarios import (RandomFieldConfig, ScenarioError, paper_layout, random_layout, route_exists,
+                               seeded_random_layout)
 
 CIRCLE = {"type": "circle", "center": [2.0, 1.5], "radius": 0.3}
 
@@ -130,6 +131,31 @@ def test_random_fields_are_seeded_and_feasible():
         assert route_exists(layout, body.circumradius_m + config.route_margin_m)
         for i, a in enumerate(geometries):  # no two obstacles overlap
             assert not any(a.intersects(b) for b in geometries[i + 1:])
+
+
+def test_a_cached_field_continues_its_generator_bit_for_bit():
+    from gymnasium.utils import seeding
+
+    body, config = RobotBody(), RandomFieldConfig()
+    for seed in (3, 1_000_000):
+        rng, _ = seeding.np_random(seed)
+        drawn = random_layout(rng, config, body)
+        expected = rng.standard_normal(5)
+        for _ in range(2):  # drawn, then from the cache
+            layout, state = seeded_random_layout(seed, config, body)
+            fresh, _ = seeding.np_random(seed)
+            fresh.bit_generator.state = state
+            assert layout == drawn
+            assert np.array_equal(fresh.standard_normal(5), expected)
+    # The env's rollout with the cache equals one that draws the field itself.
+    env = gym.make("UGVAvoid-v0", scenario="random").unwrapped
+    env.reset(seed=11)
+    cached = [env.step(np.array([0.3], dtype=np.float32))[0] for _ in range(3)]
+    env._np_random, _ = seeding.np_random(11)
+    env.reset()  # not seeded by reset: the field is drawn from the generator, not taken from the cache
+    assert env.layout == seeded_random_layout(11, env.config.random_field, env.body)[0]
+    drawn = [env.step(np.array([0.3], dtype=np.float32))[0] for _ in range(3)]
+    assert np.array_equal(np.array(cached), np.array(drawn))
 
 
 def test_random_field_options_are_honoured():

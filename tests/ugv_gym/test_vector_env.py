@@ -80,7 +80,7 @@ def test_first_contact_agrees_in_at_least_995_of_1000_random_action_episodes():
 @pytest.mark.parametrize("settings", [
     {"on_collision": "continue", "step_length_action": True},
     {"goal_mode": "heading"},
-    {"reward": {"progress_metric": "geodesic", "clearance": -2.0}},
+    {"reward": {"progress_metric": "geodesic", "clearance": -2.0, "smoothness": -0.3, "steering": -0.2}},
 ])
 def test_other_settings_agree_too(settings):
     result = first_episodes(8, seed=7, scenario="random", sensors="ideal", **settings)
