@@ -21,6 +21,7 @@ Every number of the design is an ``nn.Parameter`` named ``<group>_<set>_centre``
 from __future__ import annotations
 
 import io
+import math
 import os
 import re
 from collections.abc import Mapping
@@ -36,6 +37,8 @@ from torch import nn
 from fnn_torch import membership
 from fnn_torch.atomic import atomic_write_bytes, atomic_write_text
 from fnn_torch.policy import MAX_DEFLECTION_DEG, as_observation_batch, deflection_to_action
+from fnn_torch.safe_load import load_torch_file
+from fnn_torch.settings import reject_unknown_keys
 
 DESIGN_PATH = Path(__file__).resolve().parent.parent / "configs" / "fnn" / "behaviour.yaml"
 FORMAT = "fnn_torch.BehaviourFusionFNN/1"
@@ -385,18 +388,26 @@ class BehaviourFusionFNN(nn.Module):
         """Read a checkpoint written by :meth:`save` (its parameter names must match the design).
 
         Raises:
-            ValueError: not such a checkpoint, or parameters that do not fit the design.
+            ValueError: naming the file and the field: not such a checkpoint (or one holding anything but
+                tensors and plain data, which is not loaded), or parameters that do not fit the design, are
+                not finite, or give a width <= 0.
         """
         path = Path(path)
-        try:
-            checkpoint = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as error:  # torch raises many types for a corrupt file
-            raise ValueError(f"{path}: not a readable checkpoint ({type(error).__name__}: {error})") from None
+        checkpoint = load_torch_file(path, "checkpoint")
         if not isinstance(checkpoint, Mapping) or checkpoint.get("format") != FORMAT:
             raise ValueError(f"{path}: not a {FORMAT} checkpoint")
+        reject_unknown_keys(str(path), checkpoint, ("format", "design_source", "values"))
         design = design if design is not None else BehaviourDesign.load()
-        values = checkpoint["values"]
+        values = checkpoint.get("values")
+        if not isinstance(values, Mapping):
+            raise ValueError(f"{path}: values: expected a mapping of parameter values, got {type(values).__name__}")
         expected = set(design.initial_values())
         if set(values) != expected:
-            raise ValueError(f"{path}: parameters {sorted(set(values) ^ expected)} do not match the design {design.source}")
+            names = sorted(map(str, set(values) ^ expected))
+            raise ValueError(f"{path}: values: parameters {names[:8]} do not match the design {design.source}")
+        for name, value in values.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"{path}: values.{name}: expected a finite number, got {value if isinstance(value, float) else type(value).__name__}")
+            if name.endswith("_width") and not value > 0:
+                raise ValueError(f"{path}: values.{name}: a width must be > 0, got {value!r}")
         return cls(design, values)

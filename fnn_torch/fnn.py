@@ -46,6 +46,7 @@ from fnn_torch.parameters import (
 )
 from fnn_torch.policy import MAX_DEFLECTION_DEG, DeflectionPolicy, as_observation_batch
 from fnn_torch.rules import BEARING_LABELS, DEFLECTION_LABELS, NUM_DISTANCE_COMBINATIONS, RuleBase
+from fnn_torch.safe_load import FLOAT_DTYPES, check_state_dict, load_torch_file
 from fnn_torch.settings import check_choice, reject_unknown_keys
 
 CONSEQUENT_MODES = ("shared", "per_rule")
@@ -339,31 +340,40 @@ class FuzzyNeuralNetwork(nn.Module, DeflectionPolicy):
             rule_base: the rule base the model was trained with; default ``configs/fnn/rules_160.csv``.
 
         Raises:
-            ValueError: not such a checkpoint, a rule base with another fingerprint, or parameters whose
-                names or shapes do not fit the model.
+            ValueError: naming the file and the field: not such a checkpoint (or one holding anything but
+                tensors and plain data, which is not loaded), a rule base with another fingerprint, unknown
+                options, or parameters whose names, shapes or dtypes do not fit the model, or that are not
+                finite.
         """
         path = Path(path)
-        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+        checkpoint = load_torch_file(path, "FuzzyNeuralNetwork checkpoint")
         if not isinstance(checkpoint, Mapping) or checkpoint.get("format") != CHECKPOINT_FORMAT:
             raise ValueError(f"{path}: not a FuzzyNeuralNetwork checkpoint (format {CHECKPOINT_FORMAT})")
+        reject_unknown_keys(str(path), checkpoint, ("format", "options", "rule_base_sha256", "state_dict"))
         rule_base = RuleBase.load() if rule_base is None else rule_base
-        if checkpoint["rule_base_sha256"] != rule_base.fingerprint:
+        fingerprint = checkpoint.get("rule_base_sha256")
+        if not isinstance(fingerprint, str):
+            raise ValueError(f"{path}: rule_base_sha256: expected the rule base's sha256 text, got {type(fingerprint).__name__}")
+        if fingerprint != rule_base.fingerprint:
             raise ValueError(
-                f"{path}: saved with the rule base sha256 {checkpoint['rule_base_sha256'][:12]}, but the given one "
+                f"{path}: saved with the rule base sha256 {fingerprint[:12]}, but the given one "
                 f"is {rule_base.fingerprint[:12]}; pass rule_base= the table the model was trained with"
             )
-        options = checkpoint["options"]
+        options = checkpoint.get("options")
+        if not isinstance(options, Mapping):
+            raise ValueError(f"{path}: options: expected a mapping, got {type(options).__name__}")
         reject_unknown_keys(f"{path} options", options, _OPTION_KEYS)
-        state = checkpoint["state_dict"]
-        some_tensor = next(iter(state.values()))
-        model = cls(rule_base=rule_base, dtype=some_tensor.dtype, **options)
-        expected = {name: tuple(tensor.shape) for name, tensor in model.state_dict().items()}
-        found = {name: tuple(tensor.shape) for name, tensor in state.items()}
-        if expected != found:
-            problems = [f"{name}: expected {expected.get(name, 'nothing')}, found {found.get(name, 'nothing')}"
-                        for name in sorted(set(expected) | set(found)) if expected.get(name) != found.get(name)]
-            raise ValueError(f"{path}: parameters do not fit a {options} model: " + "; ".join(problems))
-        model.load_state_dict(state)
+        state = checkpoint.get("state_dict")
+        if not isinstance(state, Mapping) or not state:
+            raise ValueError(f"{path}: state_dict: expected a mapping of parameter tensors")
+        dtypes = {tensor.dtype for tensor in state.values() if isinstance(tensor, torch.Tensor)}
+        if len(dtypes) != 1 or not dtypes <= set(FLOAT_DTYPES):
+            raise ValueError(f"{path}: state_dict: expected float32 or float64 tensors of one dtype, got {sorted(map(str, dtypes))}")
+        try:
+            model = cls(rule_base=rule_base, dtype=dtypes.pop(), **options)
+        except ValueError as error:
+            raise ValueError(f"{path}: options: {error}") from None
+        model.load_state_dict(check_state_dict(str(path), state, model.state_dict()))
         return model
 
 

@@ -14,8 +14,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import torch
-
 from ugv_gym.config import suggest
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
@@ -46,13 +44,12 @@ def load_fnn(path: str | Path):
     from fnn_torch.behaviour import BehaviourFusionFNN
     from fnn_torch.fnn import FuzzyNeuralNetwork
 
+    from fnn_torch.safe_load import load_torch_file
+
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such FNN checkpoint")
-    try:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # torch raises many types for a corrupt file
-        raise ValueError(f"{path}: not a readable FNN checkpoint ({type(error).__name__}: {error})") from None
+    checkpoint = load_torch_file(path, "FNN checkpoint")
     if isinstance(checkpoint, dict) and checkpoint.get("format") == BEHAVIOUR_FORMAT:
         return BehaviourFusionFNN.load(path)
     return FuzzyNeuralNetwork.load(path)

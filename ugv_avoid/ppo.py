@@ -7,9 +7,6 @@ clearly named separate variant.
 
 from __future__ import annotations
 
-import json
-import pickle
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -17,11 +14,9 @@ import gymnasium as gym
 import numpy as np
 
 from ugv_avoid import seeds
+from ugv_avoid.ppo_files import META_FILE, OBSERVATION_SIZES, POLICY_FILE, read_model
 
-MODEL_FILE = "model.zip"
-NORMALIZER_FILE = "vecnormalize.pkl"
-META_FILE = "controller.json"
-OBSERVATIONS = ("standard", "extended")
+OBSERVATIONS = tuple(OBSERVATION_SIZES)
 DISTANCE_SCALE_M = 7.1  # the diagonal of the 5 x 5 m field: the extended input stays within [0, 1]
 
 
@@ -74,65 +69,38 @@ def make_env(env_overrides: dict[str, Any], observation: str, index: int = 0, co
 class PPOController:
     """A saved PPO policy behind the common `predict()`; normalises observations with the saved statistics.
 
+    Reads the model folder format of :mod:`ugv_avoid.ppo_files`: no file is unpickled, so a folder from
+    someone else cannot run code.
+
     Args:
         path: a run directory (uses its `best/` model, else `final/`) or a model directory holding
-            `model.zip`, `controller.json` and optionally `vecnormalize.pkl`.
+            `controller.json`, `policy.pth` and, for a policy trained on normalised observations,
+            `vecnormalize.npz`.
         env: the env the controller acts in (needed for the extended observation).
 
     Raises:
-        ValueError: missing or corrupt files, naming the path.
+        ValueError: a missing, corrupt or inconsistent file, naming the file and the field.
     """
 
     def __init__(self, path: str | Path, env: gym.Env | None = None):
-        directory = self.resolve(Path(path))
-        try:
-            meta = json.loads((directory / META_FILE).read_text())
-            self.observation = meta["observation"]
-        except (OSError, ValueError, KeyError) as err:
-            raise ValueError(f"{directory / META_FILE}: cannot read the PPO controller metadata ({err})") from None
-        if self.observation not in OBSERVATIONS:
-            raise ValueError(f"{directory / META_FILE}: unknown observation {self.observation!r}")
-        from stable_baselines3 import PPO
-
-        try:
-            self.model = PPO.load(directory / MODEL_FILE, device="cpu")
-        except (OSError, ValueError, KeyError, zipfile.BadZipFile, RuntimeError, EOFError, pickle.UnpicklingError) as err:
-            raise ValueError(f"{directory / MODEL_FILE}: not a loadable PPO model ({type(err).__name__}: {err})") from None
-        self.obs_mean = self.obs_var = None
-        normalizer = directory / NORMALIZER_FILE
-        if normalizer.exists():
-            try:
-                with open(normalizer, "rb") as handle:
-                    stats = pickle.load(handle)
-                self.obs_mean = np.asarray(stats["mean"], dtype=np.float64)
-                self.obs_var = np.asarray(stats["var"], dtype=np.float64)
-                self.clip_obs = float(stats["clip_obs"])
-                self.epsilon = float(stats["epsilon"])
-            except (OSError, KeyError, TypeError, EOFError, pickle.UnpicklingError) as err:
-                raise ValueError(f"{normalizer}: corrupt observation statistics ({err})") from None
+        self.directory = self.resolve(Path(path))
+        self.meta, self.policy, self.normalizer = read_model(self.directory)
+        self.observation = self.meta.observation
         self.env = env
-        self.directory = directory
 
     @staticmethod
     def resolve(path: Path) -> Path:
-        if (path / MODEL_FILE).exists():
-            return path
-        for sub in ("best", "final"):
-            if (path / sub / MODEL_FILE).exists():
-                return path / sub
-        if path.suffix == ".zip" and path.exists():
-            return path.parent
-        raise ValueError(f"{path}: no PPO model found (expected {MODEL_FILE} there or in best/ or final/)")
+        for candidate in (path, path / "best", path / "final"):
+            if (candidate / POLICY_FILE).exists() or (candidate / "model.zip").exists():
+                return candidate
+        raise ValueError(f"{path}: no PPO model found (expected {POLICY_FILE} and {META_FILE} there or in best/ or final/)")
 
     def normalize(self, observation: np.ndarray) -> np.ndarray:
-        if self.obs_mean is None:
-            return observation
-        scaled = (observation - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon)
-        return np.clip(scaled, -self.clip_obs, self.clip_obs).astype(np.float32)
+        return observation if self.normalizer is None else self.normalizer(observation)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         observation = np.asarray(observation, dtype=np.float32)
-        if observation.shape[-1] != 6 or observation.ndim not in (1, 2):
+        if observation.shape[-1:] != (6,) or observation.ndim not in (1, 2):
             raise ValueError(f"observation: expected shape (6,) or (n, 6), got {observation.shape}")
         if not np.all(np.isfinite(observation)):
             raise ValueError("observation: must be finite")
@@ -141,14 +109,5 @@ class PPOController:
                 raise ValueError("the extended-observation PPO needs its env and one observation at a time")
             distance = min(self.env.unwrapped.goal_distance_m / DISTANCE_SCALE_M, 1.0)
             observation = np.append(observation, np.float32(distance)).astype(np.float32)
-        action, _ = self.model.predict(self.normalize(observation), deterministic=deterministic)
+        action, _ = self.policy.predict(self.normalize(observation), deterministic=deterministic)
         return np.clip(action, -1.0, 1.0).astype(np.float32), state
-
-
-def save_normalizer(vec_normalize, path: Path) -> None:
-    """Save VecNormalize's observation statistics as a plain pickle of arrays (no env inside)."""
-    from ugv_avoid.io import write_bytes
-
-    stats = {"mean": vec_normalize.obs_rms.mean, "var": vec_normalize.obs_rms.var, "count": vec_normalize.obs_rms.count,
-             "clip_obs": vec_normalize.clip_obs, "epsilon": vec_normalize.epsilon}
-    write_bytes(path, pickle.dumps(stats))

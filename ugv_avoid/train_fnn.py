@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from fnn_torch.safe_load import check_finite, check_state_dict, load_torch_file
 from ugv_avoid import seeds
 from ugv_avoid.cli import UsageError, load_config, new_run_dir, run_cli, training_parser
 from ugv_avoid.datasets import Dataset, collect_expert, collect_on_policy
@@ -200,6 +201,38 @@ def memory_decay(model) -> float | None:
     return getattr(model, "memory_decay", None)
 
 
+# --------------------------------------------------------------------------------------------- checkpoints
+# A run directory may come from someone else: its torch files are read as tensors and plain data only, and
+# every part is checked before it is used (`ValueError` naming the file and the field).
+def read_fit_state(path: Path, model):
+    """The resumable fit state of `checkpoints/fit_round_<k>.pt`, checked against `model`."""
+    from fnn_torch.training import FitState
+
+    data = load_torch_file(path, "fit checkpoint")
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: not a fit checkpoint (expected a mapping, got {type(data).__name__})")
+    for name in ("model_state", "best_model_state"):
+        if data.get(name) is not None:
+            check_state_dict(str(path), data[name], model.state_dict(), field=name)
+    check_finite(str(path), "optimizer_state", data.get("optimizer_state"))
+    try:
+        return FitState.from_dict(data)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{path}: not a fit checkpoint ({error})") from None
+
+
+def read_fitted_round(path: Path, model) -> tuple[dict, dict, dict]:
+    """(model state, round record, loss history) of a finished fit, `checkpoints/fitted_round_<k>.pt`."""
+    data = load_torch_file(path, "fitted-round checkpoint")
+    if not isinstance(data, dict) or set(data) != {"model_state", "record", "history"}:
+        raise ValueError(f"{path}: not a fitted-round checkpoint (expected model_state, record and history)")
+    history = data["history"]
+    if not isinstance(data["record"], dict) or not isinstance(history, dict) or any(
+            not isinstance(history.get(key), list) for key in ("train_loss", "val_loss")):
+        raise ValueError(f"{path}: record / history: expected a mapping and two loss lists")
+    return check_state_dict(str(path), data["model_state"], model.state_dict(), field="model_state"), data["record"], history
+
+
 # --------------------------------------------------------------------------------------------- the run
 class Run:
     """A train-fnn run directory and its resumable progress (`checkpoints/state.json`)."""
@@ -267,7 +300,7 @@ class Run:
         checkpoint = self.directory / "checkpoints" / f"fit_round_{round_index}.pt"
         resume = None
         if checkpoint.exists():
-            resume = FitState.from_dict(torch.load(checkpoint, map_location="cpu", weights_only=False))
+            resume = read_fit_state(checkpoint, model)
 
         def save(state: FitState) -> None:
             with atomic_path(checkpoint) as tmp:
@@ -301,7 +334,7 @@ class Run:
             self.say(f"{start}: validation success {score['success_rate']:.0%} collision {score['collision_rate']:.0%}")
         best_path = self.directory / "checkpoints" / "best_model.pt"
         if best_path.exists():
-            selected_state = torch.load(best_path, map_location="cpu", weights_only=True)
+            selected_state = check_state_dict(str(best_path), load_torch_file(best_path, "model state"), model.state_dict())
         for round_index in range(rounds + 1):
             done = {r["round"] for r in self.state["rounds"]}
             if round_index in done:
@@ -310,9 +343,8 @@ class Run:
             data = self.dataset(round_index, model)
             fitted = self.directory / "checkpoints" / f"fitted_round_{round_index}.pt"
             if fitted.exists():  # the fit finished before an interruption: do not train past its stop
-                saved = torch.load(fitted, map_location="cpu", weights_only=False)
-                model.load_state_dict(saved["model_state"])
-                record, history = saved["record"], saved["history"]
+                model_state, record, history = read_fitted_round(fitted, model)
+                model.load_state_dict(model_state)
             else:
                 result = self.fit_round(round_index, model, data, design_values)
                 record = {"round": round_index, "samples": len(data), "epochs": result.state.epoch,

@@ -2,9 +2,14 @@
 
     train-ppo --config configs/ppo.yaml [--set key=value ...] [--out DIR] [--resume DIR]
 
-A run directory holds: `config.yaml` (the resolved config), `checkpoints/latest/` (model, normaliser and
-counters, written atomically every `checkpoint_every_steps` and on Ctrl-C), `best/` (the model with the best
-validation success so far), `final/`, `evaluations.csv` and `learning_curve.png`.
+A run directory holds: `config.yaml` (the resolved config, written once), `checkpoints/latest/` (policy,
+optimizer, normaliser statistics and counters, written atomically every `checkpoint_every_steps` and on
+Ctrl-C), `best/` (the model with the best validation success so far), `final/`, `evaluations.csv` and
+`learning_curve.png`. Model folders and checkpoints are the pickle-free format of `ugv_avoid.ppo_files`.
+
+`--resume DIR` continues exactly the run that was trained: it refuses a `--set` (or an edited
+`config.yaml`) that would change it, except the budget and the display (`RESUME_SETTABLE`); the budget in
+force is kept in the checkpoint, and `config.yaml` is never rewritten.
 """
 
 from __future__ import annotations
@@ -25,11 +30,14 @@ from ugv_avoid import seeds
 from ugv_avoid.cli import UsageError, load_config, new_run_dir, run_cli, training_parser
 from ugv_avoid.evaluation import run_episodes, summarize
 from ugv_avoid.io import atomic_path, write_json, write_yaml
-from ugv_avoid.ppo import META_FILE, MODEL_FILE, NORMALIZER_FILE, OBSERVATIONS, PPOController, make_env, save_normalizer
-from ugv_gym.config import ConfigError, check_choice, check_positive, to_dict
+from ugv_avoid.ppo import OBSERVATIONS, PPOController, make_env
+from ugv_avoid.ppo_files import LEGACY_FILES, ObservationNormalizer, PolicyMeta, read_model, read_normalizer, read_optimizer_state, write_model
+from ugv_gym.config import ConfigError, apply_overrides, check_choice, check_positive, from_dict, shown, to_dict
 from ugv_gym.env import load_env_config
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "ppo.yaml"
+#: Settings `--resume` may change: the budget and the display. Every other one shapes what is trained.
+RESUME_SETTABLE = ("total_timesteps", "progress_bar")
 
 
 @dataclass(frozen=True)
@@ -114,16 +122,19 @@ def evaluate_policy_on_validation(directory: Path, config: PPOTrainConfig) -> di
     return {**summarize(results), "mean_return": float(np.mean([r.episode_return for r in results]))}
 
 
-def save_model(model, vec_normalize, directory: Path, config: PPOTrainConfig) -> None:
-    """Write a self-contained controller directory (model, normaliser statistics, metadata), atomically per file."""
-    directory.mkdir(parents=True, exist_ok=True)
-    with atomic_path(directory / MODEL_FILE) as tmp:
-        model.save(tmp.with_suffix(".zip"))
-        tmp.with_suffix(".zip").replace(tmp)
-    if vec_normalize is not None:
-        save_normalizer(vec_normalize, directory / NORMALIZER_FILE)
-    write_json(directory / META_FILE, {"observation": config.observation, "env": config.env_overrides,
-                                       "policy_layers": list(config.policy_layers)})
+def policy_meta(config: PPOTrainConfig) -> PolicyMeta:
+    """What a model folder of this run says about its policy (`controller.json`)."""
+    action_size = 2 if load_env_config(None, **config.env_overrides).step_length_action else 1
+    return PolicyMeta(config.observation, action_size, tuple(config.policy_layers), config.normalize_observations,
+                      config.env_overrides)
+
+
+def save_model(model, directory: Path, config: PPOTrainConfig, with_optimizer: bool = False) -> None:
+    """Write a self-contained model folder (policy, normaliser statistics, metadata), atomically per file."""
+    vec_normalize = model.get_vec_normalize_env()
+    write_model(directory, model.policy, policy_meta(config),
+                ObservationNormalizer.of(vec_normalize) if vec_normalize is not None else None,
+                optimizer=model.policy.optimizer if with_optimizer else None)
 
 
 def _linear(start: float, end: float):
@@ -168,7 +179,7 @@ class RunCallback:
 
     def evaluate(self, model, steps: int) -> None:
         candidate = self.run_dir / "checkpoints" / "candidate"
-        save_model(model, model.get_vec_normalize_env(), candidate, self.config)
+        save_model(model, candidate, self.config)
         metrics = evaluate_policy_on_validation(candidate, self.config)
         record = {"timesteps": steps, **metrics, "wall_s": time.perf_counter() - self.state["wall_start"] + self.state["wall_before"]}
         self.state["evaluations"].append(record)
@@ -183,15 +194,14 @@ class RunCallback:
         plot_learning_curve(self.run_dir, self.state)
 
     def checkpoint(self, model) -> None:
-        """Latest resumable state: model + optimiser, full VecNormalize, counters. Swapped in atomically."""
+        """Latest resumable state: policy, optimizer, normaliser statistics, counters and the config in force.
+        Written beside the old one and swapped in by renames, so an interruption leaves one of the two whole."""
         root = self.run_dir / "checkpoints"
         staging = root / "latest.tmp"
         shutil.rmtree(staging, ignore_errors=True)
-        staging.mkdir(parents=True)
-        model.save(staging / MODEL_FILE)
-        if model.get_vec_normalize_env() is not None:
-            model.get_vec_normalize_env().save(staging / "vecnormalize_full.pkl")
-        state = dict(self.state, timesteps=model.num_timesteps, resets=model.get_env().get_attr("resets"),
+        save_model(model, staging, self.config, with_optimizer=True)
+        state = dict(self.state, timesteps=model.num_timesteps, n_updates=model._n_updates,
+                     resets=model.get_env().get_attr("resets"), config=to_dict(self.config),
                      wall_before=time.perf_counter() - self.state["wall_start"] + self.state["wall_before"])
         state.pop("wall_start")
         write_json(staging / "state.json", state)
@@ -270,29 +280,38 @@ def train(config: PPOTrainConfig, run_dir: Path, resume: bool = False) -> Path:
     # Training fields start at an offset set by the seed, so two seeds see different training fields.
     seed_offset = (config.seed * 7919) % len(seeds.TRAIN)
     venv = build_vec_env(config, seed_offset)
+    if config.normalize_observations:
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0)
+    # A resumed model is built exactly like a new one (which also seeds it the same way), then given the
+    # checkpoint's weights, optimizer state, statistics and counters: SB3's PPO.load would unpickle code.
+    model = PPO(
+        "MlpPolicy", venv, seed=config.seed, device="cpu", verbose=0,
+        learning_rate=_linear(config.learning_rate, config.learning_rate_final),
+        n_steps=config.n_steps, batch_size=config.batch_size, n_epochs=config.n_epochs, gamma=config.gamma,
+        gae_lambda=config.gae_lambda, clip_range=config.clip_range, ent_coef=config.ent_coef,
+        vf_coef=config.vf_coef, max_grad_norm=config.max_grad_norm,
+        policy_kwargs={"net_arch": {"pi": list(config.policy_layers), "vf": list(config.policy_layers)}},
+        tensorboard_log=str(run_dir / "tensorboard") if config.tensorboard else None,
+    )
     if resume:
-        state = json.loads((latest / "state.json").read_text())
+        state = read_checkpoint_state(latest)
+        _, policy, normalizer = read_model(latest)
+        model.policy.load_state_dict(policy.state_dict())
+        optimizer_state = read_optimizer_state(latest)
+        try:
+            model.policy.optimizer.load_state_dict(optimizer_state)
+        except (ValueError, KeyError, RuntimeError) as error:
+            raise ValueError(f"{latest / 'optimizer.pth'}: does not fit the policy ({error})") from None
+        if normalizer is not None:
+            normalizer.apply_to(venv)
+        model.num_timesteps, model._n_updates = state["timesteps"], state["n_updates"]
         # Continue each env's seed schedule where the checkpoint left it (episodes in flight at the
         # checkpoint restart on the next training field).
         for env_index, resets in enumerate(state["resets"]):
             venv.env_method("set_reset_count", resets, indices=[env_index])
-        if config.normalize_observations:
-            venv = VecNormalize.load(str(latest / "vecnormalize_full.pkl"), venv)
-        model = PPO.load(latest / MODEL_FILE, env=venv, device="cpu")
     else:
         state = {"evaluations": [], "train_returns": [], "best": [-1.0, -math.inf], "next_eval": config.eval_every_steps,
                  "next_checkpoint": config.checkpoint_every_steps, "wall_before": 0.0}
-        if config.normalize_observations:
-            venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0)
-        model = PPO(
-            "MlpPolicy", venv, seed=config.seed, device="cpu", verbose=0,
-            learning_rate=_linear(config.learning_rate, config.learning_rate_final),
-            n_steps=config.n_steps, batch_size=config.batch_size, n_epochs=config.n_epochs, gamma=config.gamma,
-            gae_lambda=config.gae_lambda, clip_range=config.clip_range, ent_coef=config.ent_coef,
-            vf_coef=config.vf_coef, max_grad_norm=config.max_grad_norm,
-            policy_kwargs={"net_arch": {"pi": list(config.policy_layers), "vf": list(config.policy_layers)}},
-            tensorboard_log=str(run_dir / "tensorboard") if config.tensorboard else None,
-        )
     state["wall_start"] = time.perf_counter()
     runner = RunCallback(run_dir, config, state)
     remaining = config.total_timesteps - model.num_timesteps
@@ -305,7 +324,7 @@ def train(config: PPOTrainConfig, run_dir: Path, resume: bool = False) -> Path:
         print(f"\ntrain-ppo: interrupted at {model.num_timesteps:,} steps; resume with --resume {run_dir}", file=sys.stderr)
         raise
     runner.checkpoint(model)
-    save_model(model, model.get_vec_normalize_env(), run_dir / "final", config)
+    save_model(model, run_dir / "final", config)
     if not (run_dir / "best").exists():
         shutil.copytree(run_dir / "final", run_dir / "best")
     wall = time.perf_counter() - state["wall_start"] + state["wall_before"]
@@ -317,22 +336,72 @@ def train(config: PPOTrainConfig, run_dir: Path, resume: bool = False) -> Path:
     return run_dir / "best"
 
 
+def read_checkpoint_state(latest: Path) -> dict[str, Any]:
+    """The counters of `checkpoints/latest/state.json`, checked."""
+    path = latest / "state.json"
+    if any((latest / name).exists() for name in LEGACY_FILES):
+        raise UsageError(f"--resume: {latest} is a checkpoint of an older train-ppo (pickles, which can run code, "
+                         f"are not loaded); start a new run")
+    try:
+        state = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as error:
+        raise ValueError(f"{path}: cannot read the checkpoint ({error.strerror or error})") from None
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as error:
+        raise ValueError(f"{path}: not valid JSON ({type(error).__name__})") from None
+    required = {"evaluations": list, "train_returns": list, "best": list, "next_eval": int, "next_checkpoint": int,
+                "wall_before": (int, float), "timesteps": int, "n_updates": int, "resets": list, "config": dict}
+    if not isinstance(state, dict):
+        raise ValueError(f"{path}: expected a JSON object")
+    for key, kind in required.items():
+        if not isinstance(state.get(key), kind) or isinstance(state.get(key), bool):
+            raise ValueError(f"{path}: {key}: missing or of the wrong type")
+    return state
+
+
+def resume_config(run_dir: Path, overrides: list[str]) -> PPOTrainConfig:
+    """The config to continue `run_dir` with: the checkpoint's, plus `--set` of `RESUME_SETTABLE` keys only.
+
+    Raises:
+        UsageError: a `--set` or an edited `config.yaml` that would change what was trained.
+    """
+    latest = run_dir / "checkpoints" / "latest"
+    if not (latest / "state.json").exists():
+        raise UsageError(f"--resume {run_dir}: no checkpoint found in {latest}")
+    trained = from_dict(PPOTrainConfig, read_checkpoint_state(latest)["config"])
+    written = load_config(PPOTrainConfig, run_dir / "config.yaml")
+    _refuse_changes(trained, written, f"{run_dir / 'config.yaml'} was edited since the checkpoint")
+    try:
+        config = from_dict(PPOTrainConfig, apply_overrides(to_dict(trained), overrides))
+    except ConfigError as error:
+        raise ConfigError(f"--resume {run_dir}: {error}") from None
+    _refuse_changes(trained, config, "--resume continues the run that was trained; --set")
+    return config
+
+
+def _refuse_changes(trained: PPOTrainConfig, new: PPOTrainConfig, what: str) -> None:
+    old_values, new_values = to_dict(trained), to_dict(new)
+    changed = [key for key in old_values if key not in RESUME_SETTABLE and old_values[key] != new_values[key]]
+    if changed:
+        key = changed[0]
+        raise UsageError(f"{what} cannot change {key} ({shown(old_values[key])} -> {shown(new_values[key])}): it changes "
+                         f"what is trained (only {', '.join(RESUME_SETTABLE)} can); start a new run instead")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = training_parser("train-ppo", "Train the PPO baseline on UGVAvoid-v0 random fields.", DEFAULT_CONFIG,
                              "--set total_timesteps=500000 or --set env.reward.clearance=-1",
-                             "continue the run in DIR from its latest checkpoint (its config is reused)")
+                             "continue the run in DIR from its latest checkpoint, with its own config (--set may "
+                             f"only change {', '.join(RESUME_SETTABLE)})")
 
     def body() -> int:
         args = parser.parse_args(argv)
         if args.resume:
             run_dir = Path(args.resume)
-            if not (run_dir / "checkpoints" / "latest" / "state.json").exists():
-                raise UsageError(f"--resume {run_dir}: no checkpoint found in {run_dir / 'checkpoints' / 'latest'}")
-            config = load_config(PPOTrainConfig, run_dir / "config.yaml", args.overrides)
+            config = resume_config(run_dir, args.overrides)
         else:
             config = load_config(PPOTrainConfig, args.config, args.overrides)
             run_dir = new_run_dir(args.out, "ppo")
-        write_yaml(run_dir / "config.yaml", to_dict(config))
+            write_yaml(run_dir / "config.yaml", to_dict(config))
         print(f"train-ppo: run directory {run_dir}", file=sys.stderr)
         best = train(config, run_dir, resume=bool(args.resume))
         summary = json.loads((run_dir / "summary.json").read_text())

@@ -10,6 +10,8 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import re
+import reprlib
 import types
 import typing
 from pathlib import Path
@@ -22,8 +24,129 @@ T = TypeVar("T")
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 
 
+# Bounds on YAML input, checked before anything is built: a small file must not expand into gigabytes
+# (nested aliases, "billion laughs") or recurse the parser to death.
+MAX_YAML_BYTES = 4 << 20  # [bytes] of text
+MAX_YAML_DEPTH = 50  # nested lists / mappings
+MAX_YAML_NODES = 200_000  # values after every alias is expanded (a 10,000-obstacle layout has ~120,000)
+SHOWN_CHARACTERS = 60  # the longest value an error message repeats
+
+
 class ConfigError(ValueError):
     """A configuration key or value is invalid; the message names the key and the value."""
+
+
+_SHORT_REPR = reprlib.Repr()
+_SHORT_REPR.maxlevel, _SHORT_REPR.maxlist, _SHORT_REPR.maxtuple, _SHORT_REPR.maxdict = 3, 6, 6, 4
+_SHORT_REPR.maxstring, _SHORT_REPR.maxlong, _SHORT_REPR.maxother = SHOWN_CHARACTERS, 30, SHOWN_CHARACTERS
+
+
+def shown(value: Any, limit: int = SHOWN_CHARACTERS) -> str:
+    """A short ``repr`` of `value` (at most `limit` characters, a few items of a few levels, so even a
+    value that shares its parts a billion times is shown at once): how error messages show input."""
+    text = _SHORT_REPR.repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+class _YAMLSyntaxError(ConfigError):
+    """The text is not YAML (as opposed to YAML beyond the bounds)."""
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader, reading `1e-3` and `1e308` as numbers (YAML 1.2; PyYAML's 1.1 needs a dot)."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"), list("-+0123456789"))
+
+
+def parse_yaml(text: str, source: str) -> Any:
+    """Parse YAML text with the safe loader, within the bounds above.
+
+    Args:
+        text: the document.
+        source: what it is (a path, "--set key"), for the message.
+
+    Raises:
+        ConfigError: not valid YAML, or larger, deeper or expanding to more values than the bounds allow.
+    """
+    if len(text) > MAX_YAML_BYTES:
+        raise ConfigError(f"{source}: {len(text):,} characters, more than the {MAX_YAML_BYTES:,} a config or layout may have")
+    try:
+        depth = 0
+        for event in yaml.parse(text, Loader=_Loader):  # the event parser is iterative: safe at any depth
+            if isinstance(event, (yaml.SequenceStartEvent, yaml.MappingStartEvent)):
+                depth += 1
+                if depth > MAX_YAML_DEPTH:
+                    raise ConfigError(f"{source}: nested more than {MAX_YAML_DEPTH} levels deep")
+            elif isinstance(event, (yaml.SequenceEndEvent, yaml.MappingEndEvent)):
+                depth -= 1
+        loader = _Loader(text)
+        try:
+            node = loader.get_single_node()
+            if node is None:
+                return None
+            _check_expanded_size(node, source)
+            return loader.construct_document(node)
+        finally:
+            loader.dispose()
+    except yaml.YAMLError as err:
+        raise _YAMLSyntaxError(f"{source}: not valid YAML ({_yaml_problem(err)})") from None
+
+
+def _yaml_problem(error: yaml.YAMLError) -> str:
+    """PyYAML's problem and position in one short line (its message spans several, with a source excerpt)."""
+    problem = getattr(error, "problem", None) or str(error)
+    mark = getattr(error, "problem_mark", None)
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    return " ".join(str(problem).split())[:120] + where
+
+
+def _check_expanded_size(root: yaml.Node, source: str) -> None:
+    """Count the values `root` holds once every alias is expanded, without expanding anything."""
+    sizes: dict[int, int] = {}
+    in_progress: set[int] = set()
+
+    def size(node: yaml.Node) -> int:  # depth is bounded by MAX_YAML_DEPTH
+        key = id(node)
+        if key in sizes:
+            return sizes[key]
+        if key in in_progress:
+            raise ConfigError(f"{source}: a recursive alias (a value that contains itself)")
+        in_progress.add(key)
+        total = 1
+        if isinstance(node, yaml.SequenceNode):
+            total += sum(size(child) for child in node.value)
+        elif isinstance(node, yaml.MappingNode):
+            total += sum(size(k) + size(v) for k, v in node.value)
+        if total > MAX_YAML_NODES:
+            raise ConfigError(f"{source}: expands to more than {MAX_YAML_NODES:,} values (nested aliases?)")
+        in_progress.discard(key)
+        sizes[key] = total
+        return total
+
+    size(root)
+
+
+def read_text_file(path: str | Path, what: str, max_bytes: int = MAX_YAML_BYTES) -> str:
+    """The text of a UTF-8 file (a byte-order mark is dropped), or a ConfigError naming the file.
+
+    Args:
+        path: the file.
+        what: what it should be ("config file", "layout file"), for the message.
+        max_bytes: the largest file read.
+    """
+    path = Path(path)
+    try:
+        if path.stat().st_size > max_bytes:
+            raise ConfigError(f"{path}: larger than {max_bytes:,} bytes; not a {what}")
+        data = path.read_bytes()
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read {what} ({err.strerror or err})") from None
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {data[err.start]:#04x} at offset {err.start})") from None
 
 
 def suggest(name: str, choices: typing.Iterable[str]) -> str:
@@ -36,23 +159,33 @@ def check_choice(key: str, value: Any, choices: typing.Iterable[str]) -> None:
     """Raise ConfigError unless `value` is one of `choices`, suggesting the nearest one."""
     choices = list(choices)
     if value not in choices:
-        raise ConfigError(f"{key}: unknown value {value!r}{suggest(str(value), choices)}; choose from {choices}")
+        hint = suggest(value, choices) if isinstance(value, str) else ""
+        raise ConfigError(f"{key}: unknown value {shown(value)}{hint}; choose from {choices}")
+
+
+def _is_finite_number(value: Any) -> bool:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an int too large for a float
+        return False
 
 
 def check_positive(key: str, value: float, allow_zero: bool = False) -> None:
     """Raise ConfigError unless `value` is a finite number > 0 (or >= 0 with allow_zero)."""
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-        raise ConfigError(f"{key}: must be a finite number, got {value!r}")
+    if not _is_finite_number(value):
+        raise ConfigError(f"{key}: must be a finite number, got {shown(value)}")
     if value < 0 or (value == 0 and not allow_zero):
-        raise ConfigError(f"{key}: must be {'>= 0' if allow_zero else '> 0'}, got {value!r}")
+        raise ConfigError(f"{key}: must be {'>= 0' if allow_zero else '> 0'}, got {shown(value)}")
 
 
 def check_range(key: str, value: float, low: float, high: float) -> None:
     """Raise ConfigError unless low <= value <= high."""
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-        raise ConfigError(f"{key}: must be a finite number, got {value!r}")
+    if not _is_finite_number(value):
+        raise ConfigError(f"{key}: must be a finite number, got {shown(value)}")
     if not low <= value <= high:
-        raise ConfigError(f"{key}: must be in [{low}, {high}], got {value!r}")
+        raise ConfigError(f"{key}: must be in [{low}, {high}], got {shown(value)}")
 
 
 def _coerce(key: str, value: Any, hint: Any) -> Any:
@@ -72,49 +205,52 @@ def _coerce(key: str, value: Any, hint: Any) -> Any:
                 return _coerce(key, value, arg)
             except ConfigError as err:
                 errors.append(str(err))
-        raise ConfigError(errors[0] if errors else f"{key}: invalid value {value!r}")
+        raise ConfigError(errors[0] if errors else f"{key}: invalid value {shown(value)}")
     if dataclasses.is_dataclass(hint):
         if isinstance(value, hint):
             return value
         if not isinstance(value, Mapping):
-            raise ConfigError(f"{key}: expected a mapping of {hint.__name__} fields, got {value!r}")
+            raise ConfigError(f"{key}: expected a mapping of {hint.__name__} fields, got {shown(value)}")
         return from_dict(hint, value, prefix=f"{key}.")
     if origin is tuple:
         args = typing.get_args(hint)
         if isinstance(value, (str, bytes)) or not isinstance(value, typing.Sequence):
-            raise ConfigError(f"{key}: expected a list, got {value!r}")
+            raise ConfigError(f"{key}: expected a list, got {shown(value)}")
         if len(args) == 2 and args[1] is Ellipsis:
             return tuple(_coerce(f"{key}[{i}]", v, args[0]) for i, v in enumerate(value))
         if len(value) != len(args):
-            raise ConfigError(f"{key}: expected {len(args)} values, got {len(value)}: {value!r}")
+            raise ConfigError(f"{key}: expected {len(args)} values, got {len(value)}: {shown(value)}")
         return tuple(_coerce(f"{key}[{i}]", v, a) for i, (v, a) in enumerate(zip(value, args)))
     if origin in (dict, Mapping) or hint is dict:
         if not isinstance(value, Mapping):
-            raise ConfigError(f"{key}: expected a mapping, got {value!r}")
+            raise ConfigError(f"{key}: expected a mapping, got {shown(value)}")
         args = typing.get_args(hint)
         if len(args) == 2:
             return {str(k): _coerce(f"{key}.{k}", v, args[1]) for k, v in value.items()}
         return dict(value)
     if hint is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"{key}: expected true or false, got {value!r}")
+            raise ConfigError(f"{key}: expected true or false, got {shown(value)}")
         return value
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():
                 return int(value)
-            raise ConfigError(f"{key}: expected an integer, got {value!r}")
+            raise ConfigError(f"{key}: expected an integer, got {shown(value)}")
         return value
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{key}: expected a number, got {value!r}")
-        value = float(value)
+            raise ConfigError(f"{key}: expected a number, got {shown(value)}")
+        try:
+            value = float(value)
+        except OverflowError:
+            raise ConfigError(f"{key}: {shown(value)} is too large for a number") from None
         if math.isnan(value):
             raise ConfigError(f"{key}: must not be NaN")
         return value
     if hint is str:
         if not isinstance(value, str):
-            raise ConfigError(f"{key}: expected a string, got {value!r}")
+            raise ConfigError(f"{key}: expected a string, got {shown(value)}")
         return value
     return value
 
@@ -132,7 +268,7 @@ def from_dict(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
             dataclass's own `__post_init__` validation rejects.
     """
     if not isinstance(data, Mapping):
-        raise ConfigError(f"{prefix.rstrip('.') or cls.__name__}: expected a mapping, got {data!r}")
+        raise ConfigError(f"{prefix.rstrip('.') or cls.__name__}: expected a mapping, got {shown(data)}")
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     hints = typing.get_type_hints(cls)
     kwargs = {}
@@ -140,7 +276,7 @@ def from_dict(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
         if key not in fields:
             close = difflib.get_close_matches(str(key), list(fields), n=1, cutoff=0.6)
             hint = f" (did you mean {prefix + close[0]!r}?)" if close else f"; known keys: {sorted(fields)}"
-            raise ConfigError(f"unknown config key {prefix + str(key)!r}{hint}")
+            raise ConfigError(f"unknown config key {shown(prefix + str(key))}{hint}")
         kwargs[key] = _coerce(f"{prefix}{key}", value, hints[key])
     try:
         return cls(**kwargs)
@@ -177,16 +313,9 @@ def merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any
 
 
 def load_yaml(path: str | Path) -> dict[str, Any]:
-    """Read a YAML mapping, raising ConfigError that names the file when it cannot be parsed."""
+    """Read a YAML mapping (within the bounds of `parse_yaml`), raising ConfigError that names the file."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot read config file ({err.strerror})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not valid YAML ({err})") from None
+    data = parse_yaml(read_text_file(path, "config file"), str(path))
     if data is None:
         return {}
     if not isinstance(data, dict):
@@ -198,11 +327,11 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     """Parse a `--set key.sub=value` override: the dotted key and the YAML-parsed value."""
     key, sep, raw = text.partition("=")
     if not sep or not key.strip():
-        raise ConfigError(f"--set {text!r}: expected key=value")
+        raise ConfigError(f"--set {shown(text)}: expected key=value")
     try:
-        value = yaml.safe_load(raw) if raw.strip() else ""
-    except yaml.YAMLError:
-        value = raw
+        value = parse_yaml(raw, f"--set {key.strip()}") if raw.strip() else ""
+    except _YAMLSyntaxError:
+        value = raw  # not YAML: the text itself (the field's type check judges it)
     return key.strip().split("."), value
 
 

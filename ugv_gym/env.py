@@ -10,7 +10,7 @@ from typing import Any, Mapping
 import gymnasium as gym
 import numpy as np
 
-from ugv_gym.config import CONFIG_DIR, ConfigError, check_choice, check_positive, check_range, from_dict, load_yaml, merge, to_dict
+from ugv_gym.config import CONFIG_DIR, ConfigError, check_choice, check_positive, check_range, from_dict, load_yaml, merge, shown, to_dict
 from ugv_gym.faults import FaultConfig, check_fault_spec, resolve_faults
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusionConfig
 from ugv_gym.geodesic import GeodesicField
@@ -264,10 +264,12 @@ class UGVAvoidEnv(gym.Env):
     # -- episode --------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"reset options: expected a mapping such as {{'layout': ...}}, got {shown(options)}")
         options = dict(options or {})
         layout_spec = options.pop("layout", None)
         if options:
-            raise ValueError(f"reset options: unknown keys {sorted(options)}; supported: ['layout']")
+            raise ValueError(f"reset options: unknown keys {[shown(key) for key in options]}; supported: ['layout']")
         if layout_spec is not None:
             self.layout = layout_spec if isinstance(layout_spec, Layout) else resolve_layout(layout_spec, self.body)
         elif self.fixed_layout is not None:

@@ -10,13 +10,14 @@ certainly impossible (no gap as wide as the body connects start and goal).
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from typing import Mapping
 
 import numpy as np
 import shapely
 
-from ugv_gym.config import CONFIG_DIR, ConfigError, check_positive, check_range, suggest
+from ugv_gym.config import CONFIG_DIR, ConfigError, check_positive, check_range, shown, suggest
 from ugv_gym.geometry import Circle, ConvexPolygon, Obstacle, Rectangle, RobotBody, core_and_radius
 from ugv_gym.layout import Layout, LayoutError, StartPose, load_layout
 
@@ -206,8 +207,10 @@ def resolve_layout(spec: str | Mapping, body: RobotBody) -> Layout:
         source = "layout"
     elif spec == "paper":
         return paper_layout(body)
-    else:
+    elif isinstance(spec, (str, os.PathLike)):
         layout = load_layout(spec, body=body)
         source = str(spec)
+    else:
+        raise LayoutError(f"layout: expected a layout mapping, a layout file path or 'paper', got {shown(spec)}")
     check_route(layout, body, source)
     return layout

@@ -57,11 +57,11 @@ def test_a_checkpoint_whose_shapes_do_not_fit_is_refused(tmp_path):
     checkpoint = torch.load(path, weights_only=True)
     checkpoint["state_dict"]["rule_outputs"] = torch.zeros(5)
     torch.save(checkpoint, path)
-    with pytest.raises(ValueError, match=r"do not fit .*rule_outputs: expected \(160,\), found \(5,\)"):
+    with pytest.raises(ValueError, match=r"state_dict\.rule_outputs: shape \(5,\), expected \(160,\)"):
         FuzzyNeuralNetwork.load(path)
     checkpoint["options"]["consequents"] = "shared"
     torch.save(checkpoint, path)
-    with pytest.raises(ValueError, match=r"w1: expected \(\), found nothing"):
+    with pytest.raises(ValueError, match=r"state_dict: parameters do not fit the model \(missing \['w1', 'w2', 'w3', 'w4', 'w5'\], unexpected \['rule_outputs'\]\)"):
         FuzzyNeuralNetwork.load(path)
     torch.save({"weights": torch.zeros(3)}, path)
     with pytest.raises(ValueError, match="not a FuzzyNeuralNetwork checkpoint"):

@@ -6,7 +6,10 @@ import numpy as np
 import pytest
 
 import ugv_avoid.train_ppo as train_ppo
+from ugv_avoid.controllers import SHIPPED as SHIPPED_MODELS
 from ugv_avoid.ppo import PPOController
+
+SHIPPED = SHIPPED_MODELS["ppo"]
 
 TINY = ["--set", "total_timesteps=512", "--set", "n_envs=2", "--set", "n_steps=128", "--set", "batch_size=128",
         "--set", "n_epochs=2", "--set", "eval_every_steps=256", "--set", "eval_episodes=2", "--set", "checkpoint_every_steps=256",
@@ -16,8 +19,9 @@ TINY = ["--set", "total_timesteps=512", "--set", "n_envs=2", "--set", "n_steps=1
 def test_tiny_run_writes_a_loadable_deterministic_model_and_resumes(tmp_path):
     assert train_ppo.main([*TINY, "--out", str(tmp_path)]) == 0
     (run,) = list(tmp_path.iterdir())
-    for name in ("config.yaml", "best/model.zip", "best/vecnormalize.pkl", "final/model.zip", "evaluations.csv",
-                 "learning_curve.png", "summary.json", "checkpoints/latest/state.json"):
+    for name in ("config.yaml", "best/policy.pth", "best/vecnormalize.npz", "best/controller.json", "final/policy.pth",
+                 "evaluations.csv", "learning_curve.png", "summary.json", "checkpoints/latest/state.json",
+                 "checkpoints/latest/optimizer.pth"):
         assert (run / name).exists(), name
     controller = PPOController(run)
     observations = np.random.default_rng(0).uniform([0, 0, 0, 0, 0, -180], [100, 100, 100, 100, 100, 180], (20, 6)).astype(np.float32)
@@ -25,10 +29,10 @@ def test_tiny_run_writes_a_loadable_deterministic_model_and_resumes(tmp_path):
     again = [PPOController(run).predict(o)[0] for o in observations]
     assert all(a.shape == (1,) and -1 <= a[0] <= 1 for a in first)
     assert np.array_equal(np.array(first), np.array(again))
-    # Resume to a larger budget continues from the checkpoint's step count.
-    config = (run / "config.yaml").read_text().replace("total_timesteps: 512", "total_timesteps: 1024")
-    (run / "config.yaml").write_text(config)
-    assert train_ppo.main(["--resume", str(run)]) == 0
+    # Resume to a larger budget continues from the checkpoint's step count; config.yaml stays as written.
+    written = (run / "config.yaml").read_bytes()
+    assert train_ppo.main(["--resume", str(run), "--set", "total_timesteps=1024"]) == 0
+    assert (run / "config.yaml").read_bytes() == written
     summary = json.loads((run / "summary.json").read_text())
     assert summary["timesteps"] >= 1024
     state = json.loads((run / "checkpoints" / "latest" / "state.json").read_text())
@@ -38,9 +42,13 @@ def test_tiny_run_writes_a_loadable_deterministic_model_and_resumes(tmp_path):
 def test_missing_or_corrupt_model_gives_a_clear_error(tmp_path):
     with pytest.raises(ValueError, match="no PPO model found"):
         PPOController(tmp_path)
-    (tmp_path / "model.zip").write_bytes(b"garbage")
+    (tmp_path / "policy.pth").write_bytes(b"garbage")
     (tmp_path / "controller.json").write_text(json.dumps({"observation": "standard"}))
-    with pytest.raises(ValueError, match="model.zip: not a loadable PPO model"):
+    with pytest.raises(ValueError, match="controller.json: format: expected 'ugv_avoid.PPOModel/1', got None"):
+        PPOController(tmp_path)
+    meta = json.loads((SHIPPED / "controller.json").read_text())
+    (tmp_path / "controller.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="policy.pth: not a readable PPO policy"):
         PPOController(tmp_path)
 
 

@@ -28,10 +28,10 @@ BAD_LAYOUTS = [
     (with_obstacle({"center": [3, 3], "radius": 0.2}), r"obstacles\[1\]\.type: missing"),
     ({k: v for k, v in empty_layout().items() if k != "goal"}, r"goal: missing"),
     (with_obstacle({"type": "circle", "center": [3, 3], "radius": float("nan")}), r"obstacles\[1\]\.radius: must be finite"),
-    (with_obstacle({"type": "circle", "center": [3, 3], "radius": 0.0}), r"obstacles\[1\]\.radius: must be > 0"),
-    (with_obstacle({"type": "rectangle", "center": [3, 3], "size": [0.4, -0.1]}), r"obstacles\[1\]\.size\[1\]: must be > 0"),
+    (with_obstacle({"type": "circle", "center": [3, 3], "radius": 0.0}), r"obstacles\[1\]\.radius: must be in \[0.001, 200\] m, got 0.0"),
+    (with_obstacle({"type": "rectangle", "center": [3, 3], "size": [0.4, -0.1]}), r"obstacles\[1\]\.size\[1\]: must be in \[0.001, 200\] m, got -0.1"),
     (with_obstacle({"type": "rectangle", "center": [3, "x"], "size": [0.4, 0.1]}), r"obstacles\[1\]\.center\[1\]: expected a number"),
-    ({**empty_layout(), "field": {"width": -5.0, "height": 5.0}}, r"field\.width: must be > 0"),
+    ({**empty_layout(), "field": {"width": -5.0, "height": 5.0}}, r"field\.width: must be in \[0.3, 100\] m, got -5.0"),
     (with_obstacle({"type": "polygon", "vertices": [[3, 3], [3.5, 3]]}), r"obstacles\[1\]\.vertices: a polygon needs at least 3 vertices"),
     (with_obstacle({"type": "polygon", "vertices": [[3, 3], [4, 4], [4, 3], [3, 4]]}), r"obstacles\[1\]\.vertices: polygon is self-intersecting"),
     (with_obstacle({"type": "polygon", "vertices": [[3, 3], [4, 3], [3.5, 3.2], [4, 4], [3, 4]]}), r"obstacles\[1\]\.vertices: polygon is not convex"),
@@ -70,11 +70,11 @@ def test_impossible_layout_is_rejected_by_the_env():
 def test_unparseable_and_unreadable_files_name_the_file(tmp_path):
     broken = tmp_path / "broken.yaml"
     broken.write_text("field: {width: 5.0, height: [\n")
-    with pytest.raises(LayoutError, match="broken.yaml: cannot parse layout file"):
+    with pytest.raises(LayoutError, match=r"broken.yaml: not valid YAML \(expected the node content, but found '<stream end>' at line 2, column 1\)"):
         load_layout(broken)
     bad_json = tmp_path / "bad.json"
     bad_json.write_text("{not json")
-    with pytest.raises(LayoutError, match="bad.json: cannot parse"):
+    with pytest.raises(LayoutError, match="bad.json: not valid JSON"):
         load_layout(bad_json)
     with pytest.raises(LayoutError, match="missing.yaml: cannot read layout file"):
         load_layout(tmp_path / "missing.yaml")
