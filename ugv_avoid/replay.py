@@ -40,6 +40,8 @@ import io
 import json
 import math
 import sys
+from collections.abc import Iterator
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -48,7 +50,7 @@ import numpy as np
 
 from ugv_avoid.cli import OneLineParser, UsageError, run_cli
 from ugv_avoid.controllers import NAMES, make_controller, parse_spec
-from ugv_avoid.io import write_bytes, write_json, write_text
+from ugv_avoid.io import atomic_path, write_bytes, write_json
 from ugv_gym.config import ConfigError, apply_overrides, to_dict
 from ugv_gym.env import OBS_DISTANCE_MAX_CM, EnvConfig, load_env_config
 from ugv_gym.kinematics import relative_bearing_deg
@@ -56,6 +58,7 @@ from ugv_gym.sensor_log import GROUPS, ON_MALFORMED, SENSOR_PREFIXES, SensorLog,
 from ugv_gym.sensors import RealisticSensors
 
 PROG = "ugv-replay"
+PLOT_MAX_STEPS = 5_000  # replay.png draws at most this many evenly spaced steps of a long log
 #: Columns of replay.csv, in order (the module docstring says what each holds).
 REPLAY_COLUMNS = (
     "step", "time_s", "first_line", "last_line", "samples",
@@ -122,8 +125,10 @@ def resolve_goal_heading(log: SensorLog, config: EnvConfig, goal_heading_deg: fl
                      "hold, counter-clockwise from +x)")
 
 
-def replay(log: SensorLog, controller, config: EnvConfig, goal_heading_deg: float | None = None) -> list[ReplayStep]:
-    """Fuse every step of `log` and run `controller` on it, as one episode of the simulator would.
+def replay(log: SensorLog, controller, config: EnvConfig, goal_heading_deg: float | None = None,
+           on_skip=None) -> Iterator[ReplayStep]:
+    """Fuse every step of `log` and run `controller` on it, as one episode of the simulator would; the steps
+    come one by one as the log is read (flat memory).
 
     Args:
         log: the parsed log.
@@ -131,15 +136,16 @@ def replay(log: SensorLog, controller, config: EnvConfig, goal_heading_deg: floa
         config: the env config (sensor models, fusion, `max_turn_deg`).
         goal_heading_deg: hold this compass heading [deg, counter-clockwise from +x] instead of the log's
             goal bearing (see `resolve_goal_heading`).
+        on_skip: called with each malformed row the log leaves out (see `SensorLog.steps`).
 
     Raises:
         UsageError: no goal bearing in the log and no goal heading.
+        SensorLogError: (reject) a malformed row.
     """
     goal_heading_deg = resolve_goal_heading(log, config, goal_heading_deg)
     fusion = replay_fusion(config)
-    results = []
     state, episode_start = None, True
-    for step in log.steps:
+    for step in log.steps(on_skip):
         valid = step.valid if step.valid is not None else derive_validity(step.readings_cm, config.sensor_models)
         fused = fusion.fuse(step.readings_cm, valid)
         if goal_heading_deg is not None:
@@ -155,22 +161,27 @@ def replay(log: SensorLog, controller, config: EnvConfig, goal_heading_deg: floa
         episode_start = False
         # The deflection as UGVAvoidEnv.step makes it: the action clipped to [-1, 1], times max_turn_deg.
         fraction = min(max(float(np.asarray(action, dtype=np.float64).reshape(-1)[0]), -1.0), 1.0)
-        results.append(ReplayStep(
+        yield ReplayStep(
             step=step.step, time_s=step.time_s, first_line=step.first_line, last_line=step.last_line,
             samples=step.samples, fused_distance_cm=fused.distance_cm, fused_variance_cm2=fused.variance_cm2,
             weights=fused.weights, valid_samples=np.array(valid, dtype=bool).sum(axis=2), gated=fused.gated,
             no_reading=fused.no_reading, observation=observation, deflection_deg=fraction * config.max_turn_deg,
-            logged_deflection_deg=step.tg_deg))
-    return results
+            logged_deflection_deg=step.tg_deg)
 
 
-def replay_csv(steps: list[ReplayStep]) -> str:
-    """replay.csv's text (columns `REPLAY_COLUMNS`; floats in Python's shortest exact form)."""
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(REPLAY_COLUMNS)
-    writer.writerows(step.row() for step in steps)
-    return buffer.getvalue()
+class PlotSamples:
+    """At most `limit` evenly spaced steps of a replay, for the figure: every step while they fit, then every
+    second one, every fourth, ... (the stride doubles whenever the buffer fills), so memory stays flat."""
+
+    def __init__(self, limit: int = PLOT_MAX_STEPS):
+        self.limit, self.stride, self.seen, self.steps = limit, 1, 0, []
+
+    def add(self, step: ReplayStep) -> None:
+        if self.seen % self.stride == 0:
+            self.steps.append(step)
+            if len(self.steps) >= self.limit:
+                self.steps, self.stride = self.steps[::2], self.stride * 2
+        self.seen += 1
 
 
 def replay_figure(steps: list[ReplayStep], title: str) -> bytes:
@@ -263,8 +274,6 @@ def _run(argv: list[str] | None) -> int:
         raise UsageError(f"--goal-heading must be finite, got {args.goal_heading}")
     log = read_sensor_log(args.log, args.on_malformed)
     config, config_source = _env_config(args, log)
-    for row in log.malformed:
-        print(f"{PROG}: skipped {log.path}:{row.line}: {row.reason}", file=sys.stderr)
     try:
         controller = make_controller(args.controller, None)
     except ValueError as error:
@@ -274,34 +283,71 @@ def _run(argv: list[str] | None) -> int:
         raise UsageError(f"--controller {args.controller} observes the distance to the goal (extended observation), "
                          "which a sensor log does not hold")
     goal_heading = resolve_goal_heading(log, config, args.goal_heading)
-    steps = replay(log, controller, config, goal_heading)
-
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_text(out / "replay.csv", replay_csv(steps))
+    created = not out.exists()
+    try:
+        summary = _write_outputs(out, log, controller, config, goal_heading, args, config_source)
+    except BaseException:
+        if created and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()  # a rejected log leaves nothing behind
+        raise
+    difference = summary["max_abs_difference_from_logged_deg"]
+    compared = f"; largest difference from the logged commands {difference:.3g} deg" if difference is not None else ""
+    skipped = f"; {log.malformed_count} malformed rows skipped" if log.malformed_count else ""
+    print(f"{PROG}: {summary['control_steps']} control steps from {log.data_rows} rows{skipped}{compared}; wrote {out}")
+    return 0
+
+
+def _write_outputs(out: Path, log: SensorLog, controller, config: EnvConfig, goal_heading: float | None, args,
+                   config_source: str) -> dict[str, Any]:
+    """Stream the replay into replay.csv (and malformed.csv), then draw replay.png and write summary.json.
+    Every file appears whole or not at all: on an error nothing of this run is left in `out`."""
+    plot = PlotSamples()
+    steps = 0
+    samples = [math.inf, 0]
+    logged, largest_difference = 0, None
+    with ExitStack() as files:  # closed in reverse: each file is closed, then moved into place
+        replay_file = files.enter_context(open(files.enter_context(atomic_path(out / "replay.csv")), "w", newline="",
+                                               encoding="utf-8"))
+        writer = csv.writer(replay_file, lineterminator="\n")
+        writer.writerow(REPLAY_COLUMNS)
+        malformed_file = None
+
+        def skipped(row) -> None:
+            nonlocal malformed_file
+            print(f"{PROG}: skipped {log.path}:{row.line}: {row.reason}", file=sys.stderr)
+            if malformed_file is None:
+                malformed_file = files.enter_context(open(files.enter_context(atomic_path(out / "malformed.csv")), "w",
+                                                          newline="", encoding="utf-8"))
+                malformed_file.write("line,reason\n")
+            malformed_file.write(f"{row.line},{json.dumps(row.reason)}\n")
+
+        for step in replay(log, controller, config, goal_heading, on_skip=skipped):
+            writer.writerow(step.row())
+            plot.add(step)
+            steps += 1
+            samples = [min(samples[0], step.samples), max(samples[1], step.samples)]
+            if step.logged_deflection_deg is not None:
+                logged += 1
+                difference = abs(step.deflection_deg - step.logged_deflection_deg)
+                largest_difference = difference if largest_difference is None else max(largest_difference, difference)
+    if not log.malformed_count:
+        (out / "malformed.csv").unlink(missing_ok=True)  # an earlier run's list, not this one's
     if not args.no_plot:
-        write_bytes(out / "replay.png", replay_figure(steps, f"{log.path.name} - {args.controller}"))
-    if log.malformed:
-        write_text(out / "malformed.csv", "line,reason\n" + "".join(
-            f"{row.line},{json.dumps(row.reason)}\n" for row in log.malformed))
-    logged = [(s.deflection_deg, s.logged_deflection_deg) for s in steps if s.logged_deflection_deg is not None]
-    samples = [s.samples for s in steps]
+        write_bytes(out / "replay.png", replay_figure(plot.steps, f"{log.path.name} - {args.controller}"))
     summary = {
         "log": str(log.path), "controller": args.controller, "env_config": config_source,
         "goal_bearing": "the log's goal_bearing_deg" if goal_heading is None else f"held compass heading {goal_heading:g} deg",
         "validity": "the log's validity columns" if log.has_validity else "derived from the sensor models' windows",
-        "data_rows": log.data_rows, "control_steps": len(steps), "samples_per_step": [min(samples), max(samples)],
+        "data_rows": log.data_rows, "control_steps": steps, "samples_per_step": samples,
+        "malformed_rows": log.malformed_count,
         "malformed_rows_skipped": [{"line": r.line, "reason": r.reason} for r in log.malformed],
-        "logged_commands": len(logged),
-        "max_abs_difference_from_logged_deg": max((abs(a - b) for a, b in logged), default=None),
-        "outputs": ["replay.csv"] + ([] if args.no_plot else ["replay.png"]) + (["malformed.csv"] if log.malformed else []),
+        "logged_commands": logged, "max_abs_difference_from_logged_deg": largest_difference,
+        "plotted_steps": f"every {plot.stride}" if plot.stride > 1 else "all",
+        "outputs": ["replay.csv"] + ([] if args.no_plot else ["replay.png"]) + (["malformed.csv"] if log.malformed_count else []),
     }
     write_json(out / "summary.json", summary)
-    difference = summary["max_abs_difference_from_logged_deg"]
-    compared = f"; largest difference from the logged commands {difference:.3g} deg" if difference is not None else ""
-    skipped = f"; {len(log.malformed)} malformed rows skipped" if log.malformed else ""
-    print(f"{PROG}: {len(steps)} control steps from {log.data_rows} rows{skipped}{compared}; wrote {out}")
-    return 0
+    return summary
 
 
 def main(argv: list[str] | None = None) -> int:

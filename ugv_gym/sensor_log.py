@@ -1,11 +1,12 @@
 """Sensor logs: the raw readings a robot records at each control step, as CSV, for `ugv-replay`.
 
 One format serves the real robot and the simulator. `SensorLogRecorder` wraps a `UGVAvoid-v0` env and writes
-one log per episode; `read_sensor_log` parses a log and reports every malformed row by its line number.
+one log per episode; `read_sensor_log` opens a log and streams its control steps (a log of any length is
+read in flat memory), reporting every malformed row by its line number.
 
 ## Format (version 1)
 
-UTF-8 CSV. Lines starting with `#` are comments; the recorder writes `# ugv-avoid sensor log v1` and
+UTF-8 CSV (a byte-order mark is allowed). Lines starting with `#` are comments; the recorder writes `# ugv-avoid sensor log v1` and
 `# env_config: {...}` (the env config as JSON, which `ugv-replay` uses unless given another). Blank lines
 are ignored. Then one header line naming the columns (any order; unknown names are an error), then **one
 row per sample**: the robot takes k samples of every sensor while it stands still (the paper's multiple
@@ -23,7 +24,9 @@ sampling), and a control step is the k consecutive rows that share a `step`.
 | `tg_deg` | deg | no | the deflection the robot commanded after this step's readings (empty on the last step) |
 
 A range cell that is empty, `nan` or negative is a sample the driver did not deliver (a dropout): it is
-data, not a malformed row. Of a step's rows, the last one's time, compass, goal bearing and command count
+data, not a malformed row, unless its validity flag says 1 (then the row is malformed: the fusion cannot
+weigh it). `time_s` never decreases from row to row, nor `step`; a row that goes back is malformed. A
+malformed row is reported by its line number: `reject` (default) stops at it, `skip` leaves it out. Of a step's rows, the last one's time, compass, goal bearing and command count
 (the values when the decision was taken). The recorder writes the columns in the order above, numbers in
 Python's shortest exact form, so a replay sees bit for bit what the simulator's fusion saw.
 """
@@ -34,14 +37,15 @@ import csv
 import json
 import math
 import os
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
 import gymnasium as gym
 import numpy as np
 
-from ugv_gym.config import suggest, to_dict
+from ugv_gym.config import shown, suggest, to_dict
 from ugv_gym.sensors import SensorConfig
 
 LOG_FORMAT = "ugv-avoid sensor log v1"
@@ -53,6 +57,8 @@ REQUIRED_COLUMNS = ("time_s", *RANGE_COLUMNS, "compass_deg")
 #: Every column, in the documented order (the recorder writes all of them).
 COLUMNS = ("time_s", "step", *RANGE_COLUMNS, "compass_deg", "goal_bearing_deg", *VALID_COLUMNS, "tg_deg")
 ON_MALFORMED = ("reject", "skip")
+MAX_LINE_CHARACTERS = 1 << 16  # a longer line is malformed (a row of the format is ~400 characters)
+MAX_MALFORMED_KEPT = 1000  # malformed rows kept in SensorLog.malformed; every one is still reported
 _ENV_CONFIG_PREFIX = "# env_config:"
 
 
@@ -104,14 +110,21 @@ class MalformedRow:
 
 @dataclass
 class SensorLog:
-    """A parsed log: its steps, the rows skipped, and the env config it was recorded with (if any)."""
+    """A log's header (columns, recorded env config) and a stream of its control steps.
+
+    `read_sensor_log` reads only the lines up to the header; `steps()` then reads the rest as it is
+    iterated, one step in memory at a time, so a log of any length replays in flat memory. While it runs,
+    `malformed` (the first `MAX_MALFORMED_KEPT` rows left out), `malformed_count` and `data_rows` grow.
+    """
 
     path: Path
     columns: tuple[str, ...]
-    steps: list[LogStep]
-    malformed: list[MalformedRow]
     env_config: dict[str, Any] | None
-    data_rows: int
+    on_malformed: str = "reject"
+    header_line: int = 0
+    malformed: list[MalformedRow] = field(default_factory=list)
+    malformed_count: int = 0
+    data_rows: int = 0
 
     @property
     def has_goal_bearing(self) -> bool:
@@ -125,15 +138,63 @@ class SensorLog:
     def has_commands(self) -> bool:
         return "tg_deg" in self.columns
 
+    def steps(self, on_skip: Callable[[MalformedRow], None] | None = None) -> Iterator[LogStep]:
+        """The control steps in file order, read as they are asked for.
+
+        Args:
+            on_skip: called with each malformed row as it is left out (with on_malformed="skip").
+
+        Raises:
+            SensorLogError: (reject) the first malformed row, naming its line; or no usable data row.
+        """
+        self.malformed, self.malformed_count, self.data_rows = [], 0, 0
+        has_step = "step" in self.columns
+        parse = _RowParser(self.columns)
+        group: list[tuple[int, dict[str, Any]]] = []
+        last: tuple[int, dict[str, Any]] | None = None  # the last row used, which the next one must follow
+        position = 0
+        for number, line in _lines(self.path):
+            if number <= self.header_line or line is not None and _is_comment_or_blank(line):
+                continue
+            self.data_rows += 1
+            try:
+                if line is None:
+                    raise ValueError(f"longer than {MAX_LINE_CHARACTERS:,} characters")
+                row = parse(line)
+                _check_order(row, last)
+            except ValueError as error:
+                self._malformed(MalformedRow(number, str(error)), on_skip)
+                continue
+            if group and not (has_step and group[-1][1]["step"] == row["step"]):
+                yield _step(group, position)
+                position += 1
+                group = []
+            group.append((number, row))
+            last = (number, row)
+        if group:
+            yield _step(group, position)
+        elif not position:
+            counted = f" ({self.malformed_count} malformed)" if self.malformed_count else ""
+            raise SensorLogError(f"{self.path}: no usable data row{counted}")
+
+    def _malformed(self, row: MalformedRow, on_skip) -> None:
+        if self.on_malformed == "reject":
+            raise SensorLogError(f"{self.path}:{row.line}: {row.reason}; --on-malformed skip leaves such rows out")
+        self.malformed_count += 1
+        if len(self.malformed) < MAX_MALFORMED_KEPT:
+            self.malformed.append(row)
+        if on_skip is not None:
+            on_skip(row)
+
 
 # ------------------------------------------------------------------------------------------ reading
 def _finite(text: str, column: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise ValueError(f"{column}: expected a number, got {text!r}") from None
+        raise ValueError(f"{column}: expected a number, got {shown(text)}") from None
     if not math.isfinite(value):
-        raise ValueError(f"{column}: expected a finite number, got {text!r}")
+        raise ValueError(f"{column}: expected a finite number, got {shown(text)}")
     return value
 
 
@@ -143,9 +204,9 @@ def _reading(text: str, column: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise ValueError(f"{column}: expected a reading in cm (empty or nan for no answer), got {text!r}") from None
+        raise ValueError(f"{column}: expected a reading in cm (empty or nan for no answer), got {shown(text)}") from None
     if math.isinf(value):
-        raise ValueError(f"{column}: expected a finite reading in cm (empty or nan for no answer), got {text!r}")
+        raise ValueError(f"{column}: expected a finite reading in cm (empty or nan for no answer), got {shown(text)}")
     return value
 
 
@@ -153,7 +214,7 @@ def _check_header(fields: list[str], where: str) -> tuple[str, ...]:
     header = tuple(field.strip() for field in fields)
     for name in header:
         if name not in COLUMNS:
-            raise SensorLogError(f"{where}: unknown column {name!r}{suggest(name, COLUMNS)}; columns: {', '.join(COLUMNS)}")
+            raise SensorLogError(f"{where}: unknown column {shown(name)}{suggest(name[:40], COLUMNS)}; columns: {', '.join(COLUMNS)}")
     repeated = sorted({name for name in header if header.count(name) > 1})
     if repeated:
         raise SensorLogError(f"{where}: column {repeated[0]!r} appears twice")
@@ -168,122 +229,168 @@ def _check_header(fields: list[str], where: str) -> tuple[str, ...]:
     return header
 
 
-def _parse_row(values: dict[str, str], header: tuple[str, ...]) -> dict[str, Any]:
-    """One data row's cells -> typed values, or a ValueError saying what is wrong."""
-    row: dict[str, Any] = {"time_s": _finite(values["time_s"], "time_s")}
-    if "step" in header:
-        text = values["step"]
-        if not text.isdigit():
-            raise ValueError(f"step: expected a non-negative integer, got {text!r}")
-        row["step"] = int(text)
-    row["readings"] = [[_reading(values[f"{sensor}_{group}_cm"], f"{sensor}_{group}_cm") for sensor in SENSOR_PREFIXES]
-                       for group in GROUPS]
-    row["compass_deg"] = _finite(values["compass_deg"], "compass_deg")
-    if "goal_bearing_deg" in header:
-        row["goal_bearing_deg"] = _finite(values["goal_bearing_deg"], "goal_bearing_deg")
-    if VALID_COLUMNS[0] in header:
-        flags = []
-        for group in GROUPS:
-            pair = []
-            for sensor in SENSOR_PREFIXES:
-                column = f"{sensor}_{group}_valid"
-                if values[column] not in ("0", "1"):
-                    raise ValueError(f"{column}: expected 0 or 1, got {values[column]!r}")
-                pair.append(values[column] == "1")
-            flags.append(pair)
-        row["valid"] = flags
-    if "tg_deg" in header:
-        row["tg_deg"] = _finite(values["tg_deg"], "tg_deg") if values["tg_deg"] else None
-    return row
+class _RowParser:
+    """Parses the data rows of one header. Column positions are looked up once, and a row is parsed in a few
+    list comprehensions; only a row found wrong is looked at cell by cell, to say which cell and why (a 1M-row
+    log parses in seconds)."""
+
+    def __init__(self, header: tuple[str, ...]):
+        position = {name: i for i, name in enumerate(header)}
+        self.width = len(header)
+        self.time = position["time_s"]
+        self.step = position.get("step")
+        self.compass = position["compass_deg"]
+        self.bearing = position.get("goal_bearing_deg")
+        self.command = position.get("tg_deg")
+        self.ranges = [position[name] for name in RANGE_COLUMNS]  # sensor-major, as RANGE_COLUMNS
+        self.validity = [position[name] for name in VALID_COLUMNS] if VALID_COLUMNS[0] in position else None
+
+    def __call__(self, line: str) -> dict[str, Any]:
+        """One data line -> typed values (`readings` and `valid` flat, in RANGE_COLUMNS order), or a ValueError
+        saying what is wrong."""
+        # The format's cells are plain numbers; csv is needed only for a quoted cell.
+        fields = next(csv.reader([line])) if '"' in line else line.rstrip("\r\n").split(",")
+        if len(fields) != self.width:
+            raise ValueError(f"expected {self.width} fields as in the header, got {len(fields)}")
+        if " " in line or "\t" in line:
+            fields = [cell.strip() for cell in fields]
+        row: dict[str, Any] = {"time_s": _finite(fields[self.time], "time_s")}
+        if self.step is not None:
+            text = fields[self.step]
+            if not text.isdigit() or len(text) > 18:
+                raise ValueError(f"step: expected a non-negative integer, got {shown(text)}")
+            row["step"] = int(text)
+        try:
+            readings = [float(fields[i]) if fields[i] else math.nan for i in self.ranges]
+        except ValueError:
+            readings = [_reading(fields[i], name) for i, name in zip(self.ranges, RANGE_COLUMNS)]  # raises, naming it
+        if math.inf in readings or -math.inf in readings:
+            readings = [_reading(fields[i], name) for i, name in zip(self.ranges, RANGE_COLUMNS)]
+        row["readings"] = readings
+        row["compass_deg"] = _finite(fields[self.compass], "compass_deg")
+        if self.bearing is not None:
+            row["goal_bearing_deg"] = _finite(fields[self.bearing], "goal_bearing_deg")
+        if self.validity is not None:
+            flags = [fields[i] for i in self.validity]
+            valid = [flag == "1" for flag in flags]
+            if valid.count(True) + flags.count("0") != len(flags):
+                column, flag = next((c, f) for c, f in zip(VALID_COLUMNS, flags) if f not in ("0", "1"))
+                raise ValueError(f"{column}: expected 0 or 1, got {shown(flag)}")
+            for column, valid_column, reading, flag in zip(RANGE_COLUMNS, VALID_COLUMNS, readings, valid):
+                if flag and not reading >= 0.0:  # NaN or negative: nothing the fusion can weigh
+                    raise ValueError(f"{column}: {reading!r} is flagged valid ({valid_column}=1); a reading the "
+                                     "driver did not deliver must be flagged 0")
+            row["valid"] = valid
+        if self.command is not None:
+            text = fields[self.command]
+            row["tg_deg"] = _finite(text, "tg_deg") if text else None
+        return row
+
+
+def _check_order(row: dict[str, Any], last: tuple[int, dict[str, Any]] | None) -> None:
+    """Steps never decrease and time never runs backwards, from one used row to the next."""
+    if last is None:
+        return
+    line, previous = last
+    if "step" in row and row["step"] < previous["step"]:
+        raise ValueError(f"step {row['step']} after step {previous['step']} (line {line}): steps must not decrease")
+    if row["time_s"] < previous["time_s"]:
+        raise ValueError(f"time_s {row['time_s']!r} after {previous['time_s']!r} (line {line}): time must not run backwards")
+
+
+def _is_comment_or_blank(line: str) -> bool:
+    stripped = line.strip()
+    return not stripped or stripped.startswith("#")
+
+
+def _lines(path: Path) -> Iterator[tuple[int, str | None]]:
+    """(line number, text) of every line, decoded one by one (a byte-order mark is dropped), so a bad byte
+    is named by its line; a line longer than `MAX_LINE_CHARACTERS` comes as None and is not kept."""
+    try:
+        file = open(path, "rb")
+    except OSError as error:
+        raise SensorLogError(f"{path}: cannot read the sensor log ({error.strerror or error})") from None
+    with file:
+        number = 0
+        while True:
+            try:
+                raw = file.readline(MAX_LINE_CHARACTERS + 1)
+                if len(raw) > MAX_LINE_CHARACTERS and not raw.endswith(b"\n"):
+                    while raw and not raw.endswith(b"\n"):  # skip the rest of an overlong line
+                        raw = file.readline(MAX_LINE_CHARACTERS)
+                    raw = None
+            except OSError as error:
+                raise SensorLogError(f"{path}:{number + 1}: cannot read the sensor log ({error.strerror or error})") from None
+            if raw == b"":
+                return
+            number += 1
+            if raw is None:
+                yield number, None
+                continue
+            try:
+                yield number, raw.decode("utf-8-sig" if number == 1 else "utf-8")
+            except UnicodeDecodeError:
+                raise SensorLogError(f"{path}:{number}: not UTF-8 text") from None
 
 
 def read_sensor_log(path: str | os.PathLike, on_malformed: str = "reject") -> SensorLog:
-    """Read and check a sensor log (format in the module docstring).
+    """Open a sensor log (format in the module docstring): read and check its lines up to the header.
 
     Args:
         path: the CSV file.
-        on_malformed: "reject" (any malformed data row is an error) or "skip" (malformed rows are left out
-            and listed in `SensorLog.malformed`; nothing is dropped without being listed).
+        on_malformed: "reject" (a malformed data row is an error when `steps()` meets it) or "skip"
+            (malformed rows are left out, each one reported; nothing is dropped without being reported).
 
     Returns:
-        The log's control steps in file order.
+        The log; iterate `log.steps()` for its control steps.
 
     Raises:
-        SensorLogError: the file cannot be read, its header is wrong, it has no usable row, or (reject) a
-            row is malformed; the message is one line naming the file and, for a row, its line number.
+        SensorLogError: the file cannot be read, its `# env_config:` line is not a JSON object, or its header
+            is missing or wrong; one line naming the file and the line.
     """
     if on_malformed not in ON_MALFORMED:
-        raise ValueError(f"on_malformed must be one of {ON_MALFORMED}, got {on_malformed!r}")
+        raise ValueError(f"on_malformed must be one of {ON_MALFORMED}, got {shown(on_malformed)}")
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as error:
-        reason = error.strerror if isinstance(error, OSError) else "not UTF-8 text"
-        raise SensorLogError(f"{path}: cannot read the sensor log ({reason})") from None
-    header: tuple[str, ...] | None = None
     env_config = None
-    malformed: list[MalformedRow] = []
-    rows: list[tuple[int, dict[str, Any]]] = []
-    data_rows = 0
-    for number, line in enumerate(text.splitlines(), start=1):
+    for number, line in _lines(path):
+        if line is None:
+            raise SensorLogError(f"{path}:{number}: longer than {MAX_LINE_CHARACTERS:,} characters before the header")
         stripped = line.strip()
         if not stripped:
             continue
         if stripped.startswith("#"):
-            if header is None and stripped.startswith(_ENV_CONFIG_PREFIX):
-                try:
-                    env_config = json.loads(stripped[len(_ENV_CONFIG_PREFIX):])
-                except json.JSONDecodeError as error:
-                    raise SensorLogError(f"{path}:{number}: env_config is not valid JSON ({error.msg})") from None
+            if stripped.startswith(_ENV_CONFIG_PREFIX):
+                env_config = _env_config(stripped[len(_ENV_CONFIG_PREFIX):], f"{path}:{number}")
             continue
-        fields = next(csv.reader([line]))
-        if header is None:
-            header = _check_header(fields, f"{path}:{number}")
-            continue
-        data_rows += 1
-        if len(fields) != len(header):
-            malformed.append(MalformedRow(number, f"expected {len(header)} fields as in the header, got {len(fields)}"))
-            continue
-        try:
-            row = _parse_row({name: field.strip() for name, field in zip(header, fields)}, header)
-        except ValueError as error:
-            malformed.append(MalformedRow(number, str(error)))
-            continue
-        if "step" in row and rows and row["step"] < rows[-1][1]["step"]:
-            malformed.append(MalformedRow(number, f"step {row['step']} after step {rows[-1][1]['step']} (line "
-                                                  f"{rows[-1][0]}): steps must not decrease"))
-            continue
-        rows.append((number, row))
-    if header is None:
-        raise SensorLogError(f"{path}: no header line (expected the columns {', '.join(REQUIRED_COLUMNS)} at least)")
-    if malformed and on_malformed == "reject":
-        first = malformed[0]
-        more = f" (and {len(malformed) - 1} more malformed row{'s' if len(malformed) > 2 else ''})" if len(malformed) > 1 else ""
-        raise SensorLogError(f"{path}:{first.line}: {first.reason}{more}; --on-malformed skip leaves them out")
-    if not rows:
-        raise SensorLogError(f"{path}: no usable data row" + (f" ({len(malformed)} malformed)" if malformed else ""))
-    return SensorLog(path, header, _group_steps(rows, "step" in header), malformed, env_config, data_rows)
+        header = _check_header(next(csv.reader([line])), f"{path}:{number}")
+        return SensorLog(path, header, env_config, on_malformed, header_line=number)
+    raise SensorLogError(f"{path}: no header line (expected the columns {', '.join(REQUIRED_COLUMNS)} at least)")
 
 
-def _group_steps(rows: list[tuple[int, dict[str, Any]]], has_step: bool) -> list[LogStep]:
-    """Consecutive rows with the same step -> one LogStep (each row alone without a step column)."""
-    groups: list[list[tuple[int, dict[str, Any]]]] = []
-    for number, row in rows:
-        if has_step and groups and groups[-1][-1][1]["step"] == row["step"]:
-            groups[-1].append((number, row))
-        else:
-            groups.append([(number, row)])
-    steps = []
-    for position, group in enumerate(groups):
-        last = group[-1][1]
-        readings = [[[row["readings"][g][s] for _, row in group] for s in range(2)] for g in range(len(GROUPS))]
-        valid = None
-        if "valid" in last:
-            valid = [[[row["valid"][g][s] for _, row in group] for s in range(2)] for g in range(len(GROUPS))]
-        steps.append(LogStep(step=last.get("step", position), first_line=group[0][0], last_line=group[-1][0],
-                             time_s=last["time_s"], readings_cm=readings, valid=valid, compass_deg=last["compass_deg"],
-                             goal_bearing_deg=last.get("goal_bearing_deg"), tg_deg=last.get("tg_deg")))
-    return steps
+def _env_config(text: str, where: str) -> dict[str, Any]:
+    try:
+        config = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise SensorLogError(f"{where}: env_config is not valid JSON ({error.msg})") from None
+    except RecursionError:
+        raise SensorLogError(f"{where}: env_config is nested too deeply") from None
+    if not isinstance(config, dict):
+        raise SensorLogError(f"{where}: env_config must be a JSON object of env settings, got {shown(config)}")
+    return config
+
+
+def _step(group: list[tuple[int, dict[str, Any]]], position: int) -> LogStep:
+    """The rows of one control step -> a LogStep (`position`: its index, the step number without a step column)."""
+    last = group[-1][1]
+    groups = len(GROUPS)
+    # Rows hold their ten cells sensor-major (RANGE_COLUMNS): cell s * 5 + g is sensor s of group g.
+    readings = [[[row["readings"][s * groups + g] for _, row in group] for s in range(2)] for g in range(groups)]
+    valid = None
+    if "valid" in last:
+        valid = [[[row["valid"][s * groups + g] for _, row in group] for s in range(2)] for g in range(groups)]
+    return LogStep(step=last.get("step", position), first_line=group[0][0], last_line=group[-1][0],
+                   time_s=last["time_s"], readings_cm=readings, valid=valid, compass_deg=last["compass_deg"],
+                   goal_bearing_deg=last.get("goal_bearing_deg"), tg_deg=last.get("tg_deg"))
 
 
 def derive_validity(readings_cm: list[list[list[float]]], sensors: SensorConfig) -> list[list[list[bool]]]:

@@ -3,6 +3,7 @@ bit for bit (with faults; with the behaviour FNN's memory; with validity derived
 line number (reject vs skip), and one-line errors (exit 2) for bad files, columns and controllers."""
 
 import csv
+import itertools
 import json
 import math
 
@@ -114,7 +115,7 @@ def test_the_harsh_episode_exercised_faults_and_the_memory(recorded):
     spec, log, infos, commands = recorded["behaviour-harsh"]
     assert any(info["faults_active"]["dropout"].any() for info in infos)
     assert sum(info["fusion_no_reading"].sum() for info in infos) > 0
-    log_steps = read_sensor_log(log).steps
+    log_steps = list(read_sensor_log(log).steps())
     assert [s.samples for s in log_steps] == [5] * len(log_steps)
     observations = np.array([np.append(np.clip(info["fused_distance_cm"], 0.0, 100.0), step.goal_bearing_deg)
                              for info, step in zip(infos, log_steps)])
@@ -128,7 +129,7 @@ def test_validity_derived_from_the_windows_replays_a_fault_free_log_exactly(reco
     parsed = read_sensor_log(bare)
     assert not parsed.has_validity
     config = load_env_config(parsed.env_config)
-    for step, info in zip(parsed.steps, infos):
+    for step, info in zip(parsed.steps(), infos):
         assert derive_validity(step.readings_cm, config.sensor_models) == info["range_valid"].tolist()
     code, _, _ = run([bare, "--controller", spec, "--out", tmp_path / "out", "--no-plot"], capsys)
     assert code == 0
@@ -154,13 +155,14 @@ def test_replay_function_carries_fusion_and_controller_state(recorded):
     spec, log, infos, commands = recorded["behaviour-harsh"]
     parsed = read_sensor_log(log)
     config = load_env_config(parsed.env_config)
-    steps = replay(parsed, make_controller(spec, None), config)
+    steps = list(replay(parsed, make_controller(spec, None), config))
     assert [s.deflection_deg for s in steps[:-1]] == commands
     # Replaying from a fresh start again gives the same (nothing leaks between runs) ...
-    assert [s.deflection_deg for s in replay(parsed, make_controller(spec, None), config)[:-1]] == commands
+    assert [s.deflection_deg for s in list(replay(parsed, make_controller(spec, None), config))[:-1]] == commands
     # ... and the fusion state matters: fusing each step from a fresh estimator changes the result.
-    parsed.steps = parsed.steps[1:]
-    shifted = replay(parsed, make_controller(spec, None), config)
+    all_steps = parsed.steps
+    parsed.steps = lambda on_skip=None: itertools.islice(all_steps(on_skip), 1, None)
+    shifted = list(replay(parsed, make_controller(spec, None), config))
     assert [s.fused_distance_cm.tolist() for s in shifted] != [info["fused_distance_cm"].tolist() for info in infos[1:]]
 
 
@@ -188,7 +190,7 @@ def test_malformed_rows_are_rejected_by_default_naming_the_first_line(recorded, 
     code, out, err = run([bad, "--controller", spec, "--out", tmp_path / "out"], capsys)
     assert code == 2 and out == ""
     assert err == (f"ugv-replay: error: {bad}:{lines[0]}: us_d3_cm: expected a reading in cm (empty or nan for no answer), "
-                   "got '12.5cm' (and 2 more malformed rows); --on-malformed skip leaves them out\n")
+                   "got '12.5cm'; --on-malformed skip leaves such rows out\n")
     assert not (tmp_path / "out").exists()
 
 
@@ -240,11 +242,11 @@ def test_every_flag_has_help():
 
 @pytest.mark.parametrize("content, argv, message", [
     (None, [], "cannot read the sensor log (No such file or directory)"),
-    (b"\xff\xfe\x00garbage", [], "cannot read the sensor log (not UTF-8 text)"),
+    (b"\xff\xfe\x00garbage", [], "log.csv:1: not UTF-8 text"),
     (b"# only a comment\n", [], "no header line"),
     (b"time_s,us_d1_cm\n0,1\n", [], "missing columns us_d2_cm, us_d3_cm"),
     (b"time_s,step,compass_dg\n", [], "unknown column 'compass_dg' (did you mean 'compass_deg'?)"),
-    ("{header}\n", [], "no usable data row"),
+    ("{header}\n", ["--goal-heading", "0"], "no usable data row"),
     ("{header},us_d1_valid\n", [], "validity columns must be all present or all absent"),
     ("{header}\n0,1,2,3,4,5,6,7,8,9,10,90\n", [], "has no goal_bearing_deg column: pass --goal-heading DEG"),
     ("{header}\n0,1,2,3,4,5,6,7,8,9,10,90\n", ["--controller", "expert"], "cannot replay"),
