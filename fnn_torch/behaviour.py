@@ -38,9 +38,10 @@ from fnn_torch import membership
 from fnn_torch.atomic import atomic_write_bytes, atomic_write_text
 from fnn_torch.policy import MAX_DEFLECTION_DEG, as_observation_batch, deflection_to_action
 from fnn_torch.safe_load import load_torch_file
-from fnn_torch.settings import reject_unknown_keys
+from ugv_common.config import parse_yaml, read_text_file, shown
+from fnn_torch.settings import CONFIG_DIR, reject_unknown_keys
 
-DESIGN_PATH = Path(__file__).resolve().parent.parent / "configs" / "fnn" / "behaviour.yaml"
+DESIGN_PATH = CONFIG_DIR / "behaviour.yaml"
 FORMAT = "fnn_torch.BehaviourFusionFNN/1"
 DISTANCE_INPUTS = ("d1", "d2", "d3", "d4", "d5")
 BEARING_SETS = ("L", "LF", "FR", "RF", "R")
@@ -157,10 +158,9 @@ class BehaviourDesign:
     @classmethod
     def load(cls, path: str | os.PathLike | None = None) -> "BehaviourDesign":
         path = Path(path) if path is not None else DESIGN_PATH
-        try:
-            document = yaml.safe_load(path.read_text(encoding="utf-8"))
-        except (OSError, yaml.YAMLError) as error:
-            raise ValueError(f"{path}: cannot read the behaviour design ({error})") from None
+        document = parse_yaml(read_text_file(path, "behaviour design"), str(path))
+        if not isinstance(document, Mapping):
+            raise ValueError(f"{path}: expected a mapping (the behaviour design), got {shown(document)}")
         return cls(document, source=str(path))
 
     def initial_values(self) -> dict[str, float]:
@@ -407,7 +407,7 @@ class BehaviourFusionFNN(nn.Module):
             raise ValueError(f"{path}: values: parameters {names[:8]} do not match the design {design.source}")
         for name, value in values.items():
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"{path}: values.{name}: expected a finite number, got {value if isinstance(value, float) else type(value).__name__}")
+                raise ValueError(f"{path}: values.{name}: expected a finite number, got {shown(value)}")
             if name.endswith("_width") and not value > 0:
                 raise ValueError(f"{path}: values.{name}: a width must be > 0, got {value!r}")
         return cls(design, values)

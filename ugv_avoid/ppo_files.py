@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from ugv_avoid.io import atomic_path, write_json
-from ugv_gym.config import shown
+from ugv_common.config import shown
 
 FORMAT = "ugv_avoid.PPOModel/1"
 META_FILE = "controller.json"

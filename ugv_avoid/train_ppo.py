@@ -31,11 +31,12 @@ from ugv_avoid.cli import UsageError, load_config, new_run_dir, run_cli, trainin
 from ugv_avoid.evaluation import run_episodes, summarize
 from ugv_avoid.io import atomic_path, write_json, write_yaml
 from ugv_avoid.ppo import OBSERVATIONS, PPOController, make_env
-from ugv_avoid.ppo_files import LEGACY_FILES, ObservationNormalizer, PolicyMeta, read_model, read_normalizer, read_optimizer_state, write_model
-from ugv_gym.config import ConfigError, apply_overrides, check_choice, check_positive, from_dict, shown, to_dict
-from ugv_gym.env import load_env_config
+from ugv_avoid.ppo_files import LEGACY_FILES, ObservationNormalizer, PolicyMeta, read_model, read_optimizer_state, write_model
+from ugv_common.config import ConfigError, apply_overrides, check_choice, check_positive, from_dict, shown, to_dict
+from ugv_common.resources import config_path
+from ugv_gym.env_config import load_env_config
 
-DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "ppo.yaml"
+DEFAULT_CONFIG = config_path("ppo.yaml")
 #: Settings `--resume` may change: the budget and the display. Every other one shapes what is trained.
 RESUME_SETTABLE = ("total_timesteps", "progress_bar")
 

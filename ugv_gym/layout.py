@@ -14,7 +14,7 @@ Polygons must be convex and simple (pymunk would silently take the convex hull o
 their vertices may come in either order, each once (an open ring). A layout file is only ever read, never
 written. Every number is bounded (`LIMITS`): a field from 0.3 to 100 m a side, coordinates within 1 km,
 obstacle sizes from 1 mm, angles within 10^6 deg, at most 10,000 obstacles of at most 1,000 vertices; the
-file is read within `ugv_gym.config.parse_yaml`'s bounds (size, depth, alias expansion).
+file is read within `ugv_common.config.parse_yaml`'s bounds (size, depth, alias expansion).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import shapely
 
-from ugv_gym.config import ConfigError, parse_yaml, read_text_file, shown, suggest
+from ugv_common.config import ConfigError, parse_yaml, read_text_file, shown, suggest
 from ugv_gym.geometry import Circle, ConvexPolygon, Obstacle, Rectangle, RobotBody, polygon_is_convex
 
 

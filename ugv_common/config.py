@@ -21,8 +21,6 @@ import yaml
 
 T = TypeVar("T")
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
-
 
 # Bounds on YAML input, checked before anything is built: a small file must not expand into gigabytes
 # (nested aliases, "billion laughs") or recurse the parser to death.
