@@ -170,6 +170,8 @@ class FuzzyController(DeflectionPolicy):
     def deflection_deg(self, observations: np.ndarray) -> np.ndarray:
         """(n, 6) ``[d1..d5 cm, theta deg]`` -> (n,) deflection TG [deg]; 0 (ST) where no rule fires."""
         observations = np.asarray(observations, dtype=np.float64).reshape(-1, 6)
+        if not len(observations):  # an empty batch: no decision to take (as the FNNs answer)
+            return np.zeros(0)
         strengths = self._rule_strengths(observations)
         if self.defuzzifier == "centre_average":
             return weighted_average(strengths, self._rule_output_centres)

@@ -26,7 +26,7 @@ import sys
 from pathlib import Path
 
 from ugv_avoid.cli import OneLineParser, UsageError, run_cli
-from ugv_gym.fusion_c import DEFAULT_MAX_SAMPLES
+from ugv_gym.fusion_c import DEFAULT_MAX_SAMPLES, MAX_SAMPLES_LIMIT
 
 PROG = "export-fnn"
 BUILT_IN = ("table2", "table3", "behaviour")
@@ -51,8 +51,9 @@ def build_parser() -> OneLineParser:
                              "(a preset of configs/env/ or a YAML file; default: default)")
     parser.add_argument("--no-fusion", action="store_true", help="c only: leave the pair fusion out of the C")
     parser.add_argument("--max-samples", type=int, default=None, metavar="N",
-                        help="c only: most samples per sensor and step the C fusion accepts (its stack buffers); "
-                             f"default: the larger of {DEFAULT_MAX_SAMPLES} and the env config's samples_per_step")
+                        help="c only: most samples per sensor and step the C fusion accepts (its stack buffers; at "
+                             f"most {MAX_SAMPLES_LIMIT}); default: the larger of {DEFAULT_MAX_SAMPLES} and the env "
+                             "config's samples_per_step")
     return parser
 
 
@@ -100,8 +101,9 @@ def _run(argv: list[str] | None) -> int:
     from fnn_torch.export import write_export
 
     args = build_parser().parse_args(argv)
-    if args.max_samples is not None and args.max_samples < 1:
-        raise UsageError(f"--max-samples must be >= 1, got {args.max_samples}")
+    if args.max_samples is not None and not 1 <= args.max_samples <= MAX_SAMPLES_LIMIT:
+        raise UsageError(f"--max-samples must be in [1, {MAX_SAMPLES_LIMIT}] (the C keeps that many samples on the "
+                         f"stack), got {args.max_samples}")
     if args.format != "c" and (args.no_fusion or args.max_samples is not None):
         raise UsageError("--no-fusion and --max-samples apply to --format c only")
     model = load_model(args.checkpoint)

@@ -41,7 +41,7 @@ from ugv_avoid.cli import UsageError, load_config, new_run_dir, run_cli, trainin
 from ugv_avoid.datasets import Dataset, collect_expert, collect_on_policy
 from ugv_avoid.evaluation import closed_loop
 from ugv_avoid.io import atomic_path, write_json, write_text, write_yaml
-from ugv_common.config import ConfigError, check_choice, to_dict
+from ugv_common.config import ConfigError, check_choice, check_count, check_range, to_dict
 from ugv_common.resources import config_path
 from ugv_gym.env_config import load_env_config
 
@@ -132,22 +132,25 @@ class TrainFNNConfig:
             check_choice("model", self.model, MODELS)
         if self.selection is not None:
             check_choice("selection", self.selection, ("closed_loop", "imitation"))
-        for name in ("train_fields", "dagger_fields", "validation_fields", "test_fields", "checkpoint_every",
-                     "search_population", "search_fields"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"{name}: must be >= 1, got {getattr(self, name)}")
-        for name in ("dagger_rounds", "epochs"):
-            value = getattr(self, name)
-            if value is not None and value < (0 if name == "dagger_rounds" else 1):
-                raise ConfigError(f"{name}: must be >= {0 if name == 'dagger_rounds' else 1}, got {value}")
-        for name in ("dart_noise_deg", "anchor_weight"):
-            value = getattr(self, name)
-            if value is not None and not value >= 0:
-                raise ConfigError(f"{name}: must be >= 0, got {value}")
-        if self.search_generations < 0:
-            raise ConfigError(f"search_generations: must be >= 0, got {self.search_generations}")
-        if not self.search_sigma > 0:
-            raise ConfigError(f"search_sigma: must be > 0, got {self.search_sigma}")
+        # Counts and rates, each with its floor and a ceiling far beyond any sensible run.
+        for name, high in (("train_fields", 10_000), ("dagger_fields", 10_000), ("validation_fields", len(seeds.VALIDATION)),
+                           ("test_fields", 10_000), ("checkpoint_every", 10**6), ("search_population", 1000),
+                           ("search_fields", 10_000)):
+            check_count(name, getattr(self, name), 1, high)
+        if self.dagger_rounds is not None:
+            check_count("dagger_rounds", self.dagger_rounds, 0, 100)
+        if self.epochs is not None:
+            check_count("epochs", self.epochs, 1, 10**6)
+        if self.dart_noise_deg is not None:
+            check_range("dart_noise_deg", self.dart_noise_deg, 0.0, 90.0)
+        if self.anchor_weight is not None:
+            check_range("anchor_weight", self.anchor_weight, 0.0, 1e6)
+        check_count("search_generations", self.search_generations, 0, 10_000)
+        check_range("search_sigma", self.search_sigma, 1e-6, 10.0)
+        fields = self.train_fields + self.resolved("dagger_rounds") * self.dagger_fields + self.search_generations * self.search_fields
+        if fields > len(seeds.TRAIN):
+            raise ConfigError(f"train_fields + dagger_rounds x dagger_fields + search_generations x search_fields: "
+                              f"{fields:,} training fields, more than the {len(seeds.TRAIN):,} training seeds")
         if self.search_generations and self.resolved_model != "behaviour":
             raise ConfigError("search_generations: the closed-loop search tunes the behaviour model only")
         if self.initial_model is not None:
@@ -157,10 +160,9 @@ class TrainFNNConfig:
                 raise ConfigError(f"initial_model: no such file {self.initial_model!r}")
         if self.search_generations and not self.closed_loop_selection:
             raise ConfigError("search_generations: the closed-loop search needs selection=closed_loop")
-        if self.learning_rate is not None and not self.learning_rate > 0:
-            raise ConfigError(f"learning_rate: must be > 0, got {self.learning_rate}")
-        if self.seed < 0:
-            raise ConfigError(f"seed: must be >= 0, got {self.seed}")
+        if self.learning_rate is not None:
+            check_range("learning_rate", self.learning_rate, 1e-10, 10.0)
+        check_count("seed", self.seed, 0, 2**32 - 1)
         load_env_config(None, **self.env_overrides)  # reject bad env keys now
         if self.resolved_model != "behaviour" and self.recipe.anchor_weight == 0 and (self.anchor_weight or 0) > 0:
             raise ConfigError("anchor_weight: anchoring needs model=behaviour (the design it is anchored to)")

@@ -32,7 +32,7 @@ from ugv_avoid.evaluation import run_episodes, summarize
 from ugv_avoid.io import atomic_path, write_json, write_yaml
 from ugv_avoid.ppo import OBSERVATIONS, PPOController, make_env
 from ugv_avoid.ppo_files import LEGACY_FILES, ObservationNormalizer, PolicyMeta, read_model, read_optimizer_state, write_model
-from ugv_common.config import ConfigError, apply_overrides, check_choice, check_positive, from_dict, shown, to_dict
+from ugv_common.config import ConfigError, apply_overrides, check_choice, check_count, check_range, from_dict, shown, to_dict
 from ugv_common.resources import config_path
 from ugv_gym.env_config import load_env_config
 
@@ -90,21 +90,27 @@ class PPOTrainConfig:
     progress_bar: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("total_timesteps", "n_envs", "n_steps", "batch_size", "n_epochs", "eval_every_steps",
-                     "eval_episodes", "checkpoint_every_steps"):
-            value = getattr(self, name)
-            if value < 1:
-                raise ConfigError(f"{name}: must be >= 1, got {value}")
-        for name in ("learning_rate", "learning_rate_final", "gamma", "gae_lambda", "clip_range", "max_grad_norm"):
-            check_positive(name, getattr(self, name))
-        for name in ("ent_coef", "ent_coef_final", "vf_coef"):
-            check_positive(name, getattr(self, name), allow_zero=True)
+        # Counts and rates, each with its floor and a ceiling far beyond any sensible run.
+        for name, high in (("total_timesteps", 10**10), ("n_envs", 256), ("n_steps", 10**6), ("batch_size", 10**7),
+                           ("n_epochs", 1000), ("eval_every_steps", 10**10), ("eval_episodes", len(seeds.VALIDATION)),
+                           ("checkpoint_every_steps", 10**10)):
+            check_count(name, getattr(self, name), 1, high)
+        for name in ("learning_rate", "learning_rate_final"):
+            check_range(name, getattr(self, name), 1e-10, 1.0)
+        for name in ("gamma", "gae_lambda"):
+            check_range(name, getattr(self, name), 1e-6, 1.0)
+        check_range("clip_range", self.clip_range, 1e-6, 10.0)
+        check_range("max_grad_norm", self.max_grad_norm, 1e-6, 1e6)
+        for name in ("ent_coef", "ent_coef_final"):
+            check_range(name, getattr(self, name), 0.0, 10.0)
+        check_range("vf_coef", self.vf_coef, 0.0, 1000.0)
         check_choice("vec_env", self.vec_env, ("dummy", "subproc"))
         check_choice("observation", self.observation, OBSERVATIONS)
-        if not self.policy_layers or any(n < 1 for n in self.policy_layers):
-            raise ConfigError(f"policy_layers: need positive sizes, got {list(self.policy_layers)}")
-        if self.seed < 0:
-            raise ConfigError(f"seed: must be >= 0, got {self.seed}")
+        if not 1 <= len(self.policy_layers) <= 8:
+            raise ConfigError(f"policy_layers: need 1 to 8 hidden layers, got {len(self.policy_layers)}")
+        for index, size in enumerate(self.policy_layers):
+            check_count(f"policy_layers[{index}]", size, 1, 4096)
+        check_count("seed", self.seed, 0, 2**32 - 1)
         # Validate the env settings now, not after minutes of set-up.
         load_env_config(None, **self.env_overrides)
 

@@ -178,12 +178,23 @@ def check_positive(key: str, value: float, allow_zero: bool = False) -> None:
         raise ConfigError(f"{key}: must be {'>= 0' if allow_zero else '> 0'}, got {shown(value)}")
 
 
-def check_range(key: str, value: float, low: float, high: float) -> None:
-    """Raise ConfigError unless low <= value <= high."""
+def check_range(key: str, value: float, low: float, high: float, or_zero: bool = False) -> None:
+    """Raise ConfigError unless `value` is a finite number with low <= value <= high (or exactly 0 with
+    `or_zero`: "off" for a setting whose smallest working value is `low`; a tiny positive value would divide)."""
     if not _is_finite_number(value):
         raise ConfigError(f"{key}: must be a finite number, got {shown(value)}")
-    if not low <= value <= high:
-        raise ConfigError(f"{key}: must be in [{low}, {high}], got {shown(value)}")
+    if not (low <= value <= high or (or_zero and value == 0)):
+        raise ConfigError(f"{key}: must be {'0 or ' if or_zero else ''}in [{low}, {high}], got {shown(value)}")
+
+
+def check_count(key: str, value: int, low: int, high: int) -> None:
+    """Raise ConfigError unless `value` is an integer with low <= value <= high."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(f"{key}: expected an integer, got {shown(value)}")
+    if value < low:
+        raise ConfigError(f"{key}: must be >= {low}, got {shown(value)}")
+    if value > high:
+        raise ConfigError(f"{key}: must be <= {high:,}, got {shown(value)}")
 
 
 def _coerce(key: str, value: Any, hint: Any) -> Any:

@@ -10,13 +10,31 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from ugv_common.config import ConfigError, check_choice, check_positive, check_range, from_dict, load_yaml, merge, to_dict
+from ugv_common.config import ConfigError, check_choice, check_range, from_dict, load_yaml, merge, shown, to_dict
 from ugv_common.resources import preset_file
 from ugv_gym.faults import FaultConfig, check_fault_spec
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusionConfig
 from ugv_gym.geometry import RobotBody
 from ugv_gym.scenarios import RandomFieldConfig
 from ugv_gym.sensors import SensorConfig
+
+
+REWARD_WEIGHT_LIMIT = 1e6  # |weight| of a reward term: far beyond any shaping, short of float trouble
+# (floor, ceiling) of each physical setting. The floors keep a step finite and bounded in time: the number of
+# sub-steps is the step's sweep over max_substep_displacement_m, a turn lasts its angle over the turn rate.
+LIMITS = {
+    "body_length_m": (0.05, 2.0),  # [m] a small ground robot
+    "body_width_m": (0.05, 2.0),  # [m]
+    "step_length_m": (0.001, 1.0),  # [m]
+    "max_turn_deg": (1e-6, 180.0),  # [deg]
+    "turn_rate_deg_s": (1.0, 3600.0),  # [deg/s]
+    "speed_m_s": (0.001, 10.0),  # [m/s]
+    "max_substep_displacement_m": (0.001, 0.1),  # [m] at most ~1000 contact checks per step
+    "ideal_max_range_m": (0.01, 100.0),  # [m]
+    "goal_radius_m": (0.01, 10.0),  # [m]
+    "goal_heading_deg": (-360.0, 360.0),  # [deg]
+    "far_side_margin_m": (0.01, 10.0),  # [m]
+}
 
 
 @dataclass(frozen=True)
@@ -46,9 +64,11 @@ class RewardConfig:
     geodesic_cell_m: float = 0.10
 
     def __post_init__(self) -> None:
-        check_positive("reward.clearance_threshold_m", self.clearance_threshold_m, allow_zero=True)
+        for name in ("progress", "goal", "collision", "step", "clearance"):
+            check_range(f"reward.{name}", getattr(self, name), -REWARD_WEIGHT_LIMIT, REWARD_WEIGHT_LIMIT)
+        check_range("reward.clearance_threshold_m", self.clearance_threshold_m, 0.0, 10.0)
         check_choice("reward.progress_metric", self.progress_metric, ("euclidean", "geodesic"))
-        check_positive("reward.geodesic_cell_m", self.geodesic_cell_m)
+        check_range("reward.geodesic_cell_m", self.geodesic_cell_m, 0.01, 1.0)
 
 
 @dataclass(frozen=True)
@@ -116,16 +136,15 @@ class EnvConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
-        for name in ("body_length_m", "body_width_m", "step_length_m", "turn_rate_deg_s", "speed_m_s",
-                     "max_substep_displacement_m", "ideal_max_range_m", "goal_radius_m", "far_side_margin_m"):
-            check_positive(name, getattr(self, name))
-        check_range("max_turn_deg", self.max_turn_deg, 1e-6, 180.0)
-        check_positive("step_length_range_m[0]", self.step_length_range_m[0])
+        for name, (low, high) in LIMITS.items():
+            check_range(name, getattr(self, name), low, high)
+        for index, length in enumerate(self.step_length_range_m):
+            check_range(f"step_length_range_m[{index}]", length, *LIMITS["step_length_m"])
         if self.step_length_range_m[1] < self.step_length_range_m[0]:
             raise ConfigError(f"step_length_range_m: longest must be >= shortest, got {list(self.step_length_range_m)}")
         check_choice("sensors", self.sensors, ("realistic", "ideal"))
-        if not 1 <= self.samples_per_step <= 100:
-            raise ConfigError(f"samples_per_step: must be in [1, 100], got {self.samples_per_step}")
+        if isinstance(self.samples_per_step, bool) or not 1 <= self.samples_per_step <= 100:
+            raise ConfigError(f"samples_per_step: must be in [1, 100], got {shown(self.samples_per_step)}")
         check_choice("fusion", self.fusion, FUSION_METHODS)
         check_fault_spec("faults", self.faults)
         check_choice("on_collision", self.on_collision, ("terminate", "continue"))

@@ -31,13 +31,14 @@ from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
-from ugv_common.config import ConfigError, check_choice, check_range, from_dict, load_yaml, suggest
+from ugv_common.config import ConfigError, check_choice, check_count, check_range, from_dict, load_yaml, suggest
 from ugv_common.resources import config_path
 from ugv_gym.fusion import NO_ANSWER_CM
 
 FAULT_PRESET_DIR = config_path("faults")
 RANGE_FAULT_SENSORS = ("both", "ultrasonic", "infrared")
 ALL_GROUPS = (1, 2, 3, 4, 5)
+MAX_STEPS = 10**9  # a step count in a fault schedule: beyond any episode
 _FOREVER = np.iinfo(np.int64).max // 4
 
 
@@ -61,12 +62,10 @@ class FaultTiming:
         p = f"faults.{self.kind}."
         check_range(p + "probability", self.probability, 0.0, 1.0)
         if self.start_step is not None:
-            if self.start_step < 0:
-                raise ConfigError(f"{p}start_step: must be >= 0 or null, got {self.start_step}")
+            check_count(p + "start_step", self.start_step, 0, MAX_STEPS)
             if self.probability > 0.0:
                 raise ConfigError(f"{p}: give either probability ({self.probability}) or start_step ({self.start_step}), not both")
-        if self.duration_steps < 0:
-            raise ConfigError(f"{p}duration_steps: must be >= 0 (0: to the end of the episode), got {self.duration_steps}")
+        check_count(p + "duration_steps", self.duration_steps, 0, MAX_STEPS)  # 0: to the end of the episode
 
     @property
     def enabled(self) -> bool:

@@ -32,7 +32,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from ugv_common.config import ConfigError, check_positive, check_range
+from ugv_common.config import ConfigError, check_count, check_range
 
 FUSION_METHODS = ("adaptive", "paper")
 # Variances are floored here so that an exact (noise-free) sensor model still gives finite Eq. 4 weights.
@@ -275,11 +275,11 @@ class AdaptiveFusionConfig:
         check_range(p + "outlier_sigma", self.outlier_sigma, 0.5, 100.0)
         check_range(p + "min_agreeing_fraction", self.min_agreeing_fraction, 0.0, 1.0)
         check_range(p + "residual_memory", self.residual_memory, 0.0, 1.0)
-        if self.stuck_samples < 0 or self.stuck_samples == 1:
+        check_count(p + "stuck_samples", self.stuck_samples, 0, 1000)
+        if self.stuck_samples == 1:
             raise ConfigError(f"{p}stuck_samples: must be 0 (off) or >= 2, got {self.stuck_samples}")
-        if self.hold_steps < 0:
-            raise ConfigError(f"{p}hold_steps: must be >= 0, got {self.hold_steps}")
-        check_positive(p + "hold_variance_growth_cm2", self.hold_variance_growth_cm2, allow_zero=True)
+        check_count(p + "hold_steps", self.hold_steps, 0, 1_000_000)
+        check_range(p + "hold_variance_growth_cm2", self.hold_variance_growth_cm2, 0.0, 1e6)
 
 
 # One sensor's contribution to its group for one control step: (mean of the samples kept [cm], variance of

@@ -30,6 +30,9 @@ from ugv_gym.fusion import MIN_VARIANCE_CM2, AdaptiveFusion, RangeSensorModel
 
 #: Largest number of samples per sensor and step the C accepts (its sort buffers live on the stack).
 DEFAULT_MAX_SAMPLES = 16
+#: The ceiling of max_samples: the env takes at most 100 samples per step, and the C's buffers then stay a
+#: few kB of stack (a microcontroller's whole stack may be 8 kB; 10^9 samples overflowed any stack at once).
+MAX_SAMPLES_LIMIT = 256
 _SENSORS = ("us", "ir")
 
 
@@ -74,8 +77,8 @@ def pair_fusion_c(fusion: AdaptiveFusion, max_samples: int = DEFAULT_MAX_SAMPLES
     """
     if not isinstance(fusion, AdaptiveFusion):
         raise ValueError(f"fusion export: the C port is of the adaptive estimator, got {type(fusion).__name__}")
-    if max_samples < 1:
-        raise ValueError(f"fusion export: max_samples must be >= 1, got {max_samples}")
+    if not 1 <= max_samples <= MAX_SAMPLES_LIMIT:
+        raise ValueError(f"fusion export: max_samples must be in [1, {MAX_SAMPLES_LIMIT}], got {max_samples}")
     cfg = fusion.config
     us, ir = fusion.models
     header = f"""\

@@ -25,6 +25,7 @@ from ugv_gym.geometry import core_and_radius
 from ugv_gym.layout import Layout
 
 _NEIGHBOURS = [(0, 1, 1.0), (1, 0, 1.0), (1, 1, math.sqrt(2.0)), (1, -1, math.sqrt(2.0))]
+MAX_CELLS = 4_000_000  # a 20 x 20 m field at 1 cm, a 100 x 100 m one at 5 cm: about 1 GB of work arrays
 
 
 class GeodesicField:
@@ -39,6 +40,9 @@ class GeodesicField:
     def __init__(self, layout: Layout, inflation_m: float, cell_m: float = 0.05):
         self.cell = cell_m
         nx, ny = int(math.ceil(layout.width / cell_m)) + 1, int(math.ceil(layout.height / cell_m)) + 1
+        if nx * ny > MAX_CELLS:
+            raise ValueError(f"reward.geodesic_cell_m: {cell_m:g} m on a {layout.width:g} x {layout.height:g} m field "
+                             f"makes {nx * ny:,} grid cells, more than {MAX_CELLS:,}; use a coarser cell")
         xs, ys = np.arange(nx) * cell_m, np.arange(ny) * cell_m
         grid_x, grid_y = np.meshgrid(xs, ys, indexing="ij")
         free = (grid_x >= inflation_m) & (grid_x <= layout.width - inflation_m) & (grid_y >= inflation_m) & (grid_y <= layout.height - inflation_m)

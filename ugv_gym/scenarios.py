@@ -17,9 +17,10 @@ from typing import Mapping
 import numpy as np
 import shapely
 
-from ugv_common.config import ConfigError, check_positive, check_range, shown, suggest
+from ugv_common.config import ConfigError, check_count, check_range, shown, suggest
 from ugv_common.resources import config_path
 from ugv_gym.geometry import Circle, ConvexPolygon, Obstacle, Rectangle, RobotBody, core_and_radius
+from ugv_gym.layout import LIMITS as LAYOUT_LIMITS
 from ugv_gym.layout import Layout, LayoutError, StartPose, load_layout
 
 PAPER_LAYOUT_PATH = config_path("layouts", "paper.yaml")
@@ -69,27 +70,29 @@ class RandomFieldConfig:
     max_attempts: int = 200
 
     def __post_init__(self) -> None:
-        check_positive("random_field.width_m", self.width_m)
-        check_positive("random_field.height_m", self.height_m)
-        if self.n_obstacles < 0:
-            raise ConfigError(f"random_field.n_obstacles: must be >= 0, got {self.n_obstacles}")
+        for name in ("width_m", "height_m"):
+            check_range(f"random_field.{name}", getattr(self, name), *LAYOUT_LIMITS["field"])
+        check_count("random_field.n_obstacles", self.n_obstacles, 0, 1000)
         low, high = self.size_range_m
-        check_positive("random_field.size_range_m[0]", low)
+        for index, size in enumerate(self.size_range_m):
+            check_range(f"random_field.size_range_m[{index}]", size, 0.01, 50.0)
         if high < low:
             raise ConfigError(f"random_field.size_range_m: max must be >= min, got {list(self.size_range_m)}")
         for name, weight in self.shape_mix.items():
             if name not in SHAPES:
-                raise ConfigError(f"random_field.shape_mix: unknown shape {name!r}{suggest(name, SHAPES)}; choose from {list(SHAPES)}")
-            check_positive(f"random_field.shape_mix.{name}", weight, allow_zero=True)
+                hint = suggest(name, SHAPES) if isinstance(name, str) else ""
+                raise ConfigError(f"random_field.shape_mix: unknown shape {shown(name)}{hint}; choose from {list(SHAPES)}")
+            check_range(f"random_field.shape_mix.{name}", weight, 0.0, 1e6)
         if sum(self.shape_mix.values()) <= 0:
             raise ConfigError(f"random_field.shape_mix: weights must not all be zero, got {self.shape_mix}")
-        if not 3 <= self.polygon_vertices[0] <= self.polygon_vertices[1]:
+        for index, count in enumerate(self.polygon_vertices):
+            check_count(f"random_field.polygon_vertices[{index}]", count, 3, 64)
+        if self.polygon_vertices[0] > self.polygon_vertices[1]:
             raise ConfigError(f"random_field.polygon_vertices: need 3 <= min <= max, got {list(self.polygon_vertices)}")
         for name in ("start_margin_m", "start_jitter_m", "keepout_m", "min_gap_m", "route_margin_m"):
-            check_positive(f"random_field.{name}", getattr(self, name), allow_zero=True)
+            check_range(f"random_field.{name}", getattr(self, name), 0.0, 100.0)
         check_range("random_field.heading_jitter_deg", self.heading_jitter_deg, 0.0, 180.0)
-        if self.max_attempts < 1:
-            raise ConfigError(f"random_field.max_attempts: must be >= 1, got {self.max_attempts}")
+        check_count("random_field.max_attempts", self.max_attempts, 1, 100_000)
 
 
 def free_space(layout: Layout, inflation_m: float) -> shapely.Geometry:

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from ugv_common.config import ConfigError, check_choice, check_positive, check_range
+from ugv_common.config import ConfigError, check_choice, check_count, check_range
 from ugv_gym.faults import FaultConfig, FaultInjector
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusion, AdaptiveFusionConfig, PaperFusion, RangeSensorModel
 from ugv_gym.geometry import RobotBody
@@ -172,16 +172,19 @@ class UltrasonicConfig:
 
     def __post_init__(self) -> None:
         p = "sensor_models.ultrasonic."
-        check_positive(p + "min_range_cm", self.min_range_cm)
-        check_positive(p + "max_range_cm", self.max_range_cm)
+        check_range(p + "min_range_cm", self.min_range_cm, 0.1, 10_000.0)
+        check_range(p + "max_range_cm", self.max_range_cm, 0.1, 10_000.0)
         if self.max_range_cm <= self.min_range_cm:
             raise ConfigError(f"{p}max_range_cm: must be > min_range_cm ({self.min_range_cm}), got {self.max_range_cm}")
         check_range(p + "cone_width_deg", self.cone_width_deg, 0.0, 90.0)
-        if self.cone_rays < 1 or self.cone_rays % 2 == 0:
+        check_count(p + "cone_rays", self.cone_rays, 1, 99)
+        if self.cone_rays % 2 == 0:
             raise ConfigError(f"{p}cone_rays: must be an odd number >= 1 (one ray on the axis), got {self.cone_rays}")
         check_range(p + "max_incidence_deg", self.max_incidence_deg, 0.0, 89.0)
-        for name in ("noise_sd_cm", "noise_sd_per_cm", "resolution_cm", "temperature_sd_c"):
-            check_positive(p + name, getattr(self, name), allow_zero=True)
+        check_range(p + "noise_sd_cm", self.noise_sd_cm, 0.0, 1000.0)
+        check_range(p + "noise_sd_per_cm", self.noise_sd_per_cm, 0.0, 1.0)
+        check_range(p + "resolution_cm", self.resolution_cm, 0.001, 100.0, or_zero=True)  # quantisation divides by it
+        check_range(p + "temperature_sd_c", self.temperature_sd_c, 0.0, 30.0)
         for name in ("loss_probability", "loss_probability_at_max", "ghost_probability"):
             _check_probability(p + name, getattr(self, name))
         check_range(p + "temperature_c", self.temperature_c, -40.0, 60.0)
@@ -224,13 +227,16 @@ class InfraredConfig:
 
     def __post_init__(self) -> None:
         p = "sensor_models.infrared."
-        for name in ("min_range_cm", "max_range_cm", "curve_gain_v_cm", "foldover_cm", "adc_full_scale_v", "saturation_cm"):
-            check_positive(p + name, getattr(self, name))
+        for name in ("min_range_cm", "max_range_cm", "foldover_cm", "saturation_cm"):
+            check_range(p + name, getattr(self, name), 0.1, 10_000.0)
+        check_range(p + "curve_gain_v_cm", self.curve_gain_v_cm, 0.01, 10_000.0)
+        check_range(p + "adc_full_scale_v", self.adc_full_scale_v, 0.1, 100.0)
         if not self.foldover_cm <= self.min_range_cm < self.max_range_cm < self.saturation_cm:
             raise ConfigError(f"{p}ranges: need foldover_cm <= min_range_cm < max_range_cm < saturation_cm, got "
                               f"{self.foldover_cm}, {self.min_range_cm}, {self.max_range_cm}, {self.saturation_cm}")
-        for name in ("curve_offset_v", "noise_sd_v", "adc_resolution_v", "spike_sd_v"):
-            check_positive(p + name, getattr(self, name), allow_zero=True)
+        for name in ("curve_offset_v", "noise_sd_v", "spike_sd_v"):
+            check_range(p + name, getattr(self, name), 0.0, 100.0)
+        check_range(p + "adc_resolution_v", self.adc_resolution_v, 1e-6, 10.0, or_zero=True)  # quantisation divides by it
         check_range(p + "gain_sd", self.gain_sd, 0.0, 0.5)
         _check_probability(p + "spike_probability", self.spike_probability)
         peak_v = self.curve_gain_v_cm / self.foldover_cm + self.curve_offset_v

@@ -95,7 +95,9 @@ def test_every_flag_has_help():
     (["table2", "--format", "json", "--out", "{tmp}/x"], "invalid choice: 'json'"),
     (["table2", "--format", "c"], "the following arguments are required: --out"),
     (["table2", "--format", "onnx", "--out", "{tmp}/x.onnx", "--no-fusion"], "apply to --format c only"),
-    (["table2", "--format", "c", "--out", "{tmp}/x", "--max-samples", "0"], "--max-samples must be >= 1"),
+    (["table2", "--format", "c", "--out", "{tmp}/x", "--max-samples", "0"], "--max-samples must be in [1, 256]"),
+    # 10^9 samples once made C whose stack buffers overflowed at the first call.
+    (["table2", "--format", "c", "--out", "{tmp}/x", "--max-samples", "1000000000"], "--max-samples must be in [1, 256]"),
     (["table2", "--format", "c", "--out", "{tmp}/x", "--max-samples", "3"], "below the env config's samples_per_step 5"),
     (["table2", "--format", "c", "--out", "{tmp}/my fnn.c"], "plain identifier"),
     (["table2", "--format", "c", "--out", "{tmp}/x", "--env-config", "nope"], "unknown env preset 'nope'"),

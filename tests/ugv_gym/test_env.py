@@ -247,7 +247,7 @@ def test_make_kwargs_override_and_unknown_keys_are_rejected():
         gym.make("UGVAvoid-v0", reward={"goall": 1.0})
     with pytest.raises(ConfigError, match="on_collision: unknown value 'continu' \\(did you mean 'continue'\\?\\)"):
         gym.make("UGVAvoid-v0", on_collision="continu")
-    with pytest.raises(ConfigError, match="step_length_m: must be > 0"):
+    with pytest.raises(ConfigError, match=r"step_length_m: must be in \[0.001, 1.0\], got -1.0"):
         gym.make("UGVAvoid-v0", step_length_m=-1.0)
     with pytest.raises(ConfigError, match="scenario"):
         gym.make("UGVAvoid-v0", scenario="radnom")

@@ -266,7 +266,7 @@ def test_realistic_sensors_are_the_default_and_cast_three_rays_per_cone():
     ({"sensor_models": {"ultrasonic": {"cone_rays": 2}}}, "sensor_models.ultrasonic.cone_rays: must be an odd number"),
     ({"sensor_models": {"ultrasonic": {"min_range_cm": 500.0}}}, "sensor_models.ultrasonic.max_range_cm: must be > min_range_cm"),
     ({"sensor_models": {"ultrasonic": {"ghost_probability": 1.5}}}, r"sensor_models.ultrasonic.ghost_probability: must be in \[0.0, 1.0\]"),
-    ({"sensor_models": {"infrared": {"noise_sd_v": -0.1}}}, "sensor_models.infrared.noise_sd_v: must be >= 0"),
+    ({"sensor_models": {"infrared": {"noise_sd_v": -0.1}}}, "sensor_models.infrared.noise_sd_v: must be in \\[0.0, 100.0\\], got -0.1"),
     ({"sensor_models": {"infrared": {"min_range_cm": 5.0}}}, "sensor_models.infrared.ranges: need foldover_cm <= min_range_cm"),
     ({"sensor_models": {"compas": {}}}, r"did you mean 'sensor_models.compass'"),
     ({"sensors": "realistc"}, r"sensors: unknown value 'realistc' \(did you mean 'realistic'\?\)"),
