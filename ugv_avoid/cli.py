@@ -1,5 +1,7 @@
 """What every console entry point shares: argument parsing that fails in one line, config files with
-`--set key=value` overrides, and run directories."""
+`--set key=value` overrides, run directories, and the mapping of what ends a run to one line and an exit
+status (the statuses: `ugv_avoid.launch`).
+"""
 
 from __future__ import annotations
 
@@ -9,6 +11,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Sequence, TypeVar
 
+from ugv_avoid.launch import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE
 from ugv_common.config import ConfigError, apply_overrides, from_dict, load_yaml
 
 T = TypeVar("T")
@@ -16,6 +19,10 @@ T = TypeVar("T")
 
 class UsageError(Exception):
     """A bad command-line argument or config value; the CLI prints it as one line and exits 2."""
+
+
+class WorkFailed(Exception):
+    """The work ran but did not succeed (its outputs say how far it got); the CLI prints one line and exits 1."""
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -37,15 +44,29 @@ def training_parser(prog: str, description: str, default_config: Path, set_examp
 
 
 def run_cli(prog: str, body: Callable[[], int]) -> int:
-    """Run a CLI body; turn user errors (bad config, bad layout, bad arguments) into one line + exit 2."""
+    """Run a CLI body and map what ends it to one line on stderr and an exit status (module table)."""
     try:
         return body()
-    except (UsageError, ValueError, FileNotFoundError) as err:
-        print(f"{prog}: error: {err}", file=sys.stderr)
-        return 2
+    except (UsageError, ValueError, FileNotFoundError) as err:  # ConfigError, LayoutError, ... are ValueErrors
+        status, message = EXIT_USAGE, os_error_text(err) if isinstance(err, OSError) else str(err)
+    except OSError as err:
+        status, message = EXIT_FAILED, os_error_text(err)
+    except WorkFailed as err:
+        status, message = EXIT_FAILED, str(err)
     except KeyboardInterrupt:
         print(f"\n{prog}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    print(f"{prog}: error: {' '.join(message.split())}", file=sys.stderr)  # one line, whatever the message held
+    return status
+
+
+def os_error_text(err: OSError) -> str:
+    """`path: reason` of an OSError (the path first, as every other error names its file)."""
+    reason = err.strerror or str(err)
+    if err.filename is None:
+        return reason
+    target = f" -> {err.filename2}" if err.filename2 is not None else ""
+    return f"{err.filename}{target}: {reason}"
 
 
 def load_config(cls: type[T], path: str | Path | None, overrides: Sequence[str] = ()) -> T:

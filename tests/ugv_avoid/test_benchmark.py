@@ -20,7 +20,7 @@ from ugv_gym.planner import shortest_path_length
 # Pinned literally: these are the documented columns of results.csv (README, module docstring).
 DOCUMENTED_COLUMNS = [
     "controller", "scenario", "faults", "seed", "outcome", "steps", "time_s", "path_length_m", "shortest_path_m", "spl",
-    "min_clearance_m", "fraction_sensed_above_10cm", "heading_changes", "total_abs_steering_deg", "median_latency_us",
+    "min_clearance_m", "fraction_sensed_above_10cm", "heading_changes", "total_abs_steering_deg", "median_latency_us", "error",
 ]
 FIGURES = ["trajectories_random.png", "trajectories_walls.png", "min_distance_vs_step.png", "min_distance_histogram.png"]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

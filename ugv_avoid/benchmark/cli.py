@@ -10,9 +10,10 @@ from pathlib import Path
 from ugv_avoid import seeds
 from ugv_avoid.benchmark.plan import (BASELINE_FAULTS, DEFAULT_EPISODES, DEFAULT_SCENARIOS, FAULT_SWEEP, FULL_RANDOM_FIELDS,
                                       PROG, Plan, parse_controllers, parse_faults, parse_scenarios)
-from ugv_avoid.benchmark.report import summary_markdown, write_outputs
-from ugv_avoid.benchmark.runner import EpisodeRunner, run_plan
-from ugv_avoid.cli import OneLineParser, UsageError, new_run_dir, run_cli
+from ugv_avoid.benchmark.report import is_output, summary_markdown, write_outputs
+from ugv_avoid.benchmark.runner import ERROR, EpisodeRunner, run_plan
+from ugv_avoid.cli import OneLineParser, UsageError, WorkFailed, new_run_dir, run_cli
+from ugv_avoid.output_folder import claim_output_folder
 from ugv_avoid.controllers import NAMES
 from ugv_gym.faults import fault_presets
 
@@ -41,7 +42,11 @@ def build_parser() -> OneLineParser:
     parser.add_argument("--workers", type=int, default=1, metavar="N",
                         help="episodes in N parallel processes; the results equal those of --workers 1 (default: 1)")
     parser.add_argument("--out", metavar="DIR", default=None,
-                        help="output directory (created; existing files in it are replaced). Default: runs/benchmark-<timestamp>")
+                        help="output folder: new or empty (a non-empty one is refused unless --force), locked while the "
+                             "run writes. Default: a new runs/benchmark-<timestamp>")
+    parser.add_argument("--force", action="store_true",
+                        help="reuse a non-empty --out: first delete the earlier run's outputs there (a folder holding "
+                             "anything the benchmark does not write is still refused)")
     parser.add_argument("--full", action="store_true",
                         help=f"the full benchmark: {FULL_RANDOM_FIELDS} random fields (replaces random:N, or adds it)")
     return parser
@@ -69,25 +74,34 @@ def _run(argv: list[str] | None) -> int:
     started = time.perf_counter()
     args = build_parser().parse_args(argv)
     plan = make_plan(args)
+    if args.force and not args.out:
+        raise UsageError("--force needs --out (the default folder is always new)")
     if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
-        raise UsageError(f"--out: {args.out} exists and is not a directory")
+        raise UsageError(f"--out {args.out}: exists and is not a folder")
     for name, why in plan.skipped.items():
         print(f"{PROG}: skipping {name}: {why}", file=sys.stderr)
     runner = EpisodeRunner()
     runner.check_controllers(plan)
     # Created only once every argument and model has been checked: a failed start leaves no empty run folder.
     out = Path(args.out) if args.out else new_run_dir("runs", "benchmark")
-    out.mkdir(parents=True, exist_ok=True)
-    task_results = run_plan(plan, runner)
-    command = " ".join([PROG, *(sys.argv[1:] if argv is None else argv)])
-    summary = write_outputs(out, plan, task_results, command, started)
+    with claim_output_folder(out, args.force, is_output):
+        task_results = run_plan(plan, runner)
+        command = " ".join([PROG, *(sys.argv[1:] if argv is None else argv)])
+        summary = write_outputs(out, plan, task_results, command, started)
     print(summary_markdown(summary).split("## Figures")[0].rstrip())
     print(f"\n{PROG}: wrote {out}")
+    failed = [e for task in task_results for e in task.episodes if e.result.outcome == ERROR]
+    if failed:
+        first = failed[0].result
+        raise WorkFailed(f"{len(failed)} of {sum(len(t.episodes) for t in task_results)} episodes failed (outcome error "
+                         f"in {out / 'results.csv'}; everything else is written); the first: {first.controller} on "
+                         f"{first.scenario} seed {first.seed}: {failed[0].error}")
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Console entry point `ugv-benchmark`; returns the exit status (2 for bad arguments)."""
+    """Console entry point `ugv-benchmark`; returns the exit status (`ugv_avoid.launch`: 0 done, 1 some episodes
+    failed or a file could not be written, 2 bad arguments, 130 interrupted)."""
     return run_cli(PROG, lambda: _run(argv))
 
 

@@ -15,14 +15,20 @@ import numpy as np
 
 from ugv_avoid import figures, seeds
 from ugv_avoid.benchmark.plan import Plan
-from ugv_avoid.benchmark.runner import CSV_COLUMNS, RESULT_COLUMNS, BenchmarkEpisode, TaskResult
+from ugv_avoid.benchmark.runner import BENCHMARK_OUTCOMES, CSV_COLUMNS, ERROR, RESULT_COLUMNS, BenchmarkEpisode, TaskResult
 from ugv_avoid.benchmark.traces import write_traces
-from ugv_avoid.evaluation import OUTCOMES, summarize, wilson_interval
+from ugv_avoid.evaluation import summarize, wilson_interval
 from ugv_avoid.io import write_bytes, write_json, write_text
 from ugv_gym.layout import Layout
 
 # Random fields drawn in the trajectory figure: a grid of a few is enough to see how each controller moves.
 TRAJECTORY_RANDOM_PANELS = 6
+OUTPUT_FILES = ("results.csv", "traces.npz", "summary.json", "summary.md")
+
+
+def is_output(name: str) -> bool:
+    """Whether a file name is one a run writes (its files, its figures, an interrupted atomic write's temporary)."""
+    return name in OUTPUT_FILES or name.endswith(".png") or (name.startswith(".") and name.endswith(".tmp"))
 
 
 def _mean(values: Iterable[float]) -> float:
@@ -30,15 +36,25 @@ def _mean(values: Iterable[float]) -> float:
     return float(np.mean(values)) if values else math.nan
 
 
+def _median(values: Iterable[float]) -> float:
+    values = [v for v in values if math.isfinite(v)]
+    return float(np.median(values)) if values else math.nan
+
+
 def controller_summary(episodes: Sequence[BenchmarkEpisode]) -> dict[str, Any]:
-    """Rates with 95% Wilson intervals and the mean metrics of one controller's episodes."""
+    """Rates with 95% Wilson intervals and the mean metrics of one controller's episodes.
+
+    Rates count every episode, failed ones (outcome error) included; the measurements come from the
+    episodes that ran."""
     results = [e.result for e in episodes]
     summary: dict[str, Any] = dict(summarize(results))
-    for outcome in OUTCOMES:
+    errors = sum(r.outcome == ERROR for r in results)
+    summary["error_rate"] = errors / len(results) if results else math.nan
+    for outcome in BENCHMARK_OUTCOMES:
         count = sum(r.outcome == outcome for r in results)
         summary[f"{outcome}_ci95"] = list(wilson_interval(count, len(results)))
     successes = [r for r in results if r.outcome == "success"]
-    clearances = [r.min_clearance_m for r in results]
+    clearances = [r.min_clearance_m for r in results if r.outcome != ERROR] or [math.nan]
     summary.update({
         "mean_spl": _mean(e.spl for e in episodes),
         "mean_path_length_success_m": _mean(r.path_length_m for r in successes),
@@ -46,10 +62,11 @@ def controller_summary(episodes: Sequence[BenchmarkEpisode]) -> dict[str, Any]:
         "min_clearance_m": float(np.min(clearances)),
         "mean_min_clearance_m": float(np.mean(clearances)),
         "median_min_clearance_m": float(np.median(clearances)),
+        "errors": [e.error for e in episodes if e.result.outcome == ERROR][:5],
         "mean_fraction_sensed_above_10cm": _mean(r.fraction_sensed_above_10cm for r in results),
         "mean_heading_changes": _mean(r.heading_changes for r in results),
         "mean_total_abs_steering_deg": _mean(r.total_abs_steering_deg for r in results),
-        "median_latency_us": float(np.nanmedian([r.median_latency_us for r in results])),
+        "median_latency_us": _median(r.median_latency_us for r in results),
     })
     return summary
 
@@ -114,6 +131,7 @@ def summary_markdown(summary: dict[str, Any]) -> str:
     for group in summary["groups"]:
         faults = "" if len(summary["faults"]) == 1 else f", faults: {group['faults']}"
         lines += [f"## {group['scenario']}{faults}", "", header, "|" + "---|" * 11]
+        failed = {spec: s for spec, s in group["controllers"].items() if s["error_rate"] > 0}
         for spec, s in group["controllers"].items():
             lines.append(
                 f"| {spec} | {s['episodes']} | {_percent(s['success_rate'], s['success_ci95'])} "
@@ -121,6 +139,9 @@ def summary_markdown(summary: dict[str, Any]) -> str:
                 f"| {_number(s['mean_spl'], 3)} | {_number(s['min_clearance_m'], 3)} / {_number(s['mean_min_clearance_m'], 3)} "
                 f"| {_number(100 * s['mean_fraction_sensed_above_10cm'], 0)}% | {_number(s['mean_heading_changes'], 1)} "
                 f"| {_number(s['mean_total_abs_steering_deg'], 0)} | {_number(s['median_latency_us'], 0)} |")
+        for spec, s in failed.items():
+            lines.append(f"\n**{spec}: {100 * s['error_rate']:.0f}% of the episodes failed** (outcome error in results.csv; "
+                         f"counted as not successful): {s['errors'][0]}")
         lines.append("")
     lines += ["## Figures", ""] + [f"![{name}]({name})" for name in summary["figures"]] + [""]
     return "\n".join(lines)
@@ -141,30 +162,36 @@ def make_figures(plan: Plan, task_results: Sequence[TaskResult], episodes: Seque
     baseline = plan.faults[0].label
     by_instance: dict[tuple[str, int], tuple[Layout, dict[str, figures.Run]]] = {}
     for task in task_results:
-        if task.episodes[0].faults != baseline:
+        if task.episodes[0].faults != baseline or task.layout is None:
             continue
-        runs = {e.result.controller: figures.Run(e.result.trace, e.result.outcome) for e in task.episodes}
+        runs = {e.result.controller: figures.Run(e.result.trace, e.result.outcome) for e in task.episodes
+                if e.result.outcome != ERROR}
         by_instance[(task.episodes[0].result.scenario, task.episodes[0].result.seed)] = (task.layout, runs)
     output: dict[str, bytes] = {}
     for scenario in plan.scenarios:
         shown = scenario.seeds[:TRAJECTORY_RANDOM_PANELS] if scenario.is_random else scenario.seeds[:1]
         panels = []
         for seed in shown:
+            if (scenario.label, seed) not in by_instance:
+                continue
             layout, runs = by_instance[(scenario.label, seed)]
             title = f"random field, seed {seed}" if scenario.is_random else f"{scenario.label} (seed {seed})"
             panels.append((title, layout, runs))
-        output[f"trajectories_{scenario.label}.png"] = figures.trajectory_figure(panels, plan.controllers)
+        if panels:  # none when every episode of the scenario failed
+            output[f"trajectories_{scenario.label}.png"] = figures.trajectory_figure(panels, plan.controllers)
     # Fig. 9 is the paper field's run; without it, the first scenario's first episode.
     first = plan.scenarios[0]
-    _, runs = by_instance[(first.label, first.seeds[0])]
-    output["min_distance_vs_step.png"] = figures.min_distance_figure(
-        f"minimum sensed distance per step: {first.label}, seed {first.seeds[0]}", runs, plan.controllers)
+    _, runs = by_instance.get((first.label, first.seeds[0]), (None, {}))
+    if runs:
+        output["min_distance_vs_step.png"] = figures.min_distance_figure(
+            f"minimum sensed distance per step: {first.label}, seed {first.seeds[0]}", runs, plan.controllers)
     # Fig. 10 counts the readings each decision was taken on (the last reading follows no decision).
     histogram = {}
     for scenario in plan.scenarios:
-        chosen = [e for e in episodes if e.faults == baseline and e.result.scenario == scenario.label]
+        chosen = [e for e in episodes if e.faults == baseline and e.result.scenario == scenario.label and e.result.outcome != ERROR]
         histogram[f"{scenario.label} ({len(scenario.seeds)} episode(s) per controller)"] = {
-            spec: np.concatenate([figures.min_sensed_distance_cm(e.result.trace)[:-1] for e in chosen if e.result.controller == spec])
+            spec: np.concatenate([np.zeros(0)] + [figures.min_sensed_distance_cm(e.result.trace)[:-1] for e in chosen
+                                                  if e.result.controller == spec])
             for spec in plan.controllers}
     output["min_distance_histogram.png"] = figures.distance_histogram_figure(histogram, plan.controllers)
     if len(plan.faults) > 1:

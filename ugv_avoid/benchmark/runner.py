@@ -2,6 +2,10 @@
 
 One episode is one (fault setting, scenario, seed, controller); the seed alone fixes the field and every
 sensor-noise and fault draw, so a result does not depend on which process runs it or in which order.
+
+An episode that raises (a controller that fails mid-run, a model that cannot be built for a scenario) is
+recorded with outcome `error` and its message, and the run goes on: one bad controller never costs the
+results of the others. Ctrl-C still stops the run.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ from typing import Any
 from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task
 from ugv_avoid.cli import UsageError
 from ugv_avoid.controllers import make_controller
-from ugv_avoid.evaluation import EpisodeResult, run_episode
+from ugv_avoid.evaluation import OUTCOMES, EpisodeResult, run_episode
 from ugv_gym.layout import Layout
 from ugv_gym.planner import PlanningError, shortest_path_length
 
@@ -23,7 +27,7 @@ RESULT_COLUMNS = {
     "scenario": "paper, random, or the layout file's stem",
     "faults": "the fault setting (a preset name or the fault file's stem; none without --faults)",
     "seed": "reset seed: picks a random field and every sensor-noise and fault draw",
-    "outcome": "success, collision or timeout",
+    "outcome": "success, collision or timeout; error when the episode failed (see the error column)",
     "steps": "control steps",
     "time_s": "simulated time [s]",
     "path_length_m": "distance the body centre travelled [m]",
@@ -34,7 +38,10 @@ RESULT_COLUMNS = {
     "heading_changes": "steps with |TG| > 10 deg (the paper's smoothness count)",
     "total_abs_steering_deg": "sum of |TG| [deg]",
     "median_latency_us": "median wall time of one controller decision [us]",
+    "error": "why the episode failed (outcome error): the exception and its message; empty otherwise",
 }
+ERROR = "error"  # the outcome of an episode that failed
+BENCHMARK_OUTCOMES = (*OUTCOMES, ERROR)
 CSV_COLUMNS = tuple(RESULT_COLUMNS)
 # Wall time: the one column that differs between two runs of the same command.
 WALL_TIME_COLUMNS = ("median_latency_us",)
@@ -48,16 +55,28 @@ class BenchmarkEpisode:
     faults: str
     shortest_path_m: float
     spl: float
+    error: str = ""
 
     def row(self) -> dict[str, Any]:
-        values = {**self.result.row(), "faults": self.faults, "shortest_path_m": self.shortest_path_m, "spl": self.spl}
+        values = {**self.result.row(), "faults": self.faults, "shortest_path_m": self.shortest_path_m, "spl": self.spl,
+                  "error": self.error}
         return {column: values[column] for column in CSV_COLUMNS}
+
+
+def failed_episode(spec: str, task: Task, error: Exception) -> BenchmarkEpisode:
+    """The row of an episode that raised `error`: outcome `error`, no measurements, the message kept."""
+    message = " ".join(f"{type(error).__name__}: {error}".split())[:500]
+    nan = math.nan
+    result = EpisodeResult(controller=spec, scenario=task.scenario.label, seed=task.seed, outcome=ERROR, steps=0,
+                           time_s=nan, path_length_m=nan, min_clearance_m=nan, fraction_sensed_above_10cm=nan,
+                           heading_changes=0, total_abs_steering_deg=nan, median_latency_us=nan, episode_return=nan)
+    return BenchmarkEpisode(result, task.faults.label, nan, nan, error=message)
 
 
 @dataclass
 class TaskResult:
     index: int
-    layout: Layout
+    layout: Layout | None  # None when no episode of the task got as far as its field
     episodes: list[BenchmarkEpisode]
 
 
@@ -122,17 +141,16 @@ class EpisodeRunner:
 
     def run(self, task: Task) -> TaskResult:
         """Every controller of `task` for one episode on its scenario instance."""
-        env = self.env(task.scenario, task.faults)
         episodes = []
         layout = None
         for spec in task.controllers:
-            controller = self.controller(spec, task.scenario, task.faults)
             try:
+                env = self.env(task.scenario, task.faults)
+                controller = self.controller(spec, task.scenario, task.faults)
                 result = run_episode(env, controller, seed=task.seed, name=spec, record_trace=True)
-            except Exception as err:
-                # Not a user error: say which episode failed, and keep the traceback.
-                raise RuntimeError(f"{spec} on {task.scenario.label} seed {task.seed} (faults {task.faults.label}): "
-                                   f"{type(err).__name__}: {err}") from err
+            except Exception as err:  # recorded as an `error` row; Ctrl-C (not an Exception) still stops the run
+                episodes.append(failed_episode(spec, task, err))
+                continue
             layout = env.unwrapped.layout
             shortest = self.shortest_path_m(env, task.scenario, task.seed)
             result = replace(result, scenario=task.scenario.label)
@@ -146,8 +164,12 @@ _WORKER_RUNNER: EpisodeRunner | None = None
 
 def _init_worker() -> None:
     global _WORKER_RUNNER
+    import signal
+
     import torch
 
+    # Ctrl-C is the parent's to handle (it stops the pool); a worker would only print a traceback of its own.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     # One process per core already: torch's own threads would only compete for the same cores.
     torch.set_num_threads(1)
     _WORKER_RUNNER = EpisodeRunner()

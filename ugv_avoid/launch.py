@@ -1,0 +1,52 @@
+"""How a console script starts and ends: the exit statuses, and an import that Ctrl-C cannot turn into a
+traceback.
+
+| status | meaning |
+|---|---|
+| 0 | done |
+| 1 | the work failed: a file could not be written or read while running (disk full, no permission, `--out` under a file), or (ugv-benchmark) some episodes ended in `error`; what was finished is written |
+| 2 | usage: a bad argument, config value or input file (missing, malformed, hostile); nothing was done |
+| 130 | interrupted (Ctrl-C); resumable work was checkpointed first |
+
+Every error is one line on stderr, `<prog>: error: <message>`, naming the file and the field.
+
+This module imports nothing but the standard library, so that the seconds a CLI spends importing torch and
+the env stack happen inside `launch`, where a Ctrl-C is caught.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def launch(module: str, prog: str) -> None:
+    """Import the CLI module `module` and run its `main()`; exit with its status (130 on Ctrl-C meanwhile)."""
+    try:
+        main = importlib.import_module(module).main
+    except KeyboardInterrupt:
+        print(f"\n{prog}: interrupted", file=sys.stderr)
+        raise SystemExit(EXIT_INTERRUPTED) from None
+    raise SystemExit(main())
+
+
+def train_fnn() -> None:
+    launch("ugv_avoid.train_fnn", "train-fnn")
+
+
+def train_ppo() -> None:
+    launch("ugv_avoid.train_ppo", "train-ppo")
+
+
+def ugv_benchmark() -> None:
+    launch("ugv_avoid.benchmark.cli", "ugv-benchmark")
+
+
+def export_fnn() -> None:
+    launch("ugv_avoid.export_cli", "export-fnn")
+
+
+def ugv_replay() -> None:
+    launch("ugv_avoid.replay", "ugv-replay")
