@@ -28,6 +28,7 @@ from ugv_avoid.evaluation import make_env
 from ugv_avoid.io import write_bytes, write_json
 
 COLUMNS = ("observations", "previous_deg", "labels_deg", "seeds", "steps")
+_COLUMN_LAYOUT = (("f", (6,)), ("f", ()), ("f", ()), ("i", ()), ("i", ()))  # dtype kind and row shape per column
 
 
 @dataclass
@@ -107,8 +108,14 @@ class Dataset:
         try:
             with np.load(path, allow_pickle=False) as data:
                 arrays = [data[name] for name in COLUMNS]
-        except (OSError, KeyError, ValueError, zipfile.BadZipFile) as error:
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as error:
             raise ValueError(f"{path}: not a dataset written by ugv_avoid.datasets ({error})") from None
+        rows = len(arrays[0])
+        for name, array, (kind, tail) in zip(COLUMNS, arrays, _COLUMN_LAYOUT):
+            if array.dtype.kind != kind or array.shape != (rows, *tail):
+                raise ValueError(f"{path}: {name}: expected {rows} rows of shape {tail} ({kind}), got {array.dtype} {array.shape}")
+            if kind == "f" and not np.all(np.isfinite(array)):
+                raise ValueError(f"{path}: {name}: holds NaN or infinite values")
         return cls(*arrays)
 
 

@@ -244,7 +244,12 @@ class Run:
         self.directory, self.config = directory, config
         self.state_path = directory / "checkpoints" / "state.json"
         if self.state_path.exists():
-            self.state = json.loads(self.state_path.read_text())
+            try:
+                self.state = json.loads(self.state_path.read_text(encoding="utf-8"))
+            except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as error:
+                raise ValueError(f"{self.state_path}: not a train-fnn state ({type(error).__name__})") from None
+            if not isinstance(self.state, dict) or not isinstance(self.state.get("rounds"), list):
+                raise ValueError(f"{self.state_path}: not a train-fnn state (expected an object with rounds)")
         else:
             self.state = {"rounds": [], "best": None, "history": {"train_loss": [], "val_loss": [], "round_starts": []}}
 

@@ -183,7 +183,7 @@ def bad_layout(tmp_path):
     (["--scenarios", "no/such/layout.yaml"], r"--scenarios: 'no/such/layout.yaml': no such layout file or directory"),
     (["--scenarios", "papr"], r"did you mean 'paper'"),
     (["--scenarios", "random:0"], r"expected random:N with N >= 1"),
-    (["--scenarios", "BAD_LAYOUT"], r"broken\.yaml: obstacles\[1\]\.radius: must be > 0, got -0\.2"),
+    (["--scenarios", "BAD_LAYOUT"], r"broken\.yaml: obstacles\[1\]\.radius: must be in \[0\.001, 200\] m, got -0\.2"),
     (["--controllers", "fuzzzy"], r"unknown controller 'fuzzzy' \(did you mean 'fuzzy'\?\)"),
     (["--controllers", "fnn:no/such/model.pt"], r"fnn:no/such/model\.pt: no/such/model\.pt: no such FNN checkpoint"),
     (["--controllers", "fuzzy,fuzzy"], r"'fuzzy' is given twice"),

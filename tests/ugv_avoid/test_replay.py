@@ -271,3 +271,70 @@ def test_bad_input_exits_2_with_one_line(content, argv, message, tmp_path, capsy
     assert err.startswith("ugv-replay: error: ") and message in err, err
     assert err.count("\n") == 1 and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+# ------------------------------------------------------------------------------------------ hostile logs
+def robot_log(tmp_path, rows, prefix="", name="robot.csv", header=None):
+    header = header or ["time_s", *(f"us_d{g}_cm" for g in range(1, 6)), *(f"ir_d{g}_cm" for g in range(1, 6)), "compass_deg"]
+    path = tmp_path / name
+    path.write_bytes((prefix + ",".join(header) + "\n" + "".join(",".join(map(str, r)) + "\n" for r in rows)).encode("utf-8"))
+    return path
+
+
+ROW = [120, 85, 40, 90, 400, 70, 60, 38.2, 75, 150, 91.0]
+
+
+def test_a_byte_order_mark_before_the_header_is_accepted(tmp_path, capsys):
+    log = robot_log(tmp_path, [[0.0, *ROW], [0.2, *ROW]], prefix="\ufeff")
+    code, _, err = run([log, "--controller", "fuzzy", "--out", tmp_path / "out", "--goal-heading", "90"], capsys)
+    assert code == 0, err
+    assert len(read_rows(tmp_path / "out" / "replay.csv")) == 2
+
+
+@pytest.mark.parametrize("comment, message", [
+    ("# env_config: [1,2,3]\n", "robot.csv:1: env_config must be a JSON object of env settings, got [1, 2, 3]"),
+    ("# env_config: " + "[" * 50_000 + "\n", "robot.csv:1: env_config is"),
+    ("# " + "x" * 70_000 + "\n", "robot.csv:1: longer than 65,536 characters before the header"),
+])
+def test_a_bad_preamble_is_one_line(tmp_path, capsys, comment, message):
+    log = robot_log(tmp_path, [[0.0, *ROW]], prefix=comment)
+    code, _, err = run([log, "--controller", "fuzzy", "--out", tmp_path / "out", "--goal-heading", "90"], capsys)
+    assert code == 2 and err.count("\n") == 1 and message in err, err
+
+
+def test_time_running_backwards_is_a_malformed_row(tmp_path, capsys):
+    log = robot_log(tmp_path, [[0.0, *ROW], [0.4, *ROW], [0.2, *ROW], [0.6, *ROW]])
+    code, _, err = run([log, "--controller", "fuzzy", "--out", tmp_path / "out", "--goal-heading", "90"], capsys)
+    assert code == 2 and "robot.csv:4: time_s 0.2 after 0.4 (line 3): time must not run backwards" in err
+    code, _, err = run([log, "--controller", "fuzzy", "--out", tmp_path / "out", "--goal-heading", "90",
+                        "--on-malformed", "skip"], capsys)
+    assert code == 0 and [r["time_s"] for r in read_rows(tmp_path / "out" / "replay.csv")] == ["0.0", "0.4", "0.6"]
+
+
+def test_unusable_readings_are_named_by_line_and_skipped(recorded, tmp_path, capsys):
+    # A NaN flagged valid once aborted the whole replay from inside the fusion, naming no line, even with skip.
+    spec, log, _, _ = recorded["table2-clean"]
+    lines = log.read_text().splitlines()
+    first_data = next(i for i, line in enumerate(lines) if not line.startswith("#")) + 1
+    fields = lines[first_data + 6].split(",")
+    fields[COLUMNS.index("ir_d2_cm")] = "nan"
+    fields[COLUMNS.index("ir_d2_valid")] = "1"
+    lines[first_data + 6] = ",".join(fields)
+    lines.insert(first_data + 9, "1," * 5000)  # a junk row
+    bad = tmp_path / "bad.csv"
+    bad.write_text("\n".join(lines) + "\n")
+    code, _, err = run([bad, "--controller", spec, "--out", tmp_path / "out"], capsys)
+    assert code == 2 and f"bad.csv:{first_data + 7}: ir_d2_cm: nan is flagged valid (ir_d2_valid=1)" in err
+    code, out, err = run([bad, "--controller", spec, "--out", tmp_path / "out", "--on-malformed", "skip"], capsys)
+    assert code == 0 and "2 malformed rows skipped" in out
+    assert [int(r["line"]) for r in read_rows(tmp_path / "out" / "malformed.csv")] == [first_data + 7, first_data + 10]
+    assert all(math.isfinite(float(r["tg_deg"])) for r in read_rows(tmp_path / "out" / "replay.csv"))
+
+
+def test_the_plot_keeps_a_bounded_number_of_steps():
+    from ugv_avoid.replay import PlotSamples
+
+    plot = PlotSamples(limit=100)
+    for index in range(10_000):
+        plot.add(index)
+    assert len(plot.steps) < 100 and plot.steps[:3] == [0, plot.stride, 2 * plot.stride] and plot.stride == 128
