@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from ugv_avoid.io import atomic_path, write_json
-from ugv_common.config import shown
+from ugv_common.config import read_json_file, shown
 
 FORMAT = "ugv_avoid.PPOModel/1"
 META_FILE = "controller.json"
@@ -128,14 +128,7 @@ def legacy_message(directory: Path) -> str:
 def read_meta(directory: Path) -> PolicyMeta:
     """Read and check `controller.json`."""
     path = directory / META_FILE
-    try:
-        if path.stat().st_size > MAX_META_BYTES:
-            raise ValueError(f"{path}: larger than {MAX_META_BYTES:,} bytes; not a controller description")
-        document = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as error:
-        raise ValueError(f"{path}: cannot read the PPO controller description ({error.strerror or error})") from None
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as error:
-        raise ValueError(f"{path}: not valid JSON ({type(error).__name__}: {str(error)[:120]})") from None
+    document = read_json_file(path, "PPO controller description", MAX_META_BYTES)
     if not isinstance(document, dict):
         raise ValueError(f"{path}: expected a JSON object, got {type(document).__name__}")
     if "format" not in document and any((directory / name).exists() for name in LEGACY_FILES):

@@ -41,7 +41,7 @@ from ugv_avoid.cli import UsageError, load_config, new_run_dir, run_cli, trainin
 from ugv_avoid.datasets import Dataset, collect_expert, collect_on_policy
 from ugv_avoid.evaluation import closed_loop
 from ugv_avoid.io import atomic_path, write_json, write_text, write_yaml
-from ugv_common.config import ConfigError, check_choice, check_count, check_range, to_dict
+from ugv_common.config import ConfigError, check_choice, check_count, check_range, read_json_file, to_dict
 from ugv_common.resources import config_path
 from ugv_gym.env_config import load_env_config
 
@@ -244,10 +244,7 @@ class Run:
         self.directory, self.config = directory, config
         self.state_path = directory / "checkpoints" / "state.json"
         if self.state_path.exists():
-            try:
-                self.state = json.loads(self.state_path.read_text(encoding="utf-8"))
-            except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as error:
-                raise ValueError(f"{self.state_path}: not a train-fnn state ({type(error).__name__})") from None
+            self.state = read_json_file(self.state_path, "train-fnn state")
             if not isinstance(self.state, dict) or not isinstance(self.state.get("rounds"), list):
                 raise ValueError(f"{self.state_path}: not a train-fnn state (expected an object with rounds)")
         else:

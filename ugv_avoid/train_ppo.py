@@ -32,7 +32,7 @@ from ugv_avoid.evaluation import run_episodes, summarize
 from ugv_avoid.io import atomic_path, write_json, write_yaml
 from ugv_avoid.ppo import OBSERVATIONS, PPOController, make_env
 from ugv_avoid.ppo_files import LEGACY_FILES, ObservationNormalizer, PolicyMeta, read_model, read_optimizer_state, write_model
-from ugv_common.config import ConfigError, apply_overrides, check_choice, check_count, check_range, from_dict, shown, to_dict
+from ugv_common.config import ConfigError, apply_overrides, check_choice, check_count, check_range, from_dict, read_json_file, shown, to_dict
 from ugv_common.resources import config_path
 from ugv_gym.env_config import load_env_config
 
@@ -349,12 +349,7 @@ def read_checkpoint_state(latest: Path) -> dict[str, Any]:
     if any((latest / name).exists() for name in LEGACY_FILES):
         raise UsageError(f"--resume: {latest} is a checkpoint of an older train-ppo (pickles, which can run code, "
                          f"are not loaded); start a new run")
-    try:
-        state = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as error:
-        raise ValueError(f"{path}: cannot read the checkpoint ({error.strerror or error})") from None
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as error:
-        raise ValueError(f"{path}: not valid JSON ({type(error).__name__})") from None
+    state = read_json_file(path, "train-ppo checkpoint")
     required = {"evaluations": list, "train_returns": list, "best": list, "next_eval": int, "next_checkpoint": int,
                 "wall_before": (int, float), "timesteps": int, "n_updates": int, "resets": list, "config": dict}
     if not isinstance(state, dict):
@@ -362,6 +357,9 @@ def read_checkpoint_state(latest: Path) -> dict[str, Any]:
     for key, kind in required.items():
         if not isinstance(state.get(key), kind) or isinstance(state.get(key), bool):
             raise ValueError(f"{path}: {key}: missing or of the wrong type")
+    n_envs = state["config"].get("n_envs")
+    if len(state["resets"]) != n_envs or any(isinstance(r, bool) or not isinstance(r, int) or r < 0 for r in state["resets"]):
+        raise ValueError(f"{path}: resets: expected one reset count >= 0 per env ({shown(n_envs)}), got {shown(state['resets'])}")
     return state
 
 

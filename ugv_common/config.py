@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import json
 import math
 import re
 import reprlib
@@ -124,6 +125,23 @@ def _check_expanded_size(root: yaml.Node, source: str) -> None:
         return total
 
     size(root)
+
+
+def parse_json(text: str, source: str) -> Any:
+    """Parse JSON text, raising ConfigError naming `source` (deep nesting included: no RecursionError)."""
+    if len(text) > MAX_YAML_BYTES:
+        raise ConfigError(f"{source}: {len(text):,} characters, more than the {MAX_YAML_BYTES:,} read")
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as err:
+        raise ConfigError(f"{source}: not valid JSON ({err.msg} at line {err.lineno}, column {err.colno})") from None
+    except RecursionError:
+        raise ConfigError(f"{source}: nested too deeply") from None
+
+
+def read_json_file(path: str | Path, what: str, max_bytes: int = MAX_YAML_BYTES) -> Any:
+    """`parse_json` of a UTF-8 file (see `read_text_file`)."""
+    return parse_json(read_text_file(path, what, max_bytes), str(path))
 
 
 def read_text_file(path: str | Path, what: str, max_bytes: int = MAX_YAML_BYTES) -> str:

@@ -19,7 +19,6 @@ file is read within `ugv_common.config.parse_yaml`'s bounds (size, depth, alias 
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +27,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import shapely
 
-from ugv_common.config import ConfigError, parse_yaml, read_text_file, shown, suggest
+from ugv_common.config import ConfigError, parse_json, parse_yaml, read_text_file, shown, suggest
 from ugv_gym.geometry import Circle, ConvexPolygon, Obstacle, Rectangle, RobotBody, polygon_is_convex
 
 
@@ -102,15 +101,7 @@ def load_layout(path: str | Path, body: RobotBody | None = None) -> Layout:
         raise LayoutError(f"{path}: layout files must end in .yaml, .yml or .json")
     try:
         text = read_text_file(path, "layout file")
-        if path.suffix.lower() == ".json":
-            try:
-                data = json.loads(text)
-            except json.JSONDecodeError as err:
-                raise LayoutError(f"{path}: not valid JSON ({err})") from None
-            except RecursionError:
-                raise LayoutError(f"{path}: nested too deeply to be a layout") from None
-        else:
-            data = parse_yaml(text, str(path))
+        data = parse_json(text, str(path)) if path.suffix.lower() == ".json" else parse_yaml(text, str(path))
     except ConfigError as err:
         raise LayoutError(str(err)) from None
     layout = Layout.from_dict(data, source=str(path), body=body)

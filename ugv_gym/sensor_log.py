@@ -45,7 +45,7 @@ from typing import Any, TextIO
 import gymnasium as gym
 import numpy as np
 
-from ugv_common.config import shown, suggest, to_dict
+from ugv_common.config import ConfigError, parse_json, shown, suggest, to_dict
 from ugv_gym.sensors import SensorConfig
 
 LOG_FORMAT = "ugv-avoid sensor log v1"
@@ -369,11 +369,9 @@ def read_sensor_log(path: str | os.PathLike, on_malformed: str = "reject") -> Se
 
 def _env_config(text: str, where: str) -> dict[str, Any]:
     try:
-        config = json.loads(text)
-    except json.JSONDecodeError as error:
-        raise SensorLogError(f"{where}: env_config is not valid JSON ({error.msg})") from None
-    except RecursionError:
-        raise SensorLogError(f"{where}: env_config is nested too deeply") from None
+        config = parse_json(text, f"{where}: env_config")
+    except ConfigError as error:
+        raise SensorLogError(str(error)) from None
     if not isinstance(config, dict):
         raise SensorLogError(f"{where}: env_config must be a JSON object of env settings, got {shown(config)}")
     return config

@@ -188,5 +188,6 @@ def test_c_fusion_needs_no_library_and_is_deterministic(tmp_path):
 def test_pair_fusion_c_refuses_the_paper_method():
     with pytest.raises(ValueError, match="adaptive estimator, got PaperFusion"):
         pair_fusion_c(PaperFusion())
-    with pytest.raises(ValueError, match="max_samples must be >= 1"):
-        pair_fusion_c(make_fusion(AdaptiveFusionConfig()), max_samples=0)
+    for max_samples in (0, 10**9):  # 10^9 made C that overflowed its stack at the first call
+        with pytest.raises(ValueError, match=r"max_samples must be in \[1, 256\]"):
+            pair_fusion_c(make_fusion(AdaptiveFusionConfig()), max_samples=max_samples)

@@ -293,7 +293,7 @@ def test_a_byte_order_mark_before_the_header_is_accepted(tmp_path, capsys):
 
 @pytest.mark.parametrize("comment, message", [
     ("# env_config: [1,2,3]\n", "robot.csv:1: env_config must be a JSON object of env settings, got [1, 2, 3]"),
-    ("# env_config: " + "[" * 50_000 + "\n", "robot.csv:1: env_config is"),
+    ("# env_config: " + "[" * 50_000 + "\n", "robot.csv:1: env_config: nested too deeply"),
     ("# " + "x" * 70_000 + "\n", "robot.csv:1: longer than 65,536 characters before the header"),
 ])
 def test_a_bad_preamble_is_one_line(tmp_path, capsys, comment, message):

@@ -40,7 +40,7 @@ def test_deep_nesting_is_refused_without_recursion_errors(tmp_path):
     deep = "[" * 20_000 + "]" * 20_000
     with pytest.raises(LayoutError, match=f"nested more than {MAX_YAML_DEPTH} levels deep"):
         load_layout(write(tmp_path, LAYOUT + f"obstacles: {deep}\n"))
-    with pytest.raises(LayoutError, match="deep.json: nested too deeply to be a layout"):
+    with pytest.raises(LayoutError, match="deep.json: nested too deeply"):
         load_layout(write(tmp_path, deep, "deep.json"))
 
 
