@@ -17,7 +17,8 @@ FNN), or a built-in model: `table2` / `table3` (the paper's FNN with Table 2 / T
 - `yaml`: PATH, every parameter with units, the sets as breakpoints and the rules as text.
 
 The output depends only on the model (and for C on the fusion settings): the same checkpoint gives the same
-bytes. Exit status 0, or 2 with one line for bad input.
+bytes. Exit status (`ugv_avoid.launch`): 0 done, 1 the output could not be written, 2 bad input (one line),
+130 interrupted.
 """
 
 from __future__ import annotations
@@ -69,11 +70,7 @@ def load_model(spec: str):
         return FuzzyNeuralNetwork.from_table2() if spec == "table2" else FuzzyNeuralNetwork.from_table3()
     from ugv_avoid.controllers import load_fnn
 
-    try:
-        return load_fnn(spec)
-    except ValueError as error:
-        # torch's reasons for refusing a file run over several lines; the CLI reports one.
-        raise UsageError(" ".join(str(error).split())) from None
+    return load_fnn(spec)
 
 
 def fusion_section(env_config: str, max_samples: int | None):
@@ -114,7 +111,7 @@ def _run(argv: list[str] | None) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Console entry point `export-fnn`; returns the exit status (2 for bad input, one line)."""
+    """Console entry point `export-fnn`; returns the exit status (see the module docstring)."""
     return run_cli(PROG, lambda: _run(argv))
 
 

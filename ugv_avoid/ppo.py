@@ -14,7 +14,7 @@ import gymnasium as gym
 import numpy as np
 
 from ugv_avoid import seeds
-from ugv_avoid.ppo_files import META_FILE, OBSERVATION_SIZES, POLICY_FILE, read_model
+from ugv_avoid.ppo_files import LEGACY_FILES, META_FILE, OBSERVATION_SIZES, POLICY_FILE, read_model
 
 OBSERVATIONS = tuple(OBSERVATION_SIZES)
 DISTANCE_SCALE_M = 7.1  # the diagonal of the 5 x 5 m field: the extended input stays within [0, 1]
@@ -91,7 +91,7 @@ class PPOController:
     @staticmethod
     def resolve(path: Path) -> Path:
         for candidate in (path, path / "best", path / "final"):
-            if (candidate / POLICY_FILE).exists() or (candidate / "model.zip").exists():
+            if any((candidate / name).exists() for name in (POLICY_FILE, *LEGACY_FILES)):  # a legacy one: told how to convert
                 return candidate
         raise ValueError(f"{path}: no PPO model found (expected {POLICY_FILE} and {META_FILE} there or in best/ or final/)")
 

@@ -29,8 +29,9 @@ Outputs in DIR:
   where the log has commands, the largest difference from them.
 - `malformed.csv` (`line,reason`), when rows were skipped. Every skipped row is also printed.
 
-Exit status: 0, or 2 with one line for a bad argument, a bad file, missing columns, or (with the default
-`--on-malformed reject`) a malformed row.
+Exit status (`ugv_avoid.launch`): 0 done; 1 an output could not be written; 2, with one line, a bad argument,
+a bad file, missing columns, or (with the default `--on-malformed reject`) a malformed row, and then nothing
+of the replay is left in DIR; 130 interrupted.
 """
 
 from __future__ import annotations
@@ -91,14 +92,13 @@ class ReplayStep:
     logged_deflection_deg: float | None
 
     def row(self) -> list[str]:
-        cells: list[Any] = [self.step, repr(self.time_s), self.first_line, self.last_line, self.samples]
-        cells += [repr(float(x)) for x in self.fused_distance_cm] + [repr(float(x)) for x in self.fused_variance_cm2]
-        cells += [repr(float(self.weights[g, s])) for s in range(2) for g in range(len(GROUPS))]
-        cells += [int(self.valid_samples[g, s]) for s in range(2) for g in range(len(GROUPS))]
-        cells += [int(x) for x in self.gated] + [int(x) for x in self.no_reading]
-        cells += [repr(float(self.observation[5])), repr(self.deflection_deg),
-                  "" if self.logged_deflection_deg is None else repr(self.logged_deflection_deg)]
-        return [str(cell) for cell in cells]
+        # tolist() first: repr of a Python float is its shortest exact form, and far cheaper than per numpy element.
+        floats = [*self.fused_distance_cm.tolist(), *self.fused_variance_cm2.tolist(),
+                  *self.weights.T.ravel().tolist()]  # weights sensor-major: us d1..d5, then ir d1..d5
+        counts = [*self.valid_samples.T.ravel().tolist(), *map(int, self.gated.tolist()), *map(int, self.no_reading.tolist())]
+        logged = "" if self.logged_deflection_deg is None else repr(self.logged_deflection_deg)
+        return [str(self.step), repr(self.time_s), str(self.first_line), str(self.last_line), str(self.samples),
+                *map(repr, floats), *map(str, counts), repr(float(self.observation[5])), repr(self.deflection_deg), logged]
 
 
 def replay_fusion(config: EnvConfig):
@@ -273,11 +273,7 @@ def _run(argv: list[str] | None) -> int:
         raise UsageError(f"--goal-heading must be finite, got {args.goal_heading}")
     log = read_sensor_log(args.log, args.on_malformed)
     config, config_source = _env_config(args, log)
-    try:
-        controller = make_controller(args.controller, None)
-    except ValueError as error:
-        # torch's reasons for refusing a checkpoint run over several lines; the CLI reports one.
-        raise UsageError(" ".join(str(error).split())) from None
+    controller = make_controller(args.controller, None)
     if getattr(controller, "observation", "standard") != "standard":
         raise UsageError(f"--controller {args.controller} observes the distance to the goal (extended observation), "
                          "which a sensor log does not hold")
@@ -350,7 +346,7 @@ def _write_outputs(out: Path, log: SensorLog, controller, config: EnvConfig, goa
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Console entry point `ugv-replay`; returns the exit status (2 for bad input, one line)."""
+    """Console entry point `ugv-replay`; returns the exit status (see the module docstring)."""
     return run_cli(PROG, lambda: _run(argv))
 
 

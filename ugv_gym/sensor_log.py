@@ -264,8 +264,11 @@ class _RowParser:
             readings = [float(fields[i]) if fields[i] else math.nan for i in self.ranges]
         except ValueError:
             readings = [_reading(fields[i], name) for i, name in zip(self.ranges, RANGE_COLUMNS)]  # raises, naming it
-        if math.inf in readings or -math.inf in readings:
-            readings = [_reading(fields[i], name) for i, name in zip(self.ranges, RANGE_COLUMNS)]
+        total = sum(readings)
+        # Every reading finite and >= 0, the common case, settles the checks below at once.
+        plain = math.isfinite(total) and min(readings) >= 0.0
+        if not plain and (math.inf in readings or -math.inf in readings):
+            readings = [_reading(fields[i], name) for i, name in zip(self.ranges, RANGE_COLUMNS)]  # raises, naming it
         row["readings"] = readings
         row["compass_deg"] = _finite(fields[self.compass], "compass_deg")
         if self.bearing is not None:
@@ -276,10 +279,11 @@ class _RowParser:
             if valid.count(True) + flags.count("0") != len(flags):
                 column, flag = next((c, f) for c, f in zip(VALID_COLUMNS, flags) if f not in ("0", "1"))
                 raise ValueError(f"{column}: expected 0 or 1, got {shown(flag)}")
-            for column, valid_column, reading, flag in zip(RANGE_COLUMNS, VALID_COLUMNS, readings, valid):
-                if flag and not reading >= 0.0:  # NaN or negative: nothing the fusion can weigh
-                    raise ValueError(f"{column}: {reading!r} is flagged valid ({valid_column}=1); a reading the "
-                                     "driver did not deliver must be flagged 0")
+            if not plain:
+                for column, valid_column, reading, flag in zip(RANGE_COLUMNS, VALID_COLUMNS, readings, valid):
+                    if flag and not reading >= 0.0:  # NaN or negative: nothing the fusion can weigh
+                        raise ValueError(f"{column}: {reading!r} is flagged valid ({valid_column}=1); a reading the "
+                                         "driver did not deliver must be flagged 0")
             row["valid"] = valid
         if self.command is not None:
             text = fields[self.command]
@@ -380,15 +384,16 @@ def _env_config(text: str, where: str) -> dict[str, Any]:
 def _step(group: list[tuple[int, dict[str, Any]]], position: int) -> LogStep:
     """The rows of one control step -> a LogStep (`position`: its index, the step number without a step column)."""
     last = group[-1][1]
-    groups = len(GROUPS)
-    # Rows hold their ten cells sensor-major (RANGE_COLUMNS): cell s * 5 + g is sensor s of group g.
-    readings = [[[row["readings"][s * groups + g] for _, row in group] for s in range(2)] for g in range(groups)]
-    valid = None
-    if "valid" in last:
-        valid = [[[row["valid"][s * groups + g] for _, row in group] for s in range(2)] for g in range(groups)]
+    valid = _by_group([row["valid"] for _, row in group]) if "valid" in last else None
     return LogStep(step=last.get("step", position), first_line=group[0][0], last_line=group[-1][0],
-                   time_s=last["time_s"], readings_cm=readings, valid=valid, compass_deg=last["compass_deg"],
-                   goal_bearing_deg=last.get("goal_bearing_deg"), tg_deg=last.get("tg_deg"))
+                   time_s=last["time_s"], readings_cm=_by_group([row["readings"] for _, row in group]), valid=valid,
+                   compass_deg=last["compass_deg"], goal_bearing_deg=last.get("goal_bearing_deg"), tg_deg=last.get("tg_deg"))
+
+
+def _by_group(rows: list[list]) -> list[list[list]]:
+    """k rows of ten cells, sensor-major as RANGE_COLUMNS -> 5 groups x 2 sensors (ultrasonic, infrared) x k."""
+    columns = [list(column) for column in zip(*rows)]  # column s * 5 + g is sensor s of group g
+    return [[columns[g], columns[len(GROUPS) + g]] for g in range(len(GROUPS))]
 
 
 def derive_validity(readings_cm: list[list[list[float]]], sensors: SensorConfig) -> list[list[list[bool]]]:
