@@ -38,8 +38,8 @@ from fnn_torch import membership
 from fnn_torch.atomic import atomic_write_bytes, atomic_write_text
 from fnn_torch.policy import MAX_DEFLECTION_DEG, as_observation_batch, deflection_to_action
 from fnn_torch.safe_load import load_torch_file
-from ugv_common.config import parse_yaml, read_text_file, shown
-from fnn_torch.settings import CONFIG_DIR, reject_unknown_keys
+from fnn_torch.settings import CONFIG_DIR
+from ugv_common.config import check_keys, parse_yaml, read_text_file, shown
 
 DESIGN_PATH = CONFIG_DIR / "behaviour.yaml"
 FORMAT = "fnn_torch.BehaviourFusionFNN/1"
@@ -98,9 +98,7 @@ class BehaviourDesign:
     def __init__(self, document: Mapping[str, Any], source: str = "design"):
         self.source = source
         known = {"format", "memberships", "groups", "bearing", "side_choice", "memory_decay", "outputs", "behaviours"}
-        for key in document:
-            if key not in known:
-                raise ValueError(f"{source}: unknown key {key!r}; known keys: {sorted(known)}")
+        check_keys(source, document, sorted(known))
         if document.get("format", FORMAT) != FORMAT:
             raise ValueError(f"{source}: format must be {FORMAT!r}, got {document.get('format')!r}")
         self.memberships = {}
@@ -220,6 +218,9 @@ class BehaviourFusionFNN(nn.Module):
         values: parameter values overriding the design's (e.g. a trained checkpoint's).
         dtype: floating dtype of the parameters.
     """
+
+    #: The env ``max_turn_deg`` [deg] that the actions of ``predict`` are scaled for.
+    max_turn_deg: float = MAX_DEFLECTION_DEG
 
     def __init__(self, design: BehaviourDesign | None = None, values: Mapping[str, float] | None = None,
                  dtype: torch.dtype | None = None):
@@ -396,7 +397,7 @@ class BehaviourFusionFNN(nn.Module):
         checkpoint = load_torch_file(path, "checkpoint")
         if not isinstance(checkpoint, Mapping) or checkpoint.get("format") != FORMAT:
             raise ValueError(f"{path}: not a {FORMAT} checkpoint")
-        reject_unknown_keys(str(path), checkpoint, ("format", "design_source", "values"))
+        check_keys(str(path), checkpoint, ("format", "design_source", "values"))
         design = design if design is not None else BehaviourDesign.load()
         values = checkpoint.get("values")
         if not isinstance(values, Mapping):

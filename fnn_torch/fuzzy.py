@@ -1,7 +1,7 @@
 """The paper's plain fuzzy controller (section 3.2): Mamdani inference with centroid defuzzification.
 
 numpy only: importing this module does not import torch. Same rule base and membership functions as the
-FNN. The options separate the paper's ingredients (DESIGN.md 4.6):
+FNN. The options separate the paper's ingredients (docs/design.md 5.6):
 
 * ``and_operator``: ``"min"`` (classic Mamdani) or ``"product"`` (the FNN's Eq. 11).
 * ``defuzzifier``: ``"centroid"`` (the paper's section 3.2.3: clip each output triangle at its rule
@@ -26,7 +26,7 @@ from fnn_torch.membership import DEFLECTION_DOMAIN_DEG, DISTANCE_UNITS, TRIANGLE
 from fnn_torch.parameters import FuzzyParameters
 from fnn_torch.policy import DeflectionPolicy
 from fnn_torch.rules import DEFLECTION_LABELS, RuleBase
-from fnn_torch.settings import check_choice
+from ugv_common.config import check_choice
 
 AND_OPERATORS = ("min", "product")
 DEFUZZIFIERS = ("centroid", "centre_average")

@@ -18,8 +18,8 @@ from types import MappingProxyType
 
 import numpy as np
 
-from fnn_torch.settings import CONFIG_DIR, reject_unknown_keys
-from ugv_common.config import parse_yaml, read_text_file, shown
+from fnn_torch.settings import CONFIG_DIR
+from ugv_common.config import check_keys, parse_yaml, read_text_file, shown
 
 NEAR_CENTRE_NAMES = ("c11", "c21", "c31", "c41", "c51")
 FAR_CENTRE_NAMES = ("c12", "c22", "c32", "c42", "c52")
@@ -73,7 +73,7 @@ class FuzzyParameters:
     values: Mapping[str, float]
 
     def __post_init__(self) -> None:
-        reject_unknown_keys("fuzzy parameters", self.values, PARAMETER_NAMES)
+        check_keys("fuzzy parameters", self.values, PARAMETER_NAMES)
         missing = [name for name in PARAMETER_NAMES if name not in self.values]
         if missing:
             raise ValueError(f"fuzzy parameters: missing {', '.join(missing)}")

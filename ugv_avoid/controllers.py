@@ -14,7 +14,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ugv_common.config import suggest
+from ugv_common.config import unknown
+from ugv_avoid.evaluation import check_action_scale
 from ugv_common.resources import model_path
 
 MODELS_DIR = model_path()
@@ -31,7 +32,7 @@ def parse_spec(spec: str) -> tuple[str, Path | None]:
     """Split `name[:PATH]`, raising ValueError for an unknown name or a path where none is taken."""
     name, sep, path = spec.partition(":")
     if name not in NAMES:
-        raise ValueError(f"unknown controller {name!r}{suggest(name, NAMES)}; choose from {list(NAMES)}")
+        raise ValueError(unknown("controller", name, NAMES))
     if sep and name not in WITH_PATH:
         raise ValueError(f"controller {name!r} takes no path (only {list(WITH_PATH)} do)")
     if sep and not path:
@@ -44,7 +45,6 @@ def load_fnn(path: str | Path):
     from fnn_torch.behaviour import FORMAT as BEHAVIOUR_FORMAT
     from fnn_torch.behaviour import BehaviourFusionFNN
     from fnn_torch.fnn import FuzzyNeuralNetwork
-
     from fnn_torch.safe_load import load_torch_file
 
     path = Path(path)
@@ -60,8 +60,16 @@ def make_controller(spec: str, env):
     """Build the controller `spec` (see the module table) for `env`.
 
     Raises:
-        ValueError: unknown name, or a missing / corrupt model file (naming it, and the command that makes it).
+        ValueError: unknown name, a missing / corrupt model file (naming it, and the command that makes it), or
+            a controller scaled for another `max_turn_deg` than `env`'s.
     """
+    controller = _build(spec, env)
+    if env is not None:
+        check_action_scale(controller, env.unwrapped.config.max_turn_deg, spec)
+    return controller
+
+
+def _build(spec: str, env):
     name, path = parse_spec(spec)
     if name == "fuzzy":
         from fnn_torch import FuzzyController

@@ -8,13 +8,14 @@ clearly named separate variant.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import gymnasium as gym
 import numpy as np
 
 from ugv_avoid import seeds
 from ugv_avoid.ppo_files import LEGACY_FILES, META_FILE, OBSERVATION_SIZES, POLICY_FILE, read_model
+from ugv_gym.env_config import EnvConfig
 
 OBSERVATIONS = tuple(OBSERVATION_SIZES)
 DISTANCE_SCALE_M = 7.1  # the diagonal of the 5 x 5 m field: the extended input stays within [0, 1]
@@ -53,12 +54,12 @@ class ExtendedObservation(gym.ObservationWrapper):
         return np.append(observation, np.float32(distance)).astype(np.float32)
 
 
-def make_env(env_overrides: dict[str, Any], observation: str, index: int = 0, count: int = 1,
+def make_env(env_config: EnvConfig | Mapping[str, Any], observation: str, index: int = 0, count: int = 1,
              seed_offset: int = 0, train_seeds: bool = True):
-    """Build one (wrapped) UGVAvoid-v0 for PPO."""
+    """Build one (wrapped) UGVAvoid-v0 for PPO from its env config (or a mapping of EnvConfig fields)."""
     from ugv_avoid.evaluation import make_env as make_base_env
 
-    env = make_base_env(env_overrides)
+    env = make_base_env(env_config)
     if train_seeds:
         env = TrainingSeeds(env, index, count, seed_offset)
     if observation == "extended":
@@ -86,6 +87,8 @@ class PPOController:
         self.directory = self.resolve(Path(path))
         self.meta, self.policy, self.normalizer = read_model(self.directory)
         self.observation = self.meta.observation
+        # The actions are fractions of the max_turn_deg of the env it was trained in.
+        self.max_turn_deg = self.meta.max_turn_deg
         self.env = env
 
     @staticmethod

@@ -29,7 +29,9 @@ from typing import Any
 import numpy as np
 
 from ugv_avoid.io import atomic_path, write_json
-from ugv_common.config import read_json_file, shown
+from ugv_common.config import ConfigError, check_range, read_json_file, shown
+from ugv_gym.env_config import LIMITS as ENV_LIMITS
+from ugv_gym.env_config import EnvConfig
 
 FORMAT = "ugv_avoid.PPOModel/1"
 META_FILE = "controller.json"
@@ -58,6 +60,11 @@ class PolicyMeta:
     @property
     def observation_size(self) -> int:
         return OBSERVATION_SIZES[self.observation]
+
+    @property
+    def max_turn_deg(self) -> float:
+        """The max_turn_deg of the env the policy was trained in (the default if unset): actions are its fractions."""
+        return float(self.env.get("max_turn_deg", EnvConfig.max_turn_deg))
 
     def to_dict(self) -> dict[str, Any]:
         return {"format": FORMAT, "observation": self.observation, "action_size": self.action_size,
@@ -156,6 +163,10 @@ def read_meta(directory: Path) -> PolicyMeta:
     env = document.get("env", {})
     if not isinstance(env, dict):
         raise _fail(path, "env", f"expected a mapping of env settings, got {shown(env)}")
+    try:
+        check_range("max_turn_deg", env.get("max_turn_deg", EnvConfig.max_turn_deg), *ENV_LIMITS["max_turn_deg"])
+    except ConfigError as error:
+        raise _fail(path, "env", str(error)) from None
     return PolicyMeta(observation, action_size, tuple(layers), normalize, env, document["activation"])
 
 

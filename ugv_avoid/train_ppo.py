@@ -1,6 +1,6 @@
 """train-ppo: stable-baselines3 PPO on UGVAvoid-v0 random fields, with held-out validation and resumable runs.
 
-    train-ppo --config configs/ppo.yaml [--set key=value ...] [--out DIR] [--resume DIR]
+    train-ppo [--config ppo|YAML] [--set key=value ...] [--out DIR] [--resume DIR]
 
 A run directory holds: `config.yaml` (the resolved config, written once), `checkpoints/latest/` (policy,
 optimizer, normaliser statistics and counters, written atomically every `checkpoint_every_steps` and on
@@ -33,10 +33,11 @@ from ugv_avoid.io import atomic_path, write_json, write_yaml
 from ugv_avoid.ppo import OBSERVATIONS, PPOController, make_env
 from ugv_avoid.ppo_files import LEGACY_FILES, ObservationNormalizer, PolicyMeta, read_model, read_optimizer_state, write_model
 from ugv_common.config import ConfigError, apply_overrides, check_choice, check_count, check_range, from_dict, read_json_file, shown, to_dict
-from ugv_common.resources import config_path
-from ugv_gym.env_config import load_env_config
+from ugv_common.optional import install_hint, is_installed
+from ugv_gym.env_config import EnvConfig
 
-DEFAULT_CONFIG = config_path("ppo.yaml")
+#: --config's default: configs/ppo.yaml.
+DEFAULT_CONFIG = "ppo"
 #: Settings `--resume` may change: the budget and the display. Every other one shapes what is trained.
 RESUME_SETTABLE = ("total_timesteps", "progress_bar")
 
@@ -51,7 +52,8 @@ class PPOTrainConfig:
         vec_env: "dummy" (all envs in this process) or "subproc" (one process each).
         normalize_observations: running mean/variance normalisation (VecNormalize), saved with the model.
         observation: "standard" (the controllers' six inputs) or "extended" (plus distance to the goal).
-        env: UGVAvoid-v0 settings (EnvConfig keys), e.g. reward weights; `scenario` defaults to random.
+        env: the UGVAvoid-v0 config (EnvConfig keys, e.g. reward weights), parsed once; `scenario` defaults to
+            random, the training fields (PPO resets on seeds.TRAIN, validates on seeds.VALIDATION).
         policy_layers: hidden layer sizes of the policy and value networks.
         learning_rate, learning_rate_final: linear schedule from the first to the second.
         ent_coef, ent_coef_final: entropy bonus, linearly annealed.
@@ -59,7 +61,7 @@ class PPOTrainConfig:
         eval_every_steps, eval_episodes: validation on VALIDATION seeds; the best success rate is kept.
         checkpoint_every_steps: resumable checkpoint period.
         seed: seeds the networks, the sampling and the training-field offset.
-        tensorboard: write TensorBoard logs to <run>/tensorboard.
+        tensorboard: write TensorBoard logs to <run>/tensorboard (needs the `tensorboard` extra).
         progress_bar: show a progress bar.
     """
 
@@ -68,7 +70,7 @@ class PPOTrainConfig:
     vec_env: str = "dummy"
     normalize_observations: bool = True
     observation: str = "standard"
-    env: dict[str, Any] = field(default_factory=lambda: {"scenario": "random"})
+    env: EnvConfig = field(default_factory=lambda: EnvConfig(scenario="random"))
     policy_layers: tuple[int, ...] = (128, 128)
     learning_rate: float = 3e-4
     learning_rate_final: float = 3e-5
@@ -111,19 +113,15 @@ class PPOTrainConfig:
         for index, size in enumerate(self.policy_layers):
             check_count(f"policy_layers[{index}]", size, 1, 4096)
         check_count("seed", self.seed, 0, 2**32 - 1)
-        # Validate the env settings now, not after minutes of set-up.
-        load_env_config(None, **self.env_overrides)
-
-    @property
-    def env_overrides(self) -> dict[str, Any]:
-        return {"scenario": "random", **self.env}
+        if self.tensorboard and not is_installed("tensorboard"):
+            raise ConfigError(f"tensorboard: {install_hint('tensorboard', 'tensorboard', 'tensorboard=true')}")
 
 
 def evaluate_policy_on_validation(directory: Path, config: PPOTrainConfig) -> dict[str, float]:
     """Success/collision/timeout rates and mean return of a saved model on the first VALIDATION fields."""
     from ugv_avoid.ppo import make_env as make
 
-    env = make(config.env_overrides, config.observation, train_seeds=False)
+    env = make(config.env, config.observation, train_seeds=False)
     results = run_episodes(env, PPOController(directory, env=env), seeds.take(seeds.VALIDATION, config.eval_episodes))
     env.close()
     return {**summarize(results), "mean_return": float(np.mean([r.episode_return for r in results]))}
@@ -131,9 +129,8 @@ def evaluate_policy_on_validation(directory: Path, config: PPOTrainConfig) -> di
 
 def policy_meta(config: PPOTrainConfig) -> PolicyMeta:
     """What a model folder of this run says about its policy (`controller.json`)."""
-    action_size = 2 if load_env_config(None, **config.env_overrides).step_length_action else 1
-    return PolicyMeta(config.observation, action_size, tuple(config.policy_layers), config.normalize_observations,
-                      config.env_overrides)
+    return PolicyMeta(config.observation, 2 if config.env.step_length_action else 1, tuple(config.policy_layers),
+                      config.normalize_observations, to_dict(config.env))
 
 
 def save_model(model, directory: Path, config: PPOTrainConfig, with_optimizer: bool = False) -> None:
@@ -270,7 +267,7 @@ def build_vec_env(config: PPOTrainConfig, seed_offset: int):
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     def factory(index: int):
-        return lambda: Monitor(make_env(config.env_overrides, config.observation, index, config.n_envs, seed_offset))
+        return lambda: Monitor(make_env(config.env, config.observation, index, config.n_envs, seed_offset))
 
     cls = DummyVecEnv if config.vec_env == "dummy" else SubprocVecEnv
     return cls([factory(i) for i in range(config.n_envs)])

@@ -1,8 +1,17 @@
 """Typed, validated configuration: dataclasses built from dicts / YAML with unknown keys rejected.
 
-Every config in the project (env, sensors, training, benchmark) is a frozen dataclass. `from_dict` builds
-one from plain data (a YAML file, `gym.make` kwargs, `--set key=value` overrides) and rejects any key the
-dataclass does not declare, with a "did you mean" suggestion: a misspelt option is never silently ignored.
+Every config in the project (env, sensors, faults, training) is a frozen dataclass, and `from_dict` is the
+one way plain data (a YAML file, `gym.make` kwargs, `--set key=value` overrides) becomes one. It rejects any
+key the dataclass does not declare, with a "did you mean" suggestion: a misspelt option is never silently
+ignored. Its rules, the same at every depth:
+
+- a mapping for a nested config changes that field's default key by key (`env: {sensors: ideal}` keeps
+  every other env setting the training config's default has);
+- a config class with presets (a `PRESET_FOLDER` class attribute naming its folder in the shipped
+  `configs/`) reads `preset: NAME` as "start from configs/<folder>/NAME.yaml" (or a YAML path), and the other
+  keys of the mapping change that preset key by key.
+
+The messages of the whole project for an unknown name come from :func:`unknown`.
 """
 
 from __future__ import annotations
@@ -21,7 +30,6 @@ from typing import Any, Mapping, TypeVar
 import yaml
 
 T = TypeVar("T")
-
 
 # Bounds on YAML input, checked before anything is built: a small file must not expand into gigabytes
 # (nested aliases, "billion laughs") or recurse the parser to death.
@@ -165,18 +173,51 @@ def read_text_file(path: str | Path, what: str, max_bytes: int = MAX_YAML_BYTES)
         raise ConfigError(f"{path}: not UTF-8 text (byte {data[err.start]:#04x} at offset {err.start})") from None
 
 
-def suggest(name: str, choices: typing.Iterable[str]) -> str:
-    """Return ' (did you mean 'x'?)' for the closest choice, or '' when none is close."""
+def suggest(name: str, choices: typing.Iterable[str], prefix: str = "") -> str:
+    """Return ' (did you mean 'x'?)' for the closest choice (written after `prefix`), or '' when none is close."""
     close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.6)
-    return f" (did you mean {close[0]!r}?)" if close else ""
+    return f" (did you mean {prefix + close[0]!r}?)" if close else ""
 
 
-def check_choice(key: str, value: Any, choices: typing.Iterable[str]) -> None:
-    """Raise ConfigError unless `value` is one of `choices`, suggesting the nearest one."""
+def unknown(what: str, name: Any, choices: typing.Iterable[Any], listed: str = "choose from", prefix: str = "") -> str:
+    """The one phrase of the project for a name that is not among `choices`, with the nearest one and the list.
+
+    ``unknown("value", "papr", ["paper", "adam"])`` is ``"unknown value 'papr' (did you mean 'paper'?); choose
+    from ['paper', 'adam']"``; callers put the key or file in front (``f"{key}: {unknown(...)}"``).
+
+    Args:
+        what: what the name is (``"value"``, ``"config key"``, ``"fault preset"``, ``"controller"``).
+        name: the name given.
+        choices: the names allowed.
+        listed: the words before the list (``"choose from"``, ``"known keys:"``, ``"presets:"``).
+        prefix: where the name sits in a larger config (``"env."``): shown before the name and the suggestion.
+    """
+    choices = list(choices)
+    named = shown(f"{prefix}{name}" if prefix else name)  # input may be huge: shown short
+    hint = suggest(name, [str(c) for c in choices], prefix) if isinstance(name, str) else ""
+    return f"unknown {what} {named}{hint}; {listed} {choices}"
+
+
+def check_choice(key: str, value: Any, choices: typing.Iterable[Any]) -> Any:
+    """Return `value` if it is one of `choices`, else raise ConfigError naming `key`, the nearest choice and all."""
     choices = list(choices)
     if value not in choices:
-        hint = suggest(value, choices) if isinstance(value, str) else ""
-        raise ConfigError(f"{key}: unknown value {shown(value)}{hint}; choose from {choices}")
+        raise ConfigError(f"{key}: {unknown('value', value, choices)}")
+    return value
+
+
+def check_keys(where: str, keys: typing.Iterable[str], known: typing.Iterable[str]) -> None:
+    """Raise ConfigError naming the first of `keys` that is not in `known` (with the nearest and the list).
+
+    Args:
+        where: what the keys belong to, for the message (e.g. ``"table2.yaml: fuzzy parameters"``).
+        keys: the keys given.
+        known: the keys allowed.
+    """
+    known = list(known)
+    for key in keys:
+        if key not in known:
+            raise ConfigError(f"{where}: {unknown('key', key, known, 'known keys:')}")
 
 
 def _is_finite_number(value: Any) -> bool:
@@ -213,6 +254,31 @@ def check_count(key: str, value: int, low: int, high: int) -> None:
         raise ConfigError(f"{key}: must be >= {low}, got {shown(value)}")
     if value > high:
         raise ConfigError(f"{key}: must be <= {high:,}, got {shown(value)}")
+
+
+
+#: The key that names a preset in the mapping of a config class with presets.
+PRESET_KEY = "preset"
+
+
+def _preset_data(cls: type, name: Any, prefix: str) -> dict[str, Any]:
+    """The plain data of preset `name` of `cls` (a shipped name, or a user's YAML path)."""
+    from ugv_common.resources import preset_file  # resources builds on this module
+
+    path = preset_file(f"{prefix}{PRESET_KEY}", name, cls.PRESET_FOLDER, cls.PRESET_KIND)
+    data = load_yaml(path)
+    check_keys(str(path), data, [f.name for f in dataclasses.fields(cls) if f.init])
+    return data
+
+
+def _over_default(field: dataclasses.Field, hint: Any, value: Any) -> Any:
+    """A mapping for a nested config field, completed from the field's default (unless it names a preset)."""
+    if not (dataclasses.is_dataclass(hint) and isinstance(value, Mapping)):
+        return value
+    if hasattr(hint, "PRESET_FOLDER") and PRESET_KEY in value:
+        return value
+    default = field.default_factory() if field.default_factory is not dataclasses.MISSING else field.default
+    return merge(to_dict(default), value) if isinstance(default, hint) else value
 
 
 def _coerce(key: str, value: Any, hint: Any) -> Any:
@@ -287,7 +353,8 @@ def from_dict(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
 
     Args:
         cls: a dataclass type whose fields carry type annotations.
-        data: plain data; nested dataclass fields take nested mappings.
+        data: plain data; nested dataclass fields take nested mappings (see the module docstring for
+            defaults and presets).
         prefix: dotted path of `data` inside a larger config, used in error messages.
 
     Raises:
@@ -296,15 +363,15 @@ def from_dict(cls: type[T], data: Mapping[str, Any], prefix: str = "") -> T:
     """
     if not isinstance(data, Mapping):
         raise ConfigError(f"{prefix.rstrip('.') or cls.__name__}: expected a mapping, got {shown(data)}")
+    if hasattr(cls, "PRESET_FOLDER") and PRESET_KEY in data:
+        data = merge(_preset_data(cls, data[PRESET_KEY], prefix), data)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     hints = typing.get_type_hints(cls)
     kwargs = {}
     for key, value in data.items():
         if key not in fields:
-            close = difflib.get_close_matches(str(key), list(fields), n=1, cutoff=0.6)
-            hint = f" (did you mean {prefix + close[0]!r}?)" if close else f"; known keys: {sorted(fields)}"
-            raise ConfigError(f"unknown config key {shown(prefix + str(key))}{hint}")
-        kwargs[key] = _coerce(f"{prefix}{key}", value, hints[key])
+            raise ConfigError(unknown("config key", key, sorted(fields), "known keys:", prefix))
+        kwargs[key] = _coerce(f"{prefix}{key}", _over_default(fields[key], hints[key], value), hints[key])
     try:
         return cls(**kwargs)
     except ConfigError as err:

@@ -45,7 +45,7 @@ from typing import Any, TextIO
 import gymnasium as gym
 import numpy as np
 
-from ugv_common.config import ConfigError, parse_json, shown, suggest, to_dict
+from ugv_common.config import ConfigError, check_choice, parse_json, shown, suggest, to_dict
 from ugv_gym.sensors import SensorConfig
 
 LOG_FORMAT = "ugv-avoid sensor log v1"
@@ -133,10 +133,6 @@ class SensorLog:
     @property
     def has_validity(self) -> bool:
         return VALID_COLUMNS[0] in self.columns
-
-    @property
-    def has_commands(self) -> bool:
-        return "tg_deg" in self.columns
 
     def steps(self, on_skip: Callable[[MalformedRow], None] | None = None) -> Iterator[LogStep]:
         """The control steps in file order, read as they are asked for.
@@ -352,8 +348,7 @@ def read_sensor_log(path: str | os.PathLike, on_malformed: str = "reject") -> Se
         SensorLogError: the file cannot be read, its `# env_config:` line is not a JSON object, or its header
             is missing or wrong; one line naming the file and the line.
     """
-    if on_malformed not in ON_MALFORMED:
-        raise ValueError(f"on_malformed must be one of {ON_MALFORMED}, got {shown(on_malformed)}")
+    check_choice("on_malformed", on_malformed, ON_MALFORMED)
     path = Path(path)
     env_config = None
     for number, line in _lines(path):

@@ -3,7 +3,7 @@
 Five sensor groups look at -90, -45, 0, 45 and 90 degrees from the heading (the paper's sign: negative is
 left, so d1 is the left sensor). Each sits where a ray from the body centre in its direction leaves the body
 rectangle, so its reading is the gap between the body and the obstacle in that direction. Each group of the
-realistic suite holds one ultrasonic and one infrared sensor on that mount point (DESIGN.md section 5):
+realistic suite holds one ultrasonic and one infrared sensor on that mount point (docs/design.md 6):
 
 - `UltrasonicSensor` (HC-SR04 class): a cone of rays (3 over 15 deg), the nearest echo that returns wins; an
   echo is lost on a ray meeting the surface beyond `max_incidence_deg` (pymunk's hit normal gives the
@@ -39,7 +39,7 @@ from ugv_common.config import ConfigError, check_choice, check_count, check_rang
 from ugv_gym.faults import FaultConfig, FaultInjector
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusion, AdaptiveFusionConfig, PaperFusion, RangeSensorModel
 from ugv_gym.geometry import RobotBody
-from ugv_gym.kinematics import Pose, wrap_angle_deg
+from ugv_gym.kinematics import Pose, paper_deg_to_ccw_rad, wrap_angle_deg
 
 SENSOR_ANGLES_DEG = (-90.0, -45.0, 0.0, 45.0, 90.0)
 SENSOR_NAMES = ("d1_left", "d2_left_front", "d3_front", "d4_right_front", "d5_right")
@@ -55,8 +55,7 @@ class SensorMounts:
 
     @classmethod
     def on_contour(cls, body: RobotBody, angles_deg: tuple[float, ...] = SENSOR_ANGLES_DEG) -> "SensorMounts":
-        # Paper angles are clockwise-positive; body-frame angles are counter-clockwise.
-        angles = tuple(-math.radians(a) for a in angles_deg)
+        angles = tuple(paper_deg_to_ccw_rad(a) for a in angles_deg)
         return cls(tuple(body.contour_point(a) for a in angles), angles)
 
     def world_rays(self, pose: Pose, offsets_rad: tuple[float, ...] = (0.0,)) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
@@ -134,7 +133,7 @@ def _check_probability(key: str, value: float) -> None:
 
 @dataclass(frozen=True)
 class UltrasonicConfig:
-    """HC-SR04-class ultrasonic ranger (DESIGN.md section 5; HC-SR04 datasheet: 2-400 cm, 15 deg, 3 mm).
+    """HC-SR04-class ultrasonic ranger (docs/design.md 6; HC-SR04 datasheet: 2-400 cm, 15 deg, 3 mm).
 
     Attributes:
         min_range_cm: blind zone: nearer echoes are masked by the transducer's ringing and read as a timeout [cm].
