@@ -42,7 +42,7 @@ from torch import nn
 from tqdm import tqdm
 
 from fnn_torch.policy import MAX_DEFLECTION_DEG
-from ugv_common.config import ConfigError, check_choice, check_keys, check_positive, check_range, from_dict
+from ugv_common.config import ConfigError, check_choice, check_count, check_keys, check_positive, check_range, from_dict, shown
 from ugv_common.resources import preset_names
 
 OPTIMIZERS = ("sgd", "adam")
@@ -81,17 +81,19 @@ class TrainingConfig:
 
     def __post_init__(self) -> None:
         check_choice("optimizer", self.optimizer, OPTIMIZERS)
-        check_positive("learning_rate", self.learning_rate)
+        check_range("learning_rate", self.learning_rate, 1e-10, 10.0)
         for name in ("epochs", "batch_size", "patience"):
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
-                raise ConfigError(f"{name}: must be an integer >= 1{'' if name == 'epochs' else ' or null'}, got {value!r}")
+                raise ConfigError(f"{name}: must be an integer >= 1{'' if name == 'epochs' else ' or null'}, got {shown(value)}")
+            if value is not None:  # ceilings far beyond any run: a count near 10^18 is a typo, not a budget
+                check_count(name, value, 1, 10**6 if name == "epochs" else 10**8)
         check_range("validation_fraction", self.validation_fraction, 0.0, 1.0)
         if self.validation_fraction == 1.0:
             raise ConfigError(f"validation_fraction: must be in [0, 1), got {self.validation_fraction}")
         if self.target_loss is not None:
-            check_positive("target_loss", self.target_loss)
-        check_positive("anchor_weight", self.anchor_weight, allow_zero=True)
+            check_positive("target_loss", self.target_loss)  # only compared with: any positive number will do
+        check_range("anchor_weight", self.anchor_weight, 0.0, 1e6)
 
 
 def training_config(preset: str = "adam", **overrides) -> TrainingConfig:

@@ -176,7 +176,7 @@ def test_fnn_load_raises_only_value_errors(tmp_path, content, message):
     (lambda c: c["state_dict"].update(c11=torch.tensor(float("nan"))), r"state_dict.c11: holds NaN"),
     (lambda c: c["state_dict"].update(c11=torch.tensor(1, dtype=torch.int64)), "state_dict: expected float32 or float64 tensors"),
     (lambda c: c.update(rule_base_sha256=5), "rule_base_sha256: expected"),
-    (lambda c: c["options"].update(triangle="round"), "options: triangle must be one of"),
+    (lambda c: c["options"].update(triangle="round"), "options: triangle: unknown value 'round'"),
 ])
 def test_fnn_checkpoint_fields_are_checked(tmp_path, edit, message):
     path = tmp_path / "model.pt"
