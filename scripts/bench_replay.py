@@ -5,7 +5,8 @@
 
 Writes a synthetic sensor log of each length (k = 5 samples per step, every column of the format, seeded
 readings), then runs `ugv-replay` on it in a fresh process and prints the wall time and the process's peak
-resident memory. Target: 1M rows well under a minute, memory flat in the log's length. Asserts nothing.
+resident memory, and its CPU time (the figure to compare on a shared machine). Target: 1M rows well under a
+minute, memory flat in the log's length. Asserts nothing.
 """
 
 from __future__ import annotations
@@ -51,18 +52,22 @@ def write_log(path: Path, rows: int, seed: int = 0) -> None:
                                  compass[i], bearing[i], *map(int, us_valid[i]), *map(int, ir_valid[i]), ""])
 
 
-def run_replay(log: Path, out: Path, controller: str) -> tuple[float, float, str]:
-    """(wall s, peak RSS MiB, last output line) of `ugv-replay` on `log` in a child process."""
+def run_replay(log: Path, out: Path, controller: str) -> tuple[float, float, float, str]:
+    """(wall s, CPU s, peak RSS MiB, last output line) of `ugv-replay` on `log` in a child process. CPU time
+    (user + system) is the figure to compare on a shared machine, where wall time depends on the load."""
     code = ("import resource, sys; from ugv_avoid.replay import main; status = main(sys.argv[1:]); "
             "print('peak_kib', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr); sys.exit(status)")
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     result = subprocess.run([sys.executable, "-c", code, str(log), "--controller", controller, "--out", str(out)],
                             capture_output=True, text=True)
     wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
     if result.returncode != 0:
         raise SystemExit(f"ugv-replay failed ({result.returncode}): {result.stderr.strip()}")
     peak = next(int(line.split()[1]) for line in result.stderr.splitlines() if line.startswith("peak_kib"))
-    return wall, peak / 1024, result.stdout.strip().splitlines()[-1]
+    return wall, cpu, peak / 1024, result.stdout.strip().splitlines()[-1]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -71,14 +76,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--controller", default="fnn-table2", help="controller spec to replay with (default fnn-table2)")
     args = parser.parse_args(argv)
     print(f"ugv-replay, synthetic logs, k = {SAMPLES_PER_STEP}, --controller {args.controller}, one process each")
-    print(f"{'rows':>10} {'steps':>9} {'log MB':>8} {'wall s':>8} {'rows/s':>10} {'peak RSS MiB':>13}")
+    print(f"{'rows':>10} {'steps':>9} {'log MB':>8} {'wall s':>8} {'CPU s':>8} {'rows/CPU s':>11} {'peak RSS MiB':>13}")
     with tempfile.TemporaryDirectory() as tmp:
         for rows in args.rows:
             log = Path(tmp) / f"log_{rows}.csv"
             write_log(log, rows)
-            wall, peak, _ = run_replay(log, Path(tmp) / f"out_{rows}", args.controller)
-            print(f"{rows:>10,} {rows // SAMPLES_PER_STEP:>9,} {log.stat().st_size / 1e6:>8.1f} {wall:>8.1f} "
-                  f"{rows / wall:>10,.0f} {peak:>13.0f}")
+            wall, cpu, peak, _ = run_replay(log, Path(tmp) / f"out_{rows}", args.controller)
+            print(f"{rows:>10,} {rows // SAMPLES_PER_STEP:>9,} {log.stat().st_size / 1e6:>8.1f} {wall:>8.1f} {cpu:>8.1f} "
+                  f"{rows / cpu:>11,.0f} {peak:>13.0f}")
             log.unlink()
     print(f"(this process: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB peak)")
     return 0
