@@ -36,8 +36,8 @@ from torch import nn
 
 from fnn_torch import membership
 from fnn_torch.atomic import atomic_write_bytes, atomic_write_text
+from fnn_torch.checkpoint import read_checkpoint
 from fnn_torch.policy import MAX_DEFLECTION_DEG, as_observation_batch, deflection_to_action
-from fnn_torch.safe_load import load_torch_file
 from fnn_torch.settings import CONFIG_DIR
 from ugv_common.config import check_keys, parse_yaml, read_text_file, shown
 
@@ -394,9 +394,7 @@ class BehaviourFusionFNN(nn.Module):
                 not finite, or give a width <= 0.
         """
         path = Path(path)
-        checkpoint = load_torch_file(path, "checkpoint")
-        if not isinstance(checkpoint, Mapping) or checkpoint.get("format") != FORMAT:
-            raise ValueError(f"{path}: not a {FORMAT} checkpoint")
+        checkpoint = read_checkpoint(path, FORMAT)
         check_keys(str(path), checkpoint, ("format", "design_source", "values"))
         design = design if design is not None else BehaviourDesign.load()
         values = checkpoint.get("values")

@@ -46,7 +46,7 @@ from fnn_torch.parameters import (
 )
 from fnn_torch.policy import MAX_DEFLECTION_DEG, DeflectionPolicy, as_observation_batch
 from fnn_torch.rules import BEARING_LABELS, DEFLECTION_LABELS, NUM_DISTANCE_COMBINATIONS, RuleBase
-from fnn_torch.safe_load import FLOAT_DTYPES, check_state_dict, load_torch_file
+from fnn_torch.checkpoint import FLOAT_DTYPES, check_state_dict, load_torch_file
 from ugv_common.config import check_choice, check_keys
 
 CONSEQUENT_MODES = ("shared", "per_rule")

@@ -186,7 +186,7 @@ def build_policy(meta: PolicyMeta):
 
 def load_policy(directory: Path, meta: PolicyMeta):
     """The policy of a model folder: rebuilt from `meta`, with `policy.pth`'s checked weights."""
-    from fnn_torch.safe_load import check_state_dict, load_torch_file
+    from fnn_torch.checkpoint import check_state_dict, load_torch_file
     import torch
 
     path = directory / POLICY_FILE
@@ -247,7 +247,7 @@ def read_model(directory: Path):
 
 def read_optimizer_state(directory: Path) -> dict:
     """The checked optimizer `state_dict` of a training checkpoint."""
-    from fnn_torch.safe_load import check_finite, load_torch_file
+    from fnn_torch.checkpoint import check_finite, load_torch_file
 
     path = directory / OPTIMIZER_FILE
     state = load_torch_file(path, "optimizer state")

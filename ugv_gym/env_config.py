@@ -15,6 +15,7 @@ from ugv_common.resources import preset_file
 from ugv_gym.faults import FaultConfig, check_fault_spec
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusionConfig
 from ugv_gym.geometry import RobotBody
+from ugv_gym.obstacle_memory import ObstacleMemoryConfig
 from ugv_gym.scenarios import RandomFieldConfig
 from ugv_gym.sensors import SensorConfig
 
@@ -107,6 +108,11 @@ class EnvConfig:
         goal_heading_deg: heading to hold in heading mode [deg, counter-clockwise from +x].
         far_side_margin_m: heading mode succeeds once the wall ahead along the goal heading is this close [m].
         reward: reward term weights.
+        observation: "standard" (d1..d5 are the current fused readings) or "memory" (d1..d5 are the
+            nearest obstacle per sector from the current readings and the recent hits carried along by
+            odometry, `ugv_gym.obstacle_memory`; same six inputs).
+        memory: settings of the obstacle memory (`ObstacleMemoryConfig`: max_age_steps, max_distance_m,
+            max_range_cm, sector_half_width_deg).
     """
 
     scenario: str = "paper"
@@ -134,6 +140,8 @@ class EnvConfig:
     goal_heading_deg: float = 90.0
     far_side_margin_m: float = 0.5
     reward: RewardConfig = field(default_factory=RewardConfig)
+    observation: str = "standard"
+    memory: ObstacleMemoryConfig = field(default_factory=ObstacleMemoryConfig)
 
     def __post_init__(self) -> None:
         for name, (low, high) in LIMITS.items():
@@ -149,6 +157,7 @@ class EnvConfig:
         check_fault_spec("faults", self.faults)
         check_choice("on_collision", self.on_collision, ("terminate", "continue"))
         check_choice("goal_mode", self.goal_mode, ("point", "heading"))
+        check_choice("observation", self.observation, ("standard", "memory"))
         if self.goal_mode == "heading" and self.reward.progress_metric == "geodesic":
             raise ConfigError("reward.progress_metric: 'geodesic' needs a goal point; use 'euclidean' with goal_mode='heading'")
         if self.scenario not in ("paper", "random") and not self.scenario.lower().endswith((".yaml", ".yml", ".json")):

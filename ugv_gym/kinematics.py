@@ -17,6 +17,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numpy as np
+
 
 class Pose(NamedTuple):
     """Robot pose: centre of the body [m] and heading [rad], counter-clockwise from +x."""
@@ -60,23 +62,27 @@ def turn_then_advance(pose: Pose, deflection_deg: float, step_length_m: float) -
     return eq1_step(turned, step_length_m, 0.0, 1.0)
 
 
-def paper_deg_to_ccw_rad(angle_deg: float) -> float:
-    """A paper angle (deflection TG or sensor bearing, negative = left) [deg] as a counter-clockwise angle [rad]."""
-    return -math.radians(angle_deg)
+def paper_deg_to_ccw_rad(angle_deg: float | np.ndarray) -> float | np.ndarray:
+    """A paper angle (deflection TG or sensor bearing, negative = left) [deg] as a counter-clockwise angle [rad]
+    (arrays for arrays: the vector env converts all its robots' deflections at once)."""
+    return -np.radians(angle_deg) if isinstance(angle_deg, np.ndarray) else -math.radians(angle_deg)
 
 
-def ccw_rad_to_paper_deg(angle_rad: float) -> float:
+def ccw_rad_to_paper_deg(angle_rad: float | np.ndarray) -> float | np.ndarray:
     """A counter-clockwise angle [rad] in the paper's sign (negative = left) [deg]; inverse of paper_deg_to_ccw_rad."""
-    return -math.degrees(angle_rad)
+    return -np.degrees(angle_rad) if isinstance(angle_rad, np.ndarray) else -math.degrees(angle_rad)
 
 
-def action_to_deflection_deg(action: float, max_turn_deg: float) -> float:
+def action_to_deflection_deg(action: float | np.ndarray, max_turn_deg: float) -> float | np.ndarray:
     """The deflection TG [deg] an action component stands for: the action clipped to [-1, 1], times `max_turn_deg`.
 
     Args:
-        action: the env's action component (finite; the env rejects NaN and inf before calling this).
+        action: the env's action component (finite; the env rejects NaN and inf before calling this), or an
+            array of them (one per robot of the vector env).
         max_turn_deg: the env's `max_turn_deg` [deg].
     """
+    if isinstance(action, np.ndarray):
+        return np.clip(action, -1.0, 1.0) * max_turn_deg
     return min(max(float(action), -1.0), 1.0) * max_turn_deg
 
 
@@ -85,12 +91,12 @@ def deflection_to_action(deflection_deg: float, max_turn_deg: float) -> float:
     return min(max(float(deflection_deg) / max_turn_deg, -1.0), 1.0)
 
 
-def wrap_angle_deg(angle_deg: float) -> float:
-    """Wrap an angle to [-180, 180) degrees."""
+def wrap_angle_deg(angle_deg: float | np.ndarray) -> float | np.ndarray:
+    """Wrap an angle (or an array of them) to [-180, 180) degrees."""
     return (angle_deg + 180.0) % 360.0 - 180.0
 
 
-def relative_bearing_deg(heading_rad: float, target_direction_rad: float) -> float:
+def relative_bearing_deg(heading_rad: float | np.ndarray, target_direction_rad: float | np.ndarray) -> float | np.ndarray:
     """Bearing of a direction relative to the heading, in the paper's sign: negative = to the left.
 
     Args:
@@ -98,6 +104,6 @@ def relative_bearing_deg(heading_rad: float, target_direction_rad: float) -> flo
         target_direction_rad: world direction of the target, counter-clockwise from +x [rad].
 
     Returns:
-        Angle in [-180, 180) degrees; the robot must deflect by this TG to face the target.
+        Angle in [-180, 180) degrees; the robot must deflect by this TG to face the target (arrays for arrays).
     """
     return wrap_angle_deg(ccw_rad_to_paper_deg(target_direction_rad - heading_rad))

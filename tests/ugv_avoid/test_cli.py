@@ -48,7 +48,8 @@ def test_a_bad_set_key_is_a_set_error_and_a_bad_file_key_names_the_file(tmp_path
 
 
 def test_config_takes_a_shipped_name_or_a_path():
-    assert load_config(train_fnn.TrainFNNConfig, "train_fnn_shipped").search_generations == 8
+    assert load_config(train_fnn.TrainFNNConfig, "train_fnn_design").search_generations == 8
+    assert load_config(train_fnn.TrainFNNConfig, "train_fnn_shipped").preset == "sensed"
     with pytest.raises(ConfigError, match=r"--config: unknown config preset 'train_fnn_shiped' \(did you mean "
                                           r"'train_fnn_shipped'\?\)"):
         load_config(train_fnn.TrainFNNConfig, "train_fnn_shiped")

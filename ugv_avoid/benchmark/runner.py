@@ -18,13 +18,13 @@ from typing import Any
 from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task
 from ugv_avoid.cli import UsageError
 from ugv_avoid.controllers import make_controller
-from ugv_avoid.evaluation import OUTCOMES, EpisodeResult, run_episode
+from ugv_avoid.evaluation import OUTCOMES, EpisodeResult, observation_of, run_episode
 from ugv_gym.env_config import EnvConfig
 from ugv_gym.layout import Layout
 from ugv_gym.planner import PlanningError, shortest_path_length
 
 RESULT_COLUMNS = {
-    "controller": "the controller spec (fuzzy, fnn-table2, fnn-paper, fnn[:PATH], ppo[:PATH], expert)",
+    "controller": "the controller spec (fuzzy, fnn-table2, fnn-paper, fnn[:PATH], fnn-design, ppo[:PATH], expert, expert-sensed)",
     "scenario": "paper, random, or the layout file's stem",
     "faults": "the fault setting (a preset name or the fault file's stem; none without --faults)",
     "seed": "reset seed: picks a random field and every sensor-noise and fault draw",
@@ -104,21 +104,24 @@ class EpisodeRunner:
         self._controllers: dict[tuple[str, str | None, str], Any] = {}
         self._shortest: dict[str, float] = {}
 
-    def env(self, scenario: Scenario, faults: FaultSetting):
-        key = (scenario.source, faults.spec)
+    def env(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard"):
+        key = (scenario.source, faults.spec, observation)
         if key not in self._envs:
             import gymnasium as gym
 
             import ugv_gym  # noqa: F401  (registers UGVAvoid-v0)
 
             kwargs = {} if faults.spec is None else {"faults": faults.spec}
-            self._envs[key] = gym.make("UGVAvoid-v0", config=self.env_config, scenario=scenario.source, **kwargs)
+            self._envs[key] = gym.make("UGVAvoid-v0", config=self.env_config, scenario=scenario.source,
+                                       observation=observation, **kwargs)
         return self._envs[key]
 
     def controller(self, spec: str, scenario: Scenario, faults: FaultSetting):
+        """The controller `spec` and the env it reads (with the observation it was trained on)."""
         key = (scenario.source, faults.spec, spec)
         if key not in self._controllers:
-            self._controllers[key] = make_controller(spec, self.env(scenario, faults))
+            controller = make_controller(spec, self.env(scenario, faults))
+            self._controllers[key] = (controller, self.env(scenario, faults, observation_of(controller)))
         return self._controllers[key]
 
     def check_controllers(self, plan: Plan) -> None:
@@ -147,8 +150,7 @@ class EpisodeRunner:
         layout = None
         for spec in task.controllers:
             try:
-                env = self.env(task.scenario, task.faults)
-                controller = self.controller(spec, task.scenario, task.faults)
+                controller, env = self.controller(spec, task.scenario, task.faults)
                 result = run_episode(env, controller, seed=task.seed, name=spec, record_trace=True)
             except Exception as err:  # recorded as an `error` row; Ctrl-C (not an Exception) still stops the run
                 episodes.append(failed_episode(spec, task, err))

@@ -1,4 +1,4 @@
-"""Reading torch files someone handed over: tensors and plain data only, never code.
+"""Reading a model checkpoint as data: tensors and plain data only, never code, checked before use.
 
 ``torch.load(..., weights_only=True)`` unpickles only tensors, numbers, strings and containers; anything else
 (a class to import, a function to call) is refused before it runs. The size of the file, and of what its
@@ -69,6 +69,20 @@ def load_torch_file(path: str | os.PathLike, what: str = "checkpoint", max_bytes
         raise ValueError(f"{path}: not a readable {what} ({reason})") from None
     except Exception as error:  # torch raises RuntimeError, EOFError, KeyError, ... for a corrupt file
         raise ValueError(f"{path}: not a readable {what} ({type(error).__name__}: {first_line(error)})") from None
+
+
+def read_checkpoint(path: str | os.PathLike, expected_format: str) -> Mapping[str, Any]:
+    """The checkpoint dict at `path` (see `load_torch_file`), whose "format" must be `expected_format`.
+
+    Raises:
+        ValueError: naming the file: unreadable (missing, corrupt, too large, or holding anything but tensors
+            and plain data), or of another format.
+    """
+    path = Path(path)
+    checkpoint = load_torch_file(path)
+    if not isinstance(checkpoint, Mapping) or checkpoint.get("format") != expected_format:
+        raise ValueError(f"{path}: not a {expected_format} checkpoint")
+    return checkpoint
 
 
 def _unpickler_reason(message: str) -> str:

@@ -1,0 +1,15 @@
+preset: anchored
+seed: 0
+env: {}
+train_fields: 60
+include_paper_field: false
+dagger_rounds: 2
+dagger_fields: 30
+validation_fields: 100
+test_fields: 50
+checkpoint_every: 50
+search_generations: 8
+search_population: 12
+search_fields: 40
+search_sigma: 0.1
+progress: false
