@@ -17,10 +17,9 @@ from pathlib import Path
 from types import MappingProxyType
 
 import numpy as np
-import yaml
 
 from fnn_torch.settings import CONFIG_DIR
-from ugv_common.config import check_keys
+from ugv_common.config import check_keys, parse_yaml, read_text_file, shown
 
 NEAR_CENTRE_NAMES = ("c11", "c21", "c31", "c41", "c51")
 FAR_CENTRE_NAMES = ("c12", "c22", "c32", "c42", "c52")
@@ -82,8 +81,11 @@ class FuzzyParameters:
         for name in PARAMETER_NAMES:
             value = self.values[name]
             if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-                raise ValueError(f"fuzzy parameters: {name} must be a number, got {value!r}")
-            value = float(value)
+                raise ValueError(f"fuzzy parameters: {name} must be a number, got {shown(value)}")
+            try:
+                value = float(value)
+            except OverflowError:
+                raise ValueError(f"fuzzy parameters: {name} is too large for a number, got {shown(value)}") from None
             if not math.isfinite(value):
                 raise ValueError(f"fuzzy parameters: {name} must be finite, got {value}")
             if name in WIDTH_NAMES and value <= 0:
@@ -96,8 +98,9 @@ class FuzzyParameters:
         """Read a preset (``"table2"``, ``"table3"``) or a YAML file with the 26 names as keys.
 
         Raises:
-            FileNotFoundError: no such file.
-            ValueError: the file is not a mapping, or see the class.
+            FileNotFoundError: no such preset (a name without a suffix that is not a file).
+            ValueError: the file cannot be read, is not YAML within the bounds of ``parse_yaml``, is not a
+                mapping, or see the class.
         """
         if isinstance(preset_or_path, str) and preset_or_path in PRESETS:
             path = CONFIG_DIR / f"{preset_or_path}.yaml"
@@ -105,8 +108,7 @@ class FuzzyParameters:
             path = Path(preset_or_path)
             if not path.exists() and not path.suffix:
                 raise FileNotFoundError(f"no parameter file {path}; presets are {', '.join(PRESETS)}")
-        with Path(path).open(encoding="utf-8") as file:
-            mapping = yaml.safe_load(file)
+        mapping = parse_yaml(read_text_file(path, "parameter file"), str(path))
         if not isinstance(mapping, Mapping):
             raise ValueError(f"{path}: expected a mapping of the 26 parameter names to numbers")
         try:

@@ -16,8 +16,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import torch
-
 from ugv_common.config import unknown
 from ugv_avoid.evaluation import check_action_scale
 from ugv_common.resources import model_path
@@ -49,6 +47,7 @@ def load_fnn(path: str | Path):
     """Load an FNN checkpoint of any kind (the paper's FNN, the grown FNN or the behaviour-fusion FNN)."""
     from fnn_torch.behaviour import FORMAT as BEHAVIOUR_FORMAT
     from fnn_torch.behaviour import BehaviourFusionFNN
+    from fnn_torch.checkpoint import load_torch_file
     from fnn_torch.fnn import FuzzyNeuralNetwork
     from fnn_torch.grid_fnn import FORMAT as GRID_FORMAT
     from fnn_torch.grid_fnn import GridFNN
@@ -56,10 +55,7 @@ def load_fnn(path: str | Path):
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such FNN checkpoint")
-    try:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # torch raises many types for a corrupt file
-        raise ValueError(f"{path}: not a readable FNN checkpoint ({type(error).__name__}: {error})") from None
+    checkpoint = load_torch_file(path, "FNN checkpoint")
     if isinstance(checkpoint, dict) and checkpoint.get("format") == BEHAVIOUR_FORMAT:
         return BehaviourFusionFNN.load(path)
     if isinstance(checkpoint, dict) and checkpoint.get("format") == GRID_FORMAT:

@@ -30,6 +30,7 @@ from ugv_gym.env_config import EnvConfig
 from ugv_gym.kinematics import action_to_deflection_deg, deflection_to_action
 
 COLUMNS = ("observations", "previous_deg", "labels_deg", "seeds", "steps")
+_COLUMN_LAYOUT = (("f", (6,)), ("f", ()), ("f", ()), ("i", ()), ("i", ()))  # dtype kind and row shape per column
 #: Who labels: the planner with the true map (`ugv_gym.expert`), or the sensed-map teacher that knows only
 #: what the robot's readings returned (`ugv_gym.sensed_expert`).
 TEACHERS = ("true_map", "sensed")
@@ -112,8 +113,14 @@ class Dataset:
         try:
             with np.load(path, allow_pickle=False) as data:
                 arrays = [data[name] for name in COLUMNS]
-        except (OSError, KeyError, ValueError, zipfile.BadZipFile) as error:
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as error:
             raise ValueError(f"{path}: not a dataset written by ugv_avoid.datasets ({error})") from None
+        rows = len(arrays[0])
+        for name, array, (kind, tail) in zip(COLUMNS, arrays, _COLUMN_LAYOUT):
+            if array.dtype.kind != kind or array.shape != (rows, *tail):
+                raise ValueError(f"{path}: {name}: expected {rows} rows of shape {tail} ({kind}), got {array.dtype} {array.shape}")
+            if kind == "f" and not np.all(np.isfinite(array)):
+                raise ValueError(f"{path}: {name}: holds NaN or infinite values")
         return cls(*arrays)
 
 

@@ -39,6 +39,7 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 
+from fnn_torch.checkpoint import check_finite, check_state_dict, load_torch_file
 from ugv_avoid import seeds
 from ugv_avoid.cli import UsageError, load_config, new_run_dir, run_cli, training_parser
 from ugv_avoid.datasets import TEACHERS, Dataset, collect_expert, collect_on_policy
@@ -46,7 +47,7 @@ from ugv_avoid.evaluation import closed_loop
 from ugv_avoid.io import atomic_path, write_json, write_text, write_yaml
 from fnn_torch.grid_fnn import DISTANCE_SET_COUNTS
 from fnn_torch.training import TrainingConfig
-from ugv_common.config import ConfigError, check_choice, check_positive, to_dict
+from ugv_common.config import ConfigError, check_choice, check_count, check_range, read_json_file, to_dict
 from ugv_gym.env_config import EnvConfig
 
 #: --config's default: configs/train_fnn.yaml.
@@ -131,17 +132,20 @@ class TrainFNNConfig:
         check_choice("selection", self.selection, ("closed_loop", "imitation"))
         check_choice("teacher", self.teacher, TEACHERS)
         check_choice("distance_sets", self.distance_sets, DISTANCE_SET_COUNTS)
-        if self.test_fields < 0:
-            raise ConfigError(f"test_fields: must be >= 0 (0: no held-out evaluation), got {self.test_fields}")
-        for name in ("train_fields", "dagger_fields", "validation_fields", "checkpoint_every",
-                     "search_population", "search_fields"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"{name}: must be >= 1, got {getattr(self, name)}")
-        for name in ("dagger_rounds", "search_generations", "seed"):
-            if getattr(self, name) < 0:
-                raise ConfigError(f"{name}: must be >= 0, got {getattr(self, name)}")
-        check_positive("dart_noise_deg", self.dart_noise_deg, allow_zero=True)
-        check_positive("search_sigma", self.search_sigma)
+        # Counts and rates, each with its floor and a ceiling far beyond any sensible run.
+        check_count("test_fields", self.test_fields, 0, 10_000)  # 0: no held-out evaluation
+        for name, high in (("train_fields", 10_000), ("dagger_fields", 10_000), ("validation_fields", len(seeds.VALIDATION)),
+                           ("checkpoint_every", 10**6), ("search_population", 1000), ("search_fields", 10_000)):
+            check_count(name, getattr(self, name), 1, high)
+        check_count("dagger_rounds", self.dagger_rounds, 0, 100)
+        check_count("search_generations", self.search_generations, 0, 10_000)
+        check_count("seed", self.seed, 0, 2**32 - 1)
+        check_range("dart_noise_deg", self.dart_noise_deg, 0.0, 90.0)
+        check_range("search_sigma", self.search_sigma, 1e-6, 10.0)
+        fields = self.train_fields + self.dagger_rounds * self.dagger_fields + self.search_generations * self.search_fields
+        if fields > len(seeds.TRAIN):
+            raise ConfigError(f"train_fields + dagger_rounds x dagger_fields + search_generations x search_fields: "
+                              f"{fields:,} training fields, more than the {len(seeds.TRAIN):,} training seeds")
         if self.env.scenario != "random":
             raise ConfigError(f"env.scenario: train-fnn draws its fields from the seed ranges, so it must be 'random', "
                               f"got {self.env.scenario!r}")
@@ -183,6 +187,38 @@ def memory_decay(model) -> float | None:
     return getattr(model, "memory_decay", None)
 
 
+# --------------------------------------------------------------------------------------------- checkpoints
+# A run directory may come from someone else: its torch files are read as tensors and plain data only, and
+# every part is checked before it is used (`ValueError` naming the file and the field).
+def read_fit_state(path: Path, model):
+    """The resumable fit state of `checkpoints/fit_round_<k>.pt`, checked against `model`."""
+    from fnn_torch.training import FitState
+
+    data = load_torch_file(path, "fit checkpoint")
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: not a fit checkpoint (expected a mapping, got {type(data).__name__})")
+    for name in ("model_state", "best_model_state"):
+        if data.get(name) is not None:
+            check_state_dict(str(path), data[name], model.state_dict(), field=name)
+    check_finite(str(path), "optimizer_state", data.get("optimizer_state"))
+    try:
+        return FitState.from_dict(data)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{path}: not a fit checkpoint ({error})") from None
+
+
+def read_fitted_round(path: Path, model) -> tuple[dict, dict, dict]:
+    """(model state, round record, loss history) of a finished fit, `checkpoints/fitted_round_<k>.pt`."""
+    data = load_torch_file(path, "fitted-round checkpoint")
+    if not isinstance(data, dict) or set(data) != {"model_state", "record", "history"}:
+        raise ValueError(f"{path}: not a fitted-round checkpoint (expected model_state, record and history)")
+    history = data["history"]
+    if not isinstance(data["record"], dict) or not isinstance(history, dict) or any(
+            not isinstance(history.get(key), list) for key in ("train_loss", "val_loss")):
+        raise ValueError(f"{path}: record / history: expected a mapping and two loss lists")
+    return check_state_dict(str(path), data["model_state"], model.state_dict(), field="model_state"), data["record"], history
+
+
 # --------------------------------------------------------------------------------------------- the run
 class Run:
     """A train-fnn run directory and its resumable progress (`checkpoints/state.json`)."""
@@ -191,7 +227,9 @@ class Run:
         self.directory, self.config = directory, config
         self.state_path = directory / "checkpoints" / "state.json"
         if self.state_path.exists():
-            self.state = json.loads(self.state_path.read_text())
+            self.state = read_json_file(self.state_path, "train-fnn state")
+            if not isinstance(self.state, dict) or not isinstance(self.state.get("rounds"), list):
+                raise ValueError(f"{self.state_path}: not a train-fnn state (expected an object with rounds)")
         else:
             self.state = {"rounds": [], "best": None, "history": {"train_loss": [], "val_loss": [], "round_starts": []}}
 
@@ -244,7 +282,7 @@ class Run:
         checkpoint = self.directory / "checkpoints" / f"fit_round_{round_index}.pt"
         resume = None
         if checkpoint.exists():
-            resume = FitState.from_dict(torch.load(checkpoint, map_location="cpu", weights_only=False))
+            resume = read_fit_state(checkpoint, model)
 
         def save(state: FitState) -> None:
             with atomic_path(checkpoint) as tmp:
@@ -278,7 +316,7 @@ class Run:
             self.say(f"{start}: validation success {score['success_rate']:.0%} collision {score['collision_rate']:.0%}")
         best_path = self.directory / "checkpoints" / "best_model.pt"
         if best_path.exists():
-            selected_state = torch.load(best_path, map_location="cpu", weights_only=True)
+            selected_state = check_state_dict(str(best_path), load_torch_file(best_path, "model state"), model.state_dict())
         start_state = {k: v.clone() for k, v in model.state_dict().items()}
         for round_index in range(rounds + 1):
             done = {r["round"] for r in self.state["rounds"]}
@@ -290,9 +328,8 @@ class Run:
                 model.load_state_dict(start_state)
             fitted = self.directory / "checkpoints" / f"fitted_round_{round_index}.pt"
             if fitted.exists():  # the fit finished before an interruption: do not train past its stop
-                saved = torch.load(fitted, map_location="cpu", weights_only=False)
-                model.load_state_dict(saved["model_state"])
-                record, history = saved["record"], saved["history"]
+                model_state, record, history = read_fitted_round(fitted, model)
+                model.load_state_dict(model_state)
             else:
                 result = self.fit_round(round_index, model, data, design_values)
                 record = {"round": round_index, "samples": len(data), "epochs": result.state.epoch,

@@ -9,6 +9,7 @@ from typing import Any, Mapping
 import gymnasium as gym
 import numpy as np
 
+from ugv_common.config import shown
 from ugv_gym.batch_geometry import ClearanceField
 from ugv_gym.env_config import EnvConfig, RewardConfig, load_env_config
 from ugv_gym.geodesic import GeodesicField
@@ -123,10 +124,12 @@ class UGVAvoidEnv(gym.Env):
     # -- episode --------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"reset options: expected a mapping such as {{'layout': ...}}, got {shown(options)}")
         options = dict(options or {})
         layout_spec = options.pop("layout", None)
         if options:
-            raise ValueError(f"reset options: unknown keys {sorted(options)}; supported: ['layout']")
+            raise ValueError(f"reset options: unknown keys {[shown(key) for key in options]}; supported: ['layout']")
         if layout_spec is not None:
             self.layout = layout_spec if isinstance(layout_spec, Layout) else resolve_layout(layout_spec, self.body)
         elif self.fixed_layout is not None:

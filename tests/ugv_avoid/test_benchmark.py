@@ -20,7 +20,7 @@ from ugv_gym.planner import shortest_path_length
 # Pinned literally: these are the documented columns of results.csv (README, module docstring).
 DOCUMENTED_COLUMNS = [
     "controller", "scenario", "faults", "seed", "outcome", "steps", "time_s", "path_length_m", "shortest_path_m", "spl",
-    "min_clearance_m", "fraction_sensed_above_10cm", "heading_changes", "total_abs_steering_deg", "median_latency_us",
+    "min_clearance_m", "fraction_sensed_above_10cm", "heading_changes", "total_abs_steering_deg", "median_latency_us", "error",
 ]
 FIGURES = ["trajectories_random.png", "trajectories_walls.png", "min_distance_vs_step.png", "min_distance_histogram.png"]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -183,7 +183,7 @@ def bad_layout(tmp_path):
     (["--scenarios", "no/such/layout.yaml"], r"--scenarios: 'no/such/layout.yaml': no such layout file or directory"),
     (["--scenarios", "papr"], r"did you mean 'paper'"),
     (["--scenarios", "random:0"], r"expected random:N with N >= 1"),
-    (["--scenarios", "BAD_LAYOUT"], r"broken\.yaml: obstacles\[1\]\.radius: must be > 0, got -0\.2"),
+    (["--scenarios", "BAD_LAYOUT"], r"broken\.yaml: obstacles\[1\]\.radius: must be in \[0\.001, 200\] m, got -0\.2"),
     (["--controllers", "fuzzzy"], r"unknown controller 'fuzzzy' \(did you mean 'fuzzy'\?\)"),
     (["--controllers", "fnn:no/such/model.pt"], r"fnn:no/such/model\.pt: no/such/model\.pt: no such FNN checkpoint"),
     (["--controllers", "fuzzy,fuzzy"], r"'fuzzy' is given twice"),
