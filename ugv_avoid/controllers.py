@@ -8,11 +8,23 @@
 | `fnn` / `fnn:PATH` | the best trained FNN (shipped: the behaviour-fusion FNN) or any FNN checkpoint |
 | `ppo` / `ppo:PATH` | the shipped PPO baseline, or a train-ppo run / model directory |
 | `expert` | the planner + pure-pursuit expert with the true map and pose (reference upper bound) |
+| `sb3:PATH` | any stable-baselines3 / sb3-contrib model zip (PPO, A2C, SAC, TD3, RecurrentPPO), read as data (`sb3_models`) |
+| `module:attr` | your own: `attr` of an importable module, a controller object or a factory `f(env) -> controller` |
+
+Any spec may carry a label, `LABEL=SPEC` (`mine=my_pkg.ctrl:make`), the name it gets in results and figures;
+without one the spec itself is the label. A controller is anything with the stable-baselines3 call
+`predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)`; `episode_start[0]`
+is true on the first call of each episode, where a controller with memory resets it.
 """
 
 from __future__ import annotations
 
+import importlib
+import os
+import re
+import sys
 from pathlib import Path
+from typing import Any
 
 import torch
 
@@ -26,19 +38,94 @@ SHIPPED = {
     "ppo": MODELS_DIR / "ppo",
 }
 NAMES = ("fuzzy", "fnn-table2", "fnn-paper", "fnn", "ppo", "expert")
-WITH_PATH = ("fnn", "ppo")
+WITH_PATH = ("fnn", "ppo", "sb3")
+PATH_ONLY = ("sb3",)
+PYTHON = "python"
+_PYTHON_TARGET = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
+_LABEL = re.compile(r"[A-Za-z0-9_.+@-]+")
 
 
-def parse_spec(spec: str) -> tuple[str, Path | None]:
-    """Split `name[:PATH]`, raising ValueError for an unknown name or a path where none is taken."""
+def check_label(label: str) -> str:
+    """`label` when it can name a controller in results and figures, else ValueError."""
+    if not isinstance(label, str) or not _LABEL.fullmatch(label):
+        raise ValueError(f"controller label {label!r}: use letters, digits and _ . + @ - only")
+    return label
+
+
+def split_label(item: str) -> tuple[str, str]:
+    """`LABEL=SPEC` -> (LABEL, SPEC); a bare SPEC is its own label. Raises ValueError for a malformed label."""
+    label, sep, spec = item.partition("=")
+    if not sep:
+        return item, item
+    check_label(label)
+    if not spec:
+        raise ValueError(f"controller {item!r}: nothing after {label}=")
+    return label, spec
+
+
+def parse_spec(spec: str) -> tuple[str, str | None]:
+    """The kind of `spec` and its argument: (name, PATH or None), ("sb3", PATH) or ("python", "module:attr").
+
+    Raises:
+        ValueError: an unknown name, a path where none is taken, or a missing one; nothing is loaded here.
+    """
     name, sep, path = spec.partition(":")
-    if name not in NAMES:
-        raise ValueError(f"unknown controller {name!r}{suggest(name, NAMES)}; choose from {list(NAMES)}")
+    if name not in NAMES and name not in PATH_ONLY:
+        if _PYTHON_TARGET.fullmatch(spec):
+            return PYTHON, spec
+        raise ValueError(f"unknown controller {name!r}{suggest(name, NAMES + PATH_ONLY)}; choose from {list(NAMES)}, "
+                         "sb3:PATH or module:attr (your own controller)")
     if sep and name not in WITH_PATH:
         raise ValueError(f"controller {name!r} takes no path (only {list(WITH_PATH)} do)")
-    if sep and not path:
+    if sep and not path or name in PATH_ONLY and not sep:
         raise ValueError(f"controller {spec!r}: empty path")
-    return name, Path(path) if sep else None
+    return name, path if sep else None
+
+
+def _is_factory(target: Any) -> bool:
+    return isinstance(target, type) or (callable(target) and not callable(getattr(target, "predict", None)))
+
+
+def instantiate(target: Any, env, what: str):
+    """`target` itself when it has `predict()`, else `target(env)` (a factory, or a class taking the env).
+
+    Raises:
+        ValueError: neither, or a factory that returns something without `predict()`.
+    """
+    controller = target(env) if _is_factory(target) else target
+    if not callable(getattr(controller, "predict", None)):
+        made = f" (what {what}(env) returned)" if controller is not target else ""
+        raise ValueError(f"{what}: {type(controller).__name__}{made} has no predict(observation, state, episode_start, "
+                         "deterministic) method")
+    return controller
+
+
+def load_python_controller(target: str, env):
+    """`module:attr` -> the controller: `attr` (dots walk into it) of the module, imported by name.
+
+    The working directory is put on the import path first (as `python -m` and uvicorn do), so a module next
+    to the command is found.
+    """
+    module_name, _, attribute = target.partition(":")
+    if os.getcwd() not in sys.path:
+        sys.path.insert(0, os.getcwd())
+    try:
+        value: Any = importlib.import_module(module_name)
+    except ImportError as error:
+        raise ValueError(f"{target}: cannot import {module_name!r} ({error})") from None
+    for part in attribute.split("."):
+        try:
+            value = getattr(value, part)
+        except AttributeError:
+            raise ValueError(f"{target}: {module_name} has no attribute {attribute!r}") from None
+    return instantiate(value, env, target)
+
+
+def build_controller(source: Any, env):
+    """A controller from a spec string (`make_controller`) or from a Python object / factory (the Python API)."""
+    if isinstance(source, str):
+        return make_controller(source, env)
+    return instantiate(source, env, getattr(source, "__name__", type(source).__name__))
 
 
 def load_fnn(path: str | Path):
@@ -65,7 +152,14 @@ def make_controller(spec: str, env):
     Raises:
         ValueError: unknown name, or a missing / corrupt model file (naming it, and the command that makes it).
     """
-    name, path = parse_spec(spec)
+    name, argument = parse_spec(spec)
+    path = Path(argument) if argument is not None and name != PYTHON else None
+    if name == PYTHON:
+        return load_python_controller(argument, env)
+    if name == "sb3":
+        from ugv_avoid.sb3_models import SB3Controller
+
+        return SB3Controller(path, env)
     if name == "fuzzy":
         from fnn_torch import FuzzyController
 

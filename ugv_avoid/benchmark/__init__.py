@@ -1,12 +1,15 @@
 """ugv-benchmark: every controller on the same held-out seeded scenarios, with the paper's figures (Figs. 7-10).
 
     ugv-benchmark [--controllers SPECS] [--scenarios SPECS] [--faults SPECS] [--episodes N] [--seed N]
-                  [--workers N] [--out DIR] [--full]
+                  [--workers N] [--backend local|ray] [--address ADDR] [--out DIR] [--full] [--tensorboard]
+
+From Python: `run_benchmark(controllers={"mine": obj, ...}, scenarios=..., out=...)` writes the same outputs
+and returns the summary (`ugv_avoid.benchmark.api`).
 
 One episode is one (fault setting, scenario, seed, controller); the seed alone fixes the field (random
 scenarios) and every sensor-noise and fault draw, so an episode's result does not depend on which process
-runs it or in which order: `--workers N` writes the same results as `--workers 1` (apart from the measured
-decision latency, which is wall time).
+runs it or in which order: `--workers N` and `--backend ray` write the same results as `--workers 1` (apart
+from the measured decision latency, which is wall time).
 
 Seeds come from the held-out TEST range (`ugv_avoid.seeds`): episode k of a scenario uses seed
 `TEST[--seed + k]`, so `random:N` is the first N held-out fields and the paper field's episodes differ only in
@@ -26,21 +29,23 @@ Outputs in `--out` (each written atomically):
 - Figures: `trajectories_<scenario>.png` (Figs. 7-8, collisions circled in red), `min_distance_vs_step.png`
   (Fig. 9), `min_distance_histogram.png` (Fig. 10), and with `--faults` `success_vs_faults.png`.
 
-Modules: ``plan`` (the specs -> what to run), ``runner`` (the episodes, in worker processes with
-``--workers``), ``traces`` (traces.npz), ``report`` (results.csv, summaries, figures) and ``cli`` (the flags).
+Modules: ``plan`` (the specs -> what to run), ``runner`` (the episodes, on a ``ugv_avoid.parallel`` backend),
+``traces`` (traces.npz), ``report`` (results.csv, summaries, figures), ``api`` (``run_benchmark``) and ``cli``
+(the flags).
 """
 
+from ugv_avoid.benchmark.api import plan_benchmark, run_benchmark
 from ugv_avoid.benchmark.cli import build_parser, main, make_plan
 from ugv_avoid.benchmark.plan import (FULL_RANDOM_FIELDS, FaultSetting, Plan, Scenario, Task, parse_controllers, parse_faults,
                                       parse_scenarios)
 from ugv_avoid.benchmark.report import summary_markdown, write_outputs
-from ugv_avoid.benchmark.runner import (CSV_COLUMNS, RESULT_COLUMNS, WALL_TIME_COLUMNS, BenchmarkEpisode, EpisodeRunner,
-                                        TaskResult, run_plan, spl)
+from ugv_avoid.benchmark.runner import (CSV_COLUMNS, MACHINE_COLUMNS, RESULT_COLUMNS, WALL_TIME_COLUMNS, BenchmarkEpisode,
+                                        EpisodeRunner, TaskResult, run_plan, spl)
 from ugv_avoid.benchmark.traces import TRACE_FIELDS, load_traces, write_traces
 
 __all__ = [
-    "BenchmarkEpisode", "CSV_COLUMNS", "EpisodeRunner", "FULL_RANDOM_FIELDS", "FaultSetting", "Plan", "RESULT_COLUMNS",
-    "Scenario", "TRACE_FIELDS", "Task", "TaskResult", "WALL_TIME_COLUMNS", "build_parser", "load_traces", "main",
-    "make_plan", "parse_controllers", "parse_faults", "parse_scenarios", "run_plan", "spl", "summary_markdown",
-    "write_outputs", "write_traces",
+    "BenchmarkEpisode", "CSV_COLUMNS", "EpisodeRunner", "FULL_RANDOM_FIELDS", "FaultSetting", "MACHINE_COLUMNS", "Plan",
+    "RESULT_COLUMNS", "Scenario", "TRACE_FIELDS", "Task", "TaskResult", "WALL_TIME_COLUMNS", "build_parser", "load_traces",
+    "main", "make_plan", "parse_controllers", "parse_faults", "parse_scenarios", "plan_benchmark", "run_benchmark",
+    "run_plan", "spl", "summary_markdown", "write_outputs", "write_traces",
 ]

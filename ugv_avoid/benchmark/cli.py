@@ -4,16 +4,14 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
-from pathlib import Path
 
 from ugv_avoid import seeds
-from ugv_avoid.benchmark.plan import (BASELINE_FAULTS, DEFAULT_EPISODES, DEFAULT_SCENARIOS, FAULT_SWEEP, FULL_RANDOM_FIELDS,
-                                      PROG, Plan, parse_controllers, parse_faults, parse_scenarios)
-from ugv_avoid.benchmark.report import summary_markdown, write_outputs
-from ugv_avoid.benchmark.runner import EpisodeRunner, run_plan
-from ugv_avoid.cli import OneLineParser, UsageError, new_run_dir, run_cli
+from ugv_avoid.benchmark.api import plan_benchmark, run_benchmark
+from ugv_avoid.benchmark.plan import BASELINE_FAULTS, DEFAULT_EPISODES, DEFAULT_SCENARIOS, FAULT_SWEEP, FULL_RANDOM_FIELDS, PROG, Plan
+from ugv_avoid.benchmark.report import summary_markdown
+from ugv_avoid.cli import OneLineParser, run_cli
 from ugv_avoid.controllers import NAMES
+from ugv_avoid.parallel import BACKENDS
 from ugv_gym.faults import fault_presets
 
 
@@ -24,8 +22,10 @@ def build_parser() -> OneLineParser:
                     "results.csv, traces.npz, summary.json/.md and the paper's figures (Figs. 7-10).",
     )
     parser.add_argument("--controllers", metavar="SPECS",
-                        help=f"comma list of {', '.join(NAMES)}, fnn:PATH (an FNN checkpoint) or ppo:PATH (a train-ppo run "
-                             "or model directory). Default: all; a shipped model that is missing is then skipped with a note")
+                        help=f"comma list of {', '.join(NAMES)}, fnn:PATH (an FNN checkpoint), ppo:PATH (a train-ppo run or "
+                             "model directory), sb3:PATH (any stable-baselines3 / sb3-contrib model zip) or module:attr (your "
+                             "own controller object or factory f(env)); any item may be LABEL=SPEC. Default: all built-in "
+                             "ones; a shipped model that is missing is then skipped with a note")
     parser.add_argument("--scenarios", metavar="SPECS", default=None,
                         help="comma list of 'paper' (the paper's nine-obstacle field), 'random:N' (the first N held-out random "
                              f"fields), layout files (.yaml/.yml/.json) or directories of them. Default: {DEFAULT_SCENARIOS}")
@@ -38,51 +38,39 @@ def build_parser() -> OneLineParser:
                              f"fields run one episode each (default: {DEFAULT_EPISODES})")
     parser.add_argument("--seed", type=int, default=0, metavar="N",
                         help=f"offset into the held-out test seeds: episode k uses seed {seeds.TEST.start:,} + N + k (default: 0)")
-    parser.add_argument("--workers", type=int, default=1, metavar="N",
-                        help="episodes in N parallel processes; the results equal those of --workers 1 (default: 1)")
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help="local backend: episodes in N parallel processes (default: 1); ray: at most N tasks at once "
+                             "(default: every CPU of the cluster). The results equal those of --workers 1")
+    parser.add_argument("--backend", choices=BACKENDS, default="local",
+                        help="where episodes run: 'local' (this machine) or 'ray' (Ray tasks on a cluster, or a local Ray; "
+                             "needs the ray extra). Default: local")
+    parser.add_argument("--address", metavar="ADDR", default=None,
+                        help="with --backend ray: the cluster to join (host:port, or 'auto' for the one started on this "
+                             "machine with `ray start`); default: start a local Ray for the run")
     parser.add_argument("--out", metavar="DIR", default=None,
                         help="output directory (created; existing files in it are replaced). Default: runs/benchmark-<timestamp>")
     parser.add_argument("--full", action="store_true",
                         help=f"the full benchmark: {FULL_RANDOM_FIELDS} random fields (replaces random:N, or adds it)")
+    parser.add_argument("--tensorboard", action="store_true",
+                        help="also write the summary as TensorBoard scalars into DIR/tensorboard (needs the tensorboard extra)")
     return parser
 
 
 def make_plan(args: argparse.Namespace) -> Plan:
     """Check every argument and resolve it into a Plan (raising UsageError / LayoutError with one clear line)."""
-    if args.episodes < 1:
-        raise UsageError(f"--episodes: must be >= 1, got {args.episodes}")
-    if args.seed < 0:
-        raise UsageError(f"--seed: must be >= 0, got {args.seed}")
-    if args.workers < 1:
-        raise UsageError(f"--workers: must be >= 1, got {args.workers}")
-    if args.seed + args.episodes > len(seeds.TEST):
-        raise UsageError(f"--seed {args.seed} + --episodes {args.episodes} exceeds the {len(seeds.TEST):,} held-out seeds")
-    controllers, skipped = parse_controllers(args.controllers)
-    if not controllers:
-        raise UsageError(f"no controller left to run ({'; '.join(f'{k}: {v}' for k, v in skipped.items())})")
-    scenarios = parse_scenarios(args.scenarios, args.full, args.episodes, args.seed)
-    faults = parse_faults(args.faults)
-    return Plan(controllers, skipped, scenarios, faults, args.episodes, args.seed, args.workers)
+    return plan_benchmark(args.controllers, args.scenarios, args.faults, args.episodes, args.seed, args.full,
+                          args.workers if args.workers is not None else 1)
 
 
 def _run(argv: list[str] | None) -> int:
-    started = time.perf_counter()
     args = build_parser().parse_args(argv)
-    plan = make_plan(args)
-    if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
-        raise UsageError(f"--out: {args.out} exists and is not a directory")
-    for name, why in plan.skipped.items():
-        print(f"{PROG}: skipping {name}: {why}", file=sys.stderr)
-    runner = EpisodeRunner()
-    runner.check_controllers(plan)
-    # Created only once every argument and model has been checked: a failed start leaves no empty run folder.
-    out = Path(args.out) if args.out else new_run_dir("runs", "benchmark")
-    out.mkdir(parents=True, exist_ok=True)
-    task_results = run_plan(plan, runner)
+    out = args.out
     command = " ".join([PROG, *(sys.argv[1:] if argv is None else argv)])
-    summary = write_outputs(out, plan, task_results, command, started)
+    summary = run_benchmark(args.controllers, args.scenarios, args.faults, episodes=args.episodes, seed=args.seed,
+                            full=args.full, workers=args.workers, backend=args.backend, address=args.address, out=out,
+                            tensorboard=args.tensorboard, command=command)
     print(summary_markdown(summary).split("## Figures")[0].rstrip())
-    print(f"\n{PROG}: wrote {out}")
+    print(f"\n{PROG}: wrote {summary['out']}")
     return 0
 
 

@@ -7,12 +7,13 @@ key by key), so a bad argument fails in one line naming it.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any, Mapping
 
 from ugv_avoid import seeds
 from ugv_avoid.cli import UsageError
-from ugv_avoid.controllers import NAMES, SHIPPED, parse_spec
+from ugv_avoid.controllers import NAMES, SHIPPED, parse_spec, split_label
 from ugv_common.config import suggest
 from ugv_gym.faults import check_fault_spec, fault_presets, resolve_faults
 from ugv_gym.geometry import RobotBody
@@ -68,6 +69,15 @@ class Task:
 
 @dataclass(frozen=True)
 class Plan:
+    """What a run runs.
+
+    Attributes:
+        controllers: the controller labels, in the order of the tables and legends.
+        skipped: default controllers left out (label -> why).
+        sources: label -> what builds the controller: a spec string (`ugv_avoid.controllers`), or, through the
+            Python API, a controller object or a factory `f(env) -> controller`.
+    """
+
     controllers: tuple[str, ...]
     skipped: dict[str, str]
     scenarios: tuple[Scenario, ...]
@@ -75,35 +85,42 @@ class Plan:
     episodes: int
     seed: int
     workers: int
+    sources: Mapping[str, Any] = field(default_factory=dict)
+
+    def source(self, label: str) -> Any:
+        return self.sources.get(label, label)
 
     def tasks(self) -> list[Task]:
         items = [(f, s, seed) for f in self.faults for s in self.scenarios for seed in s.seeds]
         return [Task(i, f, s, seed, self.controllers) for i, (f, s, seed) in enumerate(items)]
 
 
-def parse_controllers(text: str | None) -> tuple[tuple[str, ...], dict[str, str]]:
-    """The controller specs to run and the default ones skipped for a missing shipped model (name -> why)."""
+def parse_controllers(text: str | None) -> tuple[tuple[str, ...], dict[str, str], dict[str, str]]:
+    """The controller labels to run, the default ones skipped for a missing shipped model (label -> why), and
+    each label's spec (items are `SPEC` or `LABEL=SPEC`; see `ugv_avoid.controllers`)."""
     skipped: dict[str, str] = {}
     if text is None:
-        specs = []
+        labels = []
         for name in NAMES:
             if name in SHIPPED and not SHIPPED[name].exists():
                 skipped[name] = f"shipped model {SHIPPED[name]} is missing"
             else:
-                specs.append(name)
-        return tuple(specs), skipped
-    specs = [item.strip() for item in text.split(",") if item.strip()]
-    if not specs:
+                labels.append(name)
+        return tuple(labels), skipped, {label: label for label in labels}
+    items = [item.strip() for item in text.split(",") if item.strip()]
+    if not items:
         raise UsageError(f"--controllers: no controller given; choose from {list(NAMES)}")
-    for spec in specs:
+    sources: dict[str, str] = {}
+    for item in items:
         try:
+            label, spec = split_label(item)
             parse_spec(spec)
         except ValueError as err:
             raise UsageError(f"--controllers: {err}") from None
-    duplicates = sorted({s for s in specs if specs.count(s) > 1})
-    if duplicates:
-        raise UsageError(f"--controllers: {duplicates[0]!r} is given twice")
-    return tuple(specs), skipped
+        if label in sources:
+            raise UsageError(f"--controllers: {label!r} is given twice")
+        sources[label] = spec
+    return tuple(sources), skipped, sources
 
 
 def _layout_files(item: str) -> list[Path]:

@@ -5,8 +5,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
-import platform
 import time
 from pathlib import Path
 from typing import Any, Iterable, Sequence
@@ -19,6 +17,7 @@ from ugv_avoid.benchmark.runner import CSV_COLUMNS, RESULT_COLUMNS, BenchmarkEpi
 from ugv_avoid.benchmark.traces import write_traces
 from ugv_avoid.evaluation import OUTCOMES, summarize, wilson_interval
 from ugv_avoid.io import write_bytes, write_json, write_text
+from ugv_avoid.machine import machine_description
 from ugv_gym.layout import Layout
 
 # Random fields drawn in the trajectory figure: a grid of a few is enough to see how each controller moves.
@@ -70,19 +69,6 @@ def group_episodes(plan: Plan, episodes: Sequence[BenchmarkEpisode]) -> list[dic
     return groups
 
 
-def machine_description() -> str:
-    """CPU model, logical CPUs, OS and Python, for the record of where a result was measured."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        cpu = cpu or "unknown CPU"  # no /proc (not Linux): keep the platform module's answer
-    return f"{cpu}, {os.cpu_count()} logical CPUs, {platform.system()} {platform.release()}, Python {platform.python_version()}"
-
-
 def _percent(rate: float, ci: Sequence[float]) -> str:
     return f"{100 * rate:.0f}% [{100 * ci[0]:.0f}-{100 * ci[1]:.0f}]"
 
@@ -98,7 +84,7 @@ def summary_markdown(summary: dict[str, Any]) -> str:
         "",
         f"Command: `{summary['command']}`  ",
         f"Machine: {summary['machine']}  ",
-        f"Wall time: {summary['wall_time_s']:.1f} s with {summary['workers']} worker(s)  ",
+        f"Wall time: {summary['wall_time_s']:.1f} s on {summary['backend']}  ",
         f"Seeds: held-out test seeds from {summary['seed_start']:,}; {summary['episodes_per_fixed_scenario']} episode(s) "
         "per fixed scenario, one per random field",
     ]
@@ -191,11 +177,13 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
-def write_outputs(out: Path, plan: Plan, task_results: Sequence[TaskResult], command: str, started: float) -> dict[str, Any]:
+def write_outputs(out: Path, plan: Plan, task_results: Sequence[TaskResult], command: str, started: float,
+                  backend: str = "local") -> dict[str, Any]:
     """Write every output file atomically into `out`; return the summary.
 
     Args:
         started: `time.perf_counter()` at the start of the run, for the wall time recorded in the summary [s].
+        backend: where the episodes ran (`ugv_avoid.parallel.Backend.describe()`).
     """
     episodes = [e for task in task_results for e in task.episodes]
     write_text(out / "results.csv", results_csv(episodes))
@@ -205,9 +193,11 @@ def write_outputs(out: Path, plan: Plan, task_results: Sequence[TaskResult], com
         write_bytes(out / name, png)
     summary = {
         "command": command,
+        "out": str(out),
         "machine": machine_description(),
         "wall_time_s": time.perf_counter() - started,
         "workers": plan.workers,
+        "backend": backend,
         "controllers": list(plan.controllers),
         "skipped_controllers": plan.skipped,
         "scenarios": {s.label: s.source for s in plan.scenarios},

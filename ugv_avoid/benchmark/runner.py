@@ -1,25 +1,30 @@
-"""Running the plan: one episode per (task, controller), in this process or in worker processes.
+"""Running the plan: one episode per (task, controller), in this process, in worker processes or on Ray.
 
 One episode is one (fault setting, scenario, seed, controller); the seed alone fixes the field and every
-sensor-noise and fault draw, so a result does not depend on which process runs it or in which order.
+sensor-noise and fault draw, so a result does not depend on which process runs it or in which order. Where
+the tasks run is `ugv_avoid.parallel`'s business: a task is one job, and each worker process keeps its own
+`EpisodeRunner` (envs and loaded controllers) between the tasks it runs.
 """
 
 from __future__ import annotations
 
 import math
-import multiprocessing
+import uuid
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, Mapping
 
 from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task
 from ugv_avoid.cli import UsageError
-from ugv_avoid.controllers import make_controller
+from ugv_avoid.controllers import build_controller
 from ugv_avoid.evaluation import EpisodeResult, run_episode
+from ugv_avoid.machine import cpu_model, library_versions
+from ugv_avoid.parallel import Backend, map_jobs
 from ugv_gym.layout import Layout
 from ugv_gym.planner import PlanningError, shortest_path_length
 
 RESULT_COLUMNS = {
-    "controller": "the controller spec (fuzzy, fnn-table2, fnn-paper, fnn[:PATH], ppo[:PATH], expert)",
+    "controller": "the controller's label: its spec (fuzzy, fnn-table2, fnn-paper, fnn[:PATH], ppo[:PATH], expert, sb3:PATH, "
+                  "module:attr) or the LABEL of LABEL=SPEC",
     "scenario": "paper, random, or the layout file's stem",
     "faults": "the fault setting (a preset name or the fault file's stem; none without --faults)",
     "seed": "reset seed: picks a random field and every sensor-noise and fault draw",
@@ -34,10 +39,14 @@ RESULT_COLUMNS = {
     "heading_changes": "steps with |TG| > 10 deg (the paper's smoothness count)",
     "total_abs_steering_deg": "sum of |TG| [deg]",
     "median_latency_us": "median wall time of one controller decision [us]",
+    "cpu": "the CPU model of the process that ran the episode",
+    "library_versions": "Python and the versions of the libraries that computed it (numpy, torch, pymunk, ...)",
 }
 CSV_COLUMNS = tuple(RESULT_COLUMNS)
 # Wall time: the one column that differs between two runs of the same command.
 WALL_TIME_COLUMNS = ("median_latency_us",)
+# Where a row was computed: equal for runs on one machine, and the first thing to compare across machines.
+MACHINE_COLUMNS = ("cpu", "library_versions")
 
 
 @dataclass
@@ -48,9 +57,12 @@ class BenchmarkEpisode:
     faults: str
     shortest_path_m: float
     spl: float
+    cpu: str = ""
+    library_versions: str = ""
 
     def row(self) -> dict[str, Any]:
-        values = {**self.result.row(), "faults": self.faults, "shortest_path_m": self.shortest_path_m, "spl": self.spl}
+        values = {**self.result.row(), "faults": self.faults, "shortest_path_m": self.shortest_path_m, "spl": self.spl,
+                  "cpu": self.cpu, "library_versions": self.library_versions}
         return {column: values[column] for column in CSV_COLUMNS}
 
 
@@ -71,14 +83,19 @@ def spl(success: bool, path_length_m: float, shortest_path_m: float) -> float:
 
 
 class EpisodeRunner:
-    """Runs tasks; keeps one env per (scenario, fault setting) and one controller per env and spec.
+    """Runs tasks; keeps one env per (scenario, fault setting) and one controller per env and label.
 
     Reusing envs and controllers across episodes is safe for reproducibility: `reset(seed=...)` replaces
     the env's generator and rebuilds its world and sensor state, and every controller is either stateless
-    or (the expert) replans at `episode_start`.
+    or resets its memory at `episode_start` (the expert replans there).
+
+    Args:
+        sources: label -> spec string, controller object or factory (`Plan.sources`); a label missing from
+            it is its own spec.
     """
 
-    def __init__(self):
+    def __init__(self, sources: Mapping[str, Any] | None = None):
+        self.sources = dict(sources or {})
         self._envs: dict[tuple[str, str | None], Any] = {}
         self._controllers: dict[tuple[str, str | None, str], Any] = {}
         self._shortest: dict[str, float] = {}
@@ -94,10 +111,10 @@ class EpisodeRunner:
             self._envs[key] = gym.make("UGVAvoid-v0", scenario=scenario.source, **kwargs)
         return self._envs[key]
 
-    def controller(self, spec: str, scenario: Scenario, faults: FaultSetting):
-        key = (scenario.source, faults.spec, spec)
+    def controller(self, label: str, scenario: Scenario, faults: FaultSetting):
+        key = (scenario.source, faults.spec, label)
         if key not in self._controllers:
-            self._controllers[key] = make_controller(spec, self.env(scenario, faults))
+            self._controllers[key] = build_controller(self.sources.get(label, label), self.env(scenario, faults))
         return self._controllers[key]
 
     def check_controllers(self, plan: Plan) -> None:
@@ -137,46 +154,47 @@ class EpisodeRunner:
             shortest = self.shortest_path_m(env, task.scenario, task.seed)
             result = replace(result, scenario=task.scenario.label)
             episodes.append(BenchmarkEpisode(result, task.faults.label, shortest,
-                                             spl(result.outcome == "success", result.path_length_m, shortest)))
+                                             spl(result.outcome == "success", result.path_length_m, shortest),
+                                             cpu_model(), library_versions()))
         return TaskResult(task.index, layout, episodes)
 
 
-_WORKER_RUNNER: EpisodeRunner | None = None
+@dataclass(frozen=True)
+class RunnerContext:
+    """What every task of a run shares: the controllers' sources, and a token naming the run, under which
+    each worker process keeps its EpisodeRunner."""
+
+    token: str
+    sources: Mapping[str, Any]
 
 
-def _init_worker() -> None:
-    global _WORKER_RUNNER
-    import torch
-
-    # One process per core already: torch's own threads would only compete for the same cores.
-    torch.set_num_threads(1)
-    _WORKER_RUNNER = EpisodeRunner()
+# token -> the EpisodeRunner of this process for that run (in the main process: the one passed to run_plan).
+_RUNNERS: dict[str, EpisodeRunner] = {}
 
 
-def _run_task(task: Task) -> TaskResult:
-    return _WORKER_RUNNER.run(task)
+def _run_task(context: RunnerContext, task: Task) -> TaskResult:
+    runner = _RUNNERS.get(context.token)
+    if runner is None:
+        _RUNNERS.clear()  # a worker (a reused Ray worker too) holds the runner of one run at a time
+        runner = _RUNNERS[context.token] = EpisodeRunner(context.sources)
+    return runner.run(task)
 
 
-def run_plan(plan: Plan, runner: EpisodeRunner, progress: bool = True) -> list[TaskResult]:
-    """Run every task (in `plan.workers` processes when > 1) and return the results in task order."""
+def run_plan(plan: Plan, runner: EpisodeRunner, progress: bool = True, backend: Backend | None = None) -> list[TaskResult]:
+    """Run every task on `backend` (default: `plan.workers` local processes) and return the results in task order.
+
+    `runner` runs the tasks that run in this process; worker processes build their own from `plan.sources`.
+    """
     from tqdm.auto import tqdm
 
+    backend = backend or Backend("local", plan.workers)
     tasks = plan.tasks()
+    context = RunnerContext(uuid.uuid4().hex, dict(plan.sources))
+    _RUNNERS[context.token] = runner
     bar = tqdm(total=len(tasks) * len(plan.controllers), desc=PROG, unit="episode", disable=not progress, dynamic_ncols=True)
-    results: list[TaskResult] = []
     try:
-        workers = min(plan.workers, len(tasks))
-        if workers <= 1:
-            for task in tasks:
-                results.append(runner.run(task))
-                bar.update(len(task.controllers))
-        else:
-            # spawn, not fork: forking a process that has started torch's threads can deadlock.
-            context = multiprocessing.get_context("spawn")
-            with context.Pool(workers, initializer=_init_worker) as pool:
-                for result in pool.imap_unordered(_run_task, tasks):
-                    results.append(result)
-                    bar.update(len(result.episodes))
+        results = map_jobs(_run_task, tasks, context, backend, on_result=lambda _, result: bar.update(len(result.episodes)))
     finally:
         bar.close()
-    return sorted(results, key=lambda r: r.index)
+        _RUNNERS.pop(context.token, None)
+    return results

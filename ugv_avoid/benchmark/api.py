@@ -1,0 +1,122 @@
+"""The benchmark as a Python call: `run_benchmark(controllers={"mine": obj, ...}, scenarios=..., out=...)`.
+
+It writes the same outputs as `ugv-benchmark` (which calls it) and returns the summary (`summary.json`'s
+content). A controller is given by its spec string (as on the command line), or as a Python object with the
+common `predict()`, or as a factory `f(env) -> controller` called once per env it acts in:
+
+    from ugv_avoid.benchmark import run_benchmark
+    summary = run_benchmark(controllers={"mine": MyController(), "fnn": "fnn", "sac": "sb3:sac.zip"},
+                            scenarios="paper,random:20", out="runs/mine")
+
+With `workers > 1` the objects are pickled to the worker processes (define their classes in an importable
+module, not in `__main__` of an interactive session); Ray pickles with cloudpickle, which also takes
+classes defined in a notebook.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from ugv_avoid import seeds
+from ugv_avoid.benchmark.plan import DEFAULT_EPISODES, PROG, Plan, parse_controllers, parse_faults, parse_scenarios
+from ugv_avoid.benchmark.report import write_outputs
+from ugv_avoid.benchmark.runner import EpisodeRunner, run_plan
+from ugv_avoid.cli import UsageError, new_run_dir
+from ugv_avoid.controllers import check_label, parse_spec
+from ugv_avoid.parallel import Backend, check_ray_installed, single_thread_torch
+from ugv_avoid.tracking import require_tensorboard, write_summary_scalars
+
+ControllerSources = Mapping[str, Any] | Sequence[str] | str | None
+
+
+def resolve_controllers(controllers: ControllerSources) -> tuple[tuple[str, ...], dict[str, str], dict[str, Any]]:
+    """(labels, skipped, sources) of a controllers argument: None (the defaults), a comma list or sequence of
+    specs (`LABEL=SPEC` allowed), or a mapping label -> spec string, controller object or factory."""
+    if controllers is None or isinstance(controllers, str):
+        return parse_controllers(controllers)
+    if not isinstance(controllers, Mapping):
+        return parse_controllers(",".join(controllers))
+    if not controllers:
+        raise UsageError("controllers: no controller given")
+    sources: dict[str, Any] = {}
+    for label, source in controllers.items():
+        try:
+            check_label(label)
+            if isinstance(source, str):
+                parse_spec(source)
+        except ValueError as err:
+            raise UsageError(f"controllers: {err}") from None
+        sources[label] = source
+    return tuple(sources), {}, sources
+
+
+def plan_benchmark(controllers: ControllerSources = None, scenarios: str | None = None, faults: str | None = None,
+                   episodes: int = DEFAULT_EPISODES, seed: int = 0, full: bool = False, workers: int = 1) -> Plan:
+    """Check every argument and resolve it into a Plan (raising UsageError / LayoutError with one clear line)."""
+    if episodes < 1:
+        raise UsageError(f"--episodes: must be >= 1, got {episodes}")
+    if seed < 0:
+        raise UsageError(f"--seed: must be >= 0, got {seed}")
+    if workers < 1:
+        raise UsageError(f"--workers: must be >= 1, got {workers}")
+    if seed + episodes > len(seeds.TEST):
+        raise UsageError(f"--seed {seed} + --episodes {episodes} exceeds the {len(seeds.TEST):,} held-out seeds")
+    labels, skipped, sources = resolve_controllers(controllers)
+    if not labels:
+        raise UsageError(f"no controller left to run ({'; '.join(f'{k}: {v}' for k, v in skipped.items())})")
+    return Plan(labels, skipped, parse_scenarios(scenarios, full, episodes, seed), parse_faults(faults), episodes, seed,
+                workers, sources)
+
+
+def run_benchmark(controllers: ControllerSources = None, scenarios: str | None = None, faults: str | None = None, *,
+                  episodes: int = DEFAULT_EPISODES, seed: int = 0, full: bool = False, workers: int | None = None,
+                  backend: str = "local", address: str | None = None, out: str | Path | None = None,
+                  tensorboard: bool = False, progress: bool = True, command: str | None = None) -> dict[str, Any]:
+    """Run the benchmark and write its outputs into `out`; return the summary.
+
+    Args:
+        controllers: None (every default controller), specs (a comma list or a sequence), or a mapping
+            label -> spec string, controller object or factory `f(env) -> controller`.
+        scenarios, faults: as `--scenarios` / `--faults` (None: the defaults).
+        episodes, seed, full: as `--episodes`, `--seed`, `--full`.
+        workers: local: parallel processes (default 1). ray: the most tasks in flight (default: every CPU).
+        backend: "local" or "ray" (`ugv_avoid.parallel`); results are the same on either.
+        address: the Ray cluster to join (None: a local Ray, or the session already connected).
+        out: output directory (default: runs/benchmark-<timestamp>).
+        tensorboard: also write the summary as TensorBoard scalars into `out/tensorboard`.
+        progress: show a progress bar.
+        command: the command line recorded in the summary (default: this call).
+
+    Raises:
+        UsageError, ValueError: a bad argument or controller, before any episode runs.
+    """
+    started = time.perf_counter()
+    # Every process that runs episodes, this one included, runs torch on one thread.
+    single_thread_torch()
+    try:
+        run_on = Backend(backend, workers if workers is not None else (1 if backend == "local" else None), address)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+    if run_on.name == "ray":
+        check_ray_installed()
+    if tensorboard:
+        require_tensorboard("--tensorboard")
+    plan = plan_benchmark(controllers, scenarios, faults, episodes, seed, full, run_on.workers or 1)
+    if out is not None and Path(out).exists() and not Path(out).is_dir():
+        raise UsageError(f"--out: {out} exists and is not a directory")
+    for name, why in plan.skipped.items():
+        print(f"{PROG}: skipping {name}: {why}", file=sys.stderr)
+    runner = EpisodeRunner(plan.sources)
+    runner.check_controllers(plan)
+    # Created only once every argument and model has been checked: a failed start leaves no empty run folder.
+    directory = Path(out) if out is not None else new_run_dir("runs", "benchmark")
+    directory.mkdir(parents=True, exist_ok=True)
+    task_results = run_plan(plan, runner, progress=progress, backend=run_on)
+    summary = write_outputs(directory, plan, task_results, command or f"run_benchmark(out={str(directory)!r})", started,
+                            backend=run_on.describe())
+    if tensorboard:
+        write_summary_scalars(directory / "tensorboard", summary)
+    return summary

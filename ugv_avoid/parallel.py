@@ -1,0 +1,208 @@
+"""Where independent jobs run: in this process, in local worker processes, or as Ray tasks on a cluster.
+
+Every job here is a pure function of its input (a seeded benchmark episode, a DAgger field, a search
+candidate), so which process runs it, and in which order, does not change its result: `map_jobs` returns the
+results in input order whatever the backend, and `--backend ray` gives the same numbers as `--workers 1`.
+
+A job function is a module-level function `fn(context, item) -> result`. `context` is what every job shares
+(the controllers, the env settings): it is sent once per worker process (multiprocessing: to the pool's
+initialiser) or stored once in Ray's object store, rather than once per job. Functions that keep state
+between jobs in a worker (a built env, a loaded model) cache it in a module global keyed by a token in
+`context` (see `ugv_avoid.benchmark.runner`).
+
+| backend | runs jobs | needs |
+|---|---|---|
+| `local`, workers 1 | one after another in this process | - |
+| `local`, workers N | in N spawned processes (multiprocessing) | - |
+| `ray` | as Ray tasks (1 CPU each) on the cluster at `address`, or on a local Ray started here | the `[ray]` extra |
+
+torch runs with one thread in every process that runs jobs, this one included: one process per core
+already uses the cores, and torch's own threads would only compete for them (and make a float32 result
+depend on how the work was split).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import os
+import sys
+from dataclasses import dataclass
+from typing import Any, Callable, Iterator, Sequence
+
+BACKENDS = ("local", "ray")
+RAY_HINT = "the Ray backend needs the ray extra: pip install 'ugv-avoid[ray]'"
+
+
+@dataclass(frozen=True)
+class Backend:
+    """How to run jobs.
+
+    Attributes:
+        name: "local" (this process or local worker processes) or "ray".
+        workers: local: processes (1 = this process). ray: the most tasks in flight at once (None: as many as
+            the cluster has CPUs).
+        address: ray: the cluster to join (`ray start --head` prints it; "auto" finds a running one); None
+            starts a local Ray for the run. Must be None for the local backend.
+    """
+
+    name: str = "local"
+    workers: int | None = 1
+    address: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.name not in BACKENDS:
+            raise ValueError(f"backend: unknown backend {self.name!r}; choose from {list(BACKENDS)}")
+        if self.workers is not None and self.workers < 1:
+            raise ValueError(f"workers: must be >= 1, got {self.workers}")
+        if self.address is not None and self.name != "ray":
+            raise ValueError("address: only the ray backend joins a cluster (add --backend ray)")
+
+    @property
+    def in_process(self) -> bool:
+        return self.name == "local" and (self.workers or 1) <= 1
+
+    def describe(self) -> str:
+        if self.name == "ray":
+            cap = f", at most {self.workers} tasks at once" if self.workers else ""
+            return f"Ray ({self.address or 'local'}{cap})"
+        return f"{self.workers or 1} local process(es)"
+
+
+def single_thread_torch() -> None:
+    """torch on one thread (intra-op and, when still allowed, inter-op) in the calling process."""
+    import torch
+
+    torch.set_num_threads(1)
+    with contextlib.suppress(RuntimeError):  # inter-op threads can only be set before torch's first parallel work
+        torch.set_num_interop_threads(1)
+
+
+def check_ray_installed() -> None:
+    """Raise ValueError with the install hint when ray is missing (before any work starts)."""
+    import importlib.util
+
+    if importlib.util.find_spec("ray") is None:
+        raise ValueError(RAY_HINT)
+
+
+def map_jobs(fn: Callable[[Any, Any], Any], items: Sequence[Any], context: Any = None, backend: Backend = Backend(),
+             on_result: Callable[[int, Any], None] | None = None) -> list[Any]:
+    """`[fn(context, item) for item in items]`, run on `backend`; results in the order of `items`.
+
+    Args:
+        fn: a module-level function (workers import it by name).
+        items: the jobs' inputs (picklable for worker processes and Ray).
+        context: shared by every job (picklable; Ray uses cloudpickle, so a lambda or a local class is fine
+            there, while worker processes need objects importable by name).
+        backend: where the jobs run.
+        on_result: called in this process as each job finishes, with its index (for a progress bar).
+    """
+    items = list(items)
+    results: list[Any] = [None] * len(items)
+    for index, result in _run(fn, items, context, backend):
+        results[index] = result
+        if on_result is not None:
+            on_result(index, result)
+    return results
+
+
+def _run(fn, items, context, backend: Backend) -> Iterator[tuple[int, Any]]:
+    if not items:
+        return iter(())
+    if backend.name == "ray":
+        return _run_ray(fn, items, context, backend)
+    workers = min(backend.workers or 1, len(items))
+    if workers <= 1:
+        single_thread_torch()
+        return ((index, fn(context, item)) for index, item in enumerate(items))
+    return _run_processes(fn, items, context, workers)
+
+
+# --------------------------------------------------------------------------------------------- processes
+_CONTEXT: Any = None
+
+
+def _init_process(context: Any, path: list[str]) -> None:
+    global _CONTEXT
+    # The parent's import path: a user's controller module next to the command works in the workers too.
+    sys.path[:] = path
+    single_thread_torch()
+    _CONTEXT = context
+
+
+def _call_in_process(job: tuple[int, Callable, Any]) -> tuple[int, Any]:
+    index, fn, item = job
+    return index, fn(_CONTEXT, item)
+
+
+def _run_processes(fn, items, context, workers: int) -> Iterator[tuple[int, Any]]:
+    # spawn, not fork: forking a process that has started torch's threads can deadlock.
+    pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_init_process, initargs=(context, list(sys.path)))
+    try:
+        yield from pool.imap_unordered(_call_in_process, [(i, fn, item) for i, item in enumerate(items)])
+    finally:
+        pool.terminate()
+        pool.join()
+
+
+# --------------------------------------------------------------------------------------------- Ray
+@contextlib.contextmanager
+def ray_session(address: str | None = None, num_cpus: int | None = None):
+    """Ray, connected for the duration: joins `address` (or a local Ray started here, with `num_cpus`), or
+    reuses the session that is already connected (left open then; one started here is shut down after)."""
+    check_ray_installed()
+    import ray
+
+    if ray.is_initialized():
+        yield ray
+        return
+    if address:
+        ray.init(address=address, include_dashboard=False, configure_logging=False)
+    else:
+        # A local Ray's workers inherit this environment: with this process's import path in it, a user's
+        # controller module next to the command is found by name (a runtime_env would cost seconds per start).
+        # On a cluster every node installs the same packages instead (README "Scale out on Ray").
+        saved = os.environ.get("PYTHONPATH")
+        os.environ["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+        try:
+            ray.init(num_cpus=num_cpus, include_dashboard=False, configure_logging=False)
+        finally:
+            if saved is None:
+                os.environ.pop("PYTHONPATH")
+            else:
+                os.environ["PYTHONPATH"] = saved
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+
+
+def _ray_job(fn, context, item):
+    single_thread_torch()
+    return fn(context, item)
+
+
+def _run_ray(fn, items, context, backend: Backend) -> Iterator[tuple[int, Any]]:
+    with ray_session(backend.address) as ray:
+        remote = ray.remote(num_cpus=1, max_retries=0)(_ray_job)
+        context_ref = ray.put(context)
+        limit = backend.workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
+        pending: dict[Any, int] = {}
+        queue = iter(enumerate(items))
+        try:
+            for index, item in queue:
+                pending[remote.remote(fn, context_ref, item)] = index
+                if len(pending) >= limit:
+                    break
+            while pending:
+                done, _ = ray.wait(list(pending), num_returns=1)
+                for ref in done:
+                    index = pending.pop(ref)
+                    yield index, ray.get(ref)
+                for index, item in queue:
+                    pending[remote.remote(fn, context_ref, item)] = index
+                    break
+        finally:
+            for ref in pending:
+                ray.cancel(ref, force=True)
