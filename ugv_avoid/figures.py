@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import io
 import math
+import zlib
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
@@ -24,8 +25,10 @@ from ugv_gym.layout import Layout
 # Fig. 10 counts the minimum sensed distance in ranges; 10 cm bins over the observation's 0..100 cm domain
 # (the last bin includes 100, where every reading saturates in open space).
 DISTANCE_BIN_EDGES_CM = np.arange(0.0, 101.0, 10.0)
-# The paper marks a collision with a red circle around the robot (Fig. 7).
-COLLISION_MARK_RADIUS_M = 0.25
+# A collision is marked where the body stopped: a black cross in a white halo, unlike any path colour (the
+# paper's red circle of Fig. 7 is kept as the legend's word, not its colour, since red is also the goal).
+COLLISION_MARKER = {"marker": "X", "markersize": 11, "markerfacecolor": "black", "markeredgecolor": "white",
+                    "markeredgewidth": 1.2, "linestyle": "none"}
 _DPI = 110
 
 
@@ -37,12 +40,53 @@ class Run:
     outcome: str
 
 
-def controller_colors(controllers: Sequence[str]) -> dict[str, tuple]:
-    """A fixed colour per controller, in the order given (the same colour in every figure)."""
-    from matplotlib import colormaps
+@dataclass(frozen=True)
+class Style:
+    """How one controller is drawn in every figure."""
 
-    palette = colormaps["tab10"]
-    return {name: palette(i % 10) for i, name in enumerate(controllers)}
+    color: str
+    linestyle: str | tuple
+    marker: str
+
+
+# The built-in controllers keep these in every figure, whatever order --controllers gives. Red is left to
+# the goal marker; two controllers that often drive the same path (fnn-table2, fnn-paper) differ in dash.
+KNOWN_STYLES = {
+    "fuzzy": Style("tab:orange", "-", "o"),
+    "fnn-table2": Style("tab:purple", "-", "s"),
+    "fnn-paper": Style("tab:pink", (0, (4, 3)), "D"),
+    "fnn-table3": Style("tab:brown", (0, (1, 2)), "v"),
+    "fnn": Style("tab:blue", "-", "^"),
+    "fnn-design": Style("tab:cyan", (0, (6, 2, 1, 2)), "P"),
+    "ppo": Style("tab:green", "-", "*"),
+    "expert": Style("0.15", (0, (2, 2)), "h"),
+}
+# Any other label (sb3:PATH, module:attr, LABEL=...) gets a style from its name alone, so it too keeps it.
+_OTHER_COLORS = ("tab:olive", "tab:gray", "#1b9e77", "#7570b3", "#e6ab02", "#66a61e", "#a6761d", "#386cb0", "#f0027f", "#bf5b17")
+_OTHER_DASHES = ("-", (0, (5, 2)), (0, (1, 1.5)), (0, (6, 2, 1, 2)), (0, (3, 1, 1, 1, 1, 1)))
+_OTHER_MARKERS = ("o", "s", "D", "v", "^", "<", ">", "p")
+
+
+def controller_style(name: str) -> Style:
+    """The controller's colour, dash and marker: fixed for the built-in names, else derived from the name."""
+    if name in KNOWN_STYLES:
+        return KNOWN_STYLES[name]
+    code = zlib.crc32(name.encode("utf-8"))
+    return Style(_OTHER_COLORS[code % len(_OTHER_COLORS)], _OTHER_DASHES[(code // 10) % len(_OTHER_DASHES)],
+                 _OTHER_MARKERS[(code // 50) % len(_OTHER_MARKERS)])
+
+
+def controller_colors(controllers: Sequence[str]) -> dict[str, str]:
+    """Each controller's colour (`controller_style`): the same in every figure, whatever the order."""
+    return {name: controller_style(name).color for name in controllers}
+
+
+def path_widths(controllers: Sequence[str], thinnest: float = 1.2, step: float = 1.5, widest: float = 9.0) -> dict[str, float]:
+    """Line widths [pt] that shrink by `step` in drawing order, so a path drawn over an identical one leaves a
+    rim of the one below visible on either side."""
+    count = len(controllers)
+    step = min(step, (widest - thinnest) / max(count - 1, 1))
+    return {name: thinnest + step * (count - 1 - k) for k, name in enumerate(controllers)}
 
 
 def _new_figure(width_in: float, height_in: float):
@@ -85,7 +129,9 @@ def trajectory_figure(panels: Sequence[tuple[str, Layout, Mapping[str, Run]]], c
                       body: RobotBody | None = None, columns: int = 3) -> bytes:
     """Trajectory overlays (Figs. 7-8): per panel one field, every controller's path on it.
 
-    A collision is marked by the body outline at its last pose and a red circle around it.
+    Each controller keeps its `controller_style`; paths are drawn with widths shrinking in drawing order, so
+    identical paths stay visible as nested lines. A collision is marked by the body outline at its last pose
+    (in the controller's colour) and `COLLISION_MARKER` at its centre.
 
     Args:
         panels: (title, layout, {controller: Run}) per field, drawn in order.
@@ -94,11 +140,10 @@ def trajectory_figure(panels: Sequence[tuple[str, Layout, Mapping[str, Run]]], c
         columns: panels per row.
     """
     from matplotlib.lines import Line2D
-    from matplotlib.patches import Circle as CirclePatch
     from matplotlib.patches import Polygon
 
     body = body or RobotBody()
-    colors = controller_colors(controllers)
+    widths = path_widths(controllers)
     columns = max(1, min(columns, len(panels)))
     rows = math.ceil(len(panels) / columns)
     size = 4.2 if len(panels) > 1 else 6.0
@@ -113,21 +158,22 @@ def trajectory_figure(panels: Sequence[tuple[str, Layout, Mapping[str, Run]]], c
             axes.set_xlabel("")
         if k % columns:
             axes.set_ylabel("")
-        for name in controllers:
+        for k, name in enumerate(controllers):
             if name not in runs:
                 continue
-            run = runs[name]
+            run, style = runs[name], controller_style(name)
             pose = np.asarray(run.trace["pose"])
-            axes.plot(pose[:, 0], pose[:, 1], color=colors[name], linewidth=1.6)
+            axes.plot(pose[:, 0], pose[:, 1], color=style.color, linestyle=style.linestyle, linewidth=widths[name],
+                      zorder=2 + k * 0.01, solid_capstyle="round", dash_capstyle="round")
             if run.outcome == "collision":
                 x, y, heading_deg = pose[-1]
                 axes.add_patch(Polygon(body.corners(x, y, math.radians(heading_deg)), closed=True, fill=False,
-                                       edgecolor=colors[name], linewidth=1.2))
-                axes.add_patch(CirclePatch((x, y), COLLISION_MARK_RADIUS_M, fill=False, edgecolor="red", linewidth=2.0, zorder=6))
+                                       edgecolor=style.color, linewidth=1.2, zorder=5))
+                axes.plot(x, y, zorder=6, **COLLISION_MARKER)
         axes.set_title(title)
-    handles = [Line2D([], [], color=colors[name], linewidth=2, label=name) for name in controllers]
-    handles.append(Line2D([], [], marker="o", markersize=10, markerfacecolor="none", markeredgecolor="red",
-                          linestyle="none", markeredgewidth=2, label="collision"))
+    handles = [Line2D([], [], color=controller_style(name).color, linestyle=controller_style(name).linestyle,
+                      linewidth=2.2, label=name) for name in controllers]
+    handles.append(Line2D([], [], label="collision (body outline at the stop)", **COLLISION_MARKER))
     figure.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 7), frameon=False)
     return _png(figure)
 
@@ -138,18 +184,19 @@ def min_sensed_distance_cm(trace: Mapping[str, np.ndarray]) -> np.ndarray:
 
 
 def min_distance_figure(title: str, runs: Mapping[str, Run], controllers: Sequence[str]) -> bytes:
-    """Minimum sensed distance vs step (Fig. 9), one curve per controller; a collision ends in a red circle."""
-    colors = controller_colors(controllers)
+    """Minimum sensed distance vs step (Fig. 9), one curve per controller; a collision ends in `COLLISION_MARKER`."""
+    widths = path_widths(controllers, thinnest=1.0, step=0.5)
     figure = _new_figure(8.0, 4.2)
     axes = figure.subplots()
     for name in controllers:
         if name not in runs:
             continue
+        style = controller_style(name)
         distance = min_sensed_distance_cm(runs[name].trace)
-        axes.plot(np.arange(len(distance)), distance, color=colors[name], linewidth=1.4, label=f"{name} ({runs[name].outcome})")
+        axes.plot(np.arange(len(distance)), distance, color=style.color, linestyle=style.linestyle, linewidth=widths[name],
+                  label=f"{name} ({runs[name].outcome})")
         if runs[name].outcome == "collision":
-            axes.plot(len(distance) - 1, distance[-1], "o", markersize=10, markerfacecolor="none", markeredgecolor="red",
-                      markeredgewidth=2)
+            axes.plot(len(distance) - 1, distance[-1], zorder=6, **COLLISION_MARKER)
     # The paper's boundary: "all distances greater than 10 cm".
     axes.axhline(10.0, color="0.4", linestyle="--", linewidth=1.0)
     axes.set_xlabel("step")
@@ -202,7 +249,6 @@ def fault_figure(fault_labels: Sequence[str], success: Mapping[str, Sequence[tup
         success: {controller: [(rate, ci_low, ci_high) per fault setting]}, rates in [0, 1].
         controllers: every controller name (colours, legend order).
     """
-    colors = controller_colors(controllers)
     figure = _new_figure(7.0, 4.2)
     axes = figure.subplots()
     x = np.arange(len(fault_labels))
@@ -212,7 +258,9 @@ def fault_figure(fault_labels: Sequence[str], success: Mapping[str, Sequence[tup
         rate, low, high = (np.array(v, dtype=float) * 100.0 for v in zip(*success[name]))
         # A small horizontal offset keeps overlapping intervals readable.
         offset = (k - (len(controllers) - 1) / 2) * 0.04
-        axes.errorbar(x + offset, rate, yerr=[rate - low, high - rate], color=colors[name], marker="o", capsize=3, label=name)
+        style = controller_style(name)
+        axes.errorbar(x + offset, rate, yerr=[rate - low, high - rate], color=style.color, linestyle=style.linestyle,
+                      marker=style.marker, capsize=3, label=name)
     axes.set_xticks(x, list(fault_labels))
     axes.set_xlabel("sensor faults (increasing severity)")
     axes.set_ylabel("success rate [%] (95% CI)")

@@ -26,7 +26,7 @@ Outputs in `--out` (each written atomically):
   field. `load_traces` reads it back.
 - `summary.json` and `summary.md`: per scenario group and fault setting, per controller: success /
   collision / timeout rates with 95% Wilson intervals, mean SPL, clearance statistics, smoothness, latency.
-- Figures: `trajectories_<scenario>.png` (Figs. 7-8, collisions circled in red), `min_distance_vs_step.png`
+- Figures: `trajectories_<scenario>.png` (Figs. 7-8, each controller in its own colour and dash, collisions marked with a black cross), `min_distance_vs_step.png`
   (Fig. 9), `min_distance_histogram.png` (Fig. 10), and with `--faults` `success_vs_faults.png`.
 
 Modules: ``plan`` (the specs -> what to run), ``runner`` (the episodes, on a ``ugv_avoid.parallel`` backend),
