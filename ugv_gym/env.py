@@ -20,10 +20,21 @@ from ugv_gym.sensors import Measurement
 from ugv_gym.world import World
 
 # Re-exported: the config lived here before it got its own module (ugv_gym.env_config).
-__all__ = ["EnvConfig", "OBS_BEARING_MAX_DEG", "OBS_DISTANCE_MAX_CM", "RewardConfig", "UGVAvoidEnv", "load_env_config"]
+__all__ = ["EnvConfig", "OBS_BEARING_MAX_DEG", "OBS_DISTANCE_MAX_CM", "RewardConfig", "UGVAvoidEnv", "load_env_config",
+           "step_cost"]
 
 OBS_DISTANCE_MAX_CM = 100.0  # the paper's distance domain: farther readings are treated as 100
 OBS_BEARING_MAX_DEG = 180.0
+
+
+def step_cost(collided: bool, clearance_m: float, cost_clearance_m: float = 0.0) -> float:
+    """The safety cost of one step: 1 with a contact; else, below `cost_clearance_m` > 0 of clearance,
+    `(cost_clearance_m - clearance_m) / cost_clearance_m`; else 0."""
+    if collided:
+        return 1.0
+    if cost_clearance_m > 0.0 and clearance_m < cost_clearance_m:
+        return (cost_clearance_m - clearance_m) / cost_clearance_m
+    return 0.0
 
 
 class UGVAvoidEnv(gym.Env):
@@ -54,7 +65,7 @@ class UGVAvoidEnv(gym.Env):
     `sensors="ideal"` they are exact ray distances and the true heading.
 
     ## Info
-    Every step: `pose`, `clearance_m`, `collision`, `contacts`, `reached_goal`, `distance_to_goal_m`,
+    Every step: `pose`, `clearance_m`, `collision`, `contacts`, `cost`, `reached_goal`, `distance_to_goal_m`,
     `path_length_m`, `time_s`, `ray_distances_m` (true axis distances, (5,) m), `sensed_distances_cm` (what
     the observation was clipped from, (5,) cm), `reward_terms`, `scenario`; after `step` also
     `deflection_deg` and `substeps`. With realistic sensors also (group axis first, d1..d5; sensor columns
@@ -79,6 +90,13 @@ class UGVAvoidEnv(gym.Env):
     - collision: `reward.collision` on a step with a contact
     - step: `reward.step` every step
     - clearance: `reward.clearance` x metres of clearance below `reward.clearance_threshold_m`
+
+    ## Cost (safe RL)
+    `info["cost"]` follows the safety-gymnasium convention (a per-step cost beside the reward, for
+    constrained methods such as PPO-Lagrangian or CPO): 1.0 on a step with a contact, else 0.0. With
+    `cost_clearance_m > 0` a contact-free step also costs `(cost_clearance_m - clearance) / cost_clearance_m`
+    when the clearance is below `cost_clearance_m` (in [0, 1), growing as the body nears an obstacle). Use
+    `on_collision="continue"` so that an episode goes on after a contact and its costs add up.
 
     ## Starting State
     The scenario's start pose: fixed for "paper" and layout files, drawn from `reset(seed=...)` for
@@ -148,6 +166,7 @@ class UGVAvoidEnv(gym.Env):
         self.progress_distance_m = self._progress_distance(self.world.pose)
         self.clearance_m = self.clearance_field.distance(*self.world.pose)
         observation, info = self._observe(collided=False, reached=False, reward_terms=dict.fromkeys(self._reward_names, 0.0))
+        info["cost"] = 0.0
         if self.render_mode == "human":
             self.render()
         return observation, info
@@ -192,6 +211,7 @@ class UGVAvoidEnv(gym.Env):
             "clearance": weights.clearance * max(0.0, weights.clearance_threshold_m - clearance),
         }
         observation, info = self._observe(result.collided, reached, reward_terms)
+        info["cost"] = step_cost(result.collided, clearance, cfg.cost_clearance_m)
         info["deflection_deg"] = deflection_deg
         info["substeps"] = result.substeps
         terminated = reached or (result.collided and cfg.on_collision == "terminate")

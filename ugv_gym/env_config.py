@@ -87,6 +87,8 @@ class EnvConfig:
         goal_heading_deg: heading to hold in heading mode [deg, counter-clockwise from +x].
         far_side_margin_m: heading mode succeeds once the wall ahead along the goal heading is this close [m].
         reward: reward term weights.
+        cost_clearance_m: `info["cost"]` (safe RL): 0 = 1 per contact step only; > 0 also charges contact-free
+            steps closer than this, linearly from 0 to 1 [m].
     """
 
     scenario: str = "paper"
@@ -114,8 +116,10 @@ class EnvConfig:
     goal_heading_deg: float = 90.0
     far_side_margin_m: float = 0.5
     reward: RewardConfig = field(default_factory=RewardConfig)
+    cost_clearance_m: float = 0.0
 
     def __post_init__(self) -> None:
+        check_positive("cost_clearance_m", self.cost_clearance_m, allow_zero=True)
         for name in ("body_length_m", "body_width_m", "step_length_m", "turn_rate_deg_s", "speed_m_s",
                      "max_substep_displacement_m", "ideal_max_range_m", "goal_radius_m", "far_side_margin_m"):
             check_positive(name, getattr(self, name))

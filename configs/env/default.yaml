@@ -92,3 +92,4 @@ reward:
   clearance_threshold_m: 0.1
   progress_metric: euclidean
   geodesic_cell_m: 0.1
+cost_clearance_m: 0.0      # info['cost']: 0 = 1 per contact step only; > 0 also charges steps closer than this [m]

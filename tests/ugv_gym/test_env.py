@@ -171,6 +171,32 @@ def test_continue_mode_counts_contacts_and_keeps_the_body_outside():
     assert 1.3 - 0.14 - 0.0101 <= info["pose"][0] < 1.3 - 0.14
 
 
+@pytest.mark.parametrize("cost_clearance_m", [0.0, 0.15])
+def test_cost_is_one_on_contact_steps_and_optionally_grows_near_obstacles(cost_clearance_m):
+    layout = empty_layout(start=(1.0, 1.0, 0.0), goal=(4.5, 4.5),
+                          obstacles=[{"type": "rectangle", "center": [1.6, 1.0], "size": [0.2, 1.0]}])
+    env = gym.make("UGVAvoid-v0", on_collision="continue", cost_clearance_m=cost_clearance_m)
+    _, info = env.reset(seed=0, options={"layout": layout})
+    assert info["cost"] == 0.0
+    costs, clearances, contacts = [], [], []
+    for _ in range(12):
+        _, _, _, _, info = env.step(np.array([0.0], dtype=np.float32))
+        costs.append(info["cost"])
+        clearances.append(info["clearance_m"])
+        contacts.append(info["collision"])
+    assert any(contacts) and not all(contacts)
+    for cost, clearance, contact in zip(costs, clearances, contacts):
+        if contact:
+            assert cost == 1.0
+        elif cost_clearance_m and clearance < cost_clearance_m:
+            assert cost == pytest.approx((cost_clearance_m - clearance) / cost_clearance_m) and 0.0 < cost < 1.0
+        else:
+            assert cost == 0.0
+    # The clearance cost charged steps before the first contact; the contact cost alone did not.
+    before_contact = costs[:contacts.index(True)]
+    assert (sum(before_contact) > 0) == bool(cost_clearance_m)
+
+
 def test_terminate_mode_ends_at_first_contact():
     layout = empty_layout(start=(1.0, 1.0, 0.0), obstacles=[{"type": "rectangle", "center": [1.4, 1.0], "size": [0.2, 1.0]}])
     env = gym.make("UGVAvoid-v0")
