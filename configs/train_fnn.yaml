@@ -2,7 +2,7 @@
 # `--set preset=paper` runs the paper's procedure on its 26-parameter FNN instead (see ugv_avoid/train_fnn.py).
 preset: anchored
 seed: 0
-env: {}                  # UGVAvoid-v0 settings (EnvConfig keys); scenario is always random
+env: {}                  # UGVAvoid-v0 settings (EnvConfig keys); scenario: random (default), a layout file, a folder or a list
 train_fields: 40         # expert-rollout fields (seeds.TRAIN)
 include_paper_field: false
 dagger_fields: 20        # fields per DAgger round (next seeds of TRAIN)

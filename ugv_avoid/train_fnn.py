@@ -82,7 +82,9 @@ class TrainFNNConfig:
         initial_model: a behaviour-FNN checkpoint to start from instead of the written design (the anchor
             stays the design); e.g. to continue tuning a shipped model.
         seed: seeds the fit (split, batch order) and the DART noise; fields come from the seed ranges.
-        env: UGVAvoid-v0 settings for data and evaluation (EnvConfig keys; scenario is random).
+        env: UGVAvoid-v0 settings for data, selection and evaluation (EnvConfig keys, all honoured).
+            `scenario` defaults to random fields; a layout file, a folder of them or a list trains on those
+            layouts, the field seeds then driving the sensor noise (and which layout each episode gets).
         train_fields: expert-rollout fields (from seeds.TRAIN).
         include_paper_field: also roll the expert out on the paper field.
         dart_noise_deg: DART noise on the expert's executed deflection [deg].
@@ -166,7 +168,7 @@ class TrainFNNConfig:
 
     @property
     def env_overrides(self) -> dict[str, Any]:
-        return {**self.env, "scenario": "random"}
+        return {"scenario": "random", **self.env}
 
     @property
     def recipe(self) -> Recipe:

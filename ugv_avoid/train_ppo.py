@@ -43,7 +43,9 @@ class PPOTrainConfig:
         vec_env: "dummy" (all envs in this process) or "subproc" (one process each).
         normalize_observations: running mean/variance normalisation (VecNormalize), saved with the model.
         observation: "standard" (the controllers' six inputs) or "extended" (plus distance to the goal).
-        env: UGVAvoid-v0 settings (EnvConfig keys), e.g. reward weights; `scenario` defaults to random.
+        env: UGVAvoid-v0 settings (EnvConfig keys, all honoured), e.g. reward weights; `scenario` defaults to
+            random fields; a layout file, a folder of them or a list trains on those layouts (the training
+            seeds then drive the sensor noise and which layout each episode gets).
         policy_layers: hidden layer sizes of the policy and value networks.
         learning_rate, learning_rate_final: linear schedule from the first to the second.
         ent_coef, ent_coef_final: entropy bonus, linearly annealed.

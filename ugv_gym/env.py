@@ -14,7 +14,7 @@ from ugv_gym.geodesic import GeodesicField
 from ugv_gym.geometry import ClearanceField
 from ugv_gym.kinematics import Pose, relative_bearing_deg, wrap_angle_deg
 from ugv_gym.layout import Layout
-from ugv_gym.scenarios import random_layout, resolve_layout
+from ugv_gym.scenarios import fixed_layouts, random_layout, resolve_layout
 from ugv_gym.sensing import make_sensors
 from ugv_gym.sensors import Measurement
 from ugv_gym.world import World
@@ -99,8 +99,8 @@ class UGVAvoidEnv(gym.Env):
     `on_collision="continue"` so that an episode goes on after a contact and its costs add up.
 
     ## Starting State
-    The scenario's start pose: fixed for "paper" and layout files, drawn from `reset(seed=...)` for
-    "random" (start, goal and obstacles).
+    The scenario's start pose: fixed for "paper" and a layout file, drawn from `reset(seed=...)` for
+    "random" (start, goal and obstacles); with several layouts (a folder or a list) the reset's seed picks one.
 
     ## Episode End
     Terminated when the goal is reached or, with `on_collision="terminate"` (default), when the body
@@ -127,8 +127,8 @@ class UGVAvoidEnv(gym.Env):
             raise ValueError(f"render_mode: unknown value {render_mode!r}; choose from {self.metadata['render_modes']}")
         self.render_mode = render_mode
         self.body = self.config.body
-        # A fixed scenario is read (and checked) once; the layout file itself is never written.
-        self.fixed_layout = None if self.config.scenario == "random" else resolve_layout(self.config.scenario, self.body)
+        # Fixed layouts are read (and checked) once; a layout file itself is never written.
+        self.fixed_layouts = fixed_layouts(self.config.scenario, self.body)
         self.sensors = make_sensors(self.config)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2 if self.config.step_length_action else 1,), np.float32)
         low = np.array([0.0] * 5 + [-OBS_BEARING_MAX_DEG], dtype=np.float32)
@@ -146,8 +146,10 @@ class UGVAvoidEnv(gym.Env):
             raise ValueError(f"reset options: unknown keys {sorted(options)}; supported: ['layout']")
         if layout_spec is not None:
             self.layout = layout_spec if isinstance(layout_spec, Layout) else resolve_layout(layout_spec, self.body)
-        elif self.fixed_layout is not None:
-            self.layout = self.fixed_layout
+        elif self.fixed_layouts is not None:
+            # One layout draws nothing, so the noise of a single-layout scenario does not depend on this.
+            count = len(self.fixed_layouts)
+            self.layout = self.fixed_layouts[int(self.np_random.integers(count)) if count > 1 else 0]
         else:
             self.layout = random_layout(self.np_random, self.config.random_field, self.body)
         self.world = World(self.layout, self.body)

@@ -10,12 +10,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from ugv_common.config import ConfigError, check_choice, check_positive, check_range, from_dict, load_yaml, merge, to_dict
+from ugv_common.config import (ConfigError, check_choice, check_positive, check_range, from_dict, load_yaml, merge, suggest,
+                                to_dict)
 from ugv_common.resources import preset_file
 from ugv_gym.faults import FaultConfig, check_fault_spec
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusionConfig
 from ugv_gym.geometry import RobotBody
-from ugv_gym.scenarios import RandomFieldConfig
+from ugv_gym.scenarios import RandomFieldConfig, is_layout_path
 from ugv_gym.sensors import SensorConfig
 
 
@@ -56,8 +57,9 @@ class EnvConfig:
     """Every setting of UGVAvoid-v0; the defaults are `configs/env/default.yaml`.
 
     Attributes:
-        scenario: "paper" (the fixed nine-obstacle field), "random" (seeded by reset), or the path of a
-            .yaml/.json layout file.
+        scenario: "paper" (the fixed nine-obstacle field), "random" (seeded by reset), the path of a
+            .yaml/.json layout file, a folder of them, or a list of these; with several layouts each reset
+            draws one from the reset's seed (which also drives the sensor noise).
         random_field: settings of the random fields.
         body_length_m, body_width_m: body rectangle; the length lies along the heading [m].
         step_length_m: distance advanced after each turn [m].
@@ -91,7 +93,7 @@ class EnvConfig:
             steps closer than this, linearly from 0 to 1 [m].
     """
 
-    scenario: str = "paper"
+    scenario: str | tuple[str, ...] = "paper"
     random_field: RandomFieldConfig = field(default_factory=RandomFieldConfig)
     body_length_m: float = 0.28
     body_width_m: float = 0.26
@@ -136,12 +138,27 @@ class EnvConfig:
         check_choice("goal_mode", self.goal_mode, ("point", "heading"))
         if self.goal_mode == "heading" and self.reward.progress_metric == "geodesic":
             raise ConfigError("reward.progress_metric: 'geodesic' needs a goal point; use 'euclidean' with goal_mode='heading'")
-        if self.scenario not in ("paper", "random") and not self.scenario.lower().endswith((".yaml", ".yml", ".json")):
-            raise ConfigError(f"scenario: expected 'paper', 'random' or a .yaml/.json layout path, got {self.scenario!r}")
+        check_scenario(self.scenario)
 
     @property
     def body(self) -> RobotBody:
         return RobotBody(self.body_length_m, self.body_width_m)
+
+
+def check_scenario(scenario: str | tuple[str, ...]) -> None:
+    """Raise ConfigError unless `scenario` is "paper", "random", a layout path or folder, or a list of layout
+    paths, folders and "paper" (files are read when the env is built)."""
+    items = (scenario,) if isinstance(scenario, str) else scenario
+    if not items:
+        raise ConfigError("scenario: an empty list names no layout")
+    for index, item in enumerate(items):
+        key = "scenario" if isinstance(scenario, str) else f"scenario[{index}]"
+        if item == "random" and isinstance(scenario, str) or item == "paper" or is_layout_path(item) or Path(item).is_dir():
+            continue
+        if item == "random":
+            raise ConfigError(f"{key}: 'random' cannot be mixed with fixed layouts in a list")
+        raise ConfigError(f"{key}: expected 'paper', 'random', a .yaml/.json layout path or a folder of them, got {item!r}"
+                          f"{suggest(item, ['paper', 'random'])}")
 
 
 def load_env_config(config: EnvConfig | Mapping[str, Any] | str | Path | None = None, **overrides: Any) -> EnvConfig:

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Mapping
+from pathlib import Path
+from typing import Mapping, Sequence
 
 import numpy as np
 import shapely
@@ -212,3 +213,47 @@ def resolve_layout(spec: str | Mapping, body: RobotBody) -> Layout:
         source = str(spec)
     check_route(layout, body, source)
     return layout
+
+
+LAYOUT_SUFFIXES = (".yaml", ".yml", ".json")
+
+
+def is_layout_path(text: str) -> bool:
+    """Whether `text` names a layout file by its suffix (.yaml, .yml, .json)."""
+    return text.lower().endswith(LAYOUT_SUFFIXES)
+
+
+def layout_files(path: str | Path) -> list[Path]:
+    """The layout files a path names: the file itself, or a folder's .yaml/.yml/.json files in name order.
+
+    Raises:
+        LayoutError: a missing path, or a folder that holds no layout file.
+    """
+    path = Path(path)
+    if path.is_dir():
+        files = sorted(p for p in path.iterdir() if p.is_file() and is_layout_path(p.name))
+        if not files:
+            raise LayoutError(f"{path}: folder holds no layout files ({', '.join(LAYOUT_SUFFIXES)})")
+        return files
+    if not path.is_file():
+        raise LayoutError(f"{path}: no such layout file or folder")
+    return [path]
+
+
+def fixed_layouts(scenario: str | Sequence[str], body: RobotBody) -> list[Layout] | None:
+    """The layouts of a fixed scenario, each read and checked once; None for "random".
+
+    Args:
+        scenario: "random", "paper", a layout file, a folder of them, or a list of these (not "random").
+    """
+    if isinstance(scenario, str):
+        if scenario == "random":
+            return None
+        scenario = [scenario]
+    layouts = []
+    for item in scenario:
+        if item == "paper":
+            layouts.append(paper_layout(body))
+        else:
+            layouts.extend(resolve_layout(str(path), body) for path in layout_files(item))
+    return layouts

@@ -17,7 +17,7 @@ from ugv_avoid.controllers import NAMES, SHIPPED, parse_spec, split_label
 from ugv_common.config import suggest
 from ugv_gym.faults import check_fault_spec, fault_presets, resolve_faults
 from ugv_gym.geometry import RobotBody
-from ugv_gym.scenarios import resolve_layout
+from ugv_gym.scenarios import layout_files, resolve_layout
 
 PROG = "ugv-benchmark"
 DEFAULT_SCENARIOS = "paper,random:20"
@@ -26,7 +26,6 @@ FULL_RANDOM_FIELDS = 200
 # faults.py has no numeric severity scale, so "sweep" is the presets ordered by severity.
 FAULT_SWEEP = ("none", "mild", "harsh")
 BASELINE_FAULTS = "none"
-LAYOUT_SUFFIXES = (".yaml", ".yml", ".json")
 
 
 @dataclass(frozen=True)
@@ -124,14 +123,8 @@ def parse_controllers(text: str | None) -> tuple[tuple[str, ...], dict[str, str]
 
 
 def _layout_files(item: str) -> list[Path]:
-    path = Path(item)
-    if path.is_dir():
-        files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in LAYOUT_SUFFIXES)
-        if not files:
-            raise UsageError(f"--scenarios: {item}: directory holds no layout files ({', '.join(LAYOUT_SUFFIXES)})")
-        return files
-    if path.is_file():
-        return [path]
+    if Path(item).exists():
+        return layout_files(item)  # a folder without layout files raises LayoutError naming it
     hint = suggest(item, ["paper", "random:N"])
     raise UsageError(f"--scenarios: {item!r}: no such layout file or directory{hint} "
                      "(scenarios are paper, random:N, layout files or directories of them)")

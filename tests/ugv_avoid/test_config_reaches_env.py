@@ -1,0 +1,160 @@
+"""A setting that is accepted is never silently ignored: every env key of train-fnn's and train-ppo's configs
+reaches the envs they build, and both train on a user's own layouts.
+
+Each EnvConfig leaf gets a valid non-default value; the training config must hand exactly that to the env
+(no key dropped or overridden, as `scenario` once was). Then tiny real runs record every env they build.
+"""
+
+import dataclasses
+import json
+
+import pytest
+
+from ugv_avoid import train_fnn, train_ppo
+from ugv_avoid.cli import load_config
+from ugv_common.config import ConfigError, to_dict
+from ugv_gym import env as env_module
+from ugv_gym.env_config import EnvConfig, load_env_config
+
+LAYOUT = """\
+field: {{width: 3.0, height: 3.0}}
+start: {{x: 0.4, y: 0.4, heading_deg: 45}}
+goal: {{x: 2.6, y: 2.6}}
+obstacles:
+  - {{type: circle, center: [{x}, 1.5], radius: 0.25}}
+"""
+# Non-default values for the string settings (the numbers, lists and booleans are changed generically).
+STRING_VALUES = {"sensors": "ideal", "fusion": "paper", "faults": "mild", "on_collision": "continue", "goal_mode": "heading",
+                 "reward.progress_metric": "geodesic"}
+
+
+@pytest.fixture(scope="module")
+def layouts(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("my_layouts")
+    for name, x in (("left", 1.2), ("right", 1.8)):
+        (folder / f"{name}.yaml").write_text(LAYOUT.format(x=x))
+    return folder
+
+
+def leaves(data, prefix=()):
+    for key, value in data.items():
+        if isinstance(value, dict):
+            yield from leaves(value, prefix + (key,))
+        else:
+            yield prefix + (key,), value
+
+
+def nested(path, value):
+    for key in reversed(path):
+        value = {key: value}
+    return value
+
+
+def changed_value(path, default, layouts):
+    """A valid value of the leaf other than its default, or None if the test does not know one."""
+    name = ".".join(path)
+    if name == "scenario":
+        candidates = [str(layouts)]
+    elif name in STRING_VALUES:
+        candidates = [STRING_VALUES[name]]
+    elif isinstance(default, bool):
+        candidates = [not default]
+    elif isinstance(default, (int, float)):
+        candidates = [default * 1.25, default * 0.8, default + 1, default - 1, default + 2, 0.5] if default else [0.05, 1, 0.5]
+        candidates = [int(round(v)) if isinstance(default, int) else float(v) for v in candidates]
+    elif isinstance(default, list):
+        candidates = [[v * 1.1 for v in default], [v * 0.9 for v in default], [default[0], default[-1] + 1]]
+        candidates = [[type(d)(round(v) if isinstance(d, int) else v) for d, v in zip(default, c)] for c in candidates]
+    else:
+        return None
+    for candidate in candidates:
+        if candidate == default:
+            continue
+        try:
+            load_env_config(None, **nested(path, candidate))
+        except (ConfigError, ValueError):
+            continue
+        return candidate
+    return None
+
+
+def every_key(layouts):
+    defaults = to_dict(EnvConfig())
+    changes = [(path, changed_value(path, value, layouts)) for path, value in leaves(defaults)]
+    unknown = [".".join(path) for path, value in changes if value is None]
+    assert not unknown, f"no test value for the env keys {unknown}: add one to STRING_VALUES"
+    return changes
+
+
+def get(data, path):
+    for key in path:
+        data = data[key]
+    return data
+
+
+@pytest.mark.parametrize("make_config", [
+    lambda env: train_fnn.TrainFNNConfig(env=env),
+    lambda env: train_ppo.PPOTrainConfig(env=env),
+], ids=["train-fnn", "train-ppo"])
+def test_every_env_key_of_a_training_config_reaches_the_env(make_config, layouts):
+    changes = every_key(layouts)
+    assert len(changes) == len(list(leaves(to_dict(EnvConfig()))))  # nothing skipped
+    for path, value in changes:
+        config = make_config(nested(path, value))
+        reached = to_dict(load_env_config(None, **config.env_overrides))
+        assert get(reached, path) == value, f"env.{'.'.join(path)} = {value!r} did not reach the env"
+
+
+@pytest.fixture
+def built_envs(monkeypatch):
+    """The config of every UGVAvoid env built while the test runs, and the layout of every reset."""
+    built, layouts_seen = [], []
+    original_init, original_reset = env_module.UGVAvoidEnv.__init__, env_module.UGVAvoidEnv.reset
+
+    def init(self, *args, **kwargs):
+        original_init(self, *args, **kwargs)
+        built.append(self.config)
+
+    def reset(self, *args, **kwargs):
+        result = original_reset(self, *args, **kwargs)
+        layouts_seen.append(self.layout.name)
+        return result
+
+    monkeypatch.setattr(env_module.UGVAvoidEnv, "__init__", init)
+    monkeypatch.setattr(env_module.UGVAvoidEnv, "reset", reset)
+    return built, layouts_seen
+
+
+def configured_env(out, pattern, config_class):
+    """The EnvConfig a run's config.yaml asks for (a list scenario round-trips through YAML as a tuple)."""
+    (run_dir,) = out.glob(pattern)
+    config = load_config(config_class, run_dir / "config.yaml")
+    return load_env_config(None, **config.env_overrides)
+
+
+def test_train_fnn_trains_selects_and_evaluates_on_the_given_layouts(layouts, tmp_path, built_envs):
+    env = {"scenario": str(layouts), "sensors": "ideal", "step_length_m": 0.06, "reward": {"goal": 3.0}}
+    overrides = [f"env={json.dumps(env)}", "train_fields=2", "dagger_rounds=1", "dagger_fields=1", "epochs=2",
+                 "validation_fields=2", "test_fields=2", "progress=false"]
+    assert train_fnn.main(["--out", str(tmp_path), *[f"--set={o}" for o in overrides]]) == 0
+    built, seen = built_envs
+    expected = configured_env(tmp_path, "fnn-*", train_fnn.TrainFNNConfig)
+    assert expected.scenario == str(layouts) and expected.sensors == "ideal" and expected.reward.goal == 3.0
+    assert built and all(config == expected for config in built)
+    # Expert data, DAgger, selection and the held-out evaluation all ran on the user's two layouts only.
+    assert set(seen) == {"left", "right"}
+
+
+def test_train_ppo_trains_and_validates_on_the_given_layouts(layouts, tmp_path, built_envs):
+    env = {"scenario": [str(layouts / "left.yaml"), str(layouts / "right.yaml")], "step_length_m": 0.06}
+    overrides = [f"env={json.dumps(env)}", "total_timesteps=64", "n_envs=2", "n_steps=32", "batch_size=32", "n_epochs=1",
+                 "eval_every_steps=64", "eval_episodes=2", "checkpoint_every_steps=64", "progress_bar=false"]
+    if "vec_env" in {f.name for f in dataclasses.fields(train_ppo.PPOTrainConfig)}:
+        overrides.append("vec_env=dummy")
+    assert train_ppo.main(["--out", str(tmp_path), *[f"--set={o}" for o in overrides]]) == 0
+    built, seen = built_envs
+    # The run's own config (configs/ppo.yaml's reward shaping plus these overrides), as written to config.yaml.
+    expected = configured_env(tmp_path, "ppo-*", train_ppo.PPOTrainConfig)
+    assert expected.scenario == tuple(env["scenario"]) and expected.step_length_m == 0.06
+    assert built and all(config == expected for config in built)
+    assert set(seen) == {"left", "right"}
