@@ -36,6 +36,31 @@ def training_parser(prog: str, description: str, default_config: Path, set_examp
     return parser
 
 
+def add_backend_flags(parser: argparse.ArgumentParser, what: str) -> None:
+    """--backend / --workers / --address: where `what` runs (`ugv_avoid.parallel`); results do not depend on it."""
+    from ugv_avoid.parallel import BACKENDS
+
+    parser.add_argument("--backend", choices=BACKENDS, default="local",
+                        help=f"where {what} run: 'local' (this machine) or 'ray' (Ray tasks; needs the ray extra). The "
+                             "results are the same on either. Default: local")
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help="local: N parallel processes (default: 1, this process); ray: at most N tasks at once "
+                             "(default: every CPU of the cluster)")
+    parser.add_argument("--address", metavar="ADDR", default=None,
+                        help="with --backend ray: the cluster to join (host:port, or 'auto' for the one `ray start` "
+                             "started on this machine); default: start a local Ray")
+
+
+def backend_from_args(args: argparse.Namespace):
+    """The `ugv_avoid.parallel.Backend` of add_backend_flags' flags (UsageError for a bad combination)."""
+    from ugv_avoid.parallel import make_backend
+
+    try:
+        return make_backend(args.backend, args.workers, args.address)
+    except ValueError as err:
+        raise UsageError(f"--{err}") from None
+
+
 def run_cli(prog: str, body: Callable[[], int]) -> int:
     """Run a CLI body; turn user errors (bad config, bad layout, bad arguments) into one line + exit 2."""
     try:

@@ -120,8 +120,24 @@ def _reset(env, seed: int):
     return env.reset(seed=seed)
 
 
+def _in_parallel(executor, job, seeds: list[int], context, progress: bool, description: str) -> list:
+    """`job(context, [seed])` per field on the executor, with a progress bar; results in field order."""
+    with tqdm(total=len(seeds), desc=description, unit="field", disable=not progress) as bar:
+        return executor.map(job, [[seed] for seed in seeds], context, on_result=lambda *_: bar.update())
+
+
+def _expert_job(context, seeds: list[int]) -> Dataset:
+    env_overrides, dart_noise_deg, noise_seed = context
+    return collect_expert(seeds, env_overrides, dart_noise_deg, noise_seed, progress=False)
+
+
+def _on_policy_job(context, seeds: list[int]) -> tuple[Dataset, list[str]]:
+    controller, env_overrides = context
+    return collect_on_policy(controller, seeds, env_overrides, progress=False)
+
+
 def collect_expert(seeds: Iterable[int], env_overrides: dict[str, Any] | None = None, dart_noise_deg: float = 0.0,
-                   noise_seed: int = 0, progress: bool = True) -> Dataset:
+                   noise_seed: int = 0, progress: bool = True, executor=None) -> Dataset:
     """Roll the expert out on `seeds` (-1 = the paper field) and record (observation, expert TG) pairs.
 
     Args:
@@ -130,8 +146,14 @@ def collect_expert(seeds: Iterable[int], env_overrides: dict[str, Any] | None = 
         dart_noise_deg: standard deviation of Gaussian noise added to the executed deflection [deg].
         noise_seed: seeds the DART noise (one generator per episode, from (noise_seed, seed)).
         progress: show a progress bar.
+        executor: a `ugv_avoid.parallel.Executor` to roll the fields out on (one job per field); the data
+            are the same bytes, since each field's episode depends on its seeds only.
     """
     from ugv_gym.expert import ExpertController
+
+    if executor is not None and not executor.backend.in_process:
+        return Dataset.concatenate(_in_parallel(executor, _expert_job, list(seeds), (env_overrides, dart_noise_deg, noise_seed),
+                                                progress, "expert data"))
 
     env = make_env({"scenario": "random", **(env_overrides or {})})
     expert = ExpertController(env)
@@ -159,15 +181,19 @@ def collect_expert(seeds: Iterable[int], env_overrides: dict[str, Any] | None = 
 
 
 def collect_on_policy(controller, seeds: Iterable[int], env_overrides: dict[str, Any] | None = None,
-                      progress: bool = True, description: str = "DAgger data") -> tuple[Dataset, list[str]]:
+                      progress: bool = True, description: str = "DAgger data", executor=None) -> tuple[Dataset, list[str]]:
     """DAgger: `controller` (anything with the common `predict()`) drives; the expert, replanned from each
     visited pose, labels every state. Returns the dataset and each episode's outcome.
 
     States from which no route exists any more (the body squeezed into a pocket) get no label and end the
-    episode, as they teach nothing the expert can show.
+    episode, as they teach nothing the expert can show. With `executor`, one job per field (the same data).
     """
     from ugv_gym.expert import ExpertController
     from ugv_gym.planner import PlanningError
+
+    if executor is not None and not executor.backend.in_process:
+        parts = _in_parallel(executor, _on_policy_job, list(seeds), (controller, env_overrides), progress, description)
+        return Dataset.concatenate(data for data, _ in parts), [outcome for _, outcomes in parts for outcome in outcomes]
 
     env = make_env({"scenario": "random", **(env_overrides or {})})
     expert = ExpertController(env)

@@ -138,13 +138,28 @@ def run_episodes(env, controller: Controller, field_seeds: Iterable[int], name: 
     return [run_episode(env, controller, seed=seed, name=name) for seed in field_seeds]
 
 
-def closed_loop(controller: Controller, field_seeds: Iterable[int], env_overrides: dict[str, Any]) -> dict[str, float]:
-    """Success / collision / timeout rates of `controller` on the given fields (a fresh env, closed after)."""
+def episodes_in_fresh_env(context: tuple[Controller, dict[str, Any]], field_seeds: Iterable[int]) -> list[EpisodeResult]:
+    """`run_episodes` on a fresh env of `context = (controller, env_overrides)`, closed after (a parallel job)."""
+    controller, env_overrides = context
     env = make_env(env_overrides)
     try:
-        return summarize(run_episodes(env, controller, field_seeds))
+        return run_episodes(env, controller, field_seeds)
     finally:
         env.close()
+
+
+def closed_loop(controller: Controller, field_seeds: Iterable[int], env_overrides: dict[str, Any], executor=None) -> dict[str, float]:
+    """Success / collision / timeout rates of `controller` on the given fields (a fresh env, closed after).
+
+    Args:
+        executor: a `ugv_avoid.parallel.Executor` to run the fields on (one job per field); the rates are the
+            same as in this process, since every episode is fixed by its seed.
+    """
+    field_seeds = list(field_seeds)
+    if executor is None or executor.backend.in_process:
+        return summarize(episodes_in_fresh_env((controller, env_overrides), field_seeds))
+    chunks = executor.map(episodes_in_fresh_env, [[seed] for seed in field_seeds], (controller, env_overrides))
+    return summarize(result for chunk in chunks for result in chunk)
 
 
 def summarize(results: Iterable[EpisodeResult]) -> dict[str, float]:

@@ -4,11 +4,12 @@ Every job here is a pure function of its input (a seeded benchmark episode, a DA
 candidate), so which process runs it, and in which order, does not change its result: `map_jobs` returns the
 results in input order whatever the backend, and `--backend ray` gives the same numbers as `--workers 1`.
 
-A job function is a module-level function `fn(context, item) -> result`. `context` is what every job shares
-(the controllers, the env settings): it is sent once per worker process (multiprocessing: to the pool's
-initialiser) or stored once in Ray's object store, rather than once per job. Functions that keep state
-between jobs in a worker (a built env, a loaded model) cache it in a module global keyed by a token in
-`context` (see `ugv_avoid.benchmark.runner`).
+A job function is a module-level function `fn(context, item) -> result`. `context` is what every job of a
+batch shares (the controllers, the env settings; small): it travels with each job to a worker process, and
+is stored once per batch in Ray's object store. `open_executor` keeps the worker processes (or the Ray
+connection) open across batches, so a training run starts them once. Functions that keep state between
+jobs in a worker (a built env, a loaded model) cache it in a module global keyed by a token in `context`
+(see `ugv_avoid.benchmark.runner`).
 
 | backend | runs jobs | needs |
 |---|---|---|
@@ -69,6 +70,21 @@ class Backend:
         return f"{self.workers or 1} local process(es)"
 
 
+def make_backend(name: str = "local", workers: int | None = None, address: str | None = None) -> Backend:
+    """A checked Backend; `workers` None means 1 process locally and every CPU on Ray.
+
+    Raises:
+        ValueError: `<flag>: <why>` for a bad combination, or a missing ray extra.
+    """
+    backend = Backend(name, workers if workers is not None else (1 if name == "local" else None), address)
+    if backend.name == "ray":
+        try:
+            check_ray_installed()
+        except ValueError as err:
+            raise ValueError(f"backend ray: {err}") from None
+    return backend
+
+
 def single_thread_torch() -> None:
     """torch on one thread (intra-op and, when still allowed, inter-op) in the calling process."""
     import torch
@@ -86,64 +102,106 @@ def check_ray_installed() -> None:
         raise ValueError(RAY_HINT)
 
 
-def map_jobs(fn: Callable[[Any, Any], Any], items: Sequence[Any], context: Any = None, backend: Backend = Backend(),
-             on_result: Callable[[int, Any], None] | None = None) -> list[Any]:
-    """`[fn(context, item) for item in items]`, run on `backend`; results in the order of `items`.
+class Executor:
+    """Runs batches of jobs on an opened backend (worker processes or a Ray connection, kept between batches)."""
 
-    Args:
-        fn: a module-level function (workers import it by name).
-        items: the jobs' inputs (picklable for worker processes and Ray).
-        context: shared by every job (picklable; Ray uses cloudpickle, so a lambda or a local class is fine
-            there, while worker processes need objects importable by name).
-        backend: where the jobs run.
-        on_result: called in this process as each job finishes, with its index (for a progress bar).
-    """
-    items = list(items)
-    results: list[Any] = [None] * len(items)
-    for index, result in _run(fn, items, context, backend):
-        results[index] = result
-        if on_result is not None:
-            on_result(index, result)
-    return results
+    def __init__(self, backend: Backend, pool=None, ray_module=None):
+        self.backend, self._pool, self._ray = backend, pool, ray_module
+        self._remote = None
+
+    def map(self, fn: Callable[[Any, Any], Any], items: Sequence[Any], context: Any = None,
+            on_result: Callable[[int, Any], None] | None = None) -> list[Any]:
+        """`[fn(context, item) for item in items]` on the backend; results in the order of `items`.
+
+        Args:
+            fn: a module-level function (workers import it by name).
+            items: the jobs' inputs (picklable for worker processes and Ray).
+            context: shared by every job (picklable; Ray uses cloudpickle, so a lambda or a local class is
+                fine there, while worker processes need objects importable by name).
+            on_result: called in this process as each job finishes, with its index (for a progress bar).
+        """
+        items = list(items)
+        results: list[Any] = [None] * len(items)
+        if self._ray is not None:
+            finished = self._map_ray(fn, items, context)
+        elif self._pool is not None:
+            finished = self._pool.imap_unordered(_call_in_process, [(i, fn, context, item) for i, item in enumerate(items)])
+        else:
+            finished = ((index, fn(context, item)) for index, item in enumerate(items))
+        for index, result in finished:
+            results[index] = result
+            if on_result is not None:
+                on_result(index, result)
+        return results
+
+    def _map_ray(self, fn, items, context) -> Iterator[tuple[int, Any]]:
+        ray = self._ray
+        if self._remote is None:
+            self._remote = ray.remote(num_cpus=1, max_retries=0)(_ray_job)
+        context_ref = ray.put(context)
+        limit = self.backend.workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
+        pending: dict[Any, int] = {}
+        queue = iter(enumerate(items))
+
+        def submit() -> None:
+            for index, item in queue:
+                pending[self._remote.remote(fn, context_ref, item)] = index
+                return
+
+        try:
+            for _ in range(limit):
+                submit()
+            while pending:
+                done, _ = ray.wait(list(pending), num_returns=1)
+                for ref in done:
+                    index = pending.pop(ref)
+                    yield index, ray.get(ref)
+                    submit()
+        finally:
+            for ref in pending:
+                ray.cancel(ref, force=True)
 
 
-def _run(fn, items, context, backend: Backend) -> Iterator[tuple[int, Any]]:
-    if not items:
-        return iter(())
+@contextlib.contextmanager
+def open_executor(backend: Backend = Backend()) -> Iterator[Executor]:
+    """An Executor for `backend`, open for the block: worker processes are started once, a local Ray once."""
     if backend.name == "ray":
-        return _run_ray(fn, items, context, backend)
-    workers = min(backend.workers or 1, len(items))
-    if workers <= 1:
-        single_thread_torch()
-        return ((index, fn(context, item)) for index, item in enumerate(items))
-    return _run_processes(fn, items, context, workers)
-
-
-# --------------------------------------------------------------------------------------------- processes
-_CONTEXT: Any = None
-
-
-def _init_process(context: Any, path: list[str]) -> None:
-    global _CONTEXT
-    # The parent's import path: a user's controller module next to the command works in the workers too.
-    sys.path[:] = path
+        with ray_session(backend.address) as ray:
+            yield Executor(backend, ray_module=ray)
+        return
     single_thread_torch()
-    _CONTEXT = context
-
-
-def _call_in_process(job: tuple[int, Callable, Any]) -> tuple[int, Any]:
-    index, fn, item = job
-    return index, fn(_CONTEXT, item)
-
-
-def _run_processes(fn, items, context, workers: int) -> Iterator[tuple[int, Any]]:
+    if backend.in_process:
+        yield Executor(backend)
+        return
     # spawn, not fork: forking a process that has started torch's threads can deadlock.
-    pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_init_process, initargs=(context, list(sys.path)))
+    pool = multiprocessing.get_context("spawn").Pool(backend.workers, initializer=_init_process, initargs=(list(sys.path),))
     try:
-        yield from pool.imap_unordered(_call_in_process, [(i, fn, item) for i, item in enumerate(items)])
+        yield Executor(backend, pool=pool)
     finally:
         pool.terminate()
         pool.join()
+
+
+def map_jobs(fn: Callable[[Any, Any], Any], items: Sequence[Any], context: Any = None, backend: Backend = Backend(),
+             on_result: Callable[[int, Any], None] | None = None) -> list[Any]:
+    """One batch of jobs on a backend opened for it (`Executor.map`); no worker is started for one job or none."""
+    items = list(items)
+    if backend.name == "local":
+        backend = Backend("local", max(1, min(backend.workers or 1, len(items))))
+    with open_executor(backend) as executor:
+        return executor.map(fn, items, context, on_result)
+
+
+# --------------------------------------------------------------------------------------------- processes
+def _init_process(path: list[str]) -> None:
+    # The parent's import path: a user's controller module next to the command works in the workers too.
+    sys.path[:] = path
+    single_thread_torch()
+
+
+def _call_in_process(job: tuple[int, Callable, Any, Any]) -> tuple[int, Any]:
+    index, fn, context, item = job
+    return index, fn(context, item)
 
 
 # --------------------------------------------------------------------------------------------- Ray
@@ -181,28 +239,3 @@ def ray_session(address: str | None = None, num_cpus: int | None = None):
 def _ray_job(fn, context, item):
     single_thread_torch()
     return fn(context, item)
-
-
-def _run_ray(fn, items, context, backend: Backend) -> Iterator[tuple[int, Any]]:
-    with ray_session(backend.address) as ray:
-        remote = ray.remote(num_cpus=1, max_retries=0)(_ray_job)
-        context_ref = ray.put(context)
-        limit = backend.workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
-        pending: dict[Any, int] = {}
-        queue = iter(enumerate(items))
-        try:
-            for index, item in queue:
-                pending[remote.remote(fn, context_ref, item)] = index
-                if len(pending) >= limit:
-                    break
-            while pending:
-                done, _ = ray.wait(list(pending), num_returns=1)
-                for ref in done:
-                    index = pending.pop(ref)
-                    yield index, ray.get(ref)
-                for index, item in queue:
-                    pending[remote.remote(fn, context_ref, item)] = index
-                    break
-        finally:
-            for ref in pending:
-                ray.cancel(ref, force=True)

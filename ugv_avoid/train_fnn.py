@@ -36,10 +36,11 @@ import numpy as np
 import torch
 
 from ugv_avoid import seeds
-from ugv_avoid.cli import UsageError, load_config, new_run_dir, run_cli, training_parser
+from ugv_avoid.cli import UsageError, add_backend_flags, backend_from_args, load_config, new_run_dir, run_cli, training_parser
 from ugv_avoid.datasets import Dataset, collect_expert, collect_on_policy
 from ugv_avoid.evaluation import closed_loop
 from ugv_avoid.io import atomic_path, write_json, write_text, write_yaml
+from ugv_avoid.parallel import open_executor
 from ugv_common.config import ConfigError, check_choice, to_dict
 from ugv_common.resources import config_path
 from ugv_gym.env_config import load_env_config
@@ -207,8 +208,10 @@ def memory_decay(model) -> float | None:
 class Run:
     """A train-fnn run directory and its resumable progress (`checkpoints/state.json`)."""
 
-    def __init__(self, directory: Path, config: TrainFNNConfig):
-        self.directory, self.config = directory, config
+    def __init__(self, directory: Path, config: TrainFNNConfig, executor=None):
+        # Where the fields of data collection, selection and search run (`ugv_avoid.parallel`; None: here).
+        # Every field's episode is fixed by its seeds, so the run's result does not depend on it.
+        self.directory, self.config, self.executor = directory, config, executor
         self.state_path = directory / "checkpoints" / "state.json"
         if self.state_path.exists():
             self.state = json.loads(self.state_path.read_text())
@@ -241,12 +244,12 @@ class Run:
             if k == 0:
                 field_seeds = self.expert_seeds()
                 data = collect_expert(field_seeds, config.env_overrides, dart_noise_deg=config.resolved("dart_noise_deg"),
-                                      noise_seed=config.seed, progress=config.progress)
+                                      noise_seed=config.seed, progress=config.progress, executor=self.executor)
                 extra = {"kind": "expert", "dart_noise_deg": config.resolved("dart_noise_deg")}
             else:
                 field_seeds = self.dagger_seeds(k)
-                data, outcomes = collect_on_policy(model, field_seeds, config.env_overrides,
-                                                   progress=config.progress, description=f"DAgger round {k}")
+                data, outcomes = collect_on_policy(model, field_seeds, config.env_overrides, progress=config.progress,
+                                                   description=f"DAgger round {k}", executor=self.executor)
                 extra = {"kind": "dagger", "round": k, "driver_outcomes": outcomes}
             data.save(path, {"config": to_dict(config), "seeds": field_seeds, **extra})
             parts.append(data)
@@ -296,7 +299,7 @@ class Run:
         selected_state = {k: v.clone() for k, v in model.state_dict().items()}
         if config.closed_loop_selection and self.state["best"] is None:
             # The starting point (the design) is candidate 0, so training is only kept if it drives better.
-            score = closed_loop(model, validation, config.env_overrides)
+            score = closed_loop(model, validation, config.env_overrides, self.executor)
             start = "design" if config.initial_model is None else "initial"
             self.state["best"] = {"round": start, "success_rate": score["success_rate"], "collision_rate": score["collision_rate"]}
             self.state["candidates"] = [{"round": start, **score}]
@@ -329,7 +332,7 @@ class Run:
             self.state["history"]["train_loss"].extend(history["train_loss"])
             self.state["history"]["val_loss"].extend(history["val_loss"])
             if config.closed_loop_selection:
-                score = closed_loop(model, validation, config.env_overrides)
+                score = closed_loop(model, validation, config.env_overrides, self.executor)
                 record.update({"validation_" + k: v for k, v in score.items()})
                 self.state["candidates"].append({"round": round_index, **score})
                 self.say(f"round {round_index}: {len(data)} samples, validation success {score['success_rate']:.0%} "
@@ -375,7 +378,7 @@ class Run:
             scores = []
             for candidate in candidates:
                 self._set_values(model, dict(zip(names, candidate.tolist())))
-                score = closed_loop(model, fields, config.env_overrides)
+                score = closed_loop(model, fields, config.env_overrides, self.executor)
                 scores.append((score["success_rate"], -score["collision_rate"]))
             order = sorted(range(len(candidates)), key=lambda i: scores[i], reverse=True)
             elite = np.array([candidates[i] for i in order[:elite_count]])
@@ -388,7 +391,7 @@ class Run:
             self.save_state()
             self.say(f"search generation {g}: best {scores[order[0]][0]:.0%}, mean candidate {scores[0][0]:.0%} on {len(fields)} training fields")
         self._set_values(model, search["mean"])
-        score = closed_loop(model, validation, config.env_overrides)
+        score = closed_loop(model, validation, config.env_overrides, self.executor)
         self.state["candidates"].append({"round": "search", **score})
         self.say(f"search result: validation success {score['success_rate']:.0%} collision {score['collision_rate']:.0%}")
         best = self.state["best"]
@@ -428,11 +431,11 @@ class Run:
         from fnn_torch.fnn import FuzzyNeuralNetwork
 
         test = seeds.take(seeds.TEST, self.config.test_fields)
-        rows = {"trained FNN": closed_loop(model, test, self.config.env_overrides),
-                "FNN, Table 2 (untrained)": closed_loop(FuzzyNeuralNetwork.from_table2(), test, self.config.env_overrides),
-                "fuzzy controller (Table 2, centroid)": closed_loop(FuzzyController.from_table2(), test, self.config.env_overrides)}
+        candidates = {"trained FNN": model, "FNN, Table 2 (untrained)": FuzzyNeuralNetwork.from_table2(),
+                      "fuzzy controller (Table 2, centroid)": FuzzyController.from_table2()}
         if memory_decay(model) is not None:
-            rows["behaviour design (untrained)"] = closed_loop(new_model("behaviour"), test, self.config.env_overrides)
+            candidates["behaviour design (untrained)"] = new_model("behaviour")
+        rows = {name: closed_loop(controller, test, self.config.env_overrides, self.executor) for name, controller in candidates.items()}
         return {"fields": f"seeds.TEST[0:{len(test)}]", "model": self.config.resolved_model, "preset": self.config.preset, "results": rows}
 
 
@@ -484,6 +487,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = training_parser("train-fnn", "Train an FNN by imitating the planning expert (see the presets in the module docs).",
                              DEFAULT_CONFIG, "--set preset=paper or --set train_fields=80",
                              "continue the run in DIR from its checkpoints (its config is reused)")
+    add_backend_flags(parser, "the fields of expert data, DAgger collection, closed-loop selection, search and evaluation")
 
     def body() -> int:
         args = parser.parse_args(argv)
@@ -502,7 +506,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"train-fnn: run directory {run_dir}", file=sys.stderr)
         start = time.perf_counter()
         try:
-            Run(run_dir, config).execute()
+            with open_executor(backend_from_args(args)) as executor:
+                Run(run_dir, config, executor).execute()
         except KeyboardInterrupt:
             print(f"\ntrain-fnn: interrupted; resume with: train-fnn --resume {run_dir}", file=sys.stderr)
             raise

@@ -11,7 +11,7 @@ import re
 import numpy as np
 import pytest
 
-from ugv_avoid import benchmark, controllers, seeds
+from ugv_avoid import benchmark, controllers, machine, seeds
 from ugv_avoid.benchmark import CSV_COLUMNS, load_traces, main
 from ugv_avoid.evaluation import OUTCOMES
 from ugv_gym.layout import load_layout
@@ -21,6 +21,7 @@ from ugv_gym.planner import shortest_path_length
 DOCUMENTED_COLUMNS = [
     "controller", "scenario", "faults", "seed", "outcome", "steps", "time_s", "path_length_m", "shortest_path_m", "spl",
     "min_clearance_m", "fraction_sensed_above_10cm", "heading_changes", "total_abs_steering_deg", "median_latency_us",
+    "cpu", "library_versions",
 ]
 FIGURES = ["trajectories_random.png", "trajectories_walls.png", "min_distance_vs_step.png", "min_distance_histogram.png"]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -79,6 +80,8 @@ def test_results_csv_has_the_documented_columns_and_one_row_per_episode(run_dir)
         assert int(row["heading_changes"]) <= steps
         assert float(row["total_abs_steering_deg"]) <= 80.0 * steps + 1e-9
         assert float(row["median_latency_us"]) > 0
+        assert row["cpu"] == machine.cpu_model() and row["library_versions"] == machine.library_versions()
+        assert row["library_versions"].startswith("python=") and " torch=" in row["library_versions"]
     # The reference controller reaches the goal on these feasible fields; its SPL is then positive.
     assert all(r["outcome"] == "success" and float(r["spl"]) > 0.5 for r in rows if r["controller"] == "expert")
 
@@ -209,7 +212,7 @@ def test_missing_shipped_model_is_one_line_when_asked_and_skipped_by_default(mon
     assert main(["--controllers", "ppo", "--scenarios", "random:1", "--out", str(tmp_path / "out")]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and f"shipped model {missing} is missing" in lines[0]
-    specs, skipped = benchmark.parse_controllers(None)
+    specs, skipped, _ = benchmark.parse_controllers(None)
     assert "ppo" not in specs and skipped["ppo"] == f"shipped model {missing} is missing"
     assert {"fuzzy", "fnn-table2", "expert"} <= set(specs)
 

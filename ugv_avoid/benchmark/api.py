@@ -26,7 +26,7 @@ from ugv_avoid.benchmark.report import write_outputs
 from ugv_avoid.benchmark.runner import EpisodeRunner, run_plan
 from ugv_avoid.cli import UsageError, new_run_dir
 from ugv_avoid.controllers import check_label, parse_spec
-from ugv_avoid.parallel import Backend, check_ray_installed, single_thread_torch
+from ugv_avoid.parallel import make_backend, single_thread_torch
 from ugv_avoid.tracking import require_tensorboard, write_summary_scalars
 
 ControllerSources = Mapping[str, Any] | Sequence[str] | str | None
@@ -97,11 +97,9 @@ def run_benchmark(controllers: ControllerSources = None, scenarios: str | None =
     # Every process that runs episodes, this one included, runs torch on one thread.
     single_thread_torch()
     try:
-        run_on = Backend(backend, workers if workers is not None else (1 if backend == "local" else None), address)
+        run_on = make_backend(backend, workers, address)
     except ValueError as err:
-        raise UsageError(str(err)) from None
-    if run_on.name == "ray":
-        check_ray_installed()
+        raise UsageError(f"--{err}") from None
     if tensorboard:
         require_tensorboard("--tensorboard")
     plan = plan_benchmark(controllers, scenarios, faults, episodes, seed, full, run_on.workers or 1)
