@@ -5,3 +5,27 @@ import os
 # Rendering tests draw off-screen; never open a window or an audio device.
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+
+
+import sys  # noqa: E402  (the Ray fixture below; the settings above must come first)
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def user_modules(tmp_path_factory):
+    """A folder on the import path (of this process and of the Ray workers) for a user's controller modules."""
+    folder = tmp_path_factory.mktemp("user_modules")
+    sys.path.insert(0, str(folder))
+    yield folder
+    sys.path.remove(str(folder))
+
+
+@pytest.fixture(scope="session")
+def local_ray(user_modules):
+    """One local Ray with 2 CPUs for the whole test session (it takes seconds to start)."""
+    ray = pytest.importorskip("ray")
+    from ugv_avoid.parallel import ray_session
+
+    with ray_session(num_cpus=2):
+        yield ray

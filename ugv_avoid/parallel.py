@@ -109,6 +109,13 @@ class Executor:
         self.backend, self._pool, self._ray = backend, pool, ray_module
         self._remote = None
 
+    @property
+    def parallelism(self) -> int:
+        """How many jobs run at once: the local processes, or Ray's cap (default: every CPU of the cluster)."""
+        if self._ray is not None:
+            return self.backend.workers or max(1, int(self._ray.cluster_resources().get("CPU", 1)))
+        return 1 if self._pool is None else self.backend.workers
+
     def map(self, fn: Callable[[Any, Any], Any], items: Sequence[Any], context: Any = None,
             on_result: Callable[[int, Any], None] | None = None) -> list[Any]:
         """`[fn(context, item) for item in items]` on the backend; results in the order of `items`.
@@ -139,7 +146,7 @@ class Executor:
         if self._remote is None:
             self._remote = ray.remote(num_cpus=1, max_retries=0)(_ray_job)
         context_ref = ray.put(context)
-        limit = self.backend.workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
+        limit = self.parallelism
         pending: dict[Any, int] = {}
         queue = iter(enumerate(items))
 

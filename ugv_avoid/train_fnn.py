@@ -208,10 +208,13 @@ def memory_decay(model) -> float | None:
 class Run:
     """A train-fnn run directory and its resumable progress (`checkpoints/state.json`)."""
 
-    def __init__(self, directory: Path, config: TrainFNNConfig, executor=None):
+    def __init__(self, directory: Path, config: TrainFNNConfig, executor=None, on_validation=None):
         # Where the fields of data collection, selection and search run (`ugv_avoid.parallel`; None: here).
         # Every field's episode is fixed by its seeds, so the run's result does not depend on it.
         self.directory, self.config, self.executor = directory, config, executor
+        # Called with (round, validation rates) after each round's closed-loop selection; an exception it
+        # raises ends the run there (tune-fnn prunes a trial this way).
+        self.on_validation = on_validation
         self.state_path = directory / "checkpoints" / "state.json"
         if self.state_path.exists():
             self.state = json.loads(self.state_path.read_text())
@@ -341,6 +344,8 @@ class Run:
                 if (score["success_rate"], -score["collision_rate"]) > (best["success_rate"], -best["collision_rate"]):
                     self.state["best"] = {"round": round_index, "success_rate": score["success_rate"], "collision_rate": score["collision_rate"]}
                     selected_state = {k: v.clone() for k, v in model.state_dict().items()}
+                if self.on_validation is not None:
+                    self.on_validation(round_index, score)
             else:
                 selected_state = {k: v.clone() for k, v in model.state_dict().items()}
                 self.say(f"round {round_index}: {len(data)} samples, {record['epochs']} epochs ({record['stop_reason']})")

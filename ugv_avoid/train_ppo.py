@@ -17,7 +17,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -26,6 +26,7 @@ from ugv_avoid.cli import UsageError, load_config, new_run_dir, run_cli, trainin
 from ugv_avoid.evaluation import run_episodes, summarize
 from ugv_avoid.io import atomic_path, write_json, write_yaml
 from ugv_avoid.ppo import META_FILE, MODEL_FILE, NORMALIZER_FILE, OBSERVATIONS, PPOController, make_env, save_normalizer
+from ugv_avoid.tracking import TENSORBOARD_HINT, tensorboard_available
 from ugv_common.config import ConfigError, check_choice, check_positive, to_dict
 from ugv_common.resources import config_path
 from ugv_gym.env_config import load_env_config
@@ -53,7 +54,8 @@ class PPOTrainConfig:
         eval_every_steps, eval_episodes: validation on VALIDATION seeds; the best success rate is kept.
         checkpoint_every_steps: resumable checkpoint period.
         seed: seeds the networks, the sampling and the training-field offset.
-        tensorboard: write TensorBoard logs to <run>/tensorboard.
+        tensorboard: write TensorBoard logs to <run>/tensorboard (needs the tensorboard extra; without it this
+            is a config error, not a silently missing log).
         progress_bar: show a progress bar.
     """
 
@@ -99,6 +101,8 @@ class PPOTrainConfig:
             raise ConfigError(f"policy_layers: need positive sizes, got {list(self.policy_layers)}")
         if self.seed < 0:
             raise ConfigError(f"seed: must be >= 0, got {self.seed}")
+        if self.tensorboard and not tensorboard_available():
+            raise ConfigError(f"tensorboard: {TENSORBOARD_HINT}")
         # Validate the env settings now, not after minutes of set-up.
         load_env_config(None, **self.env_overrides)
 
@@ -136,7 +140,8 @@ def _linear(start: float, end: float):
 class RunCallback:
     """Builds the SB3 callback that evaluates, checkpoints, anneals the entropy bonus and shows progress."""
 
-    def __init__(self, run_dir: Path, config: PPOTrainConfig, state: dict[str, Any]):
+    def __init__(self, run_dir: Path, config: PPOTrainConfig, state: dict[str, Any],
+                 on_evaluation: Callable[[int, dict[str, float]], None] | None = None):
         from stable_baselines3.common.callbacks import BaseCallback
         from tqdm.auto import tqdm
 
@@ -167,7 +172,7 @@ class RunCallback:
                 outer.bar.close()
 
         self.callback = _Callback()
-        self.run_dir, self.config, self.state = run_dir, config, state
+        self.run_dir, self.config, self.state, self.on_evaluation = run_dir, config, state, on_evaluation
 
     def evaluate(self, model, steps: int) -> None:
         candidate = self.run_dir / "checkpoints" / "candidate"
@@ -184,6 +189,8 @@ class RunCallback:
                        f"{metrics['collision_rate']:.0%} timeout {metrics['timeout_rate']:.0%} return {metrics['mean_return']:.2f}")
         write_evaluations(self.run_dir, self.state["evaluations"])
         plot_learning_curve(self.run_dir, self.state)
+        if self.on_evaluation is not None:  # e.g. tune-ppo's pruning, which may stop the run here
+            self.on_evaluation(steps, metrics)
 
     def checkpoint(self, model) -> None:
         """Latest resumable state: model + optimiser, full VecNormalize, counters. Swapped in atomically."""
@@ -262,8 +269,14 @@ def build_vec_env(config: PPOTrainConfig, seed_offset: int):
     return cls([factory(i) for i in range(config.n_envs)])
 
 
-def train(config: PPOTrainConfig, run_dir: Path, resume: bool = False) -> Path:
-    """Train (or continue training) in `run_dir`; returns the directory of the best model."""
+def train(config: PPOTrainConfig, run_dir: Path, resume: bool = False,
+          on_evaluation: Callable[[int, dict[str, float]], None] | None = None) -> Path:
+    """Train (or continue training) in `run_dir`; returns the directory of the best model.
+
+    Args:
+        on_evaluation: called with (steps, validation metrics) after every evaluation; an exception it
+            raises ends the run there (tune-ppo prunes a trial this way).
+    """
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
@@ -297,7 +310,7 @@ def train(config: PPOTrainConfig, run_dir: Path, resume: bool = False) -> Path:
             tensorboard_log=str(run_dir / "tensorboard") if config.tensorboard else None,
         )
     state["wall_start"] = time.perf_counter()
-    runner = RunCallback(run_dir, config, state)
+    runner = RunCallback(run_dir, config, state, on_evaluation)
     remaining = config.total_timesteps - model.num_timesteps
     try:
         if remaining > 0:
