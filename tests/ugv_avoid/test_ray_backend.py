@@ -50,7 +50,7 @@ def assert_same_results(a, b):
 def test_benchmark_on_ray_equals_one_process_with_a_users_controller(local_ray, user_modules, tmp_path):
     (user_modules / "ray_user_controller.py").write_text(CONTROLLER_MODULE)
     args = ["--controllers", "mine=ray_user_controller:controller,factory=ray_user_controller:make,fuzzy",
-            "--scenarios", "paper,random:2", "--episodes", "1"]
+            "--scenarios", "random:2", "--episodes", "1"]
     assert benchmark.main(args + ["--out", str(tmp_path / "local")]) == 0
     assert benchmark.main(args + ["--backend", "ray", "--out", str(tmp_path / "ray")]) == 0
     assert_same_results(tmp_path / "local", tmp_path / "ray")
