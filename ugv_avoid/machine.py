@@ -31,13 +31,15 @@ def cpu_model() -> str:
 
 @functools.lru_cache(maxsize=None)
 def library_versions() -> str:
-    """`python=3.11.7 numpy=1.26.4 torch=2.13.0 ...`: Python and every installed RESULT_LIBRARIES distribution."""
+    """`python=3.11.7 numpy=1.26.4 torch=2.13.0 ... mkl_cbwr=COMPATIBLE`: Python, every installed
+    RESULT_LIBRARIES distribution, and MKL's reproducibility mode (`ugv_avoid.parallel.reproducible_torch`)."""
     parts = [f"python={platform.python_version()}"]
     for name in RESULT_LIBRARIES:
         try:
             parts.append(f"{name}={metadata.version(name)}")
         except metadata.PackageNotFoundError:
             continue  # an optional library (sb3-contrib) that is not installed computes nothing here
+    parts.append(f"mkl_cbwr={os.environ.get('MKL_CBWR', 'AUTO')}")
     return " ".join(parts)
 
 

@@ -17,9 +17,10 @@ jobs in a worker (a built env, a loaded model) cache it in a module global keyed
 | `local`, workers N | in N spawned processes (multiprocessing) | - |
 | `ray` | as Ray tasks (1 CPU each) on the cluster at `address`, or on a local Ray started here | the `[ray]` extra |
 
-torch runs with one thread in every process that runs jobs, this one included: one process per core
-already uses the cores, and torch's own threads would only compete for them (and make a float32 result
-depend on how the work was split).
+torch runs with one thread in every process that runs jobs, this one included (one process per core
+already uses the cores, and torch's own threads would only compete for them), and MKL on its
+CPU-independent code path (`reproducible_torch`), so that a float32 policy's result does not depend on
+which machine of a cluster ran it.
 """
 
 from __future__ import annotations
@@ -85,8 +86,20 @@ def make_backend(name: str = "local", workers: int | None = None, address: str |
     return backend
 
 
-def single_thread_torch() -> None:
-    """torch on one thread (intra-op and, when still allowed, inter-op) in the calling process."""
+# MKL's conditional numerical reproducibility: "COMPATIBLE" runs MKL's matrix kernels on the code path every
+# x86-64 CPU has, so a float32 policy (PPO, SAC, ...) computes the same bits on an AMD and an Intel CPU, with
+# or without AVX-512. Without it MKL picks a kernel per CPU, and the last bit of an action differs (measured:
+# README "Reproducible across machines"). It is read at MKL's first call, so it is set before any work.
+MKL_REPRODUCIBILITY = ("MKL_CBWR", "COMPATIBLE")
+
+
+def reproducible_torch() -> None:
+    """torch on one thread and MKL on its CPU-independent code path, in the calling process.
+
+    MKL_CBWR is only set when the user has not set it; it takes effect if torch has done no matrix work in
+    this process yet (every worker, and the benchmark's own process when it starts the benchmark).
+    """
+    os.environ.setdefault(*MKL_REPRODUCIBILITY)
     import torch
 
     torch.set_num_threads(1)
@@ -176,7 +189,7 @@ def open_executor(backend: Backend = Backend()) -> Iterator[Executor]:
         with ray_session(backend.address) as ray:
             yield Executor(backend, ray_module=ray)
         return
-    single_thread_torch()
+    reproducible_torch()
     if backend.in_process:
         yield Executor(backend)
         return
@@ -203,7 +216,7 @@ def map_jobs(fn: Callable[[Any, Any], Any], items: Sequence[Any], context: Any =
 def _init_process(path: list[str]) -> None:
     # The parent's import path: a user's controller module next to the command works in the workers too.
     sys.path[:] = path
-    single_thread_torch()
+    reproducible_torch()
 
 
 def _call_in_process(job: tuple[int, Callable, Any, Any]) -> tuple[int, Any]:
@@ -228,6 +241,7 @@ def ray_session(address: str | None = None, num_cpus: int | None = None):
         # A local Ray's workers inherit this environment: with this process's import path in it, a user's
         # controller module next to the command is found by name (a runtime_env would cost seconds per start).
         # On a cluster every node installs the same packages instead (README "Scale out on Ray").
+        os.environ.setdefault(*MKL_REPRODUCIBILITY)
         saved = os.environ.get("PYTHONPATH")
         os.environ["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
         try:
@@ -244,5 +258,5 @@ def ray_session(address: str | None = None, num_cpus: int | None = None):
 
 
 def _ray_job(fn, context, item):
-    single_thread_torch()
+    reproducible_torch()
     return fn(context, item)

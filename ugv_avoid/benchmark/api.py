@@ -26,7 +26,7 @@ from ugv_avoid.benchmark.report import write_outputs
 from ugv_avoid.benchmark.runner import EpisodeRunner, run_plan
 from ugv_avoid.cli import UsageError, new_run_dir
 from ugv_avoid.controllers import check_label, parse_spec
-from ugv_avoid.parallel import make_backend, single_thread_torch
+from ugv_avoid.parallel import make_backend, reproducible_torch
 from ugv_avoid.tracking import require_tensorboard, write_summary_scalars
 
 ControllerSources = Mapping[str, Any] | Sequence[str] | str | None
@@ -94,8 +94,8 @@ def run_benchmark(controllers: ControllerSources = None, scenarios: str | None =
         UsageError, ValueError: a bad argument or controller, before any episode runs.
     """
     started = time.perf_counter()
-    # Every process that runs episodes, this one included, runs torch on one thread.
-    single_thread_torch()
+    # Every process that runs episodes, this one included, runs torch on one thread and MKL reproducibly.
+    reproducible_torch()
     try:
         run_on = make_backend(backend, workers, address)
     except ValueError as err:
