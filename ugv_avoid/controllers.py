@@ -28,7 +28,8 @@ from typing import Any
 
 import torch
 
-from ugv_common.config import suggest
+from ugv_common.config import unknown
+from ugv_avoid.evaluation import check_action_scale
 from ugv_common.resources import model_path
 
 MODELS_DIR = model_path()
@@ -73,8 +74,7 @@ def parse_spec(spec: str) -> tuple[str, str | None]:
     if name not in NAMES and name not in PATH_ONLY:
         if _PYTHON_TARGET.fullmatch(spec):
             return PYTHON, spec
-        raise ValueError(f"unknown controller {name!r}{suggest(name, NAMES + PATH_ONLY)}; choose from {list(NAMES)}, "
-                         "sb3:PATH or module:attr (your own controller)")
+        raise ValueError(unknown("controller", name, NAMES + PATH_ONLY) + " (with :PATH), or module:attr (your own controller)")
     if sep and name not in WITH_PATH:
         raise ValueError(f"controller {name!r} takes no path (only {list(WITH_PATH)} do)")
     if sep and not path or name in PATH_ONLY and not sep:
@@ -125,7 +125,11 @@ def build_controller(source: Any, env):
     """A controller from a spec string (`make_controller`) or from a Python object / factory (the Python API)."""
     if isinstance(source, str):
         return make_controller(source, env)
-    return instantiate(source, env, getattr(source, "__name__", type(source).__name__))
+    name = getattr(source, "__name__", type(source).__name__)
+    controller = instantiate(source, env, name)
+    if env is not None:
+        check_action_scale(controller, env.unwrapped.config.max_turn_deg, name)
+    return controller
 
 
 def load_fnn(path: str | Path):
@@ -150,8 +154,16 @@ def make_controller(spec: str, env):
     """Build the controller `spec` (see the module table) for `env`.
 
     Raises:
-        ValueError: unknown name, or a missing / corrupt model file (naming it, and the command that makes it).
+        ValueError: unknown name, a missing / corrupt model file (naming it, and the command that makes it), or
+            a controller scaled for another `max_turn_deg` than `env`'s.
     """
+    controller = _build(spec, env)
+    if env is not None:
+        check_action_scale(controller, env.unwrapped.config.max_turn_deg, spec)
+    return controller
+
+
+def _build(spec: str, env):
     name, argument = parse_spec(spec)
     path = Path(argument) if argument is not None and name != PYTHON else None
     if name == PYTHON:

@@ -18,14 +18,16 @@ import math
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Mapping
 
 import numpy as np
 from tqdm.auto import tqdm
 
 import ugv_avoid
-from ugv_avoid.evaluation import make_env
+from ugv_avoid.evaluation import check_action_scale, make_env
 from ugv_avoid.io import write_bytes, write_json
+from ugv_gym.env_config import EnvConfig
+from ugv_gym.kinematics import action_to_deflection_deg, deflection_to_action
 
 COLUMNS = ("observations", "previous_deg", "labels_deg", "seeds", "steps")
 
@@ -120,6 +122,12 @@ def _reset(env, seed: int):
     return env.reset(seed=seed)
 
 
+def _training_env(env: EnvConfig | Mapping[str, Any] | None):
+    """The env data are collected in: an EnvConfig as it is (its scenario too: random fields or the user's
+    layouts); a mapping or None on random fields unless it names a scenario."""
+    return make_env(env) if isinstance(env, EnvConfig) else make_env({"scenario": "random", **(env or {})})
+
+
 def _in_parallel(executor, job, seeds: list[int], context, progress: bool, description: str) -> list:
     """`job(context, [seed])` per field on the executor, with a progress bar; results in field order."""
     with tqdm(total=len(seeds), desc=description, unit="field", disable=not progress) as bar:
@@ -127,22 +135,22 @@ def _in_parallel(executor, job, seeds: list[int], context, progress: bool, descr
 
 
 def _expert_job(context, seeds: list[int]) -> Dataset:
-    env_overrides, dart_noise_deg, noise_seed = context
-    return collect_expert(seeds, env_overrides, dart_noise_deg, noise_seed, progress=False)
+    env, dart_noise_deg, noise_seed = context
+    return collect_expert(seeds, env, dart_noise_deg, noise_seed, progress=False)
 
 
 def _on_policy_job(context, seeds: list[int]) -> tuple[Dataset, list[str]]:
-    controller, env_overrides = context
-    return collect_on_policy(controller, seeds, env_overrides, progress=False)
+    controller, env = context
+    return collect_on_policy(controller, seeds, env, progress=False)
 
 
-def collect_expert(seeds: Iterable[int], env_overrides: dict[str, Any] | None = None, dart_noise_deg: float = 0.0,
+def collect_expert(seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = None, dart_noise_deg: float = 0.0,
                    noise_seed: int = 0, progress: bool = True, executor=None) -> Dataset:
     """Roll the expert out on `seeds` (-1 = the paper field) and record (observation, expert TG) pairs.
 
     Args:
         seeds: scenario seeds, e.g. `ugv_avoid.seeds.take(seeds.TRAIN, 60)`.
-        env_overrides: UGVAvoid-v0 settings (scenario defaults to random).
+        env: the UGVAvoid-v0 config, or a mapping of its fields (random fields unless it names a scenario).
         dart_noise_deg: standard deviation of Gaussian noise added to the executed deflection [deg].
         noise_seed: seeds the DART noise (one generator per episode, from (noise_seed, seed)).
         progress: show a progress bar.
@@ -152,10 +160,9 @@ def collect_expert(seeds: Iterable[int], env_overrides: dict[str, Any] | None = 
     from ugv_gym.expert import ExpertController
 
     if executor is not None and not executor.backend.in_process:
-        return Dataset.concatenate(_in_parallel(executor, _expert_job, list(seeds), (env_overrides, dart_noise_deg, noise_seed),
+        return Dataset.concatenate(_in_parallel(executor, _expert_job, list(seeds), (env, dart_noise_deg, noise_seed),
                                                 progress, "expert data"))
-
-    env = make_env({"scenario": "random", **(env_overrides or {})})
+    env = _training_env(env)
     expert = ExpertController(env)
     max_turn = env.unwrapped.config.max_turn_deg
     parts = []
@@ -169,18 +176,18 @@ def collect_expert(seeds: Iterable[int], env_overrides: dict[str, Any] | None = 
         while not (terminated or truncated):
             action, state = expert.predict(obs, state=state, episode_start=np.array([start]))
             start = False
-            label = float(action[0]) * max_turn
+            label = action_to_deflection_deg(action[0], max_turn)
             rows.append((obs, previous, label, step))
             executed = label + (rng.normal(0.0, dart_noise_deg) if dart_noise_deg > 0 else 0.0)
             executed = min(max(executed, -max_turn), max_turn)
-            obs, _, terminated, truncated, _ = env.step(np.array([executed / max_turn], dtype=np.float32))
+            obs, _, terminated, truncated, _ = env.step(np.array([deflection_to_action(executed, max_turn)], dtype=np.float32))
             previous, step = executed, step + 1
         parts.append(_rows_to_dataset(rows, seed))
     env.close()
     return Dataset.concatenate(parts)
 
 
-def collect_on_policy(controller, seeds: Iterable[int], env_overrides: dict[str, Any] | None = None,
+def collect_on_policy(controller, seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = None,
                       progress: bool = True, description: str = "DAgger data", executor=None) -> tuple[Dataset, list[str]]:
     """DAgger: `controller` (anything with the common `predict()`) drives; the expert, replanned from each
     visited pose, labels every state. Returns the dataset and each episode's outcome.
@@ -192,12 +199,11 @@ def collect_on_policy(controller, seeds: Iterable[int], env_overrides: dict[str,
     from ugv_gym.planner import PlanningError
 
     if executor is not None and not executor.backend.in_process:
-        parts = _in_parallel(executor, _on_policy_job, list(seeds), (controller, env_overrides), progress, description)
+        parts = _in_parallel(executor, _on_policy_job, list(seeds), (controller, env), progress, description)
         return Dataset.concatenate(data for data, _ in parts), [outcome for _, outcomes in parts for outcome in outcomes]
-
-    env = make_env({"scenario": "random", **(env_overrides or {})})
+    env = _training_env(env)
+    check_action_scale(controller, env.unwrapped.config.max_turn_deg)
     expert = ExpertController(env)
-    max_turn = env.unwrapped.config.max_turn_deg
     parts, outcomes = [], []
     for seed in tqdm(list(seeds), desc=description, unit="field", disable=not progress):
         obs, info = _reset(env, seed)
@@ -213,7 +219,7 @@ def collect_on_policy(controller, seeds: Iterable[int], env_overrides: dict[str,
             rows.append((obs, previous, label, step))
             action, state = controller.predict(obs, state=state, episode_start=np.array([step == 0]))
             obs, _, terminated, truncated, info = env.step(action)
-            previous, step = float(np.asarray(action).reshape(-1)[0]) * max_turn, step + 1
+            previous, step = info["deflection_deg"], step + 1
         outcomes.append("success" if info["reached_goal"] else "collision" if info["contacts"] else "timeout")
         parts.append(_rows_to_dataset(rows, seed))
     env.close()

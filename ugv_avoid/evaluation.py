@@ -6,12 +6,15 @@ A controller is anything with the stable-baselines3 call
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import asdict, dataclass, field
-from typing import Any, Iterable, Protocol
+from typing import Any, Callable, Iterable, Mapping, Protocol
 
 import numpy as np
+
+from ugv_gym.env_config import EnvConfig
 
 OUTCOMES = ("success", "collision", "timeout")
 
@@ -63,8 +66,26 @@ class EpisodeResult:
         return row
 
 
+def check_action_scale(controller, max_turn_deg: float, name: str = "") -> None:
+    """Refuse a controller whose actions are scaled for another `max_turn_deg` than the env's.
+
+    The env reads action a as the deflection a x `max_turn_deg`; a controller built for another scale would have
+    every command silently scaled (an FNN made for 80 deg in a 60 deg env turns 0.75 times as far).
+
+    Raises:
+        ValueError: the two differ, naming both.
+    """
+    own = getattr(controller, "max_turn_deg", None)
+    if own is not None and float(own) != float(max_turn_deg):
+        label = f"controller {name!r}" if name else type(controller).__name__
+        raise ValueError(f"{label} scales its actions for max_turn_deg={float(own):g} deg, but the env has "
+                         f"max_turn_deg={float(max_turn_deg):g} deg (every command would be scaled by "
+                         f"{float(max_turn_deg) / float(own):.3g}); run it in an env with max_turn_deg={float(own):g}")
+
+
 def run_episode(env, controller: Controller, seed: int | None = None, options: dict | None = None,
-                name: str = "", record_trace: bool = False, heading_change_threshold_deg: float = 10.0) -> EpisodeResult:
+                name: str = "", record_trace: bool = False, heading_change_threshold_deg: float = 10.0,
+                after_step: Callable[[], None] | None = None) -> EpisodeResult:
     """Run one episode of `controller` on `env` and measure it.
 
     Args:
@@ -75,9 +96,12 @@ def run_episode(env, controller: Controller, seed: int | None = None, options: d
         name: controller label stored in the result.
         record_trace: keep per-step pose, sensed distances, actions and clearance.
         heading_change_threshold_deg: |TG| above which a step counts as a heading change.
+        after_step: called after the reset and after every step (e.g. to keep a rendered frame).
     """
+    check_action_scale(controller, env.unwrapped.config.max_turn_deg, name)
     obs, info = env.reset(seed=seed, options=options)
-    max_turn = env.unwrapped.config.max_turn_deg
+    if after_step is not None:
+        after_step()
     poses, sensed, actions, clearances = [info["pose"]], [obs[:5].copy()], [], [info["clearance_m"]]
     latencies_ns = []
     state, episode_start = None, True
@@ -89,8 +113,10 @@ def run_episode(env, controller: Controller, seed: int | None = None, options: d
         latencies_ns.append(time.perf_counter_ns() - start)
         episode_start = False
         obs, reward, terminated, truncated, info = env.step(action)
+        if after_step is not None:
+            after_step()
         total_reward += float(reward)
-        actions.append(float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0)) * max_turn)
+        actions.append(info["deflection_deg"])
         poses.append(info["pose"])
         sensed.append(obs[:5].copy())
         clearances.append(info["clearance_m"])
@@ -124,13 +150,21 @@ def run_episode(env, controller: Controller, seed: int | None = None, options: d
     )
 
 
-def make_env(env_overrides: dict[str, Any] | None = None):
-    """`gym.make("UGVAvoid-v0", **env_overrides)` (registering the env first, e.g. in a worker process)."""
+def make_env(env: EnvConfig | Mapping[str, Any] | None = None, **overrides: Any):
+    """UGVAvoid-v0 for `env` (registering it first, e.g. in a worker process).
+
+    Args:
+        env: an `EnvConfig`, used as it is (a training config parses its env once), or a mapping of EnvConfig
+            fields (None: the defaults).
+        overrides: EnvConfig fields replacing `env`'s (e.g. ``scenario="random"``).
+    """
     import gymnasium as gym
 
     import ugv_gym  # noqa: F401  (registers the env)
 
-    return gym.make("UGVAvoid-v0", **(env_overrides or {}))
+    if isinstance(env, EnvConfig):
+        return gym.make("UGVAvoid-v0", config=dataclasses.replace(env, **overrides) if overrides else env)
+    return gym.make("UGVAvoid-v0", **{**(env or {}), **overrides})
 
 
 def run_episodes(env, controller: Controller, field_seeds: Iterable[int], name: str = "") -> list[EpisodeResult]:
@@ -138,18 +172,19 @@ def run_episodes(env, controller: Controller, field_seeds: Iterable[int], name: 
     return [run_episode(env, controller, seed=seed, name=name) for seed in field_seeds]
 
 
-def episodes_in_fresh_env(context: tuple[Controller, dict[str, Any]], field_seeds: Iterable[int]) -> list[EpisodeResult]:
-    """`run_episodes` on a fresh env of `context = (controller, env_overrides)`, closed after (a parallel job)."""
-    controller, env_overrides = context
-    env = make_env(env_overrides)
+def episodes_in_fresh_env(context: tuple[Controller, EnvConfig | Mapping[str, Any]], field_seeds: Iterable[int]) -> list[EpisodeResult]:
+    """`run_episodes` on a fresh env of `context = (controller, env)`, closed after (a parallel job)."""
+    controller, env_settings = context
+    env = make_env(env_settings)
     try:
         return run_episodes(env, controller, field_seeds)
     finally:
         env.close()
 
 
-def closed_loop(controller: Controller, field_seeds: Iterable[int], env_overrides: dict[str, Any], executor=None) -> dict[str, float]:
-    """Success / collision / timeout rates of `controller` on the given fields (a fresh env, closed after).
+def closed_loop(controller: Controller, field_seeds: Iterable[int], env: EnvConfig | Mapping[str, Any],
+                executor=None) -> dict[str, float]:
+    """Success / collision / timeout rates of `controller` on the given fields (a fresh env of `env`, closed after).
 
     Args:
         executor: a `ugv_avoid.parallel.Executor` to run the fields on (one job per field); the rates are the
@@ -157,8 +192,8 @@ def closed_loop(controller: Controller, field_seeds: Iterable[int], env_override
     """
     field_seeds = list(field_seeds)
     if executor is None or executor.backend.in_process:
-        return summarize(episodes_in_fresh_env((controller, env_overrides), field_seeds))
-    chunks = executor.map(episodes_in_fresh_env, [[seed] for seed in field_seeds], (controller, env_overrides))
+        return summarize(episodes_in_fresh_env((controller, env), field_seeds))
+    chunks = executor.map(episodes_in_fresh_env, [[seed] for seed in field_seeds], (controller, env))
     return summarize(result for chunk in chunks for result in chunk)
 
 

@@ -32,8 +32,9 @@ import sys
 from dataclasses import dataclass
 from typing import Any, Callable, Iterator, Sequence
 
+from ugv_common.optional import MissingDependency, install_hint, is_installed
+
 BACKENDS = ("local", "ray")
-RAY_HINT = "the Ray backend needs the ray extra: pip install 'ugv-avoid[ray]'"
 
 
 @dataclass(frozen=True)
@@ -108,11 +109,9 @@ def reproducible_torch() -> None:
 
 
 def check_ray_installed() -> None:
-    """Raise ValueError with the install hint when ray is missing (before any work starts)."""
-    import importlib.util
-
-    if importlib.util.find_spec("ray") is None:
-        raise ValueError(RAY_HINT)
+    """Raise MissingDependency (one line, with the install hint) when ray is missing, before any work starts."""
+    if not is_installed("ray"):
+        raise MissingDependency(install_hint("ray", "ray", "the ray backend"))
 
 
 class Executor:

@@ -34,6 +34,8 @@ from typing import Any
 
 import numpy as np
 
+from ugv_common.optional import MissingDependency, install_hint
+
 # The largest zip read, and the largest entry in it [bytes]: far above any policy for six inputs.
 MAX_ZIP_BYTES = 256 * 2**20
 MAX_ENTRY_BYTES = 128 * 2**20
@@ -247,8 +249,7 @@ def _import_class(dotted: str):
         return getattr(importlib.import_module(module), name)
     except ImportError:
         package = module.split(".")[0]
-        hint = " (pip install 'ugv-avoid[contrib]')" if package == "sb3_contrib" else ""
-        raise ValueError(f"this model needs {package}, which is not installed{hint}") from None
+        raise MissingDependency(install_hint(package.replace("_", "-"), "contrib", "this model")) from None
 
 
 def build_policy(description: ModelDescription):

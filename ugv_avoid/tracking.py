@@ -7,24 +7,20 @@ before any work starts, never a silently missing log.
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 from typing import Any, Mapping
 
-TENSORBOARD_HINT = "needs the tensorboard package: pip install 'ugv-avoid[tensorboard]'"
+from ugv_common.optional import MissingDependency, install_hint, is_installed
+
 # The summary entries written as scalars, per (fault setting, scenario group, controller).
 SUMMARY_SCALARS = ("success_rate", "collision_rate", "timeout_rate", "mean_spl", "min_clearance_m", "mean_min_clearance_m",
                    "mean_fraction_sensed_above_10cm", "mean_heading_changes", "mean_total_abs_steering_deg", "median_latency_us")
 
 
-def tensorboard_available() -> bool:
-    return importlib.util.find_spec("tensorboard") is not None
-
-
 def require_tensorboard(what: str) -> None:
-    """Raise ValueError (`what: needs the tensorboard package ...`) when TensorBoard is not installed."""
-    if not tensorboard_available():
-        raise ValueError(f"{what}: {TENSORBOARD_HINT}")
+    """Raise MissingDependency (a ConfigError: one line naming `what` and the extra) without TensorBoard."""
+    if not is_installed("tensorboard"):
+        raise MissingDependency(install_hint("tensorboard", "tensorboard", what))
 
 
 def summary_scalars(summary: Mapping[str, Any]) -> dict[str, float]:

@@ -12,6 +12,7 @@ import pytest
 
 from ugv_avoid import train_fnn, train_ppo
 from ugv_avoid.cli import load_config
+from ugv_avoid.evaluation import make_env
 from ugv_common.config import ConfigError, to_dict
 from ugv_gym import env as env_module
 from ugv_gym.env_config import EnvConfig, load_env_config
@@ -92,17 +93,19 @@ def get(data, path):
     return data
 
 
-@pytest.mark.parametrize("make_config", [
-    lambda env: train_fnn.TrainFNNConfig(env=env),
-    lambda env: train_ppo.PPOTrainConfig(env=env),
-], ids=["train-fnn", "train-ppo"])
-def test_every_env_key_of_a_training_config_reaches_the_env(make_config, layouts):
+@pytest.mark.parametrize("config_class", [train_fnn.TrainFNNConfig, train_ppo.PPOTrainConfig], ids=["train-fnn", "train-ppo"])
+def test_every_env_key_of_a_training_config_reaches_the_env(config_class, layouts):
+    default_config = {train_fnn.TrainFNNConfig: train_fnn.DEFAULT_CONFIG, train_ppo.PPOTrainConfig: train_ppo.DEFAULT_CONFIG}
     changes = every_key(layouts)
     assert len(changes) == len(list(leaves(to_dict(EnvConfig()))))  # nothing skipped
     for path, value in changes:
-        config = make_config(nested(path, value))
-        reached = to_dict(load_env_config(None, **config.env_overrides))
-        assert get(reached, path) == value, f"env.{'.'.join(path)} = {value!r} did not reach the env"
+        # The way a user sets it: --set env.KEY=VALUE on the shipped config.
+        config = load_config(config_class, default_config[config_class], [f"env.{'.'.join(path)}={json.dumps(value)}"])
+        built = make_env(config.env)  # what the trainers build (evaluation.make_env, datasets, PPO's factories)
+        try:
+            assert get(to_dict(built.unwrapped.config), path) == value, f"env.{'.'.join(path)} = {value!r} did not reach the env"
+        finally:
+            built.close()
 
 
 @pytest.fixture
@@ -128,13 +131,12 @@ def built_envs(monkeypatch):
 def configured_env(out, pattern, config_class):
     """The EnvConfig a run's config.yaml asks for (a list scenario round-trips through YAML as a tuple)."""
     (run_dir,) = out.glob(pattern)
-    config = load_config(config_class, run_dir / "config.yaml")
-    return load_env_config(None, **config.env_overrides)
+    return load_config(config_class, run_dir / "config.yaml").env
 
 
 def test_train_fnn_trains_selects_and_evaluates_on_the_given_layouts(layouts, tmp_path, built_envs):
-    env = {"scenario": str(layouts), "sensors": "ideal", "step_length_m": 0.06, "reward": {"goal": 3.0}}
-    overrides = [f"env={json.dumps(env)}", "train_fields=2", "dagger_rounds=1", "dagger_fields=1", "epochs=2",
+    env = {"scenario": str(layouts), "sensors": "ideal", "step_length_m": 0.06, "reward.goal": 3.0}
+    overrides = [*[f"env.{key}={json.dumps(value)}" for key, value in env.items()], "train_fields=2", "dagger_rounds=1", "dagger_fields=1", "fit.epochs=2",
                  "validation_fields=2", "test_fields=2", "progress=false"]
     assert train_fnn.main(["--out", str(tmp_path), *[f"--set={o}" for o in overrides]]) == 0
     built, seen = built_envs
@@ -147,7 +149,7 @@ def test_train_fnn_trains_selects_and_evaluates_on_the_given_layouts(layouts, tm
 
 def test_train_ppo_trains_and_validates_on_the_given_layouts(layouts, tmp_path, built_envs):
     env = {"scenario": [str(layouts / "left.yaml"), str(layouts / "right.yaml")], "step_length_m": 0.06}
-    overrides = [f"env={json.dumps(env)}", "total_timesteps=64", "n_envs=2", "n_steps=32", "batch_size=32", "n_epochs=1",
+    overrides = [*[f"env.{key}={json.dumps(value)}" for key, value in env.items()], "total_timesteps=64", "n_envs=2", "n_steps=32", "batch_size=32", "n_epochs=1",
                  "eval_every_steps=64", "eval_episodes=2", "checkpoint_every_steps=64", "progress_bar=false"]
     if "vec_env" in {f.name for f in dataclasses.fields(train_ppo.PPOTrainConfig)}:
         overrides.append("vec_env=dummy")

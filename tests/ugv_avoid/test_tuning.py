@@ -72,7 +72,7 @@ def test_tune_fnn_reports_every_validation_round(tmp_path):
     storage = f"sqlite:///{tmp_path / 'fnn.db'}"
     args = ["--trials", "1", "--storage", storage, "--study-name", "f", "--out", str(tmp_path / "trials"),
             "--set", "train_fields=1", "--set", "dagger_rounds=1", "--set", "dagger_fields=1", "--set", "validation_fields=1",
-            "--set", "test_fields=1", "--set", "epochs=1"]
+            "--set", "test_fields=1", "--set", "fit.epochs=1"]
     assert tune_fnn.main(args) == 0
     trials = load(storage, "f").trials
     assert [t.state.name for t in trials] == ["COMPLETE"]

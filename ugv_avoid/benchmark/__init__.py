@@ -2,9 +2,12 @@
 
     ugv-benchmark [--controllers SPECS] [--scenarios SPECS] [--faults SPECS] [--episodes N] [--seed N]
                   [--workers N] [--backend local|ray] [--address ADDR] [--out DIR] [--full] [--tensorboard]
+                  [--config PRESET|YAML] [--set KEY=VALUE ...]
 
-From Python: `run_benchmark(controllers={"mine": obj, ...}, scenarios=..., out=...)` writes the same outputs
-and returns the summary (`ugv_avoid.benchmark.api`).
+`--config` / `--set` give the env config every episode starts from (e.g. `--set sensors=ideal`); the
+scenario and the faults of each episode come from `--scenarios` and `--faults`. From Python:
+`run_benchmark(controllers={"mine": obj, ...}, scenarios=..., out=...)` writes the same outputs and returns
+the summary (`ugv_avoid.benchmark.api`).
 
 One episode is one (fault setting, scenario, seed, controller); the seed alone fixes the field (random
 scenarios) and every sensor-noise and fault draw, so an episode's result does not depend on which process

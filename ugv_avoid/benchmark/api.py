@@ -28,6 +28,7 @@ from ugv_avoid.cli import UsageError, new_run_dir
 from ugv_avoid.controllers import check_label, parse_spec
 from ugv_avoid.parallel import make_backend, reproducible_torch
 from ugv_avoid.tracking import require_tensorboard, write_summary_scalars
+from ugv_gym.env_config import EnvConfig
 
 ControllerSources = Mapping[str, Any] | Sequence[str] | str | None
 
@@ -54,7 +55,8 @@ def resolve_controllers(controllers: ControllerSources) -> tuple[tuple[str, ...]
 
 
 def plan_benchmark(controllers: ControllerSources = None, scenarios: str | None = None, faults: str | None = None,
-                   episodes: int = DEFAULT_EPISODES, seed: int = 0, full: bool = False, workers: int = 1) -> Plan:
+                   episodes: int = DEFAULT_EPISODES, seed: int = 0, full: bool = False, workers: int = 1,
+                   env: EnvConfig | None = None) -> Plan:
     """Check every argument and resolve it into a Plan (raising UsageError / LayoutError with one clear line)."""
     if episodes < 1:
         raise UsageError(f"--episodes: must be >= 1, got {episodes}")
@@ -64,17 +66,19 @@ def plan_benchmark(controllers: ControllerSources = None, scenarios: str | None 
         raise UsageError(f"--workers: must be >= 1, got {workers}")
     if seed + episodes > len(seeds.TEST):
         raise UsageError(f"--seed {seed} + --episodes {episodes} exceeds the {len(seeds.TEST):,} held-out seeds")
+    env = env or EnvConfig()
     labels, skipped, sources = resolve_controllers(controllers)
     if not labels:
         raise UsageError(f"no controller left to run ({'; '.join(f'{k}: {v}' for k, v in skipped.items())})")
-    return Plan(labels, skipped, parse_scenarios(scenarios, full, episodes, seed), parse_faults(faults), episodes, seed,
-                workers, sources)
+    return Plan(labels, skipped, parse_scenarios(scenarios, full, episodes, seed, env.body), parse_faults(faults), episodes,
+                seed, workers, env, sources)
 
 
 def run_benchmark(controllers: ControllerSources = None, scenarios: str | None = None, faults: str | None = None, *,
                   episodes: int = DEFAULT_EPISODES, seed: int = 0, full: bool = False, workers: int | None = None,
                   backend: str = "local", address: str | None = None, out: str | Path | None = None,
-                  tensorboard: bool = False, progress: bool = True, command: str | None = None) -> dict[str, Any]:
+                  env: EnvConfig | None = None, tensorboard: bool = False, progress: bool = True,
+                  command: str | None = None) -> dict[str, Any]:
     """Run the benchmark and write its outputs into `out`; return the summary.
 
     Args:
@@ -86,6 +90,7 @@ def run_benchmark(controllers: ControllerSources = None, scenarios: str | None =
         backend: "local" or "ray" (`ugv_avoid.parallel`); results are the same on either.
         address: the Ray cluster to join (None: a local Ray, or the session already connected).
         out: output directory (default: runs/benchmark-<timestamp>).
+        env: the env config every episode starts from (`ugv_gym.load_env_config(...)`; default: the defaults).
         tensorboard: also write the summary as TensorBoard scalars into `out/tensorboard`.
         progress: show a progress bar.
         command: the command line recorded in the summary (default: this call).
@@ -102,12 +107,12 @@ def run_benchmark(controllers: ControllerSources = None, scenarios: str | None =
         raise UsageError(f"--{err}") from None
     if tensorboard:
         require_tensorboard("--tensorboard")
-    plan = plan_benchmark(controllers, scenarios, faults, episodes, seed, full, run_on.workers or 1)
+    plan = plan_benchmark(controllers, scenarios, faults, episodes, seed, full, run_on.workers or 1, env)
     if out is not None and Path(out).exists() and not Path(out).is_dir():
         raise UsageError(f"--out: {out} exists and is not a directory")
     for name, why in plan.skipped.items():
         print(f"{PROG}: skipping {name}: {why}", file=sys.stderr)
-    runner = EpisodeRunner(plan.sources)
+    runner = EpisodeRunner(plan.env, plan.sources)
     runner.check_controllers(plan)
     # Created only once every argument and model has been checked: a failed start leaves no empty run folder.
     directory = Path(out) if out is not None else new_run_dir("runs", "benchmark")

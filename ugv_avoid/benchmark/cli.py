@@ -9,7 +9,7 @@ from ugv_avoid import seeds
 from ugv_avoid.benchmark.api import plan_benchmark, run_benchmark
 from ugv_avoid.benchmark.plan import BASELINE_FAULTS, DEFAULT_EPISODES, DEFAULT_SCENARIOS, FAULT_SWEEP, FULL_RANDOM_FIELDS, PROG, Plan
 from ugv_avoid.benchmark.report import summary_markdown
-from ugv_avoid.cli import OneLineParser, run_cli
+from ugv_avoid.cli import OneLineParser, UsageError, add_config_arguments, load_env_settings, run_cli
 from ugv_avoid.controllers import NAMES
 from ugv_avoid.parallel import BACKENDS
 from ugv_gym.faults import fault_presets
@@ -53,22 +53,32 @@ def build_parser() -> OneLineParser:
                         help=f"the full benchmark: {FULL_RANDOM_FIELDS} random fields (replaces random:N, or adds it)")
     parser.add_argument("--tensorboard", action="store_true",
                         help="also write the summary as TensorBoard scalars into DIR/tensorboard (needs the tensorboard extra)")
+    add_config_arguments(parser, "the env config of every episode (scenario and faults come from --scenarios and "
+                                 "--faults)", "default", "sensors=ideal")
     return parser
+
+
+def env_settings(args: argparse.Namespace):
+    """The EnvConfig of --config / --set; fault settings belong to --faults, which labels every result."""
+    env = load_env_settings(args.config, args.overrides)
+    if env.faults != BASELINE_FAULTS and args.faults is None:
+        raise UsageError(f"the env config sets faults={env.faults!r}: give fault settings with --faults, which also runs "
+                         f"the '{BASELINE_FAULTS}' baseline and labels every result with its setting")
+    return env
 
 
 def make_plan(args: argparse.Namespace) -> Plan:
     """Check every argument and resolve it into a Plan (raising UsageError / LayoutError with one clear line)."""
     return plan_benchmark(args.controllers, args.scenarios, args.faults, args.episodes, args.seed, args.full,
-                          args.workers if args.workers is not None else 1)
+                          args.workers if args.workers is not None else 1, env_settings(args))
 
 
 def _run(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
-    out = args.out
     command = " ".join([PROG, *(sys.argv[1:] if argv is None else argv)])
     summary = run_benchmark(args.controllers, args.scenarios, args.faults, episodes=args.episodes, seed=args.seed,
-                            full=args.full, workers=args.workers, backend=args.backend, address=args.address, out=out,
-                            tensorboard=args.tensorboard, command=command)
+                            full=args.full, workers=args.workers, backend=args.backend, address=args.address, out=args.out,
+                            env=env_settings(args), tensorboard=args.tensorboard, command=command)
     print(summary_markdown(summary).split("## Figures")[0].rstrip())
     print(f"\n{PROG}: wrote {summary['out']}")
     return 0
@@ -77,7 +87,3 @@ def _run(argv: list[str] | None) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Console entry point `ugv-benchmark`; returns the exit status (2 for bad arguments)."""
     return run_cli(PROG, lambda: _run(argv))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -15,6 +15,7 @@ from ugv_avoid import seeds
 from ugv_avoid.cli import UsageError
 from ugv_avoid.controllers import NAMES, SHIPPED, parse_spec, split_label
 from ugv_common.config import suggest
+from ugv_gym.env_config import EnvConfig
 from ugv_gym.faults import check_fault_spec, fault_presets, resolve_faults
 from ugv_gym.geometry import RobotBody
 from ugv_gym.scenarios import layout_files, resolve_layout
@@ -73,6 +74,7 @@ class Plan:
     Attributes:
         controllers: the controller labels, in the order of the tables and legends.
         skipped: default controllers left out (label -> why).
+        env: the env config every episode starts from (--config / --set).
         sources: label -> what builds the controller: a spec string (`ugv_avoid.controllers`), or, through the
             Python API, a controller object or a factory `f(env) -> controller`.
     """
@@ -84,10 +86,8 @@ class Plan:
     episodes: int
     seed: int
     workers: int
+    env: EnvConfig = field(default_factory=EnvConfig)
     sources: Mapping[str, Any] = field(default_factory=dict)
-
-    def source(self, label: str) -> Any:
-        return self.sources.get(label, label)
 
     def tasks(self) -> list[Task]:
         items = [(f, s, seed) for f in self.faults for s in self.scenarios for seed in s.seeds]

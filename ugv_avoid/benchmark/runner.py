@@ -19,6 +19,7 @@ from ugv_avoid.controllers import build_controller
 from ugv_avoid.evaluation import EpisodeResult, run_episode
 from ugv_avoid.machine import cpu_model, library_versions
 from ugv_avoid.parallel import Backend, map_jobs
+from ugv_gym.env_config import EnvConfig
 from ugv_gym.layout import Layout
 from ugv_gym.planner import PlanningError, shortest_path_length
 
@@ -90,11 +91,13 @@ class EpisodeRunner:
     or resets its memory at `episode_start` (the expert replans there).
 
     Args:
+        env_config: the env config every episode starts from (`Plan.env`).
         sources: label -> spec string, controller object or factory (`Plan.sources`); a label missing from
             it is its own spec.
     """
 
-    def __init__(self, sources: Mapping[str, Any] | None = None):
+    def __init__(self, env_config: EnvConfig | None = None, sources: Mapping[str, Any] | None = None):
+        self.env_config = env_config or EnvConfig()
         self.sources = dict(sources or {})
         self._envs: dict[tuple[str, str | None], Any] = {}
         self._controllers: dict[tuple[str, str | None, str], Any] = {}
@@ -108,7 +111,7 @@ class EpisodeRunner:
             import ugv_gym  # noqa: F401  (registers UGVAvoid-v0)
 
             kwargs = {} if faults.spec is None else {"faults": faults.spec}
-            self._envs[key] = gym.make("UGVAvoid-v0", scenario=scenario.source, **kwargs)
+            self._envs[key] = gym.make("UGVAvoid-v0", config=self.env_config, scenario=scenario.source, **kwargs)
         return self._envs[key]
 
     def controller(self, label: str, scenario: Scenario, faults: FaultSetting):
@@ -166,6 +169,7 @@ class RunnerContext:
 
     token: str
     sources: Mapping[str, Any]
+    env_config: EnvConfig
 
 
 # token -> the EpisodeRunner of this process for that run (in the main process: the one passed to run_plan).
@@ -176,7 +180,7 @@ def _run_task(context: RunnerContext, task: Task) -> TaskResult:
     runner = _RUNNERS.get(context.token)
     if runner is None:
         _RUNNERS.clear()  # a worker (a reused Ray worker too) holds the runner of one run at a time
-        runner = _RUNNERS[context.token] = EpisodeRunner(context.sources)
+        runner = _RUNNERS[context.token] = EpisodeRunner(context.env_config, context.sources)
     return runner.run(task)
 
 
@@ -189,7 +193,7 @@ def run_plan(plan: Plan, runner: EpisodeRunner, progress: bool = True, backend: 
 
     backend = backend or Backend("local", plan.workers)
     tasks = plan.tasks()
-    context = RunnerContext(uuid.uuid4().hex, dict(plan.sources))
+    context = RunnerContext(uuid.uuid4().hex, dict(plan.sources), plan.env)
     _RUNNERS[context.token] = runner
     bar = tqdm(total=len(tasks) * len(plan.controllers), desc=PROG, unit="episode", disable=not progress, dynamic_ncols=True)
     try:

@@ -1,6 +1,6 @@
 """tune-fnn: search train-fnn's recipe settings with optuna; trials prune on validation success.
 
-    tune-fnn [--trials 20] [--storage URL] [--study-name NAME] [--config configs/train_fnn.yaml]
+    tune-fnn [--trials 20] [--storage URL] [--study-name NAME] [--config train_fnn|YAML]
              [--set KEY=VALUE ...] [--backend local|ray] [--workers N] [--address ADDR]
 
 Each trial is a train-fnn run (`<out>/trial-<number>/`) of the base config (its field budgets: keep them
@@ -24,10 +24,11 @@ PROG = "tune-fnn"
 
 def suggest(trial, base):
     """The sampled recipe settings of one trial on top of `base` (a TrainFNNConfig)."""
-    return replace(base, learning_rate=trial.suggest_float("learning_rate", 1e-3, 0.1, log=True),
-                   anchor_weight=trial.suggest_float("anchor_weight", 1e-5, 1e-1, log=True),
-                   dart_noise_deg=trial.suggest_float("dart_noise_deg", 0.0, 20.0),
-                   epochs=trial.suggest_int("epochs", 50, 400, log=True), progress=False)
+    fit = replace(base.fit, learning_rate=trial.suggest_float("learning_rate", 1e-3, 0.1, log=True),
+                  epochs=trial.suggest_int("epochs", 50, 400, log=True))
+    if base.model == "behaviour":  # anchoring is to the behaviour design; the other models have none
+        fit = replace(fit, anchor_weight=trial.suggest_float("anchor_weight", 1e-5, 1e-1, log=True))
+    return replace(base, fit=fit, dart_noise_deg=trial.suggest_float("dart_noise_deg", 0.0, 20.0), progress=False)
 
 
 def objective(trial, base, run_dir: Path) -> float:
@@ -57,11 +58,11 @@ def main(argv: list[str] | None = None) -> int:
     from ugv_avoid.train_fnn import DEFAULT_CONFIG, TrainFNNConfig
 
     parser = tuning_parser(PROG, "Search train-fnn's recipe settings with optuna (pruning on validation success), on a "
-                                 "study stored in an RDB so that it resumes and many machines can share it.", "runs/tune-fnn.db")
+                                 "study stored in an RDB so that it resumes and many machines can share it.", "runs/tune-fnn.db", DEFAULT_CONFIG, "train_fields=20")
 
     def body() -> int:
         args = parser.parse_args(argv)
-        base = load_config(TrainFNNConfig, args.config or DEFAULT_CONFIG, args.overrides)
+        base = load_config(TrainFNNConfig, args.config, args.overrides)
         if not base.closed_loop_selection:
             raise UsageError(f"tune-fnn prunes on closed-loop validation success; preset {base.preset!r} selects by "
                              "imitation loss (use the anchored preset or --set selection=closed_loop)")

@@ -1,7 +1,7 @@
 """tune-ppo: search PPO's hyperparameters with optuna; trials prune on validation success.
 
     tune-ppo [--trials 20] [--storage URL] [--study-name NAME] [--timesteps N] [--evaluations K]
-             [--config configs/ppo.yaml] [--set KEY=VALUE ...] [--backend local|ray] [--workers N] [--address ADDR]
+             [--config ppo|YAML] [--set KEY=VALUE ...] [--backend local|ray] [--workers N] [--address ADDR]
 
 Each trial is a train-ppo run (`<out>/trial-<number>/`) of `--timesteps` steps from the base config, with
 the sampled settings (`SEARCH_SPACE`) on top. It is evaluated `--evaluations` times on the first
@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     from ugv_avoid.train_ppo import DEFAULT_CONFIG, PPOTrainConfig
 
     parser = tuning_parser(PROG, "Search PPO's hyperparameters with optuna (pruning on validation success), on a study "
-                                 "stored in an RDB so that it resumes and many machines can share it.", "runs/tune-ppo.db")
+                                 "stored in an RDB so that it resumes and many machines can share it.", "runs/tune-ppo.db", DEFAULT_CONFIG, "n_envs=4")
     parser.add_argument("--timesteps", type=int, default=20_000, metavar="N", help="training steps per trial (default: 20,000)")
     parser.add_argument("--evaluations", type=int, default=4, metavar="K",
                         help="validation evaluations per trial, each reported for pruning (default: 4)")
@@ -86,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
         if args.timesteps < 1 or args.evaluations < 1 or args.evaluations > args.timesteps:
             raise UsageError("--timesteps and --evaluations: need 1 <= evaluations <= timesteps")
-        base = load_config(PPOTrainConfig, args.config or DEFAULT_CONFIG, args.overrides)
+        base = load_config(PPOTrainConfig, args.config, args.overrides)
         return run_study(PROG, args, objective, PPOTuning(base, args.timesteps, args.evaluations))
 
     return run_cli(PROG, body)

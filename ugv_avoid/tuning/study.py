@@ -26,9 +26,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from ugv_avoid.cli import OneLineParser, UsageError, add_backend_flags, backend_from_args
+from ugv_avoid.cli import OneLineParser, UsageError, add_backend_flags, add_config_arguments, backend_from_args
+from ugv_common.optional import require
 
-TUNE_HINT = "needs optuna: pip install 'ugv-avoid[tune]'"
 # A trial whose heartbeat is older than the grace period [s] belongs to a process that died; its slot is freed.
 GRACE_PERIOD_S = 30
 
@@ -61,11 +61,7 @@ class StudySettings:
 
 
 def require_optuna():
-    try:
-        import optuna
-    except ImportError:
-        raise UsageError(f"tuning {TUNE_HINT}") from None
-    return optuna
+    return require("optuna", "tune", "tuning")
 
 
 @contextlib.contextmanager
@@ -134,7 +130,7 @@ def run_worker(context: tuple[StudySettings, Callable, Any], worker: int) -> int
         ran += 1
 
 
-def tuning_parser(prog: str, description: str, default_storage: str) -> OneLineParser:
+def tuning_parser(prog: str, description: str, default_storage: str, default_config: str, set_example: str) -> OneLineParser:
     """The flags tune-ppo and tune-fnn share: the study, its size, where trials run."""
     parser = OneLineParser(prog=prog, description=description)
     parser.add_argument("--trials", type=int, default=20, metavar="N",
@@ -150,9 +146,7 @@ def tuning_parser(prog: str, description: str, default_storage: str) -> OneLineP
     parser.add_argument("--grace-period", type=int, default=GRACE_PERIOD_S, metavar="S",
                         help="a running trial without a heartbeat for S seconds belongs to a process that died: it is marked "
                              f"failed and another trial takes its place (default: {GRACE_PERIOD_S})")
-    parser.add_argument("--config", default=None, metavar="YAML", help="the base training config the trials start from")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a key of the base config for every trial (repeatable)")
+    add_config_arguments(parser, "the training config every trial starts from", default_config, set_example)
     add_backend_flags(parser, "trials")
     return parser
 
