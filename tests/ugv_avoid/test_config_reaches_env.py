@@ -15,7 +15,7 @@ from ugv_avoid.cli import load_config
 from ugv_avoid.evaluation import make_env
 from ugv_common.config import ConfigError, to_dict
 from ugv_gym import env as env_module
-from ugv_gym.env_config import EnvConfig, load_env_config
+from ugv_gym.env_config import EnvConfig
 
 LAYOUT = """\
 field: {{width: 3.0, height: 3.0}}
@@ -24,9 +24,12 @@ goal: {{x: 2.6, y: 2.6}}
 obstacles:
   - {{type: circle, center: [{x}, 1.5], radius: 0.25}}
 """
-# Non-default values for the string settings (the numbers, lists and booleans are changed generically).
-STRING_VALUES = {"sensors": "ideal", "fusion": "paper", "faults": "mild", "on_collision": "continue", "goal_mode": "heading",
-                 "reward.progress_metric": "geodesic"}
+# Candidate values for the string settings (the numbers, lists and booleans are changed generically), and
+# the settings one needs beside it to be valid (heading mode has no goal point for a geodesic progress).
+STRING_VALUES = {"sensors": ["ideal"], "fusion": ["paper"], "faults": ["mild"], "on_collision": ["continue"],
+                 "goal_mode": ["heading"], "reward.progress_metric": ["geodesic", "euclidean"]}
+COMPANIONS = {"goal_mode": {"reward.progress_metric": "euclidean"}}
+DEFAULT_CONFIGS = {train_fnn.TrainFNNConfig: train_fnn.DEFAULT_CONFIG, train_ppo.PPOTrainConfig: train_ppo.DEFAULT_CONFIG}
 
 
 @pytest.fixture(scope="module")
@@ -51,38 +54,45 @@ def nested(path, value):
     return value
 
 
-def changed_value(path, default, layouts):
-    """A valid value of the leaf other than its default, or None if the test does not know one."""
+def env_sets(path, value):
+    """The --set overrides that give env.PATH this value (and its companions)."""
+    pairs = {".".join(path): value, **COMPANIONS.get(".".join(path), {})}
+    return [f"env.{key}={json.dumps(item)}" for key, item in pairs.items()]
+
+
+def candidates(path, default, layouts):
     name = ".".join(path)
     if name == "scenario":
-        candidates = [str(layouts)]
-    elif name in STRING_VALUES:
-        candidates = [STRING_VALUES[name]]
-    elif isinstance(default, bool):
-        candidates = [not default]
-    elif isinstance(default, (int, float)):
-        candidates = [default * 1.25, default * 0.8, default + 1, default - 1, default + 2, 0.5] if default else [0.05, 1, 0.5]
-        candidates = [int(round(v)) if isinstance(default, int) else float(v) for v in candidates]
-    elif isinstance(default, list):
-        candidates = [[v * 1.1 for v in default], [v * 0.9 for v in default], [default[0], default[-1] + 1]]
-        candidates = [[type(d)(round(v) if isinstance(d, int) else v) for d, v in zip(default, c)] for c in candidates]
-    else:
-        return None
-    for candidate in candidates:
-        if candidate == default:
-            continue
-        try:
-            load_env_config(None, **nested(path, candidate))
-        except (ConfigError, ValueError):
-            continue
-        return candidate
-    return None
+        return [str(layouts)]
+    if name in STRING_VALUES:
+        return STRING_VALUES[name]
+    if isinstance(default, bool):
+        return [not default]
+    if isinstance(default, (int, float)):
+        values = [default * 1.25, default * 0.8, default + 1, default - 1, default + 2, 0.5] if default else [0.05, 1, 0.5]
+        return [int(round(v)) if isinstance(default, int) else float(v) for v in values]
+    if isinstance(default, list):
+        values = [[v * 1.1 for v in default], [v * 0.9 for v in default], [default[0], default[-1] + 1]]
+        return [[type(d)(round(v) if isinstance(d, int) else v) for d, v in zip(default, c)] for c in values]
+    return []
 
 
-def every_key(layouts):
-    defaults = to_dict(EnvConfig())
-    changes = [(path, changed_value(path, value, layouts)) for path, value in leaves(defaults)]
-    unknown = [".".join(path) for path, value in changes if value is None]
+def every_key(config_class, layouts):
+    """(leaf path, a valid value other than the training config's own) for every EnvConfig leaf."""
+    base = to_dict(load_config(config_class, DEFAULT_CONFIGS[config_class]).env)
+    changes, unknown = [], []
+    for path, default in leaves(base):
+        for candidate in candidates(path, default, layouts):
+            if candidate == default:
+                continue
+            try:
+                load_config(config_class, DEFAULT_CONFIGS[config_class], env_sets(path, candidate))
+            except (ConfigError, ValueError):
+                continue
+            changes.append((path, candidate))
+            break
+        else:
+            unknown.append(".".join(path))
     assert not unknown, f"no test value for the env keys {unknown}: add one to STRING_VALUES"
     return changes
 
@@ -93,14 +103,13 @@ def get(data, path):
     return data
 
 
-@pytest.mark.parametrize("config_class", [train_fnn.TrainFNNConfig, train_ppo.PPOTrainConfig], ids=["train-fnn", "train-ppo"])
+@pytest.mark.parametrize("config_class", list(DEFAULT_CONFIGS), ids=["train-fnn", "train-ppo"])
 def test_every_env_key_of_a_training_config_reaches_the_env(config_class, layouts):
-    default_config = {train_fnn.TrainFNNConfig: train_fnn.DEFAULT_CONFIG, train_ppo.PPOTrainConfig: train_ppo.DEFAULT_CONFIG}
-    changes = every_key(layouts)
+    changes = every_key(config_class, layouts)
     assert len(changes) == len(list(leaves(to_dict(EnvConfig()))))  # nothing skipped
     for path, value in changes:
         # The way a user sets it: --set env.KEY=VALUE on the shipped config.
-        config = load_config(config_class, default_config[config_class], [f"env.{'.'.join(path)}={json.dumps(value)}"])
+        config = load_config(config_class, DEFAULT_CONFIGS[config_class], env_sets(path, value))
         built = make_env(config.env)  # what the trainers build (evaluation.make_env, datasets, PPO's factories)
         try:
             assert get(to_dict(built.unwrapped.config), path) == value, f"env.{'.'.join(path)} = {value!r} did not reach the env"

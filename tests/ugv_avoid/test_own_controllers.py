@@ -140,13 +140,11 @@ def test_benchmark_summary_as_tensorboard_scalars(tmp_path):
     assert events.Scalars(tag)[0].value == pytest.approx(summary["groups"][0]["controllers"]["fnn-table2"]["success_rate"])
 
 
-def test_tensorboard_without_the_package_is_a_one_line_config_error(monkeypatch):
-    from ugv_avoid import train_ppo, tracking
-    from ugv_common.config import ConfigError
+def test_benchmark_tensorboard_without_the_package_is_one_line(monkeypatch, tmp_path, capsys):
+    from ugv_avoid import tracking
 
-    monkeypatch.setattr(train_ppo, "tensorboard_available", lambda: False)
-    with pytest.raises(ConfigError, match=r"tensorboard: needs the tensorboard package: pip install 'ugv-avoid\[tensorboard\]'"):
-        train_ppo.PPOTrainConfig(tensorboard=True)
-    monkeypatch.setattr(tracking, "tensorboard_available", lambda: False)
-    with pytest.raises(ValueError, match=r"--tensorboard: needs the tensorboard package"):
-        tracking.require_tensorboard("--tensorboard")
+    monkeypatch.setattr(tracking, "is_installed", lambda module: module != "tensorboard")
+    assert benchmark.main(["--controllers", "fuzzy", "--scenarios", "random:1", "--tensorboard", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--tensorboard needs the tensorboard package: pip install 'ugv-avoid[tensorboard]'" in err[0]
+    assert not (tmp_path / "x").exists()
