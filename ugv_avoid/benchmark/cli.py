@@ -9,9 +9,8 @@ from ugv_avoid import seeds
 from ugv_avoid.benchmark.api import plan_benchmark, run_benchmark
 from ugv_avoid.benchmark.plan import BASELINE_FAULTS, DEFAULT_EPISODES, DEFAULT_SCENARIOS, FAULT_SWEEP, FULL_RANDOM_FIELDS, PROG, Plan
 from ugv_avoid.benchmark.report import summary_markdown
-from ugv_avoid.cli import OneLineParser, UsageError, add_config_arguments, load_env_settings, run_cli
+from ugv_avoid.cli import OneLineParser, UsageError, add_backend_flags, add_config_arguments, load_env_settings, run_cli
 from ugv_avoid.controllers import NAMES
-from ugv_avoid.parallel import BACKENDS
 from ugv_gym.faults import fault_presets
 
 
@@ -38,15 +37,7 @@ def build_parser() -> OneLineParser:
                              f"fields run one episode each (default: {DEFAULT_EPISODES})")
     parser.add_argument("--seed", type=int, default=0, metavar="N",
                         help=f"offset into the held-out test seeds: episode k uses seed {seeds.TEST.start:,} + N + k (default: 0)")
-    parser.add_argument("--workers", type=int, default=None, metavar="N",
-                        help="local backend: episodes in N parallel processes (default: 1); ray: at most N tasks at once "
-                             "(default: every CPU of the cluster). The results equal those of --workers 1")
-    parser.add_argument("--backend", choices=BACKENDS, default="local",
-                        help="where episodes run: 'local' (this machine) or 'ray' (Ray tasks on a cluster, or a local Ray; "
-                             "needs the ray extra). Default: local")
-    parser.add_argument("--address", metavar="ADDR", default=None,
-                        help="with --backend ray: the cluster to join (host:port, or 'auto' for the one started on this "
-                             "machine with `ray start`); default: start a local Ray for the run")
+    add_backend_flags(parser, "episodes")
     parser.add_argument("--out", metavar="DIR", default=None,
                         help="output directory (created; existing files in it are replaced). Default: runs/benchmark-<timestamp>")
     parser.add_argument("--full", action="store_true",
