@@ -92,6 +92,7 @@ def make_backend(name: str = "local", workers: int | None = None, address: str |
 # or without AVX-512. Without it MKL picks a kernel per CPU, and the last bit of an action differs (measured:
 # README "Reproducible across machines"). It is read at MKL's first call, so it is set before any work.
 MKL_REPRODUCIBILITY = ("MKL_CBWR", "COMPATIBLE")
+RAY_WORKER_NICENESS = ("RAY_worker_niceness", "0")
 
 
 def reproducible_torch() -> None:
@@ -241,6 +242,9 @@ def ray_session(address: str | None = None, num_cpus: int | None = None):
         # controller module next to the command is found by name (a runtime_env would cost seconds per start).
         # On a cluster every node installs the same packages instead (README "Scale out on Ray").
         os.environ.setdefault(*MKL_REPRODUCIBILITY)
+        # Ray starts its workers 15 steps nicer than itself: on a busy machine they then starve behind every
+        # other process (measured: 3% of a core each). The workers are the run here, so they keep its priority.
+        os.environ.setdefault(*RAY_WORKER_NICENESS)
         saved = os.environ.get("PYTHONPATH")
         os.environ["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
         try:
