@@ -30,6 +30,9 @@ from ugv_gym.env_config import EnvConfig
 from ugv_gym.kinematics import action_to_deflection_deg, deflection_to_action
 
 COLUMNS = ("observations", "previous_deg", "labels_deg", "seeds", "steps")
+#: Who labels: the planner with the true map (`ugv_gym.expert`), or the sensed-map teacher that knows only
+#: what the robot's readings returned (`ugv_gym.sensed_expert`).
+TEACHERS = ("true_map", "sensed")
 
 
 @dataclass
@@ -135,18 +138,18 @@ def _in_parallel(executor, job, seeds: list[int], context, progress: bool, descr
 
 
 def _expert_job(context, seeds: list[int]) -> Dataset:
-    env, dart_noise_deg, noise_seed = context
-    return collect_expert(seeds, env, dart_noise_deg, noise_seed, progress=False)
+    env, dart_noise_deg, noise_seed, teacher = context
+    return collect_expert(seeds, env, dart_noise_deg, noise_seed, progress=False, teacher=teacher)
 
 
 def _on_policy_job(context, seeds: list[int]) -> tuple[Dataset, list[str]]:
-    controller, env = context
-    return collect_on_policy(controller, seeds, env, progress=False)
+    controller, env, teacher = context
+    return collect_on_policy(controller, seeds, env, progress=False, teacher=teacher)
 
 
 def collect_expert(seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = None, dart_noise_deg: float = 0.0,
-                   noise_seed: int = 0, progress: bool = True, executor=None) -> Dataset:
-    """Roll the expert out on `seeds` (-1 = the paper field) and record (observation, expert TG) pairs.
+                   noise_seed: int = 0, progress: bool = True, teacher: str = "true_map", executor=None) -> Dataset:
+    """Roll the teacher out on `seeds` (-1 = the paper field) and record (observation, teacher TG) pairs.
 
     Args:
         seeds: scenario seeds, e.g. `ugv_avoid.seeds.take(seeds.TRAIN, 60)`.
@@ -154,16 +157,15 @@ def collect_expert(seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | No
         dart_noise_deg: standard deviation of Gaussian noise added to the executed deflection [deg].
         noise_seed: seeds the DART noise (one generator per episode, from (noise_seed, seed)).
         progress: show a progress bar.
+        teacher: "true_map" (the planning expert) or "sensed" (the sensed-map teacher).
         executor: a `ugv_avoid.parallel.Executor` to roll the fields out on (one job per field); the data
             are the same bytes, since each field's episode depends on its seeds only.
     """
-    from ugv_gym.expert import ExpertController
-
     if executor is not None and not executor.backend.in_process:
-        return Dataset.concatenate(_in_parallel(executor, _expert_job, list(seeds), (env, dart_noise_deg, noise_seed),
-                                                progress, "expert data"))
+        return Dataset.concatenate(_in_parallel(executor, _expert_job, list(seeds),
+                                                (env, dart_noise_deg, noise_seed, teacher), progress, "expert data"))
     env = _training_env(env)
-    expert = ExpertController(env)
+    expert = make_teacher(teacher, env)
     max_turn = env.unwrapped.config.max_turn_deg
     parts = []
     seeds = list(seeds)
@@ -187,23 +189,38 @@ def collect_expert(seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | No
     return Dataset.concatenate(parts)
 
 
-def collect_on_policy(controller, seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = None,
-                      progress: bool = True, description: str = "DAgger data", executor=None) -> tuple[Dataset, list[str]]:
-    """DAgger: `controller` (anything with the common `predict()`) drives; the expert, replanned from each
-    visited pose, labels every state. Returns the dataset and each episode's outcome.
+def make_teacher(teacher: str, env):
+    """The labelling controller `teacher` (see `TEACHERS`) bound to `env`."""
+    if teacher == "true_map":
+        from ugv_gym.expert import ExpertController
 
-    States from which no route exists any more (the body squeezed into a pocket) get no label and end the
-    episode, as they teach nothing the expert can show. With `executor`, one job per field (the same data).
+        return ExpertController(env)
+    if teacher == "sensed":
+        from ugv_gym.sensed_expert import SensedExpertController
+
+        return SensedExpertController(env)
+    raise ValueError(f"teacher: expected one of {list(TEACHERS)}, got {teacher!r}")
+
+
+def collect_on_policy(controller, seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = None,
+                      progress: bool = True, description: str = "DAgger data", teacher: str = "true_map",
+                      executor=None) -> tuple[Dataset, list[str]]:
+    """DAgger: `controller` (anything with the common `predict()`) drives; the teacher labels every state
+    it visits. Returns the dataset and each episode's outcome.
+
+    The true-map expert replans from each visited pose; states from which no route exists any more (the
+    body squeezed into a pocket) get no label and end the episode, as they teach nothing it can show. The
+    sensed-map teacher collects the readings of the run the controller drives, so it knows exactly what
+    the robot has sensed, and labels every state. With `executor`, one job per field (the same data).
     """
-    from ugv_gym.expert import ExpertController
     from ugv_gym.planner import PlanningError
 
     if executor is not None and not executor.backend.in_process:
-        parts = _in_parallel(executor, _on_policy_job, list(seeds), (controller, env), progress, description)
+        parts = _in_parallel(executor, _on_policy_job, list(seeds), (controller, env, teacher), progress, description)
         return Dataset.concatenate(data for data, _ in parts), [outcome for _, outcomes in parts for outcome in outcomes]
     env = _training_env(env)
     check_action_scale(controller, env.unwrapped.config.max_turn_deg)
-    expert = ExpertController(env)
+    expert = make_teacher(teacher, env)
     parts, outcomes = [], []
     for seed in tqdm(list(seeds), desc=description, unit="field", disable=not progress):
         obs, info = _reset(env, seed)
@@ -213,7 +230,7 @@ def collect_on_policy(controller, seeds: Iterable[int], env: EnvConfig | Mapping
         while not (terminated or truncated):
             inner = env.unwrapped
             try:
-                label = expert.deflection_deg(inner.layout, inner.world.pose)
+                label = expert.deflection_deg() if teacher == "sensed" else expert.deflection_deg(inner.layout, inner.world.pose)
             except PlanningError:
                 break
             rows.append((obs, previous, label, step))

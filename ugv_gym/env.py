@@ -9,22 +9,22 @@ from typing import Any, Mapping
 import gymnasium as gym
 import numpy as np
 
+from ugv_gym.batch_geometry import ClearanceField
 from ugv_gym.env_config import EnvConfig, RewardConfig, load_env_config
 from ugv_gym.geodesic import GeodesicField
-from ugv_gym.geometry import ClearanceField
-from ugv_gym.kinematics import Pose, action_to_deflection_deg, paper_deg_to_ccw_rad, relative_bearing_deg, wrap_angle_deg
+from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached
+from ugv_gym.kinematics import Pose, action_to_deflection_deg, paper_deg_to_ccw_rad, wrap_angle_deg
 from ugv_gym.layout import Layout
+from ugv_gym.observation import OBS_BEARING_MAX_DEG, OBS_DISTANCE_MAX_CM, Observer, observation_space
 from ugv_gym.scenarios import fixed_layouts, random_layout, resolve_layout
 from ugv_gym.sensing import make_sensors
-from ugv_gym.sensors import Measurement
+from ugv_gym.sensors import Measurement, measure_in_world
 from ugv_gym.world import World
 
-# Re-exported: the config lived here before it got its own module (ugv_gym.env_config).
+# Re-exported: the config and the observation's ranges lived here before they got their own modules
+# (ugv_gym.env_config, ugv_gym.observation).
 __all__ = ["EnvConfig", "OBS_BEARING_MAX_DEG", "OBS_DISTANCE_MAX_CM", "RewardConfig", "UGVAvoidEnv", "load_env_config",
            "step_cost"]
-
-OBS_DISTANCE_MAX_CM = 100.0  # the paper's distance domain: farther readings are treated as 100
-OBS_BEARING_MAX_DEG = 180.0
 
 
 def step_cost(collided: bool, clearance_m: float, cost_clearance_m: float = 0.0) -> float:
@@ -62,7 +62,9 @@ class UGVAvoidEnv(gym.Env):
     Distances beyond 100 cm read as 100 (the paper's domain). In heading mode theta is the bearing of
     the goal heading. With `sensors="realistic"` (default) d1..d5 are the fused distances of each group's
     ultrasonic + infrared pair (`fusion="adaptive"` or `"paper"`) and theta uses the compass heading; with
-    `sensors="ideal"` they are exact ray distances and the true heading.
+    `sensors="ideal"` they are exact ray distances and the true heading. With `observation="memory"`
+    d1..d5 are the nearest obstacle per sector from the current readings and the hits of the last
+    `memory.max_age_steps` steps carried along by odometry (`ugv_gym.obstacle_memory`); it clears on reset.
 
     ## Info
     Every step: `pose`, `clearance_m`, `collision`, `contacts`, `cost`, `reached_goal`, `distance_to_goal_m`,
@@ -131,11 +133,11 @@ class UGVAvoidEnv(gym.Env):
         self.fixed_layouts = fixed_layouts(self.config.scenario, self.body)
         self.sensors = make_sensors(self.config)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2 if self.config.step_length_action else 1,), np.float32)
-        low = np.array([0.0] * 5 + [-OBS_BEARING_MAX_DEG], dtype=np.float32)
-        high = np.array([OBS_DISTANCE_MAX_CM] * 5 + [OBS_BEARING_MAX_DEG], dtype=np.float32)
-        self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
+        self.observation_space = observation_space()
+        self.observer = Observer(self.config)
         self.world: World | None = None
         self._renderer = None
+        self.last_step_length_m = 0.0
 
     # -- episode --------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -153,8 +155,8 @@ class UGVAvoidEnv(gym.Env):
         else:
             self.layout = random_layout(self.np_random, self.config.random_field, self.body)
         self.world = World(self.layout, self.body)
-        self.clearance_field = ClearanceField(self.layout.obstacles, (self.layout.width, self.layout.height), self.body)
-        self.sensors.reset(self.np_random)
+        self.clearance_field = ClearanceField(self.layout, self.body)
+        self.sensors.reset([self.np_random])
         self.steps = 0
         self.contacts = 0
         self.path_length_m = 0.0
@@ -185,6 +187,7 @@ class UGVAvoidEnv(gym.Env):
         if cfg.step_length_action:
             shortest, longest = cfg.step_length_range_m
             step_length_m = shortest + (fractions[1] + 1.0) / 2.0 * (longest - shortest)
+        self.last_step_length_m = step_length_m  # what odometry knows of the step (the obstacle memory)
         result = self.world.move(
             turn_rad=paper_deg_to_ccw_rad(deflection_deg),
             advance_m=step_length_m,
@@ -236,44 +239,29 @@ class UGVAvoidEnv(gym.Env):
 
     def _goal_distance(self, pose: Pose) -> float:
         """Point mode: centre to goal [m]. Heading mode: distance to the field wall ahead along the goal heading [m]."""
-        if self.config.goal_mode == "point":
-            return math.hypot(self.layout.goal[0] - pose.x, self.layout.goal[1] - pose.y)
-        direction = math.radians(self.config.goal_heading_deg)
-        cos, sin = math.cos(direction), math.sin(direction)
-        limits = []
-        if cos > 1e-9:
-            limits.append((self.layout.width - pose.x) / cos)
-        elif cos < -1e-9:
-            limits.append(-pose.x / cos)
-        if sin > 1e-9:
-            limits.append((self.layout.height - pose.y) / sin)
-        elif sin < -1e-9:
-            limits.append(-pose.y / sin)
-        return max(0.0, min(limits))
+        cfg = self.config
+        return float(goal_distance_m(np.array([pose.x]), np.array([pose.y]), np.array([self.layout.goal], dtype=float),
+                                     np.array([[self.layout.width, self.layout.height]]), cfg.goal_mode, cfg.goal_heading_deg)[0])
 
     def _progress_distance(self, pose: Pose) -> float:
         """The distance whose decrease the progress term pays [m]."""
         return self.geodesic.distance(pose.x, pose.y) if self.geodesic is not None else self.goal_distance_m
 
     def _reached(self, pose: Pose) -> bool:
-        if self.config.goal_mode == "point":
-            return self.goal_distance_m <= self.config.goal_radius_m
-        return self.goal_distance_m <= self.config.far_side_margin_m
-
-    def _goal_bearing_deg(self, pose: Pose, heading_rad: float) -> float:
-        if self.config.goal_mode == "point":
-            direction = math.atan2(self.layout.goal[1] - pose.y, self.layout.goal[0] - pose.x)
-        else:
-            direction = math.radians(self.config.goal_heading_deg)
-        return relative_bearing_deg(heading_rad, direction)
+        return bool(goal_reached(self.goal_distance_m, self.config.goal_mode, self.config.goal_radius_m, self.config.far_side_margin_m))
 
     def _observe(self, collided: bool, reached: bool, reward_terms: dict[str, float]):
         pose = self.world.pose
-        self.measurement: Measurement = self.sensors.measure(self.world, pose, self.np_random)
-        bearing = self._goal_bearing_deg(pose, self.measurement.heading_rad)
-        observation = np.empty(6, dtype=np.float32)
-        observation[:5] = np.clip(self.measurement.distances_cm, 0.0, OBS_DISTANCE_MAX_CM)
-        observation[5] = bearing
+        self.measurement: Measurement = measure_in_world(self.sensors, self.world, pose, self.np_random)
+        cfg = self.config
+        bearing = goal_bearing_deg(np.array([pose.x]), np.array([pose.y]), np.array([self.measurement.heading_rad]),
+                                   np.array([self.layout.goal], dtype=float), cfg.goal_mode, cfg.goal_heading_deg)
+        no_reading = self.measurement.details.get("fusion_no_reading")
+        start_xy = np.array([[self.layout.start.x, self.layout.start.y]])
+        observation = self.observer.observe(np.zeros(1, dtype=np.int64), self.measurement.distances_cm[None],
+                                            None if no_reading is None else no_reading[None],
+                                            np.array([self.measurement.heading_rad]), bearing, start_xy,
+                                            np.array([self.last_step_length_m]), np.array([self.steps == 0]))[0]
         info = {
             "pose": (pose.x, pose.y, wrap_angle_deg(math.degrees(pose.heading))),
             "clearance_m": self.clearance_m,

@@ -16,6 +16,7 @@ from ugv_common.resources import preset_file
 from ugv_gym.faults import FaultConfig, check_fault_spec
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusionConfig
 from ugv_gym.geometry import RobotBody
+from ugv_gym.obstacle_memory import ObstacleMemoryConfig
 from ugv_gym.scenarios import RandomFieldConfig, is_layout_path
 from ugv_gym.sensors import SensorConfig
 
@@ -91,6 +92,11 @@ class EnvConfig:
         reward: reward term weights.
         cost_clearance_m: `info["cost"]` (safe RL): 0 = 1 per contact step only; > 0 also charges contact-free
             steps closer than this, linearly from 0 to 1 [m].
+        observation: "standard" (d1..d5 are the current fused readings) or "memory" (d1..d5 are the
+            nearest obstacle per sector from the current readings and the recent hits carried along by
+            odometry, `ugv_gym.obstacle_memory`; same six inputs).
+        memory: settings of the obstacle memory (`ObstacleMemoryConfig`: max_age_steps, max_distance_m,
+            max_range_cm, sector_half_width_deg).
     """
 
     scenario: str | tuple[str, ...] = "paper"
@@ -119,6 +125,8 @@ class EnvConfig:
     far_side_margin_m: float = 0.5
     reward: RewardConfig = field(default_factory=RewardConfig)
     cost_clearance_m: float = 0.0
+    observation: str = "standard"
+    memory: ObstacleMemoryConfig = field(default_factory=ObstacleMemoryConfig)
 
     def __post_init__(self) -> None:
         check_positive("cost_clearance_m", self.cost_clearance_m, allow_zero=True)
@@ -136,6 +144,7 @@ class EnvConfig:
         check_fault_spec("faults", self.faults)
         check_choice("on_collision", self.on_collision, ("terminate", "continue"))
         check_choice("goal_mode", self.goal_mode, ("point", "heading"))
+        check_choice("observation", self.observation, ("standard", "memory"))
         if self.goal_mode == "heading" and self.reward.progress_metric == "geodesic":
             raise ConfigError("reward.progress_metric: 'geodesic' needs a goal point; use 'euclidean' with goal_mode='heading'")
         check_scenario(self.scenario)

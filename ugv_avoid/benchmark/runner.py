@@ -16,7 +16,7 @@ from typing import Any, Mapping
 from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task
 from ugv_avoid.cli import UsageError
 from ugv_avoid.controllers import build_controller
-from ugv_avoid.evaluation import EpisodeResult, run_episode
+from ugv_avoid.evaluation import EpisodeResult, observation_of, run_episode
 from ugv_avoid.machine import cpu_model, library_versions
 from ugv_avoid.parallel import Backend, map_jobs
 from ugv_gym.env_config import EnvConfig
@@ -24,8 +24,8 @@ from ugv_gym.layout import Layout
 from ugv_gym.planner import PlanningError, shortest_path_length
 
 RESULT_COLUMNS = {
-    "controller": "the controller's label: its spec (fuzzy, fnn-table2, fnn-paper, fnn[:PATH], ppo[:PATH], expert, sb3:PATH, "
-                  "module:attr) or the LABEL of LABEL=SPEC",
+    "controller": "the controller's label: its spec (fuzzy, fnn-table2, fnn-paper, fnn[:PATH], fnn-design, ppo[:PATH], expert, "
+                  "expert-sensed, sb3:PATH, module:attr) or the LABEL of LABEL=SPEC",
     "scenario": "paper, random, or the layout file's stem",
     "faults": "the fault setting (a preset name or the fault file's stem; none without --faults)",
     "seed": "reset seed: picks a random field and every sensor-noise and fault draw",
@@ -103,21 +103,24 @@ class EpisodeRunner:
         self._controllers: dict[tuple[str, str | None, str], Any] = {}
         self._shortest: dict[str, float] = {}
 
-    def env(self, scenario: Scenario, faults: FaultSetting):
-        key = (scenario.source, faults.spec)
+    def env(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard"):
+        key = (scenario.source, faults.spec, observation)
         if key not in self._envs:
             import gymnasium as gym
 
             import ugv_gym  # noqa: F401  (registers UGVAvoid-v0)
 
             kwargs = {} if faults.spec is None else {"faults": faults.spec}
-            self._envs[key] = gym.make("UGVAvoid-v0", config=self.env_config, scenario=scenario.source, **kwargs)
+            self._envs[key] = gym.make("UGVAvoid-v0", config=self.env_config, scenario=scenario.source,
+                                       observation=observation, **kwargs)
         return self._envs[key]
 
     def controller(self, label: str, scenario: Scenario, faults: FaultSetting):
+        """The controller `label` and the env it reads (with the observation it was trained on)."""
         key = (scenario.source, faults.spec, label)
         if key not in self._controllers:
-            self._controllers[key] = build_controller(self.sources.get(label, label), self.env(scenario, faults))
+            controller = build_controller(self.sources.get(label, label), self.env(scenario, faults))
+            self._controllers[key] = (controller, self.env(scenario, faults, observation_of(controller)))
         return self._controllers[key]
 
     def check_controllers(self, plan: Plan) -> None:
@@ -142,11 +145,10 @@ class EpisodeRunner:
 
     def run(self, task: Task) -> TaskResult:
         """Every controller of `task` for one episode on its scenario instance."""
-        env = self.env(task.scenario, task.faults)
         episodes = []
         layout = None
         for spec in task.controllers:
-            controller = self.controller(spec, task.scenario, task.faults)
+            controller, env = self.controller(spec, task.scenario, task.faults)
             try:
                 result = run_episode(env, controller, seed=task.seed, name=spec, record_trace=True)
             except Exception as err:
