@@ -4,7 +4,7 @@
 # `--set preset=paper` runs the paper's procedure on its 26-parameter FNN instead.
 preset: sensed
 seed: 0
-env: {}                  # UGVAvoid-v0 settings (EnvConfig keys); scenario is always random
+env: {}                  # UGVAvoid-v0 settings (EnvConfig keys); scenario: random (default), a layout file, a folder or a list
 train_fields: 30         # teacher-rollout fields (seeds.TRAIN)
 include_paper_field: false
 dagger_fields: 15        # fields per DAgger round (next seeds of TRAIN)

@@ -132,19 +132,46 @@ def _reset(env, seed: int):
     return env.reset(seed=seed)
 
 
+def _training_env(env: EnvConfig | Mapping[str, Any] | None):
+    """The env data are collected in: an EnvConfig as it is (its scenario too: random fields or the user's
+    layouts); a mapping or None on random fields unless it names a scenario."""
+    return make_env(env) if isinstance(env, EnvConfig) else make_env({"scenario": "random", **(env or {})})
+
+
+def _in_parallel(executor, job, seeds: list[int], context, progress: bool, description: str) -> list:
+    """`job(context, [seed])` per field on the executor, with a progress bar; results in field order."""
+    with tqdm(total=len(seeds), desc=description, unit="field", disable=not progress) as bar:
+        return executor.map(job, [[seed] for seed in seeds], context, on_result=lambda *_: bar.update())
+
+
+def _expert_job(context, seeds: list[int]) -> Dataset:
+    env, dart_noise_deg, noise_seed, teacher = context
+    return collect_expert(seeds, env, dart_noise_deg, noise_seed, progress=False, teacher=teacher)
+
+
+def _on_policy_job(context, seeds: list[int]) -> tuple[Dataset, list[str]]:
+    controller, env, teacher = context
+    return collect_on_policy(controller, seeds, env, progress=False, teacher=teacher)
+
+
 def collect_expert(seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = None, dart_noise_deg: float = 0.0,
-                   noise_seed: int = 0, progress: bool = True, teacher: str = "true_map") -> Dataset:
+                   noise_seed: int = 0, progress: bool = True, teacher: str = "true_map", executor=None) -> Dataset:
     """Roll the teacher out on `seeds` (-1 = the paper field) and record (observation, teacher TG) pairs.
 
     Args:
         seeds: scenario seeds, e.g. `ugv_avoid.seeds.take(seeds.TRAIN, 60)`.
-        env: the UGVAvoid-v0 config, or a mapping of its fields (the scenario is always random).
+        env: the UGVAvoid-v0 config, or a mapping of its fields (random fields unless it names a scenario).
         dart_noise_deg: standard deviation of Gaussian noise added to the executed deflection [deg].
         noise_seed: seeds the DART noise (one generator per episode, from (noise_seed, seed)).
         progress: show a progress bar.
         teacher: "true_map" (the planning expert) or "sensed" (the sensed-map teacher).
+        executor: a `ugv_avoid.parallel.Executor` to roll the fields out on (one job per field); the data
+            are the same bytes, since each field's episode depends on its seeds only.
     """
-    env = make_env(env, scenario="random")
+    if executor is not None and not executor.backend.in_process:
+        return Dataset.concatenate(_in_parallel(executor, _expert_job, list(seeds),
+                                                (env, dart_noise_deg, noise_seed, teacher), progress, "expert data"))
+    env = _training_env(env)
     expert = make_teacher(teacher, env)
     max_turn = env.unwrapped.config.max_turn_deg
     parts = []
@@ -183,18 +210,22 @@ def make_teacher(teacher: str, env):
 
 
 def collect_on_policy(controller, seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = None,
-                      progress: bool = True, description: str = "DAgger data", teacher: str = "true_map") -> tuple[Dataset, list[str]]:
+                      progress: bool = True, description: str = "DAgger data", teacher: str = "true_map",
+                      executor=None) -> tuple[Dataset, list[str]]:
     """DAgger: `controller` (anything with the common `predict()`) drives; the teacher labels every state
     it visits. Returns the dataset and each episode's outcome.
 
     The true-map expert replans from each visited pose; states from which no route exists any more (the
     body squeezed into a pocket) get no label and end the episode, as they teach nothing it can show. The
     sensed-map teacher collects the readings of the run the controller drives, so it knows exactly what
-    the robot has sensed, and labels every state.
+    the robot has sensed, and labels every state. With `executor`, one job per field (the same data).
     """
     from ugv_gym.planner import PlanningError
 
-    env = make_env(env, scenario="random")
+    if executor is not None and not executor.backend.in_process:
+        parts = _in_parallel(executor, _on_policy_job, list(seeds), (controller, env, teacher), progress, description)
+        return Dataset.concatenate(data for data, _ in parts), [outcome for _, outcomes in parts for outcome in outcomes]
+    env = _training_env(env)
     check_action_scale(controller, env.unwrapped.config.max_turn_deg)
     expert = make_teacher(teacher, env)
     parts, outcomes = [], []

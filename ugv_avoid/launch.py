@@ -50,3 +50,15 @@ def export_fnn() -> None:
 
 def ugv_replay() -> None:
     launch("ugv_avoid.replay", "ugv-replay")
+
+
+def ugv_convert_sb3() -> None:
+    launch("ugv_avoid.sb3_convert", "ugv-convert-sb3")
+
+
+def tune_ppo() -> None:
+    launch("ugv_avoid.tuning.ppo", "tune-ppo")
+
+
+def tune_fnn() -> None:
+    launch("ugv_avoid.tuning.fnn", "tune-fnn")

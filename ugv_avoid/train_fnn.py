@@ -41,10 +41,11 @@ import torch
 
 from fnn_torch.checkpoint import check_finite, check_state_dict, load_torch_file
 from ugv_avoid import seeds
-from ugv_avoid.cli import UsageError, load_config, new_run_dir, run_cli, training_parser
+from ugv_avoid.cli import UsageError, add_backend_flags, backend_from_args, load_config, new_run_dir, run_cli, training_parser
 from ugv_avoid.datasets import TEACHERS, Dataset, collect_expert, collect_on_policy
 from ugv_avoid.evaluation import closed_loop
 from ugv_avoid.io import atomic_path, write_json, write_text, write_yaml
+from ugv_avoid.parallel import open_executor
 from fnn_torch.grid_fnn import DISTANCE_SET_COUNTS
 from fnn_torch.training import TrainingConfig
 from ugv_common.config import ConfigError, check_choice, check_count, check_range, read_json_file, to_dict
@@ -77,8 +78,10 @@ class TrainFNNConfig:
         initial_model: a behaviour-FNN checkpoint to start from instead of the written design (the anchor
             stays the design); e.g. to continue tuning a shipped model.
         seed: seeds the fit (split, batch order) and the DART noise; fields come from the seed ranges.
-        env: the UGVAvoid-v0 config for data and evaluation (EnvConfig keys; the scenario must be random;
-            `observation: memory` gives the learner the obstacle memory).
+        env: the UGVAvoid-v0 config for data, selection and evaluation (EnvConfig keys, all honoured).
+            `scenario` is random fields by default; a layout file, a folder of them or a list trains on those
+            layouts, the field seeds then driving the sensor noise (and which layout each episode gets);
+            `observation: memory` gives the learner the obstacle memory.
         train_fields: expert-rollout fields (from seeds.TRAIN).
         include_paper_field: also roll the expert out on the paper field.
         dart_noise_deg: DART noise on the expert's executed deflection [deg].
@@ -146,9 +149,6 @@ class TrainFNNConfig:
         if fields > len(seeds.TRAIN):
             raise ConfigError(f"train_fields + dagger_rounds x dagger_fields + search_generations x search_fields: "
                               f"{fields:,} training fields, more than the {len(seeds.TRAIN):,} training seeds")
-        if self.env.scenario != "random":
-            raise ConfigError(f"env.scenario: train-fnn draws its fields from the seed ranges, so it must be 'random', "
-                              f"got {self.env.scenario!r}")
         if self.search_generations and self.model != "behaviour":
             raise ConfigError("search_generations: the closed-loop search tunes the behaviour model only")
         if self.search_generations and not self.closed_loop_selection:
@@ -223,8 +223,13 @@ def read_fitted_round(path: Path, model) -> tuple[dict, dict, dict]:
 class Run:
     """A train-fnn run directory and its resumable progress (`checkpoints/state.json`)."""
 
-    def __init__(self, directory: Path, config: TrainFNNConfig):
-        self.directory, self.config = directory, config
+    def __init__(self, directory: Path, config: TrainFNNConfig, executor=None, on_validation=None):
+        # Where the fields of data collection, selection and search run (`ugv_avoid.parallel`; None: here).
+        # Every field's episode is fixed by its seeds, so the run's result does not depend on it.
+        self.directory, self.config, self.executor = directory, config, executor
+        # Called with (round, validation rates) after each round's closed-loop selection; an exception it
+        # raises ends the run there (tune-fnn prunes a trial this way).
+        self.on_validation = on_validation
         self.state_path = directory / "checkpoints" / "state.json"
         if self.state_path.exists():
             self.state = read_json_file(self.state_path, "train-fnn state")
@@ -259,12 +264,14 @@ class Run:
             if k == 0:
                 field_seeds = self.expert_seeds()
                 data = collect_expert(field_seeds, config.env, dart_noise_deg=config.dart_noise_deg,
-                                      noise_seed=config.seed, progress=config.progress, teacher=config.teacher)
+                                      noise_seed=config.seed, progress=config.progress, teacher=config.teacher,
+                                      executor=self.executor)
                 extra = {"kind": "expert", "dart_noise_deg": config.dart_noise_deg}
             else:
                 field_seeds = self.dagger_seeds(k)
                 data, outcomes = collect_on_policy(model, field_seeds, config.env, progress=config.progress,
-                                                   description=f"DAgger round {k}", teacher=config.teacher)
+                                                   description=f"DAgger round {k}", teacher=config.teacher,
+                                                   executor=self.executor)
                 extra = {"kind": "dagger", "round": k, "driver_outcomes": outcomes}
             data.save(path, {"config": to_dict(config), "seeds": field_seeds, **extra})
             parts.append(data)
@@ -308,7 +315,7 @@ class Run:
         selected_state = {k: v.clone() for k, v in model.state_dict().items()}
         if config.closed_loop_selection and self.state["best"] is None:
             # The starting point (the design) is candidate 0, so training is only kept if it drives better.
-            score = closed_loop(model, validation, config.env)
+            score = closed_loop(model, validation, config.env, self.executor)
             start = ("table2" if config.model == "grid" else "design") if config.initial_model is None else "initial"
             self.state["best"] = {"round": start, "success_rate": score["success_rate"], "collision_rate": score["collision_rate"]}
             self.state["candidates"] = [{"round": start, **score}]
@@ -343,7 +350,7 @@ class Run:
             self.state["history"]["train_loss"].extend(history["train_loss"])
             self.state["history"]["val_loss"].extend(history["val_loss"])
             if config.closed_loop_selection:
-                score = closed_loop(model, validation, config.env)
+                score = closed_loop(model, validation, config.env, self.executor)
                 record.update({"validation_" + k: v for k, v in score.items()})
                 self.state["candidates"].append({"round": round_index, **score})
                 self.say(f"round {round_index}: {len(data)} samples, validation success {score['success_rate']:.0%} "
@@ -352,6 +359,8 @@ class Run:
                 if (score["success_rate"], -score["collision_rate"]) > (best["success_rate"], -best["collision_rate"]):
                     self.state["best"] = {"round": round_index, "success_rate": score["success_rate"], "collision_rate": score["collision_rate"]}
                     selected_state = {k: v.clone() for k, v in model.state_dict().items()}
+                if self.on_validation is not None:
+                    self.on_validation(round_index, score)
             else:
                 selected_state = {k: v.clone() for k, v in model.state_dict().items()}
                 self.say(f"round {round_index}: {len(data)} samples, {record['epochs']} epochs ({record['stop_reason']})")
@@ -389,7 +398,7 @@ class Run:
             scores = []
             for candidate in candidates:
                 self._set_values(model, dict(zip(names, candidate.tolist())))
-                score = closed_loop(model, fields, config.env)
+                score = closed_loop(model, fields, config.env, self.executor)
                 scores.append((score["success_rate"], -score["collision_rate"]))
             order = sorted(range(len(candidates)), key=lambda i: scores[i], reverse=True)
             elite = np.array([candidates[i] for i in order[:elite_count]])
@@ -402,7 +411,7 @@ class Run:
             self.save_state()
             self.say(f"search generation {g}: best {scores[order[0]][0]:.0%}, mean candidate {scores[0][0]:.0%} on {len(fields)} training fields")
         self._set_values(model, search["mean"])
-        score = closed_loop(model, validation, config.env)
+        score = closed_loop(model, validation, config.env, self.executor)
         self.state["candidates"].append({"round": "search", **score})
         self.say(f"search result: validation success {score['success_rate']:.0%} collision {score['collision_rate']:.0%}")
         best = self.state["best"]
@@ -449,14 +458,15 @@ class Run:
         from fnn_torch.fnn import FuzzyNeuralNetwork
 
         test = seeds.take(seeds.TEST, self.config.test_fields)
-        rows = {"trained FNN": closed_loop(model, test, self.config.env),
-                "FNN, Table 2 (untrained)": closed_loop(FuzzyNeuralNetwork.from_table2(), test, self.config.env),
-                "fuzzy controller (Table 2, centroid)": closed_loop(FuzzyController.from_table2(), test, self.config.env)}
+        rows = {"trained FNN": closed_loop(model, test, self.config.env, self.executor),
+                "FNN, Table 2 (untrained)": closed_loop(FuzzyNeuralNetwork.from_table2(), test, self.config.env, self.executor),
+                "fuzzy controller (Table 2, centroid)": closed_loop(FuzzyController.from_table2(), test, self.config.env,
+                                                                    self.executor)}
         if memory_decay(model) is not None:
-            rows["behaviour design (untrained)"] = closed_loop(new_model("behaviour"), test, self.config.env)
+            rows["behaviour design (untrained)"] = closed_loop(new_model("behaviour"), test, self.config.env, self.executor)
         if self.config.model == "grid":
             start = new_model("grid", self.config.env.observation, self.config.distance_sets)
-            rows["same structure, Table 2 start (untrained)"] = closed_loop(start, test, self.config.env)
+            rows["same structure, Table 2 start (untrained)"] = closed_loop(start, test, self.config.env, self.executor)
         return {"fields": f"seeds.TEST[0:{len(test)}]", "model": self.config.model, "preset": self.config.preset, "results": rows}
 
 
@@ -533,6 +543,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = training_parser("train-fnn", "Train an FNN by imitating the planning expert (see the presets in the module docs).",
                              DEFAULT_CONFIG, "--set preset=paper or --set train_fields=80",
                              "continue the run in DIR from its checkpoints (its config is reused)")
+    add_backend_flags(parser, "the fields of expert data, DAgger collection, closed-loop selection, search and evaluation")
 
     def body() -> int:
         args = parser.parse_args(argv)
@@ -551,7 +562,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"train-fnn: run directory {run_dir}", file=sys.stderr)
         start = time.perf_counter()
         try:
-            Run(run_dir, config).execute()
+            with open_executor(backend_from_args(args)) as executor:
+                Run(run_dir, config, executor).execute()
         except KeyboardInterrupt:
             print(f"\ntrain-fnn: interrupted; resume with: train-fnn --resume {run_dir}", file=sys.stderr)
             raise

@@ -22,7 +22,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -53,8 +53,10 @@ class PPOTrainConfig:
             "dummy" (gym.make envs in this process) or "subproc" (one process each).
         normalize_observations: running mean/variance normalisation (VecNormalize), saved with the model.
         observation: "standard" (the controllers' six inputs) or "extended" (plus distance to the goal).
-        env: the UGVAvoid-v0 config (EnvConfig keys, e.g. reward weights), parsed once; `scenario` defaults to
-            random, the training fields (PPO resets on seeds.TRAIN, validates on seeds.VALIDATION).
+        env: the UGVAvoid-v0 config (EnvConfig keys, e.g. reward weights, all honoured), parsed once; `scenario`
+            defaults to random, the training fields (PPO resets on seeds.TRAIN, validates on seeds.VALIDATION);
+            a layout file, a folder of them or a list trains on those layouts, the seeds then driving the sensor
+            noise and which layout each episode gets.
         policy_layers: hidden layer sizes of the policy and value networks.
         learning_rate, learning_rate_final: linear schedule from the first to the second.
         ent_coef, ent_coef_final: entropy bonus, linearly annealed.
@@ -149,7 +151,8 @@ def _linear(start: float, end: float):
 class RunCallback:
     """Builds the SB3 callback that evaluates, checkpoints, anneals the entropy bonus and shows progress."""
 
-    def __init__(self, run_dir: Path, config: PPOTrainConfig, state: dict[str, Any]):
+    def __init__(self, run_dir: Path, config: PPOTrainConfig, state: dict[str, Any],
+                 on_evaluation: Callable[[int, dict[str, float]], None] | None = None):
         from stable_baselines3.common.callbacks import BaseCallback
         from tqdm.auto import tqdm
 
@@ -180,7 +183,7 @@ class RunCallback:
                 outer.bar.close()
 
         self.callback = _Callback()
-        self.run_dir, self.config, self.state = run_dir, config, state
+        self.run_dir, self.config, self.state, self.on_evaluation = run_dir, config, state, on_evaluation
 
     def evaluate(self, model, steps: int) -> None:
         candidate = self.run_dir / "checkpoints" / "candidate"
@@ -197,6 +200,8 @@ class RunCallback:
                        f"{metrics['collision_rate']:.0%} timeout {metrics['timeout_rate']:.0%} return {metrics['mean_return']:.2f}")
         write_evaluations(self.run_dir, self.state["evaluations"])
         plot_learning_curve(self.run_dir, self.state)
+        if self.on_evaluation is not None:  # e.g. tune-ppo's pruning, which may stop the run here
+            self.on_evaluation(steps, metrics)
 
     def checkpoint(self, model) -> None:
         """Latest resumable state: policy, optimizer, normaliser statistics, counters and the config in force.
@@ -279,8 +284,14 @@ def build_vec_env(config: PPOTrainConfig, seed_offset: int):
     return cls([factory(i) for i in range(config.n_envs)])
 
 
-def train(config: PPOTrainConfig, run_dir: Path, resume: bool = False) -> Path:
-    """Train (or continue training) in `run_dir`; returns the directory of the best model."""
+def train(config: PPOTrainConfig, run_dir: Path, resume: bool = False,
+          on_evaluation: Callable[[int, dict[str, float]], None] | None = None) -> Path:
+    """Train (or continue training) in `run_dir`; returns the directory of the best model.
+
+    Args:
+        on_evaluation: called with (steps, validation metrics) after every evaluation; an exception it
+            raises ends the run there (tune-ppo prunes a trial this way).
+    """
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
@@ -323,7 +334,7 @@ def train(config: PPOTrainConfig, run_dir: Path, resume: bool = False) -> Path:
         state = {"evaluations": [], "train_returns": [], "best": [-1.0, -math.inf], "next_eval": config.eval_every_steps,
                  "next_checkpoint": config.checkpoint_every_steps, "wall_before": 0.0}
     state["wall_start"] = time.perf_counter()
-    runner = RunCallback(run_dir, config, state)
+    runner = RunCallback(run_dir, config, state, on_evaluation)
     remaining = config.total_timesteps - model.num_timesteps
     try:
         if remaining > 0:

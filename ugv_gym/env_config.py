@@ -10,13 +10,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from ugv_common.config import ConfigError, check_choice, check_range, from_dict, load_yaml, merge, shown, to_dict
+from ugv_common.config import (ConfigError, check_choice, check_range, from_dict, load_yaml, merge, shown, suggest,
+                                to_dict)
 from ugv_common.resources import preset_file
 from ugv_gym.faults import FaultConfig, check_fault_spec
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusionConfig
 from ugv_gym.geometry import RobotBody
 from ugv_gym.obstacle_memory import ObstacleMemoryConfig
-from ugv_gym.scenarios import RandomFieldConfig
+from ugv_gym.scenarios import RandomFieldConfig, is_layout_path
 from ugv_gym.sensors import SensorConfig
 
 
@@ -35,6 +36,7 @@ LIMITS = {
     "goal_radius_m": (0.01, 10.0),  # [m]
     "goal_heading_deg": (-360.0, 360.0),  # [deg]
     "far_side_margin_m": (0.01, 10.0),  # [m]
+    "cost_clearance_m": (0.0, 10.0),  # [m] 0 = the cost counts contacts only
 }
 
 
@@ -77,8 +79,9 @@ class EnvConfig:
     """Every setting of UGVAvoid-v0; the defaults are `configs/env/default.yaml`.
 
     Attributes:
-        scenario: "paper" (the fixed nine-obstacle field), "random" (seeded by reset), or the path of a
-            .yaml/.json layout file.
+        scenario: "paper" (the fixed nine-obstacle field), "random" (seeded by reset), the path of a
+            .yaml/.json layout file, a folder of them, or a list of these; with several layouts each reset
+            draws one from the reset's seed (which also drives the sensor noise).
         random_field: settings of the random fields.
         body_length_m, body_width_m: body rectangle; the length lies along the heading [m].
         step_length_m: distance advanced after each turn [m].
@@ -108,6 +111,8 @@ class EnvConfig:
         goal_heading_deg: heading to hold in heading mode [deg, counter-clockwise from +x].
         far_side_margin_m: heading mode succeeds once the wall ahead along the goal heading is this close [m].
         reward: reward term weights.
+        cost_clearance_m: `info["cost"]` (safe RL): 0 = 1 per contact step only; > 0 also charges contact-free
+            steps closer than this, linearly from 0 to 1 [m].
         observation: "standard" (d1..d5 are the current fused readings) or "memory" (d1..d5 are the
             nearest obstacle per sector from the current readings and the recent hits carried along by
             odometry, `ugv_gym.obstacle_memory`; same six inputs).
@@ -115,7 +120,7 @@ class EnvConfig:
             max_range_cm, sector_half_width_deg).
     """
 
-    scenario: str = "paper"
+    scenario: str | tuple[str, ...] = "paper"
     random_field: RandomFieldConfig = field(default_factory=RandomFieldConfig)
     body_length_m: float = 0.28
     body_width_m: float = 0.26
@@ -140,6 +145,7 @@ class EnvConfig:
     goal_heading_deg: float = 90.0
     far_side_margin_m: float = 0.5
     reward: RewardConfig = field(default_factory=RewardConfig)
+    cost_clearance_m: float = 0.0
     observation: str = "standard"
     memory: ObstacleMemoryConfig = field(default_factory=ObstacleMemoryConfig)
 
@@ -160,12 +166,27 @@ class EnvConfig:
         check_choice("observation", self.observation, ("standard", "memory"))
         if self.goal_mode == "heading" and self.reward.progress_metric == "geodesic":
             raise ConfigError("reward.progress_metric: 'geodesic' needs a goal point; use 'euclidean' with goal_mode='heading'")
-        if self.scenario not in ("paper", "random") and not self.scenario.lower().endswith((".yaml", ".yml", ".json")):
-            raise ConfigError(f"scenario: expected 'paper', 'random' or a .yaml/.json layout path, got {self.scenario!r}")
+        check_scenario(self.scenario)
 
     @property
     def body(self) -> RobotBody:
         return RobotBody(self.body_length_m, self.body_width_m)
+
+
+def check_scenario(scenario: str | tuple[str, ...]) -> None:
+    """Raise ConfigError unless `scenario` is "paper", "random", a layout path or folder, or a list of layout
+    paths, folders and "paper" (files are read when the env is built)."""
+    items = (scenario,) if isinstance(scenario, str) else scenario
+    if not items:
+        raise ConfigError("scenario: an empty list names no layout")
+    for index, item in enumerate(items):
+        key = "scenario" if isinstance(scenario, str) else f"scenario[{index}]"
+        if item == "random" and isinstance(scenario, str) or item == "paper" or is_layout_path(item) or Path(item).is_dir():
+            continue
+        if item == "random":
+            raise ConfigError(f"{key}: 'random' cannot be mixed with fixed layouts in a list")
+        raise ConfigError(f"{key}: expected 'paper', 'random', a .yaml/.json layout path or a folder of them, got {item!r}"
+                          f"{suggest(item, ['paper', 'random'])}")
 
 
 def load_env_config(config: EnvConfig | Mapping[str, Any] | str | Path | None = None, **overrides: Any) -> EnvConfig:
