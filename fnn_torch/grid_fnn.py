@@ -36,10 +36,11 @@ from torch import nn
 
 from fnn_torch import membership
 from fnn_torch.atomic import atomic_write_bytes, atomic_write_text
-from fnn_torch.checkpoint import read_checkpoint
+from fnn_torch.checkpoint import FLOAT_DTYPES, check_finite, read_checkpoint
 from fnn_torch.parameters import FuzzyParameters
 from fnn_torch.policy import DeflectionPolicy
 from fnn_torch.rules import BEARING_LABELS, DEFLECTION_LABELS, RuleBase
+from ugv_common.config import shown
 
 FORMAT = "fnn_torch.GridFNN/1"
 DISTANCE_SET_COUNTS = (2, 3)
@@ -219,10 +220,18 @@ class GridFNN(nn.Module, DeflectionPolicy):
         """
         path = Path(path)
         checkpoint = read_checkpoint(path, FORMAT)
-        state = checkpoint["state_dict"]
-        some = next(iter(state.values()))
+        state = checkpoint.get("state_dict")
+        if not isinstance(state, Mapping) or not state or not all(isinstance(v, torch.Tensor) for v in state.values()):
+            raise ValueError(f"{path}: state_dict: expected a mapping of parameter tensors")
+        dtypes = {tensor.dtype for tensor in state.values()}
+        if len(dtypes) != 1 or not dtypes <= set(FLOAT_DTYPES):
+            raise ValueError(f"{path}: state_dict: expected float32 or float64 tensors of one dtype, got {sorted(map(str, dtypes))}")
+        check_finite(str(path), "state_dict", dict(state))
+        distance_sets = checkpoint.get("distance_sets")
+        if distance_sets not in DISTANCE_SET_COUNTS or isinstance(distance_sets, bool):
+            raise ValueError(f"{path}: distance_sets: must be one of {DISTANCE_SET_COUNTS}, got {shown(distance_sets)}")
         try:
-            model = cls(int(checkpoint["distance_sets"]), {k: v.numpy() for k, v in state.items()}, dtype=some.dtype,
+            model = cls(int(distance_sets), {k: v.numpy() for k, v in state.items()}, dtype=dtypes.pop(),
                         observation=str(checkpoint.get("observation", "memory")))
         except ValueError as error:
             raise ValueError(f"{path}: {error}") from None

@@ -20,20 +20,24 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 
 from ugv_avoid.evaluation import Controller, EpisodeResult, episode_result
+from ugv_gym.layout import Layout
 from ugv_gym.vector_env import UGVAvoidVectorEnv
 
 Episode = tuple[int | None, Any]  # (seed, layout: a Layout, a layout mapping, or None for the scenario's)
 
 
 def can_batch(controller: Any) -> bool:
-    """Whether `controller` acts on a batch of observations alone. The experts read the true state of the one
-    env they are bound to, and the extended-observation PPO its goal distance: they run episode by episode."""
-    from ugv_gym.expert import ExpertController
-    from ugv_gym.sensed_expert import SensedExpertController
+    """Whether `controller` is known to act on a batch of observations alone, its memory (if any) in an array
+    with the robot axis first: the fuzzy controllers and FNNs, and the project's standard-observation PPO. The
+    rest run episode by episode: the experts read the true state of the one env they are bound to, the
+    extended-observation PPO its goal distance, and a user's controller may take one observation at a time."""
+    from fnn_torch.behaviour import BehaviourFusionFNN
+    from fnn_torch.policy import DeflectionPolicy
+    from ugv_avoid.ppo import PPOController
 
-    if isinstance(controller, (ExpertController, SensedExpertController)):
-        return False
-    return getattr(controller, "observation", "standard") != "extended"
+    if isinstance(controller, PPOController):
+        return controller.observation == "standard"
+    return isinstance(controller, (DeflectionPolicy, BehaviourFusionFNN))
 
 
 class _Record:
@@ -59,13 +63,22 @@ def run_batch(controller: Controller, episodes: Sequence[Episode], env_overrides
         robots: robots stepped at once (at most the number of episodes).
         name, record_trace, heading_change_threshold_deg: as for `run_episode`.
     """
+    return run_batch_with_layouts(controller, episodes, env_overrides, robots, name, record_trace,
+                                  heading_change_threshold_deg)[0]
+
+
+def run_batch_with_layouts(controller: Controller, episodes: Sequence[Episode], env_overrides: dict[str, Any] | None = None,
+                           robots: int = 64, name: str = "", record_trace: bool = False,
+                           heading_change_threshold_deg: float = 10.0) -> tuple[list[EpisodeResult], list[Layout]]:
+    """`run_batch`, and the field each episode ran on (in episode order)."""
     episodes = list(episodes)
     if not episodes:
-        return []
+        return [], []
     count = max(1, min(robots, len(episodes)))
     env = UGVAvoidVectorEnv(count, autoreset_mode=AutoresetMode.DISABLED, **(env_overrides or {}))
     max_turn = env.config.max_turn_deg
     results: list[EpisodeResult | None] = [None] * len(episodes)
+    layouts: list[Layout | None] = [None] * len(episodes)
     seeds = [episodes[i][0] for i in range(count)]
     observations, info = env.reset(seed=seeds, options={"layouts": [episodes[i][1] for i in range(count)]})
     records: list[_Record | None] = [_Record(i, seeds[i], observations[i], info["pose"][i], info["clearance_m"][i]) for i in range(count)]
@@ -100,6 +113,7 @@ def run_batch(controller: Controller, episodes: Sequence[Episode], env_overrides
                 results[record.episode] = episode_result(
                     name, info["scenario"][i], record.seed, record.poses, record.sensed, record.actions, record.clearances,
                     record.latencies_ns, record.total_reward, last, record_trace, heading_change_threshold_deg)
+                layouts[record.episode] = env.layouts[i]
                 records[i] = None
                 finished.append(i)
         refill = [i for i in finished if following + finished.index(i) < len(episodes)]
@@ -115,4 +129,4 @@ def run_batch(controller: Controller, episodes: Sequence[Episode], env_overrides
                 records[i] = _Record(chosen[i], new_seeds[i], observations[i], info["pose"][i], info["clearance_m"][i])
                 starting[i] = True
     env.close()
-    return results
+    return results, layouts

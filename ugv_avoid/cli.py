@@ -1,5 +1,6 @@
 """What every console entry point shares: argument parsing that fails in one line, `--version`, the
-`--config` / `--set key=value` pair, and run directories.
+`--config` / `--set key=value` pair, run directories, and the mapping of what ends a run to one line and
+an exit status (the statuses: `ugv_avoid.launch`).
 
 Every CLI takes `--config` (the config it runs on: a training config for train-fnn / train-ppo, an env config
 for ugv-benchmark, ugv-replay, export-fnn and the demo) and repeatable `--set KEY=VALUE` overrides of its
@@ -15,6 +16,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence, TypeVar
 
+from ugv_avoid.launch import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE
 from ugv_common import __version__
 from ugv_common.config import ConfigError, apply_overrides, from_dict, load_yaml, to_dict
 from ugv_common.resources import preset_file
@@ -24,6 +26,10 @@ T = TypeVar("T")
 
 class UsageError(Exception):
     """A bad command-line argument or config value; the CLI prints it as one line and exits 2."""
+
+
+class WorkFailed(Exception):
+    """The work ran but did not succeed (its outputs say how far it got); the CLI prints one line and exits 1."""
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -65,16 +71,55 @@ def training_parser(prog: str, description: str, default_config: str, set_exampl
     return parser
 
 
+def add_backend_flags(parser: argparse.ArgumentParser, what: str) -> None:
+    """--backend / --workers / --address: where `what` runs (`ugv_avoid.parallel`); results do not depend on it."""
+    from ugv_avoid.parallel import BACKENDS
+
+    parser.add_argument("--backend", choices=BACKENDS, default="local",
+                        help=f"where {what} run: 'local' (this machine) or 'ray' (Ray tasks; needs the ray extra). The "
+                             "results are the same on either. Default: local")
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help="local: N parallel processes (default: 1, this process); ray: at most N tasks at once "
+                             "(default: every CPU of the cluster)")
+    parser.add_argument("--address", metavar="ADDR", default=None,
+                        help="with --backend ray: the cluster to join (host:port, or 'auto' for the one `ray start` "
+                             "started on this machine); default: start a local Ray")
+
+
+def backend_from_args(args: argparse.Namespace):
+    """The `ugv_avoid.parallel.Backend` of add_backend_flags' flags (UsageError for a bad combination)."""
+    from ugv_avoid.parallel import make_backend
+
+    try:
+        return make_backend(args.backend, args.workers, args.address)
+    except ValueError as err:
+        raise UsageError(f"--{err}") from None
+
+
 def run_cli(prog: str, body: Callable[[], int]) -> int:
-    """Run a CLI body; turn user errors (bad config, bad layout, bad arguments) into one line + exit 2."""
+    """Run a CLI body and map what ends it to one line on stderr and an exit status (module table)."""
     try:
         return body()
-    except (UsageError, ValueError, FileNotFoundError) as err:
-        print(f"{prog}: error: {err}", file=sys.stderr)
-        return 2
+    except (UsageError, ValueError, FileNotFoundError) as err:  # ConfigError, LayoutError, ... are ValueErrors
+        status, message = EXIT_USAGE, os_error_text(err) if isinstance(err, OSError) else str(err)
+    except OSError as err:
+        status, message = EXIT_FAILED, os_error_text(err)
+    except WorkFailed as err:
+        status, message = EXIT_FAILED, str(err)
     except KeyboardInterrupt:
         print(f"\n{prog}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    print(f"{prog}: error: {' '.join(message.split())}", file=sys.stderr)  # one line, whatever the message held
+    return status
+
+
+def os_error_text(err: OSError) -> str:
+    """`path: reason` of an OSError (the path first, as every other error names its file)."""
+    reason = err.strerror or str(err)
+    if err.filename is None:
+        return reason
+    target = f" -> {err.filename2}" if err.filename2 is not None else ""
+    return f"{err.filename}{target}: {reason}"
 
 
 def with_overrides(cls: type[T], data: Mapping[str, Any], overrides: Sequence[str], source: str) -> T:

@@ -193,14 +193,31 @@ def observation_of(controller: Any) -> str:
     return "memory" if getattr(controller, "observation", "standard") == "memory" else "standard"
 
 
-def closed_loop(controller: Controller, field_seeds: Iterable[int], env: EnvConfig | Mapping[str, Any]) -> dict[str, float]:
-    """Success / collision / timeout rates of `controller` on the given fields (a fresh env of `env`, closed after),
-    with the observation the controller reads (`observation_of`)."""
-    env = make_env(env, observation=observation_of(controller))
+def episodes_in_fresh_env(context: tuple[Controller, EnvConfig | Mapping[str, Any]], field_seeds: Iterable[int]) -> list[EpisodeResult]:
+    """`run_episodes` on a fresh env of `context = (controller, env)` with the observation the controller reads
+    (`observation_of`), closed after (a parallel job)."""
+    controller, env_settings = context
+    env = make_env(env_settings, observation=observation_of(controller))
     try:
-        return summarize(run_episodes(env, controller, field_seeds))
+        return run_episodes(env, controller, field_seeds)
     finally:
         env.close()
+
+
+def closed_loop(controller: Controller, field_seeds: Iterable[int], env: EnvConfig | Mapping[str, Any],
+                executor=None) -> dict[str, float]:
+    """Success / collision / timeout rates of `controller` on the given fields (a fresh env of `env`, closed after),
+    with the observation the controller reads (`observation_of`).
+
+    Args:
+        executor: a `ugv_avoid.parallel.Executor` to run the fields on (one job per field); the rates are the
+            same as in this process, since every episode is fixed by its seed.
+    """
+    field_seeds = list(field_seeds)
+    if executor is None or executor.backend.in_process:
+        return summarize(episodes_in_fresh_env((controller, env), field_seeds))
+    chunks = executor.map(episodes_in_fresh_env, [[seed] for seed in field_seeds], (controller, env))
+    return summarize(result for chunk in chunks for result in chunk)
 
 
 def summarize(results: Iterable[EpisodeResult]) -> dict[str, float]:

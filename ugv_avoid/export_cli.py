@@ -18,7 +18,8 @@ FNN), or a built-in model: `table2` / `table3` (the paper's FNN with Table 2 / T
 - `yaml`: PATH, every parameter with units, the sets as breakpoints and the rules as text.
 
 The output depends only on the model (and for C on the fusion settings): the same checkpoint gives the same
-bytes. Exit status 0, or 2 with one line for bad input.
+bytes. Exit status (`ugv_avoid.launch`): 0 done, 1 the output could not be written, 2 bad input (one line),
+130 interrupted.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from pathlib import Path
 from typing import Sequence
 
 from ugv_avoid.cli import OneLineParser, UsageError, add_config_arguments, load_env_settings, run_cli
-from ugv_gym.fusion_c import DEFAULT_MAX_SAMPLES
+from ugv_gym.fusion_c import DEFAULT_MAX_SAMPLES, MAX_SAMPLES_LIMIT
 
 PROG = "export-fnn"
 BUILT_IN = ("table2", "table3", "behaviour")
@@ -52,8 +53,9 @@ def build_parser() -> OneLineParser:
                                  "gets", "default", "adaptive_fusion.gate_sigma=4", aliases=("--env-config",))
     parser.add_argument("--no-fusion", action="store_true", help="c only: leave the pair fusion out of the C")
     parser.add_argument("--max-samples", type=int, default=None, metavar="N",
-                        help="c only: most samples per sensor and step the C fusion accepts (its stack buffers); "
-                             f"default: the larger of {DEFAULT_MAX_SAMPLES} and the env config's samples_per_step")
+                        help="c only: most samples per sensor and step the C fusion accepts (its stack buffers; at "
+                             f"most {MAX_SAMPLES_LIMIT}); default: the larger of {DEFAULT_MAX_SAMPLES} and the env "
+                             "config's samples_per_step")
     return parser
 
 
@@ -69,11 +71,7 @@ def load_model(spec: str):
         return FuzzyNeuralNetwork.from_table2() if spec == "table2" else FuzzyNeuralNetwork.from_table3()
     from ugv_avoid.controllers import load_fnn
 
-    try:
-        return load_fnn(spec)
-    except ValueError as error:
-        # torch's reasons for refusing a file run over several lines; the CLI reports one.
-        raise UsageError(" ".join(str(error).split())) from None
+    return load_fnn(spec)
 
 
 def fusion_section(env_config: str, max_samples: int | None, overrides: Sequence[str] = ()):
@@ -101,8 +99,9 @@ def _run(argv: list[str] | None) -> int:
     from fnn_torch.export import write_export
 
     args = build_parser().parse_args(argv)
-    if args.max_samples is not None and args.max_samples < 1:
-        raise UsageError(f"--max-samples must be >= 1, got {args.max_samples}")
+    if args.max_samples is not None and not 1 <= args.max_samples <= MAX_SAMPLES_LIMIT:
+        raise UsageError(f"--max-samples must be in [1, {MAX_SAMPLES_LIMIT}] (the C keeps that many samples on the "
+                         f"stack), got {args.max_samples}")
     if args.format != "c" and (args.no_fusion or args.max_samples is not None or args.overrides):
         raise UsageError("--no-fusion, --max-samples and --set apply to --format c only")
     model = load_model(args.checkpoint)
@@ -113,7 +112,7 @@ def _run(argv: list[str] | None) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Console entry point `export-fnn`; returns the exit status (2 for bad input, one line)."""
+    """Console entry point `export-fnn`; returns the exit status (see the module docstring)."""
     return run_cli(PROG, lambda: _run(argv))
 
 

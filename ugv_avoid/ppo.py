@@ -10,9 +10,6 @@ per robot, so a batched evaluation runs many episodes at once.
 
 from __future__ import annotations
 
-import json
-import pickle
-import zipfile
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -20,14 +17,10 @@ import gymnasium as gym
 import numpy as np
 
 from ugv_avoid import seeds
+from ugv_avoid.ppo_files import LEGACY_FILES, META_FILE, OBSERVATION_SIZES, POLICY_FILE, read_model
 from ugv_gym.env_config import EnvConfig
 
-MODEL_FILE = "model.zip"
-NORMALIZER_FILE = "vecnormalize.pkl"
-META_FILE = "controller.json"
-OBSERVATIONS = ("standard", "extended")
-#: The policy kinds: SB3's PPO with a feed-forward policy, or sb3-contrib's RecurrentPPO (an LSTM policy).
-POLICIES = ("mlp", "lstm")
+OBSERVATIONS = tuple(OBSERVATION_SIZES)
 DISTANCE_SCALE_M = 7.1  # the diagonal of the 5 x 5 m field: the extended input stays within [0, 1]
 
 
@@ -96,71 +89,41 @@ def algorithm(policy: str):
 class PPOController:
     """A saved PPO policy behind the common `predict()`; normalises observations with the saved statistics.
 
+    Reads the model folder format of :mod:`ugv_avoid.ppo_files`: no file is unpickled, so a folder from
+    someone else cannot run code.
+
     A frame-stacked or recurrent policy keeps its memory in `predict`'s state, one row per robot: the stack
     of the last `frame_stack` normalised observations (M, frame_stack x inputs), or the LSTM's hidden and
     cell state (M, 2, layers, units); `episode_start` clears a robot's row.
 
     Args:
         path: a run directory (uses its `best/` model, else `final/`) or a model directory holding
-            `model.zip`, `controller.json` and optionally `vecnormalize.pkl`.
+            `controller.json`, `policy.pth` and, for a policy trained on normalised observations,
+            `vecnormalize.npz`.
         env: the env the controller acts in (needed for the extended observation).
 
     Raises:
-        ValueError: missing or corrupt files, naming the path.
+        ValueError: a missing, corrupt or inconsistent file, naming the file and the field.
     """
 
     def __init__(self, path: str | Path, env: gym.Env | None = None):
-        directory = self.resolve(Path(path))
-        try:
-            meta = json.loads((directory / META_FILE).read_text())
-            self.observation = meta["observation"]
-            self.policy_kind = meta.get("policy", "mlp")
-            self.frame_stack = int(meta.get("frame_stack", 1))
-            # The actions are fractions of the max_turn_deg of the env it was trained in (the default if unset).
-            self.max_turn_deg = float(meta.get("env", {}).get("max_turn_deg", EnvConfig.max_turn_deg))
-        except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
-            raise ValueError(f"{directory / META_FILE}: cannot read the PPO controller metadata ({err})") from None
-        if self.observation not in OBSERVATIONS:
-            raise ValueError(f"{directory / META_FILE}: unknown observation {self.observation!r}")
-        if self.policy_kind not in POLICIES:
-            raise ValueError(f"{directory / META_FILE}: policy: unknown value {self.policy_kind!r}; choose from {list(POLICIES)}")
-        if self.frame_stack < 1:
-            raise ValueError(f"{directory / META_FILE}: frame_stack: must be >= 1, got {self.frame_stack}")
-        try:
-            self.model = algorithm(self.policy_kind).load(directory / MODEL_FILE, device="cpu")
-        except (OSError, ValueError, KeyError, zipfile.BadZipFile, RuntimeError, EOFError, pickle.UnpicklingError) as err:
-            raise ValueError(f"{directory / MODEL_FILE}: not a loadable PPO model ({type(err).__name__}: {err})") from None
-        self.obs_mean = self.obs_var = None
-        normalizer = directory / NORMALIZER_FILE
-        if normalizer.exists():
-            try:
-                with open(normalizer, "rb") as handle:
-                    stats = pickle.load(handle)
-                self.obs_mean = np.asarray(stats["mean"], dtype=np.float64)
-                self.obs_var = np.asarray(stats["var"], dtype=np.float64)
-                self.clip_obs = float(stats["clip_obs"])
-                self.epsilon = float(stats["epsilon"])
-            except (OSError, KeyError, TypeError, EOFError, pickle.UnpicklingError) as err:
-                raise ValueError(f"{normalizer}: corrupt observation statistics ({err})") from None
+        self.directory = self.resolve(Path(path))
+        self.meta, self.policy, self.normalizer = read_model(self.directory)
+        self.observation = self.meta.observation
+        # The actions are fractions of the max_turn_deg of the env it was trained in.
+        self.max_turn_deg = self.meta.max_turn_deg
+        self.policy_kind, self.frame_stack = self.meta.policy, self.meta.frame_stack
         self.env = env
-        self.directory = directory
 
     @staticmethod
     def resolve(path: Path) -> Path:
-        if (path / MODEL_FILE).exists():
-            return path
-        for sub in ("best", "final"):
-            if (path / sub / MODEL_FILE).exists():
-                return path / sub
-        if path.suffix == ".zip" and path.exists():
-            return path.parent
-        raise ValueError(f"{path}: no PPO model found (expected {MODEL_FILE} there or in best/ or final/)")
+        for candidate in (path, path / "best", path / "final"):
+            if any((candidate / name).exists() for name in (POLICY_FILE, *LEGACY_FILES)):  # a legacy one: told how to convert
+                return candidate
+        raise ValueError(f"{path}: no PPO model found (expected {POLICY_FILE} and {META_FILE} there or in best/ or final/)")
 
     def normalize(self, observation: np.ndarray) -> np.ndarray:
-        if self.obs_mean is None:
-            return observation
-        scaled = (observation - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon)
-        return np.clip(scaled, -self.clip_obs, self.clip_obs).astype(np.float32)
+        return observation if self.normalizer is None else self.normalizer(observation)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """Actions (1,) for one observation (6,), or (n, 1) for (n, 6); the new state (see the class)."""
@@ -186,22 +149,14 @@ class PPOController:
             stack[starting] = 0.0  # VecFrameStack's start of an episode: zeros before the first observation
             state = inputs = np.concatenate([stack[:, inputs.shape[1]:], inputs], axis=1)
         if self.policy_kind == "lstm":
-            lstm = self.model.policy.lstm_actor
+            lstm = self.policy.lstm_actor
             hidden = np.zeros((count, 2, lstm.num_layers, lstm.hidden_size), np.float32) if state is None else \
                 np.asarray(state, dtype=np.float32).reshape(count, 2, lstm.num_layers, lstm.hidden_size)
             carried = tuple(np.ascontiguousarray(hidden[:, k].transpose(1, 0, 2)) for k in range(2))  # (layers, M, units)
-            action, (h, c) = self.model.policy.predict(inputs, state=carried, episode_start=starting, deterministic=deterministic)
+            action, (h, c) = self.policy.predict(inputs, state=carried, episode_start=starting, deterministic=deterministic)
             state = np.stack([h, c], axis=0).transpose(2, 0, 1, 3).astype(np.float32)
         else:
-            action, _ = self.model.predict(inputs, deterministic=deterministic)
+            action, _ = self.policy.predict(inputs, deterministic=deterministic)
         action = np.clip(np.asarray(action, np.float32).reshape(count, -1), -1.0, 1.0)
         return (action[0] if single else action), state
 
-
-def save_normalizer(vec_normalize, path: Path) -> None:
-    """Save VecNormalize's observation statistics as a plain pickle of arrays (no env inside)."""
-    from ugv_avoid.io import write_bytes
-
-    stats = {"mean": vec_normalize.obs_rms.mean, "var": vec_normalize.obs_rms.var, "count": vec_normalize.obs_rms.count,
-             "clip_obs": vec_normalize.clip_obs, "epsilon": vec_normalize.epsilon}
-    write_bytes(path, pickle.dumps(stats))

@@ -9,6 +9,7 @@ from typing import Any, Mapping
 import gymnasium as gym
 import numpy as np
 
+from ugv_common.config import shown
 from ugv_gym.batch_geometry import ClearanceField
 from ugv_gym.env_config import REWARD_TERMS, EnvConfig, RewardConfig, load_env_config
 from ugv_gym.geodesic import GeodesicField
@@ -16,14 +17,26 @@ from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached
 from ugv_gym.kinematics import Pose, action_to_deflection_deg, paper_deg_to_ccw_rad, wrap_angle_deg
 from ugv_gym.layout import Layout
 from ugv_gym.observation import OBS_BEARING_MAX_DEG, OBS_DISTANCE_MAX_CM, Observer, observation_space
-from ugv_gym.scenarios import random_layout, resolve_layout, seeded_random_layout
+from ugv_gym.scenarios import fixed_layouts, random_layout, resolve_layout, seeded_random_layout
 from ugv_gym.sensing import make_sensors
 from ugv_gym.sensors import Measurement, measure_in_world
 from ugv_gym.world import World
 
 # Re-exported: the config and the observation's ranges lived here before they got their own modules
 # (ugv_gym.env_config, ugv_gym.observation).
-__all__ = ["EnvConfig", "OBS_BEARING_MAX_DEG", "OBS_DISTANCE_MAX_CM", "RewardConfig", "UGVAvoidEnv", "load_env_config"]
+__all__ = ["EnvConfig", "OBS_BEARING_MAX_DEG", "OBS_DISTANCE_MAX_CM", "RewardConfig", "UGVAvoidEnv", "load_env_config",
+           "step_cost"]
+
+
+def step_cost(collided: bool, clearance_m: float, cost_clearance_m: float = 0.0) -> float:
+    """The safety cost of one step: 1 with a contact; else, below `cost_clearance_m` > 0 of clearance,
+    `(cost_clearance_m - clearance_m) / cost_clearance_m`; else 0."""
+    if collided:
+        return 1.0
+    if cost_clearance_m > 0.0 and clearance_m < cost_clearance_m:
+        return (cost_clearance_m - clearance_m) / cost_clearance_m
+    return 0.0
+
 
 class UGVAvoidEnv(gym.Env):
     """
@@ -55,7 +68,7 @@ class UGVAvoidEnv(gym.Env):
     `memory.max_age_steps` steps carried along by odometry (`ugv_gym.obstacle_memory`); it clears on reset.
 
     ## Info
-    Every step: `pose`, `clearance_m`, `collision`, `contacts`, `reached_goal`, `distance_to_goal_m`,
+    Every step: `pose`, `clearance_m`, `collision`, `contacts`, `cost`, `reached_goal`, `distance_to_goal_m`,
     `path_length_m`, `time_s`, `ray_distances_m` (true axis distances, (5,) m), `sensed_distances_cm` (what
     the observation was clipped from, (5,) cm), `reward_terms`, `scenario`; after `step` also
     `deflection_deg` and `substeps`. With realistic sensors also (group axis first, d1..d5; sensor columns
@@ -85,9 +98,16 @@ class UGVAvoidEnv(gym.Env):
     - steering: `reward.steering` x max(0, |TG| - `reward.steering_threshold_deg`) / `max_turn_deg` (the
       steering the benchmark counts as heading changes)
 
+    ## Cost (safe RL)
+    `info["cost"]` follows the safety-gymnasium convention (a per-step cost beside the reward, for
+    constrained methods such as PPO-Lagrangian or CPO): 1.0 on a step with a contact, else 0.0. With
+    `cost_clearance_m > 0` a contact-free step also costs `(cost_clearance_m - clearance) / cost_clearance_m`
+    when the clearance is below `cost_clearance_m` (in [0, 1), growing as the body nears an obstacle). Use
+    `on_collision="continue"` so that an episode goes on after a contact and its costs add up.
+
     ## Starting State
-    The scenario's start pose: fixed for "paper" and layout files, drawn from `reset(seed=...)` for
-    "random" (start, goal and obstacles).
+    The scenario's start pose: fixed for "paper" and a layout file, drawn from `reset(seed=...)` for
+    "random" (start, goal and obstacles); with several layouts (a folder or a list) the reset's seed picks one.
 
     ## Episode End
     Terminated when the goal is reached or, with `on_collision="terminate"` (default), when the body
@@ -114,8 +134,8 @@ class UGVAvoidEnv(gym.Env):
             raise ValueError(f"render_mode: unknown value {render_mode!r}; choose from {self.metadata['render_modes']}")
         self.render_mode = render_mode
         self.body = self.config.body
-        # A fixed scenario is read (and checked) once; the layout file itself is never written.
-        self.fixed_layout = None if self.config.scenario == "random" else resolve_layout(self.config.scenario, self.body)
+        # Fixed layouts are read (and checked) once; a layout file itself is never written.
+        self.fixed_layouts = fixed_layouts(self.config.scenario, self.body)
         self.sensors = make_sensors(self.config)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2 if self.config.step_length_action else 1,), np.float32)
         self.observation_space = observation_space()
@@ -128,14 +148,18 @@ class UGVAvoidEnv(gym.Env):
     # -- episode --------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"reset options: expected a mapping such as {{'layout': ...}}, got {shown(options)}")
         options = dict(options or {})
         layout_spec = options.pop("layout", None)
         if options:
-            raise ValueError(f"reset options: unknown keys {sorted(options)}; supported: ['layout']")
+            raise ValueError(f"reset options: unknown keys {[shown(key) for key in options]}; supported: ['layout']")
         if layout_spec is not None:
             self.layout = layout_spec if isinstance(layout_spec, Layout) else resolve_layout(layout_spec, self.body)
-        elif self.fixed_layout is not None:
-            self.layout = self.fixed_layout
+        elif self.fixed_layouts is not None:
+            # One layout draws nothing, so the noise of a single-layout scenario does not depend on this.
+            count = len(self.fixed_layouts)
+            self.layout = self.fixed_layouts[int(self.np_random.integers(count)) if count > 1 else 0]
         elif seed is not None:  # a freshly seeded generator: its field (and its state after it) may be cached
             self.layout, self.np_random.bit_generator.state = seeded_random_layout(seed, self.config.random_field, self.body)
         else:
@@ -157,6 +181,7 @@ class UGVAvoidEnv(gym.Env):
         self.progress_distance_m = self._progress_distance(self.world.pose)
         self.clearance_m = self.clearance_field.distance(*self.world.pose)
         observation, info = self._observe(collided=False, reached=False, reward_terms=dict.fromkeys(self._reward_names, 0.0))
+        info["cost"] = 0.0
         if self.render_mode == "human":
             self.render()
         return observation, info
@@ -205,6 +230,7 @@ class UGVAvoidEnv(gym.Env):
         }
         self.last_deflection_deg = deflection_deg
         observation, info = self._observe(result.collided, reached, reward_terms)
+        info["cost"] = step_cost(result.collided, clearance, cfg.cost_clearance_m)
         info["deflection_deg"] = deflection_deg
         info["substeps"] = result.substeps
         terminated = reached or (result.collided and cfg.on_collision == "terminate")

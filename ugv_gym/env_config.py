@@ -10,18 +10,36 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from ugv_common.config import ConfigError, check_choice, check_positive, check_range, from_dict, load_yaml, merge, to_dict
+from ugv_common.config import (ConfigError, check_choice, check_range, from_dict, load_yaml, merge, shown, suggest,
+                                to_dict)
 from ugv_common.resources import preset_file
 from ugv_gym.faults import FaultConfig, check_fault_spec
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusionConfig
 from ugv_gym.geometry import RobotBody
 from ugv_gym.obstacle_memory import ObstacleMemoryConfig
-from ugv_gym.scenarios import RandomFieldConfig
+from ugv_gym.scenarios import RandomFieldConfig, is_layout_path
 from ugv_gym.sensors import SensorConfig
 
 
 #: The named reward terms, in the order the env sums them (`info["reward_terms"]`; one weight each in RewardConfig).
 REWARD_TERMS = ("progress", "goal", "collision", "step", "clearance", "smoothness", "steering")
+REWARD_WEIGHT_LIMIT = 1e6  # |weight| of a reward term: far beyond any shaping, short of float trouble
+# (floor, ceiling) of each physical setting. The floors keep a step finite and bounded in time: the number of
+# sub-steps is the step's sweep over max_substep_displacement_m, a turn lasts its angle over the turn rate.
+LIMITS = {
+    "body_length_m": (0.05, 2.0),  # [m] a small ground robot
+    "body_width_m": (0.05, 2.0),  # [m]
+    "step_length_m": (0.001, 1.0),  # [m]
+    "max_turn_deg": (1e-6, 180.0),  # [deg]
+    "turn_rate_deg_s": (1.0, 3600.0),  # [deg/s]
+    "speed_m_s": (0.001, 10.0),  # [m/s]
+    "max_substep_displacement_m": (0.001, 0.1),  # [m] at most ~1000 contact checks per step
+    "ideal_max_range_m": (0.01, 100.0),  # [m]
+    "goal_radius_m": (0.01, 10.0),  # [m]
+    "goal_heading_deg": (-360.0, 360.0),  # [deg]
+    "far_side_margin_m": (0.01, 10.0),  # [m]
+    "cost_clearance_m": (0.0, 10.0),  # [m] 0 = the cost counts contacts only
+}
 
 
 @dataclass(frozen=True)
@@ -61,10 +79,12 @@ class RewardConfig:
     geodesic_cell_m: float = 0.10
 
     def __post_init__(self) -> None:
-        check_positive("reward.clearance_threshold_m", self.clearance_threshold_m, allow_zero=True)
-        check_positive("reward.steering_threshold_deg", self.steering_threshold_deg, allow_zero=True)
+        for name in REWARD_TERMS:
+            check_range(f"reward.{name}", getattr(self, name), -REWARD_WEIGHT_LIMIT, REWARD_WEIGHT_LIMIT)
+        check_range("reward.clearance_threshold_m", self.clearance_threshold_m, 0.0, 10.0)
+        check_range("reward.steering_threshold_deg", self.steering_threshold_deg, 0.0, 180.0)
         check_choice("reward.progress_metric", self.progress_metric, ("euclidean", "geodesic"))
-        check_positive("reward.geodesic_cell_m", self.geodesic_cell_m)
+        check_range("reward.geodesic_cell_m", self.geodesic_cell_m, 0.01, 1.0)
 
 
 @dataclass(frozen=True)
@@ -72,8 +92,9 @@ class EnvConfig:
     """Every setting of UGVAvoid-v0; the defaults are `configs/env/default.yaml`.
 
     Attributes:
-        scenario: "paper" (the fixed nine-obstacle field), "random" (seeded by reset), or the path of a
-            .yaml/.json layout file.
+        scenario: "paper" (the fixed nine-obstacle field), "random" (seeded by reset), the path of a
+            .yaml/.json layout file, a folder of them, or a list of these; with several layouts each reset
+            draws one from the reset's seed (which also drives the sensor noise).
         random_field: settings of the random fields.
         body_length_m, body_width_m: body rectangle; the length lies along the heading [m].
         step_length_m: distance advanced after each turn [m].
@@ -103,6 +124,8 @@ class EnvConfig:
         goal_heading_deg: heading to hold in heading mode [deg, counter-clockwise from +x].
         far_side_margin_m: heading mode succeeds once the wall ahead along the goal heading is this close [m].
         reward: reward term weights.
+        cost_clearance_m: `info["cost"]` (safe RL): 0 = 1 per contact step only; > 0 also charges contact-free
+            steps closer than this, linearly from 0 to 1 [m].
         observation: "standard" (d1..d5 are the current fused readings) or "memory" (d1..d5 are the
             nearest obstacle per sector from the current readings and the recent hits carried along by
             odometry, `ugv_gym.obstacle_memory`; same six inputs).
@@ -110,7 +133,7 @@ class EnvConfig:
             max_range_cm, sector_half_width_deg).
     """
 
-    scenario: str = "paper"
+    scenario: str | tuple[str, ...] = "paper"
     random_field: RandomFieldConfig = field(default_factory=RandomFieldConfig)
     body_length_m: float = 0.28
     body_width_m: float = 0.26
@@ -135,20 +158,20 @@ class EnvConfig:
     goal_heading_deg: float = 90.0
     far_side_margin_m: float = 0.5
     reward: RewardConfig = field(default_factory=RewardConfig)
+    cost_clearance_m: float = 0.0
     observation: str = "standard"
     memory: ObstacleMemoryConfig = field(default_factory=ObstacleMemoryConfig)
 
     def __post_init__(self) -> None:
-        for name in ("body_length_m", "body_width_m", "step_length_m", "turn_rate_deg_s", "speed_m_s",
-                     "max_substep_displacement_m", "ideal_max_range_m", "goal_radius_m", "far_side_margin_m"):
-            check_positive(name, getattr(self, name))
-        check_range("max_turn_deg", self.max_turn_deg, 1e-6, 180.0)
-        check_positive("step_length_range_m[0]", self.step_length_range_m[0])
+        for name, (low, high) in LIMITS.items():
+            check_range(name, getattr(self, name), low, high)
+        for index, length in enumerate(self.step_length_range_m):
+            check_range(f"step_length_range_m[{index}]", length, *LIMITS["step_length_m"])
         if self.step_length_range_m[1] < self.step_length_range_m[0]:
             raise ConfigError(f"step_length_range_m: longest must be >= shortest, got {list(self.step_length_range_m)}")
         check_choice("sensors", self.sensors, ("realistic", "ideal"))
-        if not 1 <= self.samples_per_step <= 100:
-            raise ConfigError(f"samples_per_step: must be in [1, 100], got {self.samples_per_step}")
+        if isinstance(self.samples_per_step, bool) or not 1 <= self.samples_per_step <= 100:
+            raise ConfigError(f"samples_per_step: must be in [1, 100], got {shown(self.samples_per_step)}")
         check_choice("fusion", self.fusion, FUSION_METHODS)
         check_fault_spec("faults", self.faults)
         check_choice("on_collision", self.on_collision, ("terminate", "continue"))
@@ -156,12 +179,27 @@ class EnvConfig:
         check_choice("observation", self.observation, ("standard", "memory"))
         if self.goal_mode == "heading" and self.reward.progress_metric == "geodesic":
             raise ConfigError("reward.progress_metric: 'geodesic' needs a goal point; use 'euclidean' with goal_mode='heading'")
-        if self.scenario not in ("paper", "random") and not self.scenario.lower().endswith((".yaml", ".yml", ".json")):
-            raise ConfigError(f"scenario: expected 'paper', 'random' or a .yaml/.json layout path, got {self.scenario!r}")
+        check_scenario(self.scenario)
 
     @property
     def body(self) -> RobotBody:
         return RobotBody(self.body_length_m, self.body_width_m)
+
+
+def check_scenario(scenario: str | tuple[str, ...]) -> None:
+    """Raise ConfigError unless `scenario` is "paper", "random", a layout path or folder, or a list of layout
+    paths, folders and "paper" (files are read when the env is built)."""
+    items = (scenario,) if isinstance(scenario, str) else scenario
+    if not items:
+        raise ConfigError("scenario: an empty list names no layout")
+    for index, item in enumerate(items):
+        key = "scenario" if isinstance(scenario, str) else f"scenario[{index}]"
+        if item == "random" and isinstance(scenario, str) or item == "paper" or is_layout_path(item) or Path(item).is_dir():
+            continue
+        if item == "random":
+            raise ConfigError(f"{key}: 'random' cannot be mixed with fixed layouts in a list")
+        raise ConfigError(f"{key}: expected 'paper', 'random', a .yaml/.json layout path or a folder of them, got {item!r}"
+                          f"{suggest(item, ['paper', 'random'])}")
 
 
 def load_env_config(config: EnvConfig | Mapping[str, Any] | str | Path | None = None, **overrides: Any) -> EnvConfig:

@@ -11,16 +11,19 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 from collections import OrderedDict
 from dataclasses import dataclass, field
-from typing import Mapping
+from pathlib import Path
+from typing import Mapping, Sequence
 
 import numpy as np
 import shapely
 
-from ugv_common.config import ConfigError, check_positive, check_range, suggest
+from ugv_common.config import ConfigError, check_count, check_range, shown, suggest
 from ugv_common.resources import config_path
 from ugv_gym.geometry import Circle, ConvexPolygon, Obstacle, Rectangle, RobotBody, core_and_radius
+from ugv_gym.layout import LIMITS as LAYOUT_LIMITS
 from ugv_gym.layout import Layout, LayoutError, StartPose, load_layout
 
 PAPER_LAYOUT_PATH = config_path("layouts", "paper.yaml")
@@ -70,27 +73,29 @@ class RandomFieldConfig:
     max_attempts: int = 200
 
     def __post_init__(self) -> None:
-        check_positive("random_field.width_m", self.width_m)
-        check_positive("random_field.height_m", self.height_m)
-        if self.n_obstacles < 0:
-            raise ConfigError(f"random_field.n_obstacles: must be >= 0, got {self.n_obstacles}")
+        for name in ("width_m", "height_m"):
+            check_range(f"random_field.{name}", getattr(self, name), *LAYOUT_LIMITS["field"])
+        check_count("random_field.n_obstacles", self.n_obstacles, 0, 1000)
         low, high = self.size_range_m
-        check_positive("random_field.size_range_m[0]", low)
+        for index, size in enumerate(self.size_range_m):
+            check_range(f"random_field.size_range_m[{index}]", size, 0.01, 50.0)
         if high < low:
             raise ConfigError(f"random_field.size_range_m: max must be >= min, got {list(self.size_range_m)}")
         for name, weight in self.shape_mix.items():
             if name not in SHAPES:
-                raise ConfigError(f"random_field.shape_mix: unknown shape {name!r}{suggest(name, SHAPES)}; choose from {list(SHAPES)}")
-            check_positive(f"random_field.shape_mix.{name}", weight, allow_zero=True)
+                hint = suggest(name, SHAPES) if isinstance(name, str) else ""
+                raise ConfigError(f"random_field.shape_mix: unknown shape {shown(name)}{hint}; choose from {list(SHAPES)}")
+            check_range(f"random_field.shape_mix.{name}", weight, 0.0, 1e6)
         if sum(self.shape_mix.values()) <= 0:
             raise ConfigError(f"random_field.shape_mix: weights must not all be zero, got {self.shape_mix}")
-        if not 3 <= self.polygon_vertices[0] <= self.polygon_vertices[1]:
+        for index, count in enumerate(self.polygon_vertices):
+            check_count(f"random_field.polygon_vertices[{index}]", count, 3, 64)
+        if self.polygon_vertices[0] > self.polygon_vertices[1]:
             raise ConfigError(f"random_field.polygon_vertices: need 3 <= min <= max, got {list(self.polygon_vertices)}")
         for name in ("start_margin_m", "start_jitter_m", "keepout_m", "min_gap_m", "route_margin_m"):
-            check_positive(f"random_field.{name}", getattr(self, name), allow_zero=True)
+            check_range(f"random_field.{name}", getattr(self, name), 0.0, 100.0)
         check_range("random_field.heading_jitter_deg", self.heading_jitter_deg, 0.0, 180.0)
-        if self.max_attempts < 1:
-            raise ConfigError(f"random_field.max_attempts: must be >= 1, got {self.max_attempts}")
+        check_count("random_field.max_attempts", self.max_attempts, 1, 100_000)
 
 
 def free_space(layout: Layout, inflation_m: float) -> shapely.Geometry:
@@ -237,8 +242,54 @@ def resolve_layout(spec: str | Mapping, body: RobotBody) -> Layout:
         source = "layout"
     elif spec == "paper":
         return paper_layout(body)
-    else:
+    elif isinstance(spec, (str, os.PathLike)):
         layout = load_layout(spec, body=body)
         source = str(spec)
+    else:
+        raise LayoutError(f"layout: expected a layout mapping, a layout file path or 'paper', got {shown(spec)}")
     check_route(layout, body, source)
     return layout
+
+
+LAYOUT_SUFFIXES = (".yaml", ".yml", ".json")
+
+
+def is_layout_path(text: str) -> bool:
+    """Whether `text` names a layout file by its suffix (.yaml, .yml, .json)."""
+    return text.lower().endswith(LAYOUT_SUFFIXES)
+
+
+def layout_files(path: str | Path) -> list[Path]:
+    """The layout files a path names: the file itself, or a folder's .yaml/.yml/.json files in name order.
+
+    Raises:
+        LayoutError: a missing path, or a folder that holds no layout file.
+    """
+    path = Path(path)
+    if path.is_dir():
+        files = sorted(p for p in path.iterdir() if p.is_file() and is_layout_path(p.name))
+        if not files:
+            raise LayoutError(f"{path}: folder holds no layout files ({', '.join(LAYOUT_SUFFIXES)})")
+        return files
+    if not path.is_file():
+        raise LayoutError(f"{path}: no such layout file or folder")
+    return [path]
+
+
+def fixed_layouts(scenario: str | Sequence[str], body: RobotBody) -> list[Layout] | None:
+    """The layouts of a fixed scenario, each read and checked once; None for "random".
+
+    Args:
+        scenario: "random", "paper", a layout file, a folder of them, or a list of these (not "random").
+    """
+    if isinstance(scenario, str):
+        if scenario == "random":
+            return None
+        scenario = [scenario]
+    layouts = []
+    for item in scenario:
+        if item == "paper":
+            layouts.append(paper_layout(body))
+        else:
+            layouts.extend(resolve_layout(str(path), body) for path in layout_files(item))
+    return layouts

@@ -53,7 +53,7 @@ from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached
 from ugv_gym.kinematics import action_to_deflection_deg, paper_deg_to_ccw_rad, wrap_angle_deg
 from ugv_gym.layout import Layout
 from ugv_gym.observation import Observer, observation_space
-from ugv_gym.scenarios import random_layout, resolve_layout, seeded_random_layout
+from ugv_gym.scenarios import fixed_layouts, random_layout, resolve_layout, seeded_random_layout
 from ugv_gym.sensing import make_sensors
 from ugv_gym.sensors import generator_list
 
@@ -140,9 +140,9 @@ class UGVAvoidVectorEnv(VectorEnv):
         self.body = cfg.body
         self.body_vertices, self.body_radius = body_arrays(self.body)
         self.body_normals = body_normals(self.body_vertices)
-        self.fixed_layout = None if cfg.scenario == "random" else resolve_layout(cfg.scenario, self.body)
-        if self.fixed_layout is not None:
-            ObstacleArrays.from_layout(self.fixed_layout)  # an obstacle the kernels cannot take fails here
+        self.fixed_layouts = fixed_layouts(cfg.scenario, self.body)
+        for layout in self.fixed_layouts or ():
+            ObstacleArrays.from_layout(layout)  # an obstacle the kernels cannot take fails here
         count = self.num_envs
         self.sensors = make_sensors(cfg, count=count)
         self.observer = Observer(cfg, count)
@@ -226,8 +226,9 @@ class UGVAvoidVectorEnv(VectorEnv):
             spec = None if layouts is None else layouts[j]
             if spec is not None:
                 layout = spec if isinstance(spec, Layout) else resolve_layout(spec, self.body)
-            elif self.fixed_layout is not None:
-                layout = self.fixed_layout
+            elif self.fixed_layouts is not None:  # as the single env picks: one draw only among several layouts
+                choices = len(self.fixed_layouts)
+                layout = self.fixed_layouts[int(self.rngs[n].integers(choices)) if choices > 1 else 0]
             elif seed is not None:  # a freshly seeded generator: its field (and its state after it) may be cached
                 layout, self.rngs[n].bit_generator.state = seeded_random_layout(seed, cfg.random_field, self.body)
             else:

@@ -95,6 +95,7 @@ reward:
   steering_threshold_deg: 10.0
   progress_metric: euclidean
   geodesic_cell_m: 0.1
+cost_clearance_m: 0.0      # info['cost']: 0 = 1 per contact step only; > 0 also charges steps closer than this [m]
 observation: standard      # or memory: d1..d5 = nearest obstacle per sector, readings + recent hits (ugv_gym/obstacle_memory.py)
 memory:
   max_age_steps: 20

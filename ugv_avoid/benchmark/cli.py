@@ -4,15 +4,12 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
-from pathlib import Path
 
 from ugv_avoid import seeds
-from ugv_avoid.benchmark.plan import (BASELINE_FAULTS, DEFAULT_EPISODES, DEFAULT_SCENARIOS, FAULT_SWEEP, FULL_RANDOM_FIELDS,
-                                      PROG, Plan, parse_controllers, parse_faults, parse_scenarios)
-from ugv_avoid.benchmark.report import summary_markdown, write_outputs
-from ugv_avoid.benchmark.runner import EpisodeRunner, run_plan
-from ugv_avoid.cli import OneLineParser, UsageError, add_config_arguments, load_env_settings, new_run_dir, run_cli
+from ugv_avoid.benchmark.api import EpisodesFailed, plan_benchmark, run_benchmark
+from ugv_avoid.benchmark.plan import BASELINE_FAULTS, DEFAULT_EPISODES, DEFAULT_SCENARIOS, FAULT_SWEEP, FULL_RANDOM_FIELDS, PROG, Plan
+from ugv_avoid.benchmark.report import summary_markdown
+from ugv_avoid.cli import OneLineParser, UsageError, add_backend_flags, add_config_arguments, load_env_settings, run_cli
 from ugv_avoid.controllers import NAMES
 from ugv_gym.faults import fault_presets
 
@@ -24,8 +21,10 @@ def build_parser() -> OneLineParser:
                     "results.csv, traces.npz, summary.json/.md and the paper's figures (Figs. 7-10).",
     )
     parser.add_argument("--controllers", metavar="SPECS",
-                        help=f"comma list of {', '.join(NAMES)}, fnn:PATH (an FNN checkpoint) or ppo:PATH (a train-ppo run "
-                             "or model directory). Default: all; a shipped model that is missing is then skipped with a note")
+                        help=f"comma list of {', '.join(NAMES)}, fnn:PATH (an FNN checkpoint), ppo:PATH (a train-ppo run or "
+                             "model directory), sb3:PATH (any stable-baselines3 / sb3-contrib model zip) or module:attr (your "
+                             "own controller object or factory f(env)); any item may be LABEL=SPEC. Default: all built-in "
+                             "ones; a shipped model that is missing is then skipped with a note")
     parser.add_argument("--scenarios", metavar="SPECS", default=None,
                         help="comma list of 'paper' (the paper's nine-obstacle field), 'random:N' (the first N held-out random "
                              f"fields), layout files (.yaml/.yml/.json) or directories of them. Default: {DEFAULT_SCENARIOS}")
@@ -38,60 +37,60 @@ def build_parser() -> OneLineParser:
                              f"fields run one episode each (default: {DEFAULT_EPISODES})")
     parser.add_argument("--seed", type=int, default=0, metavar="N",
                         help=f"offset into the held-out test seeds: episode k uses seed {seeds.TEST.start:,} + N + k (default: 0)")
-    parser.add_argument("--workers", type=int, default=1, metavar="N",
-                        help="episodes in N parallel processes; the results equal those of --workers 1 (default: 1)")
+    add_backend_flags(parser, "episodes")
     parser.add_argument("--out", metavar="DIR", default=None,
-                        help="output directory (created; existing files in it are replaced). Default: runs/benchmark-<timestamp>")
+                        help="output folder: new or empty (a non-empty one is refused unless --force), locked while the "
+                             "run writes. Default: a new runs/benchmark-<timestamp>")
+    parser.add_argument("--force", action="store_true",
+                        help="reuse a non-empty --out: first delete the earlier run's outputs there (a folder holding "
+                             "anything the benchmark does not write is still refused)")
     parser.add_argument("--full", action="store_true",
                         help=f"the full benchmark: {FULL_RANDOM_FIELDS} random fields (replaces random:N, or adds it)")
+    parser.add_argument("--tensorboard", action="store_true",
+                        help="also write the summary as TensorBoard scalars into DIR/tensorboard (needs the tensorboard extra)")
     add_config_arguments(parser, "the env config of every episode (scenario and faults come from --scenarios and "
                                  "--faults)", "default", "sensors=ideal")
     return parser
 
 
-def make_plan(args: argparse.Namespace) -> Plan:
-    """Check every argument and resolve it into a Plan (raising UsageError / LayoutError with one clear line)."""
-    if args.episodes < 1:
-        raise UsageError(f"--episodes: must be >= 1, got {args.episodes}")
-    if args.seed < 0:
-        raise UsageError(f"--seed: must be >= 0, got {args.seed}")
-    if args.workers < 1:
-        raise UsageError(f"--workers: must be >= 1, got {args.workers}")
-    if args.seed + args.episodes > len(seeds.TEST):
-        raise UsageError(f"--seed {args.seed} + --episodes {args.episodes} exceeds the {len(seeds.TEST):,} held-out seeds")
+def env_settings(args: argparse.Namespace):
+    """The EnvConfig of --config / --set; fault settings belong to --faults, which labels every result."""
     env = load_env_settings(args.config, args.overrides)
     if env.faults != BASELINE_FAULTS and args.faults is None:
         raise UsageError(f"the env config sets faults={env.faults!r}: give fault settings with --faults, which also runs "
                          f"the '{BASELINE_FAULTS}' baseline and labels every result with its setting")
-    controllers, skipped = parse_controllers(args.controllers)
-    if not controllers:
-        raise UsageError(f"no controller left to run ({'; '.join(f'{k}: {v}' for k, v in skipped.items())})")
-    scenarios = parse_scenarios(args.scenarios, args.full, args.episodes, args.seed, env.body)
-    faults = parse_faults(args.faults)
-    return Plan(controllers, skipped, scenarios, faults, args.episodes, args.seed, args.workers, env)
+    return env
+
+
+def make_plan(args: argparse.Namespace) -> Plan:
+    """Check every argument and resolve it into a Plan (raising UsageError / LayoutError with one clear line)."""
+    return plan_benchmark(args.controllers, args.scenarios, args.faults, args.episodes, args.seed, args.full,
+                          args.workers if args.workers is not None else 1, env_settings(args))
+
+
+def print_summary(summary: dict) -> None:
+    print(summary_markdown(summary).split("## Figures")[0].rstrip())
+    print(f"\n{PROG}: wrote {summary['out']}")
 
 
 def _run(argv: list[str] | None) -> int:
-    started = time.perf_counter()
     args = build_parser().parse_args(argv)
-    plan = make_plan(args)
-    if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
-        raise UsageError(f"--out: {args.out} exists and is not a directory")
-    for name, why in plan.skipped.items():
-        print(f"{PROG}: skipping {name}: {why}", file=sys.stderr)
-    runner = EpisodeRunner(plan.env)
-    runner.check_controllers(plan)
-    # Created only once every argument and model has been checked: a failed start leaves no empty run folder.
-    out = Path(args.out) if args.out else new_run_dir("runs", "benchmark")
-    out.mkdir(parents=True, exist_ok=True)
-    task_results = run_plan(plan, runner)
+    if args.force and not args.out:
+        raise UsageError("--force needs --out (the default folder is always new)")
     command = " ".join([PROG, *(sys.argv[1:] if argv is None else argv)])
-    summary = write_outputs(out, plan, task_results, command, started)
-    print(summary_markdown(summary).split("## Figures")[0].rstrip())
-    print(f"\n{PROG}: wrote {out}")
+    try:
+        summary = run_benchmark(args.controllers, args.scenarios, args.faults, episodes=args.episodes, seed=args.seed,
+                                full=args.full, workers=args.workers, backend=args.backend, address=args.address,
+                                out=args.out, force=args.force, env=env_settings(args), tensorboard=args.tensorboard,
+                                command=command)
+    except EpisodesFailed as failure:
+        print_summary(failure.summary)
+        raise
+    print_summary(summary)
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Console entry point `ugv-benchmark`; returns the exit status (2 for bad arguments)."""
+    """Console entry point `ugv-benchmark`; returns the exit status (`ugv_avoid.launch`: 0 done, 1 some episodes
+    failed or a file could not be written, 2 bad arguments, 130 interrupted)."""
     return run_cli(PROG, lambda: _run(argv))

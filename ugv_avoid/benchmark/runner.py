@@ -1,37 +1,45 @@
-"""Running the plan: jobs of episodes, batched on the vector env, in this process or in worker processes.
+"""Running the plan: jobs of episodes, batched on the vector env, in this process, in worker processes or on Ray.
 
 One episode is one (fault setting, scenario, seed, controller); the seed alone fixes the field and every
 sensor-noise and fault draw, so a result does not depend on which process runs it, in which order, or beside
 which other episodes. A job is a batch of episodes of one controller on one (fault setting, scenario), run
-at once on the vector env (`make_jobs`, `EpisodeRunner.run`).
+at once on the vector env where the controller acts on batches (`make_jobs`, `EpisodeRunner.run`). Where
+the jobs run is `ugv_avoid.parallel`'s business; each worker process keeps its own `EpisodeRunner` (envs
+and loaded controllers) between the jobs it runs.
+
+An episode that raises (a controller that fails mid-run, a model that cannot be built for a scenario) is
+recorded with outcome `error` and its message, and the run goes on: one bad controller never costs the
+results of the others. Ctrl-C still stops the run.
 """
 
 from __future__ import annotations
 
 import math
-import multiprocessing
+import uuid
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, Mapping
 
-from ugv_avoid.batch_evaluation import can_batch, run_batch
+from ugv_avoid.batch_evaluation import can_batch, run_batch_with_layouts
 from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task
 from ugv_avoid.cli import UsageError
-from ugv_avoid.controllers import make_controller
-from ugv_avoid.evaluation import EpisodeResult, observation_of, run_episode
+from ugv_avoid.controllers import build_controller
+from ugv_avoid.evaluation import OUTCOMES, EpisodeResult, observation_of, run_episode
+from ugv_avoid.machine import cpu_model, library_versions
+from ugv_avoid.parallel import Backend, map_jobs
 from ugv_gym.env_config import EnvConfig
 from ugv_gym.layout import Layout
 from ugv_gym.planner import PlanningError, shortest_path_length
-from ugv_gym.scenarios import resolve_layout, seeded_random_layout
 
 #: Robots stepped at once by one job (a batch of more only adds memory: the kernels' cost per robot is flat by then).
 MAX_BATCH = 256
 
 RESULT_COLUMNS = {
-    "controller": "the controller spec (fuzzy, fnn-table2, fnn-paper, fnn[:PATH], fnn-design, ppo[:PATH], expert, expert-sensed)",
+    "controller": "the controller's label: its spec (fuzzy, fnn-table2, fnn-paper, fnn[:PATH], fnn-design, ppo[:PATH], expert, "
+                  "expert-sensed, sb3:PATH, module:attr) or the LABEL of LABEL=SPEC",
     "scenario": "paper, random, or the layout file's stem",
     "faults": "the fault setting (a preset name or the fault file's stem; none without --faults)",
     "seed": "reset seed: picks a random field and every sensor-noise and fault draw",
-    "outcome": "success, collision or timeout",
+    "outcome": "success, collision or timeout; error when the episode failed (see the error column)",
     "steps": "control steps",
     "time_s": "simulated time [s]",
     "path_length_m": "distance the body centre travelled [m]",
@@ -43,10 +51,17 @@ RESULT_COLUMNS = {
     "total_abs_steering_deg": "sum of |TG| [deg]",
     "median_latency_us": "median wall time of one controller decision [us]; in a batched episode, of one batched "
                          "call divided by the robots it served",
+    "cpu": "the CPU model of the process that ran the episode",
+    "library_versions": "Python and the versions of the libraries that computed it (numpy, torch, pymunk, ...)",
+    "error": "why the episode failed (outcome error): the exception and its message; empty otherwise",
 }
+ERROR = "error"  # the outcome of an episode that failed
+BENCHMARK_OUTCOMES = (*OUTCOMES, ERROR)
 CSV_COLUMNS = tuple(RESULT_COLUMNS)
 # Wall time: the one column that differs between two runs of the same command.
 WALL_TIME_COLUMNS = ("median_latency_us",)
+# Where a row was computed: equal for runs on one machine, and the first thing to compare across machines.
+MACHINE_COLUMNS = ("cpu", "library_versions")
 
 
 @dataclass
@@ -57,16 +72,30 @@ class BenchmarkEpisode:
     faults: str
     shortest_path_m: float
     spl: float
+    cpu: str = ""
+    library_versions: str = ""
+    error: str = ""
 
     def row(self) -> dict[str, Any]:
-        values = {**self.result.row(), "faults": self.faults, "shortest_path_m": self.shortest_path_m, "spl": self.spl}
+        values = {**self.result.row(), "faults": self.faults, "shortest_path_m": self.shortest_path_m, "spl": self.spl,
+                  "cpu": self.cpu, "library_versions": self.library_versions, "error": self.error}
         return {column: values[column] for column in CSV_COLUMNS}
+
+
+def failed_episode(spec: str, scenario: Scenario, faults: FaultSetting, seed: int, error: Exception) -> BenchmarkEpisode:
+    """The row of an episode that raised `error`: outcome `error`, no measurements, the message kept."""
+    message = " ".join(f"{type(error).__name__}: {error}".split())[:500]
+    nan = math.nan
+    result = EpisodeResult(controller=spec, scenario=scenario.label, seed=seed, outcome=ERROR, steps=0,
+                           time_s=nan, path_length_m=nan, min_clearance_m=nan, fraction_sensed_above_10cm=nan,
+                           heading_changes=0, total_abs_steering_deg=nan, median_latency_us=nan, episode_return=nan)
+    return BenchmarkEpisode(result, faults.label, nan, nan, error=message)
 
 
 @dataclass
 class TaskResult:
     index: int
-    layout: Layout
+    layout: Layout | None  # None when no episode of the task got as far as its field
     episodes: list[BenchmarkEpisode]
 
 
@@ -83,9 +112,9 @@ def spl(success: bool, path_length_m: float, shortest_path_m: float) -> float:
 class Job:
     """A batch of episodes of one controller on one (fault setting, scenario): the tasks `tasks` with their seeds.
 
-    Batched controllers run the whole job at once on the vector env (`ugv_avoid.batch_evaluation.run_batch`);
-    controllers bound to one env (the experts read its true state) run it episode by episode. Either way an
-    episode's result depends on its seed alone, not on the job it is in.
+    Batched controllers run the whole job at once on the vector env (`ugv_avoid.batch_evaluation`); the others
+    (the experts read the true state of their env, a user's controller may take one observation at a time)
+    run it episode by episode. Either way an episode's result depends on its seed alone, not on its job.
     """
 
     faults: FaultSetting
@@ -103,7 +132,7 @@ def make_jobs(plan: Plan, max_batch: int = MAX_BATCH) -> list[Job]:
         groups.setdefault((task.faults, task.scenario), []).append(task)
     jobs = []
     for (faults, scenario), tasks in groups.items():
-        size = max(1, min(max_batch, math.ceil(len(tasks) / max(1, plan.workers))))
+        size = max(1, min(max_batch, math.ceil(len(tasks) / max(1, plan.workers or 1))))
         for spec in plan.controllers:
             for start in range(0, len(tasks), size):
                 chunk = tasks[start:start + size]
@@ -112,26 +141,29 @@ def make_jobs(plan: Plan, max_batch: int = MAX_BATCH) -> list[Job]:
 
 
 class EpisodeRunner:
-    """Runs jobs; keeps one env per (scenario, fault setting) and one controller per env and spec.
+    """Runs jobs; keeps one env per (scenario, fault setting) and one controller per env and label.
 
     Reusing envs and controllers across episodes is safe for reproducibility: `reset(seed=...)` replaces
     the env's generator and rebuilds its world and sensor state, and every controller is either stateless,
-    keeps its state in `predict`'s state (reset at `episode_start`) or (the expert) replans at `episode_start`.
+    keeps its memory in `predict`'s state or resets it at `episode_start` (the expert replans there).
+
+    Args:
+        env_config: the env config every episode starts from (`Plan.env`).
+        sources: label -> spec string, controller object or factory (`Plan.sources`); a label missing from
+            it is its own spec.
     """
 
-    def __init__(self, env_config: EnvConfig | None = None):
+    def __init__(self, env_config: EnvConfig | None = None, sources: Mapping[str, Any] | None = None):
         self.env_config = env_config or EnvConfig()
+        self.sources = dict(sources or {})
         self._envs: dict[tuple[str, str | None], Any] = {}
         self._controllers: dict[tuple[str, str | None, str], Any] = {}
         self._shortest: dict[str, float] = {}
-        self._fixed_layouts: dict[str, Layout] = {}
 
     def env_settings(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard") -> dict[str, Any]:
         """The env of an episode: the run's config with the scenario, fault setting and observation."""
-        settings: dict[str, Any] = {"scenario": scenario.source, "observation": observation}
-        if faults.spec is not None:
-            settings["faults"] = faults.spec
-        return {"config": self.env_config, **settings}
+        kwargs = {} if faults.spec is None else {"faults": faults.spec}
+        return {"config": self.env_config, "scenario": scenario.source, "observation": observation, **kwargs}
 
     def env(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard"):
         key = (scenario.source, faults.spec, observation)
@@ -143,11 +175,11 @@ class EpisodeRunner:
             self._envs[key] = gym.make("UGVAvoid-v0", **self.env_settings(scenario, faults, observation))
         return self._envs[key]
 
-    def controller(self, spec: str, scenario: Scenario, faults: FaultSetting):
-        """The controller `spec` and the env it reads (with the observation it was trained on)."""
-        key = (scenario.source, faults.spec, spec)
+    def controller(self, label: str, scenario: Scenario, faults: FaultSetting):
+        """The controller `label` and the env it reads (with the observation it was trained on)."""
+        key = (scenario.source, faults.spec, label)
         if key not in self._controllers:
-            controller = make_controller(spec, self.env(scenario, faults))
+            controller = build_controller(self.sources.get(label, label), self.env(scenario, faults))
             self._controllers[key] = (controller, self.env(scenario, faults, observation_of(controller)))
         return self._controllers[key]
 
@@ -159,98 +191,104 @@ class EpisodeRunner:
             except ValueError as err:
                 raise UsageError(f"--controllers: {spec}: {err}") from None
 
-    def layout(self, scenario: Scenario, seed: int) -> Layout:
-        """The field of an episode: the scenario's own, or the random field of `seed` (as the env draws it)."""
-        body = self.env_config.body
-        if scenario.is_random:
-            return seeded_random_layout(seed, self.env_config.random_field, body)[0]
-        if scenario.source not in self._fixed_layouts:
-            self._fixed_layouts[scenario.source] = resolve_layout(scenario.source, body)
-        return self._fixed_layouts[scenario.source]
-
-    def shortest_path_m(self, scenario: Scenario, seed: int) -> float:
-        # A fixed scenario has one layout whatever the seed: plan it once.
-        key = f"{scenario.source}#{seed}" if scenario.is_random else scenario.source
+    def shortest_path_m(self, layout: Layout, scenario: Scenario, seed: int) -> float:
+        # A random field per seed; a fixed scenario's layouts (one, or those of a folder or list) planned once each.
+        key = f"{scenario.source}#{seed}" if scenario.is_random else f"{scenario.source}#{layout.name}"
         if key not in self._shortest:
+            config = self.env_config
             try:
-                length = shortest_path_length(self.layout(scenario, seed), self.env_config.body,
-                                              goal_radius_m=self.env_config.goal_radius_m)
+                length = shortest_path_length(layout, config.body, goal_radius_m=config.goal_radius_m)
             except PlanningError:
                 length = math.nan
             self._shortest[key] = length
         return self._shortest[key]
 
-    def episodes(self, job: Job) -> list[EpisodeResult]:
-        """The job's episodes, batched on the vector env where the controller allows it."""
+    def episodes(self, job: Job) -> list[tuple[EpisodeResult, Layout]]:
+        """The job's episodes with their fields, batched on the vector env where the controller allows it."""
         controller, env = self.controller(job.controller, job.scenario, job.faults)
         if can_batch(controller):
             settings = self.env_settings(job.scenario, job.faults, observation_of(controller))
-            return run_batch(controller, [(seed, None) for seed in job.seeds], settings, robots=len(job.seeds),
-                             name=job.controller, record_trace=True)
-        return [run_episode(env, controller, seed=seed, name=job.controller, record_trace=True) for seed in job.seeds]
+            results, layouts = run_batch_with_layouts(controller, [(seed, None) for seed in job.seeds], settings,
+                                                      robots=len(job.seeds), name=job.controller, record_trace=True)
+            return list(zip(results, layouts))
+        return [self.episode(job, seed) for seed in job.seeds]
 
-    def run(self, job: Job) -> list[tuple[int, Layout, BenchmarkEpisode]]:
-        """Every episode of `job`: (task index, its field, the episode)."""
+    def episode(self, job: Job, seed: int) -> tuple[EpisodeResult, Layout]:
+        """One episode of the job in its single env."""
+        controller, env = self.controller(job.controller, job.scenario, job.faults)
+        result = run_episode(env, controller, seed=seed, name=job.controller, record_trace=True)
+        return result, env.unwrapped.layout
+
+    def run(self, job: Job) -> list[tuple[int, Layout | None, BenchmarkEpisode]]:
+        """Every episode of `job`: (task index, its field or None, the episode or its `error` row)."""
         try:
-            results = self.episodes(job)
-        except Exception as err:
-            # Not a user error: say which episodes failed, and keep the traceback.
-            raise RuntimeError(f"{job.controller} on {job.scenario.label} seeds {job.seeds[0]}..{job.seeds[-1]} "
-                               f"(faults {job.faults.label}): {type(err).__name__}: {err}") from err
+            done: list[Any] = self.episodes(job)
+        except Exception:  # a batch fails as a whole: rerun it episode by episode, so only those that fail are errors
+            done = []
+            for seed in job.seeds:
+                try:
+                    done.append(self.episode(job, seed))
+                except Exception as err:  # an `error` row; Ctrl-C (not an Exception) still stops the run
+                    done.append(err)
         out = []
-        for index, seed, result in zip(job.tasks, job.seeds, results):
-            shortest = self.shortest_path_m(job.scenario, seed)
+        for index, seed, item in zip(job.tasks, job.seeds, done):
+            if isinstance(item, Exception):
+                out.append((index, None, failed_episode(job.controller, job.scenario, job.faults, seed, item)))
+                continue
+            result, layout = item
+            shortest = self.shortest_path_m(layout, job.scenario, seed)
             result = replace(result, scenario=job.scenario.label)
-            episode = BenchmarkEpisode(result, job.faults.label, shortest,
-                                       spl(result.outcome == "success", result.path_length_m, shortest))
-            out.append((index, self.layout(job.scenario, seed), episode))
+            out.append((index, layout, BenchmarkEpisode(result, job.faults.label, shortest,
+                                                        spl(result.outcome == "success", result.path_length_m, shortest),
+                                                        cpu_model(), library_versions())))
         return out
 
 
-_WORKER_RUNNER: EpisodeRunner | None = None
+@dataclass(frozen=True)
+class RunnerContext:
+    """What every task of a run shares: the controllers' sources, and a token naming the run, under which
+    each worker process keeps its EpisodeRunner."""
+
+    token: str
+    sources: Mapping[str, Any]
+    env_config: EnvConfig
 
 
-def _init_worker(env_config: EnvConfig) -> None:
-    global _WORKER_RUNNER
-    import torch
-
-    # One process per core already: torch's own threads would only compete for the same cores.
-    torch.set_num_threads(1)
-    _WORKER_RUNNER = EpisodeRunner(env_config)
+# token -> the EpisodeRunner of this process for that run (in the main process: the one passed to run_plan).
+_RUNNERS: dict[str, EpisodeRunner] = {}
 
 
-def _run_job(job: Job) -> list[tuple[int, Layout, BenchmarkEpisode]]:
-    return _WORKER_RUNNER.run(job)
+def _run_job(context: RunnerContext, job: Job) -> list[tuple[int, Layout | None, BenchmarkEpisode]]:
+    runner = _RUNNERS.get(context.token)
+    if runner is None:
+        _RUNNERS.clear()  # a worker (a reused Ray worker too) holds the runner of one run at a time
+        runner = _RUNNERS[context.token] = EpisodeRunner(context.env_config, context.sources)
+    return runner.run(job)
 
 
-def run_plan(plan: Plan, runner: EpisodeRunner, progress: bool = True) -> list[TaskResult]:
-    """Run every job (in `plan.workers` processes when > 1) and return the results per task, in task order,
-    each task's episodes in the plan's controller order."""
+def run_plan(plan: Plan, runner: EpisodeRunner, progress: bool = True, backend: Backend | None = None) -> list[TaskResult]:
+    """Run every job on `backend` (default: `plan.workers` local processes) and return the results per task, in
+    task order, each task's episodes in the plan's controller order.
+
+    `runner` runs the jobs that run in this process; worker processes build their own from `plan.sources`.
+    """
     from tqdm.auto import tqdm
 
+    backend = backend or Backend("local", plan.workers)
     jobs = make_jobs(plan)
+    context = RunnerContext(uuid.uuid4().hex, dict(plan.sources), plan.env)
+    _RUNNERS[context.token] = runner
     bar = tqdm(total=sum(len(job.seeds) for job in jobs), desc=PROG, unit="episode", disable=not progress, dynamic_ncols=True)
-    finished: list[tuple[int, Layout, BenchmarkEpisode]] = []
     try:
-        workers = min(plan.workers, len(jobs))
-        if workers <= 1:
-            for job in jobs:
-                finished.extend(runner.run(job))
-                bar.update(len(job.seeds))
-        else:
-            # spawn, not fork: forking a process that has started torch's threads can deadlock.
-            context = multiprocessing.get_context("spawn")
-            with context.Pool(workers, initializer=_init_worker, initargs=(runner.env_config,)) as pool:
-                for result in pool.imap_unordered(_run_job, jobs):
-                    finished.extend(result)
-                    bar.update(len(result))
+        finished = map_jobs(_run_job, jobs, context, backend, on_result=lambda _, result: bar.update(len(result)))
     finally:
         bar.close()
-    order = {spec: k for k, spec in enumerate(plan.controllers)}
-    layouts: dict[int, Layout] = {}
+        _RUNNERS.pop(context.token, None)
+    order = {label: k for k, label in enumerate(plan.controllers)}
+    layouts: dict[int, Layout | None] = {}
     episodes: dict[int, list[BenchmarkEpisode]] = {}
-    for index, layout, episode in finished:
-        layouts[index] = layout
+    for index, layout, episode in (row for rows in finished for row in rows):
+        layouts[index] = layouts.get(index) or layout
         episodes.setdefault(index, []).append(episode)
     return [TaskResult(index, layouts[index], sorted(episodes[index], key=lambda e: order[e.result.controller]))
             for index in sorted(episodes)]
