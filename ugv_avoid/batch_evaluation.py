@@ -78,7 +78,7 @@ def run_batch_with_layouts(controller: Controller, episodes: Sequence[Episode], 
     env = UGVAvoidVectorEnv(count, autoreset_mode=AutoresetMode.DISABLED, **(env_overrides or {}))
     max_turn = env.config.max_turn_deg
     results: list[EpisodeResult | None] = [None] * len(episodes)
-    layouts: list[Layout | None] = [None] * len(episodes)
+    fields: list[Layout | None] = [None] * len(episodes)
     seeds = [episodes[i][0] for i in range(count)]
     observations, info = env.reset(seed=seeds, options={"layouts": [episodes[i][1] for i in range(count)]})
     records: list[_Record | None] = [_Record(i, seeds[i], observations[i], info["pose"][i], info["clearance_m"][i]) for i in range(count)]
@@ -113,7 +113,7 @@ def run_batch_with_layouts(controller: Controller, episodes: Sequence[Episode], 
                 results[record.episode] = episode_result(
                     name, info["scenario"][i], record.seed, record.poses, record.sensed, record.actions, record.clearances,
                     record.latencies_ns, record.total_reward, last, record_trace, heading_change_threshold_deg)
-                layouts[record.episode] = env.layouts[i]
+                fields[record.episode] = env.layouts[i]
                 records[i] = None
                 finished.append(i)
         refill = [i for i in finished if following + finished.index(i) < len(episodes)]
@@ -129,4 +129,4 @@ def run_batch_with_layouts(controller: Controller, episodes: Sequence[Episode], 
                 records[i] = _Record(chosen[i], new_seeds[i], observations[i], info["pose"][i], info["clearance_m"][i])
                 starting[i] = True
     env.close()
-    return results, layouts
+    return results, fields

@@ -24,18 +24,19 @@ OBSERVATIONS = tuple(OBSERVATION_SIZES)
 DISTANCE_SCALE_M = 7.1  # the diagonal of the 5 x 5 m field: the extended input stays within [0, 1]
 
 
-def training_seed(index: int, count: int, offset: int, resets: int) -> int:
-    """The seed of the `resets`-th reset of env (or robot) `index` of `count`: TRAIN[offset + index + resets * count]."""
-    return seeds.TRAIN[(offset + index + resets * count) % len(seeds.TRAIN)]
+def training_seed(index: int, count: int, offset: int, resets: int, fields: int = len(seeds.TRAIN)) -> int:
+    """The seed of the `resets`-th reset of env (or robot) `index` of `count`: TRAIN[(offset + index + resets *
+    count) mod fields], cycling through the first `fields` training fields."""
+    return seeds.TRAIN[(offset + index + resets * count) % fields]
 
 
 class TrainingSeeds(gym.Wrapper):
     """Reset on the training seeds only: env `index` of `count` takes TRAIN[offset + index + k * count] at its
     k-th reset, so every field PPO learns on is a training field and runs are reproducible."""
 
-    def __init__(self, env: gym.Env, index: int, count: int, offset: int = 0):
+    def __init__(self, env: gym.Env, index: int, count: int, offset: int = 0, fields: int = len(seeds.TRAIN)):
         super().__init__(env)
-        self.index, self.count, self.offset = index, count, offset
+        self.index, self.count, self.offset, self.fields = index, count, offset, fields
         self.resets = 0
 
     def set_reset_count(self, resets: int) -> None:
@@ -43,7 +44,7 @@ class TrainingSeeds(gym.Wrapper):
         self.resets = int(resets)
 
     def reset(self, *, seed=None, options=None):
-        seed = training_seed(self.index, self.count, self.offset, self.resets)
+        seed = training_seed(self.index, self.count, self.offset, self.resets, self.fields)
         self.resets += 1
         return self.env.reset(seed=seed, options=options)
 
@@ -63,13 +64,13 @@ class ExtendedObservation(gym.ObservationWrapper):
 
 
 def make_env(env_config: EnvConfig | Mapping[str, Any], observation: str, index: int = 0, count: int = 1,
-             seed_offset: int = 0, train_seeds: bool = True):
+             seed_offset: int = 0, train_seeds: bool = True, fields: int = len(seeds.TRAIN)):
     """Build one (wrapped) UGVAvoid-v0 for PPO from its env config (or a mapping of EnvConfig fields)."""
     from ugv_avoid.evaluation import make_env as make_base_env
 
     env = make_base_env(env_config)
     if train_seeds:
-        env = TrainingSeeds(env, index, count, seed_offset)
+        env = TrainingSeeds(env, index, count, seed_offset, fields)
     if observation == "extended":
         env = ExtendedObservation(env)
     return env
@@ -86,6 +87,49 @@ def algorithm(policy: str):
     return PPO
 
 
+def _rows(x: np.ndarray, weight: np.ndarray, bias: np.ndarray) -> np.ndarray:
+    """x @ weight.T + bias, one row at a time: the same arithmetic for a row whatever the batch around it."""
+    return np.matmul(x[:, None, :], weight.T)[:, 0] + bias
+
+
+class DeterministicPolicy:
+    """An SB3 policy's deterministic action in float64 numpy, each robot's row computed on its own.
+
+    torch's float32 matrix kernels round a row differently with the batch it is in (1e-7 here), and a policy
+    that steers bang-bang turns that into another trajectory within a few hundred steps: computed per row,
+    an episode gives the same action at every step whether it runs alone or among 255 others.
+    Supports SB3's `ActorCriticPolicy` (tanh MLP, Gaussian mean) and sb3-contrib's recurrent one (one LSTM layer).
+    """
+
+    def __init__(self, policy):
+        def arrays(module):
+            return module.weight.detach().double().numpy(), module.bias.detach().double().numpy()
+
+        self.layers = [arrays(m) for m in policy.mlp_extractor.policy_net if hasattr(m, "weight")]
+        self.action = arrays(policy.action_net)
+        lstm = getattr(policy, "lstm_actor", None)
+        self.lstm = None
+        if lstm is not None:
+            if lstm.num_layers != 1:
+                raise ValueError(f"an LSTM policy of {lstm.num_layers} layers; the controller runs one")
+            weights = {name: value.detach().double().numpy() for name, value in lstm.named_parameters()}
+            self.lstm = (weights["weight_ih_l0"], weights["bias_ih_l0"] + weights["bias_hh_l0"], weights["weight_hh_l0"])
+
+    def lstm_step(self, x: np.ndarray, h: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One step of torch's LSTM cell (gates in its order: input, forget, cell, output)."""
+        w_ih, bias, w_hh = self.lstm
+        gates = _rows(x, w_ih, bias) + _rows(h, w_hh, 0.0)
+        i, f, g, o = np.split(gates, 4, axis=1)
+        sigmoid = lambda v: 1.0 / (1.0 + np.exp(-v))  # noqa: E731
+        c = sigmoid(f) * c + sigmoid(i) * np.tanh(g)
+        return sigmoid(o) * np.tanh(c), c
+
+    def __call__(self, latent: np.ndarray) -> np.ndarray:
+        for weight, bias in self.layers:
+            latent = np.tanh(_rows(latent, weight, bias))
+        return _rows(latent, *self.action)
+
+
 class PPOController:
     """A saved PPO policy behind the common `predict()`; normalises observations with the saved statistics.
 
@@ -94,7 +138,8 @@ class PPOController:
 
     A frame-stacked or recurrent policy keeps its memory in `predict`'s state, one row per robot: the stack
     of the last `frame_stack` normalised observations (M, frame_stack x inputs), or the LSTM's hidden and
-    cell state (M, 2, layers, units); `episode_start` clears a robot's row.
+    cell state (M, 2, 1, units); `episode_start` clears a robot's row. Deterministic actions are computed
+    by `DeterministicPolicy`, row by row, so a robot's action does not depend on the batch it is in.
 
     Args:
         path: a run directory (uses its `best/` model, else `final/`) or a model directory holding
@@ -113,6 +158,7 @@ class PPOController:
         # The actions are fractions of the max_turn_deg of the env it was trained in.
         self.max_turn_deg = self.meta.max_turn_deg
         self.policy_kind, self.frame_stack = self.meta.policy, self.meta.frame_stack
+        self.deterministic_policy = DeterministicPolicy(self.policy)
         self.env = env
 
     @staticmethod
@@ -149,14 +195,21 @@ class PPOController:
             stack[starting] = 0.0  # VecFrameStack's start of an episode: zeros before the first observation
             state = inputs = np.concatenate([stack[:, inputs.shape[1]:], inputs], axis=1)
         if self.policy_kind == "lstm":
-            lstm = self.policy.lstm_actor
-            hidden = np.zeros((count, 2, lstm.num_layers, lstm.hidden_size), np.float32) if state is None else \
-                np.asarray(state, dtype=np.float32).reshape(count, 2, lstm.num_layers, lstm.hidden_size)
-            carried = tuple(np.ascontiguousarray(hidden[:, k].transpose(1, 0, 2)) for k in range(2))  # (layers, M, units)
-            action, (h, c) = self.policy.predict(inputs, state=carried, episode_start=starting, deterministic=deterministic)
-            state = np.stack([h, c], axis=0).transpose(2, 0, 1, 3).astype(np.float32)
+            units = self.policy.lstm_actor.hidden_size
+            hidden = np.zeros((count, 2, 1, units)) if state is None else np.array(state, dtype=np.float64).reshape(count, 2, 1, units)
+            hidden[starting] = 0.0  # a new episode starts from a zero state, as RecurrentPPO trains it
+            if deterministic:
+                h, c = self.deterministic_policy.lstm_step(inputs.astype(np.float64), hidden[:, 0, 0], hidden[:, 1, 0])
+                action = self.deterministic_policy(h)
+                state = np.stack([h, c], axis=1)[:, :, None, :]
+            else:
+                carried = tuple(np.ascontiguousarray(hidden[:, k].transpose(1, 0, 2), dtype=np.float32) for k in range(2))
+                action, (h, c) = self.policy.predict(inputs, state=carried, episode_start=starting, deterministic=False)
+                state = np.stack([h, c], axis=0).transpose(2, 0, 1, 3).astype(np.float64)
+        elif deterministic:
+            action = self.deterministic_policy(inputs.astype(np.float64))
         else:
-            action, _ = self.policy.predict(inputs, deterministic=deterministic)
+            action, _ = self.policy.predict(inputs, deterministic=False)
         action = np.clip(np.asarray(action, np.float32).reshape(count, -1), -1.0, 1.0)
         return (action[0] if single else action), state
 

@@ -20,6 +20,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
+from ugv_avoid import seeds
 from ugv_avoid.ppo import DISTANCE_SCALE_M, training_seed
 from ugv_gym.env_config import EnvConfig
 from ugv_gym.vector_env import UGVAvoidVectorEnv
@@ -109,14 +110,16 @@ class SB3VecEnv(VecEnv):
         raise NotImplementedError("the vector env does not render; render one robot with gym.make('UGVAvoid-v0', render_mode=...)")
 
 
-def training_vec_env(env: EnvConfig | Mapping[str, Any], observation: str, count: int, seed_offset: int = 0) -> SB3VecEnv:
+def training_vec_env(env: EnvConfig | Mapping[str, Any], observation: str, count: int, seed_offset: int = 0,
+                     fields: int = len(seeds.TRAIN)) -> SB3VecEnv:
     """The vector env `train-ppo` trains on: `count` robots on the training fields' disjoint schedules.
 
     Args:
         env: the env config, or a mapping of `EnvConfig` settings.
+        fields: the schedules cycle through the first `fields` training fields (`training_seed`).
     """
     settings = {"config": env} if isinstance(env, EnvConfig) else dict(env)
     vector = UGVAvoidVectorEnv(count, autoreset_mode=AutoresetMode.SAME_STEP,
-                               seed_schedule=lambda robot, resets: training_seed(robot, count, seed_offset, resets),
+                               seed_schedule=lambda robot, resets: training_seed(robot, count, seed_offset, resets, fields),
                                **settings)
     return SB3VecEnv(vector, extended_observation=observation == "extended")

@@ -59,6 +59,10 @@ class PPOTrainConfig:
             defaults to random, the training fields (PPO resets on seeds.TRAIN, validates on seeds.VALIDATION);
             a layout file, a folder of them or a list trains on those layouts, the seeds then driving the sensor
             noise and which layout each episode gets.
+        train_fields: training episodes cycle through the first `train_fields` training fields (seeds.TRAIN);
+            each is drawn, and its geodesic grid planned, once per process (a new field costs ~40 ms, over
+            a hundred steps' worth), so a pool within the field caches (8,192) trains several times faster
+            than fresh fields every episode; the sensor noise differs at every visit.
         policy: "mlp" (SB3's PPO, a feed-forward policy) or "lstm" (sb3-contrib's RecurrentPPO: an LSTM
             before the policy and value layers, its state carried from step to step).
         frame_stack: the policy reads the last `frame_stack` (normalised) observations, oldest first (SB3's
@@ -81,6 +85,7 @@ class PPOTrainConfig:
     normalize_observations: bool = True
     observation: str = "standard"
     env: EnvConfig = field(default_factory=lambda: EnvConfig(scenario="random"))
+    train_fields: int = len(seeds.TRAIN)
     policy: str = "mlp"
     frame_stack: int = 1
     lstm_hidden_size: int = 64
@@ -106,7 +111,7 @@ class PPOTrainConfig:
 
     def __post_init__(self) -> None:
         # Counts and rates, each with its floor and a ceiling far beyond any sensible run.
-        for name, high in (("total_timesteps", 10**10), ("n_envs", 4096), ("n_steps", 10**6), ("batch_size", 10**7),
+        for name, high in (("total_timesteps", 10**10), ("n_envs", 4096), ("train_fields", len(seeds.TRAIN)), ("n_steps", 10**6), ("batch_size", 10**7),
                            ("n_epochs", 1000), ("eval_every_steps", 10**10), ("eval_episodes", len(seeds.VALIDATION)),
                            ("checkpoint_every_steps", 10**10), ("frame_stack", MAX_FRAME_STACK),
                            ("lstm_hidden_size", MAX_LSTM_UNITS)):
@@ -299,10 +304,11 @@ def build_vec_env(config: PPOTrainConfig, seed_offset: int):
     if config.vec_env == "vector":
         from ugv_avoid.sb3_vec_env import training_vec_env
 
-        return VecMonitor(training_vec_env(config.env, config.observation, config.n_envs, seed_offset))
+        return VecMonitor(training_vec_env(config.env, config.observation, config.n_envs, seed_offset, config.train_fields))
 
     def factory(index: int):
-        return lambda: Monitor(make_env(config.env, config.observation, index, config.n_envs, seed_offset))
+        return lambda: Monitor(make_env(config.env, config.observation, index, config.n_envs, seed_offset,
+                                        fields=config.train_fields))
 
     cls = DummyVecEnv if config.vec_env == "dummy" else SubprocVecEnv
     return cls([factory(i) for i in range(config.n_envs)])
@@ -322,7 +328,7 @@ def train(config: PPOTrainConfig, run_dir: Path, resume: bool = False,
     torch.set_num_threads(1)
     latest = run_dir / "checkpoints" / "latest"
     # Training fields start at an offset set by the seed, so two seeds see different training fields.
-    seed_offset = (config.seed * 7919) % len(seeds.TRAIN)
+    seed_offset = (config.seed * 7919) % config.train_fields
     venv = build_vec_env(config, seed_offset)
     normalized = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0) if config.normalize_observations else None
     venv = normalized or venv

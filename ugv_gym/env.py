@@ -12,7 +12,7 @@ import numpy as np
 from ugv_common.config import shown
 from ugv_gym.batch_geometry import ClearanceField
 from ugv_gym.env_config import REWARD_TERMS, EnvConfig, RewardConfig, load_env_config
-from ugv_gym.geodesic import GeodesicField
+from ugv_gym.geodesic import geodesic_field
 from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached
 from ugv_gym.kinematics import Pose, action_to_deflection_deg, paper_deg_to_ccw_rad, wrap_angle_deg
 from ugv_gym.layout import Layout
@@ -177,7 +177,7 @@ class UGVAvoidEnv(gym.Env):
         self.geodesic = None
         if self.config.reward.progress_metric == "geodesic":
             # Free cells keep half the body width (plus 2 cm) from everything: where the centre can drive.
-            self.geodesic = GeodesicField(self.layout, self.body.width_m / 2 + 0.02, self.config.reward.geodesic_cell_m)
+            self.geodesic = geodesic_field(self.layout, self.body.width_m / 2 + 0.02, self.config.reward.geodesic_cell_m)
         self.progress_distance_m = self._progress_distance(self.world.pose)
         self.clearance_m = self.clearance_field.distance(*self.world.pose)
         observation, info = self._observe(collided=False, reached=False, reward_terms=dict.fromkeys(self._reward_names, 0.0))

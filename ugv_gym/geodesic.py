@@ -14,6 +14,7 @@ blocked take the nearest free cell's value plus the straight distance to it.
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 
 import numpy as np
 import shapely
@@ -26,6 +27,28 @@ from ugv_gym.layout import Layout
 
 _NEIGHBOURS = [(0, 1, 1.0), (1, 0, 1.0), (1, 1, math.sqrt(2.0)), (1, -1, math.sqrt(2.0))]
 MAX_CELLS = 4_000_000  # a 20 x 20 m field at 1 cm, a 100 x 100 m one at 5 cm: about 1 GB of work arrays
+FIELD_CACHE_SIZE = 8192  # fields kept by `geodesic_field` (about 20 kB each on a 5 x 5 m field at 10 cm)
+# (id(layout), inflation, cell) -> (layout, field); the layout is held so that its id cannot be reused.
+_FIELDS: OrderedDict[tuple[int, float, float], tuple[Layout, "GeodesicField"]] = OrderedDict()
+
+
+def geodesic_field(layout: Layout, inflation_m: float, cell_m: float) -> "GeodesicField":
+    """`GeodesicField(layout, inflation_m, cell_m)`, kept for the last `FIELD_CACHE_SIZE` layouts.
+
+    Keyed by the layout object (layouts are frozen): a scenario's fixed layout, and a seed's random field
+    (`scenarios.seeded_random_layout` hands back the same object), is planned once per process. A field is
+    read-only, so sharing it changes no result.
+    """
+    key = (id(layout), float(inflation_m), float(cell_m))
+    cached = _FIELDS.get(key)
+    if cached is not None and cached[0] is layout:
+        _FIELDS.move_to_end(key)
+        return cached[1]
+    field = GeodesicField(layout, inflation_m, cell_m)
+    _FIELDS[key] = (layout, field)
+    if len(_FIELDS) > FIELD_CACHE_SIZE:
+        _FIELDS.popitem(last=False)
+    return field
 
 
 class GeodesicField:

@@ -194,7 +194,7 @@ def random_layout(rng: np.random.Generator, config: RandomFieldConfig, body: Rob
 # Seed -> (field, its generator's state after drawing it): the benchmark runs every controller on the same
 # fields, and validation returns to the same fields at every evaluation; each one is drawn once per process.
 _SEEDED_FIELDS: OrderedDict[tuple, tuple[Layout, dict]] = OrderedDict()
-SEEDED_FIELD_CACHE_SIZE = 4096
+SEEDED_FIELD_CACHE_SIZE = 8192  # room for a pool of training fields (train-ppo's train_fields) beside the validation fields
 
 
 def seeded_random_layout(seed: int, config: RandomFieldConfig, body: RobotBody) -> tuple[Layout, dict]:

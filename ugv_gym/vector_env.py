@@ -48,7 +48,7 @@ from gymnasium.vector.utils import batch_space
 from ugv_gym.batch_geometry import (ObstacleArrays, SceneBatch, body_arrays, body_clearance, body_normals, cast_rays,
                                     turn_then_advance)
 from ugv_gym.env_config import REWARD_TERMS, EnvConfig, load_env_config
-from ugv_gym.geodesic import GeodesicField
+from ugv_gym.geodesic import GeodesicField, geodesic_field
 from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached
 from ugv_gym.kinematics import action_to_deflection_deg, paper_deg_to_ccw_rad, wrap_angle_deg
 from ugv_gym.layout import Layout
@@ -241,7 +241,7 @@ class UGVAvoidVectorEnv(VectorEnv):
             self.field_size[n] = layout.width, layout.height
             self.geodesics[n] = None
             if cfg.reward.progress_metric == "geodesic":
-                self.geodesics[n] = GeodesicField(layout, self.body.width_m / 2 + 0.02, cfg.reward.geodesic_cell_m)
+                self.geodesics[n] = geodesic_field(layout, self.body.width_m / 2 + 0.02, cfg.reward.geodesic_cell_m)
         if self._generators is None and all(rng is not None for rng in self.rngs):
             self._generators = generator_list(self.rngs)
         rngs = [self.rngs[n] for n in index]

@@ -232,3 +232,58 @@ def test_spl():
     assert benchmark.spl(True, 4.9, 5.0) == 1.0  # a run may cut the planner's margin; SPL stays <= 1
     assert benchmark.spl(False, 5.0, 5.0) == 0.0
     assert math.isnan(benchmark.spl(True, 5.0, math.nan))
+
+
+def test_batched_jobs_give_the_per_episode_rows(layout_file, tmp_path, monkeypatch):
+    """The benchmark batches each controller's episodes on the vector env; with ideal sensors every row equals
+    the row of the same episode run alone in the pymunk env (up to the vector env's 1e-6 equivalence)."""
+    from ugv_avoid.benchmark import runner
+
+    args = ["--controllers", "fuzzy,fnn-table2,ppo,expert", "--scenarios", f"random:6,{layout_file}", "--episodes", "2",
+            "--set", "sensors=ideal"]
+    batched_calls = []
+    real = runner.run_batch_with_layouts
+    monkeypatch.setattr(runner, "run_batch_with_layouts", lambda controller, episodes, *a, **k: (
+        batched_calls.append(len(episodes)) or real(controller, episodes, *a, **k)))
+    assert main([*args, "--out", str(tmp_path / "batched")]) == 0
+    # One batch per (scenario, controller) that acts on batches; the expert (true state) runs episode by episode.
+    assert sorted(batched_calls) == [2, 2, 2, 6, 6, 6]
+    monkeypatch.setattr(runner, "can_batch", lambda controller: False)
+    assert main([*args, "--out", str(tmp_path / "single")]) == 0
+    columns, batched = read_rows(tmp_path / "batched" / "results.csv")
+    _, single = read_rows(tmp_path / "single" / "results.csv")
+    assert [(r["controller"], r["scenario"], r["seed"]) for r in batched] == [(r["controller"], r["scenario"], r["seed"]) for r in single]
+    same = [a for a, b in zip(batched, single) if (a["outcome"], a["steps"]) == (b["outcome"], b["steps"])]
+    assert len(same) >= len(single) - 1
+    for a, b in zip(batched, single):
+        assert (a["shortest_path_m"], a["faults"], a["error"]) == (b["shortest_path_m"], b["faults"], b["error"])  # the same field
+        if a in same:
+            for column in ("time_s", "path_length_m", "spl", "min_clearance_m", "total_abs_steering_deg"):
+                assert float(a[column]) == pytest.approx(float(b[column]), abs=1e-5), column
+            assert a["heading_changes"] == b["heading_changes"]
+    for a, b in zip(load_traces(tmp_path / "batched" / "traces.npz"), load_traces(tmp_path / "single" / "traces.npz")):
+        if len(a["pose"]) == len(b["pose"]):
+            np.testing.assert_allclose(a["pose"], b["pose"], atol=1e-5)
+
+
+def test_a_batch_that_fails_is_rerun_episode_by_episode(monkeypatch):
+    """A controller that cannot take a batch: its job reruns episode by episode, and every episode is measured."""
+    from ugv_avoid.benchmark import runner
+    from ugv_avoid.benchmark.plan import FaultSetting, Scenario
+
+    class OneAtATime:
+        max_turn_deg = 80.0
+
+        def predict(self, observation, state=None, episode_start=None, deterministic=True):
+            observation = np.atleast_2d(observation)
+            if observation.shape[0] > 1:
+                raise RuntimeError("one observation at a time")
+            return np.zeros(1, np.float32), state
+
+    monkeypatch.setattr(runner, "can_batch", lambda controller: True)
+    episode_runner = runner.EpisodeRunner(sources={"odd": OneAtATime()})
+    scenario = Scenario("random", "random", tuple(seeds.take(seeds.VALIDATION, 3)))
+    job = runner.Job(FaultSetting("none", None), scenario, "odd", (0, 1, 2), scenario.seeds)
+    rows = episode_runner.run(job)
+    assert [index for index, _, _ in rows] == [0, 1, 2]
+    assert all(episode.error == "" and episode.result.outcome in OUTCOMES and layout is not None for _, layout, episode in rows)

@@ -56,7 +56,7 @@ def test_missing_or_corrupt_model_gives_a_clear_error(tmp_path):
     (["--set", "n_env=2"], "unknown config key 'n_env' \\(did you mean 'n_envs'\\?\\)"),
     (["--set", "vec_env=threads"], "vec_env: unknown value 'threads'"),
     (["--set", "learning_rate=-1"], "learning_rate: must be in \\[1e-10, 1.0\\], got -1"),
-    (["--set", "n_envs=100000000000000000000000000000"], "n_envs: must be <= 256"),
+    (["--set", "n_envs=100000000000000000000000000000"], "n_envs: must be <= 4,096"),
     (["--set", "env={rewrad: {}}"], "rewrad"),
     (["--resume", "/nonexistent"], "no checkpoint found"),
 ])
@@ -76,3 +76,63 @@ def test_tensorboard_without_its_extra_is_a_one_line_usage_error(monkeypatch, ca
     assert len(err.splitlines()) == 1
     assert "tensorboard=true needs the tensorboard package: pip install 'ugv-avoid[tensorboard]'" in err
     assert not any(tmp_path.iterdir())  # no run directory for a run that cannot start
+
+
+@pytest.mark.parametrize("memory", [["--set", "policy=lstm", "--set", "lstm_hidden_size=8"], ["--set", "frame_stack=3"]],
+                         ids=["lstm", "frame_stack"])
+def test_memory_policies_train_save_safely_resume_and_act_per_robot(memory, tmp_path):
+    assert train_ppo.main([*TINY, *memory, "--out", str(tmp_path)]) == 0
+    (run,) = list(tmp_path.iterdir())
+    assert not list(run.rglob("*.zip")) and not list(run.rglob("*.pkl"))  # nothing pickled is written
+    meta = json.loads((run / "best" / "controller.json").read_text())
+    assert (meta["policy"], meta["frame_stack"]) == (("lstm", 1) if "policy=lstm" in memory else ("mlp", 3))
+    controller = PPOController(run)
+    rng = np.random.default_rng(1)
+    episodes = rng.uniform([0, 0, 0, 0, 0, -180], [100, 100, 100, 100, 100, 180], (3, 5, 6)).astype(np.float32)
+    # One robot at a time, its memory carried from step to step ...
+    alone = []
+    for robot in episodes:
+        state, actions = None, []
+        for t, observation in enumerate(robot):
+            action, state = controller.predict(observation[None], state=state, episode_start=np.array([t == 0]))
+            actions.append(action[0])
+        alone.append(actions)
+    # ... equals three robots at once; the memory does act (the same observation after others differs).
+    state, batched = None, []
+    for t in range(5):
+        action, state = controller.predict(episodes[:, t], state=state, episode_start=np.full(3, t == 0))
+        batched.append(action)
+    np.testing.assert_allclose(np.stack(batched, 1), np.array(alone), atol=1e-6)
+    fresh, _ = controller.predict(episodes[0, 4][None])
+    assert not np.allclose(fresh, alone[0][4], atol=1e-7)
+    # episode_start clears a robot's memory: a new episode acts as on a fresh start.
+    restarted, _ = controller.predict(episodes[0, 4][None], state=state[:1], episode_start=np.array([True]))
+    np.testing.assert_allclose(restarted, fresh, atol=1e-6)
+    assert train_ppo.main(["--resume", str(run), "--set", "total_timesteps=1024"]) == 0
+    assert json.loads((run / "summary.json").read_text())["timesteps"] >= 1024
+
+
+def test_lstm_with_frame_stack_is_refused(capsys, tmp_path):
+    assert train_ppo.main([*TINY, "--set", "policy=lstm", "--set", "frame_stack=2", "--out", str(tmp_path)]) == 2
+    assert "frame_stack: an lstm policy keeps its own memory" in capsys.readouterr().err
+
+
+def test_deterministic_actions_are_torchs_and_do_not_depend_on_the_batch():
+    """PPOController computes deterministic actions row by row in float64: torch's float32 policy to 1e-5,
+    and a robot's action the same bit for bit alone or among others (torch's kernels round by batch size)."""
+    controller = PPOController(SHIPPED)
+    observations = np.random.default_rng(2).uniform([0, 0, 0, 0, 0, -180], [100, 100, 100, 100, 100, 180], (64, 6)).astype(np.float32)
+    batched, _ = controller.predict(observations)
+    alone = np.array([controller.predict(o)[0] for o in observations])
+    assert np.array_equal(batched, alone)
+    torch_actions, _ = controller.policy.predict(controller.normalize(observations), deterministic=True)
+    np.testing.assert_allclose(batched, np.clip(torch_actions, -1, 1), atol=1e-5)
+
+
+def test_training_fields_cycle_through_the_pool():
+    from ugv_avoid import seeds
+    from ugv_avoid.ppo import training_seed
+
+    pool = [training_seed(index, 4, 1, resets, fields=10) for resets in range(3) for index in range(4)]
+    assert pool == [seeds.TRAIN[(1 + i + 4 * r) % 10] for r in range(3) for i in range(4)]
+    assert set(pool) == set(seeds.TRAIN[:10])

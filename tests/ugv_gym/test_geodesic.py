@@ -42,3 +42,16 @@ def test_geodesic_progress_reward_option():
     assert env.progress_distance_m >= info["distance_to_goal_m"] - 0.05  # the way round is never shorter
     with pytest.raises(ValueError, match="progress_metric: 'geodesic' needs a goal point"):
         gym.make("UGVAvoid-v0", goal_mode="heading", reward={"progress_metric": "geodesic"})
+
+
+def test_geodesic_fields_are_planned_once_per_layout():
+    from ugv_gym.geodesic import geodesic_field
+    from ugv_gym.geometry import RobotBody
+    from ugv_gym.scenarios import RandomFieldConfig, seeded_random_layout
+
+    layout, _ = seeded_random_layout(5, RandomFieldConfig(), RobotBody())
+    first = geodesic_field(layout, 0.15, 0.1)
+    assert geodesic_field(seeded_random_layout(5, RandomFieldConfig(), RobotBody())[0], 0.15, 0.1) is first
+    assert geodesic_field(layout, 0.15, 0.05) is not first  # another grid
+    fresh = GeodesicField(layout, 0.15, 0.1)
+    assert np.array_equal(fresh.values, first.values)
