@@ -1,0 +1,48 @@
+#!/usr/bin/env python
+"""Compare PPO models on the validation fields, the set models are selected on (never the test range).
+
+    python scripts/validate_ppo.py models/ppo runs/ppo12/fs/ppo-*/best [--fields 500]
+
+Each model drives the first `--fields` random fields of `seeds.VALIDATION` with the default env (realistic
+sensors), all episodes batched on the vector env (`ugv_avoid.batch_evaluation.run_batch`, the per-episode
+metrics). Prints, per model: success, collision and timeout rates with 95% Wilson intervals, and the mean /
+median heading changes (steps with |TG| > 10 deg). Prints figures; asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+
+from ugv_avoid import seeds
+from ugv_avoid.batch_evaluation import run_batch
+from ugv_avoid.evaluation import OUTCOMES, wilson_interval
+from ugv_avoid.ppo import PPOController
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("models", nargs="+", help="PPO run or model folders")
+    parser.add_argument("--fields", type=int, default=500, help="validation fields per model (default 500)")
+    parser.add_argument("--robots", type=int, default=256, help="robots stepped at once (speed only; default 256)")
+    args = parser.parse_args()
+    field_seeds = seeds.take(seeds.VALIDATION, args.fields)
+    print(f"{args.fields} validation fields (seeds {field_seeds[0]}..{field_seeds[-1]}), default env (realistic sensors)")
+    print("| model | success | collision | timeout | heading changes mean / median |")
+    print("|---|---|---|---|---|")
+    for path in args.models:
+        controller = PPOController(path)
+        results = run_batch(controller, [(seed, None) for seed in field_seeds], {"scenario": "random"},
+                            robots=args.robots, name=path)
+        cells = []
+        for outcome in OUTCOMES:
+            count = sum(r.outcome == outcome for r in results)
+            low, high = wilson_interval(count, len(results))
+            cells.append(f"{count / len(results):.1%} [{low:.0%}-{high:.0%}]")
+        changes = [r.heading_changes for r in results]
+        print(f"| {path} | {' | '.join(cells)} | {statistics.mean(changes):.1f} / {statistics.median(changes):.0f} |",
+              flush=True)
+
+
+if __name__ == "__main__":
+    main()
