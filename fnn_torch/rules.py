@@ -2,8 +2,10 @@
 
 Each rule reads ``IF d1 is F AND d2 is N AND ... AND theta is L THEN TG is TL``: one distance set (N or F)
 for each of the five sensors, one bearing set, one deflection set. The grid is full, 2^5 x 5 = 160 rules,
-each combination exactly once. The table is data (``configs/fnn/rules_160.csv``, written by
-``scripts/generate_rule_base.py``); this module loads and checks it.
+each combination exactly once. The tables are data (``configs/fnn/rules_<principle>.csv``, written by
+``scripts/generate_rule_base.py``); this module loads and checks them. The paper prints only 15 of the 160
+rules (Table 1), so every table holds those 15 verbatim and fills in the other 145 by a named principle
+(:data:`RULE_BASE_FILES`); ``nearest_free`` (``rules_160.csv``) is the default.
 
 A :class:`RuleBase` always holds its rules in canonical grid order: rule ``j = 5 * c + k`` has bearing
 set ``k`` and distance combination ``c = sum_i a_i * 2**(4 - i)`` with ``a_i = 0`` for N and 1 for F
@@ -22,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fnn_torch.settings import CONFIG_DIR
+from fnn_torch.settings import CONFIG_DIR, check_choice
 
 DISTANCE_NAMES = ("d1", "d2", "d3", "d4", "d5")
 BEARING_NAME = "theta"
@@ -39,7 +41,32 @@ NUM_RULES = NUM_DISTANCE_COMBINATIONS * len(BEARING_LABELS)  # 160
 #: Labels the paper prints that mean another one: Table 1 writes the bearing set RF as "LR".
 _PAPER_SPELLINGS = {"LR": "RF"}
 
-DEFAULT_RULES_PATH = CONFIG_DIR / "rules_160.csv"
+#: Rule-base name (the principle of the 145 unpublished rules) -> its file in ``configs/fnn/``.
+RULE_BASE_FILES = {
+    "nearest_free": "rules_160.csv",
+    "right_tie": "rules_right_tie.csv",
+    "free_side": "rules_free_side.csv",
+    "expert_fit": "rules_expert_fit.csv",
+}
+DEFAULT_RULE_BASE = "nearest_free"
+DEFAULT_RULES_PATH = CONFIG_DIR / RULE_BASE_FILES[DEFAULT_RULE_BASE]
+
+
+def rule_base_path(name_or_path: str | os.PathLike | None = None) -> Path:
+    """The file of a named rule base (:data:`RULE_BASE_FILES`), or ``name_or_path`` itself when it is a path.
+
+    A plain name (no directory, no suffix) must be one of :data:`RULE_BASE_FILES`; anything else is a path.
+
+    Raises:
+        ValueError: an unknown name (with a suggestion and the known names).
+    """
+    if name_or_path is None:
+        return DEFAULT_RULES_PATH
+    text = str(name_or_path)
+    if isinstance(name_or_path, str) and not Path(text).suffix and "/" not in text and os.sep not in text:
+        check_choice("rule base", text, RULE_BASE_FILES)
+        return CONFIG_DIR / RULE_BASE_FILES[text]
+    return Path(name_or_path)
 
 
 @dataclass(frozen=True)
@@ -156,13 +183,15 @@ class RuleBase:
         """Read and check a rule table (CSV with header ``d1,d2,d3,d4,d5,theta,TG``; ``#`` lines are comments).
 
         Args:
-            path: the CSV file; default ``configs/fnn/rules_160.csv``.
+            path: the CSV file, or the name of a shipped table (:data:`RULE_BASE_FILES`, e.g.
+                ``"free_side"``); default ``configs/fnn/rules_160.csv`` (``nearest_free``).
 
         Raises:
             FileNotFoundError: no such file.
-            ValueError: wrong header, or a bad row (named by file and line number, see the class).
+            ValueError: an unknown name, a wrong header, or a bad row (named by file and line number, see
+                the class).
         """
-        path = Path(DEFAULT_RULES_PATH if path is None else path)
+        path = rule_base_path(path)
         rows: list[list[str]] = []
         locations: list[str] = []
         header_seen = False
@@ -214,5 +243,5 @@ class RuleBase:
 
 
 def load_rule_base(path: str | os.PathLike | None = None) -> RuleBase:
-    """Shorthand for :meth:`RuleBase.load`; default ``configs/fnn/rules_160.csv``."""
+    """Shorthand for :meth:`RuleBase.load` (a path or a name of :data:`RULE_BASE_FILES`); default ``nearest_free``."""
     return RuleBase.load(path)

@@ -2,13 +2,15 @@
 
 import importlib.util
 import itertools
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from fnn_torch import RuleBase
-from fnn_torch.rules import BEARING_LABELS, COLUMNS, DEFAULT_RULES_PATH, DEFLECTION_LABELS, DISTANCE_LABELS
+from fnn_torch.rules import (BEARING_LABELS, COLUMNS, DEFAULT_RULES_PATH, DEFLECTION_LABELS, DISTANCE_LABELS,
+                             RULE_BASE_FILES, rule_base_path)
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -35,6 +37,7 @@ TABLE_1 = [
 def load_generator():
     spec = importlib.util.spec_from_file_location("generate_rule_base", REPO / "scripts" / "generate_rule_base.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
 
@@ -71,25 +74,67 @@ def test_the_generator_reproduces_table_1_and_writes_the_committed_file(rule_bas
     generated = RuleBase(generator.generate_rows())
     assert generator.table_1_mismatches(generated) == []
     assert generated.fingerprint == rule_base.fingerprint
-    assert generator.main(["--check"]) == 0
+    assert generator.main(["--check", "--principle", "nearest_free"]) == 0
     output = tmp_path / "rules.csv"
-    assert generator.main(["--output", str(output)]) == 0
+    assert generator.main(["--principle", "nearest_free", "--output", str(output)]) == 0
     assert output.read_text() == DEFAULT_RULES_PATH.read_text()
 
 
-def test_the_generator_principle_on_cases_beyond_table_1():
-    deflection_for = load_generator().deflection_for
-    assert deflection_for("FFFFF", "R") == "TR"  # all free: straight to the goal's side
-    assert deflection_for("FFFFF", "FR") == "ST"
-    assert deflection_for("NNNNN", "R") == "TL"  # nothing free: TL
-    assert deflection_for("FNNNN", "R") == "TL"  # only the left is free
-    assert deflection_for("NNNNF", "L") == "TR"  # only the right is free
-    assert deflection_for("FFNFF", "FR") == "TRF"  # tie at +-40 with the goal ahead: the right
-    assert deflection_for("NFNFN", "LF") == "TLF"
-    assert deflection_for("FNFNF", "RF") == "TR"  # tie between ST and TR, both 40 deg away: the goal's side
-    assert deflection_for("FNFNF", "LF") == "TL"
+@pytest.mark.parametrize("name", sorted(RULE_BASE_FILES))
+def test_every_rule_file_is_complete_and_reproduces_table_1(name):
+    path = rule_base_path(name)
+    assert path.name == RULE_BASE_FILES[name] and path.parent == DEFAULT_RULES_PATH.parent
+    rules = RuleBase.load(name)
+    assert rules == RuleBase.load(path) and len(rules) == 160
+    for *distances, bearing, deflection in TABLE_1:
+        assert rules.rule_for(distances, bearing).deflection == deflection, (name, distances, bearing)
+    lines = set(line for line in path.read_text().splitlines() if not line.startswith("#"))
+    assert all(",".join(row) in lines for row in TABLE_1)
 
 
+@pytest.mark.parametrize("name", ["right_tie", "free_side"])
+def test_the_generator_writes_the_committed_file_of_each_rule_principle(name):
+    assert load_generator().main(["--check", "--principle", name]) == 0
+
+
+@pytest.mark.slow
+def test_the_expert_fitted_table_is_reproduced_from_its_training_fields():
+    assert load_generator().main(["--check", "--principle", "expert_fit"]) == 0
+
+
+def test_the_principles_differ_where_the_paper_is_silent(rule_base):
+    differing = {name: sum(a != b for a, b in zip(RuleBase.load(name), rule_base)) for name in RULE_BASE_FILES}
+    assert differing["nearest_free"] == 0
+    assert differing["right_tie"] == 3 and differing["free_side"] == 20
+    assert differing["expert_fit"] > 20
+    # Each file names the Table 1 rows its principle would have given differently.
+    assert "Table 1 row 2 (F,N,F,F,F,LF): the principle gives ST, the paper TL" in rule_base_path("right_tie").read_text()
+    assert "Table 1 row 2 (F,N,F,F,F,LF): the principle gives TRF, the paper TL" in rule_base_path("free_side").read_text()
+
+
+def test_an_unknown_rule_base_name_gets_a_suggestion():
+    with pytest.raises(ValueError, match="rule base must be one of .*got 'free_sde'; did you mean 'free_side'"):
+        RuleBase.load("free_sde")
+
+
+def test_the_generator_principles_on_cases_beyond_table_1():
+    generator = load_generator()
+    nearest_free, right_tie, free_side = generator.nearest_free, generator.right_tie, generator.free_side
+    assert nearest_free("FFFFF", "R") == "TR"  # all free: straight to the goal's side
+    assert nearest_free("FFFFF", "FR") == "ST"
+    assert nearest_free("NNNNN", "R") == "TL"  # nothing free: TL
+    assert nearest_free("FNNNN", "R") == "TL"  # only the left is free
+    assert nearest_free("NNNNF", "L") == "TR"  # only the right is free
+    assert nearest_free("FFNFF", "FR") == "TRF"  # tie at +-40 with the goal ahead: the right
+    assert nearest_free("NFNFN", "LF") == "TLF"
+    assert nearest_free("FNFNF", "RF") == "TR"  # tie between ST and TR, both 40 deg away: the goal's side
+    assert nearest_free("FNFNF", "LF") == "TL"
+    assert right_tie("FNFNF", "LF") == "ST"  # the same tie, always to the right
+    assert right_tie("FNFNF", "RF") == "TR"
+    assert free_side("FNFFF", "LF") == "TRF"  # goal direction blocked: two free on the right beat one on the left
+    assert free_side("FNNFF", "L") == "TL"  # the goal's own direction is free: take it
+    assert free_side("NFNNF", "FR") == "TLF"  # one free on each side: as nearest_free (-40 is nearer than +80)
+    assert free_side("NFNFF", "FR") == "TRF"  # two free on the right: the right, though -40 and +40 tie
 def test_rules_read_as_if_then_text(rule_base):
     rule = rule_base.rule_for(("F", "N", "F", "F", "F"), "L")
     assert str(rule) == "IF d1 is F AND d2 is N AND d3 is F AND d4 is F AND d5 is F AND theta is L THEN TG is TL"
