@@ -92,7 +92,7 @@ def fusion_section(env_config: str, max_samples: int | None):
         raise UsageError(f"--max-samples {max_samples} is below the env config's samples_per_step "
                          f"{config.samples_per_step}")
     # The fusion exactly as the env builds it (UGVAvoidEnv._make_sensors), so the C gets the same models.
-    fusion = RealisticSensors(config.body, config.sensor_models, config.samples_per_step, "adaptive",
+    fusion = RealisticSensors(config.robot_body, config.sensor_models, config.samples_per_step, "adaptive",
                               config.adaptive_fusion).fusion
     header, source = pair_fusion_c(fusion, max_samples)
     return CSection(f"adaptive fusion of one ultrasonic + infrared pair (ugv_fuse_pair; env config {Path(env_config).name})",

@@ -18,7 +18,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from ugv_gym.geometry import Circle, RobotBody
+from ugv_gym.geometry import Body, Circle, RobotBody
 from ugv_gym.layout import Layout
 
 # Fig. 10 counts the minimum sensed distance in ranges; 10 cm bins over the observation's 0..100 cm domain
@@ -82,7 +82,7 @@ def draw_field(axes, layout: Layout) -> None:
 
 
 def trajectory_figure(panels: Sequence[tuple[str, Layout, Mapping[str, Run]]], controllers: Sequence[str],
-                      body: RobotBody | None = None, columns: int = 3) -> bytes:
+                      body: Body | None = None, columns: int = 3) -> bytes:
     """Trajectory overlays (Figs. 7-8): per panel one field, every controller's path on it.
 
     A collision is marked by the body outline at its last pose and a red circle around it.
@@ -121,7 +121,7 @@ def trajectory_figure(panels: Sequence[tuple[str, Layout, Mapping[str, Run]]], c
             axes.plot(pose[:, 0], pose[:, 1], color=colors[name], linewidth=1.6)
             if run.outcome == "collision":
                 x, y, heading_deg = pose[-1]
-                axes.add_patch(Polygon(body.corners(x, y, math.radians(heading_deg)), closed=True, fill=False,
+                axes.add_patch(Polygon(body.outline(x, y, math.radians(heading_deg)), closed=True, fill=False,
                                        edgecolor=colors[name], linewidth=1.2))
                 axes.add_patch(CirclePatch((x, y), COLLISION_MARK_RADIUS_M, fill=False, edgecolor="red", linewidth=2.0, zorder=6))
         axes.set_title(title)

@@ -102,7 +102,7 @@ def replay_fusion(config: EnvConfig):
     if config.sensors != "realistic":
         raise UsageError("the env config has sensors='ideal', which fuse nothing; a log replays through sensors='realistic'")
     # The env's own construction (UGVAvoidEnv._make_sensors) minus the faults: the log holds them already.
-    return RealisticSensors(config.body, config.sensor_models, config.samples_per_step, config.fusion,
+    return RealisticSensors(config.robot_body, config.sensor_models, config.samples_per_step, config.fusion,
                             config.adaptive_fusion).fusion
 
 

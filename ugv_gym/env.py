@@ -14,7 +14,7 @@ from ugv_gym.config import CONFIG_DIR, ConfigError, check_choice, check_positive
 from ugv_gym.faults import FaultConfig, check_fault_spec, resolve_faults
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusionConfig
 from ugv_gym.geodesic import GeodesicField
-from ugv_gym.geometry import ClearanceField, RobotBody
+from ugv_gym.geometry import BODY_SHAPES, Body, CircleBody, ClearanceField, RobotBody
 from ugv_gym.kinematics import Pose, relative_bearing_deg, wrap_angle_deg
 from ugv_gym.layout import Layout
 from ugv_gym.scenarios import RandomFieldConfig, random_layout, resolve_layout
@@ -65,7 +65,12 @@ class EnvConfig:
         scenario: "paper" (the fixed nine-obstacle field), "random" (seeded by reset), or the path of a
             .yaml/.json layout file.
         random_field: settings of the random fields.
+        body: "rectangle" (the real 280 x 260 mm UGV) or "circle" (a disc, as the paper's simulation assumed
+            in section 4). The planner, collisions, clearance, the sensors' mount points and the rendering
+            all follow it.
         body_length_m, body_width_m: body rectangle; the length lies along the heading [m].
+        body_radius_m: radius of the circle body [m]; None = the circumradius of the rectangle (0.191 m),
+            the disc the real body sweeps turning in place, so whatever clears the disc clears the robot.
         step_length_m: distance advanced after each turn [m].
         step_length_action: add a second action component that sets the step length (off by default, so the
             paper's one-output action stays the standard): a in [-1, 1] maps linearly onto
@@ -97,8 +102,10 @@ class EnvConfig:
 
     scenario: str = "paper"
     random_field: RandomFieldConfig = field(default_factory=RandomFieldConfig)
+    body: str = "rectangle"
     body_length_m: float = 0.28
     body_width_m: float = 0.26
+    body_radius_m: float | None = None
     step_length_m: float = 0.05
     step_length_action: bool = False
     step_length_range_m: tuple[float, float] = (0.01, 0.10)
@@ -125,6 +132,9 @@ class EnvConfig:
         for name in ("body_length_m", "body_width_m", "step_length_m", "turn_rate_deg_s", "speed_m_s",
                      "max_substep_displacement_m", "ideal_max_range_m", "goal_radius_m", "far_side_margin_m"):
             check_positive(name, getattr(self, name))
+        check_choice("body", self.body, BODY_SHAPES)
+        if self.body_radius_m is not None:
+            check_positive("body_radius_m", self.body_radius_m)
         check_range("max_turn_deg", self.max_turn_deg, 1e-6, 180.0)
         check_positive("step_length_range_m[0]", self.step_length_range_m[0])
         if self.step_length_range_m[1] < self.step_length_range_m[0]:
@@ -142,8 +152,12 @@ class EnvConfig:
             raise ConfigError(f"scenario: expected 'paper', 'random' or a .yaml/.json layout path, got {self.scenario!r}")
 
     @property
-    def body(self) -> RobotBody:
-        return RobotBody(self.body_length_m, self.body_width_m)
+    def robot_body(self) -> Body:
+        """The body geometry these settings describe (`RobotBody` rectangle or `CircleBody` disc)."""
+        rectangle = RobotBody(self.body_length_m, self.body_width_m)
+        if self.body == "circle":
+            return CircleBody(self.body_radius_m if self.body_radius_m is not None else rectangle.circumradius_m)
+        return rectangle
 
 
 def load_env_config(config: EnvConfig | Mapping[str, Any] | str | Path | None = None, **overrides: Any) -> EnvConfig:
@@ -233,7 +247,8 @@ class UGVAvoidEnv(gym.Env):
     ## Arguments
     `gym.make("UGVAvoid-v0", config=None, render_mode=None, **overrides)`: `config` is a preset name from
     `configs/env/`, a YAML path, a mapping or an `EnvConfig`; keyword overrides are `EnvConfig` fields
-    (unknown keys raise ValueError with a suggestion). `reset(options={"layout": {...}})` runs one episode
+    (unknown keys raise ValueError with a suggestion). `body="circle"` (radius `body_radius_m`, default the
+    rectangle's 0.191 m circumradius) replaces the rectangle by the disc of the paper's simulation. `reset(options={"layout": {...}})` runs one episode
     on a given layout mapping. Sensor options: `sensors="realistic" | "ideal"`, `sensor_models={...}` (every
     model parameter with its unit), `samples_per_step`, `fusion="adaptive" | "paper"`, `adaptive_fusion={...}`
     and `faults=` a preset name (`none`, `mild`, `harsh`, `ir_dead`, `us_dead`), a YAML path or a mapping.
@@ -250,7 +265,7 @@ class UGVAvoidEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode: unknown value {render_mode!r}; choose from {self.metadata['render_modes']}")
         self.render_mode = render_mode
-        self.body = self.config.body
+        self.body = self.config.robot_body
         # A fixed scenario is read (and checked) once; the layout file itself is never written.
         self.fixed_layout = None if self.config.scenario == "random" else resolve_layout(self.config.scenario, self.body)
         self.sensors = self._make_sensors()

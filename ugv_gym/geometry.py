@@ -2,10 +2,18 @@
 
 All lengths in metres, angles counter-clockwise from +x. Obstacles are circles or convex polygons
 (rectangles are polygons with a centre, a size and a rotation); each knows its shapely geometry (used for
-planning and feasibility) and its pymunk shape (used for motion, contacts and ray casts). Clearance is
-computed in closed form with numpy because it runs on every step: for disjoint convex shapes the distance is
-the smallest vertex-to-edge distance in either direction, and a circle's is its centre's distance to the
-body rectangle minus the radius. Tests check it against shapely's `distance`.
+planning and feasibility) and its pymunk shape (used for motion, contacts and ray casts).
+
+The body is either the real robot's rectangle (`RobotBody`, the default) or a disc (`CircleBody`): the
+paper's simulation (section 4) "assumed [the UGV] to be a circle", since a robot that turns in place sweeps
+one. Both offer the same interface: `circumradius_m` (the disc swept when turning in place, which the
+planner and the feasibility checks inflate by), `width_m` / `length_m`, `footprint` (exact shapely
+description), `outline` (for drawing), `contour_point` (where a sensor mounted in a direction sits).
+
+Clearance is computed in closed form because it runs on every step: for a rectangle and a disjoint convex
+polygon the distance is the smallest vertex-to-edge distance in either direction, a circle's is its
+centre's distance to the body rectangle minus the radius; for a disc body everything is the distance from
+its centre minus its radius. Tests check both bodies against shapely's `distance`.
 """
 
 from __future__ import annotations
@@ -123,6 +131,16 @@ class RobotBody:
         """Body corners (4, 2) in the world frame at pose (x [m], y [m], heading [rad])."""
         return rectangle_corners((x, y), (self.length_m, self.width_m), heading)
 
+    shape = "rectangle"
+
+    def outline(self, x: float, y: float, heading: float) -> np.ndarray:
+        """The body contour as a polygon (k, 2) in the world frame at pose (x [m], y [m], heading [rad])."""
+        return self.corners(x, y, heading)
+
+    def footprint(self, x: float, y: float, heading: float) -> tuple[shapely.Geometry, float]:
+        """The body at a pose as (core, radius), like `core_and_radius`: the rectangle itself and 0."""
+        return shapely.Polygon(self.corners(x, y, heading)), 0.0
+
     def contour_point(self, angle_rad: float) -> tuple[float, float]:
         """Body-frame point [m] where a ray from the centre at `angle_rad` (CCW from the heading) leaves the body."""
         cos, sin = math.cos(angle_rad), math.sin(angle_rad)
@@ -131,8 +149,58 @@ class RobotBody:
         return cos * scale, sin * scale
 
 
+#: The radius of the disc the paper's 280 x 260 mm rectangle sweeps turning in place [m] (0.191 m).
+PAPER_BODY_CIRCUMRADIUS_M = RobotBody().circumradius_m
+
+
+@dataclass(frozen=True)
+class CircleBody:
+    """A disc body: the paper's simulated UGV ("the UGV was assumed to be a circle", section 4).
+
+    Attributes:
+        radius_m: the disc's radius [m]; by default the circumradius of the 280 x 260 mm rectangle, the disc
+            the real body sweeps turning in place, so a route safe for this disc is safe for the rectangle.
+    """
+
+    radius_m: float = PAPER_BODY_CIRCUMRADIUS_M
+
+    shape = "circle"
+
+    @property
+    def circumradius_m(self) -> float:
+        """The disc's radius [m]: turning in place sweeps nothing beyond it."""
+        return self.radius_m
+
+    @property
+    def length_m(self) -> float:
+        """Extent along the heading [m]: the diameter."""
+        return 2.0 * self.radius_m
+
+    @property
+    def width_m(self) -> float:
+        """Extent across the heading [m]: the diameter."""
+        return 2.0 * self.radius_m
+
+    def outline(self, x: float, y: float, heading: float, segments: int = 64) -> np.ndarray:
+        """The contour as a regular polygon (segments, 2) inscribed in the disc, for drawing [m]."""
+        angles = heading + np.arange(segments) * (2.0 * math.pi / segments)
+        return np.column_stack([x + self.radius_m * np.cos(angles), y + self.radius_m * np.sin(angles)])
+
+    def footprint(self, x: float, y: float, heading: float) -> tuple[shapely.Geometry, float]:
+        """The body at a pose as (core, radius), like `core_and_radius`: its centre and its radius."""
+        return shapely.Point(x, y), self.radius_m
+
+    def contour_point(self, angle_rad: float) -> tuple[float, float]:
+        """Body-frame point [m] on the circle in the direction `angle_rad` (CCW from the heading)."""
+        return self.radius_m * math.cos(angle_rad), self.radius_m * math.sin(angle_rad)
+
+
+Body = Union[RobotBody, CircleBody]
+BODY_SHAPES = ("rectangle", "circle")
+
+
 class ClearanceField:
-    """Exact distance from the body rectangle to a fixed set of obstacles and the field walls.
+    """Exact distance from the body (rectangle or disc) to a fixed set of obstacles and the field walls.
 
     Built once per scenario; `distance` runs every step. Each obstacle has a bounding circle, which gives a
     lower bound on its distance to the body (centre distance minus both radii); obstacles are evaluated
@@ -141,10 +209,12 @@ class ClearanceField:
     All inputs and outputs in metres.
     """
 
-    def __init__(self, obstacles: Sequence[Obstacle], field_size: tuple[float, float], body: RobotBody):
+    def __init__(self, obstacles: Sequence[Obstacle], field_size: tuple[float, float], body: "Body"):
         self.field_width, self.field_height = field_size
         self.half_length, self.half_width = body.length_m / 2.0, body.width_m / 2.0
         self.body_radius = body.circumradius_m
+        if body.shape == "circle":
+            self.distance = self._disc_distance
         # (bounding centre x, y, bounding radius, circle radius or None, polygon vertices or None)
         self.obstacles = []
         for obstacle in obstacles:
@@ -192,8 +262,38 @@ class ClearanceField:
                     best = min(best, math.hypot(rx - t * dx, ry - t * dy))
         return max(best, 0.0)
 
+    def _disc_distance(self, x: float, y: float, heading: float) -> float:
+        """`distance` for a disc body: the distance from its centre to everything, minus its radius."""
+        radius = self.body_radius
+        best = min(x, y, self.field_width - x, self.field_height - y) - radius
+        bounds = sorted((math.hypot(cx - x, cy - y) - bound - radius, i)
+                        for i, (cx, cy, bound, _, _) in enumerate(self.obstacles))
+        for lower_bound, i in bounds:
+            if lower_bound >= best:
+                break
+            cx, cy, _, circle_radius, polygon = self.obstacles[i]
+            if circle_radius is not None:
+                best = min(best, math.hypot(cx - x, cy - y) - circle_radius - radius)
+            else:
+                best = min(best, _point_to_convex_polygon(x, y, *polygon) - radius)
+        return max(best, 0.0)
+
     def _point_to_body(self, rel_x: float, rel_y: float, cos: float, sin: float) -> float:
         """Distance from a point (relative to the body centre, world axes) to the body rectangle."""
         out_x = max(abs(rel_x * cos + rel_y * sin) - self.half_length, 0.0)
         out_y = max(abs(rel_y * cos - rel_x * sin) - self.half_width, 0.0)
         return math.hypot(out_x, out_y)
+
+
+def _point_to_convex_polygon(px: float, py: float, vertices, edges) -> float:
+    """Distance [m] from a point to a convex polygon (vertices in either order), 0 inside it."""
+    left = right = False
+    best = math.inf
+    for ax, ay, dx, dy, inv_len_sq in edges:
+        rx, ry = px - ax, py - ay
+        # Inside a convex polygon the point lies on the same side of every edge.
+        side = dx * ry - dy * rx
+        left, right = left or side > 0.0, right or side < 0.0
+        t = min(max((rx * dx + ry * dy) * inv_len_sq, 0.0), 1.0)
+        best = min(best, math.hypot(rx - t * dx, ry - t * dy))
+    return best if left and right else 0.0

@@ -27,7 +27,8 @@ import shapely
 import yaml
 
 from ugv_gym.config import suggest
-from ugv_gym.geometry import Circle, ConvexPolygon, Obstacle, Rectangle, RobotBody, polygon_is_convex
+from ugv_gym.geometry import (Body, Circle, ConvexPolygon, Obstacle, Rectangle, RobotBody,
+                              core_and_radius, polygon_is_convex)
 
 
 class LayoutError(ValueError):
@@ -68,7 +69,7 @@ class Layout:
         return [o.to_shapely() for o in self.obstacles]
 
     @classmethod
-    def from_dict(cls, data: Any, source: str = "layout", body: RobotBody | None = None) -> "Layout":
+    def from_dict(cls, data: Any, source: str = "layout", body: Body | None = None) -> "Layout":
         """Parse and validate layout data.
 
         Args:
@@ -82,7 +83,7 @@ class Layout:
         return _LayoutParser(source, body or RobotBody()).parse(data)
 
 
-def load_layout(path: str | Path, body: RobotBody | None = None) -> Layout:
+def load_layout(path: str | Path, body: Body | None = None) -> Layout:
     """Read and validate a `.yaml`/`.yml`/`.json` layout file; the layout's name is the file's stem."""
     path = Path(path)
     if path.suffix.lower() not in (".yaml", ".yml", ".json"):
@@ -104,7 +105,7 @@ _OBSTACLE_KEYS = {"circle": {"type", "center", "radius"}, "rectangle": {"type", 
 
 
 class _LayoutParser:
-    def __init__(self, source: str, body: RobotBody):
+    def __init__(self, source: str, body: Body):
         self.source = source
         self.body = body
 
@@ -196,14 +197,15 @@ class _LayoutParser:
 
     def check_placement(self, layout: Layout) -> None:
         field_box = shapely.box(0.0, 0.0, layout.width, layout.height)
-        start_body = shapely.Polygon(self.body.corners(layout.start.x, layout.start.y, math.radians(layout.start.heading_deg)))
-        if not field_box.contains(start_body):
+        core, radius = self.body.footprint(layout.start.x, layout.start.y, math.radians(layout.start.heading_deg))
+        if not field_box.contains(core) or core.distance(field_box.exterior) < radius:
             raise self.fail("start", f"the body at ({layout.start.x}, {layout.start.y}) does not fit inside the {layout.width} x {layout.height} m field")
         if not (0.0 < layout.goal[0] < layout.width and 0.0 < layout.goal[1] < layout.height):
             raise self.fail("goal", f"({layout.goal[0]}, {layout.goal[1]}) is outside the {layout.width} x {layout.height} m field")
         goal_point = shapely.Point(layout.goal)
-        for i, geometry in enumerate(layout.obstacle_geometries()):
-            if geometry.intersects(start_body):
+        for i, obstacle in enumerate(layout.obstacles):
+            obstacle_core, obstacle_radius = core_and_radius(obstacle)
+            if core.distance(obstacle_core) <= radius + obstacle_radius:
                 raise self.fail("start", f"the body at ({layout.start.x}, {layout.start.y}) overlaps obstacles[{i}]")
-            if geometry.intersects(goal_point):
+            if obstacle.to_shapely().intersects(goal_point):
                 raise self.fail("goal", f"({layout.goal[0]}, {layout.goal[1]}) lies inside obstacles[{i}]")

@@ -68,7 +68,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from ugv_gym.config import check_choice, check_positive, check_range
-from ugv_gym.geometry import Obstacle, RobotBody, core_and_radius
+from ugv_gym.geometry import Body, Obstacle, RobotBody, core_and_radius
 from ugv_gym.layout import Layout
 
 DEFAULT_MARGIN_M = 0.10  # the paper's boundary, also the route margin of the random fields
@@ -178,7 +178,7 @@ def outer_free_space(layout: Layout, inflation_m: float, circle_segments: int = 
     return inner.difference(shapely.union_all(inflated))
 
 
-def body_straight_margin_m(body: RobotBody) -> float:
+def body_straight_margin_m(body: Body) -> float:
     """The (negative) margin [m] at which the inflation is half the body width: the narrowest gap the body
     passes driving straight, though it cannot turn there."""
     return body.width_m / 2.0 - body.circumradius_m
@@ -302,7 +302,7 @@ class RoutePlanner:
             `min_margin_m` outside [-circumradius, 0], or an unknown `search`.
     """
 
-    def __init__(self, layout: Layout, body: RobotBody | None = None, margin_m: float = DEFAULT_MARGIN_M,
+    def __init__(self, layout: Layout, body: Body | None = None, margin_m: float = DEFAULT_MARGIN_M,
                  margin_step_m: float = DEFAULT_MARGIN_STEP_M, circle_segments: int = DEFAULT_CIRCLE_SEGMENTS,
                  min_margin_m: float = 0.0, search: str = METHOD_VISIBILITY_GRAPH):
         check_positive("margin_m", margin_m, allow_zero=True)
@@ -385,7 +385,7 @@ class RoutePlanner:
         )
 
 
-def shortest_path_length(layout: Layout, body: RobotBody | None = None, margin_m: float = DEFAULT_MARGIN_M,
+def shortest_path_length(layout: Layout, body: Body | None = None, margin_m: float = DEFAULT_MARGIN_M,
                          goal_radius_m: float = 0.0) -> float:
     """Length [m] of the shortest safe route from the layout's start: the reference length of SPL.
 

@@ -1,4 +1,4 @@
-"""Drawing the env with pygame: field, obstacles, the body rectangle, sensor beams, goal and trail.
+"""Drawing the env with pygame: field, obstacles, the body (rectangle or disc), sensor beams, goal and trail.
 
 pygame is imported only when rendering is asked for; "rgb_array" needs no display.
 """
@@ -73,8 +73,7 @@ class Renderer:
             end = (origin[0] + direction[0] * min(distance_m, 1.0), origin[1] + direction[1] * min(distance_m, 1.0))
             pg.draw.line(canvas, _COLORS["beam"], px(origin), px(end), 1)
         color = _COLORS["body_hit"] if env.contacts else _COLORS["body"]
-        corners = env.body.corners(pose.x, pose.y, pose.heading)
-        pg.draw.polygon(canvas, color, [px(c) for c in corners], 2)
+        pg.draw.polygon(canvas, color, [px(c) for c in env.body.outline(pose.x, pose.y, pose.heading)], 2)
         nose = (pose.x + math.cos(pose.heading) * env.body.length_m / 2, pose.y + math.sin(pose.heading) * env.body.length_m / 2)
         pg.draw.line(canvas, color, px((pose.x, pose.y)), px(nose), 2)
         if self.mode == "human":

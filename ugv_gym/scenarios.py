@@ -17,7 +17,7 @@ import numpy as np
 import shapely
 
 from ugv_gym.config import CONFIG_DIR, ConfigError, check_positive, check_range, suggest
-from ugv_gym.geometry import Circle, ConvexPolygon, Obstacle, Rectangle, RobotBody, core_and_radius
+from ugv_gym.geometry import Body, Circle, ConvexPolygon, Obstacle, Rectangle, RobotBody, core_and_radius
 from ugv_gym.layout import Layout, LayoutError, StartPose, load_layout
 
 PAPER_LAYOUT_PATH = CONFIG_DIR / "layouts" / "paper.yaml"
@@ -110,7 +110,7 @@ def route_exists(layout: Layout, inflation_m: float) -> bool:
     return False
 
 
-def check_route(layout: Layout, body: RobotBody, source: str = "layout") -> None:
+def check_route(layout: Layout, body: Body, source: str = "layout") -> None:
     """Raise LayoutError when the layout is certainly impossible: not even a disc of half the body's width
     (what the body needs to drive straight through a gap) connects start and goal.
 
@@ -125,13 +125,13 @@ def check_route(layout: Layout, body: RobotBody, source: str = "layout") -> None
         )
 
 
-def paper_layout(body: RobotBody | None = None) -> Layout:
+def paper_layout(body: Body | None = None) -> Layout:
     """The fixed nine-obstacle field in the spirit of the paper's Figs. 7-8 (start lower-left, goal upper-right)."""
     layout = load_layout(PAPER_LAYOUT_PATH, body=body)
     return Layout(layout.width, layout.height, layout.start, layout.goal, layout.obstacles, name="paper")
 
 
-def random_layout(rng: np.random.Generator, config: RandomFieldConfig, body: RobotBody) -> Layout:
+def random_layout(rng: np.random.Generator, config: RandomFieldConfig, body: Body) -> Layout:
     """Draw a feasible random field.
 
     Obstacles are placed one at a time (rejected when they overlap another obstacle, leave the field or
@@ -199,7 +199,7 @@ def _random_obstacle(rng: np.random.Generator, shape: str, config: RandomFieldCo
     return ConvexPolygon(tuple((center[0] + radius * math.cos(a), center[1] + radius * math.sin(a)) for a in angles))
 
 
-def resolve_layout(spec: str | Mapping, body: RobotBody) -> Layout:
+def resolve_layout(spec: str | Mapping, body: Body) -> Layout:
     """A fixed scenario: `"paper"`, a layout file path, or a layout mapping; checked for a feasible route."""
     if isinstance(spec, Mapping):
         layout = Layout.from_dict(spec, body=body)

@@ -38,7 +38,7 @@ import numpy as np
 from ugv_gym.config import ConfigError, check_choice, check_positive, check_range
 from ugv_gym.faults import FaultConfig, FaultInjector
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusion, AdaptiveFusionConfig, PaperFusion, RangeSensorModel
-from ugv_gym.geometry import RobotBody
+from ugv_gym.geometry import Body
 from ugv_gym.kinematics import Pose, wrap_angle_deg
 
 SENSOR_ANGLES_DEG = (-90.0, -45.0, 0.0, 45.0, 90.0)
@@ -54,7 +54,7 @@ class SensorMounts:
     angles_rad: tuple[float, ...]
 
     @classmethod
-    def on_contour(cls, body: RobotBody, angles_deg: tuple[float, ...] = SENSOR_ANGLES_DEG) -> "SensorMounts":
+    def on_contour(cls, body: Body, angles_deg: tuple[float, ...] = SENSOR_ANGLES_DEG) -> "SensorMounts":
         # Paper angles are clockwise-positive; body-frame angles are counter-clockwise.
         angles = tuple(-math.radians(a) for a in angles_deg)
         return cls(tuple(body.contour_point(a) for a in angles), angles)
@@ -113,7 +113,7 @@ class IdealSensors:
 
     rays_per_step = len(SENSOR_ANGLES_DEG)
 
-    def __init__(self, body: RobotBody, max_range_m: float):
+    def __init__(self, body: Body, max_range_m: float):
         self.mounts = SensorMounts.on_contour(body)
         self.max_range_m = max_range_m
 
@@ -534,7 +534,7 @@ class RealisticSensors:
         faults: fault settings (`ugv_gym.faults.resolve_faults` turns a preset name into one).
     """
 
-    def __init__(self, body: RobotBody, config: SensorConfig | None = None, samples_per_step: int = 5,
+    def __init__(self, body: Body, config: SensorConfig | None = None, samples_per_step: int = 5,
                  fusion: str = "adaptive", fusion_config: AdaptiveFusionConfig | None = None, faults: FaultConfig | None = None):
         config = config or SensorConfig()
         self.config = config

@@ -2,8 +2,8 @@
 
 The body is a kinematic pymunk body: the paper's robot turns in place and then drives straight, so its
 velocities are commanded, not the result of forces. pymunk integrates them (Eq. 1, sub-step by sub-step)
-and after every sub-step a shape query asks whether the body rectangle overlaps a wall or an obstacle, so a
-corner that touches during the turn or the advance is caught. Sub-steps are sized so that no point of the
+and after every sub-step a shape query asks whether the body (a box, or a circle for `CircleBody`)
+overlaps a wall or an obstacle, so a corner that touches during the turn or the advance is caught. Sub-steps are sized so that no point of the
 body moves more than `max_substep_displacement_m` between two checks, which bounds how deep an unseen
 overlap can be (no tunnelling through walls thicker than that).
 """
@@ -17,7 +17,7 @@ from typing import Sequence
 import numpy as np
 import pymunk
 
-from ugv_gym.geometry import Circle, RobotBody
+from ugv_gym.geometry import Body, Circle
 from ugv_gym.kinematics import Pose
 from ugv_gym.layout import Layout
 
@@ -48,10 +48,10 @@ class World:
 
     Args:
         layout: the field, obstacles and start pose.
-        body: the robot body dimensions.
+        body: the robot body (`RobotBody` rectangle or `CircleBody` disc).
     """
 
-    def __init__(self, layout: Layout, body: RobotBody):
+    def __init__(self, layout: Layout, body: Body):
         self.layout = layout
         self.body_geometry = body
         self.space = pymunk.Space()
@@ -68,7 +68,10 @@ class World:
                 shape = pymunk.Poly(static, obstacle.vertices, radius=0.0)
             self.space.add(shape)
         self.robot = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        self.robot_shape = pymunk.Poly.create_box(self.robot, (body.length_m, body.width_m), radius=0.0)
+        if body.shape == "circle":
+            self.robot_shape = pymunk.Circle(self.robot, body.radius_m)
+        else:
+            self.robot_shape = pymunk.Poly.create_box(self.robot, (body.length_m, body.width_m), radius=0.0)
         self.robot_shape.filter = pymunk.ShapeFilter(categories=_ROBOT_CATEGORY)
         self.space.add(self.robot, self.robot_shape)
         self.set_pose(Pose(layout.start.x, layout.start.y, math.radians(layout.start.heading_deg)))
@@ -85,7 +88,7 @@ class World:
         self.space.reindex_shapes_for_body(self.robot)
 
     def in_contact(self) -> bool:
-        """True when the body rectangle overlaps or touches a wall or an obstacle."""
+        """True when the body overlaps or touches a wall or an obstacle."""
         return bool(self.space.shape_query(self.robot_shape))
 
     def move(self, turn_rad: float, advance_m: float, turn_rate_rad_s: float, speed_m_s: float,

@@ -23,8 +23,10 @@ random_field:
   min_gap_m: 0.0
   route_margin_m: 0.1
   max_attempts: 200
+body: rectangle
 body_length_m: 0.28
 body_width_m: 0.26
+body_radius_m: null
 step_length_m: 0.05
 step_length_action: false
 step_length_range_m:

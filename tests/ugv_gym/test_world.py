@@ -8,7 +8,7 @@ import pytest
 import shapely
 from env_helpers import empty_layout
 
-from ugv_gym.geometry import Circle, ClearanceField, ConvexPolygon, Rectangle, RobotBody
+from ugv_gym.geometry import Circle, CircleBody, ClearanceField, ConvexPolygon, Rectangle, RobotBody, core_and_radius
 from ugv_gym.kinematics import Pose, eq1_step, relative_bearing_deg, turn_then_advance, wrap_angle_deg
 from ugv_gym.layout import Layout
 
@@ -136,34 +136,30 @@ def random_obstacles(rng, count):
     return obstacles
 
 
-def test_clearance_is_exact_against_shapely():
-    body = RobotBody()
+@pytest.mark.parametrize("body", [RobotBody(), CircleBody()], ids=["rectangle", "circle"])
+def test_clearance_is_exact_against_shapely(body):
     rng = np.random.default_rng(4)
     field = shapely.box(0.0, 0.0, 5.0, 5.0)
     checked = 0
     for _ in range(20):
         obstacles = random_obstacles(rng, 6)
         clearance = ClearanceField(obstacles, (5.0, 5.0), body)
-        # Exact shapely oracle: circles as points with a radius, polygons as themselves.
+        # Exact shapely oracle: the body and the circles as a core with a radius, polygons as themselves.
         for _ in range(40):
             x, y, heading = rng.uniform(0.3, 4.7), rng.uniform(0.3, 4.7), rng.uniform(-math.pi, math.pi)
-            rectangle = shapely.Polygon(body.corners(x, y, heading))
-            if not field.contains(rectangle):
+            core, radius = body.footprint(x, y, heading)
+            wall = core.distance(field.exterior) - radius
+            if not field.contains(core) or wall <= 0:
                 continue
-            distances = [rectangle.exterior.distance(field.exterior)]
-            overlap = False
+            distances = [wall]
             for obstacle in obstacles:
-                if isinstance(obstacle, Circle):
-                    d = rectangle.distance(shapely.Point(obstacle.center)) - obstacle.radius
-                else:
-                    d = rectangle.distance(obstacle.to_shapely())
-                overlap |= d <= 0
-                distances.append(d)
-            if overlap:
+                obstacle_core, obstacle_radius = core_and_radius(obstacle)
+                distances.append(core.distance(obstacle_core) - radius - obstacle_radius)
+            if min(distances) <= 0:
                 continue
             assert clearance.distance(x, y, heading) == pytest.approx(min(distances), abs=1e-9)
             checked += 1
-    assert checked > 200
+    assert checked > 150
 
 
 def test_relative_bearing_convention():
