@@ -1,8 +1,19 @@
 """Fitting a deflection model to labelled inputs (paper section 3.3.2, Eqs. 14-16), generic on tensors.
 
-The loss is the mean squared error of the deflection scaled to the env's action, ``(TG / 80)^2``
-averaged over the samples: the paper does not define its error, and on this scale its "allowable error
-0.001" is an RMS error of about 2.5 deg.
+The paper updates its parameters by gradient descent on an error E (Eqs. 14-16) that it never defines, so
+the error is an option, ``loss`` (:data:`LOSSES`), with three readings:
+
+* ``"normalised"`` (default): the mean squared error of the deflection scaled to the env's action,
+  ``mean(((TG - TG*) / 80)^2)``; on this scale the paper's "allowable error 0.001" is an RMS error of
+  about 2.5 deg.
+* ``"degrees"``: the mean squared error in deg^2, ``mean((TG - TG*)^2)``, 6400 times the normalised one.
+* ``"half_sse"``: ``1/2 sum((TG - TG*)^2)`` over the batch [deg^2], the textbook backpropagation error
+  behind Eqs. 14-16; with ``batch_size=1`` it is the per-sample (online) update of classical
+  backpropagation, full batch it grows with the number of samples.
+
+The loss of an epoch is reported in the loss's own units: the mean over the epoch's samples for the two
+means, the sum of the batch losses (``1/2`` the sum over every sample) for ``half_sse``; ``target_loss``
+is compared with it.
 
 Presets (:data:`PRESETS`):
 
@@ -43,7 +54,13 @@ from fnn_torch.settings import check_choice, reject_unknown_keys
 
 OPTIMIZERS = ("sgd", "adam")
 STOP_REASONS = ("epochs", "target_loss", "early_stopping")
-LOSS_DESCRIPTION = "MSE of TG / 80 (deflection in action units)"
+#: The readings of the paper's undefined error E: name -> what it is (see the module docstring).
+LOSSES = {
+    "normalised": "MSE of TG / 80 (deflection in action units)",
+    "degrees": "MSE of TG [deg^2]",
+    "half_sse": "1/2 sum of squared TG errors over the batch [deg^2]",
+}
+LOSS_DESCRIPTION = LOSSES["normalised"]
 
 
 @dataclass(frozen=True)
@@ -59,6 +76,7 @@ class TrainingConfig:
         patience: stop after this many epochs without a better validation loss; None = never.
         target_loss: stop once the training loss is below this; None = never.
         anchor_weight: weight of the anchor penalty (needs ``anchor`` in :func:`fit`); 0 = off.
+        loss: the error E, a name of :data:`LOSSES`.
     """
 
     optimizer: str = "adam"
@@ -69,9 +87,11 @@ class TrainingConfig:
     patience: int | None = 200
     target_loss: float | None = None
     anchor_weight: float = 0.0
+    loss: str = "normalised"
 
     def __post_init__(self) -> None:
         check_choice("optimizer", self.optimizer, OPTIMIZERS)
+        check_choice("loss", self.loss, LOSSES)
         if not self.learning_rate > 0:
             raise ValueError(f"learning_rate must be > 0, got {self.learning_rate}")
         if not (isinstance(self.epochs, int) and self.epochs >= 1):
@@ -149,7 +169,7 @@ class FitResult:
 
     Attributes:
         history: ``{"train_loss": [...], "val_loss": [...]}``, one entry per epoch, in the units of
-            :func:`loss_fn` (MSE of TG / 80).
+            the config's ``loss`` (see the module docstring; default the MSE of TG / 80).
         stop_reason: one of :data:`STOP_REASONS`.
         best_epoch: the epoch whose parameters the model holds at the end (with validation: the best one).
         state: the :class:`FitState` after the last epoch run (resumable with ``epochs`` raised).
@@ -171,9 +191,21 @@ def _epoch_generator(seed: int, epoch: int) -> torch.Generator:
     return torch.Generator().manual_seed(int(state))
 
 
-def loss_fn(predicted_deg: torch.Tensor, target_deg: torch.Tensor) -> torch.Tensor:
-    """The training loss: mean squared error of the deflections divided by 80 (action units)."""
-    return torch.mean((predicted_deg - target_deg) ** 2) / MAX_DEFLECTION_DEG**2
+def loss_fn(predicted_deg: torch.Tensor, target_deg: torch.Tensor, loss: str = "normalised") -> torch.Tensor:
+    """The training loss of a batch under the reading ``loss`` of :data:`LOSSES` (see the module docstring).
+
+    Args:
+        predicted_deg, target_deg: (batch,) deflections [deg].
+        loss: ``"normalised"`` (MSE of TG / 80), ``"degrees"`` (MSE [deg^2]) or ``"half_sse"``
+            (1/2 sum of squared errors [deg^2]).
+    """
+    squared = (predicted_deg - target_deg) ** 2
+    if loss == "normalised":
+        return torch.mean(squared) / MAX_DEFLECTION_DEG**2
+    if loss == "degrees":
+        return torch.mean(squared)
+    check_choice("loss", loss, ("half_sse",))
+    return 0.5 * torch.sum(squared)
 
 
 def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, preset: str = "adam", seed: int = 0,
@@ -257,6 +289,8 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
         return config.anchor_weight * sum(((named[name] - value) ** 2).sum() for name, value in anchor.items())
 
     batch_size = config.batch_size or len(train_inputs)
+    # half_sse is a sum: an epoch's loss is the sum of its batch losses, the others are sample means.
+    summed = config.loss == "half_sse"
     stop_reason = "epochs"
     bar = tqdm(total=config.epochs, initial=state.epoch, disable=not progress, desc="fit", unit="epoch")
     try:
@@ -267,21 +301,21 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
             else:
                 order = torch.randperm(len(train_inputs), generator=_epoch_generator(seed, state.epoch))
                 batches = [(train_inputs[index], train_targets[index]) for index in order.split(batch_size)]
-            weighted_loss = 0.0
+            epoch_loss = 0.0
             for batch_inputs, batch_targets in batches:
                 optimizer.zero_grad(set_to_none=True)
-                data_loss = loss_fn(model(batch_inputs), batch_targets)
+                data_loss = loss_fn(model(batch_inputs), batch_targets, config.loss)
                 (data_loss + anchor_penalty()).backward()
                 optimizer.step()
-                weighted_loss += data_loss.item() * len(batch_inputs)
+                epoch_loss += data_loss.item() * (1 if summed else len(batch_inputs))
             state.epoch += 1
-            train_loss = weighted_loss / len(train_inputs)
+            train_loss = epoch_loss if summed else epoch_loss / len(train_inputs)
             state.history["train_loss"].append(train_loss)
             monitored = train_loss
             if validation_size:
                 model.eval()
                 with torch.no_grad():
-                    monitored = loss_fn(model(validation_inputs), validation_targets).item()
+                    monitored = loss_fn(model(validation_inputs), validation_targets, config.loss).item()
                 state.history["val_loss"].append(monitored)
             if monitored < state.best_loss:
                 state.best_loss, state.best_epoch, state.epochs_since_best = monitored, state.epoch, 0
@@ -320,8 +354,11 @@ def _check_resume(resume: FitState, config: TrainingConfig, seed: int, frozen: l
         raise ValueError(f"resume: the state was trained with seed {resume.seed}, not {seed}")
     if sorted(resume.frozen) != frozen:
         raise ValueError(f"resume: the state froze {resume.frozen}, not {frozen}")
+    defaults = dataclasses.asdict(TrainingConfig())
     for name, value in dataclasses.asdict(config).items():
-        if name != "epochs" and resume.config.get(name) != value:
-            raise ValueError(f"resume: the state used {name}={resume.config.get(name)!r}, not {value!r}")
+        # A key missing from the state predates its option, so the state ran with the option's default.
+        stored = resume.config.get(name, defaults[name])
+        if name != "epochs" and stored != value:
+            raise ValueError(f"resume: the state used {name}={stored!r}, not {value!r}")
     if config.epochs < resume.epoch:
         raise ValueError(f"resume: the state has already run {resume.epoch} epochs, more than epochs={config.epochs}")

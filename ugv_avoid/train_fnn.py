@@ -90,6 +90,8 @@ class TrainFNNConfig:
         validation_fields: closed-loop selection fields (from seeds.VALIDATION).
         test_fields: fields of the final short evaluation (from seeds.TEST, held out).
         epochs, learning_rate, anchor_weight: fit overrides.
+        loss: the fit's reading of the paper's error E (`fnn_torch.training.LOSSES`: normalised, degrees,
+            half_sse); None = normalised.
         selection: "closed_loop" (keep the round that drives best on the validation fields) or
             "imitation" (keep the last round's fit, selected by imitation loss).
         checkpoint_every: epochs between resumable fit checkpoints.
@@ -116,6 +118,7 @@ class TrainFNNConfig:
     epochs: int | None = None
     learning_rate: float | None = None
     anchor_weight: float | None = None
+    loss: str | None = None
     selection: str | None = None
     checkpoint_every: int = 50
     search_generations: int = 0
@@ -130,6 +133,10 @@ class TrainFNNConfig:
             check_choice("model", self.model, MODELS)
         if self.selection is not None:
             check_choice("selection", self.selection, ("closed_loop", "imitation"))
+        if self.loss is not None:
+            from fnn_torch.training import LOSSES
+
+            check_choice("loss", self.loss, LOSSES)
         for name in ("train_fields", "dagger_fields", "validation_fields", "test_fields", "checkpoint_every",
                      "search_population", "search_fields"):
             if getattr(self, name) < 1:
@@ -254,7 +261,7 @@ class Run:
 
         config, recipe = self.config, self.config.recipe
         overrides = dict(recipe.fit_overrides)
-        for name in ("epochs", "learning_rate"):
+        for name in ("epochs", "learning_rate", "loss"):
             if getattr(config, name) is not None:
                 overrides[name] = getattr(config, name)
         anchor_weight = config.resolved("anchor_weight")
@@ -412,7 +419,7 @@ class Run:
                                                          "rounds": [json.loads(p.with_suffix(".json").read_text())["summary"]
                                                                     for p in sorted((directory / "datasets").glob("round_*.npz"))]})
         write_selection(directory, self.state)
-        plot_training_curve(directory, self.state)
+        plot_training_curve(directory, self.state, self.config.loss or "normalised")
         evaluation = self.evaluate(model)
         write_json(directory / "evaluation.json", evaluation)
         write_text(directory / "evaluation.md", evaluation_table(evaluation))
@@ -452,8 +459,9 @@ def write_selection(directory: Path, state: dict[str, Any]) -> None:
         writer.writerows(rows)
 
 
-def plot_training_curve(directory: Path, state: dict[str, Any]) -> None:
-    """training_curve.png: training and validation loss (MSE of TG / 80) over all epochs of all rounds."""
+def plot_training_curve(directory: Path, state: dict[str, Any], loss: str = "normalised") -> None:
+    """training_curve.png: training and validation loss (in the run's loss units) over all epochs of all rounds."""
+    from fnn_torch.training import LOSSES
     import matplotlib
 
     matplotlib.use("Agg")
@@ -468,7 +476,7 @@ def plot_training_curve(directory: Path, state: dict[str, Any]) -> None:
         ax.axvline(start, color="gray", lw=0.8, ls="--")
     ax.set_yscale("log")
     ax.set_xlabel("epoch (all rounds; dashed lines: a new DAgger round)")
-    ax.set_ylabel("MSE of TG / 80")
+    ax.set_ylabel(LOSSES[loss])
     ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from fnn_torch import FitState, FuzzyNeuralNetwork, fit
-from fnn_torch.training import PRESETS, loss_fn
+from fnn_torch.training import LOSSES, PRESETS, loss_fn
 
 
 @pytest.fixture(scope="module")
@@ -150,3 +150,42 @@ def test_bad_arguments_are_rejected_with_a_hint(table3_labels):
         fit(model, inputs, targets, epochs=4, seed=2, resume=saved[-1], progress=False)
     with pytest.raises(ValueError, match="resume: the state used learning_rate=0.05, not 0.1"):
         fit(model, inputs, targets, epochs=4, seed=1, learning_rate=0.1, resume=saved[-1], progress=False)
+
+
+# -- the readings of the paper's undefined error E ------------------------------------------------------------
+def test_the_loss_readings_give_their_documented_values_on_a_hand_computed_batch():
+    predicted = torch.tensor([10.0, -20.0, 0.0], dtype=torch.float64)
+    target = torch.tensor([0.0, 20.0, 40.0], dtype=torch.float64)
+    # errors 10, -40, -40 deg: squares 100, 1600, 1600, sum 3300, mean 1100
+    assert loss_fn(predicted, target, "normalised").item() == pytest.approx(1100.0 / 6400.0)
+    assert loss_fn(predicted, target).item() == pytest.approx(0.171875)  # the default is normalised
+    assert loss_fn(predicted, target, "degrees").item() == pytest.approx(1100.0)
+    assert loss_fn(predicted, target, "half_sse").item() == pytest.approx(1650.0)
+    assert set(LOSSES) == {"normalised", "degrees", "half_sse"}
+    with pytest.raises(ValueError, match="loss must be one of .*got 'mse'"):
+        loss_fn(predicted, target, "mse")
+    with pytest.raises(ValueError, match="loss must be one of"):
+        fit(FuzzyNeuralNetwork.from_table2(), torch.zeros(2, 6), torch.zeros(2), loss="sse", progress=False)
+
+
+def test_the_gradients_of_the_readings_scale_as_the_losses_do(table3_labels):
+    inputs, targets = table3_labels[0][:40].double(), table3_labels[1][:40].double() + 5.0
+    gradients = {}
+    for loss in LOSSES:
+        model = FuzzyNeuralNetwork.from_table2(dtype=torch.float64)
+        loss_fn(model(inputs), targets, loss).backward()
+        gradients[loss] = torch.stack([p.grad for p in model.parameters()])
+    torch.testing.assert_close(gradients["degrees"], 6400.0 * gradients["normalised"])
+    torch.testing.assert_close(gradients["half_sse"], len(inputs) / 2 * gradients["degrees"])
+
+
+@pytest.mark.parametrize("loss", sorted(LOSSES))
+def test_an_epochs_loss_is_reported_in_the_readings_units(table3_labels, loss):
+    inputs, targets = table3_labels[0][:30].double(), table3_labels[1][:30].double() + 5.0
+    with torch.no_grad():
+        expected = loss_fn(FuzzyNeuralNetwork.from_table2(dtype=torch.float64)(inputs), targets, loss).item()
+    # Per-sample steps too small to move anything: the epoch's loss is that of the untouched model.
+    model = FuzzyNeuralNetwork.from_table2(dtype=torch.float64)
+    result = fit(model, inputs, targets, preset="paper", loss=loss, learning_rate=1e-12, epochs=1, batch_size=1,
+                 target_loss=None, progress=False)
+    assert result.history["train_loss"][0] == pytest.approx(expected, rel=1e-9)

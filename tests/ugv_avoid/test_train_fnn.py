@@ -73,11 +73,13 @@ def test_tiny_end_to_end_run_writes_every_artefact(tmp_path, capsys):
 
 
 def test_paper_preset_trains_the_26_parameter_fnn_and_prints_table3_layout(tmp_path, capsys):
-    args = [*TINY, "--set", "preset=paper", "--set", "epochs=5", "--out", str(tmp_path)]
+    args = [*TINY, "--set", "preset=paper", "--set", "epochs=5", "--set", "loss=degrees", "--out", str(tmp_path)]
     assert train_fnn.main(args) == 0
     run = run_dir_of(tmp_path)
     config = yaml.safe_load((run / "config.yaml").read_text())
-    assert config["preset"] == "paper"
+    assert config["preset"] == "paper" and config["loss"] == "degrees"
+    state = torch.load(run / "checkpoints" / "fit_round_0.pt", weights_only=False)
+    assert state["config"]["loss"] == "degrees"
     model = load_fnn(run / "model.pt")
     assert sum(p.numel() for p in model.parameters()) == 26
     assert "c11" in capsys.readouterr().out and "c11" in (run / "parameters.txt").read_text()
@@ -117,6 +119,7 @@ def test_resume_after_ctrl_c_equals_an_uninterrupted_run(tmp_path, monkeypatch):
     (["--set", "preset=papr"], "preset: unknown value 'papr' \\(did you mean 'paper'\\?\\)"),
     (["--set", "train_feilds=3"], "unknown config key 'train_feilds' \\(did you mean 'train_fields'\\?\\)"),
     (["--set", "train_fields=0"], "train_fields: must be >= 1"),
+    (["--set", "loss=mse"], "loss: unknown value 'mse'"),
     (["--set", "env={step_lenght_m: 0.1}"], "step_lenght_m"),
     (["--config", "/nonexistent.yaml"], "cannot read config file"),
     (["--resume", "/nonexistent"], "not a train-fnn run directory"),
