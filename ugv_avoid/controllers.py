@@ -1,18 +1,24 @@
-"""The controller registry: a name (or name:PATH) -> a controller with the common `predict()`.
+"""The controller registry: a name (or name:PATH, or name@RULES) -> a controller with the common `predict()`.
 
 | spec | controller |
 |---|---|
 | `fuzzy` | the paper's Mamdani fuzzy controller, Table 2, centroid defuzzification |
 | `fnn-table2` | the paper's FNN, untrained (Table 2): same rules, weighted-average defuzzifier |
+| `fnn-table3` | the paper's FNN with the paper's trained values (Table 3, verbatim) |
 | `fnn-paper` | the paper's 26-parameter FNN trained by the paper's procedure (shipped) |
 | `fnn` / `fnn:PATH` | the best trained FNN (shipped: the behaviour-fusion FNN) or any FNN checkpoint |
 | `ppo` / `ppo:PATH` | the shipped PPO baseline, or a train-ppo run / model directory |
 | `expert` | the planner + pure-pursuit expert with the true map and pose (reference upper bound) |
+
+`fuzzy`, `fnn-table2` and `fnn-table3` take `@RULES`, a rule base for the 145 rules the paper does not print
+(a name of `fnn_torch.rules.RULE_BASE_FILES`, e.g. `fuzzy@free_side`, or a rule CSV path); without it they
+use the default `nearest_free` table. Trained models keep the rule base they were trained with.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 import torch
 
@@ -24,20 +30,41 @@ SHIPPED = {
     "fnn-paper": MODELS_DIR / "fnn_paper" / "model.pt",
     "ppo": MODELS_DIR / "ppo",
 }
-NAMES = ("fuzzy", "fnn-table2", "fnn-paper", "fnn", "ppo", "expert")
+NAMES = ("fuzzy", "fnn-table2", "fnn-table3", "fnn-paper", "fnn", "ppo", "expert")
 WITH_PATH = ("fnn", "ppo")
+WITH_RULES = ("fuzzy", "fnn-table2", "fnn-table3")
 
 
-def parse_spec(spec: str) -> tuple[str, Path | None]:
-    """Split `name[:PATH]`, raising ValueError for an unknown name or a path where none is taken."""
-    name, sep, path = spec.partition(":")
+class Spec(NamedTuple):
+    """A parsed controller spec: `name[:PATH]` or `name[@RULES]`."""
+
+    name: str
+    path: Path | None
+    rules: str | None
+
+
+def parse_spec(spec: str) -> Spec:
+    """Parse `name[:PATH]` / `name[@RULES]`, raising ValueError for an unknown name or rule base, or a path
+    or rule base where none is taken."""
+    head, rules = spec, None
+    if ":" not in spec and "@" in spec:  # a path may hold an "@"; a rule base comes only after a bare name
+        head, _, rules = spec.partition("@")
+    name, sep, path = head.partition(":")
     if name not in NAMES:
         raise ValueError(f"unknown controller {name!r}{suggest(name, NAMES)}; choose from {list(NAMES)}")
     if sep and name not in WITH_PATH:
         raise ValueError(f"controller {name!r} takes no path (only {list(WITH_PATH)} do)")
     if sep and not path:
         raise ValueError(f"controller {spec!r}: empty path")
-    return name, Path(path) if sep else None
+    if rules is not None:
+        if name not in WITH_RULES:
+            raise ValueError(f"controller {name!r} takes no @RULES (only {list(WITH_RULES)} do; a trained model "
+                             "keeps the rule base it was trained with)")
+        from fnn_torch.rules import rule_base_path
+
+        if not rule_base_path(rules).is_file():  # an unknown name raises here, with a suggestion
+            raise ValueError(f"controller {spec!r}: no rule table {rules}")
+    return Spec(name, Path(path) if sep else None, rules)
 
 
 def load_fnn(path: str | Path):
@@ -64,15 +91,15 @@ def make_controller(spec: str, env):
     Raises:
         ValueError: unknown name, or a missing / corrupt model file (naming it, and the command that makes it).
     """
-    name, path = parse_spec(spec)
-    if name == "fuzzy":
-        from fnn_torch import FuzzyController
-
-        return FuzzyController.from_table2()
-    if name == "fnn-table2":
+    name, path, rules = parse_spec(spec)
+    if name in WITH_RULES:
+        from fnn_torch import FuzzyController, FuzzyParameters, RuleBase
         from fnn_torch.fnn import FuzzyNeuralNetwork
 
-        return FuzzyNeuralNetwork.from_table2()
+        rule_base = RuleBase.load(rules)
+        if name == "fuzzy":
+            return FuzzyController(FuzzyParameters.table2(), rule_base)
+        return FuzzyNeuralNetwork(FuzzyParameters.load(name.removeprefix("fnn-")), rule_base)
     if name == "expert":
         from ugv_gym.expert import ExpertController
 

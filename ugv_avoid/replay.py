@@ -255,7 +255,7 @@ def _env_config(args, log: SensorLog) -> tuple[EnvConfig, str]:
 
 def _run(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
-    name, _ = parse_spec(args.controller)
+    name = parse_spec(args.controller).name
     if name == "expert":
         raise UsageError("--controller expert plans on the true map and pose, which a sensor log does not hold; it "
                          f"cannot replay (choose from {', '.join(n for n in NAMES if n != 'expert')})")
