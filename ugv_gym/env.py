@@ -10,17 +10,20 @@ from typing import Any, Mapping
 import gymnasium as gym
 import numpy as np
 
-from ugv_gym.config import CONFIG_DIR, ConfigError, check_choice, check_positive, check_range, from_dict, load_yaml, merge, to_dict
+from ugv_gym.config import CONFIG_DIR, ConfigError, check_choice, check_positive, check_range, from_dict, load_yaml, merge, suggest, to_dict
 from ugv_gym.faults import FaultConfig, check_fault_spec, resolve_faults
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusionConfig
 from ugv_gym.geodesic import GeodesicField
 from ugv_gym.geometry import BODY_SHAPES, Body, CircleBody, ClearanceField, RobotBody
 from ugv_gym.kinematics import Pose, relative_bearing_deg, wrap_angle_deg
 from ugv_gym.layout import Layout
-from ugv_gym.scenarios import RandomFieldConfig, random_layout, resolve_layout
+from ugv_gym.scenarios import RandomFieldConfig, paper_random_layout, random_layout, resolve_layout
 from ugv_gym.sensors import IdealSensors, Measurement, RealisticSensors, SensorConfig
 from ugv_gym.world import World
 
+#: Scenarios drawn afresh from the reset seed, and how.
+DRAWN_SCENARIOS = {"random": random_layout, "paper-random": paper_random_layout}
+BUILT_IN_SCENARIOS = ("paper", *DRAWN_SCENARIOS)
 OBS_DISTANCE_MAX_CM = 100.0  # the paper's distance domain: farther readings are treated as 100
 OBS_BEARING_MAX_DEG = 180.0
 
@@ -62,9 +65,10 @@ class EnvConfig:
     """Every setting of UGVAvoid-v0; the defaults are `configs/env/default.yaml`.
 
     Attributes:
-        scenario: "paper" (the fixed nine-obstacle field), "random" (seeded by reset), or the path of a
-            .yaml/.json layout file.
-        random_field: settings of the random fields.
+        scenario: "paper" (the fixed nine-obstacle field), "random" (seeded by reset), "paper-random" (the
+            paper's description drawn at random per seed: its field, start and goal, three circles, three
+            rectangles, three polygons; see `ugv_gym.scenarios`), or the path of a .yaml/.json layout file.
+        random_field: settings of the random fields (paper-random uses its obstacle settings).
         body: "rectangle" (the real 280 x 260 mm UGV) or "circle" (a disc, as the paper's simulation assumed
             in section 4). The planner, collisions, clearance, the sensors' mount points and the rendering
             all follow it.
@@ -148,8 +152,9 @@ class EnvConfig:
         check_choice("goal_mode", self.goal_mode, ("point", "heading"))
         if self.goal_mode == "heading" and self.reward.progress_metric == "geodesic":
             raise ConfigError("reward.progress_metric: 'geodesic' needs a goal point; use 'euclidean' with goal_mode='heading'")
-        if self.scenario not in ("paper", "random") and not self.scenario.lower().endswith((".yaml", ".yml", ".json")):
-            raise ConfigError(f"scenario: expected 'paper', 'random' or a .yaml/.json layout path, got {self.scenario!r}")
+        if self.scenario not in BUILT_IN_SCENARIOS and not self.scenario.lower().endswith((".yaml", ".yml", ".json")):
+            raise ConfigError(f"scenario: expected one of {list(BUILT_IN_SCENARIOS)} or a .yaml/.json layout path, "
+                              f"got {self.scenario!r}{suggest(self.scenario, BUILT_IN_SCENARIOS)}")
 
     @property
     def robot_body(self) -> Body:
@@ -238,7 +243,7 @@ class UGVAvoidEnv(gym.Env):
 
     ## Starting State
     The scenario's start pose: fixed for "paper" and layout files, drawn from `reset(seed=...)` for
-    "random" (start, goal and obstacles).
+    "random" (start, goal and obstacles) and "paper-random" (obstacles).
 
     ## Episode End
     Terminated when the goal is reached or, with `on_collision="terminate"` (default), when the body
@@ -267,7 +272,8 @@ class UGVAvoidEnv(gym.Env):
         self.render_mode = render_mode
         self.body = self.config.robot_body
         # A fixed scenario is read (and checked) once; the layout file itself is never written.
-        self.fixed_layout = None if self.config.scenario == "random" else resolve_layout(self.config.scenario, self.body)
+        drawn = self.config.scenario in DRAWN_SCENARIOS
+        self.fixed_layout = None if drawn else resolve_layout(self.config.scenario, self.body)
         self.sensors = self._make_sensors()
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2 if self.config.step_length_action else 1,), np.float32)
         low = np.array([0.0] * 5 + [-OBS_BEARING_MAX_DEG], dtype=np.float32)
@@ -288,7 +294,7 @@ class UGVAvoidEnv(gym.Env):
         elif self.fixed_layout is not None:
             self.layout = self.fixed_layout
         else:
-            self.layout = random_layout(self.np_random, self.config.random_field, self.body)
+            self.layout = DRAWN_SCENARIOS[self.config.scenario](self.np_random, self.config.random_field, self.body)
         self.world = World(self.layout, self.body)
         self.clearance_field = ClearanceField(self.layout.obstacles, (self.layout.width, self.layout.height), self.body)
         self.sensors.reset(self.np_random)

@@ -1,5 +1,16 @@
 """Scenarios: the paper's nine-obstacle field, seeded random fields, and the route-feasibility check.
 
+Three kinds of field besides layout files:
+
+- `paper`: one fixed field drawn by hand to the paper's description (section 4: "nine obstacles of
+  different shapes randomly distributed in the field", start lower left, goal upper right); the paper
+  gives no coordinates.
+- `paper-random`: that description drawn at random, a new field per seed: the paper field's size, start
+  pose and goal, and nine obstacles, three circles, three rectangles and three convex polygons, placed
+  uniformly at random (sizes as `random_field` says).
+- `random`: the training and benchmark fields: start and goal jittered around the corners, the start
+  heading jittered around the goal direction, and each obstacle's shape drawn from `shape_mix`.
+
 A random field is kept only when a disc of the body's circumradius plus a margin can travel from the start
 to the goal: the robot turns in place, so anywhere it may need to turn it sweeps that disc. With shapely this
 is exact topology rather than a search: inflate every obstacle (and shrink the field) by the radius and ask
@@ -9,15 +20,16 @@ certainly impossible (no gap as wide as the body connects start and goal).
 
 from __future__ import annotations
 
+import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Mapping
 
 import numpy as np
 import shapely
 
 from ugv_gym.config import CONFIG_DIR, ConfigError, check_positive, check_range, suggest
-from ugv_gym.geometry import Body, Circle, ConvexPolygon, Obstacle, Rectangle, RobotBody, core_and_radius
+from ugv_gym.geometry import Body, Circle, ConvexPolygon, Obstacle, Rectangle, core_and_radius
 from ugv_gym.layout import Layout, LayoutError, StartPose, load_layout
 
 PAPER_LAYOUT_PATH = CONFIG_DIR / "layouts" / "paper.yaml"
@@ -25,6 +37,8 @@ SHAPES = ("circle", "rectangle", "polygon")
 # Coarse circle polygons are enough for the feasibility test: their chord error (< 3 mm at 0.6 m) is far
 # below the route margin.
 _FEASIBILITY_QUAD_SEGMENTS = 8
+# Draws per obstacle of a paper-random field before the whole field is drawn again.
+_PLACEMENT_TRIES = 50
 
 
 class ScenarioError(ValueError):
@@ -125,8 +139,12 @@ def check_route(layout: Layout, body: Body, source: str = "layout") -> None:
         )
 
 
+@functools.lru_cache(maxsize=8)
 def paper_layout(body: Body | None = None) -> Layout:
-    """The fixed nine-obstacle field in the spirit of the paper's Figs. 7-8 (start lower-left, goal upper-right)."""
+    """The fixed nine-obstacle field in the spirit of the paper's Figs. 7-8 (start lower-left, goal upper-right).
+
+    Read once per body (layouts are immutable): paper-random fields take its size, start and goal on every reset.
+    """
     layout = load_layout(PAPER_LAYOUT_PATH, body=body)
     return Layout(layout.width, layout.height, layout.start, layout.goal, layout.obstacles, name="paper")
 
@@ -159,17 +177,8 @@ def random_layout(rng: np.random.Generator, config: RandomFieldConfig, body: Bod
             if len(obstacles) == config.n_obstacles:
                 break
             obstacle = _random_obstacle(rng, shapes[int(np.searchsorted(cumulative, rng.random(), side="right"))], config)
-            core, radius = core_and_radius(obstacle)
-            minx, miny, maxx, maxy = core.bounds
-            if minx - radius < 0 or miny - radius < 0 or maxx + radius > w or maxy + radius > h:
-                continue
-            if shapely.distance(core, keepout_centers).min() <= radius + config.keepout_m:
-                continue
-            if placed_cores and np.any(shapely.distance(core, placed_cores) <= np.array(placed_radii) + radius + config.min_gap_m):
-                continue
-            obstacles.append(obstacle)
-            placed_cores.append(core)
-            placed_radii.append(radius)
+            if _placeable(obstacle, config, keepout_centers, placed_cores, placed_radii):
+                obstacles.append(obstacle)
         if len(obstacles) < config.n_obstacles:
             continue
         layout = Layout(w, h, StartPose(float(start_xy[0]), float(start_xy[1]), float(heading)),
@@ -181,6 +190,66 @@ def random_layout(rng: np.random.Generator, config: RandomFieldConfig, body: Bod
         f"size {list(config.size_range_m)} m on {w} x {h} m (route margin {config.route_margin_m} m); "
         "use fewer or smaller obstacles or a larger field"
     )
+
+
+def paper_random_layout(rng: np.random.Generator, config: RandomFieldConfig, body: Body) -> Layout:
+    """Draw a feasible field as the paper describes its simulation field, at random (`scenario="paper-random"`).
+
+    The paper field's size, start pose and goal (start lower left, goal upper right, no jitter);
+    `config.n_obstacles` obstacles (nine by default) whose shapes take turns: circle, rectangle, polygon, so
+    nine are three of each, placed in a random order, each uniformly at random until it fits (the same
+    tests as `random_layout`: inside the field, clear of the start/goal keep-out discs and of the other
+    obstacles). Sizes, keep-out, gaps and the route margin come from `config`; its field size, start
+    settings and `shape_mix` do not apply. A finished field is kept only if a route for the body's turning
+    circle plus `route_margin_m` exists, exactly as for `random`.
+
+    Raises:
+        ScenarioError: no feasible field within `config.max_attempts` fields.
+    """
+    paper = paper_layout(body)
+    config = replace(config, width_m=paper.width, height_m=paper.height)
+    keepout_centers = shapely.points([(paper.start.x, paper.start.y), paper.goal])
+    inflation = body.circumradius_m + config.route_margin_m
+    shapes = [SHAPES[i % len(SHAPES)] for i in range(config.n_obstacles)]
+    for _ in range(config.max_attempts):
+        obstacles: list[Obstacle] = []
+        placed_cores: list[shapely.Geometry] = []
+        placed_radii: list[float] = []
+        for shape in rng.permutation(shapes):
+            for _ in range(_PLACEMENT_TRIES):
+                obstacle = _random_obstacle(rng, str(shape), config)
+                if _placeable(obstacle, config, keepout_centers, placed_cores, placed_radii):
+                    obstacles.append(obstacle)
+                    break
+            else:
+                break  # this obstacle found no place: draw a whole new field
+        if len(obstacles) < config.n_obstacles:
+            continue
+        layout = Layout(paper.width, paper.height, paper.start, paper.goal, tuple(obstacles), name="paper-random")
+        if route_exists(layout, inflation):
+            return layout
+    raise ScenarioError(
+        f"random_field: no feasible paper-random field in {config.max_attempts} attempts with {config.n_obstacles} "
+        f"obstacles of size {list(config.size_range_m)} m (route margin {config.route_margin_m} m); use fewer or "
+        "smaller obstacles"
+    )
+
+
+def _placeable(obstacle: Obstacle, config: RandomFieldConfig, keepout_centers: shapely.Geometry,
+               placed_cores: list[shapely.Geometry], placed_radii: list[float]) -> bool:
+    """True when `obstacle` lies inside the field, clear of the keep-out discs and of every placed obstacle,
+    in which case its core and radius are appended to `placed_cores` / `placed_radii`."""
+    core, radius = core_and_radius(obstacle)
+    minx, miny, maxx, maxy = core.bounds
+    if minx - radius < 0 or miny - radius < 0 or maxx + radius > config.width_m or maxy + radius > config.height_m:
+        return False
+    if shapely.distance(core, keepout_centers).min() <= radius + config.keepout_m:
+        return False
+    if placed_cores and np.any(shapely.distance(core, placed_cores) <= np.array(placed_radii) + radius + config.min_gap_m):
+        return False
+    placed_cores.append(core)
+    placed_radii.append(radius)
+    return True
 
 
 def _random_obstacle(rng: np.random.Generator, shape: str, config: RandomFieldConfig) -> Obstacle:

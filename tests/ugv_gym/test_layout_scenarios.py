@@ -9,9 +9,9 @@ import pytest
 import shapely
 from env_helpers import empty_layout
 
-from ugv_gym.geometry import RobotBody
+from ugv_gym.geometry import CircleBody, RobotBody
 from ugv_gym.layout import Layout, LayoutError, load_layout
-from ugv_gym.scenarios import RandomFieldConfig, ScenarioError, paper_layout, random_layout, route_exists
+from ugv_gym.scenarios import RandomFieldConfig, ScenarioError, paper_layout, paper_random_layout, random_layout, route_exists
 
 CIRCLE = {"type": "circle", "center": [2.0, 1.5], "radius": 0.3}
 
@@ -157,3 +157,39 @@ def test_impossible_random_field_settings_raise_a_clear_error():
 def test_bad_random_field_config_names_the_key(override, message):
     with pytest.raises(ValueError, match=message):
         gym.make("UGVAvoid-v0", scenario="random", random_field=override)
+
+
+@pytest.mark.parametrize("body", [RobotBody(), CircleBody()], ids=["rectangle", "circle"])
+def test_paper_random_fields_are_the_papers_description_feasible_and_deterministic(body):
+    config = RandomFieldConfig()
+    paper = paper_layout(body)
+    layouts = [paper_random_layout(np.random.default_rng(seed), config, body) for seed in range(25)]
+    assert layouts == [paper_random_layout(np.random.default_rng(seed), config, body) for seed in range(25)]
+    assert len(set(map(repr, layouts))) == 25
+    for layout in layouts:
+        assert layout.name == "paper-random"
+        assert (layout.width, layout.height, layout.start, layout.goal) == (paper.width, paper.height, paper.start, paper.goal)
+        assert sorted(o.kind for o in layout.obstacles) == ["circle"] * 3 + ["polygon"] * 3 + ["rectangle"] * 3
+        assert route_exists(layout, body.circumradius_m + config.route_margin_m)
+        geometries = layout.obstacle_geometries()
+        field = shapely.box(0.0, 0.0, layout.width, layout.height)
+        assert all(field.contains(g) for g in geometries)
+        for i, a in enumerate(geometries):
+            assert not any(a.intersects(b) for b in geometries[i + 1:])
+        keepouts = shapely.points([(layout.start.x, layout.start.y), layout.goal]).tolist()
+        assert all(g.distance(k) > config.keepout_m for g in geometries for k in keepouts)
+    # The obstacles are spread over the field, not placed in one region.
+    centres = np.array([shapely.centroid(g).coords[0] for layout in layouts for g in layout.obstacle_geometries()])
+    assert centres.min(axis=0) == pytest.approx([0.3, 0.3], abs=0.4) and centres.max(axis=0) == pytest.approx([4.7, 4.7], abs=0.4)
+
+
+def test_the_env_draws_a_paper_random_field_per_seed():
+    env = gym.make("UGVAvoid-v0", scenario="paper-random").unwrapped
+    _, info = env.reset(seed=7)
+    first = env.layout
+    env.reset(seed=8)
+    assert env.layout != first and info["scenario"] == "paper-random"
+    env.reset(seed=7)
+    assert env.layout == first == paper_random_layout(np.random.default_rng(7), env.config.random_field, env.body)
+    with pytest.raises(ValueError, match="scenario: expected one of .*did you mean 'paper-random'"):
+        gym.make("UGVAvoid-v0", scenario="paper_random")
