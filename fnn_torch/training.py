@@ -1,7 +1,7 @@
 """Fitting a deflection model to labelled inputs (paper section 3.3.2, Eqs. 14-16), generic on tensors.
 
 The paper updates its parameters by gradient descent on an error E (Eqs. 14-16) that it never defines, so
-the error is an option, ``loss`` (:data:`LOSSES`), with three readings:
+the error is an option, ``loss`` (:data:`LOSSES`), with five readings:
 
 * ``"normalised"`` (default): the mean squared error of the deflection scaled to the env's action,
   ``mean(((TG - TG*) / 80)^2)``; on this scale the paper's "allowable error 0.001" is an RMS error of
@@ -10,10 +10,13 @@ the error is an option, ``loss`` (:data:`LOSSES`), with three readings:
 * ``"half_sse"``: ``1/2 sum((TG - TG*)^2)`` over the batch [deg^2], the textbook backpropagation error
   behind Eqs. 14-16; with ``batch_size=1`` it is the per-sample (online) update of classical
   backpropagation, full batch it grows with the number of samples.
+* ``"rms"``: the root mean square error [deg], ``sqrt(mean((TG - TG*)^2))``, the usual sense of an
+  "allowable error" in degrees; its gradient is that of ``degrees`` divided by ``2 * rms``.
+* ``"mae"``: the mean absolute error [deg], ``mean(|TG - TG*|)``.
 
-The loss of an epoch is reported in the loss's own units: the mean over the epoch's samples for the two
-means, the sum of the batch losses (``1/2`` the sum over every sample) for ``half_sse``; ``target_loss``
-is compared with it.
+The loss of an epoch is reported in the loss's own units over all of the epoch's samples (the sum of the
+batch losses for ``half_sse``, the root of the mean of their squares for ``rms``, the mean for the others);
+``target_loss`` is compared with it.
 
 Presets (:data:`PRESETS`):
 
@@ -59,6 +62,8 @@ LOSSES = {
     "normalised": "MSE of TG / 80 (deflection in action units)",
     "degrees": "MSE of TG [deg^2]",
     "half_sse": "1/2 sum of squared TG errors over the batch [deg^2]",
+    "rms": "RMS error of TG [deg]",
+    "mae": "mean absolute error of TG [deg]",
 }
 LOSS_DESCRIPTION = LOSSES["normalised"]
 
@@ -196,15 +201,20 @@ def loss_fn(predicted_deg: torch.Tensor, target_deg: torch.Tensor, loss: str = "
 
     Args:
         predicted_deg, target_deg: (batch,) deflections [deg].
-        loss: ``"normalised"`` (MSE of TG / 80), ``"degrees"`` (MSE [deg^2]) or ``"half_sse"``
-            (1/2 sum of squared errors [deg^2]).
+        loss: ``"normalised"`` (MSE of TG / 80), ``"degrees"`` (MSE [deg^2]), ``"half_sse"`` (1/2 sum of
+            squared errors [deg^2]), ``"rms"`` (RMS error [deg]) or ``"mae"`` (mean absolute error [deg]).
     """
-    squared = (predicted_deg - target_deg) ** 2
+    check_choice("loss", loss, LOSSES)
+    error = predicted_deg - target_deg
+    if loss == "mae":
+        return torch.mean(torch.abs(error))
+    squared = error**2
     if loss == "normalised":
         return torch.mean(squared) / MAX_DEFLECTION_DEG**2
     if loss == "degrees":
         return torch.mean(squared)
-    check_choice("loss", loss, ("half_sse",))
+    if loss == "rms":
+        return torch.sqrt(torch.mean(squared))
     return 0.5 * torch.sum(squared)
 
 
@@ -289,8 +299,9 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
         return config.anchor_weight * sum(((named[name] - value) ** 2).sum() for name, value in anchor.items())
 
     batch_size = config.batch_size or len(train_inputs)
-    # half_sse is a sum: an epoch's loss is the sum of its batch losses, the others are sample means.
-    summed = config.loss == "half_sse"
+    # An epoch's loss over all its samples: half_sse is the sum of its batch losses, rms the root of the
+    # mean of their squares, the others the mean of the batch losses weighted by batch size.
+    summed, rooted = config.loss == "half_sse", config.loss == "rms"
     stop_reason = "epochs"
     bar = tqdm(total=config.epochs, initial=state.epoch, disable=not progress, desc="fit", unit="epoch")
     try:
@@ -307,9 +318,12 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
                 data_loss = loss_fn(model(batch_inputs), batch_targets, config.loss)
                 (data_loss + anchor_penalty()).backward()
                 optimizer.step()
-                epoch_loss += data_loss.item() * (1 if summed else len(batch_inputs))
+                value = data_loss.item()
+                epoch_loss += value if summed else (value**2 if rooted else value) * len(batch_inputs)
             state.epoch += 1
             train_loss = epoch_loss if summed else epoch_loss / len(train_inputs)
+            if rooted:
+                train_loss = train_loss**0.5
             state.history["train_loss"].append(train_loss)
             monitored = train_loss
             if validation_size:

@@ -161,7 +161,9 @@ def test_the_loss_readings_give_their_documented_values_on_a_hand_computed_batch
     assert loss_fn(predicted, target).item() == pytest.approx(0.171875)  # the default is normalised
     assert loss_fn(predicted, target, "degrees").item() == pytest.approx(1100.0)
     assert loss_fn(predicted, target, "half_sse").item() == pytest.approx(1650.0)
-    assert set(LOSSES) == {"normalised", "degrees", "half_sse"}
+    assert loss_fn(predicted, target, "rms").item() == pytest.approx(1100.0**0.5)
+    assert loss_fn(predicted, target, "mae").item() == pytest.approx(30.0)
+    assert set(LOSSES) == {"normalised", "degrees", "half_sse", "rms", "mae"}
     with pytest.raises(ValueError, match="loss must be one of .*got 'mse'"):
         loss_fn(predicted, target, "mse")
     with pytest.raises(ValueError, match="loss must be one of"):
@@ -177,6 +179,9 @@ def test_the_gradients_of_the_readings_scale_as_the_losses_do(table3_labels):
         gradients[loss] = torch.stack([p.grad for p in model.parameters()])
     torch.testing.assert_close(gradients["degrees"], 6400.0 * gradients["normalised"])
     torch.testing.assert_close(gradients["half_sse"], len(inputs) / 2 * gradients["degrees"])
+    with torch.no_grad():
+        rms = loss_fn(FuzzyNeuralNetwork.from_table2(dtype=torch.float64)(inputs), targets, "rms")
+    torch.testing.assert_close(gradients["rms"], gradients["degrees"] / (2 * rms))
 
 
 @pytest.mark.parametrize("loss", sorted(LOSSES))
