@@ -47,7 +47,7 @@ from ugv_avoid import seeds
 from ugv_avoid.datasets import collect_expert
 from ugv_avoid.evaluation import make_env, run_episodes, wilson_interval
 from ugv_avoid.io import write_bytes, write_json, write_text
-from ugv_gym.config import to_dict
+from ugv_common.config import to_dict
 from ugv_gym.env import load_env_config
 
 def _conditions(preset: str | None) -> dict:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from env_helpers import empty_layout
 
-from ugv_gym.config import ConfigError
+from ugv_common.config import ConfigError
 from ugv_gym.env import load_env_config
 from ugv_gym.geometry import CircleBody, RobotBody
 from ugv_gym.layout import Layout, LayoutError
