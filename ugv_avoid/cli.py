@@ -1,5 +1,5 @@
 """What every console entry point shares: argument parsing that fails in one line, config files with
-`--set key=value` overrides, and run directories."""
+`--set key=value` overrides, env settings from `--env-config FILE`, and run directories."""
 
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Sequence, TypeVar
 
-from ugv_common.config import ConfigError, apply_overrides, from_dict, load_yaml
+from ugv_common.config import ConfigError, apply_overrides, from_dict, load_yaml, merge
+from ugv_common.resources import preset_file, preset_names
 
 T = TypeVar("T")
 
@@ -26,11 +27,16 @@ class OneLineParser(argparse.ArgumentParser):
 
 
 def training_parser(prog: str, description: str, default_config: Path, set_example: str, resume_help: str) -> OneLineParser:
-    """The flags every training CLI shares: --config, --set (repeatable), --out, --resume."""
+    """The flags every training CLI shares: --config, --env-config, --set (repeatable), --out, --resume."""
     parser = OneLineParser(prog=prog, description=description)
     parser.add_argument("--config", default=str(default_config), help=f"YAML config (default: configs/{default_config.name})")
+    parser.add_argument("--env-config", metavar="FILE", default=None,
+                        help="env settings for training and evaluation, merged into the config's env: a YAML file of "
+                             f"EnvConfig keys or a preset name ({', '.join(preset_names('env'))}); --set env.KEY=VALUE "
+                             "applies after it")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help=f"override a config key, e.g. {set_example} (repeatable)")
+                        help=f"override a config key, e.g. {set_example}; env settings as env.KEY=VALUE, nested keys "
+                             "dotted (repeatable)")
     parser.add_argument("--out", default="runs", help="parent directory of the new run directory (default: runs/)")
     parser.add_argument("--resume", metavar="DIR", help=resume_help)
     return parser
@@ -48,10 +54,19 @@ def run_cli(prog: str, body: Callable[[], int]) -> int:
         return 130
 
 
-def load_config(cls: type[T], path: str | Path | None, overrides: Sequence[str] = ()) -> T:
-    """Build config dataclass `cls` from a YAML file (or its defaults) plus `--set key=value` overrides."""
+def load_env_file(spec: str | Path) -> dict[str, Any]:
+    """The env settings of an `--env-config` argument: a YAML file of EnvConfig keys, or a preset name from
+    `configs/env/` (checked when the settings are built into an `EnvConfig`)."""
+    return load_yaml(preset_file("--env-config", spec, "env", kind="env"))
+
+
+def load_config(cls: type[T], path: str | Path | None, overrides: Sequence[str] = (), env_config: str | Path | None = None) -> T:
+    """Build config dataclass `cls` from a YAML file (or its defaults), the `--env-config` settings merged into its
+    `env` key, then `--set key=value` overrides."""
     data: dict[str, Any] = load_yaml(path) if path else {}
     try:
+        if env_config is not None:
+            data = merge(data, {"env": load_env_file(env_config)})
         return from_dict(cls, apply_overrides(data, overrides))
     except ConfigError as err:
         source = f"{path}: " if path else ""

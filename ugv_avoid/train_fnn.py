@@ -498,11 +498,11 @@ def main(argv: list[str] | None = None) -> int:
             run_dir = Path(args.resume)
             if not (run_dir / "config.yaml").exists():
                 raise UsageError(f"--resume {run_dir}: not a train-fnn run directory (no config.yaml)")
-            if args.overrides:
-                raise UsageError("--resume continues a run with its own config; --set cannot change it")
+            if args.overrides or args.env_config:
+                raise UsageError("--resume continues a run with its own config; --set and --env-config cannot change it")
             config = load_config(TrainFNNConfig, run_dir / "config.yaml")
         else:
-            config = load_config(TrainFNNConfig, args.config, args.overrides)
+            config = load_config(TrainFNNConfig, args.config, args.overrides, args.env_config)
             run_dir = new_run_dir(args.out, "fnn")
             write_yaml(run_dir / "config.yaml", to_dict(config))
         print(f"train-fnn: run directory {run_dir}", file=sys.stderr)

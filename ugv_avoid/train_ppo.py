@@ -329,9 +329,11 @@ def main(argv: list[str] | None = None) -> int:
             run_dir = Path(args.resume)
             if not (run_dir / "checkpoints" / "latest" / "state.json").exists():
                 raise UsageError(f"--resume {run_dir}: no checkpoint found in {run_dir / 'checkpoints' / 'latest'}")
+            if args.env_config:
+                raise UsageError("--resume continues a run with its own env settings; --env-config cannot change them")
             config = load_config(PPOTrainConfig, run_dir / "config.yaml", args.overrides)
         else:
-            config = load_config(PPOTrainConfig, args.config, args.overrides)
+            config = load_config(PPOTrainConfig, args.config, args.overrides, args.env_config)
             run_dir = new_run_dir(args.out, "ppo")
         write_yaml(run_dir / "config.yaml", to_dict(config))
         print(f"train-ppo: run directory {run_dir}", file=sys.stderr)

@@ -174,6 +174,20 @@ def merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any
     return merged
 
 
+def difference(data: Mapping[str, Any], base: Mapping[str, Any]) -> dict[str, Any]:
+    """The entries of plain config data `data` that differ from `base`; mappings are compared key by key, so
+    `merge(base, difference(data, base)) == data` for data with the same keys as `base`."""
+    changed = {}
+    for key, value in data.items():
+        if isinstance(value, Mapping) and isinstance(base.get(key), Mapping):
+            inner = difference(value, base[key])
+            if inner:
+                changed[key] = inner
+        elif key not in base or base[key] != value:
+            changed[key] = value
+    return changed
+
+
 def load_yaml(path: str | Path) -> dict[str, Any]:
     """Read a YAML mapping, raising ConfigError that names the file when it cannot be parsed."""
     path = Path(path)

@@ -19,7 +19,7 @@ from ugv_gym.planner import shortest_path_length
 
 # Pinned literally: these are the documented columns of results.csv (README, module docstring).
 DOCUMENTED_COLUMNS = [
-    "controller", "scenario", "faults", "seed", "outcome", "steps", "time_s", "path_length_m", "shortest_path_m", "spl",
+    "controller", "scenario", "faults", "env", "seed", "outcome", "steps", "time_s", "path_length_m", "shortest_path_m", "spl",
     "min_clearance_m", "fraction_sensed_above_10cm", "heading_changes", "total_abs_steering_deg", "median_latency_us",
 ]
 FIGURES = ["trajectories_random.png", "trajectories_walls.png", "min_distance_vs_step.png", "min_distance_histogram.png"]
@@ -190,6 +190,16 @@ def bad_layout(tmp_path):
     (["--faults", "mid"], r"unknown fault preset 'mid' \(did you mean 'mild'\?\)"),
     (["--episodes", "0"], r"--episodes: must be >= 1"),
     (["--workers", "0"], r"--workers: must be >= 1"),
+    (["--scenarios", "paper-random:x"], r"expected paper-random:N with N >= 1"),
+    (["--scenarios", "headng"], r"did you mean 'heading'"),
+    (["--set", "env.sensor=ideal"], r"unknown config key 'env.sensor' \(did you mean 'env.sensors'\?\)"),
+    (["--set", "env.body=circel"], r"env.body: unknown value 'circel' \(did you mean 'circle'\?\)"),
+    (["--set", "env.sensor_models.infrared.noise_sd=0.1"], r"'env.sensor_models.infrared.noise_sd' \(did you mean"),
+    (["--set", "sensors=ideal"], r"--set 'sensors=ideal': expected env.KEY=VALUE.*did you mean 'env.sensors'"),
+    (["--set", "env.scenario=random"], r"env.scenario: the benchmark sets it per episode; use --scenarios"),
+    (["--set", "env.faults=mild"], r"use --faults"),
+    (["--env-config", "no/such/env.yaml"], r"cannot read config file"),
+    (["--env-config", "paper_conditons"], r"unknown env preset 'paper_conditons' \(did you mean 'paper_conditions'\?\)"),
     (["--frobnicate"], r"unrecognized arguments: --frobnicate"),
 ])
 def test_bad_arguments_exit_2_with_one_line(args, message, bad_layout, tmp_path, capsys):
@@ -229,3 +239,54 @@ def test_spl():
     assert benchmark.spl(True, 4.9, 5.0) == 1.0  # a run may cut the planner's margin; SPL stays <= 1
     assert benchmark.spl(False, 5.0, 5.0) == 0.0
     assert math.isnan(benchmark.spl(True, 5.0, math.nan))
+
+
+def test_env_flags_round_trip_into_every_output(tmp_path):
+    env_file = tmp_path / "conditions.yaml"
+    env_file.write_text("sensors: ideal\nbody: circle\n")
+    out = tmp_path / "run"
+    args = ["--controllers", "fuzzy,fnn-table3", "--scenarios", "paper,paper-random:2,heading", "--episodes", "1",
+            "--env-config", str(env_file), "--set", "env.fusion=paper", "--set", "env.body_radius_m=0.15",
+            "--set", "env.reward.goal=3", "--out", str(out)]
+    assert main(args) == 0
+    wanted = {"sensors": "ideal", "body": "circle", "body_radius_m": 0.15, "fusion": "paper", "reward": {"goal": 3.0}}
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["env"] == wanted
+    _, rows = read_rows(out / "results.csv")
+    extra = {"paper": {}, "paper-random": {"scenario": "paper-random"}, "heading": {"goal_mode": "heading"}}
+    assert {row["scenario"] for row in rows} == set(extra)
+    for row in rows:
+        assert json.loads(row["env"]) == {**wanted, **extra[row["scenario"]]}
+    assert {g["scenario"]: g["env"] for g in summary["groups"]} == {k: {**wanted, **v} for k, v in extra.items()}
+    assert [t["env"] for t in load_traces(out / "traces.npz")] == [row["env"] for row in rows]
+    # The recorded settings rebuild each episode exactly: same steps, outcome and trace.
+    import gymnasium as gym
+
+    from ugv_avoid.controllers import make_controller
+    from ugv_avoid.evaluation import run_episode
+
+    traces = load_traces(out / "traces.npz")
+    for row, trace in zip(rows, traces):
+        env = gym.make("UGVAvoid-v0", **json.loads(row["env"]))
+        options = {"layout": trace["layout"]} if row["scenario"] == "heading" else None
+        again = run_episode(env, make_controller(row["controller"], env), seed=int(row["seed"]), options=options,
+                            record_trace=True)
+        assert (again.steps, again.outcome) == (int(row["steps"]), row["outcome"])
+        np.testing.assert_array_equal(again.trace["pose"], trace["pose"])
+        env.close()
+    assert "Env settings of its episodes" in (out / "summary.md").read_text()
+
+
+def test_the_paper_random_and_heading_groups(layout_file):
+    scenarios = benchmark.parse_scenarios("heading,paper-random:3,random:2", full=False, episodes=2, seed=4)
+    by_label = {s.label: s for s in scenarios}
+    assert by_label["paper-random"].seeds == by_label["random"].seeds[:2] + (seeds.TEST[6],)
+    assert by_label["paper-random"].is_random and not by_label["heading"].is_random
+    heading = by_label["heading"]
+    assert (heading.source, heading.seeds, dict(heading.env), heading.start_heading_deg) == (
+        "paper", tuple(seeds.TEST[4:6]), {"goal_mode": "heading"}, 90.0)
+    shifted = benchmark.parse_scenarios("heading", full=False, episodes=1, seed=0, env={"goal_heading_deg": 60.0})
+    assert shifted[0].start_heading_deg == 60.0
+    plan = benchmark.Plan(("fuzzy", "expert"), {}, scenarios, (benchmark.FaultSetting("none", None),), 2, 4, 1)
+    assert plan.controllers_for(heading) == ("fuzzy",)  # the expert plans to a goal point
+    assert plan.controllers_for(by_label["random"]) == ("fuzzy", "expert")

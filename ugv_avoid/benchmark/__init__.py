@@ -1,7 +1,7 @@
 """ugv-benchmark: every controller on the same held-out seeded scenarios, with the paper's figures (Figs. 7-10).
 
-    ugv-benchmark [--controllers SPECS] [--scenarios SPECS] [--faults SPECS] [--episodes N] [--seed N]
-                  [--workers N] [--out DIR] [--full]
+    ugv-benchmark [--controllers SPECS] [--scenarios SPECS] [--env-config FILE] [--set env.KEY=VALUE ...]
+                  [--faults SPECS] [--episodes N] [--seed N] [--workers N] [--out DIR] [--full]
 
 One episode is one (fault setting, scenario, seed, controller); the seed alone fixes the field (random
 scenarios) and every sensor-noise and fault draw, so an episode's result does not depend on which process
@@ -14,11 +14,13 @@ their sensor noise.
 
 Outputs in `--out` (each written atomically):
 
-- `results.csv`: one row per episode, columns `CSV_COLUMNS` (see `RESULT_COLUMNS` for their meaning).
+- `results.csv`: one row per episode, columns `CSV_COLUMNS` (see `RESULT_COLUMNS` for their meaning); its
+  `env` column holds the env settings the episode ran with (`--env-config`, `--set env.*`, the scenario
+  group's and the fault setting, as JSON of what differs from the defaults).
 - `traces.npz` (compressed numpy archive), the per-step traces: for results.csv data row i (0-based)
   `episode/{i}/pose` (n+1, 3) [x m, y m, heading deg], `episode/{i}/sensed` (n+1, 5) [cm, the observation's
   d1..d5], `episode/{i}/action` (n,) [TG deg], `episode/{i}/clearance` (n+1,) [m, true geometry];
-  `controller`, `scenario`, `faults` (strings) and `seed` (int64), one entry per row, repeat the CSV's keys;
+  `controller`, `scenario`, `faults`, `env` (strings) and `seed` (int64), one entry per row, repeat the CSV's keys;
   `layout/{k}` is the JSON (layout-file format) of field k and `layout_index` (int64) maps each row to its
   field. `load_traces` reads it back.
 - `summary.json` and `summary.md`: per scenario group and fault setting, per controller: success /

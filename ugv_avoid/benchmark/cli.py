@@ -9,11 +9,13 @@ from pathlib import Path
 
 from ugv_avoid import seeds
 from ugv_avoid.benchmark.plan import (BASELINE_FAULTS, DEFAULT_EPISODES, DEFAULT_SCENARIOS, FAULT_SWEEP, FULL_RANDOM_FIELDS,
-                                      PROG, Plan, parse_controllers, parse_faults, parse_scenarios)
+                                      HEADING_GROUP, PROG, Plan, body_of, parse_controllers, parse_env, parse_faults,
+                                      parse_scenarios)
 from ugv_avoid.benchmark.report import summary_markdown, write_outputs
 from ugv_avoid.benchmark.runner import EpisodeRunner, run_plan
 from ugv_avoid.cli import OneLineParser, UsageError, new_run_dir, run_cli
-from ugv_avoid.controllers import NAMES
+from ugv_avoid.controllers import NAMES, WITH_RULES
+from ugv_common.resources import preset_names
 from ugv_gym.faults import fault_presets
 
 
@@ -24,11 +26,24 @@ def build_parser() -> OneLineParser:
                     "results.csv, traces.npz, summary.json/.md and the paper's figures (Figs. 7-10).",
     )
     parser.add_argument("--controllers", metavar="SPECS",
-                        help=f"comma list of {', '.join(NAMES)}, fnn:PATH (an FNN checkpoint) or ppo:PATH (a train-ppo run "
-                             "or model directory). Default: all; a shipped model that is missing is then skipped with a note")
+                        help=f"comma list of {', '.join(NAMES)}, fnn:PATH (an FNN checkpoint), ppo:PATH (a train-ppo run "
+                             f"or model directory), or {', '.join(WITH_RULES)} with @RULES (a rule base for the 145 rules "
+                             "the paper does not print: nearest_free, right_tie, free_side, expert_fit, or a rule CSV). "
+                             "Default: all; a shipped model that is missing is then skipped with a note")
     parser.add_argument("--scenarios", metavar="SPECS", default=None,
-                        help="comma list of 'paper' (the paper's nine-obstacle field), 'random:N' (the first N held-out random "
-                             f"fields), layout files (.yaml/.yml/.json) or directories of them. Default: {DEFAULT_SCENARIOS}")
+                        help="comma list of 'paper' (the hand-placed nine-obstacle field), 'random:N' (the first N held-out "
+                             "random fields), 'paper-random:N' (N held-out fields drawn as the paper describes its field: "
+                             f"nine obstacles of three shapes at random, start lower left, goal upper right), '{HEADING_GROUP}' "
+                             "(the paper's real-robot run: the paper field, holding a 90 deg heading to the far side), layout "
+                             f"files (.yaml/.yml/.json) or directories of them. Default: {DEFAULT_SCENARIOS}")
+    parser.add_argument("--env-config", metavar="FILE", default=None,
+                        help="env settings for every episode: a YAML file of EnvConfig keys or a preset name "
+                             f"({', '.join(preset_names('env'))}); e.g. paper_conditions = circle body, ideal sensors, "
+                             "paper fusion. Default: the env's defaults")
+    parser.add_argument("--set", dest="env_overrides", action="append", default=[], metavar="env.KEY=VALUE",
+                        help="override one env setting (any EnvConfig key, nested keys dotted: env.sensors=ideal, "
+                             "env.fusion=paper, env.body=circle, env.sensor_models.infrared.noise_sd_v=0.02), applied "
+                             "after --env-config; repeatable. Every results row records the settings it ran with")
     parser.add_argument("--faults", metavar="SPECS", default=None,
                         help=f"robustness run: comma list of fault presets ({', '.join(fault_presets())}) or fault YAML files, "
                              f"in order of severity, or 'sweep' (= {','.join(FAULT_SWEEP)}); '{BASELINE_FAULTS}' is added first "
@@ -60,9 +75,10 @@ def make_plan(args: argparse.Namespace) -> Plan:
     controllers, skipped = parse_controllers(args.controllers)
     if not controllers:
         raise UsageError(f"no controller left to run ({'; '.join(f'{k}: {v}' for k, v in skipped.items())})")
-    scenarios = parse_scenarios(args.scenarios, args.full, args.episodes, args.seed)
+    env = parse_env(args.env_config, args.env_overrides)
+    scenarios = parse_scenarios(args.scenarios, args.full, args.episodes, args.seed, body_of(env), env)
     faults = parse_faults(args.faults)
-    return Plan(controllers, skipped, scenarios, faults, args.episodes, args.seed, args.workers)
+    return Plan(controllers, skipped, scenarios, faults, args.episodes, args.seed, args.workers, env)
 
 
 def _run(argv: list[str] | None) -> int:
@@ -73,7 +89,7 @@ def _run(argv: list[str] | None) -> int:
         raise UsageError(f"--out: {args.out} exists and is not a directory")
     for name, why in plan.skipped.items():
         print(f"{PROG}: skipping {name}: {why}", file=sys.stderr)
-    runner = EpisodeRunner()
+    runner = EpisodeRunner(plan.env)
     runner.check_controllers(plan)
     # Created only once every argument and model has been checked: a failed start leaves no empty run folder.
     out = Path(args.out) if args.out else new_run_dir("runs", "benchmark")

@@ -1,22 +1,30 @@
-"""What a benchmark run runs: the scenario groups, fault settings and controllers, parsed from their specs.
+"""What a benchmark run runs: the scenario groups, fault settings, env settings and controllers, parsed from
+their specs.
 
 Every spec is checked here, before any episode starts (a layout file is read and validated, a fault file
-key by key), so a bad argument fails in one line naming it.
+key by key, the env settings as an `EnvConfig`), so a bad argument fails in one line naming it.
+
+Scenario groups: `paper` (the hand-placed field), `random:N` and `paper-random:N` (the first N held-out seeds
+of each generator), `heading` (the paper's real-robot run, section 5.2: the paper field in goal mode
+"heading", starting and holding `goal_heading_deg`, 90 deg), layout files and directories of them.
 """
 
 from __future__ import annotations
 
+import json
 import re
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any, Mapping, Sequence
 
 from ugv_avoid import seeds
-from ugv_avoid.cli import UsageError
+from ugv_avoid.cli import UsageError, load_env_file
 from ugv_avoid.controllers import NAMES, SHIPPED, parse_spec
-from ugv_common.config import suggest
+from ugv_common.config import ConfigError, apply_overrides, difference, from_dict, merge, suggest, to_dict
+from ugv_gym.env_config import EnvConfig
 from ugv_gym.faults import check_fault_spec, fault_presets, resolve_faults
-from ugv_gym.geometry import RobotBody
-from ugv_gym.scenarios import resolve_layout
+from ugv_gym.geometry import Body, RobotBody
+from ugv_gym.scenarios import DRAWN_SCENARIOS, resolve_layout
 
 PROG = "ugv-benchmark"
 DEFAULT_SCENARIOS = "paper,random:20"
@@ -26,6 +34,12 @@ FULL_RANDOM_FIELDS = 200
 FAULT_SWEEP = ("none", "mild", "harsh")
 BASELINE_FAULTS = "none"
 LAYOUT_SUFFIXES = (".yaml", ".yml", ".json")
+#: The real-robot run's group: the paper field, steering to hold a heading (configs/env/heading.yaml).
+HEADING_GROUP = "heading"
+#: Env settings a benchmark flag of its own sets: --set and --env-config must leave them to it.
+SET_BY_FLAGS = {"scenario": "--scenarios", "faults": "--faults"}
+#: Controllers that steer to a goal point, so they sit out groups in goal mode "heading".
+NEEDS_GOAL_POINT = ("expert",)
 
 
 @dataclass(frozen=True)
@@ -33,18 +47,23 @@ class Scenario:
     """One scenario group.
 
     Attributes:
-        label: its name in the results: "paper", "random" or the layout file's stem.
-        source: the env's `scenario=`: "paper", "random" or the layout file's path.
+        label: its name in the results: "paper", "random", "paper-random", "heading" or the layout file's stem.
+        source: the env's `scenario=`: "paper", "random", "paper-random" or the layout file's path.
         seeds: the reset seed of each episode (held-out TEST seeds).
+        env: env settings of this group on top of the run's (the heading group: `goal_mode: heading`).
+        start_heading_deg: start the fixed layout with this heading [deg] instead of its own (heading group).
     """
 
     label: str
     source: str
     seeds: tuple[int, ...]
+    env: Mapping[str, Any] = field(default_factory=dict)
+    start_heading_deg: float | None = None
 
     @property
     def is_random(self) -> bool:
-        return self.source == "random"
+        """A new field per seed (random, paper-random), rather than one field with new sensor noise."""
+        return self.source in DRAWN_SCENARIOS
 
 
 @dataclass(frozen=True)
@@ -68,6 +87,8 @@ class Task:
 
 @dataclass(frozen=True)
 class Plan:
+    """Everything a run does. `env` holds the run's env settings (`--env-config`, then `--set env.KEY=VALUE`)."""
+
     controllers: tuple[str, ...]
     skipped: dict[str, str]
     scenarios: tuple[Scenario, ...]
@@ -75,10 +96,26 @@ class Plan:
     episodes: int
     seed: int
     workers: int
+    env: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def body(self) -> Body:
+        """The robot body the run's env settings describe (for drawing)."""
+        return body_of(self.env)
+
+    def controllers_for(self, scenario: Scenario) -> tuple[str, ...]:
+        """The controllers that run on a scenario group: all, except those needing a goal point in heading mode."""
+        heading = merge(dict(self.env), dict(scenario.env)).get("goal_mode") == "heading"
+        return tuple(c for c in self.controllers if not (heading and parse_spec(c).name in NEEDS_GOAL_POINT))
 
     def tasks(self) -> list[Task]:
         items = [(f, s, seed) for f in self.faults for s in self.scenarios for seed in s.seeds]
-        return [Task(i, f, s, seed, self.controllers) for i, (f, s, seed) in enumerate(items)]
+        return [Task(i, f, s, seed, self.controllers_for(s)) for i, (f, s, seed) in enumerate(items)]
+
+
+def body_of(env: Mapping[str, Any]) -> Body:
+    """The robot body that env settings describe."""
+    return from_dict(EnvConfig, env).robot_body
 
 
 def parse_controllers(text: str | None) -> tuple[tuple[str, ...], dict[str, str]]:
@@ -115,13 +152,18 @@ def _layout_files(item: str) -> list[Path]:
         return files
     if path.is_file():
         return [path]
-    hint = suggest(item, ["paper", "random:N"])
+    hint = suggest(item, ["paper", "random:N", "paper-random:N", HEADING_GROUP])
     raise UsageError(f"--scenarios: {item!r}: no such layout file or directory{hint} "
-                     "(scenarios are paper, random:N, layout files or directories of them)")
+                     f"(scenarios are paper, random:N, paper-random:N, {HEADING_GROUP}, layout files or directories of them)")
 
 
-def parse_scenarios(text: str | None, full: bool, episodes: int, seed: int, body: RobotBody | None = None) -> tuple[Scenario, ...]:
+def parse_scenarios(text: str | None, full: bool, episodes: int, seed: int, body: Body | None = None,
+                    env: Mapping[str, Any] | None = None) -> tuple[Scenario, ...]:
     """The scenario groups, the paper field first; every layout file is read and checked now.
+
+    Args:
+        body: the robot body, for the layout files' start check (default: the rectangle).
+        env: the run's env settings, for the heading group's goal heading.
 
     Raises:
         UsageError: a malformed item, a missing path, two layouts with the same stem, too few held-out seeds.
@@ -129,42 +171,98 @@ def parse_scenarios(text: str | None, full: bool, episodes: int, seed: int, body
     """
     items = [item.strip() for item in (DEFAULT_SCENARIOS if text is None else text).split(",") if item.strip()]
     if not items:
-        raise UsageError("--scenarios: no scenario given (paper, random:N, layout files or directories)")
+        raise UsageError(f"--scenarios: no scenario given (paper, random:N, paper-random:N, {HEADING_GROUP}, layout files "
+                         "or directories)")
     fixed_seeds = tuple(seeds.take(seeds.TEST, episodes, offset=seed))
     scenarios: list[Scenario] = []
-    random_fields = None
+    drawn: dict[str, int] = {}  # random / paper-random -> field count
     for item in items:
+        kind = item.partition(":")[0]
         if item == "paper":
             scenarios.append(Scenario("paper", "paper", fixed_seeds))
-        elif item.startswith("random"):
-            match = re.fullmatch(r"random:(\d+)", item)
+        elif item == HEADING_GROUP:
+            heading = {"goal_mode": "heading"}
+            goal_heading = from_dict(EnvConfig, merge(dict(env or {}), heading)).goal_heading_deg
+            scenarios.append(Scenario(HEADING_GROUP, "paper", fixed_seeds, heading, goal_heading))
+        elif kind in DRAWN_SCENARIOS:
+            match = re.fullmatch(rf"{kind}:(\d+)", item)
             if not match or int(match.group(1)) < 1:
-                raise UsageError(f"--scenarios: expected random:N with N >= 1 random fields, got {item!r}")
-            if random_fields is not None:
-                raise UsageError(f"--scenarios: random fields are given twice ({item!r})")
-            random_fields = int(match.group(1))
-            scenarios.append(Scenario("random", "random", ()))
+                raise UsageError(f"--scenarios: expected {kind}:N with N >= 1 fields, got {item!r}")
+            if kind in drawn:
+                raise UsageError(f"--scenarios: {kind} fields are given twice ({item!r})")
+            drawn[kind] = int(match.group(1))
+            scenarios.append(Scenario(kind, kind, ()))
         else:
             for path in _layout_files(item):
                 resolve_layout(str(path), body or RobotBody())  # raises LayoutError naming the file and field
                 scenarios.append(Scenario(path.stem, str(path), fixed_seeds))
     if full:
-        random_fields = FULL_RANDOM_FIELDS
-        if not any(s.is_random for s in scenarios):
+        drawn["random"] = FULL_RANDOM_FIELDS
+        if not any(s.source == "random" for s in scenarios):
             scenarios.append(Scenario("random", "random", ()))
-    if random_fields is not None:
-        if seed + random_fields > len(seeds.TEST):
-            raise UsageError(f"--seed {seed} + {random_fields} random fields exceeds the {len(seeds.TEST):,} held-out seeds")
-        random_seeds = tuple(seeds.take(seeds.TEST, random_fields, offset=seed))
-        scenarios = [replace(s, seeds=random_seeds) if s.is_random else s for s in scenarios]
+    for kind, count in drawn.items():
+        if seed + count > len(seeds.TEST):
+            raise UsageError(f"--seed {seed} + {count} {kind} fields exceeds the {len(seeds.TEST):,} held-out seeds")
+        field_seeds = tuple(seeds.take(seeds.TEST, count, offset=seed))
+        scenarios = [replace(s, seeds=field_seeds) if s.source == kind else s for s in scenarios]
     labels = [s.label for s in scenarios]
     for label in labels:
         if labels.count(label) > 1:
             sources = [s.source for s in scenarios if s.label == label]
-            raise UsageError(f"--scenarios: scenario {label!r} is given twice ({', '.join(sources)}); "
-                             "layout files must have distinct stems, other than 'paper' and 'random'")
+            raise UsageError(f"--scenarios: scenario {label!r} is given twice ({', '.join(sources)}); layout files must "
+                             f"have distinct stems, other than 'paper', {', '.join(map(repr, DRAWN_SCENARIOS))} and "
+                             f"{HEADING_GROUP!r}")
     # The paper field first, as in the paper's Figs. 7-8.
     return tuple(sorted(scenarios, key=lambda s: s.label != "paper"))
+
+
+def parse_env(env_config: str | None, overrides: Sequence[str]) -> dict[str, Any]:
+    """The run's env settings: the `--env-config` file (or preset name), then each `--set env.KEY=VALUE`.
+
+    Keys are `EnvConfig` fields, nested ones dotted (`env.sensor_models.infrared.noise_sd_v=0.02`); the
+    result is checked as a whole `EnvConfig` now, so a misspelt key fails with a suggestion before anything
+    runs. `scenario` and `faults` belong to `--scenarios` and `--faults`.
+
+    Raises:
+        UsageError: a malformed or unknown key, a bad value, an unreadable file, or a key a flag owns.
+    """
+    data: dict[str, Any] = {}
+    try:
+        if env_config is not None:
+            data = load_env_file(env_config)
+        stripped = []
+        for text in overrides:
+            key = text.partition("=")[0].strip()
+            if not key.startswith("env.") or key == "env.":
+                hint = f" (did you mean 'env.{key.partition('.')[2] or key}'?)" if "=" in text else ""
+                raise UsageError(f"--set {text!r}: expected env.KEY=VALUE, an env setting (any EnvConfig key, nested "
+                                 f"keys dotted){hint}")
+            stripped.append(text.strip()[len("env."):])
+        data = apply_overrides(data, stripped)
+        for key, flag in SET_BY_FLAGS.items():
+            if key in data:
+                raise UsageError(f"env.{key}: the benchmark sets it per episode; use {flag} instead")
+        from_dict(EnvConfig, data, prefix="env.")
+    except ConfigError as err:
+        source = f"--env-config {env_config}: " if env_config is not None and not overrides else ""
+        raise UsageError(f"{source}{err}") from None
+    return data
+
+
+def episode_env(plan_env: Mapping[str, Any], scenario: Scenario, faults: FaultSetting) -> dict[str, Any]:
+    """The env settings one episode runs with: the run's, the scenario group's, its scenario and fault setting."""
+    settings = merge(dict(plan_env), dict(scenario.env))
+    settings["scenario"] = scenario.source
+    if faults.spec is not None:
+        settings["faults"] = faults.spec
+    return settings
+
+
+def env_record(settings: Mapping[str, Any]) -> str:
+    """The `env` column: the settings (as resolved) that differ from `EnvConfig`'s defaults, as compact JSON
+    with sorted keys; `load_env_config(json.loads(record))` rebuilds the episode's config."""
+    changed = difference(to_dict(from_dict(EnvConfig, settings)), to_dict(EnvConfig()))
+    return json.dumps(changed, sort_keys=True, separators=(",", ":"))
 
 
 def parse_faults(text: str | None) -> tuple[FaultSetting, ...]:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import os
 import platform
@@ -14,7 +15,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from ugv_avoid import figures, seeds
-from ugv_avoid.benchmark.plan import Plan
+from ugv_avoid.benchmark.plan import Plan, env_record, episode_env
 from ugv_avoid.benchmark.runner import CSV_COLUMNS, RESULT_COLUMNS, BenchmarkEpisode, TaskResult
 from ugv_avoid.benchmark.traces import write_traces
 from ugv_avoid.evaluation import OUTCOMES, summarize, wilson_interval
@@ -63,9 +64,10 @@ def group_episodes(plan: Plan, episodes: Sequence[BenchmarkEpisode]) -> list[dic
             groups.append({
                 "scenario": scenario.label,
                 "faults": faults.label,
+                "env": json.loads(env_record(episode_env(plan.env, scenario, faults))),
                 "seeds": [scenario.seeds[0], scenario.seeds[-1]],
                 "controllers": {spec: controller_summary([e for e in chosen if e.result.controller == spec])
-                                for spec in plan.controllers},
+                                for spec in plan.controllers_for(scenario)},
             })
     return groups
 
@@ -100,7 +102,8 @@ def summary_markdown(summary: dict[str, Any]) -> str:
         f"Machine: {summary['machine']}  ",
         f"Wall time: {summary['wall_time_s']:.1f} s with {summary['workers']} worker(s)  ",
         f"Seeds: held-out test seeds from {summary['seed_start']:,}; {summary['episodes_per_fixed_scenario']} episode(s) "
-        "per fixed scenario, one per random field",
+        "per fixed scenario, one per random field  ",
+        f"Env settings (besides the defaults): `{json.dumps(summary['env'], sort_keys=True) if summary['env'] else 'none'}`",
     ]
     if summary["skipped_controllers"]:
         lines += ["", "Skipped (not in the tables):", ""]
@@ -113,7 +116,8 @@ def summary_markdown(summary: dict[str, Any]) -> str:
               "| heading changes | steering [deg] | latency [us] |")
     for group in summary["groups"]:
         faults = "" if len(summary["faults"]) == 1 else f", faults: {group['faults']}"
-        lines += [f"## {group['scenario']}{faults}", "", header, "|" + "---|" * 11]
+        lines += [f"## {group['scenario']}{faults}", "", f"Env settings of its episodes: `{json.dumps(group['env'], sort_keys=True)}`",
+                  "", header, "|" + "---|" * 11]
         for spec, s in group["controllers"].items():
             lines.append(
                 f"| {spec} | {s['episodes']} | {_percent(s['success_rate'], s['success_ci95'])} "
@@ -151,9 +155,9 @@ def make_figures(plan: Plan, task_results: Sequence[TaskResult], episodes: Seque
         panels = []
         for seed in shown:
             layout, runs = by_instance[(scenario.label, seed)]
-            title = f"random field, seed {seed}" if scenario.is_random else f"{scenario.label} (seed {seed})"
+            title = f"{scenario.label} field, seed {seed}" if scenario.is_random else f"{scenario.label} (seed {seed})"
             panels.append((title, layout, runs))
-        output[f"trajectories_{scenario.label}.png"] = figures.trajectory_figure(panels, plan.controllers)
+        output[f"trajectories_{scenario.label}.png"] = figures.trajectory_figure(panels, plan.controllers, plan.body)
     # Fig. 9 is the paper field's run; without it, the first scenario's first episode.
     first = plan.scenarios[0]
     _, runs = by_instance[(first.label, first.seeds[0])]
@@ -165,7 +169,7 @@ def make_figures(plan: Plan, task_results: Sequence[TaskResult], episodes: Seque
         chosen = [e for e in episodes if e.faults == baseline and e.result.scenario == scenario.label]
         histogram[f"{scenario.label} ({len(scenario.seeds)} episode(s) per controller)"] = {
             spec: np.concatenate([figures.min_sensed_distance_cm(e.result.trace)[:-1] for e in chosen if e.result.controller == spec])
-            for spec in plan.controllers}
+            for spec in plan.controllers_for(scenario)}
     output["min_distance_histogram.png"] = figures.distance_histogram_figure(histogram, plan.controllers)
     if len(plan.faults) > 1:
         success = {}
@@ -174,7 +178,7 @@ def make_figures(plan: Plan, task_results: Sequence[TaskResult], episodes: Seque
             for faults in plan.faults:
                 chosen = [e for e in episodes if e.faults == faults.label and e.result.controller == spec]
                 wins = sum(e.result.outcome == "success" for e in chosen)
-                points.append((wins / len(chosen), *wilson_interval(wins, len(chosen))))
+                points.append((wins / len(chosen) if chosen else math.nan, *wilson_interval(wins, len(chosen))))
             success[spec] = points
         output["success_vs_faults.png"] = figures.fault_figure([f.label for f in plan.faults], success, plan.controllers)
     return output
@@ -212,6 +216,7 @@ def write_outputs(out: Path, plan: Plan, task_results: Sequence[TaskResult], com
         "skipped_controllers": plan.skipped,
         "scenarios": {s.label: s.source for s in plan.scenarios},
         "faults": [f.label for f in plan.faults],
+        "env": dict(plan.env),
         "episodes_per_fixed_scenario": plan.episodes,
         "seed_start": seeds.TEST.start + plan.seed,
         "result_columns": RESULT_COLUMNS,

@@ -6,12 +6,13 @@ sensor-noise and fault draw, so a result does not depend on which process runs i
 
 from __future__ import annotations
 
+import json
 import math
 import multiprocessing
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, Mapping
 
-from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task
+from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task, env_record, episode_env
 from ugv_avoid.cli import UsageError
 from ugv_avoid.controllers import make_controller
 from ugv_avoid.evaluation import EpisodeResult, run_episode
@@ -19,9 +20,12 @@ from ugv_gym.layout import Layout
 from ugv_gym.planner import PlanningError, shortest_path_length
 
 RESULT_COLUMNS = {
-    "controller": "the controller spec (fuzzy, fnn-table2, fnn-paper, fnn[:PATH], ppo[:PATH], expert)",
-    "scenario": "paper, random, or the layout file's stem",
+    "controller": "the controller spec (fuzzy, fnn-table2, fnn-table3, fnn-paper, fnn[:PATH], ppo[:PATH], expert; "
+                  "@RULES: the rule base)",
+    "scenario": "paper, random, paper-random, heading, or the layout file's stem",
     "faults": "the fault setting (a preset name or the fault file's stem; none without --faults)",
+    "env": "the env settings the episode ran with that differ from EnvConfig's defaults (JSON; "
+           "ugv_gym.load_env_config(json.loads(env)) rebuilds its config)",
     "seed": "reset seed: picks a random field and every sensor-noise and fault draw",
     "outcome": "success, collision or timeout",
     "steps": "control steps",
@@ -48,9 +52,11 @@ class BenchmarkEpisode:
     faults: str
     shortest_path_m: float
     spl: float
+    env: str = "{}"
 
     def row(self) -> dict[str, Any]:
-        values = {**self.result.row(), "faults": self.faults, "shortest_path_m": self.shortest_path_m, "spl": self.spl}
+        values = {**self.result.row(), "faults": self.faults, "env": self.env, "shortest_path_m": self.shortest_path_m,
+                  "spl": self.spl}
         return {column: values[column] for column in CSV_COLUMNS}
 
 
@@ -78,24 +84,39 @@ class EpisodeRunner:
     or (the expert) replans at `episode_start`.
     """
 
-    def __init__(self):
-        self._envs: dict[tuple[str, str | None], Any] = {}
-        self._controllers: dict[tuple[str, str | None, str], Any] = {}
+    def __init__(self, env: Mapping[str, Any] | None = None):
+        self.plan_env = dict(env or {})
+        # Keyed by the episode's env settings: one env per distinct setting, one controller per env and spec.
+        self._envs: dict[str, tuple[Any, str, dict | None]] = {}
+        self._controllers: dict[tuple[str, str], Any] = {}
         self._shortest: dict[str, float] = {}
 
-    def env(self, scenario: Scenario, faults: FaultSetting):
-        key = (scenario.source, faults.spec)
+    def _env_key(self, scenario: Scenario, faults: FaultSetting) -> str:
+        settings = episode_env(self.plan_env, scenario, faults)
+        return json.dumps(settings, sort_keys=True) + f"#{scenario.start_heading_deg}"
+
+    def _env_entry(self, scenario: Scenario, faults: FaultSetting) -> tuple[Any, str, dict | None]:
+        """(env, its `env` record, the group's reset options) of a scenario group and fault setting."""
+        key = self._env_key(scenario, faults)
         if key not in self._envs:
+            settings = episode_env(self.plan_env, scenario, faults)
             import gymnasium as gym
 
             import ugv_gym  # noqa: F401  (registers UGVAvoid-v0)
 
-            kwargs = {} if faults.spec is None else {"faults": faults.spec}
-            self._envs[key] = gym.make("UGVAvoid-v0", scenario=scenario.source, **kwargs)
+            env = gym.make("UGVAvoid-v0", **settings)
+            options = None
+            if scenario.start_heading_deg is not None:  # the fixed field, started at another heading
+                layout = env.unwrapped.fixed_layout
+                options = {"layout": replace(layout, start=replace(layout.start, heading_deg=scenario.start_heading_deg))}
+            self._envs[key] = (env, env_record(settings), options)
         return self._envs[key]
 
+    def env(self, scenario: Scenario, faults: FaultSetting):
+        return self._env_entry(scenario, faults)[0]
+
     def controller(self, spec: str, scenario: Scenario, faults: FaultSetting):
-        key = (scenario.source, faults.spec, spec)
+        key = (self._env_key(scenario, faults), spec)
         if key not in self._controllers:
             self._controllers[key] = make_controller(spec, self.env(scenario, faults))
         return self._controllers[key]
@@ -103,14 +124,17 @@ class EpisodeRunner:
     def check_controllers(self, plan: Plan) -> None:
         """Build every controller once now, so that a bad model fails in one line before any episode runs."""
         for spec in plan.controllers:
+            scenario = next((s for s in plan.scenarios if spec in plan.controllers_for(s)), None)
+            if scenario is None:
+                raise UsageError(f"--controllers: {spec} runs on none of the scenarios (it needs a goal point; goal_mode is heading)")
             try:
-                self.controller(spec, plan.scenarios[0], plan.faults[0])
+                self.controller(spec, scenario, plan.faults[0])
             except ValueError as err:
                 raise UsageError(f"--controllers: {spec}: {err}") from None
 
     def shortest_path_m(self, env, scenario: Scenario, seed: int) -> float:
         # A fixed scenario has one layout whatever the seed: plan it once.
-        key = f"{scenario.source}#{seed}" if scenario.is_random else scenario.source
+        key = f"{scenario.label}#{seed}" if scenario.is_random else scenario.label
         if key not in self._shortest:
             unwrapped = env.unwrapped
             try:
@@ -122,13 +146,13 @@ class EpisodeRunner:
 
     def run(self, task: Task) -> TaskResult:
         """Every controller of `task` for one episode on its scenario instance."""
-        env = self.env(task.scenario, task.faults)
+        env, record, options = self._env_entry(task.scenario, task.faults)
         episodes = []
         layout = None
         for spec in task.controllers:
             controller = self.controller(spec, task.scenario, task.faults)
             try:
-                result = run_episode(env, controller, seed=task.seed, name=spec, record_trace=True)
+                result = run_episode(env, controller, seed=task.seed, options=options, name=spec, record_trace=True)
             except Exception as err:
                 # Not a user error: say which episode failed, and keep the traceback.
                 raise RuntimeError(f"{spec} on {task.scenario.label} seed {task.seed} (faults {task.faults.label}): "
@@ -137,20 +161,20 @@ class EpisodeRunner:
             shortest = self.shortest_path_m(env, task.scenario, task.seed)
             result = replace(result, scenario=task.scenario.label)
             episodes.append(BenchmarkEpisode(result, task.faults.label, shortest,
-                                             spl(result.outcome == "success", result.path_length_m, shortest)))
+                                             spl(result.outcome == "success", result.path_length_m, shortest), record))
         return TaskResult(task.index, layout, episodes)
 
 
 _WORKER_RUNNER: EpisodeRunner | None = None
 
 
-def _init_worker() -> None:
+def _init_worker(env: Mapping[str, Any]) -> None:
     global _WORKER_RUNNER
     import torch
 
     # One process per core already: torch's own threads would only compete for the same cores.
     torch.set_num_threads(1)
-    _WORKER_RUNNER = EpisodeRunner()
+    _WORKER_RUNNER = EpisodeRunner(env)
 
 
 def _run_task(task: Task) -> TaskResult:
@@ -162,7 +186,7 @@ def run_plan(plan: Plan, runner: EpisodeRunner, progress: bool = True) -> list[T
     from tqdm.auto import tqdm
 
     tasks = plan.tasks()
-    bar = tqdm(total=len(tasks) * len(plan.controllers), desc=PROG, unit="episode", disable=not progress, dynamic_ncols=True)
+    bar = tqdm(total=sum(len(task.controllers) for task in tasks), desc=PROG, unit="episode", disable=not progress, dynamic_ncols=True)
     results: list[TaskResult] = []
     try:
         workers = min(plan.workers, len(tasks))
@@ -173,7 +197,7 @@ def run_plan(plan: Plan, runner: EpisodeRunner, progress: bool = True) -> list[T
         else:
             # spawn, not fork: forking a process that has started torch's threads can deadlock.
             context = multiprocessing.get_context("spawn")
-            with context.Pool(workers, initializer=_init_worker) as pool:
+            with context.Pool(workers, initializer=_init_worker, initargs=(dict(plan.env),)) as pool:
                 for result in pool.imap_unordered(_run_task, tasks):
                     results.append(result)
                     bar.update(len(result.episodes))

@@ -18,7 +18,7 @@ TRACE_FIELDS = ("pose", "sensed", "action", "clearance")
 def write_traces(path: Path, task_results: Sequence[TaskResult]) -> None:
     """traces.npz (see the module docstring for its keys), written atomically."""
     arrays: dict[str, np.ndarray] = {}
-    keys: dict[str, list] = {"controller": [], "scenario": [], "faults": [], "seed": [], "layout_index": []}
+    keys: dict[str, list] = {"controller": [], "scenario": [], "faults": [], "env": [], "seed": [], "layout_index": []}
     row = 0
     for k, task in enumerate(task_results):
         arrays[f"layout/{k}"] = np.array(json.dumps(task.layout.to_dict()))
@@ -28,6 +28,7 @@ def write_traces(path: Path, task_results: Sequence[TaskResult]) -> None:
             keys["controller"].append(episode.result.controller)
             keys["scenario"].append(episode.result.scenario)
             keys["faults"].append(episode.faults)
+            keys["env"].append(episode.env)
             keys["seed"].append(episode.result.seed)
             keys["layout_index"].append(k)
             row += 1
@@ -45,7 +46,7 @@ def load_traces(path: str | Path) -> list[dict[str, Any]]:
         for i, k in enumerate(data["layout_index"]):
             if int(k) not in layouts:
                 layouts[int(k)] = Layout.from_dict(json.loads(str(data[f"layout/{k}"])), source=f"{path}: layout/{k}")
-            episode = {name: data[name][i].item() for name in ("controller", "scenario", "faults", "seed")}
+            episode = {name: data[name][i].item() for name in ("controller", "scenario", "faults", "env", "seed")}
             episode["layout"] = layouts[int(k)]
             episode.update({field: data[f"episode/{i}/{field}"] for field in TRACE_FIELDS})
             episodes.append(episode)
