@@ -5,7 +5,8 @@ strengths (Eq. 11, product AND, 160 rules), 4 normalisation (Eq. 12), 5 weighted
 singletons (Eq. 13). The trainable numbers are the paper's 26, each its own scalar ``nn.Parameter``
 named as in Tables 2-3 (``c11`` .. ``c65``, ``sigma1`` .. ``sigma6``, ``w1`` .. ``w5``); the output
 singleton of a rule is the ``w`` of its consequent label, so the five are shared by all rules with the
-same label (DESIGN.md 4.5).
+same label (Eq. 13: "the weight ω_j is the central value in the membership function of the
+linguistic variable corresponding to the inference result of the fuzzy rule"; docs/reading_the_paper.md, 5).
 
 ``consequents="per_rule"`` replaces ``w1`` .. ``w5`` by one (160,) parameter ``rule_outputs``, a singleton
 per rule in rule-base order, initialised from the ``w`` of each rule's label (181 trainable numbers).

@@ -1,18 +1,20 @@
 """The paper's plain fuzzy controller (section 3.2): Mamdani inference with centroid defuzzification.
 
 numpy only: importing this module does not import torch. Same rule base and membership functions as the
-FNN. The options separate the paper's ingredients (DESIGN.md 4.6):
+FNN. The options separate the ingredients (docs/reading_the_paper.md, 6):
 
-* ``and_operator``: ``"min"`` (classic Mamdani) or ``"product"`` (the FNN's Eq. 11).
-* ``defuzzifier``: ``"centroid"`` (the paper's section 3.2.3: clip each output triangle at its rule
-  strength, aggregate by max, take the centre of gravity over [-80, 80] deg) or ``"centre_average"``
+* ``and_operator``: ``"min"`` (classic Mamdani, the project's choice: the paper does not name it) or
+  ``"product"`` (the FNN's Eq. 11).
+* ``defuzzifier``: ``"centroid"`` (section 3.2.3: "The method used for defuzzification is the Centroid
+  method"; as in every Mamdani system, each output triangle is clipped at its rule strength, the sets are
+  aggregated by max and the centre of gravity is taken over [-80, 80] deg) or ``"centre_average"``
   (strength-weighted mean of the rule's output centres). ``centre_average`` with ``product`` AND is
   exactly the untrained FNN, so comparing it with the centroid controller isolates the defuzzifier, and
   comparing it with a trained FNN isolates the training.
 * ``triangle``: the reading of Eq. 10, for the bearing and the output sets alike (see membership.py).
 
-The output sets are not in Table 2 apart from their centres w1..w5; like the bearing sets (Fig. 4 draws
-them alike) they get a half-width of 40 deg by default, so "fully left" gives -66.7 deg by centroid
+The output sets are not in Table 2 apart from their centres w1..w5; the project gives them the bearing
+sets' half-width, 40 deg, by default (Figs. 3-4 draw them alike), so "fully left" gives -66.7 deg by centroid
 (the TL triangle is cut at -80 deg) against -80 deg by the centre average.
 """
 
@@ -95,7 +97,7 @@ def centroid(memberships: np.ndarray, area_weights: np.ndarray, moment_weights: 
 
 
 class FuzzyController(DeflectionPolicy):
-    """Mamdani fuzzy controller of the paper, with the options of the module docstring.
+    """The paper's fuzzy controller (section 3.2) as a Mamdani system, with the options of the module docstring.
 
     Args:
         parameters: centres and widths; default Table 2.

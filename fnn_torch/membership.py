@@ -7,7 +7,7 @@ numpy nor torch, so the numpy controller never pulls torch in. Divisions by a wi
 product with ``1 / width``: the reciprocal is taken on the small parameter array, and the batch-sized
 work (and its backward pass) is then multiplications, which are much cheaper than divisions.
 
-The two readings of Eq. 10 (DESIGN.md 4.2) are the ``form`` option of :func:`triangle`:
+The two readings of Eq. 10 (docs/reading_the_paper.md, 2) are the ``form`` option of :func:`triangle`:
 
 * ``"half_width"`` (default): support ``c +/- sigma``, value ``1 - |x - c| / sigma``. With Table 2 the
   five bearing sets then sum to one everywhere on the domain, as the N/F pair of each distance does.
@@ -24,8 +24,9 @@ DISTANCE_DOMAIN = (0.0, 100.0)
 BEARING_DOMAIN_DEG = (-80.0, 80.0)
 #: Deflection (output TG) domain [deg]: the Mamdani centroid is taken over it.
 DEFLECTION_DOMAIN_DEG = (-80.0, 80.0)
-#: Distance unit of the 0..100 domain -> domain units per centimetre of observation. The paper writes
-#: mm, but the robot, its IR sensors (from 10 cm) and its results read as cm (DESIGN.md 4.1).
+#: Distance unit of the 0..100 domain -> domain units per centimetre of observation. Section 3.2.1 writes
+#: "[0, 100 mm]", but the 260 x 280 mm robot (5.1) and the result that all distances are "greater than
+#: 10cm" (4) read as cm (docs/reading_the_paper.md, 1).
 DISTANCE_UNITS = {"cm": 1.0, "mm": 10.0}
 #: The readings of Eq. 10, see the module docstring.
 TRIANGLE_FORMS = ("half_width", "literal")

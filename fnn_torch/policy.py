@@ -1,6 +1,6 @@
 """The ``predict`` call every controller of the project offers (the stable-baselines3 shape).
 
-Observation layout (DESIGN.md 2): ``[d1, d2, d3, d4, d5, theta]``, distances in cm (0..100 after the
+Observation layout (the env's, README "Units and conventions"): ``[d1, d2, d3, d4, d5, theta]``, distances in cm (0..100 after the
 env's clipping; larger values read as 100), theta the goal bearing in degrees, negative = goal to the left.
 Sensor order d1 = left (-90 deg) ... d5 = right (+90 deg). Action: the deflection TG scaled to the env's
 [-1, 1] (``TG / 80``), negative = turn left.

@@ -32,7 +32,7 @@ DEFLECTION_NAME = "TG"
 COLUMNS = (*DISTANCE_NAMES, BEARING_NAME, DEFLECTION_NAME)
 #: N (near) before F (far): index 0 and 1, as c_i1 and c_i2 in Table 2.
 DISTANCE_LABELS = ("N", "F")
-#: Left to right, centres -80, -40, 0, 40, 80 deg. "FR" is straight ahead (DESIGN.md 4.3).
+#: Left to right, centres -80, -40, 0, 40, 80 deg. "FR" is straight ahead (docs/reading_the_paper.md, 3).
 BEARING_LABELS = ("L", "LF", "FR", "RF", "R")
 #: Turn left to turn right, centres -80, -40, 0, 40, 80 deg.
 DEFLECTION_LABELS = ("TL", "TLF", "ST", "TRF", "TR")

@@ -1,6 +1,6 @@
 """Where the fnn config files live, and how named options are checked.
 
-Every reading of the paper that is a choice (DESIGN.md section 4) is a named string option; a misspelt
+Every reading of the paper that is a choice (docs/reading_the_paper.md) is a named string option; a misspelt
 option must fail loudly with a suggestion, never be ignored.
 """
 

@@ -1,8 +1,10 @@
-# The paper's simulation field (Figs. 7-8): nine obstacles of different shapes on a 5 x 5 m field, start in
-# the lower-left corner, goal in the upper-right. The paper gives no coordinates; this field is drawn to
-# match its description: the straight line from start to goal is blocked, rectangles with sharp corners
-# stand near the route (the Fig. 7 case, where a corner of the body touches), and a route for the body's
-# turning circle with a 10 cm margin exists.
+# A field for the paper's simulation (section 4: "nine obstacles of different shapes randomly distributed
+# in the field. The robot needs to move from the lower left corner to the upper right corner"), drawn by
+# hand: the paper gives no coordinates and no scale (the 5 x 5 m field and the 45 deg start heading are the
+# project's choices, docs/reading_the_paper.md 13). The straight line from start to goal is blocked,
+# rectangles with sharp corners stand near the route (Fig. 7's collision is the robot's contour meeting an
+# obstacle while its centre stays clear), and a route for the body's turning circle with a 10 cm margin
+# exists. `scenario="paper-random"` draws the same description at random per seed.
 name: paper
 field: {width: 5.0, height: 5.0}
 start: {x: 0.5, y: 0.5, heading_deg: 45}

@@ -1,4 +1,4 @@
-"""Package boundary (DESIGN.md 3): fnn_torch knows nothing of the env, and its numpy parts need no torch."""
+"""Package boundary: fnn_torch knows nothing of the env, and its numpy parts need no torch."""
 
 import subprocess
 import sys

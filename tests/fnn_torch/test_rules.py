@@ -14,7 +14,7 @@ from fnn_torch.rules import (BEARING_LABELS, COLUMNS, DEFAULT_RULES_PATH, DEFLEC
 
 REPO = Path(__file__).resolve().parents[2]
 
-# The paper's Table 1, as printed except that its "LR" is written RF (DESIGN.md 4.3).
+# The paper's Table 1, as printed except that its "LR" is written RF (docs/reading_the_paper.md, 3).
 TABLE_1 = [
     ("F", "N", "F", "F", "F", "L", "TL"),
     ("F", "N", "F", "F", "F", "LF", "TL"),

@@ -70,7 +70,7 @@ def test_ideal_sensor_distance_to_an_obstacle_face_is_exact():
 
 
 def test_corner_only_contact_is_a_collision():
-    """The paper's Fig. 7 case: the centre stays far from the obstacle, a corner of the body touches it."""
+    """Fig. 7's case: the centre stays clear of the obstacle while the contour (here a corner) touches it."""
     body = RobotBody()
     # Where the front-left corner will be after a 30 deg left turn in place at (2, 2) facing +x.
     corner_angle = math.atan2(body.width_m / 2, body.length_m / 2) + math.radians(30)
