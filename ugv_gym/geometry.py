@@ -122,6 +122,8 @@ class RobotBody:
     length_m: float = 0.28
     width_m: float = 0.26
 
+    shape = "rectangle"
+
     @property
     def circumradius_m(self) -> float:
         """Radius of the circle the body sweeps when turning in place [m]."""
@@ -130,8 +132,6 @@ class RobotBody:
     def corners(self, x: float, y: float, heading: float) -> np.ndarray:
         """Body corners (4, 2) in the world frame at pose (x [m], y [m], heading [rad])."""
         return rectangle_corners((x, y), (self.length_m, self.width_m), heading)
-
-    shape = "rectangle"
 
     def outline(self, x: float, y: float, heading: float) -> np.ndarray:
         """The body contour as a polygon (k, 2) in the world frame at pose (x [m], y [m], heading [rad])."""
@@ -209,7 +209,7 @@ class ClearanceField:
     All inputs and outputs in metres.
     """
 
-    def __init__(self, obstacles: Sequence[Obstacle], field_size: tuple[float, float], body: "Body"):
+    def __init__(self, obstacles: Sequence[Obstacle], field_size: tuple[float, float], body: Body):
         self.field_width, self.field_height = field_size
         self.half_length, self.half_width = body.length_m / 2.0, body.width_m / 2.0
         self.body_radius = body.circumradius_m
