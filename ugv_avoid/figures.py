@@ -38,11 +38,12 @@ class Run:
 
 
 def controller_colors(controllers: Sequence[str]) -> dict[str, tuple]:
-    """A fixed colour per controller, in the order given (the same colour in every figure)."""
+    """A fixed colour per controller, in the order given (the same colour in every figure); up to ten from
+    tab10, up to twenty from tab20 (beyond, colours repeat)."""
     from matplotlib import colormaps
 
-    palette = colormaps["tab10"]
-    return {name: palette(i % 10) for i, name in enumerate(controllers)}
+    palette, size = (colormaps["tab10"], 10) if len(controllers) <= 10 else (colormaps["tab20"], 20)
+    return {name: palette(i % size) for i, name in enumerate(controllers)}
 
 
 def _new_figure(width_in: float, height_in: float):
