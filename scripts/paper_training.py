@@ -14,7 +14,7 @@ from Table 2 and runs that procedure (`fnn_torch.training`, `loss=`):
 | normalised | MSE of TG / 80 (the project's default scale) | 3000 full-batch epochs |
 | degrees | MSE in deg^2 | 3000 full-batch epochs |
 | half_sse | 1/2 sum of squared errors over all samples [deg^2] | 3000 full-batch epochs |
-| half_sse_online | 1/2 squared error of one sample (classical online backpropagation) | 3000 single-sample updates ("3000 training times") |
+| half_sse_online | 1/2 squared error of one sample (classical online backpropagation) | 3000 single-sample updates ("3000 training times"), shuffled passes over the data |
 | rms | RMS error in degrees (an "allowable error" in the output's unit) | 3000 full-batch epochs |
 | mae | mean absolute error in degrees | 3000 full-batch epochs |
 
@@ -86,7 +86,7 @@ def distances(trained: np.ndarray, table2: np.ndarray, table3: np.ndarray) -> di
         "max_abs_to_table3_without_typos": float(np.max(np.abs(to_table3[keep]))),
         "rms_to_table3_without_typos": float(np.sqrt(np.mean(to_table3[keep] ** 2))),
         "max_abs_moved_from_table2": float(np.max(np.abs(moved))),
-        "cosine_with_table3_move": float(moved @ table3_moved / norm) if norm > 0 else math.nan,
+        "cosine_with_table3_move": float(moved @ table3_moved / norm) if norm > 0 else None,  # None: no move
     }
 
 
@@ -96,8 +96,11 @@ def train(reading: str, inputs: torch.Tensor, targets: torch.Tensor, seed: int) 
     from fnn_torch.training import fit, loss_fn
 
     loss, batch_size, epochs, samples = READINGS[reading]
-    if samples is not None and samples < len(inputs):
-        chosen = torch.randperm(len(inputs), generator=torch.Generator().manual_seed(seed))[:samples]
+    if samples is not None:
+        # Exactly `samples` single-sample updates: shuffled passes over the data, cut at that count.
+        generator = torch.Generator().manual_seed(seed)
+        passes = -(-samples // len(inputs))
+        chosen = torch.cat([torch.randperm(len(inputs), generator=generator) for _ in range(passes)])[:samples]
         inputs, targets = inputs[chosen], targets[chosen]
     model = FuzzyNeuralNetwork.from_table2(dtype=torch.float64)
 
@@ -170,6 +173,10 @@ def _percent(row: dict, condition: str) -> str:
     return f"{100 * cell['success_rate']:.0f}% [{100 * low:.0f}-{100 * high:.0f}]"
 
 
+def _cosine(value: float | None) -> str:
+    return "-" if value is None else f"{value:.2f}"
+
+
 def markdown(report: dict) -> str:
     lines = [
         "# The paper's training under each reading of its error",
@@ -193,7 +200,7 @@ def markdown(report: dict) -> str:
             head = f"| {name} | - | - | - "
         lines.append(head + f"| {d['max_abs_to_table3']:.3g} / {d['rms_to_table3']:.3g} "
                      f"| {d['max_abs_to_table3_without_typos']:.3g} / {d['rms_to_table3_without_typos']:.3g} "
-                     f"| {d['max_abs_moved_from_table2']:.3g} | {d['cosine_with_table3_move']:.2f} "
+                     f"| {d['max_abs_moved_from_table2']:.3g} | {_cosine(d['cosine_with_table3_move'])} "
                      f"| {_percent(row['closed_loop'], 'paper')} | {_percent(row['closed_loop'], 'realistic')} |")
     lines += ["", f"Nearest to Table 3 (RMS over the 24 parameters without the suspected typos): **{report['nearest']}**.",
               "", "![parameter moves](figures/paper_training_parameters.png)", ""]
@@ -218,7 +225,7 @@ def run(fields: int, eval_fields: int, seed: int = 0, progress: bool = True) -> 
         trained[reading] = vector
         rows[reading] = {"training": record, "parameters": dict(zip(PARAMETER_NAMES, vector.tolist())),
                          "distance": distances(vector, table2, table3), "closed_loop": closed_loop_row(vector, evaluation_seeds)}
-    finite = [r for r in READINGS if np.isfinite(rows[r]["distance"]["rms_to_table3_without_typos"])]
+    finite = [r for r in READINGS if math.isfinite(rows[r]["distance"]["rms_to_table3_without_typos"])]
     nearest = min(finite, key=lambda r: rows[r]["distance"]["rms_to_table3_without_typos"]) if finite else "none (all diverged)"
     return {"data": {"fields": fields, "samples": len(data)}, "eval_fields": eval_fields, "rows": rows,
             "nearest": nearest, "figure": parameter_figure(table2, table3, trained)}
