@@ -33,7 +33,8 @@ class EpisodeResult:
         min_clearance_m: smallest exact body-to-obstacle distance over the episode (true geometry).
         fraction_sensed_above_10cm: share of steps whose smallest sensed distance exceeds 10 cm (the paper's
             Fig. 10 criterion).
-        heading_changes: steps whose |TG| exceeds the threshold (the paper's smoothness count).
+        heading_changes: steps whose |TG| exceeds the threshold: the paper compares "the number of movement
+            direction changes" (section 5.2); the threshold is the project's.
         total_abs_steering_deg: sum of |TG| over the episode.
         median_latency_us: median wall time of one `predict` call [us].
         episode_return: sum of rewards.

@@ -79,8 +79,8 @@ class EnvConfig:
             or "ideal" (exact rays, perfect compass; for ablations).
         ideal_max_range_m: beam length of the ideal sensors [m].
         sensor_models: parameters of the realistic sensor models (`ultrasonic`, `infrared`, `compass`).
-        samples_per_step: readings per sensor and control step (the paper's multiple sampling, k); the
-            robot stands still while sampling.
+        samples_per_step: readings per sensor and control step, k: the paper fuses "after multiple
+            sampling" (section 3.1) without saying how many; the robot stands still while sampling.
         fusion: "adaptive" (default) or "paper" (section 3.1's Eqs. 2-7 literally).
         adaptive_fusion: settings of the adaptive fusion.
         faults: a preset name from `configs/faults/` ("none", "mild", "harsh", "ir_dead", "us_dead"), a YAML

@@ -35,7 +35,8 @@ RESULT_COLUMNS = {
     "spl": "success x shortest_path_m / max(path_length_m, shortest_path_m)",
     "min_clearance_m": "smallest exact body-to-obstacle distance [m]",
     "fraction_sensed_above_10cm": "share of steps whose minimum sensed distance exceeds 10 cm",
-    "heading_changes": "steps with |TG| > 10 deg (the paper's smoothness count)",
+    "heading_changes": "steps with |TG| > 10 deg (the paper's \"number of movement direction changes\", 5.2; the "
+                       "10 deg threshold is the project's)",
     "total_abs_steering_deg": "sum of |TG| [deg]",
     "median_latency_us": "median wall time of one controller decision [us]",
 }
