@@ -6,7 +6,7 @@ singletons (Eq. 13). The trainable numbers are the paper's 26, each its own scal
 named as in Tables 2-3 (``c11`` .. ``c65``, ``sigma1`` .. ``sigma6``, ``w1`` .. ``w5``); the output
 singleton of a rule is the ``w`` of its consequent label, so the five are shared by all rules with the
 same label (Eq. 13: "the weight ω_j is the central value in the membership function of the
-linguistic variable corresponding to the inference result of the fuzzy rule"; docs/reading_the_paper.md, 5).
+linguistic variable corresponding to the inference result of the fuzzy rule"; docs/design.md 5.5).
 
 ``consequents="per_rule"`` replaces ``w1`` .. ``w5`` by one (160,) parameter ``rule_outputs``, a singleton
 per rule in rule-base order, initialised from the ``w`` of each rule's label (181 trainable numbers).
@@ -47,7 +47,7 @@ from fnn_torch.parameters import (
 )
 from fnn_torch.policy import MAX_DEFLECTION_DEG, DeflectionPolicy, as_observation_batch
 from fnn_torch.rules import BEARING_LABELS, DEFLECTION_LABELS, NUM_DISTANCE_COMBINATIONS, RuleBase
-from fnn_torch.settings import check_choice, reject_unknown_keys
+from ugv_common.config import check_choice, check_keys
 
 CONSEQUENT_MODES = ("shared", "per_rule")
 #: The 21 membership parameters, common to both consequent modes, in table order.
@@ -354,7 +354,7 @@ class FuzzyNeuralNetwork(nn.Module, DeflectionPolicy):
                 f"is {rule_base.fingerprint[:12]}; pass rule_base= the table the model was trained with"
             )
         options = checkpoint["options"]
-        reject_unknown_keys(f"{path} options", options, _OPTION_KEYS)
+        check_keys(f"{path} options", options, _OPTION_KEYS)
         state = checkpoint["state_dict"]
         some_tensor = next(iter(state.values()))
         model = cls(rule_base=rule_base, dtype=some_tensor.dtype, **options)

@@ -7,7 +7,7 @@ numpy nor torch, so the numpy controller never pulls torch in. Divisions by a wi
 product with ``1 / width``: the reciprocal is taken on the small parameter array, and the batch-sized
 work (and its backward pass) is then multiplications, which are much cheaper than divisions.
 
-The two readings of Eq. 10 (docs/reading_the_paper.md, 2) are the ``form`` option of :func:`triangle`:
+The two readings of Eq. 10 (docs/design.md 5.2) are the ``form`` option of :func:`triangle`:
 
 * ``"half_width"`` (default): support ``c +/- sigma``, value ``1 - |x - c| / sigma``. With Table 2 the
   five bearing sets then sum to one everywhere on the domain, as the N/F pair of each distance does.
@@ -18,6 +18,8 @@ The two readings of Eq. 10 (docs/reading_the_paper.md, 2) are the ``form`` optio
 
 from __future__ import annotations
 
+from ugv_common.config import ConfigError, unknown
+
 #: Distance domain in the chosen distance unit (section 3.2.1: "greater than 100 ... treated as 100").
 DISTANCE_DOMAIN = (0.0, 100.0)
 #: Bearing domain [deg]; a goal further round than 80 deg reads as fully left or right.
@@ -26,7 +28,7 @@ BEARING_DOMAIN_DEG = (-80.0, 80.0)
 DEFLECTION_DOMAIN_DEG = (-80.0, 80.0)
 #: Distance unit of the 0..100 domain -> domain units per centimetre of observation. Section 3.2.1 writes
 #: "[0, 100 mm]", but the 260 x 280 mm robot (5.1) and the result that all distances are "greater than
-#: 10cm" (4) read as cm (docs/reading_the_paper.md, 1).
+#: 10cm" (4) read as cm (docs/design.md 5.1).
 DISTANCE_UNITS = {"cm": 1.0, "mm": 10.0}
 #: The readings of Eq. 10, see the module docstring.
 TRIANGLE_FORMS = ("half_width", "literal")
@@ -126,4 +128,4 @@ def triangle(x, centre, width, form: str = "half_width"):
     if form == "literal":
         # A comparison is a constant mask for autograd, so the gradient inside the support is untouched.
         return value * (offset < width / 2)
-    raise ValueError(f"triangle form must be one of {TRIANGLE_FORMS}, got {form!r}")
+    raise ConfigError(f"triangle: {unknown('value', form, TRIANGLE_FORMS)}")

@@ -54,7 +54,7 @@ from fnn_torch.rules import (
 SET_CENTRES_DEG = (-80.0, -40.0, 0.0, 40.0, 80.0)
 LEFT_SENSORS, RIGHT_SENSORS = (0, 1), (3, 4)
 
-#: The paper's Table 1 (No., d1..d5, theta, TG) with its "LR" written as RF.
+#: The paper's Table 1 (No., d1..d5, theta, TG) with its "LR" written as RF (docs/design.md 5.3).
 TABLE_1 = (
     (1, "F", "N", "F", "F", "F", "L", "TL"),
     (2, "F", "N", "F", "F", "F", "LF", "TL"),

@@ -11,12 +11,13 @@ import json
 import pickle
 import zipfile
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import gymnasium as gym
 import numpy as np
 
 from ugv_avoid import seeds
+from ugv_gym.env_config import EnvConfig
 
 MODEL_FILE = "model.zip"
 NORMALIZER_FILE = "vecnormalize.pkl"
@@ -58,12 +59,12 @@ class ExtendedObservation(gym.ObservationWrapper):
         return np.append(observation, np.float32(distance)).astype(np.float32)
 
 
-def make_env(env_overrides: dict[str, Any], observation: str, index: int = 0, count: int = 1,
+def make_env(env_config: EnvConfig | Mapping[str, Any], observation: str, index: int = 0, count: int = 1,
              seed_offset: int = 0, train_seeds: bool = True):
-    """Build one (wrapped) UGVAvoid-v0 for PPO."""
+    """Build one (wrapped) UGVAvoid-v0 for PPO from its env config (or a mapping of EnvConfig fields)."""
     from ugv_avoid.evaluation import make_env as make_base_env
 
-    env = make_base_env(env_overrides)
+    env = make_base_env(env_config)
     if train_seeds:
         env = TrainingSeeds(env, index, count, seed_offset)
     if observation == "extended":
@@ -88,7 +89,9 @@ class PPOController:
         try:
             meta = json.loads((directory / META_FILE).read_text())
             self.observation = meta["observation"]
-        except (OSError, ValueError, KeyError) as err:
+            # The actions are fractions of the max_turn_deg of the env it was trained in (the default if unset).
+            self.max_turn_deg = float(meta.get("env", {}).get("max_turn_deg", EnvConfig.max_turn_deg))
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
             raise ValueError(f"{directory / META_FILE}: cannot read the PPO controller metadata ({err})") from None
         if self.observation not in OBSERVATIONS:
             raise ValueError(f"{directory / META_FILE}: unknown observation {self.observation!r}")

@@ -14,7 +14,7 @@ from fnn_torch.rules import (BEARING_LABELS, COLUMNS, DEFAULT_RULES_PATH, DEFLEC
 
 REPO = Path(__file__).resolve().parents[2]
 
-# The paper's Table 1, as printed except that its "LR" is written RF (docs/reading_the_paper.md, 3).
+# The paper's Table 1, as printed except that its "LR" is written RF (docs/design.md 5.3).
 TABLE_1 = [
     ("F", "N", "F", "F", "F", "L", "TL"),
     ("F", "N", "F", "F", "F", "LF", "TL"),
@@ -113,7 +113,7 @@ def test_the_principles_differ_where_the_paper_is_silent(rule_base):
 
 
 def test_an_unknown_rule_base_name_gets_a_suggestion():
-    with pytest.raises(ValueError, match="rule base must be one of .*got 'free_sde'; did you mean 'free_side'"):
+    with pytest.raises(ValueError, match="rule base: unknown value 'free_sde' \\(did you mean 'free_side'\\?\\)"):
         RuleBase.load("free_sde")
 
 

@@ -1,5 +1,7 @@
 """fit(): it learns Table 3 from Table 2, is deterministic, resumes exactly, honours frozen and anchored parameters."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -132,9 +134,9 @@ def test_frozen_parameters_stay_and_an_anchor_pulls(table3_labels):
 def test_bad_arguments_are_rejected_with_a_hint(table3_labels):
     inputs, targets = table3_labels
     model = FuzzyNeuralNetwork.from_table2()
-    with pytest.raises(ValueError, match="unknown key 'learning_rat'; did you mean 'learning_rate'"):
+    with pytest.raises(ValueError, match=r"unknown config key 'learning_rat' \(did you mean 'learning_rate'\?\)"):
         fit(model, inputs, targets, learning_rat=0.1, progress=False)
-    with pytest.raises(ValueError, match="preset must be one of 'paper', 'adam'"):
+    with pytest.raises(ValueError, match=r"preset: unknown fit preset 'sgd'; presets: \['adam', 'paper'\]"):
         fit(model, inputs, targets, preset="sgd", progress=False)
     with pytest.raises(ValueError, match="frozen: unknown key 'sigma7'"):
         fit(model, inputs, targets, frozen=["sigma7"], progress=False)
@@ -142,7 +144,7 @@ def test_bad_arguments_are_rejected_with_a_hint(table3_labels):
         fit(model, inputs, targets, anchor={"w1": -80.0}, progress=False)
     with pytest.raises(ValueError, match=r"targets_deg \(n,\)"):
         fit(model, inputs, targets[:-1], progress=False)
-    with pytest.raises(ValueError, match="validation_fraction must be in"):
+    with pytest.raises(ValueError, match=r"validation_fraction: must be in \[0, 1\)"):
         fit(model, inputs, targets, validation_fraction=1.0, progress=False)
     saved = []
     fit(model, inputs, targets, epochs=2, seed=1, callback=saved.append, progress=False)
@@ -150,6 +152,18 @@ def test_bad_arguments_are_rejected_with_a_hint(table3_labels):
         fit(model, inputs, targets, epochs=4, seed=2, resume=saved[-1], progress=False)
     with pytest.raises(ValueError, match="resume: the state used learning_rate=0.05, not 0.1"):
         fit(model, inputs, targets, epochs=4, seed=1, learning_rate=0.1, resume=saved[-1], progress=False)
+
+
+def test_the_presets_are_the_shipped_yaml_files_and_adam_is_the_default():
+    from fnn_torch.training import TrainingConfig, training_config
+    from ugv_common.config import load_yaml
+    from ugv_common.resources import config_path, preset_names
+
+    assert set(PRESETS) == set(preset_names("fnn/training")) == {"adam", "paper"}
+    assert PRESETS["adam"] == TrainingConfig()  # the dataclass defaults are the adam preset
+    assert load_yaml(config_path("fnn", "training", "paper.yaml"))["optimizer"] == "sgd"
+    # A preset with overrides: the preset's values, changed key by key.
+    assert training_config("paper", epochs=7) == dataclasses.replace(PRESETS["paper"], epochs=7)
 
 
 # -- the readings of the paper's undefined error E ------------------------------------------------------------
@@ -164,9 +178,9 @@ def test_the_loss_readings_give_their_documented_values_on_a_hand_computed_batch
     assert loss_fn(predicted, target, "rms").item() == pytest.approx(1100.0**0.5)
     assert loss_fn(predicted, target, "mae").item() == pytest.approx(30.0)
     assert set(LOSSES) == {"normalised", "degrees", "half_sse", "rms", "mae"}
-    with pytest.raises(ValueError, match="loss must be one of .*got 'mse'"):
+    with pytest.raises(ValueError, match="loss: unknown value 'mse'"):
         loss_fn(predicted, target, "mse")
-    with pytest.raises(ValueError, match="loss must be one of"):
+    with pytest.raises(ValueError, match="loss: unknown value 'sse'"):
         fit(FuzzyNeuralNetwork.from_table2(), torch.zeros(2, 6), torch.zeros(2), loss="sse", progress=False)
 
 

@@ -192,15 +192,12 @@ def bad_layout(tmp_path):
     (["--workers", "0"], r"--workers: must be >= 1"),
     (["--scenarios", "paper-random:x"], r"expected paper-random:N with N >= 1"),
     (["--scenarios", "headng"], r"did you mean 'heading'"),
-    (["--set", "env.sensor=ideal"], r"unknown config key 'env.sensor' \(did you mean 'env.sensors'\?\)"),
-    (["--set", "env.body=circel"], r"env.body: unknown value 'circel' \(did you mean 'circle'\?\)"),
-    (["--set", "env.sensor_models.infrared.noise_sd=0.1"], r"'env.sensor_models.infrared.noise_sd' \(did you mean"),
-    (["--set", "sensors=ideal"], r"--set 'sensors=ideal': expected env.KEY=VALUE.*did you mean 'env.sensors'"),
-    (["--set", "env.scenario=random"], r"env.scenario: the benchmark sets it per episode; use --scenarios"),
-    (["--set", "env.faults=mild"], r"use --faults"),
+    (["--set", "env.sensor=ideal"], r"unknown config key 'sensor' \(did you mean 'sensors'\?\)"),
+    (["--set", "env.body=circel"], r"body: unknown value 'circel' \(did you mean 'circle'\?\)"),
+    (["--set", "sensor_models.infrared.noise_sd=0.1"], r"'sensor_models.infrared.noise_sd' \(did you mean"),
+    (["--set", "env.faults=mild"], r"the env config sets faults='mild': give fault settings with --faults"),
     (["--env-config", "no/such/env.yaml"], r"cannot read config file"),
     (["--env-config", "paper_conditons"], r"unknown env preset 'paper_conditons' \(did you mean 'paper_conditions'\?\)"),
-    (["--frobnicate"], r"unrecognized arguments: --frobnicate"),
 ])
 def test_bad_arguments_exit_2_with_one_line(args, message, bad_layout, tmp_path, capsys):
     out = tmp_path / "never"
@@ -246,12 +243,15 @@ def test_env_flags_round_trip_into_every_output(tmp_path):
     env_file.write_text("sensors: ideal\nbody: circle\n")
     out = tmp_path / "run"
     args = ["--controllers", "fuzzy,fnn-table3", "--scenarios", "paper,paper-random:2,heading", "--episodes", "1",
-            "--env-config", str(env_file), "--set", "env.fusion=paper", "--set", "env.body_radius_m=0.15",
+            "--env-config", str(env_file), "--set", "env.fusion=paper", "--set", "body_radius_m=0.15",
             "--set", "env.reward.goal=3", "--out", str(out)]
     assert main(args) == 0
     wanted = {"sensors": "ideal", "body": "circle", "body_radius_m": 0.15, "fusion": "paper", "reward": {"goal": 3.0}}
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["env"] == wanted
+    from ugv_common.config import difference, to_dict
+    from ugv_gym.env_config import EnvConfig
+
+    assert difference(summary["env"], to_dict(EnvConfig())) == wanted  # summary.json holds the whole config
     _, rows = read_rows(out / "results.csv")
     extra = {"paper": {}, "paper-random": {"scenario": "paper-random"}, "heading": {"goal_mode": "heading"}}
     assert {row["scenario"] for row in rows} == set(extra)
@@ -285,7 +285,9 @@ def test_the_paper_random_and_heading_groups(layout_file):
     heading = by_label["heading"]
     assert (heading.source, heading.seeds, dict(heading.env), heading.start_heading_deg) == (
         "paper", tuple(seeds.TEST[4:6]), {"goal_mode": "heading"}, 90.0)
-    shifted = benchmark.parse_scenarios("heading", full=False, episodes=1, seed=0, env={"goal_heading_deg": 60.0})
+    from ugv_gym.env_config import EnvConfig
+
+    shifted = benchmark.parse_scenarios("heading", full=False, episodes=1, seed=0, env=EnvConfig(goal_heading_deg=60.0))
     assert shifted[0].start_heading_deg == 60.0
     plan = benchmark.Plan(("fuzzy", "expert"), {}, scenarios, (benchmark.FaultSetting("none", None),), 2, 4, 1)
     assert plan.controllers_for(heading) == ("fuzzy",)  # the expert plans to a goal point

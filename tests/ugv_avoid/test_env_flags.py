@@ -6,15 +6,17 @@ from ugv_avoid import train_fnn, train_ppo
 from ugv_avoid.cli import load_config
 
 
-@pytest.mark.parametrize("config_class", [train_fnn.TrainFNNConfig, train_ppo.PPOTrainConfig])
-def test_env_config_merges_into_the_env_and_set_applies_after_it(config_class, tmp_path):
+@pytest.mark.parametrize("config_class, default", [(train_fnn.TrainFNNConfig, train_fnn.DEFAULT_CONFIG),
+                                                     (train_ppo.PPOTrainConfig, train_ppo.DEFAULT_CONFIG)])
+def test_env_config_merges_into_the_env_and_set_applies_after_it(config_class, default, tmp_path):
     env_file = tmp_path / "env.yaml"
     env_file.write_text("sensors: ideal\nbody: circle\nreward: {goal: 4.0}\n")
-    config = load_config(config_class, None, ["env.body_radius_m=0.15", "env.reward.step=-0.02"], env_config=env_file)
-    assert config.env["sensors"] == "ideal" and config.env["body"] == "circle" and config.env["body_radius_m"] == 0.15
-    assert config.env["reward"] == {"goal": 4.0, "step": -0.02}
-    preset = load_config(config_class, None, ["env.body=rectangle"], env_config="paper_conditions")
-    assert (preset.env["sensors"], preset.env["fusion"], preset.env["body"]) == ("ideal", "paper", "rectangle")
+    config = load_config(config_class, default, ["env.body_radius_m=0.15", "env.reward.step=-0.02"], env_config=env_file)
+    assert (config.env.sensors, config.env.body, config.env.body_radius_m) == ("ideal", "circle", 0.15)
+    assert (config.env.reward.goal, config.env.reward.step) == (4.0, -0.02)
+    assert config.env.scenario == "random"  # the training config's own env keys stay
+    preset = load_config(config_class, default, ["env.body=rectangle"], env_config="paper_conditions")
+    assert (preset.env.sensors, preset.env.fusion, preset.env.body) == ("ideal", "paper", "rectangle")
 
 
 @pytest.mark.parametrize("main, prog", [(train_fnn.main, "train-fnn"), (train_ppo.main, "train-ppo")])

@@ -1,7 +1,11 @@
 """ugv-benchmark: every controller on the same held-out seeded scenarios, with the paper's figures (Figs. 7-10).
 
-    ugv-benchmark [--controllers SPECS] [--scenarios SPECS] [--env-config FILE] [--set env.KEY=VALUE ...]
-                  [--faults SPECS] [--episodes N] [--seed N] [--workers N] [--out DIR] [--full]
+    ugv-benchmark [--controllers SPECS] [--scenarios SPECS] [--faults SPECS] [--episodes N] [--seed N]
+                  [--workers N] [--out DIR] [--full] [--config PRESET|YAML] [--set KEY=VALUE ...]
+
+`--config` / `--set` give the env config every episode starts from (e.g. `--config paper_conditions`,
+`--set sensors=ideal`; `--env-config` and `--set env.KEY=VALUE` are the same); the
+scenario and the faults of each episode come from `--scenarios` and `--faults`.
 
 One episode is one (fault setting, scenario, seed, controller); the seed alone fixes the field (random
 scenarios) and every sensor-noise and fault draw, so an episode's result does not depend on which process

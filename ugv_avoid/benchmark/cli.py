@@ -9,13 +9,11 @@ from pathlib import Path
 
 from ugv_avoid import seeds
 from ugv_avoid.benchmark.plan import (BASELINE_FAULTS, DEFAULT_EPISODES, DEFAULT_SCENARIOS, FAULT_SWEEP, FULL_RANDOM_FIELDS,
-                                      HEADING_GROUP, PROG, Plan, body_of, parse_controllers, parse_env, parse_faults,
-                                      parse_scenarios)
+                                      HEADING_GROUP, PROG, Plan, parse_controllers, parse_faults, parse_scenarios)
 from ugv_avoid.benchmark.report import summary_markdown, write_outputs
 from ugv_avoid.benchmark.runner import EpisodeRunner, run_plan
-from ugv_avoid.cli import OneLineParser, UsageError, new_run_dir, run_cli
+from ugv_avoid.cli import OneLineParser, UsageError, add_config_arguments, load_env_settings, new_run_dir, run_cli
 from ugv_avoid.controllers import NAMES, WITH_RULES
-from ugv_common.resources import preset_names
 from ugv_gym.faults import fault_presets
 
 
@@ -36,14 +34,6 @@ def build_parser() -> OneLineParser:
                              f"nine obstacles of three shapes at random, start lower left, goal upper right), '{HEADING_GROUP}' "
                              "(the paper's real-robot run: the paper field, holding a 90 deg heading to the far side), layout "
                              f"files (.yaml/.yml/.json) or directories of them. Default: {DEFAULT_SCENARIOS}")
-    parser.add_argument("--env-config", metavar="FILE", default=None,
-                        help="env settings for every episode: a YAML file of EnvConfig keys or a preset name "
-                             f"({', '.join(preset_names('env'))}); e.g. paper_conditions = circle body, ideal sensors, "
-                             "paper fusion. Default: the env's defaults")
-    parser.add_argument("--set", dest="env_overrides", action="append", default=[], metavar="env.KEY=VALUE",
-                        help="override one env setting (any EnvConfig key, nested keys dotted: env.sensors=ideal, "
-                             "env.fusion=paper, env.body=circle, env.sensor_models.infrared.noise_sd_v=0.02), applied "
-                             "after --env-config; repeatable. Every results row records the settings it ran with")
     parser.add_argument("--faults", metavar="SPECS", default=None,
                         help=f"robustness run: comma list of fault presets ({', '.join(fault_presets())}) or fault YAML files, "
                              f"in order of severity, or 'sweep' (= {','.join(FAULT_SWEEP)}); '{BASELINE_FAULTS}' is added first "
@@ -59,6 +49,11 @@ def build_parser() -> OneLineParser:
                         help="output directory (created; existing files in it are replaced). Default: runs/benchmark-<timestamp>")
     parser.add_argument("--full", action="store_true",
                         help=f"the full benchmark: {FULL_RANDOM_FIELDS} random fields (replaces random:N, or adds it)")
+    add_config_arguments(parser, "the env config of every episode (scenario and faults come from --scenarios and "
+                                 "--faults; paper_conditions = the paper's simulation: circle body, ideal sensors, "
+                                 "paper fusion)", "default", "sensors=ideal, env.body=circle or "
+                                 "sensor_models.infrared.noise_sd_v=0.02; every results row records the settings it ran "
+                                 "with", aliases=("--env-config",))
     return parser
 
 
@@ -72,11 +67,14 @@ def make_plan(args: argparse.Namespace) -> Plan:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")
     if args.seed + args.episodes > len(seeds.TEST):
         raise UsageError(f"--seed {args.seed} + --episodes {args.episodes} exceeds the {len(seeds.TEST):,} held-out seeds")
+    env = load_env_settings(args.config, args.overrides)
+    if env.faults != BASELINE_FAULTS and args.faults is None:
+        raise UsageError(f"the env config sets faults={env.faults!r}: give fault settings with --faults, which also runs "
+                         f"the '{BASELINE_FAULTS}' baseline and labels every result with its setting")
     controllers, skipped = parse_controllers(args.controllers)
     if not controllers:
         raise UsageError(f"no controller left to run ({'; '.join(f'{k}: {v}' for k, v in skipped.items())})")
-    env = parse_env(args.env_config, args.env_overrides)
-    scenarios = parse_scenarios(args.scenarios, args.full, args.episodes, args.seed, body_of(env), env)
+    scenarios = parse_scenarios(args.scenarios, args.full, args.episodes, args.seed, env.robot_body, env)
     faults = parse_faults(args.faults)
     return Plan(controllers, skipped, scenarios, faults, args.episodes, args.seed, args.workers, env)
 
@@ -105,7 +103,3 @@ def _run(argv: list[str] | None) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Console entry point `ugv-benchmark`; returns the exit status (2 for bad arguments)."""
     return run_cli(PROG, lambda: _run(argv))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -15,12 +15,12 @@ import json
 import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping
 
 from ugv_avoid import seeds
-from ugv_avoid.cli import UsageError, load_env_file
+from ugv_avoid.cli import UsageError
 from ugv_avoid.controllers import NAMES, SHIPPED, parse_spec
-from ugv_common.config import ConfigError, apply_overrides, difference, from_dict, merge, suggest, to_dict
+from ugv_common.config import difference, from_dict, merge, suggest, to_dict
 from ugv_gym.env_config import EnvConfig
 from ugv_gym.faults import check_fault_spec, fault_presets, resolve_faults
 from ugv_gym.geometry import Body, RobotBody
@@ -36,8 +36,6 @@ BASELINE_FAULTS = "none"
 LAYOUT_SUFFIXES = (".yaml", ".yml", ".json")
 #: The real-robot run's group: the paper field, steering to hold a heading (configs/env/heading.yaml).
 HEADING_GROUP = "heading"
-#: Env settings a benchmark flag of its own sets: --set and --env-config must leave them to it.
-SET_BY_FLAGS = {"scenario": "--scenarios", "faults": "--faults"}
 #: Controllers that steer to a goal point, so they sit out groups in goal mode "heading".
 NEEDS_GOAL_POINT = ("expert",)
 
@@ -87,7 +85,7 @@ class Task:
 
 @dataclass(frozen=True)
 class Plan:
-    """Everything a run does. `env` holds the run's env settings (`--env-config`, then `--set env.KEY=VALUE`)."""
+    """Everything a run does; `env` is the env config every episode starts from (--config / --set)."""
 
     controllers: tuple[str, ...]
     skipped: dict[str, str]
@@ -96,26 +94,22 @@ class Plan:
     episodes: int
     seed: int
     workers: int
-    env: Mapping[str, Any] = field(default_factory=dict)
+    env: EnvConfig = field(default_factory=EnvConfig)
 
     @property
     def body(self) -> Body:
-        """The robot body the run's env settings describe (for drawing)."""
-        return body_of(self.env)
+        """The robot body of the run's env config (for drawing)."""
+        return self.env.robot_body
 
     def controllers_for(self, scenario: Scenario) -> tuple[str, ...]:
         """The controllers that run on a scenario group: all, except those needing a goal point in heading mode."""
-        heading = merge(dict(self.env), dict(scenario.env)).get("goal_mode") == "heading"
+        heading = merge(to_dict(self.env), dict(scenario.env))["goal_mode"] == "heading"
         return tuple(c for c in self.controllers if not (heading and parse_spec(c).name in NEEDS_GOAL_POINT))
 
     def tasks(self) -> list[Task]:
         items = [(f, s, seed) for f in self.faults for s in self.scenarios for seed in s.seeds]
         return [Task(i, f, s, seed, self.controllers_for(s)) for i, (f, s, seed) in enumerate(items)]
 
-
-def body_of(env: Mapping[str, Any]) -> Body:
-    """The robot body that env settings describe."""
-    return from_dict(EnvConfig, env).robot_body
 
 
 def parse_controllers(text: str | None) -> tuple[tuple[str, ...], dict[str, str]]:
@@ -158,12 +152,12 @@ def _layout_files(item: str) -> list[Path]:
 
 
 def parse_scenarios(text: str | None, full: bool, episodes: int, seed: int, body: Body | None = None,
-                    env: Mapping[str, Any] | None = None) -> tuple[Scenario, ...]:
+                    env: EnvConfig | None = None) -> tuple[Scenario, ...]:
     """The scenario groups, the paper field first; every layout file is read and checked now.
 
     Args:
         body: the robot body, for the layout files' start check (default: the rectangle).
-        env: the run's env settings, for the heading group's goal heading.
+        env: the run's env config, for the heading group's goal heading.
 
     Raises:
         UsageError: a malformed item, a missing path, two layouts with the same stem, too few held-out seeds.
@@ -182,7 +176,7 @@ def parse_scenarios(text: str | None, full: bool, episodes: int, seed: int, body
             scenarios.append(Scenario("paper", "paper", fixed_seeds))
         elif item == HEADING_GROUP:
             heading = {"goal_mode": "heading"}
-            goal_heading = from_dict(EnvConfig, merge(dict(env or {}), heading)).goal_heading_deg
+            goal_heading = (env or EnvConfig()).goal_heading_deg
             scenarios.append(Scenario(HEADING_GROUP, "paper", fixed_seeds, heading, goal_heading))
         elif kind in DRAWN_SCENARIOS:
             match = re.fullmatch(rf"{kind}:(\d+)", item)
@@ -216,42 +210,10 @@ def parse_scenarios(text: str | None, full: bool, episodes: int, seed: int, body
     return tuple(sorted(scenarios, key=lambda s: s.label != "paper"))
 
 
-def parse_env(env_config: str | None, overrides: Sequence[str]) -> dict[str, Any]:
-    """The run's env settings: the `--env-config` file (or preset name), then each `--set env.KEY=VALUE`.
-
-    Keys are `EnvConfig` fields, nested ones dotted (`env.sensor_models.infrared.noise_sd_v=0.02`); the
-    result is checked as a whole `EnvConfig` now, so a misspelt key fails with a suggestion before anything
-    runs. `scenario` and `faults` belong to `--scenarios` and `--faults`.
-
-    Raises:
-        UsageError: a malformed or unknown key, a bad value, an unreadable file, or a key a flag owns.
-    """
-    data: dict[str, Any] = {}
-    try:
-        if env_config is not None:
-            data = load_env_file(env_config)
-        stripped = []
-        for text in overrides:
-            key = text.partition("=")[0].strip()
-            if not key.startswith("env.") or key == "env.":
-                hint = f" (did you mean 'env.{key.partition('.')[2] or key}'?)" if "=" in text else ""
-                raise UsageError(f"--set {text!r}: expected env.KEY=VALUE, an env setting (any EnvConfig key, nested "
-                                 f"keys dotted){hint}")
-            stripped.append(text.strip()[len("env."):])
-        data = apply_overrides(data, stripped)
-        for key, flag in SET_BY_FLAGS.items():
-            if key in data:
-                raise UsageError(f"env.{key}: the benchmark sets it per episode; use {flag} instead")
-        from_dict(EnvConfig, data, prefix="env.")
-    except ConfigError as err:
-        source = f"--env-config {env_config}: " if env_config is not None and not overrides else ""
-        raise UsageError(f"{source}{err}") from None
-    return data
-
-
-def episode_env(plan_env: Mapping[str, Any], scenario: Scenario, faults: FaultSetting) -> dict[str, Any]:
-    """The env settings one episode runs with: the run's, the scenario group's, its scenario and fault setting."""
-    settings = merge(dict(plan_env), dict(scenario.env))
+def episode_env(plan_env: EnvConfig, scenario: Scenario, faults: FaultSetting) -> dict[str, Any]:
+    """The env settings one episode runs with: the run's config, the scenario group's settings, its scenario and
+    its fault setting."""
+    settings = merge(to_dict(plan_env), dict(scenario.env))
     settings["scenario"] = scenario.source
     if faults.spec is not None:
         settings["faults"] = faults.spec

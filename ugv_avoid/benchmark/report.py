@@ -20,6 +20,8 @@ from ugv_avoid.benchmark.runner import CSV_COLUMNS, RESULT_COLUMNS, BenchmarkEpi
 from ugv_avoid.benchmark.traces import write_traces
 from ugv_avoid.evaluation import OUTCOMES, summarize, wilson_interval
 from ugv_avoid.io import write_bytes, write_json, write_text
+from ugv_common.config import difference, to_dict
+from ugv_gym.env_config import EnvConfig
 from ugv_gym.layout import Layout
 
 # Random fields drawn in the trajectory figure: a grid of a few is enough to see how each controller moves.
@@ -103,7 +105,8 @@ def summary_markdown(summary: dict[str, Any]) -> str:
         f"Wall time: {summary['wall_time_s']:.1f} s with {summary['workers']} worker(s)  ",
         f"Seeds: held-out test seeds from {summary['seed_start']:,}; {summary['episodes_per_fixed_scenario']} episode(s) "
         "per fixed scenario, one per random field  ",
-        f"Env settings (besides the defaults): `{json.dumps(summary['env'], sort_keys=True) if summary['env'] else 'none'}`",
+        f"Env config (what differs from the defaults; summary.json has it whole): "
+        f"`{json.dumps(difference(summary['env'], to_dict(EnvConfig())), sort_keys=True)}`",
     ]
     if summary["skipped_controllers"]:
         lines += ["", "Skipped (not in the tables):", ""]
@@ -216,8 +219,8 @@ def write_outputs(out: Path, plan: Plan, task_results: Sequence[TaskResult], com
         "skipped_controllers": plan.skipped,
         "scenarios": {s.label: s.source for s in plan.scenarios},
         "faults": [f.label for f in plan.faults],
-        "env": dict(plan.env),
         "episodes_per_fixed_scenario": plan.episodes,
+        "env": to_dict(plan.env),
         "seed_start": seeds.TEST.start + plan.seed,
         "result_columns": RESULT_COLUMNS,
         "groups": group_episodes(plan, episodes),

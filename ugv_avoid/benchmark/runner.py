@@ -10,12 +10,13 @@ import json
 import math
 import multiprocessing
 from dataclasses import dataclass, replace
-from typing import Any, Mapping
+from typing import Any
 
 from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task, env_record, episode_env
 from ugv_avoid.cli import UsageError
 from ugv_avoid.controllers import make_controller
 from ugv_avoid.evaluation import EpisodeResult, run_episode
+from ugv_gym.env_config import EnvConfig
 from ugv_gym.layout import Layout
 from ugv_gym.planner import PlanningError, shortest_path_length
 
@@ -85,22 +86,22 @@ class EpisodeRunner:
     or (the expert) replans at `episode_start`.
     """
 
-    def __init__(self, env: Mapping[str, Any] | None = None):
-        self.plan_env = dict(env or {})
+    def __init__(self, env_config: EnvConfig | None = None):
+        self.env_config = env_config or EnvConfig()
         # Keyed by the episode's env settings: one env per distinct setting, one controller per env and spec.
         self._envs: dict[str, tuple[Any, str, dict | None]] = {}
         self._controllers: dict[tuple[str, str], Any] = {}
         self._shortest: dict[str, float] = {}
 
     def _env_key(self, scenario: Scenario, faults: FaultSetting) -> str:
-        settings = episode_env(self.plan_env, scenario, faults)
+        settings = episode_env(self.env_config, scenario, faults)
         return json.dumps(settings, sort_keys=True) + f"#{scenario.start_heading_deg}"
 
     def _env_entry(self, scenario: Scenario, faults: FaultSetting) -> tuple[Any, str, dict | None]:
         """(env, its `env` record, the group's reset options) of a scenario group and fault setting."""
         key = self._env_key(scenario, faults)
         if key not in self._envs:
-            settings = episode_env(self.plan_env, scenario, faults)
+            settings = episode_env(self.env_config, scenario, faults)
             import gymnasium as gym
 
             import ugv_gym  # noqa: F401  (registers UGVAvoid-v0)
@@ -169,13 +170,13 @@ class EpisodeRunner:
 _WORKER_RUNNER: EpisodeRunner | None = None
 
 
-def _init_worker(env: Mapping[str, Any]) -> None:
+def _init_worker(env_config: EnvConfig) -> None:
     global _WORKER_RUNNER
     import torch
 
     # One process per core already: torch's own threads would only compete for the same cores.
     torch.set_num_threads(1)
-    _WORKER_RUNNER = EpisodeRunner(env)
+    _WORKER_RUNNER = EpisodeRunner(env_config)
 
 
 def _run_task(task: Task) -> TaskResult:
@@ -198,7 +199,7 @@ def run_plan(plan: Plan, runner: EpisodeRunner, progress: bool = True) -> list[T
         else:
             # spawn, not fork: forking a process that has started torch's threads can deadlock.
             context = multiprocessing.get_context("spawn")
-            with context.Pool(workers, initializer=_init_worker, initargs=(dict(plan.env),)) as pool:
+            with context.Pool(workers, initializer=_init_worker, initargs=(runner.env_config,)) as pool:
                 for result in pool.imap_unordered(_run_task, tasks):
                     results.append(result)
                     bar.update(len(result.episodes))
