@@ -243,12 +243,9 @@ class ClearanceField:
         xs = [c[0] for c in corners]
         ys = [c[1] for c in corners]
         best = min(min(xs), min(ys), self.field_width - max(xs), self.field_height - max(ys))
-        bounds = sorted((math.hypot(cx - x, cy - y) - radius - self.body_radius, i)
-                        for i, (cx, cy, radius, _, _) in enumerate(self.obstacles))
-        for lower_bound, i in bounds:
+        for lower_bound, (cx, cy, _, circle_radius, polygon) in self._nearest_first(x, y):
             if lower_bound >= best:
                 break
-            cx, cy, _, circle_radius, polygon = self.obstacles[i]
             if circle_radius is not None:
                 best = min(best, self._point_to_body(cx - x, cy - y, cos, sin) - circle_radius)
                 continue
@@ -262,16 +259,18 @@ class ClearanceField:
                     best = min(best, math.hypot(rx - t * dx, ry - t * dy))
         return max(best, 0.0)
 
+    def _nearest_first(self, x: float, y: float) -> list[tuple[float, tuple]]:
+        """(lower bound on the distance, obstacle) for a body centred at (x, y), the lowest bound first."""
+        bounds = [math.hypot(cx - x, cy - y) - radius - self.body_radius for cx, cy, radius, _, _ in self.obstacles]
+        return sorted(zip(bounds, self.obstacles), key=lambda pair: pair[0])
+
     def _disc_distance(self, x: float, y: float, heading: float) -> float:
         """`distance` for a disc body: the distance from its centre to everything, minus its radius."""
         radius = self.body_radius
         best = min(x, y, self.field_width - x, self.field_height - y) - radius
-        bounds = sorted((math.hypot(cx - x, cy - y) - bound - radius, i)
-                        for i, (cx, cy, bound, _, _) in enumerate(self.obstacles))
-        for lower_bound, i in bounds:
+        for lower_bound, (cx, cy, _, circle_radius, polygon) in self._nearest_first(x, y):
             if lower_bound >= best:
                 break
-            cx, cy, _, circle_radius, polygon = self.obstacles[i]
             if circle_radius is not None:
                 best = min(best, math.hypot(cx - x, cy - y) - circle_radius - radius)
             else:
