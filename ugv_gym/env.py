@@ -22,7 +22,7 @@ from ugv_gym.world import World
 # Re-exported: the config lived here before it got its own module (ugv_gym.env_config).
 __all__ = ["EnvConfig", "OBS_BEARING_MAX_DEG", "OBS_DISTANCE_MAX_CM", "RewardConfig", "UGVAvoidEnv", "load_env_config"]
 
-OBS_DISTANCE_MAX_CM = 100.0  # the paper's distance domain: farther readings are treated as 100
+OBS_DISTANCE_MAX_CM = 100.0  # the paper's 0..100 domain (3.2.1), in cm (docs/design.md 5.1); farther reads 100
 OBS_BEARING_MAX_DEG = 180.0
 
 
@@ -48,8 +48,8 @@ class UGVAvoidEnv(gym.Env):
     | 0-4 | d1..d5: distance seen by the left, left-front, front, right-front, right sensor | cm | 0 - 100 |
     | 5 | theta: bearing of the goal relative to the heading, negative = left | deg | -180 - 180 |
 
-    Distances beyond 100 cm read as 100 (the paper's domain). In heading mode theta is the bearing of
-    the goal heading. With `sensors="realistic"` (default) d1..d5 are the fused distances of each group's
+    Distances beyond 100 cm read as 100 (the paper's 0..100 domain, read in cm). In heading mode theta is the
+    bearing of the goal heading. With `sensors="realistic"` (default) d1..d5 are the fused distances of each group's
     ultrasonic + infrared pair (`fusion="adaptive"` or `"paper"`) and theta uses the compass heading; with
     `sensors="ideal"` they are exact ray distances and the true heading.
 
@@ -92,8 +92,8 @@ class UGVAvoidEnv(gym.Env):
     `gym.make("UGVAvoid-v0", config=None, render_mode=None, **overrides)`: `config` is a preset name from
     `configs/env/`, a YAML path, a mapping or an `EnvConfig`; keyword overrides are `EnvConfig` fields
     (unknown keys raise ValueError with a suggestion). `body="circle"` (radius `body_radius_m`, default the
-    rectangle's 0.191 m circumradius) replaces the rectangle by the disc of the paper's simulation. `reset(options={"layout": {...}})` runs one episode
-    on a given layout mapping. Sensor options: `sensors="realistic" | "ideal"`, `sensor_models={...}` (every
+    rectangle's 0.191 m circumradius) replaces the rectangle by the disc of the paper's simulation.
+    `reset(options={"layout": {...}})` runs one episode on a given layout mapping. Sensor options: `sensors="realistic" | "ideal"`, `sensor_models={...}` (every
     model parameter with its unit), `samples_per_step`, `fusion="adaptive" | "paper"`, `adaptive_fusion={...}`
     and `faults=` a preset name (`none`, `mild`, `harsh`, `ir_dead`, `us_dead`), a YAML path or a mapping.
 
