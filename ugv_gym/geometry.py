@@ -2,18 +2,14 @@
 
 All lengths in metres, angles counter-clockwise from +x. Obstacles are circles or convex polygons
 (rectangles are polygons with a centre, a size and a rotation); each knows its shapely geometry (used for
-planning and feasibility) and its pymunk shape (used for motion, contacts and ray casts).
+planning and feasibility) and its pymunk shape (used for motion, contacts and ray casts). The closed-form
+geometry that runs every step (rays, contacts, the exact clearance) is in `ugv_gym.batch_geometry`.
 
 The body is either the real robot's rectangle (`RobotBody`, the default) or a disc (`CircleBody`): the
 paper's simulation (section 4) "assumed [the UGV] to be a circle", since a robot that turns in place sweeps
 one. Both offer the same interface: `circumradius_m` (the disc swept when turning in place, which the
 planner and the feasibility checks inflate by), `width_m` / `length_m`, `footprint` (exact shapely
 description), `outline` (for drawing), `contour_point` (where a sensor mounted in a direction sits).
-
-Clearance is computed in closed form because it runs on every step: for a rectangle and a disjoint convex
-polygon the distance is the smallest vertex-to-edge distance in either direction, a circle's is its
-centre's distance to the body rectangle minus the radius; for a disc body everything is the distance from
-its centre minus its radius. Tests check both bodies against shapely's `distance`.
 """
 
 from __future__ import annotations
@@ -197,102 +193,3 @@ class CircleBody:
 
 Body = Union[RobotBody, CircleBody]
 BODY_SHAPES = ("rectangle", "circle")
-
-
-class ClearanceField:
-    """Exact distance from the body (rectangle or disc) to a fixed set of obstacles and the field walls.
-
-    Built once per scenario; `distance` runs every step. Each obstacle has a bounding circle, which gives a
-    lower bound on its distance to the body (centre distance minus both radii); obstacles are evaluated
-    exactly in order of that bound until the bound exceeds the best distance found, so usually only the one
-    or two nearest obstacles cost anything. Plain floats beat numpy on these few-element computations.
-    All inputs and outputs in metres.
-    """
-
-    def __init__(self, obstacles: Sequence[Obstacle], field_size: tuple[float, float], body: Body):
-        self.field_width, self.field_height = field_size
-        self.half_length, self.half_width = body.length_m / 2.0, body.width_m / 2.0
-        self.body_radius = body.circumradius_m
-        if body.shape == "circle":
-            self.distance = self._disc_distance
-        # (bounding centre x, y, bounding radius, circle radius or None, polygon vertices or None)
-        self.obstacles = []
-        for obstacle in obstacles:
-            if isinstance(obstacle, Circle):
-                cx, cy = obstacle.center
-                self.obstacles.append((float(cx), float(cy), float(obstacle.radius), float(obstacle.radius), None))
-            else:
-                vertices = [(float(vx), float(vy)) for vx, vy in obstacle.vertices]
-                cx = sum(v[0] for v in vertices) / len(vertices)
-                cy = sum(v[1] for v in vertices) / len(vertices)
-                radius = max(math.hypot(vx - cx, vy - cy) for vx, vy in vertices)
-                edges = [(ax, ay, bx - ax, by - ay, 1.0 / max((bx - ax) ** 2 + (by - ay) ** 2, 1e-300))
-                         for (ax, ay), (bx, by) in zip(vertices, vertices[1:] + vertices[:1])]
-                self.obstacles.append((cx, cy, radius, None, (vertices, edges)))
-
-    def distance(self, x: float, y: float, heading: float) -> float:
-        """Minimum distance [m] from the body contour at the pose to any obstacle or wall.
-
-        Exact for a body that does not overlap anything; an overlapping pose returns 0 or a small positive
-        number, so callers report 0 when the world reports a contact.
-        """
-        cos, sin = math.cos(heading), math.sin(heading)
-        hl, hw = self.half_length, self.half_width
-        corners = [(x + sx * hl * cos - sy * hw * sin, y + sx * hl * sin + sy * hw * cos)
-                   for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
-        xs = [c[0] for c in corners]
-        ys = [c[1] for c in corners]
-        best = min(min(xs), min(ys), self.field_width - max(xs), self.field_height - max(ys))
-        for lower_bound, (cx, cy, _, circle_radius, polygon) in self._nearest_first(x, y):
-            if lower_bound >= best:
-                break
-            if circle_radius is not None:
-                best = min(best, self._point_to_body(cx - x, cy - y, cos, sin) - circle_radius)
-                continue
-            vertices, edges = polygon
-            for vx, vy in vertices:
-                best = min(best, self._point_to_body(vx - x, vy - y, cos, sin))
-            for px, py in corners:
-                for ax, ay, dx, dy, inv_len_sq in edges:
-                    rx, ry = px - ax, py - ay
-                    t = min(max((rx * dx + ry * dy) * inv_len_sq, 0.0), 1.0)
-                    best = min(best, math.hypot(rx - t * dx, ry - t * dy))
-        return max(best, 0.0)
-
-    def _nearest_first(self, x: float, y: float) -> list[tuple[float, tuple]]:
-        """(lower bound on the distance, obstacle) for a body centred at (x, y), the lowest bound first."""
-        bounds = [math.hypot(cx - x, cy - y) - radius - self.body_radius for cx, cy, radius, _, _ in self.obstacles]
-        return sorted(zip(bounds, self.obstacles), key=lambda pair: pair[0])
-
-    def _disc_distance(self, x: float, y: float, heading: float) -> float:
-        """`distance` for a disc body: the distance from its centre to everything, minus its radius."""
-        radius = self.body_radius
-        best = min(x, y, self.field_width - x, self.field_height - y) - radius
-        for lower_bound, (cx, cy, _, circle_radius, polygon) in self._nearest_first(x, y):
-            if lower_bound >= best:
-                break
-            if circle_radius is not None:
-                best = min(best, math.hypot(cx - x, cy - y) - circle_radius - radius)
-            else:
-                best = min(best, _point_to_convex_polygon(x, y, *polygon) - radius)
-        return max(best, 0.0)
-
-    def _point_to_body(self, rel_x: float, rel_y: float, cos: float, sin: float) -> float:
-        """Distance from a point (relative to the body centre, world axes) to the body rectangle."""
-        out_x = max(abs(rel_x * cos + rel_y * sin) - self.half_length, 0.0)
-        out_y = max(abs(rel_y * cos - rel_x * sin) - self.half_width, 0.0)
-        return math.hypot(out_x, out_y)
-
-
-def _point_to_convex_polygon(px: float, py: float, vertices, edges) -> float:
-    """Distance [m] from a point to a convex polygon (vertices in either order), 0 inside it."""
-    left = right = False
-    best = math.inf
-    for ax, ay, dx, dy, inv_len_sq in edges:
-        rx, ry = px - ax, py - ay
-        # Inside a convex polygon the point lies on the same side of every edge.
-        side = dx * ry - dy * rx
-        left, right = left or side > 0.0, right or side < 0.0
-        t = min(max((rx * dx + ry * dy) * inv_len_sq, 0.0), 1.0)
-        best = min(best, math.hypot(rx - t * dx, ry - t * dy))
-    return best if left and right else 0.0
