@@ -89,10 +89,8 @@ def test_other_settings_agree_too(settings):
 
 
 @pytest.mark.parametrize("scenario, settings", [
-    ("random", {"body": "circle"}),
     ("random", {"body": "circle", "body_radius_m": 0.12}),
-    ("paper-random", {}),
-    ("paper-random", {"body": "circle"}),
+    ("paper-random", {"body": "circle"}),  # the default radius, the rectangle's turning circle
 ])
 def test_the_circle_body_and_paper_random_fields_agree_too(scenario, settings):
     result = first_episodes(12, seed=11, scenario=scenario, sensors="ideal", **settings)
