@@ -188,9 +188,16 @@ def run_episodes(env, controller: Controller, field_seeds: Iterable[int], name: 
     return [run_episode(env, controller, seed=seed, name=name) for seed in field_seeds]
 
 
+def observation_of(controller: Any) -> str:
+    """The env observation a controller reads: "memory" for one trained on the obstacle memory (its
+    `observation` attribute says so), else "standard"."""
+    return "memory" if getattr(controller, "observation", "standard") == "memory" else "standard"
+
+
 def closed_loop(controller: Controller, field_seeds: Iterable[int], env: EnvConfig | Mapping[str, Any]) -> dict[str, float]:
-    """Success / collision / timeout rates of `controller` on the given fields (a fresh env of `env`, closed after)."""
-    env = make_env(env)
+    """Success / collision / timeout rates of `controller` on the given fields (a fresh env of `env`, closed after),
+    with the observation the controller reads (`observation_of`)."""
+    env = make_env(env, observation=observation_of(controller))
     try:
         return summarize(run_episodes(env, controller, field_seeds))
     finally:

@@ -1,4 +1,4 @@
-"""train-fnn: fit an FNN by imitating the planning expert, optionally with DAgger and closed-loop selection.
+"""train-fnn: fit an FNN by imitating a planning teacher, optionally with DAgger and closed-loop selection.
 
     train-fnn [--config train_fnn|YAML] [--set key=value ...] [--out DIR] [--resume DIR]
 
@@ -7,18 +7,21 @@ a config change the preset's values key by key (e.g. `--set fit.epochs=500`):
 
 | preset | model | data | fit | selection |
 |---|---|---|---|---|
+| `sensed` (default) | the grown FNN (`GridFNN`, 3 sets per distance, per-rule singletons) from Table 2, on the obstacle memory | sensed-map teacher runs with DART noise + DAgger rounds labelled by the sensed-map teacher | Adam in batches, refitted from the Table 2 start each round | closed-loop success on validation fields |
 | `paper` | the paper's 26-parameter FNN from Table 2 | expert paths | full-batch gradient descent, lr 0.001, stop at loss 0.001 or 3000 epochs | the final parameters |
 | `adam` | the paper's FNN (or `model=paper_per_rule`) | expert paths | Adam, 20% validation split, early stopping | best validation loss |
 | `dagger` | the per-rule-consequent FNN (160 singletons) | expert paths + DAgger rounds | as `adam` | best validation loss |
-| `anchored` (default) | the behaviour-fusion FNN from its written design | expert paths with DART noise + DAgger rounds | Adam anchored to the design, structural parameters frozen | closed-loop success on validation fields |
+| `anchored` | the behaviour-fusion FNN from its written design | expert paths with DART noise + DAgger rounds | Adam anchored to the design, structural parameters frozen | closed-loop success on validation fields |
 
-Why the default is better than the paper's recipe: expert paths hold almost no avoiding turns, so plain
-squared-error imitation learns "drive straight" (docs/design.md 5.11); the behaviour design carries the avoidance,
-the anchor keeps training from unlearning it, DAgger shows the expert's answer on the states the model
-itself reaches, and only closed-loop success (never imitation loss) decides which parameters are kept.
+Why the default differs from the paper's recipe: the true-map expert's labels depend on obstacles the five
+beams have not seen, so squared-error imitation averages contradictory labels and learns "drive straight"
+(docs/design.md 5.11); the sensed-map teacher knows only what the readings returned and the learner sees the
+obstacle memory, so both know nearly the same; DAgger shows the teacher's answer on the states the model
+itself reaches, and only closed-loop success (never imitation loss) decides which candidate is kept. The
+`anchored` preset is how `fnn-design` (the behaviour-fusion hand design) was tuned.
 
 Seeds: training data from `seeds.TRAIN`, selection on `seeds.VALIDATION`, the final short evaluation on
-`seeds.TEST` (held out; the benchmark uses the same range). The run directory holds config.yaml,
+`seeds.TEST` (held out; the benchmark uses the same range; `test_fields=0` skips it). The run directory holds config.yaml,
 datasets/, dataset_summary.json, training_curve.png, parameters.txt (the Table 3 layout), model.pt (+ its
 .yaml twin), selection.csv, evaluation.json / evaluation.md and checkpoints/ (resumable state).
 """
@@ -38,16 +41,17 @@ import torch
 
 from ugv_avoid import seeds
 from ugv_avoid.cli import UsageError, load_config, new_run_dir, run_cli, training_parser
-from ugv_avoid.datasets import Dataset, collect_expert, collect_on_policy
+from ugv_avoid.datasets import TEACHERS, Dataset, collect_expert, collect_on_policy
 from ugv_avoid.evaluation import closed_loop
 from ugv_avoid.io import atomic_path, write_json, write_text, write_yaml
+from fnn_torch.grid_fnn import DISTANCE_SET_COUNTS
 from fnn_torch.training import TrainingConfig
 from ugv_common.config import ConfigError, check_choice, check_positive, to_dict
 from ugv_gym.env_config import EnvConfig
 
 #: --config's default: configs/train_fnn.yaml.
 DEFAULT_CONFIG = "train_fnn"
-MODELS = ("behaviour", "paper", "paper_per_rule")
+MODELS = ("grid", "behaviour", "paper", "paper_per_rule")
 # Parameters of the behaviour design that training leaves alone: the bearing sets (the geometry of the
 # goal's direction), the steepness of the side choice (what makes it decisive) and the straight-on output.
 BEHAVIOUR_FROZEN = ("theta_L", "theta_LF", "theta_FR", "theta_RF", "theta_R", "theta_width", "side_steepness", "out_straight")
@@ -57,23 +61,30 @@ SEARCH_FROZEN = tuple(name for name in BEHAVIOUR_FROZEN if name != "side_steepne
 
 @dataclass(frozen=True)
 class TrainFNNConfig:
-    """Settings of a train-fnn run. The defaults are the `anchored` preset; `preset: NAME` starts from
+    """Settings of a train-fnn run. The defaults are the `sensed` preset; `preset: NAME` starts from
     `configs/train_fnn/NAME.yaml` instead, and the other keys change it key by key.
 
     Attributes:
-        preset: the recipe the values started from (see the module table): anchored, adam, dagger or paper.
-        model: behaviour, paper (26 parameters) or paper_per_rule (160 output singletons).
+        preset: the recipe the values started from (see the module table): sensed, anchored, adam, dagger or paper.
+        model: grid (`GridFNN`: the paper's FNN grown to `distance_sets` sets per distance with per-rule
+            singletons), behaviour, paper (26 parameters) or paper_per_rule (160 output singletons).
+        distance_sets: sets per distance of the grid model (2: the paper's N and F; 3 adds a middle set).
+        teacher: who labels: "sensed" (the sensed-map teacher, `ugv_gym.sensed_expert`) or "true_map"
+            (the planning expert on the true map, `ugv_gym.expert`).
+        fit_from_start: fit every round afresh from the model's start on all the data so far (DAgger's
+            aggregate-and-refit) instead of warm-starting from the selected model.
         initial_model: a behaviour-FNN checkpoint to start from instead of the written design (the anchor
             stays the design); e.g. to continue tuning a shipped model.
         seed: seeds the fit (split, batch order) and the DART noise; fields come from the seed ranges.
-        env: the UGVAvoid-v0 config for data and evaluation (EnvConfig keys; the scenario must be random).
+        env: the UGVAvoid-v0 config for data and evaluation (EnvConfig keys; the scenario must be random;
+            `observation: memory` gives the learner the obstacle memory).
         train_fields: expert-rollout fields (from seeds.TRAIN).
         include_paper_field: also roll the expert out on the paper field.
         dart_noise_deg: DART noise on the expert's executed deflection [deg].
         dagger_rounds: DAgger rounds after the expert data.
         dagger_fields: fields the model drives per DAgger round (next seeds of TRAIN).
         validation_fields: closed-loop selection fields (from seeds.VALIDATION).
-        test_fields: fields of the final short evaluation (from seeds.TEST, held out).
+        test_fields: fields of the final short evaluation (from seeds.TEST, held out; 0: none).
         fit: how each round is fitted (`fnn_torch.training.TrainingConfig`: `preset` adam or paper, epochs,
             learning_rate, ...); `fit.anchor_weight` > 0 anchors the behaviour model to its design.
         selection: "closed_loop" (keep the round that drives best on the validation fields) or
@@ -90,20 +101,23 @@ class TrainFNNConfig:
     PRESET_FOLDER: ClassVar[str] = "train_fnn"
     PRESET_KIND: ClassVar[str] = "train-fnn"
 
-    preset: str = "anchored"
-    model: str = "behaviour"
+    preset: str = "sensed"
+    model: str = "grid"
+    distance_sets: int = 3
+    teacher: str = "sensed"
+    fit_from_start: bool = True
     initial_model: str | None = None
     seed: int = 0
-    env: EnvConfig = field(default_factory=lambda: EnvConfig(scenario="random"))
+    env: EnvConfig = field(default_factory=lambda: EnvConfig(scenario="random", observation="memory"))
     train_fields: int = 40
     include_paper_field: bool = False
     dart_noise_deg: float = 10.0
-    dagger_rounds: int = 3
+    dagger_rounds: int = 2
     dagger_fields: int = 20
     validation_fields: int = 30
     test_fields: int = 30
-    fit: TrainingConfig = field(default_factory=lambda: TrainingConfig(learning_rate=0.02, epochs=300, patience=100,
-                                                                       anchor_weight=1e-3))
+    fit: TrainingConfig = field(default_factory=lambda: TrainingConfig(learning_rate=0.3, epochs=60, batch_size=512,
+                                                                       patience=10))
     selection: str = "closed_loop"
     checkpoint_every: int = 50
     search_generations: int = 0
@@ -115,7 +129,11 @@ class TrainFNNConfig:
     def __post_init__(self) -> None:
         check_choice("model", self.model, MODELS)
         check_choice("selection", self.selection, ("closed_loop", "imitation"))
-        for name in ("train_fields", "dagger_fields", "validation_fields", "test_fields", "checkpoint_every",
+        check_choice("teacher", self.teacher, TEACHERS)
+        check_choice("distance_sets", self.distance_sets, DISTANCE_SET_COUNTS)
+        if self.test_fields < 0:
+            raise ConfigError(f"test_fields: must be >= 0 (0: no held-out evaluation), got {self.test_fields}")
+        for name in ("train_fields", "dagger_fields", "validation_fields", "checkpoint_every",
                      "search_population", "search_fields"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name}: must be >= 1, got {getattr(self, name)}")
@@ -145,7 +163,12 @@ class TrainFNNConfig:
 
 
 # --------------------------------------------------------------------------------------------- models
-def new_model(name: str):
+def new_model(name: str, observation: str = "memory", distance_sets: int = 3):
+    """A fresh model `name` (see `MODELS`) at its start: Table 2, or the behaviour design."""
+    if name == "grid":
+        from fnn_torch.grid_fnn import GridFNN
+
+        return GridFNN(distance_sets, dtype=torch.float64, observation=observation)
     if name == "behaviour":
         from fnn_torch.behaviour import BehaviourFusionFNN
 
@@ -198,12 +221,12 @@ class Run:
             if k == 0:
                 field_seeds = self.expert_seeds()
                 data = collect_expert(field_seeds, config.env, dart_noise_deg=config.dart_noise_deg,
-                                      noise_seed=config.seed, progress=config.progress)
+                                      noise_seed=config.seed, progress=config.progress, teacher=config.teacher)
                 extra = {"kind": "expert", "dart_noise_deg": config.dart_noise_deg}
             else:
                 field_seeds = self.dagger_seeds(k)
-                data, outcomes = collect_on_policy(model, field_seeds, config.env,
-                                                   progress=config.progress, description=f"DAgger round {k}")
+                data, outcomes = collect_on_policy(model, field_seeds, config.env, progress=config.progress,
+                                                   description=f"DAgger round {k}", teacher=config.teacher)
                 extra = {"kind": "dagger", "round": k, "driver_outcomes": outcomes}
             data.save(path, {"config": to_dict(config), "seeds": field_seeds, **extra})
             parts.append(data)
@@ -236,7 +259,7 @@ class Run:
 
     def execute(self) -> dict[str, Any]:
         config = self.config
-        model = new_model(config.model)
+        model = new_model(config.model, config.env.observation, config.distance_sets)
         design_values = {k: v.item() for k, v in model.named_parameters()} if config.model == "behaviour" else None
         if config.initial_model is not None:
             from fnn_torch.behaviour import BehaviourFusionFNN
@@ -248,7 +271,7 @@ class Run:
         if config.closed_loop_selection and self.state["best"] is None:
             # The starting point (the design) is candidate 0, so training is only kept if it drives better.
             score = closed_loop(model, validation, config.env)
-            start = "design" if config.initial_model is None else "initial"
+            start = ("table2" if config.model == "grid" else "design") if config.initial_model is None else "initial"
             self.state["best"] = {"round": start, "success_rate": score["success_rate"], "collision_rate": score["collision_rate"]}
             self.state["candidates"] = [{"round": start, **score}]
             self.save_state()
@@ -256,12 +279,15 @@ class Run:
         best_path = self.directory / "checkpoints" / "best_model.pt"
         if best_path.exists():
             selected_state = torch.load(best_path, map_location="cpu", weights_only=True)
+        start_state = {k: v.clone() for k, v in model.state_dict().items()}
         for round_index in range(rounds + 1):
             done = {r["round"] for r in self.state["rounds"]}
             if round_index in done:
                 continue
-            model.load_state_dict(selected_state)  # DAgger drives, and training warm-starts, with the selected model
+            model.load_state_dict(selected_state)  # DAgger drives (and training warm-starts) with the selected model
             data = self.dataset(round_index, model)
+            if config.fit_from_start:
+                model.load_state_dict(start_state)
             fitted = self.directory / "checkpoints" / f"fitted_round_{round_index}.pt"
             if fitted.exists():  # the fit finished before an interruption: do not train past its stop
                 saved = torch.load(fitted, map_location="cpu", weights_only=False)
@@ -357,6 +383,9 @@ class Run:
 
     def finish(self, model) -> dict[str, Any]:
         directory = self.directory
+        if hasattr(model, "recipe"):  # the checkpoint records how it was trained
+            model.recipe = {"train_fnn_config": to_dict(self.config), "selected": self.state.get("best"),
+                            "candidates": self.state.get("candidates", [])}
         model.save(directory / "model.pt")
         table = model.to_table()
         write_text(directory / "parameters.txt", table + "\n")
@@ -367,6 +396,10 @@ class Run:
                                                                     for p in sorted((directory / "datasets").glob("round_*.npz"))]})
         write_selection(directory, self.state)
         plot_training_curve(directory, self.state, self.config.fit.loss)
+        if self.state.get("candidates"):
+            plot_learning_curve(directory / "learning_curve.png", self.state["candidates"])
+        if not self.config.test_fields:
+            return {}
         evaluation = self.evaluate(model)
         write_json(directory / "evaluation.json", evaluation)
         write_text(directory / "evaluation.md", evaluation_table(evaluation))
@@ -384,6 +417,9 @@ class Run:
                 "fuzzy controller (Table 2, centroid)": closed_loop(FuzzyController.from_table2(), test, self.config.env)}
         if memory_decay(model) is not None:
             rows["behaviour design (untrained)"] = closed_loop(new_model("behaviour"), test, self.config.env)
+        if self.config.model == "grid":
+            start = new_model("grid", self.config.env.observation, self.config.distance_sets)
+            rows["same structure, Table 2 start (untrained)"] = closed_loop(start, test, self.config.env)
         return {"fields": f"seeds.TEST[0:{len(test)}]", "model": self.config.model, "preset": self.config.preset, "results": rows}
 
 
@@ -428,6 +464,31 @@ def plot_training_curve(directory: Path, state: dict[str, Any], loss: str = "nor
     ax.grid(alpha=0.3)
     fig.tight_layout()
     with atomic_path(directory / "training_curve.png") as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+
+
+def plot_learning_curve(path: Path, candidates: list[dict[str, Any]]) -> None:
+    """Closed-loop validation success (and collisions) of each candidate: the start, each round, the search."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    labels = [str(c["round"]) for c in candidates]
+    x = np.arange(len(candidates))
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(x, [100 * c["success_rate"] for c in candidates], "o-", label="success")
+    ax.plot(x, [100 * c["collision_rate"] for c in candidates], "s--", label="collision")
+    ax.set_xticks(x, ["start" if lab in ("table2", "design", "initial") else ("imitation" if lab == "0" else
+                      (f"DAgger {lab}" if lab.isdigit() else lab)) for lab in labels])
+    ax.set_ylabel(f"% of {candidates[0].get('episodes', '')} validation fields")
+    ax.set_ylim(0, 100)
+    ax.set_title("closed-loop success vs training stage")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)
 

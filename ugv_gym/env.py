@@ -15,7 +15,7 @@ from ugv_gym.geodesic import GeodesicField
 from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached
 from ugv_gym.kinematics import Pose, action_to_deflection_deg, paper_deg_to_ccw_rad, wrap_angle_deg
 from ugv_gym.layout import Layout
-from ugv_gym.observation import OBS_BEARING_MAX_DEG, OBS_DISTANCE_MAX_CM, build_observations, observation_space
+from ugv_gym.observation import OBS_BEARING_MAX_DEG, OBS_DISTANCE_MAX_CM, Observer, observation_space
 from ugv_gym.scenarios import DRAWN_SCENARIOS, resolve_layout
 from ugv_gym.sensing import make_sensors
 from ugv_gym.sensors import Measurement, measure_in_world
@@ -50,7 +50,9 @@ class UGVAvoidEnv(gym.Env):
     Distances beyond 100 cm read as 100 (the paper's 0..100 domain, read in cm). In heading mode theta is the
     bearing of the goal heading. With `sensors="realistic"` (default) d1..d5 are the fused distances of each group's
     ultrasonic + infrared pair (`fusion="adaptive"` or `"paper"`) and theta uses the compass heading; with
-    `sensors="ideal"` they are exact ray distances and the true heading.
+    `sensors="ideal"` they are exact ray distances and the true heading. With `observation="memory"`
+    d1..d5 are the nearest obstacle per sector from the current readings and the hits of the last
+    `memory.max_age_steps` steps carried along by odometry (`ugv_gym.obstacle_memory`); it clears on reset.
 
     ## Info
     Every step: `pose`, `clearance_m`, `collision`, `contacts`, `reached_goal`, `distance_to_goal_m`,
@@ -115,8 +117,10 @@ class UGVAvoidEnv(gym.Env):
         self.sensors = make_sensors(self.config)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2 if self.config.step_length_action else 1,), np.float32)
         self.observation_space = observation_space()
+        self.observer = Observer(self.config)
         self.world: World | None = None
         self._renderer = None
+        self.last_step_length_m = 0.0
 
     # -- episode --------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -163,6 +167,7 @@ class UGVAvoidEnv(gym.Env):
         if cfg.step_length_action:
             shortest, longest = cfg.step_length_range_m
             step_length_m = shortest + (fractions[1] + 1.0) / 2.0 * (longest - shortest)
+        self.last_step_length_m = step_length_m  # what odometry knows of the step (the obstacle memory)
         result = self.world.move(
             turn_rad=paper_deg_to_ccw_rad(deflection_deg),
             advance_m=step_length_m,
@@ -230,7 +235,12 @@ class UGVAvoidEnv(gym.Env):
         cfg = self.config
         bearing = goal_bearing_deg(np.array([pose.x]), np.array([pose.y]), np.array([self.measurement.heading_rad]),
                                    np.array([self.layout.goal], dtype=float), cfg.goal_mode, cfg.goal_heading_deg)
-        observation = build_observations(self.measurement.distances_cm[None], bearing)[0]
+        no_reading = self.measurement.details.get("fusion_no_reading")
+        start_xy = np.array([[self.layout.start.x, self.layout.start.y]])
+        observation = self.observer.observe(np.zeros(1, dtype=np.int64), self.measurement.distances_cm[None],
+                                            None if no_reading is None else no_reading[None],
+                                            np.array([self.measurement.heading_rad]), bearing, start_xy,
+                                            np.array([self.last_step_length_m]), np.array([self.steps == 0]))[0]
         info = {
             "pose": (pose.x, pose.y, wrap_angle_deg(math.degrees(pose.heading))),
             "clearance_m": self.clearance_m,

@@ -5,12 +5,17 @@ of sensor logs: [d1..d5, theta] as float32.
   paper's 0..100 domain (section 3.2.1), read in cm (docs/design.md 5.1); farther readings are treated as 100;
 - theta: the bearing of the goal relative to the heading [deg], negative = left (the paper's sign), in
   [-180, 180).
+
+With `observation="memory"` d1..d5 are instead the nearest obstacle per sector, from the readings and the
+recent hits carried along by odometry (`Observer`, `ugv_gym.obstacle_memory`).
 """
 
 from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+
+from ugv_gym.obstacle_memory import ObstacleMemory
 
 OBS_DISTANCE_MAX_CM = 100.0  # the paper's 0..100 domain (3.2.1), in cm (docs/design.md 5.1); farther reads 100
 OBS_BEARING_MAX_DEG = 180.0
@@ -31,3 +36,39 @@ def build_observations(distances_cm: np.ndarray, bearings_deg: np.ndarray) -> np
     observations[:, :GROUPS] = np.clip(distances_cm, 0.0, OBS_DISTANCE_MAX_CM)
     observations[:, GROUPS] = np.asarray(bearings_deg, dtype=float).reshape(-1)
     return observations
+
+
+class Observer:
+    """Builds the observations of `count` robots step after step: the readings as they are
+    (`observation="standard"`), or the nearest obstacle per sector from the readings and the obstacle memory
+    (`observation="memory"`, `ugv_gym.obstacle_memory`). The single env (count 1) and the vector env both
+    observe through it, so their observations agree.
+
+    Args:
+        config: the env config (`observation`, `memory`, the body).
+        count: robots.
+    """
+
+    def __init__(self, config, count: int = 1):
+        self.memory = ObstacleMemory(config.robot_body, config.memory, count) if config.observation == "memory" else None
+
+    def observe(self, rows: np.ndarray, distances_cm: np.ndarray, no_reading: np.ndarray | None, compass_rad: np.ndarray,
+                bearings_deg: np.ndarray, start_xy: np.ndarray, advanced_m: np.ndarray, fresh: np.ndarray) -> np.ndarray:
+        """Observations (M, 6) float32 of robots `rows` (M,) after a reset or a step.
+
+        Args:
+            rows: the robots observed (indices).
+            distances_cm: (M, 5) fused distances [cm], before the clip.
+            no_reading: (M, 5) the fusion's no-reading flags, or None (ideal sensors).
+            compass_rad: (M,) the compass heading [rad].
+            bearings_deg: (M,) the goal bearing [deg].
+            start_xy: (M, 2) each robot's known start position [m] (read where `fresh`).
+            advanced_m: (M,) the commanded advance of the step just taken [m] (ignored where `fresh`).
+            fresh: (M,) bool: the robot was just reset (its memory clears and its odometry starts).
+        """
+        if self.memory is not None:
+            rows, fresh = np.asarray(rows), np.asarray(fresh, dtype=bool)
+            if fresh.any():
+                self.memory.reset(rows[fresh], start_xy[fresh], compass_rad[fresh])
+            distances_cm = self.memory.observe(distances_cm, no_reading, compass_rad, np.where(fresh, 0.0, advanced_m), rows)
+        return build_observations(distances_cm, bearings_deg)

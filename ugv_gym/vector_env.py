@@ -52,7 +52,7 @@ from ugv_gym.geodesic import GeodesicField
 from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached
 from ugv_gym.kinematics import action_to_deflection_deg, paper_deg_to_ccw_rad, wrap_angle_deg
 from ugv_gym.layout import Layout
-from ugv_gym.observation import build_observations, observation_space
+from ugv_gym.observation import Observer, observation_space
 from ugv_gym.scenarios import DRAWN_SCENARIOS, resolve_layout
 from ugv_gym.sensing import make_sensors
 from ugv_gym.sensors import generator_list
@@ -63,7 +63,7 @@ SERVED_SETTINGS = frozenset({
     "step_length_action",
     "step_length_range_m", "max_turn_deg", "turn_rate_deg_s", "speed_m_s", "max_substep_displacement_m", "sensors",
     "ideal_max_range_m", "sensor_models", "samples_per_step", "fusion", "adaptive_fusion", "faults", "on_collision",
-    "goal_mode", "goal_radius_m", "goal_heading_deg", "far_side_margin_m", "reward",
+    "goal_mode", "goal_radius_m", "goal_heading_deg", "far_side_margin_m", "reward", "observation", "memory",
 })
 REWARD_TERMS = ("progress", "goal", "collision", "step", "clearance")
 
@@ -147,6 +147,8 @@ class UGVAvoidVectorEnv(VectorEnv):
             ObstacleArrays.from_layout(self.fixed_layout)  # an obstacle the kernels cannot take fails here
         count = self.num_envs
         self.sensors = make_sensors(cfg, count=count)
+        self.observer = Observer(cfg, count)
+        self.commanded_step_m = np.zeros(count)  # the last step length commanded (what odometry knows)
         self.scenes = SceneBatch.empty(count)
         self.rngs: list[np.random.Generator | None] = [None] * count
         self._generators = None  # the same generators as a numba typed list, for the sensors' draw kernel
@@ -339,6 +341,7 @@ class UGVAvoidVectorEnv(VectorEnv):
         else:
             step_length_m = np.full(len(index), cfg.step_length_m)
         step_length_m = np.where(moved, step_length_m, 0.0)
+        self.commanded_step_m[index] = step_length_m
         count = len(index)
         poses = self.poses[index]
         collided, elapsed, distance, substeps = (np.empty(count, dtype=bool), np.empty(count), np.empty(count),
@@ -381,7 +384,9 @@ class UGVAvoidVectorEnv(VectorEnv):
         measurement = self.sensors.measure(poses, distances, normals, directions, rngs, index)
         bearing = goal_bearing_deg(poses[:, 0], poses[:, 1], measurement.heading_rad, self.goal_xy[index], cfg.goal_mode,
                                    cfg.goal_heading_deg)
-        observations = build_observations(measurement.distances_cm, bearing)
+        no_reading = measurement.details.get("fusion_no_reading")
+        observations = self.observer.observe(index, measurement.distances_cm, no_reading, measurement.heading_rad, bearing,
+                                             poses[:, :2], self.commanded_step_m[index], self.steps[index] == 0)
         info = {
             "pose": np.column_stack([poses[:, 0], poses[:, 1], wrap_angle_deg(np.degrees(poses[:, 2]))]),
             "clearance_m": self.clearance_m[index],

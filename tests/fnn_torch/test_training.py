@@ -177,6 +177,12 @@ def test_the_loss_readings_give_their_documented_values_on_a_hand_computed_batch
     assert loss_fn(predicted, target, "half_sse").item() == pytest.approx(1650.0)
     assert loss_fn(predicted, target, "rms").item() == pytest.approx(1100.0**0.5)
     assert loss_fn(predicted, target, "mae").item() == pytest.approx(30.0)
+    # Weights 1, 1, 2: weighted squares 100 + 1600 + 3200 = 4900 over a weight of 4.
+    weights = torch.tensor([1.0, 1.0, 2.0], dtype=torch.float64)
+    assert loss_fn(predicted, target, "degrees", weights).item() == pytest.approx(1225.0)
+    assert loss_fn(predicted, target, "half_sse", weights).item() == pytest.approx(2450.0)
+    assert loss_fn(predicted, target, "rms", weights).item() == pytest.approx(35.0)
+    assert loss_fn(predicted, target, "mae", weights).item() == pytest.approx(130.0 / 4)
     assert set(LOSSES) == {"normalised", "degrees", "half_sse", "rms", "mae"}
     with pytest.raises(ValueError, match="loss: unknown value 'mse'"):
         loss_fn(predicted, target, "mse")

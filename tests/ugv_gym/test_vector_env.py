@@ -99,8 +99,28 @@ def test_the_circle_body_and_paper_random_fields_agree_too(scenario, settings):
     assert result["contact_agreement"] >= 11 / 12, result
 
 
-def test_same_seed_same_rollout_bit_for_bit_whatever_n_and_slot():
-    settings = dict(scenario="random", faults="harsh")
+@pytest.mark.parametrize("sensors", ["ideal", "realistic"])
+def test_the_obstacle_memory_observes_as_in_the_single_env(sensors):
+    """observation="memory" in the vector env: the single env's observations, step for step, and not the
+    standard ones (the memory does hold hits the current readings miss)."""
+    result = first_episodes(12, seed=30, scenario="random", sensors=sensors, observation="memory")
+    assert result["observation"] < 1e-4 and result["pose"] < 1e-6, result
+    standard, memory = make_vec(4, scenario="random", sensors=sensors), make_vec(4, scenario="random", sensors=sensors,
+                                                                            observation="memory")
+    standard.reset(seed=30)
+    memory.reset(seed=30)
+    differs = False
+    for _ in range(40):
+        actions = np.full((4, 1), 0.5, dtype=np.float32)  # turning: earlier hits leave the beams
+        a, b = standard.step(actions)[0], memory.step(actions)[0]
+        assert np.all(b[:, :5] <= a[:, :5] + 1e-6)  # the memory only adds obstacles
+        differs |= bool(np.any(b[:, :5] < a[:, :5] - 1.0))
+    assert differs
+
+
+@pytest.mark.parametrize("observation", ["standard", "memory"])
+def test_same_seed_same_rollout_bit_for_bit_whatever_n_and_slot(observation):
+    settings = dict(scenario="random", faults="harsh", observation=observation)
 
     def rollout(count, seeds, slot, steps=120):
         env = make_vec(count, **settings)

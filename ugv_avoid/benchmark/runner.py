@@ -15,14 +15,14 @@ from typing import Any
 from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task, env_record, episode_env
 from ugv_avoid.cli import UsageError
 from ugv_avoid.controllers import make_controller
-from ugv_avoid.evaluation import EpisodeResult, run_episode
+from ugv_avoid.evaluation import EpisodeResult, observation_of, run_episode
 from ugv_gym.env_config import EnvConfig
 from ugv_gym.layout import Layout
 from ugv_gym.planner import PlanningError, shortest_path_length
 
 RESULT_COLUMNS = {
-    "controller": "the controller spec (fuzzy, fnn-table2, fnn-table3, fnn-paper, fnn[:PATH], ppo[:PATH], expert; "
-                  "@RULES: the rule base)",
+    "controller": "the controller spec (fuzzy, fnn-table2, fnn-table3, fnn-paper, fnn[:PATH], fnn-design, ppo[:PATH], "
+                  "expert, expert-sensed; @RULES: the rule base)",
     "scenario": "paper, random, paper-random, heading, or the layout file's stem",
     "faults": "the fault setting (a preset name or the fault file's stem; none without --faults)",
     "env": "the env settings the episode ran with that differ from EnvConfig's defaults (JSON; "
@@ -79,7 +79,7 @@ def spl(success: bool, path_length_m: float, shortest_path_m: float) -> float:
 
 
 class EpisodeRunner:
-    """Runs tasks; keeps one env per (scenario, fault setting) and one controller per env and spec.
+    """Runs tasks; keeps one env per distinct env setting and one controller per setting and spec.
 
     Reusing envs and controllers across episodes is safe for reproducibility: `reset(seed=...)` replaces
     the env's generator and rebuilds its world and sensor state, and every controller is either stateless
@@ -88,20 +88,23 @@ class EpisodeRunner:
 
     def __init__(self, env_config: EnvConfig | None = None):
         self.env_config = env_config or EnvConfig()
-        # Keyed by the episode's env settings: one env per distinct setting, one controller per env and spec.
+        # Keyed by the episode's env settings: one env per distinct setting, one controller per setting and spec.
         self._envs: dict[str, tuple[Any, str, dict | None]] = {}
         self._controllers: dict[tuple[str, str], Any] = {}
         self._shortest: dict[str, float] = {}
 
-    def _env_key(self, scenario: Scenario, faults: FaultSetting) -> str:
-        settings = episode_env(self.env_config, scenario, faults)
-        return json.dumps(settings, sort_keys=True) + f"#{scenario.start_heading_deg}"
+    def _settings(self, scenario: Scenario, faults: FaultSetting, observation: str) -> dict[str, Any]:
+        return {**episode_env(self.env_config, scenario, faults), "observation": observation}
 
-    def _env_entry(self, scenario: Scenario, faults: FaultSetting) -> tuple[Any, str, dict | None]:
-        """(env, its `env` record, the group's reset options) of a scenario group and fault setting."""
-        key = self._env_key(scenario, faults)
+    def _env_key(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard") -> str:
+        return json.dumps(self._settings(scenario, faults, observation), sort_keys=True) + f"#{scenario.start_heading_deg}"
+
+    def _env_entry(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard") -> tuple[Any, str, dict | None]:
+        """(env, its `env` record, the group's reset options) of a scenario group, a fault setting and the
+        observation a controller reads."""
+        key = self._env_key(scenario, faults, observation)
         if key not in self._envs:
-            settings = episode_env(self.env_config, scenario, faults)
+            settings = self._settings(scenario, faults, observation)
             import gymnasium as gym
 
             import ugv_gym  # noqa: F401  (registers UGVAvoid-v0)
@@ -114,13 +117,15 @@ class EpisodeRunner:
             self._envs[key] = (env, env_record(settings), options)
         return self._envs[key]
 
-    def env(self, scenario: Scenario, faults: FaultSetting):
-        return self._env_entry(scenario, faults)[0]
+    def env(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard"):
+        return self._env_entry(scenario, faults, observation)[0]
 
     def controller(self, spec: str, scenario: Scenario, faults: FaultSetting):
+        """The controller `spec` and the env entry it reads (with the observation it was trained on)."""
         key = (self._env_key(scenario, faults), spec)
         if key not in self._controllers:
-            self._controllers[key] = make_controller(spec, self.env(scenario, faults))
+            controller = make_controller(spec, self.env(scenario, faults))
+            self._controllers[key] = (controller, self._env_entry(scenario, faults, observation_of(controller)))
         return self._controllers[key]
 
     def check_controllers(self, plan: Plan) -> None:
@@ -148,11 +153,10 @@ class EpisodeRunner:
 
     def run(self, task: Task) -> TaskResult:
         """Every controller of `task` for one episode on its scenario instance."""
-        env, record, options = self._env_entry(task.scenario, task.faults)
         episodes = []
         layout = None
         for spec in task.controllers:
-            controller = self.controller(spec, task.scenario, task.faults)
+            controller, (env, record, options) = self.controller(spec, task.scenario, task.faults)
             try:
                 result = run_episode(env, controller, seed=task.seed, options=options, name=spec, record_trace=True)
             except Exception as err:
