@@ -18,10 +18,12 @@ from typing import Any, Callable, Mapping, Sequence, TypeVar
 
 from ugv_avoid.launch import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE
 from ugv_common import __version__
-from ugv_common.config import ConfigError, apply_overrides, from_dict, load_yaml, to_dict
+from ugv_common.config import ConfigError, apply_overrides, from_dict, load_yaml, merge, to_dict
 from ugv_common.resources import preset_file
 
 T = TypeVar("T")
+#: The prefix of env keys in `--set env.KEY=VALUE`; an env config's own CLI takes the key with or without it.
+ENV_PREFIX = "env."
 
 
 class UsageError(Exception):
@@ -63,9 +65,13 @@ def add_config_arguments(parser: argparse.ArgumentParser, what: str, default: st
 
 
 def training_parser(prog: str, description: str, default_config: str, set_example: str, resume_help: str) -> OneLineParser:
-    """The flags every training CLI shares: --config, --set (repeatable), --out, --resume."""
+    """The flags every training CLI shares: --config, --env-config, --set (repeatable), --out, --resume."""
     parser = OneLineParser(prog=prog, description=description)
     add_config_arguments(parser, "the training config", default_config, set_example)
+    parser.add_argument("--env-config", metavar="PRESET|YAML", default=None,
+                        help="env settings for training and evaluation, merged into the training config's env before "
+                             "--set: an env preset of the shipped configs/env/ (e.g. paper_conditions) or a YAML file of "
+                             "EnvConfig keys; --set env.KEY=VALUE then overrides single keys")
     parser.add_argument("--out", default="runs", help="parent directory of the new run directory (default: runs/)")
     parser.add_argument("--resume", metavar="DIR", help=resume_help)
     return parser
@@ -146,18 +152,28 @@ def with_overrides(cls: type[T], data: Mapping[str, Any], overrides: Sequence[st
     raise combined
 
 
-def load_config(cls: type[T], spec: str | Path, overrides: Sequence[str] = ()) -> T:
+def load_config(cls: type[T], spec: str | Path, overrides: Sequence[str] = (), env_config: str | Path | None = None) -> T:
     """Config dataclass `cls` from `--config` (a YAML file, or the name of one at the top of the shipped
-    configs/, e.g. ``train_fnn_shipped``) plus `--set key=value` overrides (see :func:`with_overrides`)."""
+    configs/, e.g. ``train_fnn_shipped``), the `--env-config` settings merged into its `env` key, then `--set
+    key=value` overrides (see :func:`with_overrides`)."""
     path = preset_file("--config", spec, "", "config")
-    return with_overrides(cls, load_yaml(path), overrides, str(path))
+    data, source = load_yaml(path), str(path)
+    if env_config is not None:
+        data = merge(data, {"env": load_yaml(preset_file("--env-config", env_config, "env", "env"))})
+        source = f"{path} with --env-config {env_config}"
+    return with_overrides(cls, data, overrides, source)
 
 
 def load_env_settings(spec: str | Path | None, overrides: Sequence[str] = ()):
-    """The `EnvConfig` of `--config` (an env preset name or a YAML file; None: the defaults) and `--set`."""
+    """The `EnvConfig` of `--config` (an env preset name or a YAML file; None: the defaults) and `--set`.
+
+    A `--set` key may carry an `env.` prefix (`env.sensors=ideal`), as the training configs' env keys do;
+    EnvConfig has no key named env, so the two spellings cannot collide.
+    """
     from ugv_gym.env_config import EnvConfig, load_env_config
 
     base = load_env_config(spec)
+    overrides = [text.strip()[len(ENV_PREFIX):] if text.strip().startswith(ENV_PREFIX) else text for text in overrides]
     return with_overrides(EnvConfig, to_dict(base), overrides, f"--config {spec}" if spec is not None else "the defaults")
 
 

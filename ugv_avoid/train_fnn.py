@@ -441,7 +441,7 @@ class Run:
                                                          "rounds": [json.loads(p.with_suffix(".json").read_text())["summary"]
                                                                     for p in sorted((directory / "datasets").glob("round_*.npz"))]})
         write_selection(directory, self.state)
-        plot_training_curve(directory, self.state)
+        plot_training_curve(directory, self.state, self.config.fit.loss)
         if self.state.get("candidates"):
             plot_learning_curve(directory / "learning_curve.png", self.state["candidates"])
         if not self.config.test_fields:
@@ -489,8 +489,9 @@ def write_selection(directory: Path, state: dict[str, Any]) -> None:
         writer.writerows(rows)
 
 
-def plot_training_curve(directory: Path, state: dict[str, Any]) -> None:
-    """training_curve.png: training and validation loss (MSE of TG / 80) over all epochs of all rounds."""
+def plot_training_curve(directory: Path, state: dict[str, Any], loss: str = "normalised") -> None:
+    """training_curve.png: training and validation loss (in the run's loss units) over all epochs of all rounds."""
+    from fnn_torch.training import LOSSES
     import matplotlib
 
     matplotlib.use("Agg")
@@ -505,7 +506,7 @@ def plot_training_curve(directory: Path, state: dict[str, Any]) -> None:
         ax.axvline(start, color="gray", lw=0.8, ls="--")
     ax.set_yscale("log")
     ax.set_xlabel("epoch (all rounds; dashed lines: a new DAgger round)")
-    ax.set_ylabel("MSE of TG / 80")
+    ax.set_ylabel(LOSSES[loss])
     ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -552,11 +553,11 @@ def main(argv: list[str] | None = None) -> int:
             run_dir = Path(args.resume)
             if not (run_dir / "config.yaml").exists():
                 raise UsageError(f"--resume {run_dir}: not a train-fnn run directory (no config.yaml)")
-            if args.overrides:
-                raise UsageError("--resume continues a run with its own config; --set cannot change it")
+            if args.overrides or args.env_config:
+                raise UsageError("--resume continues a run with its own config; --set and --env-config cannot change it")
             config = load_config(TrainFNNConfig, run_dir / "config.yaml")
         else:
-            config = load_config(TrainFNNConfig, args.config, args.overrides)
+            config = load_config(TrainFNNConfig, args.config, args.overrides, args.env_config)
             run_dir = new_run_dir(args.out, "fnn")
             write_yaml(run_dir / "config.yaml", to_dict(config))
         print(f"train-fnn: run directory {run_dir}", file=sys.stderr)

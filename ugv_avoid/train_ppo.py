@@ -416,9 +416,11 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
         if args.resume:
             run_dir = Path(args.resume)
+            if args.env_config:
+                raise UsageError("--resume continues a run with its own env settings; --env-config cannot change them")
             config = resume_config(run_dir, args.overrides)
         else:
-            config = load_config(PPOTrainConfig, args.config, args.overrides)
+            config = load_config(PPOTrainConfig, args.config, args.overrides, args.env_config)
             run_dir = new_run_dir(args.out, "ppo")
             write_yaml(run_dir / "config.yaml", to_dict(config))
         print(f"train-ppo: run directory {run_dir}", file=sys.stderr)

@@ -10,14 +10,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from ugv_common.config import (ConfigError, check_choice, check_range, from_dict, load_yaml, merge, shown, suggest,
-                                to_dict)
+from ugv_common.config import (ConfigError, check_choice, check_range, from_dict, load_yaml, merge, shown,
+                               suggest, to_dict)
 from ugv_common.resources import preset_file
 from ugv_gym.faults import FaultConfig, check_fault_spec
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusionConfig
-from ugv_gym.geometry import RobotBody
+from ugv_gym.geometry import BODY_SHAPES, Body, CircleBody, RobotBody
 from ugv_gym.obstacle_memory import ObstacleMemoryConfig
-from ugv_gym.scenarios import RandomFieldConfig, is_layout_path
+from ugv_gym.scenarios import BUILT_IN_SCENARIOS, DRAWN_SCENARIOS, RandomFieldConfig, is_layout_path
 from ugv_gym.sensors import SensorConfig
 
 
@@ -79,11 +79,18 @@ class EnvConfig:
     """Every setting of UGVAvoid-v0; the defaults are `configs/env/default.yaml`.
 
     Attributes:
-        scenario: "paper" (the fixed nine-obstacle field), "random" (seeded by reset), the path of a
-            .yaml/.json layout file, a folder of them, or a list of these; with several layouts each reset
+        scenario: "paper" (the fixed nine-obstacle field), "random" (seeded by reset), "paper-random" (the
+            paper's description drawn at random per seed: its field, start and goal, three circles, three
+            rectangles, three polygons; see `ugv_gym.scenarios`), the path of a .yaml/.json layout file, a
+            folder of them, or a list of layout files, folders and "paper"; with several layouts each reset
             draws one from the reset's seed (which also drives the sensor noise).
-        random_field: settings of the random fields.
+        random_field: settings of the random fields (paper-random uses its obstacle settings).
+        body: "rectangle" (the real 280 x 260 mm UGV) or "circle" (a disc, as the paper's simulation assumed
+            in section 4). The planner, collisions, clearance, the sensors' mount points and the rendering
+            all follow it.
         body_length_m, body_width_m: body rectangle; the length lies along the heading [m].
+        body_radius_m: radius of the circle body [m]; None = the circumradius of the rectangle (0.191 m),
+            the disc the real body sweeps turning in place, so whatever clears the disc clears the robot.
         step_length_m: distance advanced after each turn [m].
         step_length_action: add a second action component that sets the step length (off by default, so the
             paper's one-output action stays the standard): a in [-1, 1] maps linearly onto
@@ -97,8 +104,8 @@ class EnvConfig:
             or "ideal" (exact rays, perfect compass; for ablations).
         ideal_max_range_m: beam length of the ideal sensors [m].
         sensor_models: parameters of the realistic sensor models (`ultrasonic`, `infrared`, `compass`).
-        samples_per_step: readings per sensor and control step (the paper's multiple sampling, k); the
-            robot stands still while sampling.
+        samples_per_step: readings per sensor and control step, k: the paper fuses "after multiple
+            sampling" (section 3.1) without saying how many; the robot stands still while sampling.
         fusion: "adaptive" (default) or "paper" (section 3.1's Eqs. 2-7 literally).
         adaptive_fusion: settings of the adaptive fusion.
         faults: a preset name from `configs/faults/` ("none", "mild", "harsh", "ir_dead", "us_dead"), a YAML
@@ -122,8 +129,10 @@ class EnvConfig:
 
     scenario: str | tuple[str, ...] = "paper"
     random_field: RandomFieldConfig = field(default_factory=RandomFieldConfig)
+    body: str = "rectangle"
     body_length_m: float = 0.28
     body_width_m: float = 0.26
+    body_radius_m: float | None = None
     step_length_m: float = 0.05
     step_length_action: bool = False
     step_length_range_m: tuple[float, float] = (0.01, 0.10)
@@ -154,6 +163,9 @@ class EnvConfig:
             check_range(name, getattr(self, name), low, high)
         for index, length in enumerate(self.step_length_range_m):
             check_range(f"step_length_range_m[{index}]", length, *LIMITS["step_length_m"])
+        check_choice("body", self.body, BODY_SHAPES)
+        if self.body_radius_m is not None:
+            check_range("body_radius_m", self.body_radius_m, *LIMITS["body_length_m"])
         if self.step_length_range_m[1] < self.step_length_range_m[0]:
             raise ConfigError(f"step_length_range_m: longest must be >= shortest, got {list(self.step_length_range_m)}")
         check_choice("sensors", self.sensors, ("realistic", "ideal"))
@@ -169,24 +181,28 @@ class EnvConfig:
         check_scenario(self.scenario)
 
     @property
-    def body(self) -> RobotBody:
-        return RobotBody(self.body_length_m, self.body_width_m)
+    def robot_body(self) -> Body:
+        """The body geometry these settings describe (`RobotBody` rectangle or `CircleBody` disc)."""
+        rectangle = RobotBody(self.body_length_m, self.body_width_m)
+        if self.body == "circle":
+            return CircleBody(self.body_radius_m if self.body_radius_m is not None else rectangle.circumradius_m)
+        return rectangle
 
 
 def check_scenario(scenario: str | tuple[str, ...]) -> None:
-    """Raise ConfigError unless `scenario` is "paper", "random", a layout path or folder, or a list of layout
+    """Raise ConfigError unless `scenario` is a built-in scenario, a layout path or folder, or a list of layout
     paths, folders and "paper" (files are read when the env is built)."""
     items = (scenario,) if isinstance(scenario, str) else scenario
     if not items:
         raise ConfigError("scenario: an empty list names no layout")
     for index, item in enumerate(items):
         key = "scenario" if isinstance(scenario, str) else f"scenario[{index}]"
-        if item == "random" and isinstance(scenario, str) or item == "paper" or is_layout_path(item) or Path(item).is_dir():
+        if item in DRAWN_SCENARIOS and isinstance(scenario, str) or item == "paper" or is_layout_path(item) or Path(item).is_dir():
             continue
-        if item == "random":
-            raise ConfigError(f"{key}: 'random' cannot be mixed with fixed layouts in a list")
-        raise ConfigError(f"{key}: expected 'paper', 'random', a .yaml/.json layout path or a folder of them, got {item!r}"
-                          f"{suggest(item, ['paper', 'random'])}")
+        if item in DRAWN_SCENARIOS:
+            raise ConfigError(f"{key}: {item!r} cannot be mixed with fixed layouts in a list")
+        raise ConfigError(f"{key}: expected one of {list(BUILT_IN_SCENARIOS)}, a .yaml/.json layout path or a folder of "
+                          f"them, got {item!r}{suggest(item, BUILT_IN_SCENARIOS)}")
 
 
 def load_env_config(config: EnvConfig | Mapping[str, Any] | str | Path | None = None, **overrides: Any) -> EnvConfig:

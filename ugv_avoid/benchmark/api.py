@@ -79,7 +79,7 @@ def plan_benchmark(controllers: ControllerSources = None, scenarios: str | None 
     labels, skipped, sources = resolve_controllers(controllers)
     if not labels:
         raise UsageError(f"no controller left to run ({'; '.join(f'{k}: {v}' for k, v in skipped.items())})")
-    return Plan(labels, skipped, parse_scenarios(scenarios, full, episodes, seed, env.body), parse_faults(faults), episodes,
+    return Plan(labels, skipped, parse_scenarios(scenarios, full, episodes, seed, env.robot_body, env), parse_faults(faults), episodes,
                 seed, workers, env, sources)
 
 

@@ -7,10 +7,11 @@ import sys
 
 from ugv_avoid import seeds
 from ugv_avoid.benchmark.api import EpisodesFailed, plan_benchmark, run_benchmark
-from ugv_avoid.benchmark.plan import BASELINE_FAULTS, DEFAULT_EPISODES, DEFAULT_SCENARIOS, FAULT_SWEEP, FULL_RANDOM_FIELDS, PROG, Plan
+from ugv_avoid.benchmark.plan import (BASELINE_FAULTS, DEFAULT_EPISODES, DEFAULT_SCENARIOS, FAULT_SWEEP, FULL_RANDOM_FIELDS,
+                                      HEADING_GROUP, PROG, Plan)
 from ugv_avoid.benchmark.report import summary_markdown
 from ugv_avoid.cli import OneLineParser, UsageError, add_backend_flags, add_config_arguments, load_env_settings, run_cli
-from ugv_avoid.controllers import NAMES
+from ugv_avoid.controllers import NAMES, WITH_RULES
 from ugv_gym.faults import fault_presets
 
 
@@ -23,11 +24,16 @@ def build_parser() -> OneLineParser:
     parser.add_argument("--controllers", metavar="SPECS",
                         help=f"comma list of {', '.join(NAMES)}, fnn:PATH (an FNN checkpoint), ppo:PATH (a train-ppo run or "
                              "model directory), sb3:PATH (any stable-baselines3 / sb3-contrib model zip) or module:attr (your "
-                             "own controller object or factory f(env)); any item may be LABEL=SPEC. Default: all built-in "
-                             "ones; a shipped model that is missing is then skipped with a note")
+                             f"own controller object or factory f(env)); {', '.join(WITH_RULES)} take @RULES (a rule base "
+                             "for the 145 rules the paper does not print: nearest_free, right_tie, free_side, expert_fit, or "
+                             "a rule CSV); any item may be LABEL=SPEC. Default: all built-in ones; a shipped model that is "
+                             "missing is then skipped with a note")
     parser.add_argument("--scenarios", metavar="SPECS", default=None,
-                        help="comma list of 'paper' (the paper's nine-obstacle field), 'random:N' (the first N held-out random "
-                             f"fields), layout files (.yaml/.yml/.json) or directories of them. Default: {DEFAULT_SCENARIOS}")
+                        help="comma list of 'paper' (the hand-placed nine-obstacle field), 'random:N' (the first N held-out "
+                             "random fields), 'paper-random:N' (N held-out fields drawn as the paper describes its field: "
+                             f"nine obstacles of three shapes at random, start lower left, goal upper right), '{HEADING_GROUP}' "
+                             "(the paper's real-robot run: the paper field, holding a 90 deg heading to the far side), layout "
+                             f"files (.yaml/.yml/.json) or directories of them. Default: {DEFAULT_SCENARIOS}")
     parser.add_argument("--faults", metavar="SPECS", default=None,
                         help=f"robustness run: comma list of fault presets ({', '.join(fault_presets())}) or fault YAML files, "
                              f"in order of severity, or 'sweep' (= {','.join(FAULT_SWEEP)}); '{BASELINE_FAULTS}' is added first "
@@ -49,7 +55,10 @@ def build_parser() -> OneLineParser:
     parser.add_argument("--tensorboard", action="store_true",
                         help="also write the summary as TensorBoard scalars into DIR/tensorboard (needs the tensorboard extra)")
     add_config_arguments(parser, "the env config of every episode (scenario and faults come from --scenarios and "
-                                 "--faults)", "default", "sensors=ideal")
+                                 "--faults; paper_conditions = the paper's simulation: circle body, ideal sensors, "
+                                 "paper fusion)", "default", "sensors=ideal, env.body=circle or "
+                                 "sensor_models.infrared.noise_sd_v=0.02; every results row records the settings it ran "
+                                 "with", aliases=("--env-config",))
     return parser
 
 

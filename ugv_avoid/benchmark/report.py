@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import time
 from pathlib import Path
@@ -12,13 +13,14 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from ugv_avoid import figures, seeds
-from ugv_avoid.benchmark.plan import Plan
+from ugv_avoid.benchmark.plan import Plan, env_record, episode_env
 from ugv_avoid.benchmark.runner import BENCHMARK_OUTCOMES, CSV_COLUMNS, ERROR, RESULT_COLUMNS, BenchmarkEpisode, TaskResult
 from ugv_avoid.benchmark.traces import write_traces
 from ugv_avoid.evaluation import summarize, wilson_interval
 from ugv_avoid.io import write_bytes, write_json, write_text
 from ugv_avoid.machine import machine_description
-from ugv_common.config import to_dict
+from ugv_common.config import difference, to_dict
+from ugv_gym.env_config import EnvConfig
 from ugv_gym.layout import Layout
 
 # Random fields drawn in the trajectory figure: a grid of a few is enough to see how each controller moves.
@@ -81,9 +83,10 @@ def group_episodes(plan: Plan, episodes: Sequence[BenchmarkEpisode]) -> list[dic
             groups.append({
                 "scenario": scenario.label,
                 "faults": faults.label,
+                "env": json.loads(env_record(episode_env(plan.env, scenario, faults))),
                 "seeds": [scenario.seeds[0], scenario.seeds[-1]],
                 "controllers": {spec: controller_summary([e for e in chosen if e.result.controller == spec])
-                                for spec in plan.controllers},
+                                for spec in plan.controllers_for(scenario)},
             })
     return groups
 
@@ -105,7 +108,9 @@ def summary_markdown(summary: dict[str, Any]) -> str:
         f"Machine: {summary['machine']}  ",
         f"Wall time: {summary['wall_time_s']:.1f} s on {summary['backend']}  ",
         f"Seeds: held-out test seeds from {summary['seed_start']:,}; {summary['episodes_per_fixed_scenario']} episode(s) "
-        "per fixed scenario, one per random field",
+        "per fixed scenario, one per random field  ",
+        f"Env config (what differs from the defaults; summary.json has it whole): "
+        f"`{json.dumps(difference(summary['env'], to_dict(EnvConfig())), sort_keys=True)}`",
     ]
     if summary["skipped_controllers"]:
         lines += ["", "Skipped (not in the tables):", ""]
@@ -118,7 +123,8 @@ def summary_markdown(summary: dict[str, Any]) -> str:
               "| heading changes mean / median | steering [deg] | latency [us] |")
     for group in summary["groups"]:
         faults = "" if len(summary["faults"]) == 1 else f", faults: {group['faults']}"
-        lines += [f"## {group['scenario']}{faults}", "", header, "|" + "---|" * 11]
+        lines += [f"## {group['scenario']}{faults}", "", f"Env settings of its episodes: `{json.dumps(group['env'], sort_keys=True)}`",
+                  "", header, "|" + "---|" * 11]
         failed = {spec: s for spec, s in group["controllers"].items() if s["error_rate"] > 0}
         for spec, s in group["controllers"].items():
             lines.append(
@@ -164,10 +170,10 @@ def make_figures(plan: Plan, task_results: Sequence[TaskResult], episodes: Seque
             if (scenario.label, seed) not in by_instance:
                 continue
             layout, runs = by_instance[(scenario.label, seed)]
-            title = f"random field, seed {seed}" if scenario.is_random else f"{scenario.label} (seed {seed})"
+            title = f"{scenario.label} field, seed {seed}" if scenario.is_random else f"{scenario.label} (seed {seed})"
             panels.append((title, layout, runs))
         if panels:  # none when every episode of the scenario failed
-            output[f"trajectories_{scenario.label}.png"] = figures.trajectory_figure(panels, plan.controllers)
+            output[f"trajectories_{scenario.label}.png"] = figures.trajectory_figure(panels, plan.controllers, plan.body)
     # Fig. 9 is the paper field's run; without it, the first scenario's first episode.
     first = plan.scenarios[0]
     _, runs = by_instance.get((first.label, first.seeds[0]), (None, {}))
@@ -181,7 +187,7 @@ def make_figures(plan: Plan, task_results: Sequence[TaskResult], episodes: Seque
         histogram[f"{scenario.label} ({len(scenario.seeds)} episode(s) per controller)"] = {
             spec: np.concatenate([np.zeros(0)] + [figures.min_sensed_distance_cm(e.result.trace)[:-1] for e in chosen
                                                   if e.result.controller == spec])
-            for spec in plan.controllers}
+            for spec in plan.controllers_for(scenario)}
     output["min_distance_histogram.png"] = figures.distance_histogram_figure(histogram, plan.controllers)
     if len(plan.faults) > 1:
         success = {}
@@ -190,7 +196,7 @@ def make_figures(plan: Plan, task_results: Sequence[TaskResult], episodes: Seque
             for faults in plan.faults:
                 chosen = [e for e in episodes if e.faults == faults.label and e.result.controller == spec]
                 wins = sum(e.result.outcome == "success" for e in chosen)
-                points.append((wins / len(chosen), *wilson_interval(wins, len(chosen))))
+                points.append((wins / len(chosen) if chosen else math.nan, *wilson_interval(wins, len(chosen))))
             success[spec] = points
         output["success_vs_faults.png"] = figures.fault_figure([f.label for f in plan.faults], success, plan.controllers)
     return output

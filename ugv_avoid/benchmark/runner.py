@@ -12,12 +12,13 @@ results of the others. Ctrl-C still stops the run.
 
 from __future__ import annotations
 
+import json
 import math
 import uuid
 from dataclasses import dataclass, replace
 from typing import Any, Mapping
 
-from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task
+from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task, env_record, episode_env
 from ugv_avoid.cli import UsageError
 from ugv_avoid.controllers import build_controller
 from ugv_avoid.evaluation import OUTCOMES, EpisodeResult, observation_of, run_episode
@@ -28,10 +29,12 @@ from ugv_gym.layout import Layout
 from ugv_gym.planner import PlanningError, shortest_path_length
 
 RESULT_COLUMNS = {
-    "controller": "the controller's label: its spec (fuzzy, fnn-table2, fnn-paper, fnn[:PATH], fnn-design, ppo[:PATH], expert, "
-                  "expert-sensed, sb3:PATH, module:attr) or the LABEL of LABEL=SPEC",
-    "scenario": "paper, random, or the layout file's stem",
+    "controller": "the controller's label: its spec (fuzzy, fnn-table2, fnn-table3, fnn-paper, fnn[:PATH], fnn-design, "
+                  "ppo[:PATH], expert, expert-sensed, sb3:PATH, module:attr; @RULES: the rule base) or the LABEL of LABEL=SPEC",
+    "scenario": "paper, random, paper-random, heading, or the layout file's stem",
     "faults": "the fault setting (a preset name or the fault file's stem; none without --faults)",
+    "env": "the env settings the episode ran with that differ from EnvConfig's defaults (JSON; "
+           "ugv_gym.load_env_config(json.loads(env)) rebuilds its config)",
     "seed": "reset seed: picks a random field and every sensor-noise and fault draw",
     "outcome": "success, collision or timeout; error when the episode failed (see the error column)",
     "steps": "control steps",
@@ -41,7 +44,8 @@ RESULT_COLUMNS = {
     "spl": "success x shortest_path_m / max(path_length_m, shortest_path_m)",
     "min_clearance_m": "smallest exact body-to-obstacle distance [m]",
     "fraction_sensed_above_10cm": "share of steps whose minimum sensed distance exceeds 10 cm",
-    "heading_changes": "steps with |TG| > 10 deg (the paper's smoothness count)",
+    "heading_changes": "steps with |TG| > 10 deg (the paper's \"number of movement direction changes\", 5.2; the "
+                       "10 deg threshold is the project's)",
     "total_abs_steering_deg": "sum of |TG| [deg]",
     "median_latency_us": "median wall time of one controller decision [us]",
     "cpu": "the CPU model of the process that ran the episode",
@@ -65,24 +69,25 @@ class BenchmarkEpisode:
     faults: str
     shortest_path_m: float
     spl: float
+    env: str = "{}"
     cpu: str = ""
     library_versions: str = ""
     error: str = ""
 
     def row(self) -> dict[str, Any]:
-        values = {**self.result.row(), "faults": self.faults, "shortest_path_m": self.shortest_path_m, "spl": self.spl,
-                  "cpu": self.cpu, "library_versions": self.library_versions, "error": self.error}
+        values = {**self.result.row(), "faults": self.faults, "env": self.env, "shortest_path_m": self.shortest_path_m,
+                  "spl": self.spl, "cpu": self.cpu, "library_versions": self.library_versions, "error": self.error}
         return {column: values[column] for column in CSV_COLUMNS}
 
 
-def failed_episode(spec: str, task: Task, error: Exception) -> BenchmarkEpisode:
+def failed_episode(spec: str, task: Task, error: Exception, env: str = "{}") -> BenchmarkEpisode:
     """The row of an episode that raised `error`: outcome `error`, no measurements, the message kept."""
     message = " ".join(f"{type(error).__name__}: {error}".split())[:500]
     nan = math.nan
     result = EpisodeResult(controller=spec, scenario=task.scenario.label, seed=task.seed, outcome=ERROR, steps=0,
                            time_s=nan, path_length_m=nan, min_clearance_m=nan, fraction_sensed_above_10cm=nan,
                            heading_changes=0, total_abs_steering_deg=nan, median_latency_us=nan, episode_return=nan)
-    return BenchmarkEpisode(result, task.faults.label, nan, nan, error=message)
+    return BenchmarkEpisode(result, task.faults.label, nan, nan, env, error=message)
 
 
 @dataclass
@@ -102,7 +107,7 @@ def spl(success: bool, path_length_m: float, shortest_path_m: float) -> float:
 
 
 class EpisodeRunner:
-    """Runs tasks; keeps one env per (scenario, fault setting) and one controller per env and label.
+    """Runs tasks; keeps one env per distinct env setting and one controller per setting and label.
 
     Reusing envs and controllers across episodes is safe for reproducibility: `reset(seed=...)` replaces
     the env's generator and rebuilds its world and sensor state, and every controller is either stateless
@@ -117,41 +122,60 @@ class EpisodeRunner:
     def __init__(self, env_config: EnvConfig | None = None, sources: Mapping[str, Any] | None = None):
         self.env_config = env_config or EnvConfig()
         self.sources = dict(sources or {})
-        self._envs: dict[tuple[str, str | None], Any] = {}
-        self._controllers: dict[tuple[str, str | None, str], Any] = {}
+        # Keyed by the episode's env settings: one env per distinct setting, one controller per setting and label.
+        self._envs: dict[str, tuple[Any, str, dict | None]] = {}
+        self._controllers: dict[tuple[str, str], Any] = {}
         self._shortest: dict[str, float] = {}
 
-    def env(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard"):
-        key = (scenario.source, faults.spec, observation)
+    def _settings(self, scenario: Scenario, faults: FaultSetting, observation: str) -> dict[str, Any]:
+        return {**episode_env(self.env_config, scenario, faults), "observation": observation}
+
+    def _env_key(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard") -> str:
+        return json.dumps(self._settings(scenario, faults, observation), sort_keys=True) + f"#{scenario.start_heading_deg}"
+
+    def _env_entry(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard") -> tuple[Any, str, dict | None]:
+        """(env, its `env` record, the group's reset options) of a scenario group, a fault setting and the
+        observation a controller reads."""
+        key = self._env_key(scenario, faults, observation)
         if key not in self._envs:
+            settings = self._settings(scenario, faults, observation)
             import gymnasium as gym
 
             import ugv_gym  # noqa: F401  (registers UGVAvoid-v0)
 
-            kwargs = {} if faults.spec is None else {"faults": faults.spec}
-            self._envs[key] = gym.make("UGVAvoid-v0", config=self.env_config, scenario=scenario.source,
-                                       observation=observation, **kwargs)
+            env = gym.make("UGVAvoid-v0", **settings)
+            options = None
+            if scenario.start_heading_deg is not None:  # the fixed field, started at another heading
+                layout = env.unwrapped.fixed_layouts[0]
+                options = {"layout": replace(layout, start=replace(layout.start, heading_deg=scenario.start_heading_deg))}
+            self._envs[key] = (env, env_record(settings), options)
         return self._envs[key]
 
+    def env(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard"):
+        return self._env_entry(scenario, faults, observation)[0]
+
     def controller(self, label: str, scenario: Scenario, faults: FaultSetting):
-        """The controller `label` and the env it reads (with the observation it was trained on)."""
-        key = (scenario.source, faults.spec, label)
+        """The controller `label` and the env entry it reads (with the observation it was trained on)."""
+        key = (self._env_key(scenario, faults), label)
         if key not in self._controllers:
             controller = build_controller(self.sources.get(label, label), self.env(scenario, faults))
-            self._controllers[key] = (controller, self.env(scenario, faults, observation_of(controller)))
+            self._controllers[key] = (controller, self._env_entry(scenario, faults, observation_of(controller)))
         return self._controllers[key]
 
     def check_controllers(self, plan: Plan) -> None:
         """Build every controller once now, so that a bad model fails in one line before any episode runs."""
         for spec in plan.controllers:
+            scenario = next((s for s in plan.scenarios if spec in plan.controllers_for(s)), None)
+            if scenario is None:
+                raise UsageError(f"--controllers: {spec} runs on none of the scenarios (it needs a goal point; goal_mode is heading)")
             try:
-                self.controller(spec, plan.scenarios[0], plan.faults[0])
+                self.controller(spec, scenario, plan.faults[0])
             except ValueError as err:
                 raise UsageError(f"--controllers: {spec}: {err}") from None
 
     def shortest_path_m(self, env, scenario: Scenario, seed: int) -> float:
         # A fixed scenario has one layout whatever the seed: plan it once.
-        key = f"{scenario.source}#{seed}" if scenario.is_random else scenario.source
+        key = f"{scenario.label}#{seed}" if scenario.is_random else scenario.label
         if key not in self._shortest:
             unwrapped = env.unwrapped
             try:
@@ -166,17 +190,18 @@ class EpisodeRunner:
         episodes = []
         layout = None
         for spec in task.controllers:
+            record = env_record(self._settings(task.scenario, task.faults, "standard"))
             try:
-                controller, env = self.controller(spec, task.scenario, task.faults)
-                result = run_episode(env, controller, seed=task.seed, name=spec, record_trace=True)
+                controller, (env, record, options) = self.controller(spec, task.scenario, task.faults)
+                result = run_episode(env, controller, seed=task.seed, options=options, name=spec, record_trace=True)
             except Exception as err:  # recorded as an `error` row; Ctrl-C (not an Exception) still stops the run
-                episodes.append(failed_episode(spec, task, err))
+                episodes.append(failed_episode(spec, task, err, record))
                 continue
             layout = env.unwrapped.layout
             shortest = self.shortest_path_m(env, task.scenario, task.seed)
             result = replace(result, scenario=task.scenario.label)
             episodes.append(BenchmarkEpisode(result, task.faults.label, shortest,
-                                             spl(result.outcome == "success", result.path_length_m, shortest),
+                                             spl(result.outcome == "success", result.path_length_m, shortest), record,
                                              cpu_model(), library_versions()))
         return TaskResult(task.index, layout, episodes)
 
@@ -214,7 +239,8 @@ def run_plan(plan: Plan, runner: EpisodeRunner, progress: bool = True, backend: 
     tasks = plan.tasks()
     context = RunnerContext(uuid.uuid4().hex, dict(plan.sources), plan.env)
     _RUNNERS[context.token] = runner
-    bar = tqdm(total=len(tasks) * len(plan.controllers), desc=PROG, unit="episode", disable=not progress, dynamic_ncols=True)
+    bar = tqdm(total=sum(len(task.controllers) for task in tasks), desc=PROG, unit="episode", disable=not progress,
+               dynamic_ncols=True)
     try:
         results = map_jobs(_run_task, tasks, context, backend, on_result=lambda _, result: bar.update(len(result.episodes)))
     finally:
