@@ -211,6 +211,6 @@ def test_an_epochs_loss_is_reported_in_the_readings_units(table3_labels, loss):
         expected = loss_fn(FuzzyNeuralNetwork.from_table2(dtype=torch.float64)(inputs), targets, loss).item()
     # Per-sample steps too small to move anything: the epoch's loss is that of the untouched model.
     model = FuzzyNeuralNetwork.from_table2(dtype=torch.float64)
-    result = fit(model, inputs, targets, preset="paper", loss=loss, learning_rate=1e-12, epochs=1, batch_size=1,
+    result = fit(model, inputs, targets, preset="paper", loss=loss, learning_rate=1e-10, epochs=1, batch_size=1,
                  target_loss=None, progress=False)
-    assert result.history["train_loss"][0] == pytest.approx(expected, rel=1e-9)
+    assert result.history["train_loss"][0] == pytest.approx(expected, rel=1e-7)

@@ -128,8 +128,8 @@ class FailsMidway:
 
 def test_a_failing_episode_is_recorded_and_the_run_goes_on(tmp_path, monkeypatch, capsys):
     # A NaN met mid-benchmark once aborted the run and lost every finished episode.
-    real = runner.make_controller
-    monkeypatch.setattr(runner, "make_controller",
+    real = runner.build_controller
+    monkeypatch.setattr(runner, "build_controller",
                         lambda spec, env: FailsMidway(real(spec, env)) if spec == "fnn-table2" else real(spec, env))
     out = tmp_path / "out"
     assert benchmark_cli.main(["--controllers", "fuzzy,fnn-table2", "--scenarios", "random:2", "--out", str(out)]) == EXIT_FAILED

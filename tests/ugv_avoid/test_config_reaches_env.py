@@ -27,7 +27,8 @@ obstacles:
 # Candidate values for the string settings (the numbers, lists and booleans are changed generically), and
 # the settings one needs beside it to be valid (heading mode has no goal point for a geodesic progress).
 STRING_VALUES = {"sensors": ["ideal"], "fusion": ["paper"], "faults": ["mild"], "on_collision": ["continue"],
-                 "goal_mode": ["heading"], "reward.progress_metric": ["geodesic", "euclidean"]}
+                 "goal_mode": ["heading"], "reward.progress_metric": ["geodesic", "euclidean"], "body": ["circle"],
+                 "body_radius_m": [0.2], "observation": ["standard", "memory"]}
 COMPANIONS = {"goal_mode": {"reward.progress_metric": "euclidean"}}
 DEFAULT_CONFIGS = {train_fnn.TrainFNNConfig: train_fnn.DEFAULT_CONFIG, train_ppo.PPOTrainConfig: train_ppo.DEFAULT_CONFIG}
 
@@ -151,7 +152,10 @@ def test_train_fnn_trains_selects_and_evaluates_on_the_given_layouts(layouts, tm
     built, seen = built_envs
     expected = configured_env(tmp_path, "fnn-*", train_fnn.TrainFNNConfig)
     assert expected.scenario == str(layouts) and expected.sensors == "ideal" and expected.reward.goal == 3.0
-    assert built and all(config == expected for config in built)
+    # The Table 2 comparisons of the held-out evaluation read the observation they were designed for; every
+    # other setting of every env is the run's.
+    assert built and all(dataclasses.replace(config, observation=expected.observation) == expected for config in built)
+    assert {config.observation for config in built} == {expected.observation, "standard"}
     # Expert data, DAgger, selection and the held-out evaluation all ran on the user's two layouts only.
     assert set(seen) == {"left", "right"}
 

@@ -28,7 +28,7 @@ def test_the_circle_body_defaults_to_the_rectangles_turning_circle():
     assert load_env_config(None).robot_body == RobotBody(0.28, 0.26)
     with pytest.raises(ConfigError, match="body: unknown value 'circel'.*did you mean 'circle'"):
         load_env_config(None, body="circel")
-    with pytest.raises(ConfigError, match="body_radius_m: must be > 0"):
+    with pytest.raises(ConfigError, match=r"body_radius_m: must be in \[0.05, 2.0\], got -0.1"):
         load_env_config(None, body="circle", body_radius_m=-0.1)
 
 
@@ -47,14 +47,14 @@ def test_a_disc_turning_in_place_never_touches_what_a_rectangle_corner_hits():
     # A wall 0.17 m ahead of the centre: the rectangle's front is 3 cm from it, its corners sweep 0.191 m.
     wall = {"type": "rectangle", "center": [2.17 + 0.05, 2.5], "size": [0.1, 2.0]}
     layout = empty_layout(start=(2.0, 2.5, 0.0), obstacles=[wall])
-    rectangle = make_env(layout, sensors="ideal", step_length_m=1e-4)
-    disc = make_env(layout, sensors="ideal", body="circle", body_radius_m=0.15, step_length_m=1e-4)
+    rectangle = make_env(layout, sensors="ideal", step_length_m=1e-3)
+    disc = make_env(layout, sensors="ideal", body="circle", body_radius_m=0.15, step_length_m=1e-3)
     assert rectangle.clearance_m == pytest.approx(0.03) and disc.clearance_m == pytest.approx(0.02)
     _, _, terminated, _, info = rectangle.step(np.array([0.5], dtype=np.float32))  # turn 40 deg right
     assert info["collision"] and terminated
     _, _, terminated, _, info = disc.step(np.array([0.5], dtype=np.float32))
     assert not info["collision"] and not terminated
-    assert info["clearance_m"] == pytest.approx(0.02 - 1e-4 * math.cos(math.radians(40)), abs=1e-9)
+    assert info["clearance_m"] == pytest.approx(0.02 - 1e-3 * math.cos(math.radians(40)), abs=1e-9)
 
 
 def test_a_disc_driving_into_an_obstacle_collides_at_its_radius():
