@@ -114,12 +114,18 @@ def write_model(directory: Path, policy, meta: PolicyMeta, normalizer: Observati
         with atomic_path(directory / OPTIMIZER_FILE) as tmp:
             torch.save(optimizer.state_dict(), tmp)
     if normalizer is not None:
-        with atomic_path(directory / NORMALIZER_FILE) as tmp, open(tmp, "wb") as handle:
-            np.savez(handle, mean=normalizer.mean, var=normalizer.var, count=np.float64(normalizer.count),
-                     clip_obs=np.float64(normalizer.clip_obs), epsilon=np.float64(normalizer.epsilon))
+        write_normalizer(directory / NORMALIZER_FILE, normalizer)
     else:  # no stale statistics beside a policy that does not use them
         (directory / NORMALIZER_FILE).unlink(missing_ok=True)
     write_json(directory / META_FILE, meta.to_dict())
+
+
+def write_normalizer(path: Path, normalizer: ObservationNormalizer) -> None:
+    """Write `vecnormalize.npz` (arrays only, what `read_normalizer` reads), atomically."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as handle:
+        np.savez(handle, mean=np.asarray(normalizer.mean, np.float64), var=np.asarray(normalizer.var, np.float64),
+                 count=np.float64(normalizer.count), clip_obs=np.float64(normalizer.clip_obs),
+                 epsilon=np.float64(normalizer.epsilon))
 
 
 # --------------------------------------------------------------------------------------------- reading
@@ -258,15 +264,17 @@ def read_optimizer_state(directory: Path) -> dict:
 
 
 # --------------------------------------------------------------------------------------------- older folders
+# numpy's own constructors for arrays, dtypes and scalars: they build data and call nothing else.
+NUMPY_CONSTRUCTORS = frozenset({("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct"),
+                                ("numpy", "ndarray"), ("numpy", "dtype"), ("numpy.core.multiarray", "scalar"),
+                                ("numpy._core.multiarray", "scalar")})
+
+
 class _ArraysOnlyUnpickler(pickle.Unpickler):
     """Unpickles numpy arrays and plain containers, and refuses every other global: nothing can be called."""
 
-    ALLOWED = {("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct"),
-               ("numpy", "ndarray"), ("numpy", "dtype"), ("numpy.core.multiarray", "scalar"),
-               ("numpy._core.multiarray", "scalar")}
-
     def find_class(self, module: str, name: str):
-        if (module, name) not in self.ALLOWED:
+        if (module, name) not in NUMPY_CONSTRUCTORS:
             raise pickle.UnpicklingError(f"refused global {module}.{name}")
         return super().find_class(module, name)
 

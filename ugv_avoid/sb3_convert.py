@@ -20,14 +20,11 @@ from typing import Any
 import numpy as np
 
 from ugv_avoid.cli import OneLineParser, UsageError, run_cli
-from ugv_avoid.sb3_models import NORMALIZER_SUFFIX, save_statistics
+from ugv_avoid.ppo_files import NUMPY_CONSTRUCTORS, ObservationNormalizer, write_normalizer
+from ugv_avoid.sb3_models import NORMALIZER_SUFFIX
 
 PROG = "ugv-convert-sb3"
 MAX_PICKLE_BYTES = 64 * 2**20
-# numpy's own constructors for arrays, dtypes and scalars: they build data and call nothing else.
-NUMPY_CONSTRUCTORS = {("numpy.core.multiarray", "_reconstruct"), ("numpy._core.multiarray", "_reconstruct"),
-                      ("numpy", "ndarray"), ("numpy", "dtype"), ("numpy.core.multiarray", "scalar"),
-                      ("numpy._core.multiarray", "scalar")}
 
 
 class Record:
@@ -112,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
             raise UsageError(f"{source}: no such file")
         out = Path(args.out) if args.out else source.with_name("vecnormalize.npz")
         stats = read_vecnormalize(source)
-        save_statistics(out, **stats)
+        write_normalizer(out, ObservationNormalizer(**stats))
         print(f"{PROG}: wrote {out} (observation statistics of {np.size(stats['mean'])} inputs, clip {stats['clip_obs']:g})")
         return 0
 

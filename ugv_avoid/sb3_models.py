@@ -34,13 +34,13 @@ from typing import Any
 
 import numpy as np
 
+from ugv_avoid.ppo_files import NORMALIZER_FILE, read_normalizer
 from ugv_common.optional import MissingDependency, install_hint
 
 # The largest zip read, and the largest entry in it [bytes]: far above any policy for six inputs.
 MAX_ZIP_BYTES = 256 * 2**20
 MAX_ENTRY_BYTES = 128 * 2**20
 NORMALIZER_SUFFIX = ".vecnormalize.npz"
-NORMALIZER_FILE = "vecnormalize.npz"
 PICKLED_NORMALIZERS = ("vecnormalize.pkl", "{stem}.vecnormalize.pkl", "{stem}_vecnormalize.pkl")
 CONVERT_COMMAND = "ugv-convert-sb3"
 
@@ -297,54 +297,6 @@ def load_policy(path: str | Path, description: ModelDescription | None = None):
 
 
 # --------------------------------------------------------------------------------------------- statistics
-@dataclass(frozen=True)
-class ObservationStatistics:
-    """VecNormalize's observation transform: `clip((obs - mean) / sqrt(var + epsilon), +-clip_obs)`."""
-
-    mean: np.ndarray
-    var: np.ndarray
-    clip_obs: float
-    epsilon: float
-
-    def __call__(self, observation: np.ndarray) -> np.ndarray:
-        scaled = (np.asarray(observation, np.float64) - self.mean) / np.sqrt(self.var + self.epsilon)
-        return np.clip(scaled, -self.clip_obs, self.clip_obs).astype(np.float32)
-
-
-def save_statistics(path: Path, mean: np.ndarray, var: np.ndarray, count: float, clip_obs: float, epsilon: float) -> None:
-    """Write `vecnormalize.npz` (arrays only), atomically."""
-    from ugv_avoid.io import atomic_path
-
-    with atomic_path(path) as tmp, open(tmp, "wb") as handle:
-        np.savez(handle, mean=np.asarray(mean, np.float64), var=np.asarray(var, np.float64), count=np.float64(count),
-                 clip_obs=np.float64(clip_obs), epsilon=np.float64(epsilon))
-
-
-def read_statistics(path: Path, size: int) -> ObservationStatistics:
-    """Read and check `vecnormalize.npz` for observations of `size` values."""
-    try:
-        with np.load(path, allow_pickle=False) as archive:
-            arrays = {name: archive[name] for name in archive.files}
-    except OSError as error:
-        raise ValueError(f"{path}: cannot read the observation statistics ({error.strerror or error})") from None
-    except (zipfile.BadZipFile, ValueError, EOFError) as error:
-        raise ValueError(f"{path}: not readable observation statistics ({type(error).__name__}: {str(error)[:120]})") from None
-    expected = {"mean": (size,), "var": (size,), "count": (), "clip_obs": (), "epsilon": ()}
-    if set(arrays) != set(expected):
-        raise ValueError(f"{path}: expected the arrays {sorted(expected)}, found {sorted(arrays)[:8]}")
-    for name, shape in expected.items():
-        if arrays[name].dtype.kind != "f" or arrays[name].shape != shape:
-            raise _fail(path, name, f"expected a float array of shape {shape}, got {arrays[name].dtype} {arrays[name].shape}")
-        if not np.all(np.isfinite(arrays[name])):
-            raise _fail(path, name, "holds NaN or infinite values")
-    if np.any(arrays["var"] < 0):
-        raise _fail(path, "var", "variances must be >= 0")
-    for name in ("clip_obs", "epsilon"):
-        if not float(arrays[name]) > 0:
-            raise _fail(path, name, f"must be > 0, got {float(arrays[name])!r}")
-    return ObservationStatistics(arrays["mean"], arrays["var"], float(arrays["clip_obs"]), float(arrays["epsilon"]))
-
-
 def statistics_path(model: Path) -> Path | None:
     """The model's `vecnormalize.npz` (`<stem>.vecnormalize.npz` first), None without one.
 
@@ -389,7 +341,7 @@ class SB3Controller:
                                  f"action(s); this env has {env_observation[0]} and {env_action[0]}")
         self.policy = load_policy(self.path, self.description)
         stats = statistics_path(self.path)
-        self.statistics = read_statistics(stats, observation_size) if stats is not None else None
+        self.statistics = read_normalizer(stats, observation_size) if stats is not None else None
         self.statistics_path = stats
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
