@@ -26,8 +26,9 @@ DISTANCE_DOMAIN = (0.0, 100.0)
 BEARING_DOMAIN_DEG = (-80.0, 80.0)
 #: Deflection (output TG) domain [deg]: the Mamdani centroid is taken over it.
 DEFLECTION_DOMAIN_DEG = (-80.0, 80.0)
-#: Distance unit of the 0..100 domain -> domain units per centimetre of observation. The paper writes
-#: mm, but the robot, its IR sensors (from 10 cm) and its results read as cm (docs/design.md 5.1).
+#: Distance unit of the 0..100 domain -> domain units per centimetre of observation. Section 3.2.1 writes
+#: "[0, 100 mm]", but the 260 x 280 mm robot (5.1) and the result that all distances are "greater than
+#: 10cm" (4) read as cm (docs/design.md 5.1).
 DISTANCE_UNITS = {"cm": 1.0, "mm": 10.0}
 #: The readings of Eq. 10, see the module docstring.
 TRIANGLE_FORMS = ("half_width", "literal")

@@ -1,8 +1,22 @@
 """Fitting a deflection model to labelled inputs (paper section 3.3.2, Eqs. 14-16), generic on tensors.
 
-The loss is the mean squared error of the deflection scaled to the env's action, ``(TG / 80)^2``
-averaged over the samples: the paper does not define its error, and on this scale its "allowable error
-0.001" is an RMS error of about 2.5 deg.
+The paper updates its parameters by gradient descent on an error E (Eqs. 14-16) that it never defines, so
+the error is an option, ``loss`` (:data:`LOSSES`), with five readings:
+
+* ``"normalised"`` (default): the mean squared error of the deflection scaled to the env's action,
+  ``mean(((TG - TG*) / 80)^2)``; on this scale the paper's "allowable error 0.001" is an RMS error of
+  about 2.5 deg.
+* ``"degrees"``: the mean squared error in deg^2, ``mean((TG - TG*)^2)``, 6400 times the normalised one.
+* ``"half_sse"``: ``1/2 sum((TG - TG*)^2)`` over the batch [deg^2], the textbook backpropagation error
+  behind Eqs. 14-16; with ``batch_size=1`` it is the per-sample (online) update of classical
+  backpropagation, full batch it grows with the number of samples.
+* ``"rms"``: the root mean square error [deg], ``sqrt(mean((TG - TG*)^2))``, the usual sense of an
+  "allowable error" in degrees; its gradient is that of ``degrees`` divided by ``2 * rms``.
+* ``"mae"``: the mean absolute error [deg], ``mean(|TG - TG*|)``.
+
+The loss of an epoch is reported in the loss's own units over all of the epoch's samples (the sum of the
+batch losses for ``half_sse``, the root of the mean of their squares for ``rms``, the mean for the others);
+``target_loss`` is compared with it.
 
 Presets (YAML files in the shipped ``configs/fnn/training/``; :data:`PRESETS` holds them parsed):
 
@@ -47,7 +61,15 @@ from ugv_common.resources import preset_names
 
 OPTIMIZERS = ("sgd", "adam")
 STOP_REASONS = ("epochs", "target_loss", "early_stopping")
-LOSS_DESCRIPTION = "MSE of TG / 80 (deflection in action units)"
+#: The readings of the paper's undefined error E: name -> what it is (see the module docstring).
+LOSSES = {
+    "normalised": "MSE of TG / 80 (deflection in action units)",
+    "degrees": "MSE of TG [deg^2]",
+    "half_sse": "1/2 sum of squared TG errors over the batch [deg^2]",
+    "rms": "RMS error of TG [deg]",
+    "mae": "mean absolute error of TG [deg]",
+}
+LOSS_DESCRIPTION = LOSSES["normalised"]
 
 
 @dataclass(frozen=True)
@@ -64,6 +86,7 @@ class TrainingConfig:
         patience: stop after this many epochs without a better validation loss; None = never.
         target_loss: stop once the training loss is below this; None = never.
         anchor_weight: weight of the anchor penalty (needs ``anchor`` in :func:`fit`); 0 = off.
+        loss: the error E, a name of :data:`LOSSES`.
     """
 
     PRESET_FOLDER: ClassVar[str] = "fnn/training"
@@ -78,9 +101,11 @@ class TrainingConfig:
     patience: int | None = 200
     target_loss: float | None = None
     anchor_weight: float = 0.0
+    loss: str = "normalised"
 
     def __post_init__(self) -> None:
         check_choice("optimizer", self.optimizer, OPTIMIZERS)
+        check_choice("loss", self.loss, LOSSES)
         check_range("learning_rate", self.learning_rate, 1e-10, 10.0)
         for name in ("epochs", "batch_size", "patience"):
             value = getattr(self, name)
@@ -156,7 +181,7 @@ class FitResult:
 
     Attributes:
         history: ``{"train_loss": [...], "val_loss": [...]}``, one entry per epoch, in the units of
-            :func:`loss_fn` (MSE of TG / 80).
+            the config's ``loss`` (see the module docstring; default the MSE of TG / 80).
         stop_reason: one of :data:`STOP_REASONS`.
         best_epoch: the epoch whose parameters the model holds at the end (with validation: the best one).
         state: the :class:`FitState` after the last epoch run (resumable with ``epochs`` raised).
@@ -178,13 +203,28 @@ def _epoch_generator(seed: int, epoch: int) -> torch.Generator:
     return torch.Generator().manual_seed(int(state))
 
 
-def loss_fn(predicted_deg: torch.Tensor, target_deg: torch.Tensor, weights: torch.Tensor | None = None) -> torch.Tensor:
-    """The training loss: mean squared error of the deflections divided by 80 (action units), optionally
-    a weighted mean (``sum(w e^2) / sum(w)``)."""
-    squared = (predicted_deg - target_deg) ** 2
-    if weights is None:
-        return torch.mean(squared) / MAX_DEFLECTION_DEG**2
-    return (weights * squared).sum() / weights.sum() / MAX_DEFLECTION_DEG**2
+def loss_fn(predicted_deg: torch.Tensor, target_deg: torch.Tensor, loss: str = "normalised",
+            weights: torch.Tensor | None = None) -> torch.Tensor:
+    """The training loss of a batch under the reading ``loss`` of :data:`LOSSES` (see the module docstring).
+
+    Args:
+        predicted_deg, target_deg: (batch,) deflections [deg].
+        loss: ``"normalised"`` (MSE of TG / 80), ``"degrees"`` (MSE [deg^2]), ``"half_sse"`` (1/2 sum of
+            squared errors [deg^2]), ``"rms"`` (RMS error [deg]) or ``"mae"`` (mean absolute error [deg]).
+        weights: (batch,) positive sample weights, or None (all 1): the means become weighted means
+            (``sum(w e^2) / sum(w)``), the sum a weighted sum.
+    """
+    check_choice("loss", loss, LOSSES)
+    error = predicted_deg - target_deg
+    per_sample = torch.abs(error) if loss == "mae" else error**2
+    if loss == "half_sse":
+        return 0.5 * (per_sample.sum() if weights is None else (weights * per_sample).sum())
+    mean = per_sample.mean() if weights is None else (weights * per_sample).sum() / weights.sum()
+    if loss == "normalised":
+        return mean / MAX_DEFLECTION_DEG**2
+    if loss == "rms":
+        return torch.sqrt(mean)
+    return mean  # degrees, mae
 
 
 def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, preset: str = "adam", seed: int = 0,
@@ -281,6 +321,9 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
         return config.anchor_weight * sum(((named[name] - value) ** 2).sum() for name, value in anchor.items())
 
     batch_size = config.batch_size or len(train_inputs)
+    # An epoch's loss over all its samples: half_sse is the sum of its batch losses, rms the root of the
+    # mean of their squares, the others the mean of the batch losses weighted by batch size.
+    summed, rooted = config.loss == "half_sse", config.loss == "rms"
     stop_reason = "epochs"
     bar = tqdm(total=config.epochs, initial=state.epoch, disable=not progress, desc="fit", unit="epoch")
     try:
@@ -292,21 +335,24 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
                 order = torch.randperm(len(train_inputs), generator=_epoch_generator(seed, state.epoch))
                 batches = [(train_inputs[index], train_targets[index], None if weights is None else train_weights[index])
                            for index in order.split(batch_size)]
-            weighted_loss = 0.0
+            epoch_loss = 0.0
             for batch_inputs, batch_targets, batch_weights in batches:
                 optimizer.zero_grad(set_to_none=True)
-                data_loss = loss_fn(model(batch_inputs), batch_targets, batch_weights)
+                data_loss = loss_fn(model(batch_inputs), batch_targets, config.loss, batch_weights)
                 (data_loss + anchor_penalty()).backward()
                 optimizer.step()
-                weighted_loss += data_loss.item() * len(batch_inputs)
+                value = data_loss.item()
+                epoch_loss += value if summed else (value**2 if rooted else value) * len(batch_inputs)
             state.epoch += 1
-            train_loss = weighted_loss / len(train_inputs)
+            train_loss = epoch_loss if summed else epoch_loss / len(train_inputs)
+            if rooted:
+                train_loss = train_loss**0.5
             state.history["train_loss"].append(train_loss)
             monitored = train_loss
             if validation_size:
                 model.eval()
                 with torch.no_grad():
-                    monitored = loss_fn(model(validation_inputs), validation_targets, validation_weights).item()
+                    monitored = loss_fn(model(validation_inputs), validation_targets, config.loss, validation_weights).item()
                 state.history["val_loss"].append(monitored)
             if monitored < state.best_loss:
                 state.best_loss, state.best_epoch, state.epochs_since_best = monitored, state.epoch, 0
@@ -345,9 +391,12 @@ def _check_resume(resume: FitState, config: TrainingConfig, seed: int, frozen: l
         raise ValueError(f"resume: the state was trained with seed {resume.seed}, not {seed}")
     if sorted(resume.frozen) != frozen:
         raise ValueError(f"resume: the state froze {resume.frozen}, not {frozen}")
+    defaults = dataclasses.asdict(TrainingConfig())
     for name, value in dataclasses.asdict(config).items():
-        # epochs may grow; preset only says where the values came from, the values themselves are compared.
-        if name not in ("epochs", "preset") and resume.config.get(name) != value:
-            raise ValueError(f"resume: the state used {name}={resume.config.get(name)!r}, not {value!r}")
+        # epochs may grow; preset only says where the values came from, the values themselves are compared. A
+        # key missing from the state predates its option, so the state ran with the option's default.
+        stored = resume.config.get(name, defaults[name])
+        if name not in ("epochs", "preset") and stored != value:
+            raise ValueError(f"resume: the state used {name}={stored!r}, not {value!r}")
     if config.epochs < resume.epoch:
         raise ValueError(f"resume: the state has already run {resume.epoch} epochs, more than epochs={config.epochs}")

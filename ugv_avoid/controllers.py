@@ -1,9 +1,10 @@
-"""The controller registry: a name (or name:PATH) -> a controller with the common `predict()`.
+"""The controller registry: a name (or name:PATH, or name@RULES) -> a controller with the common `predict()`.
 
 | spec | controller |
 |---|---|
 | `fuzzy` | the paper's Mamdani fuzzy controller, Table 2, centroid defuzzification |
 | `fnn-table2` | the paper's FNN, untrained (Table 2): same rules, weighted-average defuzzifier |
+| `fnn-table3` | the paper's FNN with the paper's trained values (Table 3, verbatim) |
 | `fnn-paper` | the paper's 26-parameter FNN trained by the paper's procedure (shipped) |
 | `fnn` / `fnn:PATH` | the shipped learned FNN (the grown FNN from Table 2, trained by DAgger against the sensed-map teacher, on the obstacle memory) or any FNN checkpoint |
 | `fnn-design` | the behaviour-fusion FNN: the hand design, tuned by anchored imitation (the comparison controller) |
@@ -17,6 +18,10 @@ Any spec may carry a label, `LABEL=SPEC` (`mine=my_pkg.ctrl:make`), the name it 
 without one the spec itself is the label. A controller is anything with the stable-baselines3 call
 `predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)`; `episode_start[0]`
 is true on the first call of each episode, where a controller with memory resets it.
+
+`fuzzy`, `fnn-table2` and `fnn-table3` take `@RULES`, a rule base for the 145 rules the paper does not print
+(a name of `fnn_torch.rules.RULE_BASE_FILES`, e.g. `fuzzy@free_side`, or a rule CSV path); without it they
+use the default `nearest_free` table. Trained models keep the rule base they were trained with.
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ import os
 import re
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from ugv_common.config import unknown
 from ugv_avoid.evaluation import check_action_scale
@@ -39,12 +44,25 @@ SHIPPED = {
     "fnn-paper": MODELS_DIR / "fnn_paper" / "model.pt",
     "ppo": MODELS_DIR / "ppo",
 }
-NAMES = ("fuzzy", "fnn-table2", "fnn-paper", "fnn", "fnn-design", "ppo", "expert", "expert-sensed")
+NAMES = ("fuzzy", "fnn-table2", "fnn-table3", "fnn-paper", "fnn", "fnn-design", "ppo", "expert", "expert-sensed")
 WITH_PATH = ("fnn", "ppo", "sb3")
 PATH_ONLY = ("sb3",)
+WITH_RULES = ("fuzzy", "fnn-table2", "fnn-table3")
 PYTHON = "python"
 _PYTHON_TARGET = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*")
 _LABEL = re.compile(r"[A-Za-z0-9_.+@-]+")
+
+
+class Spec(NamedTuple):
+    """A parsed controller spec: `name[:PATH]`, `name[@RULES]`, `sb3:PATH`, or `module:attr` (name PYTHON)."""
+
+    name: str
+    argument: str | None  # the PATH, or for PYTHON the `module:attr` target
+    rules: str | None = None
+
+    @property
+    def path(self) -> Path | None:
+        return Path(self.argument) if self.argument is not None and self.name != PYTHON else None
 
 
 def check_label(label: str) -> str:
@@ -65,22 +83,33 @@ def split_label(item: str) -> tuple[str, str]:
     return label, spec
 
 
-def parse_spec(spec: str) -> tuple[str, str | None]:
-    """The kind of `spec` and its argument: (name, PATH or None), ("sb3", PATH) or ("python", "module:attr").
+def parse_spec(spec: str) -> Spec:
+    """Parse a spec (see the module table); nothing is loaded here.
 
     Raises:
-        ValueError: an unknown name, a path where none is taken, or a missing one; nothing is loaded here.
+        ValueError: an unknown name or rule base, a path or rule base where none is taken, or a missing path.
     """
-    name, sep, path = spec.partition(":")
+    head, rules = spec, None
+    if ":" not in spec and "@" in spec:  # a path may hold an "@"; a rule base comes only after a bare name
+        head, _, rules = spec.partition("@")
+    name, sep, path = head.partition(":")
     if name not in NAMES and name not in PATH_ONLY:
         if _PYTHON_TARGET.fullmatch(spec):
-            return PYTHON, spec
+            return Spec(PYTHON, spec)
         raise ValueError(unknown("controller", name, NAMES + PATH_ONLY) + " (with :PATH), or module:attr (your own controller)")
     if sep and name not in WITH_PATH:
         raise ValueError(f"controller {name!r} takes no path (only {list(WITH_PATH)} do)")
     if sep and not path or name in PATH_ONLY and not sep:
         raise ValueError(f"controller {spec!r}: empty path")
-    return name, path if sep else None
+    if rules is not None:
+        if name not in WITH_RULES:
+            raise ValueError(f"controller {name!r} takes no @RULES (only {list(WITH_RULES)} do; a trained model "
+                             "keeps the rule base it was trained with)")
+        from fnn_torch.rules import rule_base_path
+
+        if not rule_base_path(rules).is_file():  # an unknown name raises here, with a suggestion
+            raise ValueError(f"controller {spec!r}: no rule table {rules}")
+    return Spec(name, path if sep else None, rules)
 
 
 def _is_factory(target: Any) -> bool:
@@ -167,22 +196,22 @@ def make_controller(spec: str, env):
 
 
 def _build(spec: str, env):
-    name, argument = parse_spec(spec)
-    path = Path(argument) if argument is not None and name != PYTHON else None
+    parsed = parse_spec(spec)
+    name, argument, rules, path = parsed.name, parsed.argument, parsed.rules, parsed.path
     if name == PYTHON:
         return load_python_controller(argument, env)
     if name == "sb3":
         from ugv_avoid.sb3_models import SB3Controller
 
         return SB3Controller(path, env)
-    if name == "fuzzy":
-        from fnn_torch import FuzzyController
-
-        return FuzzyController.from_table2()
-    if name == "fnn-table2":
+    if name in WITH_RULES:
+        from fnn_torch import FuzzyController, FuzzyParameters, RuleBase
         from fnn_torch.fnn import FuzzyNeuralNetwork
 
-        return FuzzyNeuralNetwork.from_table2()
+        rule_base = RuleBase.load(rules)
+        if name == "fuzzy":
+            return FuzzyController(FuzzyParameters.table2(), rule_base)
+        return FuzzyNeuralNetwork(FuzzyParameters.load(name.removeprefix("fnn-")), rule_base)
     if name == "expert":
         from ugv_gym.expert import ExpertController
 

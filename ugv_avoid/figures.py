@@ -19,7 +19,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from ugv_gym.geometry import Circle, RobotBody
+from ugv_gym.geometry import Body, Circle, RobotBody
 from ugv_gym.layout import Layout
 
 # Fig. 10 counts the minimum sensed distance in ranges; 10 cm bins over the observation's 0..100 cm domain
@@ -126,7 +126,7 @@ def draw_field(axes, layout: Layout) -> None:
 
 
 def trajectory_figure(panels: Sequence[tuple[str, Layout, Mapping[str, Run]]], controllers: Sequence[str],
-                      body: RobotBody | None = None, columns: int = 3) -> bytes:
+                      body: Body | None = None, columns: int = 3) -> bytes:
     """Trajectory overlays (Figs. 7-8): per panel one field, every controller's path on it.
 
     Each controller keeps its `controller_style`; paths are drawn with widths shrinking in drawing order, so
@@ -167,7 +167,7 @@ def trajectory_figure(panels: Sequence[tuple[str, Layout, Mapping[str, Run]]], c
                       zorder=2 + k * 0.01, solid_capstyle="round", dash_capstyle="round")
             if run.outcome == "collision":
                 x, y, heading_deg = pose[-1]
-                axes.add_patch(Polygon(body.corners(x, y, math.radians(heading_deg)), closed=True, fill=False,
+                axes.add_patch(Polygon(body.outline(x, y, math.radians(heading_deg)), closed=True, fill=False,
                                        edgecolor=style.color, linewidth=1.2, zorder=5))
                 axes.plot(x, y, zorder=6, **COLLISION_MARKER)
         axes.set_title(title)

@@ -35,7 +35,7 @@ from typing import Sequence
 import numpy as np
 from numba import njit
 
-from ugv_gym.geometry import Circle, RobotBody
+from ugv_gym.geometry import Body, Circle
 from ugv_gym.layout import Layout
 
 _CACHE = True  # compiled kernels are cached next to this file (numba's on-disk cache)
@@ -170,11 +170,13 @@ def stack_scenes(scenes: Sequence[ObstacleArrays]) -> SceneBatch:
     return batch
 
 
-def body_arrays(body: RobotBody) -> tuple[np.ndarray, float]:
+def body_arrays(body: Body) -> tuple[np.ndarray, float]:
     """The body for the kernels: (vertices (B, 2) [m] counter-clockwise in the body frame, radius [m]).
 
-    Today's body is the paper's rectangle, the length along the heading (x); a circular body would be
-    (empty (0, 2), radius)."""
+    The rectangle is its four corners, the length along the heading (x), and radius 0; the disc
+    (`CircleBody`) is no vertices, (0, 2), and its radius."""
+    if body.shape == "circle":
+        return np.zeros((0, 2)), float(body.radius_m)
     half_l, half_w = body.length_m / 2.0, body.width_m / 2.0
     return np.array([[half_l, -half_w], [half_l, half_w], [-half_l, half_w], [-half_l, -half_w]]), 0.0
 
@@ -193,7 +195,7 @@ class ClearanceField:
         body: the robot body.
     """
 
-    def __init__(self, layout: Layout, body: RobotBody):
+    def __init__(self, layout: Layout, body: Body):
         self.scene = stack_scenes([ObstacleArrays.from_layout(layout)])
         self.body_vertices, self.body_radius = body_arrays(body)
         self.body_normals = body_normals(self.body_vertices)

@@ -17,7 +17,7 @@ from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached
 from ugv_gym.kinematics import Pose, action_to_deflection_deg, paper_deg_to_ccw_rad, wrap_angle_deg
 from ugv_gym.layout import Layout
 from ugv_gym.observation import OBS_BEARING_MAX_DEG, OBS_DISTANCE_MAX_CM, Observer, observation_space
-from ugv_gym.scenarios import fixed_layouts, random_layout, resolve_layout, seeded_random_layout
+from ugv_gym.scenarios import DRAWN_SCENARIOS, fixed_layouts, resolve_layout, seeded_random_layout
 from ugv_gym.sensing import make_sensors
 from ugv_gym.sensors import Measurement, measure_in_world
 from ugv_gym.world import World
@@ -60,8 +60,8 @@ class UGVAvoidEnv(gym.Env):
     | 0-4 | d1..d5: distance seen by the left, left-front, front, right-front, right sensor | cm | 0 - 100 |
     | 5 | theta: bearing of the goal relative to the heading, negative = left | deg | -180 - 180 |
 
-    Distances beyond 100 cm read as 100 (the paper's domain). In heading mode theta is the bearing of
-    the goal heading. With `sensors="realistic"` (default) d1..d5 are the fused distances of each group's
+    Distances beyond 100 cm read as 100 (the paper's 0..100 domain, read in cm). In heading mode theta is the
+    bearing of the goal heading. With `sensors="realistic"` (default) d1..d5 are the fused distances of each group's
     ultrasonic + infrared pair (`fusion="adaptive"` or `"paper"`) and theta uses the compass heading; with
     `sensors="ideal"` they are exact ray distances and the true heading. With `observation="memory"`
     d1..d5 are the nearest obstacle per sector from the current readings and the hits of the last
@@ -106,8 +106,9 @@ class UGVAvoidEnv(gym.Env):
     `on_collision="continue"` so that an episode goes on after a contact and its costs add up.
 
     ## Starting State
-    The scenario's start pose: fixed for "paper" and a layout file, drawn from `reset(seed=...)` for
-    "random" (start, goal and obstacles); with several layouts (a folder or a list) the reset's seed picks one.
+    The scenario's start pose: fixed for "paper" and layout files, drawn from `reset(seed=...)` for
+    "random" (start, goal and obstacles) and "paper-random" (obstacles); with several layouts (a folder or a
+    list) the reset's seed picks one.
 
     ## Episode End
     Terminated when the goal is reached or, with `on_collision="terminate"` (default), when the body
@@ -116,8 +117,9 @@ class UGVAvoidEnv(gym.Env):
     ## Arguments
     `gym.make("UGVAvoid-v0", config=None, render_mode=None, **overrides)`: `config` is a preset name from
     `configs/env/`, a YAML path, a mapping or an `EnvConfig`; keyword overrides are `EnvConfig` fields
-    (unknown keys raise ValueError with a suggestion). `reset(options={"layout": {...}})` runs one episode
-    on a given layout mapping. Sensor options: `sensors="realistic" | "ideal"`, `sensor_models={...}` (every
+    (unknown keys raise ValueError with a suggestion). `body="circle"` (radius `body_radius_m`, default the
+    rectangle's 0.191 m circumradius) replaces the rectangle by the disc of the paper's simulation.
+    `reset(options={"layout": {...}})` runs one episode on a given layout mapping. Sensor options: `sensors="realistic" | "ideal"`, `sensor_models={...}` (every
     model parameter with its unit), `samples_per_step`, `fusion="adaptive" | "paper"`, `adaptive_fusion={...}`
     and `faults=` a preset name (`none`, `mild`, `harsh`, `ir_dead`, `us_dead`), a YAML path or a mapping.
 
@@ -133,7 +135,7 @@ class UGVAvoidEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode: unknown value {render_mode!r}; choose from {self.metadata['render_modes']}")
         self.render_mode = render_mode
-        self.body = self.config.body
+        self.body = self.config.robot_body
         # Fixed layouts are read (and checked) once; a layout file itself is never written.
         self.fixed_layouts = fixed_layouts(self.config.scenario, self.body)
         self.sensors = make_sensors(self.config)
@@ -161,9 +163,10 @@ class UGVAvoidEnv(gym.Env):
             count = len(self.fixed_layouts)
             self.layout = self.fixed_layouts[int(self.np_random.integers(count)) if count > 1 else 0]
         elif seed is not None:  # a freshly seeded generator: its field (and its state after it) may be cached
-            self.layout, self.np_random.bit_generator.state = seeded_random_layout(seed, self.config.random_field, self.body)
+            self.layout, self.np_random.bit_generator.state = seeded_random_layout(seed, self.config.random_field, self.body,
+                                                                                   self.config.scenario)
         else:
-            self.layout = random_layout(self.np_random, self.config.random_field, self.body)
+            self.layout = DRAWN_SCENARIOS[self.config.scenario](self.np_random, self.config.random_field, self.body)
         self.world = World(self.layout, self.body)
         self.clearance_field = ClearanceField(self.layout, self.body)
         self.sensors.reset([self.np_random])

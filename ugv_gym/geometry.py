@@ -4,6 +4,12 @@ All lengths in metres, angles counter-clockwise from +x. Obstacles are circles o
 (rectangles are polygons with a centre, a size and a rotation); each knows its shapely geometry (used for
 planning and feasibility) and its pymunk shape (used for motion, contacts and ray casts). The closed-form
 geometry that runs every step (rays, contacts, the exact clearance) is in `ugv_gym.batch_geometry`.
+
+The body is either the real robot's rectangle (`RobotBody`, the default) or a disc (`CircleBody`): the
+paper's simulation (section 4) "assumed [the UGV] to be a circle", since a robot that turns in place sweeps
+one. Both offer the same interface: `circumradius_m` (the disc swept when turning in place, which the
+planner and the feasibility checks inflate by), `width_m` / `length_m`, `footprint` (exact shapely
+description), `outline` (for drawing), `contour_point` (where a sensor mounted in a direction sits).
 """
 
 from __future__ import annotations
@@ -112,6 +118,8 @@ class RobotBody:
     length_m: float = 0.28
     width_m: float = 0.26
 
+    shape = "rectangle"
+
     @property
     def circumradius_m(self) -> float:
         """Radius of the circle the body sweeps when turning in place [m]."""
@@ -121,9 +129,67 @@ class RobotBody:
         """Body corners (4, 2) in the world frame at pose (x [m], y [m], heading [rad])."""
         return rectangle_corners((x, y), (self.length_m, self.width_m), heading)
 
+    def outline(self, x: float, y: float, heading: float) -> np.ndarray:
+        """The body contour as a polygon (k, 2) in the world frame at pose (x [m], y [m], heading [rad])."""
+        return self.corners(x, y, heading)
+
+    def footprint(self, x: float, y: float, heading: float) -> tuple[shapely.Geometry, float]:
+        """The body at a pose as (core, radius), like `core_and_radius`: the rectangle itself and 0."""
+        return shapely.Polygon(self.corners(x, y, heading)), 0.0
+
     def contour_point(self, angle_rad: float) -> tuple[float, float]:
         """Body-frame point [m] where a ray from the centre at `angle_rad` (CCW from the heading) leaves the body."""
         cos, sin = math.cos(angle_rad), math.sin(angle_rad)
         half_l, half_w = self.length_m / 2.0, self.width_m / 2.0
         scale = min(half_l / abs(cos) if abs(cos) > 1e-12 else math.inf, half_w / abs(sin) if abs(sin) > 1e-12 else math.inf)
         return cos * scale, sin * scale
+
+
+#: The radius of the disc the paper's 280 x 260 mm rectangle sweeps turning in place [m] (0.191 m).
+PAPER_BODY_CIRCUMRADIUS_M = RobotBody().circumradius_m
+
+
+@dataclass(frozen=True)
+class CircleBody:
+    """A disc body: the paper's simulated UGV ("the UGV was assumed to be a circle", section 4).
+
+    Attributes:
+        radius_m: the disc's radius [m]; by default the circumradius of the 280 x 260 mm rectangle, the disc
+            the real body sweeps turning in place, so a route safe for this disc is safe for the rectangle.
+    """
+
+    radius_m: float = PAPER_BODY_CIRCUMRADIUS_M
+
+    shape = "circle"
+
+    @property
+    def circumradius_m(self) -> float:
+        """The disc's radius [m]: turning in place sweeps nothing beyond it."""
+        return self.radius_m
+
+    @property
+    def length_m(self) -> float:
+        """Extent along the heading [m]: the diameter."""
+        return 2.0 * self.radius_m
+
+    @property
+    def width_m(self) -> float:
+        """Extent across the heading [m]: the diameter."""
+        return 2.0 * self.radius_m
+
+    def outline(self, x: float, y: float, heading: float, segments: int = 64) -> np.ndarray:
+        """The contour as a regular polygon (segments, 2) inscribed in the disc, for drawing [m]."""
+        angles = heading + np.arange(segments) * (2.0 * math.pi / segments)
+        return np.column_stack([x + self.radius_m * np.cos(angles), y + self.radius_m * np.sin(angles)])
+
+    def footprint(self, x: float, y: float, heading: float) -> tuple[shapely.Geometry, float]:
+        """The body at a pose as (core, radius), like `core_and_radius`: its centre and its radius."""
+        return shapely.Point(x, y), self.radius_m
+
+    def contour_point(self, angle_rad: float) -> tuple[float, float]:
+        """Body-frame point [m] on the circle in the direction `angle_rad` (CCW from the heading)."""
+        return self.radius_m * math.cos(angle_rad), self.radius_m * math.sin(angle_rad)
+
+
+Body = Union[RobotBody, CircleBody]
+BODY_SHAPES = ("rectangle", "circle")

@@ -47,7 +47,7 @@ from numba import njit, typed
 from ugv_common.config import ConfigError, check_choice, check_count, check_range
 from ugv_gym.faults import FaultConfig, FaultInjector
 from ugv_gym.fusion import FUSION_METHODS, AdaptiveFusion, AdaptiveFusionConfig, PaperFusion, RangeSensorModel
-from ugv_gym.geometry import RobotBody
+from ugv_gym.geometry import Body
 from ugv_gym.kinematics import Pose, paper_deg_to_ccw_rad, wrap_angle_deg
 from ugv_gym.slots import slots
 from ugv_gym.validity import TOP_INCLUSIVE, Windows, in_window
@@ -82,7 +82,7 @@ class SensorMounts:
     angles_rad: tuple[float, ...]
 
     @classmethod
-    def on_contour(cls, body: RobotBody, angles_deg: tuple[float, ...] = SENSOR_ANGLES_DEG) -> "SensorMounts":
+    def on_contour(cls, body: Body, angles_deg: tuple[float, ...] = SENSOR_ANGLES_DEG) -> "SensorMounts":
         angles = tuple(paper_deg_to_ccw_rad(a) for a in angles_deg)
         return cls(tuple(body.contour_point(a) for a in angles), angles)
 
@@ -168,7 +168,7 @@ class IdealSensors:
     rays_per_step = len(SENSOR_ANGLES_DEG)
     ray_offsets_rad = (0.0,)
 
-    def __init__(self, body: RobotBody, max_range_m: float, count: int = 1):
+    def __init__(self, body: Body, max_range_m: float, count: int = 1):
         self.mounts = SensorMounts.on_contour(body)
         self.max_range_m = max_range_m
         self.count = count
@@ -712,7 +712,7 @@ class RealisticSensors:
         count: robots in the batch.
     """
 
-    def __init__(self, body: RobotBody, config: SensorConfig | None = None, samples_per_step: int = 5,
+    def __init__(self, body: Body, config: SensorConfig | None = None, samples_per_step: int = 5,
                  fusion: str = "adaptive", fusion_config: AdaptiveFusionConfig | None = None, faults: FaultConfig | None = None,
                  count: int = 1):
         config = config or SensorConfig()

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from fnn_torch import FitState, FuzzyNeuralNetwork, fit
-from fnn_torch.training import PRESETS, loss_fn
+from fnn_torch.training import LOSSES, PRESETS, loss_fn
 
 
 @pytest.fixture(scope="module")
@@ -164,3 +164,53 @@ def test_the_presets_are_the_shipped_yaml_files_and_adam_is_the_default():
     assert load_yaml(config_path("fnn", "training", "paper.yaml"))["optimizer"] == "sgd"
     # A preset with overrides: the preset's values, changed key by key.
     assert training_config("paper", epochs=7) == dataclasses.replace(PRESETS["paper"], epochs=7)
+
+
+# -- the readings of the paper's undefined error E ------------------------------------------------------------
+def test_the_loss_readings_give_their_documented_values_on_a_hand_computed_batch():
+    predicted = torch.tensor([10.0, -20.0, 0.0], dtype=torch.float64)
+    target = torch.tensor([0.0, 20.0, 40.0], dtype=torch.float64)
+    # errors 10, -40, -40 deg: squares 100, 1600, 1600, sum 3300, mean 1100
+    assert loss_fn(predicted, target, "normalised").item() == pytest.approx(1100.0 / 6400.0)
+    assert loss_fn(predicted, target).item() == pytest.approx(0.171875)  # the default is normalised
+    assert loss_fn(predicted, target, "degrees").item() == pytest.approx(1100.0)
+    assert loss_fn(predicted, target, "half_sse").item() == pytest.approx(1650.0)
+    assert loss_fn(predicted, target, "rms").item() == pytest.approx(1100.0**0.5)
+    assert loss_fn(predicted, target, "mae").item() == pytest.approx(30.0)
+    # Weights 1, 1, 2: weighted squares 100 + 1600 + 3200 = 4900 over a weight of 4.
+    weights = torch.tensor([1.0, 1.0, 2.0], dtype=torch.float64)
+    assert loss_fn(predicted, target, "degrees", weights).item() == pytest.approx(1225.0)
+    assert loss_fn(predicted, target, "half_sse", weights).item() == pytest.approx(2450.0)
+    assert loss_fn(predicted, target, "rms", weights).item() == pytest.approx(35.0)
+    assert loss_fn(predicted, target, "mae", weights).item() == pytest.approx(130.0 / 4)
+    assert set(LOSSES) == {"normalised", "degrees", "half_sse", "rms", "mae"}
+    with pytest.raises(ValueError, match="loss: unknown value 'mse'"):
+        loss_fn(predicted, target, "mse")
+    with pytest.raises(ValueError, match="loss: unknown value 'sse'"):
+        fit(FuzzyNeuralNetwork.from_table2(), torch.zeros(2, 6), torch.zeros(2), loss="sse", progress=False)
+
+
+def test_the_gradients_of_the_readings_scale_as_the_losses_do(table3_labels):
+    inputs, targets = table3_labels[0][:40].double(), table3_labels[1][:40].double() + 5.0
+    gradients = {}
+    for loss in LOSSES:
+        model = FuzzyNeuralNetwork.from_table2(dtype=torch.float64)
+        loss_fn(model(inputs), targets, loss).backward()
+        gradients[loss] = torch.stack([p.grad for p in model.parameters()])
+    torch.testing.assert_close(gradients["degrees"], 6400.0 * gradients["normalised"])
+    torch.testing.assert_close(gradients["half_sse"], len(inputs) / 2 * gradients["degrees"])
+    with torch.no_grad():
+        rms = loss_fn(FuzzyNeuralNetwork.from_table2(dtype=torch.float64)(inputs), targets, "rms")
+    torch.testing.assert_close(gradients["rms"], gradients["degrees"] / (2 * rms))
+
+
+@pytest.mark.parametrize("loss", sorted(LOSSES))
+def test_an_epochs_loss_is_reported_in_the_readings_units(table3_labels, loss):
+    inputs, targets = table3_labels[0][:30].double(), table3_labels[1][:30].double() + 5.0
+    with torch.no_grad():
+        expected = loss_fn(FuzzyNeuralNetwork.from_table2(dtype=torch.float64)(inputs), targets, loss).item()
+    # Per-sample steps too small to move anything: the epoch's loss is that of the untouched model.
+    model = FuzzyNeuralNetwork.from_table2(dtype=torch.float64)
+    result = fit(model, inputs, targets, preset="paper", loss=loss, learning_rate=1e-10, epochs=1, batch_size=1,
+                 target_loss=None, progress=False)
+    assert result.history["train_loss"][0] == pytest.approx(expected, rel=1e-7)

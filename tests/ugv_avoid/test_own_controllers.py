@@ -78,8 +78,8 @@ def test_bad_python_controllers_are_one_line(spec, message, example_modules, tmp
 
 
 def test_spec_grammar():
-    assert parse_spec("sb3:runs/a.zip") == ("sb3", "runs/a.zip")
-    assert parse_spec("pkg.mod:make.factory") == ("python", "pkg.mod:make.factory")
+    assert parse_spec("sb3:runs/a.zip")[:2] == ("sb3", "runs/a.zip")
+    assert parse_spec("pkg.mod:make.factory")[:2] == ("python", "pkg.mod:make.factory")
     assert split_label("mine=sb3:a.zip") == ("mine", "sb3:a.zip")
     assert split_label("fnn") == ("fnn", "fnn")
     with pytest.raises(ValueError, match="empty path"):

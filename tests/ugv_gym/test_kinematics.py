@@ -23,7 +23,7 @@ def test_a_negative_paper_angle_is_a_left_turn_counter_clockwise():
 
 
 def test_sensor_d1_looks_left():
-    mounts = SensorMounts.on_contour(ugv_gym.EnvConfig().body, SENSOR_ANGLES_DEG)
+    mounts = SensorMounts.on_contour(ugv_gym.EnvConfig().robot_body, SENSOR_ANGLES_DEG)
     assert mounts.angles_rad[0] == pytest.approx(math.pi / 2)  # d1 at -90 deg in the paper: left, counter-clockwise
 
 

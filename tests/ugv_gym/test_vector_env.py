@@ -88,6 +88,17 @@ def test_other_settings_agree_too(settings):
     assert result["contact_agreement"] == 1.0, result
 
 
+@pytest.mark.parametrize("scenario, settings", [
+    ("random", {"body": "circle", "body_radius_m": 0.12}),
+    ("paper-random", {"body": "circle"}),  # the default radius, the rectangle's turning circle
+])
+def test_the_circle_body_and_paper_random_fields_agree_too(scenario, settings):
+    result = first_episodes(12, seed=11, scenario=scenario, sensors="ideal", **settings)
+    assert result["pose"] < 1e-6 and result["rays"] < 1e-6 and result["clearance"] < 1e-6, result
+    assert result["reward"] < 1e-6 and result["episodes_with_contact"] >= 6, result
+    assert result["contact_agreement"] >= 11 / 12, result
+
+
 @pytest.mark.parametrize("sensors", ["ideal", "realistic"])
 def test_the_obstacle_memory_observes_as_in_the_single_env(sensors):
     """observation="memory" in the vector env: the single env's observations, step for step, and not the

@@ -4,8 +4,9 @@
                   [--workers N] [--backend local|ray] [--address ADDR] [--out DIR] [--full] [--tensorboard]
                   [--config PRESET|YAML] [--set KEY=VALUE ...]
 
-`--config` / `--set` give the env config every episode starts from (e.g. `--set sensors=ideal`); the
-scenario and the faults of each episode come from `--scenarios` and `--faults`. From Python:
+`--config` / `--set` give the env config every episode starts from (e.g. `--config paper_conditions`,
+`--set sensors=ideal`; `--env-config` and `--set env.KEY=VALUE` are the same); the scenario and the faults
+of each episode come from `--scenarios` and `--faults`. From Python:
 `run_benchmark(controllers={"mine": obj, ...}, scenarios=..., out=...)` writes the same outputs and returns
 the summary (`ugv_avoid.benchmark.api`).
 
@@ -20,11 +21,13 @@ their sensor noise.
 
 Outputs in `--out` (each written atomically):
 
-- `results.csv`: one row per episode, columns `CSV_COLUMNS` (see `RESULT_COLUMNS` for their meaning).
+- `results.csv`: one row per episode, columns `CSV_COLUMNS` (see `RESULT_COLUMNS` for their meaning); its
+  `env` column holds the env settings the episode ran with (`--env-config`, `--set env.*`, the scenario
+  group's and the fault setting, as JSON of what differs from the defaults).
 - `traces.npz` (compressed numpy archive), the per-step traces: for results.csv data row i (0-based)
   `episode/{i}/pose` (n+1, 3) [x m, y m, heading deg], `episode/{i}/sensed` (n+1, 5) [cm, the observation's
   d1..d5], `episode/{i}/action` (n,) [TG deg], `episode/{i}/clearance` (n+1,) [m, true geometry];
-  `controller`, `scenario`, `faults` (strings) and `seed` (int64), one entry per row, repeat the CSV's keys;
+  `controller`, `scenario`, `faults`, `env` (strings) and `seed` (int64), one entry per row, repeat the CSV's keys;
   `layout/{k}` is the JSON (layout-file format) of field k and `layout_index` (int64) maps each row to its
   field. `load_traces` reads it back.
 - `summary.json` and `summary.md`: per scenario group and fault setting, per controller: success /

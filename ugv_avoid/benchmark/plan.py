@@ -1,11 +1,17 @@
-"""What a benchmark run runs: the scenario groups, fault settings and controllers, parsed from their specs.
+"""What a benchmark run runs: the scenario groups, fault settings, env settings and controllers, parsed from
+their specs.
 
 Every spec is checked here, before any episode starts (a layout file is read and validated, a fault file
-key by key), so a bad argument fails in one line naming it.
+key by key, the env settings as an `EnvConfig`), so a bad argument fails in one line naming it.
+
+Scenario groups: `paper` (the hand-placed field), `random:N` and `paper-random:N` (the first N held-out seeds
+of each generator), `heading` (the paper's real-robot run, section 5.2: the paper field in goal mode
+"heading", starting and holding `goal_heading_deg`, 90 deg), layout files and directories of them.
 """
 
 from __future__ import annotations
 
+import json
 import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -14,11 +20,11 @@ from typing import Any, Mapping
 from ugv_avoid import seeds
 from ugv_avoid.cli import UsageError
 from ugv_avoid.controllers import NAMES, SHIPPED, parse_spec, split_label
-from ugv_common.config import suggest
+from ugv_common.config import difference, from_dict, merge, suggest, to_dict
 from ugv_gym.env_config import EnvConfig
 from ugv_gym.faults import check_fault_spec, fault_presets, resolve_faults
-from ugv_gym.geometry import RobotBody
-from ugv_gym.scenarios import layout_files, resolve_layout
+from ugv_gym.geometry import Body, RobotBody
+from ugv_gym.scenarios import DRAWN_SCENARIOS, layout_files, resolve_layout
 
 PROG = "ugv-benchmark"
 DEFAULT_SCENARIOS = "paper,random:20"
@@ -27,6 +33,10 @@ FULL_RANDOM_FIELDS = 200
 # faults.py has no numeric severity scale, so "sweep" is the presets ordered by severity.
 FAULT_SWEEP = ("none", "mild", "harsh")
 BASELINE_FAULTS = "none"
+#: The real-robot run's group: the paper field, steering to hold a heading (configs/env/heading.yaml).
+HEADING_GROUP = "heading"
+#: Controllers that steer to a goal point, so they sit out groups in goal mode "heading".
+NEEDS_GOAL_POINT = ("expert",)
 
 
 @dataclass(frozen=True)
@@ -34,18 +44,23 @@ class Scenario:
     """One scenario group.
 
     Attributes:
-        label: its name in the results: "paper", "random" or the layout file's stem.
-        source: the env's `scenario=`: "paper", "random" or the layout file's path.
+        label: its name in the results: "paper", "random", "paper-random", "heading" or the layout file's stem.
+        source: the env's `scenario=`: "paper", "random", "paper-random" or the layout file's path.
         seeds: the reset seed of each episode (held-out TEST seeds).
+        env: env settings of this group on top of the run's (the heading group: `goal_mode: heading`).
+        start_heading_deg: start the fixed layout with this heading [deg] instead of its own (heading group).
     """
 
     label: str
     source: str
     seeds: tuple[int, ...]
+    env: Mapping[str, Any] = field(default_factory=dict)
+    start_heading_deg: float | None = None
 
     @property
     def is_random(self) -> bool:
-        return self.source == "random"
+        """A new field per seed (random, paper-random), rather than one field with new sensor noise."""
+        return self.source in DRAWN_SCENARIOS
 
 
 @dataclass(frozen=True)
@@ -89,9 +104,20 @@ class Plan:
     env: EnvConfig = field(default_factory=EnvConfig)
     sources: Mapping[str, Any] = field(default_factory=dict)
 
+    @property
+    def body(self) -> Body:
+        """The robot body of the run's env config (for drawing)."""
+        return self.env.robot_body
+
+    def controllers_for(self, scenario: Scenario) -> tuple[str, ...]:
+        """The controllers that run on a scenario group: all, except those needing a goal point in heading mode."""
+        heading = merge(to_dict(self.env), dict(scenario.env))["goal_mode"] == "heading"
+        return tuple(c for c in self.controllers if not (heading and parse_spec(c).name in NEEDS_GOAL_POINT))
+
     def tasks(self) -> list[Task]:
         items = [(f, s, seed) for f in self.faults for s in self.scenarios for seed in s.seeds]
-        return [Task(i, f, s, seed, self.controllers) for i, (f, s, seed) in enumerate(items)]
+        return [Task(i, f, s, seed, self.controllers_for(s)) for i, (f, s, seed) in enumerate(items)]
+
 
 
 def parse_controllers(text: str | None) -> tuple[tuple[str, ...], dict[str, str], dict[str, str]]:
@@ -125,13 +151,18 @@ def parse_controllers(text: str | None) -> tuple[tuple[str, ...], dict[str, str]
 def _layout_files(item: str) -> list[Path]:
     if Path(item).exists():
         return layout_files(item)  # a folder without layout files raises LayoutError naming it
-    hint = suggest(item, ["paper", "random:N"])
+    hint = suggest(item, ["paper", "random:N", "paper-random:N", HEADING_GROUP])
     raise UsageError(f"--scenarios: {item!r}: no such layout file or directory{hint} "
-                     "(scenarios are paper, random:N, layout files or directories of them)")
+                     f"(scenarios are paper, random:N, paper-random:N, {HEADING_GROUP}, layout files or directories of them)")
 
 
-def parse_scenarios(text: str | None, full: bool, episodes: int, seed: int, body: RobotBody | None = None) -> tuple[Scenario, ...]:
+def parse_scenarios(text: str | None, full: bool, episodes: int, seed: int, body: Body | None = None,
+                    env: EnvConfig | None = None) -> tuple[Scenario, ...]:
     """The scenario groups, the paper field first; every layout file is read and checked now.
+
+    Args:
+        body: the robot body, for the layout files' start check (default: the rectangle).
+        env: the run's env config, for the heading group's goal heading.
 
     Raises:
         UsageError: a malformed item, a missing path, two layouts with the same stem, too few held-out seeds.
@@ -139,42 +170,66 @@ def parse_scenarios(text: str | None, full: bool, episodes: int, seed: int, body
     """
     items = [item.strip() for item in (DEFAULT_SCENARIOS if text is None else text).split(",") if item.strip()]
     if not items:
-        raise UsageError("--scenarios: no scenario given (paper, random:N, layout files or directories)")
+        raise UsageError(f"--scenarios: no scenario given (paper, random:N, paper-random:N, {HEADING_GROUP}, layout files "
+                         "or directories)")
     fixed_seeds = tuple(seeds.take(seeds.TEST, episodes, offset=seed))
     scenarios: list[Scenario] = []
-    random_fields = None
+    drawn: dict[str, int] = {}  # random / paper-random -> field count
     for item in items:
+        kind = item.partition(":")[0]
         if item == "paper":
             scenarios.append(Scenario("paper", "paper", fixed_seeds))
-        elif item.startswith("random"):
-            match = re.fullmatch(r"random:(\d+)", item)
+        elif item == HEADING_GROUP:
+            heading = {"goal_mode": "heading"}
+            goal_heading = (env or EnvConfig()).goal_heading_deg
+            scenarios.append(Scenario(HEADING_GROUP, "paper", fixed_seeds, heading, goal_heading))
+        elif kind in DRAWN_SCENARIOS:
+            match = re.fullmatch(rf"{kind}:(\d+)", item)
             if not match or int(match.group(1)) < 1:
-                raise UsageError(f"--scenarios: expected random:N with N >= 1 random fields, got {item!r}")
-            if random_fields is not None:
-                raise UsageError(f"--scenarios: random fields are given twice ({item!r})")
-            random_fields = int(match.group(1))
-            scenarios.append(Scenario("random", "random", ()))
+                raise UsageError(f"--scenarios: expected {kind}:N with N >= 1 fields, got {item!r}")
+            if kind in drawn:
+                raise UsageError(f"--scenarios: {kind} fields are given twice ({item!r})")
+            drawn[kind] = int(match.group(1))
+            scenarios.append(Scenario(kind, kind, ()))
         else:
             for path in _layout_files(item):
                 resolve_layout(str(path), body or RobotBody())  # raises LayoutError naming the file and field
                 scenarios.append(Scenario(path.stem, str(path), fixed_seeds))
     if full:
-        random_fields = FULL_RANDOM_FIELDS
-        if not any(s.is_random for s in scenarios):
+        drawn["random"] = FULL_RANDOM_FIELDS
+        if not any(s.source == "random" for s in scenarios):
             scenarios.append(Scenario("random", "random", ()))
-    if random_fields is not None:
-        if seed + random_fields > len(seeds.TEST):
-            raise UsageError(f"--seed {seed} + {random_fields} random fields exceeds the {len(seeds.TEST):,} held-out seeds")
-        random_seeds = tuple(seeds.take(seeds.TEST, random_fields, offset=seed))
-        scenarios = [replace(s, seeds=random_seeds) if s.is_random else s for s in scenarios]
+    for kind, count in drawn.items():
+        if seed + count > len(seeds.TEST):
+            raise UsageError(f"--seed {seed} + {count} {kind} fields exceeds the {len(seeds.TEST):,} held-out seeds")
+        field_seeds = tuple(seeds.take(seeds.TEST, count, offset=seed))
+        scenarios = [replace(s, seeds=field_seeds) if s.source == kind else s for s in scenarios]
     labels = [s.label for s in scenarios]
     for label in labels:
         if labels.count(label) > 1:
             sources = [s.source for s in scenarios if s.label == label]
-            raise UsageError(f"--scenarios: scenario {label!r} is given twice ({', '.join(sources)}); "
-                             "layout files must have distinct stems, other than 'paper' and 'random'")
+            raise UsageError(f"--scenarios: scenario {label!r} is given twice ({', '.join(sources)}); layout files must "
+                             f"have distinct stems, other than 'paper', {', '.join(map(repr, DRAWN_SCENARIOS))} and "
+                             f"{HEADING_GROUP!r}")
     # The paper field first, as in the paper's Figs. 7-8.
     return tuple(sorted(scenarios, key=lambda s: s.label != "paper"))
+
+
+def episode_env(plan_env: EnvConfig, scenario: Scenario, faults: FaultSetting) -> dict[str, Any]:
+    """The env settings one episode runs with: the run's config, the scenario group's settings, its scenario and
+    its fault setting."""
+    settings = merge(to_dict(plan_env), dict(scenario.env))
+    settings["scenario"] = scenario.source
+    if faults.spec is not None:
+        settings["faults"] = faults.spec
+    return settings
+
+
+def env_record(settings: Mapping[str, Any]) -> str:
+    """The `env` column: the settings (as resolved) that differ from `EnvConfig`'s defaults, as compact JSON
+    with sorted keys; `load_env_config(json.loads(record))` rebuilds the episode's config."""
+    changed = difference(to_dict(from_dict(EnvConfig, settings)), to_dict(EnvConfig()))
+    return json.dumps(changed, sort_keys=True, separators=(",", ":"))
 
 
 def parse_faults(text: str | None) -> tuple[FaultSetting, ...]:

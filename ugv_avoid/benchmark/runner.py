@@ -14,13 +14,15 @@ results of the others. Ctrl-C still stops the run.
 
 from __future__ import annotations
 
+import itertools
+import json
 import math
 import uuid
 from dataclasses import dataclass, replace
 from typing import Any, Mapping
 
 from ugv_avoid.batch_evaluation import can_batch, run_batch_with_layouts
-from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task
+from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task, env_record, episode_env
 from ugv_avoid.cli import UsageError
 from ugv_avoid.controllers import build_controller
 from ugv_avoid.evaluation import OUTCOMES, EpisodeResult, observation_of, run_episode
@@ -34,10 +36,12 @@ from ugv_gym.planner import PlanningError, shortest_path_length
 MAX_BATCH = 256
 
 RESULT_COLUMNS = {
-    "controller": "the controller's label: its spec (fuzzy, fnn-table2, fnn-paper, fnn[:PATH], fnn-design, ppo[:PATH], expert, "
-                  "expert-sensed, sb3:PATH, module:attr) or the LABEL of LABEL=SPEC",
-    "scenario": "paper, random, or the layout file's stem",
+    "controller": "the controller's label: its spec (fuzzy, fnn-table2, fnn-table3, fnn-paper, fnn[:PATH], fnn-design, "
+                  "ppo[:PATH], expert, expert-sensed, sb3:PATH, module:attr; @RULES: the rule base) or the LABEL of LABEL=SPEC",
+    "scenario": "paper, random, paper-random, heading, or the layout file's stem",
     "faults": "the fault setting (a preset name or the fault file's stem; none without --faults)",
+    "env": "the env settings the episode ran with that differ from EnvConfig's defaults (JSON; "
+           "ugv_gym.load_env_config(json.loads(env)) rebuilds its config)",
     "seed": "reset seed: picks a random field and every sensor-noise and fault draw",
     "outcome": "success, collision or timeout; error when the episode failed (see the error column)",
     "steps": "control steps",
@@ -47,7 +51,8 @@ RESULT_COLUMNS = {
     "spl": "success x shortest_path_m / max(path_length_m, shortest_path_m)",
     "min_clearance_m": "smallest exact body-to-obstacle distance [m]",
     "fraction_sensed_above_10cm": "share of steps whose minimum sensed distance exceeds 10 cm",
-    "heading_changes": "steps with |TG| > 10 deg (the paper's smoothness count)",
+    "heading_changes": "steps with |TG| > 10 deg (the paper's \"number of movement direction changes\", 5.2; the "
+                       "10 deg threshold is the project's)",
     "total_abs_steering_deg": "sum of |TG| [deg]",
     "median_latency_us": "median wall time of one controller decision [us]; in a batched episode, of one batched "
                          "call divided by the robots it served",
@@ -72,24 +77,26 @@ class BenchmarkEpisode:
     faults: str
     shortest_path_m: float
     spl: float
+    env: str = "{}"
     cpu: str = ""
     library_versions: str = ""
     error: str = ""
 
     def row(self) -> dict[str, Any]:
-        values = {**self.result.row(), "faults": self.faults, "shortest_path_m": self.shortest_path_m, "spl": self.spl,
-                  "cpu": self.cpu, "library_versions": self.library_versions, "error": self.error}
+        values = {**self.result.row(), "faults": self.faults, "env": self.env, "shortest_path_m": self.shortest_path_m,
+                  "spl": self.spl, "cpu": self.cpu, "library_versions": self.library_versions, "error": self.error}
         return {column: values[column] for column in CSV_COLUMNS}
 
 
-def failed_episode(spec: str, scenario: Scenario, faults: FaultSetting, seed: int, error: Exception) -> BenchmarkEpisode:
+def failed_episode(spec: str, scenario: Scenario, faults: FaultSetting, seed: int, error: Exception,
+                   env: str = "{}") -> BenchmarkEpisode:
     """The row of an episode that raised `error`: outcome `error`, no measurements, the message kept."""
     message = " ".join(f"{type(error).__name__}: {error}".split())[:500]
     nan = math.nan
     result = EpisodeResult(controller=spec, scenario=scenario.label, seed=seed, outcome=ERROR, steps=0,
                            time_s=nan, path_length_m=nan, min_clearance_m=nan, fraction_sensed_above_10cm=nan,
                            heading_changes=0, total_abs_steering_deg=nan, median_latency_us=nan, episode_return=nan)
-    return BenchmarkEpisode(result, faults.label, nan, nan, error=message)
+    return BenchmarkEpisode(result, faults.label, nan, nan, env, error=message)
 
 
 @dataclass
@@ -127,13 +134,13 @@ class Job:
 def make_jobs(plan: Plan, max_batch: int = MAX_BATCH) -> list[Job]:
     """The plan's tasks as jobs: per (fault setting, scenario) and controller, batches of at most `max_batch`
     episodes, and at least `plan.workers` batches where there are enough episodes (so the workers share them)."""
-    groups: dict[tuple[FaultSetting, Scenario], list[Task]] = {}
-    for task in plan.tasks():
-        groups.setdefault((task.faults, task.scenario), []).append(task)
     jobs = []
-    for (faults, scenario), tasks in groups.items():
+    # `Plan.tasks` lists each (fault setting, scenario) group's tasks one after another.
+    for _, group in itertools.groupby(plan.tasks(), key=lambda task: (id(task.faults), id(task.scenario))):
+        tasks = list(group)
+        faults, scenario = tasks[0].faults, tasks[0].scenario
         size = max(1, min(max_batch, math.ceil(len(tasks) / max(1, plan.workers or 1))))
-        for spec in plan.controllers:
+        for spec in tasks[0].controllers:  # the same for every task of a group (`Plan.controllers_for`)
             for start in range(0, len(tasks), size):
                 chunk = tasks[start:start + size]
                 jobs.append(Job(faults, scenario, spec, tuple(t.index for t in chunk), tuple(t.seed for t in chunk)))
@@ -141,7 +148,7 @@ def make_jobs(plan: Plan, max_batch: int = MAX_BATCH) -> list[Job]:
 
 
 class EpisodeRunner:
-    """Runs jobs; keeps one env per (scenario, fault setting) and one controller per env and label.
+    """Runs jobs; keeps one env per distinct env setting and one controller per setting and label.
 
     Reusing envs and controllers across episodes is safe for reproducibility: `reset(seed=...)` replaces
     the env's generator and rebuilds its world and sensor state, and every controller is either stateless,
@@ -156,48 +163,64 @@ class EpisodeRunner:
     def __init__(self, env_config: EnvConfig | None = None, sources: Mapping[str, Any] | None = None):
         self.env_config = env_config or EnvConfig()
         self.sources = dict(sources or {})
-        self._envs: dict[tuple[str, str | None], Any] = {}
-        self._controllers: dict[tuple[str, str | None, str], Any] = {}
+        # Keyed by the episode's env settings: one env per distinct setting, one controller per setting and label.
+        self._envs: dict[str, tuple[Any, str, dict | None]] = {}
+        self._controllers: dict[tuple[str, str], Any] = {}
         self._shortest: dict[str, float] = {}
 
-    def env_settings(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard") -> dict[str, Any]:
-        """The env of an episode: the run's config with the scenario, fault setting and observation."""
-        kwargs = {} if faults.spec is None else {"faults": faults.spec}
-        return {"config": self.env_config, "scenario": scenario.source, "observation": observation, **kwargs}
+    def _settings(self, scenario: Scenario, faults: FaultSetting, observation: str) -> dict[str, Any]:
+        return {**episode_env(self.env_config, scenario, faults), "observation": observation}
 
-    def env(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard"):
-        key = (scenario.source, faults.spec, observation)
+    def _env_key(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard") -> str:
+        return json.dumps(self._settings(scenario, faults, observation), sort_keys=True) + f"#{scenario.start_heading_deg}"
+
+    def _env_entry(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard") -> tuple[Any, str, dict | None]:
+        """(env, its `env` record, the group's reset options) of a scenario group, a fault setting and the
+        observation a controller reads."""
+        key = self._env_key(scenario, faults, observation)
         if key not in self._envs:
+            settings = self._settings(scenario, faults, observation)
             import gymnasium as gym
 
             import ugv_gym  # noqa: F401  (registers UGVAvoid-v0)
 
-            self._envs[key] = gym.make("UGVAvoid-v0", **self.env_settings(scenario, faults, observation))
+            env = gym.make("UGVAvoid-v0", **settings)
+            options = None
+            if scenario.start_heading_deg is not None:  # the fixed field, started at another heading
+                layout = env.unwrapped.fixed_layouts[0]
+                options = {"layout": replace(layout, start=replace(layout.start, heading_deg=scenario.start_heading_deg))}
+            self._envs[key] = (env, env_record(settings), options)
         return self._envs[key]
 
+    def env(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard"):
+        return self._env_entry(scenario, faults, observation)[0]
+
     def controller(self, label: str, scenario: Scenario, faults: FaultSetting):
-        """The controller `label` and the env it reads (with the observation it was trained on)."""
-        key = (scenario.source, faults.spec, label)
+        """The controller `label` and the env entry it reads (with the observation it was trained on)."""
+        key = (self._env_key(scenario, faults), label)
         if key not in self._controllers:
             controller = build_controller(self.sources.get(label, label), self.env(scenario, faults))
-            self._controllers[key] = (controller, self.env(scenario, faults, observation_of(controller)))
+            self._controllers[key] = (controller, self._env_entry(scenario, faults, observation_of(controller)))
         return self._controllers[key]
 
     def check_controllers(self, plan: Plan) -> None:
         """Build every controller once now, so that a bad model fails in one line before any episode runs."""
         for spec in plan.controllers:
+            scenario = next((s for s in plan.scenarios if spec in plan.controllers_for(s)), None)
+            if scenario is None:
+                raise UsageError(f"--controllers: {spec} runs on none of the scenarios (it needs a goal point; goal_mode is heading)")
             try:
-                self.controller(spec, plan.scenarios[0], plan.faults[0])
+                self.controller(spec, scenario, plan.faults[0])
             except ValueError as err:
                 raise UsageError(f"--controllers: {spec}: {err}") from None
 
-    def shortest_path_m(self, layout: Layout, scenario: Scenario, seed: int) -> float:
+    def shortest_path_m(self, env, layout: Layout, scenario: Scenario, seed: int) -> float:
         # A random field per seed; a fixed scenario's layouts (one, or those of a folder or list) planned once each.
-        key = f"{scenario.source}#{seed}" if scenario.is_random else f"{scenario.source}#{layout.name}"
+        key = f"{scenario.label}#{seed}" if scenario.is_random else f"{scenario.label}#{layout.name}"
         if key not in self._shortest:
-            config = self.env_config
+            unwrapped = env.unwrapped
             try:
-                length = shortest_path_length(layout, config.body, goal_radius_m=config.goal_radius_m)
+                length = shortest_path_length(layout, unwrapped.body, goal_radius_m=unwrapped.config.goal_radius_m)
             except PlanningError:
                 length = math.nan
             self._shortest[key] = length
@@ -205,22 +228,24 @@ class EpisodeRunner:
 
     def episodes(self, job: Job) -> list[tuple[EpisodeResult, Layout]]:
         """The job's episodes with their fields, batched on the vector env where the controller allows it."""
-        controller, env = self.controller(job.controller, job.scenario, job.faults)
+        controller, (_, _, options) = self.controller(job.controller, job.scenario, job.faults)
         if can_batch(controller):
-            settings = self.env_settings(job.scenario, job.faults, observation_of(controller))
-            results, layouts = run_batch_with_layouts(controller, [(seed, None) for seed in job.seeds], settings,
+            settings = self._settings(job.scenario, job.faults, observation_of(controller))
+            layout = None if options is None else options["layout"]
+            results, layouts = run_batch_with_layouts(controller, [(seed, layout) for seed in job.seeds], settings,
                                                       robots=len(job.seeds), name=job.controller, record_trace=True)
             return list(zip(results, layouts))
         return [self.episode(job, seed) for seed in job.seeds]
 
     def episode(self, job: Job, seed: int) -> tuple[EpisodeResult, Layout]:
         """One episode of the job in its single env."""
-        controller, env = self.controller(job.controller, job.scenario, job.faults)
-        result = run_episode(env, controller, seed=seed, name=job.controller, record_trace=True)
+        controller, (env, _, options) = self.controller(job.controller, job.scenario, job.faults)
+        result = run_episode(env, controller, seed=seed, options=options, name=job.controller, record_trace=True)
         return result, env.unwrapped.layout
 
     def run(self, job: Job) -> list[tuple[int, Layout | None, BenchmarkEpisode]]:
         """Every episode of `job`: (task index, its field or None, the episode or its `error` row)."""
+        record = env_record(self._settings(job.scenario, job.faults, "standard"))
         try:
             done: list[Any] = self.episodes(job)
         except Exception:  # a batch fails as a whole: rerun it episode by episode, so only those that fail are errors
@@ -233,14 +258,14 @@ class EpisodeRunner:
         out = []
         for index, seed, item in zip(job.tasks, job.seeds, done):
             if isinstance(item, Exception):
-                out.append((index, None, failed_episode(job.controller, job.scenario, job.faults, seed, item)))
+                out.append((index, None, failed_episode(job.controller, job.scenario, job.faults, seed, item, record)))
                 continue
             result, layout = item
-            shortest = self.shortest_path_m(layout, job.scenario, seed)
+            shortest = self.shortest_path_m(self.env(job.scenario, job.faults), layout, job.scenario, seed)
             result = replace(result, scenario=job.scenario.label)
             out.append((index, layout, BenchmarkEpisode(result, job.faults.label, shortest,
                                                         spl(result.outcome == "success", result.path_length_m, shortest),
-                                                        cpu_model(), library_versions())))
+                                                        record, cpu_model(), library_versions())))
         return out
 
 
