@@ -87,47 +87,49 @@ def algorithm(policy: str):
     return PPO
 
 
-def _rows(x: np.ndarray, weight: np.ndarray, bias: np.ndarray) -> np.ndarray:
-    """x @ weight.T + bias, one row at a time: the same arithmetic for a row whatever the batch around it."""
-    return np.matmul(x[:, None, :], weight.T)[:, 0] + bias
-
-
 class DeterministicPolicy:
-    """An SB3 policy's deterministic action in float64 numpy, each robot's row computed on its own.
+    """An SB3 policy's deterministic action, each robot's row computed on its own (a batch of one).
 
-    torch's float32 matrix kernels round a row differently with the batch it is in (1e-7 here), and a policy
-    that steers bang-bang turns that into another trajectory within a few hundred steps: computed per row,
-    an episode gives the same action at every step whether it runs alone or among 255 others.
-    Supports SB3's `ActorCriticPolicy` (tanh MLP, Gaussian mean) and sb3-contrib's recurrent one (one LSTM layer).
+    torch's float32 matrix kernels round a row differently with the batch it is in (up to 4e-7 here), and a
+    policy that steers bang-bang turns that into another trajectory within a few hundred steps: computed as
+    a batch of one, an episode gets the same actions whether it runs alone or among 255 others, and the same
+    bits as SB3's own `predict` on one observation. Supports SB3's `ActorCriticPolicy` (the action is the
+    Gaussian's mean) and sb3-contrib's recurrent one (one LSTM step, then the same layers).
     """
 
     def __init__(self, policy):
-        def arrays(module):
-            return module.weight.detach().double().numpy(), module.bias.detach().double().numpy()
+        self.policy = policy
 
-        self.layers = [arrays(m) for m in policy.mlp_extractor.policy_net if hasattr(m, "weight")]
-        self.action = arrays(policy.action_net)
-        lstm = getattr(policy, "lstm_actor", None)
-        self.lstm = None
-        if lstm is not None:
-            if lstm.num_layers != 1:
-                raise ValueError(f"an LSTM policy of {lstm.num_layers} layers; the controller runs one")
-            weights = {name: value.detach().double().numpy() for name, value in lstm.named_parameters()}
-            self.lstm = (weights["weight_ih_l0"], weights["bias_ih_l0"] + weights["bias_hh_l0"], weights["weight_hh_l0"])
+    def latent(self, observation):
+        policy = self.policy
+        return policy.extract_features(observation, policy.pi_features_extractor)
 
-    def lstm_step(self, x: np.ndarray, h: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """One step of torch's LSTM cell (gates in its order: input, forget, cell, output)."""
-        w_ih, bias, w_hh = self.lstm
-        gates = _rows(x, w_ih, bias) + _rows(h, w_hh, 0.0)
-        i, f, g, o = np.split(gates, 4, axis=1)
-        sigmoid = lambda v: 1.0 / (1.0 + np.exp(-v))  # noqa: E731
-        c = sigmoid(f) * c + sigmoid(i) * np.tanh(g)
-        return sigmoid(o) * np.tanh(c), c
+    def act(self, latent):
+        return self.policy.action_net(self.policy.mlp_extractor.forward_actor(latent))
 
-    def __call__(self, latent: np.ndarray) -> np.ndarray:
-        for weight, bias in self.layers:
-            latent = np.tanh(_rows(latent, weight, bias))
-        return _rows(latent, *self.action)
+    def __call__(self, inputs: np.ndarray) -> np.ndarray:
+        """Actions (n, action size) for normalised inputs (n, k)."""
+        import torch
+
+        with torch.no_grad():
+            x = torch.as_tensor(inputs, dtype=torch.float32)
+            return np.concatenate([self.act(self.latent(x[i:i + 1])).numpy() for i in range(len(x))])
+
+    def recurrent(self, inputs: np.ndarray, hidden: np.ndarray, cell: np.ndarray):
+        """(actions, hidden, cell) after one LSTM step; hidden and cell (n, units), zero where an episode starts."""
+        import torch
+
+        actions, hiddens, cells = [], [], []
+        with torch.no_grad():
+            x = torch.as_tensor(inputs, dtype=torch.float32)
+            h = torch.as_tensor(hidden, dtype=torch.float32)
+            c = torch.as_tensor(cell, dtype=torch.float32)
+            for i in range(len(x)):
+                out, (h_i, c_i) = self.policy.lstm_actor(self.latent(x[i:i + 1]).unsqueeze(0), (h[None, i:i + 1], c[None, i:i + 1]))
+                actions.append(self.act(out[0]).numpy())
+                hiddens.append(h_i[0].numpy())
+                cells.append(c_i[0].numpy())
+        return np.concatenate(actions), np.concatenate(hiddens), np.concatenate(cells)
 
 
 class PPOController:
@@ -139,7 +141,7 @@ class PPOController:
     A frame-stacked or recurrent policy keeps its memory in `predict`'s state, one row per robot: the stack
     of the last `frame_stack` normalised observations (M, frame_stack x inputs), or the LSTM's hidden and
     cell state (M, 2, 1, units); `episode_start` clears a robot's row. Deterministic actions are computed
-    by `DeterministicPolicy`, row by row, so a robot's action does not depend on the batch it is in.
+    by `DeterministicPolicy`, a batch of one per robot, so a robot's action does not depend on its batch.
 
     Args:
         path: a run directory (uses its `best/` model, else `final/`) or a model directory holding
@@ -196,18 +198,18 @@ class PPOController:
             state = inputs = np.concatenate([stack[:, inputs.shape[1]:], inputs], axis=1)
         if self.policy_kind == "lstm":
             units = self.policy.lstm_actor.hidden_size
-            hidden = np.zeros((count, 2, 1, units)) if state is None else np.array(state, dtype=np.float64).reshape(count, 2, 1, units)
+            hidden = np.zeros((count, 2, 1, units), np.float32) if state is None else \
+                np.array(state, dtype=np.float32).reshape(count, 2, 1, units)
             hidden[starting] = 0.0  # a new episode starts from a zero state, as RecurrentPPO trains it
             if deterministic:
-                h, c = self.deterministic_policy.lstm_step(inputs.astype(np.float64), hidden[:, 0, 0], hidden[:, 1, 0])
-                action = self.deterministic_policy(h)
+                action, h, c = self.deterministic_policy.recurrent(inputs, hidden[:, 0, 0], hidden[:, 1, 0])
                 state = np.stack([h, c], axis=1)[:, :, None, :]
             else:
-                carried = tuple(np.ascontiguousarray(hidden[:, k].transpose(1, 0, 2), dtype=np.float32) for k in range(2))
+                carried = tuple(np.ascontiguousarray(hidden[:, k].transpose(1, 0, 2)) for k in range(2))
                 action, (h, c) = self.policy.predict(inputs, state=carried, episode_start=starting, deterministic=False)
-                state = np.stack([h, c], axis=0).transpose(2, 0, 1, 3).astype(np.float64)
+                state = np.stack([h, c], axis=0).transpose(2, 0, 1, 3).astype(np.float32)
         elif deterministic:
-            action = self.deterministic_policy(inputs.astype(np.float64))
+            action = self.deterministic_policy(inputs)
         else:
             action, _ = self.policy.predict(inputs, deterministic=False)
         action = np.clip(np.asarray(action, np.float32).reshape(count, -1), -1.0, 1.0)

@@ -1,5 +1,5 @@
 # Recurrent PPO (sb3-contrib RecurrentPPO, LSTM 64), smoothness + steering penalties, 256 robots of the native vector env on 4,096 training fields.
-total_timesteps: 10000000
+total_timesteps: 3000000
 n_envs: 256
 train_fields: 4096
 vec_env: vector
@@ -32,9 +32,9 @@ gae_lambda: 0.95
 clip_range: 0.2
 vf_coef: 0.5
 max_grad_norm: 0.5
-eval_every_steps: 1000000
+eval_every_steps: 500000
 eval_episodes: 100
-checkpoint_every_steps: 1000000
+checkpoint_every_steps: 500000
 seed: 0
 tensorboard: false
 progress_bar: false

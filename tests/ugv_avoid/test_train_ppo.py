@@ -118,8 +118,8 @@ def test_lstm_with_frame_stack_is_refused(capsys, tmp_path):
 
 
 def test_deterministic_actions_are_torchs_and_do_not_depend_on_the_batch():
-    """PPOController computes deterministic actions row by row in float64: torch's float32 policy to 1e-5,
-    and a robot's action the same bit for bit alone or among others (torch's kernels round by batch size)."""
+    """PPOController computes deterministic actions as a batch of one per robot: a robot's action is the same
+    bit for bit alone or among others (torch's kernels round a row by batch size, here by up to 4e-7)."""
     controller = PPOController(SHIPPED)
     observations = np.random.default_rng(2).uniform([0, 0, 0, 0, 0, -180], [100, 100, 100, 100, 100, 180], (64, 6)).astype(np.float32)
     batched, _ = controller.predict(observations)
