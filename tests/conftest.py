@@ -24,7 +24,7 @@ def user_modules(tmp_path_factory):
 @pytest.fixture(scope="session")
 def local_ray(user_modules):
     """One local Ray with 2 CPUs for the whole test session (it takes seconds to start)."""
-    ray = pytest.importorskip("ray")
+    import ray  # the dev extra installs it: a missing Ray fails, it is never skipped
     from ugv_avoid.parallel import ray_session
 
     with ray_session(num_cpus=2):

@@ -129,7 +129,6 @@ def test_each_controller_keeps_its_style_whatever_the_order():
 
 
 def test_benchmark_summary_as_tensorboard_scalars(tmp_path):
-    pytest.importorskip("tensorboard")
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     summary = run_benchmark("fnn-table2", scenarios="random:1", out=tmp_path / "tb", tensorboard=True, progress=False)

@@ -14,6 +14,8 @@ import zipfile
 import gymnasium as gym
 import numpy as np
 import pytest
+import sb3_contrib as contrib  # the dev extra installs both
+import stable_baselines3 as sb3
 import torch
 
 import ugv_gym  # noqa: F401  (registers UGVAvoid-v0)
@@ -21,8 +23,6 @@ from ugv_avoid import sb3_convert
 from ugv_avoid.controllers import make_controller
 from ugv_avoid.sb3_models import SB3Controller, describe, pickled_global
 
-sb3 = pytest.importorskip("stable_baselines3")
-contrib = pytest.importorskip("sb3_contrib")
 
 ALGORITHMS = {
     "PPO": (sb3.PPO, "MlpPolicy", {"n_steps": 16, "batch_size": 16, "policy_kwargs": {"net_arch": [16, 16],

@@ -5,12 +5,11 @@ import subprocess
 import sys
 import time
 
+import optuna  # the dev extra installs it
 import pytest
 
-optuna = pytest.importorskip("optuna")
-
-from ugv_avoid.tuning import fnn as tune_fnn  # noqa: E402
-from ugv_avoid.tuning import ppo as tune_ppo  # noqa: E402
+from ugv_avoid.tuning import fnn as tune_fnn
+from ugv_avoid.tuning import ppo as tune_ppo
 
 # The smallest PPO trial that trains and validates: 64 steps, two evaluations on one validation field.
 TINY_PPO = ["--timesteps", "64", "--evaluations", "2", "--set", "n_envs=1", "--set", "n_steps=32", "--set", "eval_episodes=1",
