@@ -122,7 +122,14 @@ def instantiate(target: Any, env, what: str):
     Raises:
         ValueError: neither, or a factory that returns something without `predict()`.
     """
-    controller = target(env) if _is_factory(target) else target
+    if _is_factory(target):
+        try:
+            controller = target(env)
+        except Exception as error:  # a user's code: report it in one line, as any bad controller
+            raise ValueError(f"{what}: calling it with the env failed ({type(error).__name__}: {error}); a factory or "
+                             "class is called as f(env)") from None
+    else:
+        controller = target
     if not callable(getattr(controller, "predict", None)):
         made = f" (what {what}(env) returned)" if controller is not target else ""
         raise ValueError(f"{what}: {type(controller).__name__}{made} has no predict(observation, state, episode_start, "

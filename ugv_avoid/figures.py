@@ -60,6 +60,7 @@ KNOWN_STYLES = {
     "fnn-design": Style("tab:cyan", (0, (6, 2, 1, 2)), "P"),
     "ppo": Style("tab:green", "-", "*"),
     "expert": Style("0.15", (0, (2, 2)), "h"),
+    "expert-sensed": Style("0.45", (0, (1, 1)), "H"),
 }
 # Any other label (sb3:PATH, module:attr, LABEL=...) gets a style from its name alone, so it too keeps it.
 _OTHER_COLORS = ("tab:olive", "tab:gray", "#1b9e77", "#7570b3", "#e6ab02", "#66a61e", "#a6761d", "#386cb0", "#f0027f", "#bf5b17")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import shutil
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -57,12 +58,15 @@ def claim_output_folder(path: str | os.PathLike, force: bool, owned: Callable[[s
         if entries and not force:
             raise UsageError(f"{flag} {folder}: not empty ({len(entries)} entries, e.g. {entries[0].name}); choose a new "
                              "folder, or pass --force to replace an earlier run's outputs")
-        foreign = [entry for entry in entries if not owned(entry.name) or entry.is_dir() or entry.is_symlink()]
+        foreign = [entry for entry in entries if not owned(entry.name) or entry.is_symlink()]
         if foreign:
             raise UsageError(f"{flag} {folder}: --force clears only this command's own outputs, and "
                              f"{foreign[0].name} is not one; choose another folder")
         for entry in entries:
-            entry.unlink()
+            if entry.is_dir():
+                shutil.rmtree(entry)
+            else:
+                entry.unlink()
         lock.seek(0)
         lock.truncate()
         lock.write(f"{os.getpid()}\n")

@@ -281,16 +281,10 @@ def load_policy(path: str | Path, description: ModelDescription | None = None):
     except Exception as error:  # noqa: BLE001 - torch raises many types; a refused global is an UnpicklingError
         first = str(error).strip().splitlines()[0][:160] if str(error).strip() else type(error).__name__
         raise _fail(path, "policy.pth", f"not loadable as weights only ({type(error).__name__}: {first})") from None
-    expected = policy.state_dict()
-    if not isinstance(state, dict) or set(state) != set(expected):
-        missing = sorted(set(expected) - set(state)) if isinstance(state, dict) else []
-        raise _fail(path, "policy.pth", f"parameters do not fit the {description.algorithms} policy the zip describes "
-                                        f"(missing {missing[:4]})")
-    for name, tensor in state.items():
-        if not isinstance(tensor, torch.Tensor) or tensor.shape != expected[name].shape:
-            raise _fail(path, f"policy.pth.{name}", f"expected a tensor of shape {tuple(expected[name].shape)}")
-        if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
-            raise _fail(path, f"policy.pth.{name}", "holds NaN or infinite values")
+    from fnn_torch.checkpoint import check_state_dict
+
+    # The one check of loaded weights (names, float dtypes, shapes, finiteness) that every loader uses.
+    state = check_state_dict(str(path), state, policy.state_dict(), field="policy.pth")
     policy.load_state_dict(state)
     policy.set_training_mode(False)
     return policy
@@ -310,7 +304,7 @@ def statistics_path(model: Path) -> Path | None:
         pickled = model.with_name(pattern.format(stem=model.stem))
         if pickled.is_file():
             raise ValueError(f"{pickled}: VecNormalize statistics as a pickle, which can run code when loaded, are not read; "
-                             f"convert them once: {CONVERT_COMMAND} {pickled} (writes {model.stem + NORMALIZER_SUFFIX})")
+                             f"convert them once: {CONVERT_COMMAND} {pickled} --out {model.with_name(model.stem + NORMALIZER_SUFFIX)}")
     return None
 
 

@@ -41,7 +41,7 @@ Modules: ``plan`` (the specs -> what to run), ``runner`` (the episodes, on a ``u
 """
 
 from ugv_avoid.benchmark.api import EpisodesFailed, plan_benchmark, run_benchmark
-from ugv_avoid.benchmark.cli import build_parser, main, make_plan
+from ugv_avoid.benchmark.cli import build_parser, main
 from ugv_avoid.benchmark.plan import (FULL_RANDOM_FIELDS, FaultSetting, Plan, Scenario, Task, parse_controllers, parse_faults,
                                       parse_scenarios)
 from ugv_avoid.benchmark.report import summary_markdown, write_outputs
@@ -52,6 +52,6 @@ from ugv_avoid.benchmark.traces import TRACE_FIELDS, load_traces, write_traces
 __all__ = [
     "BenchmarkEpisode", "CSV_COLUMNS", "EpisodeRunner", "FULL_RANDOM_FIELDS", "FaultSetting", "MACHINE_COLUMNS", "Plan",
     "RESULT_COLUMNS", "Scenario", "TRACE_FIELDS", "Task", "TaskResult", "WALL_TIME_COLUMNS", "build_parser", "load_traces",
-    "main", "make_plan", "parse_controllers", "parse_faults", "parse_scenarios", "plan_benchmark", "run_benchmark",
+    "main", "parse_controllers", "parse_faults", "parse_scenarios", "plan_benchmark", "run_benchmark",
     "run_plan", "spl", "summary_markdown", "write_outputs", "write_traces",
 ]

@@ -15,13 +15,14 @@ classes defined in a notebook.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from ugv_avoid import seeds
-from ugv_avoid.benchmark.plan import DEFAULT_EPISODES, PROG, Plan, parse_controllers, parse_faults, parse_scenarios
+from ugv_avoid.benchmark.plan import BASELINE_FAULTS, DEFAULT_EPISODES, PROG, Plan, parse_controllers, parse_faults, parse_scenarios
 from ugv_avoid.benchmark.report import is_output, write_outputs
 from ugv_avoid.benchmark.runner import ERROR, EpisodeRunner, run_plan
 from ugv_avoid.cli import UsageError, WorkFailed, new_run_dir
@@ -63,6 +64,20 @@ def resolve_controllers(controllers: ControllerSources) -> tuple[tuple[str, ...]
     return tuple(sources), {}, sources
 
 
+def check_env_settings(env: EnvConfig) -> None:
+    """Refuse env settings that the benchmark sets itself, so that none is accepted and then silently replaced."""
+    defaults = EnvConfig()
+    if env.faults != BASELINE_FAULTS:
+        raise UsageError(f"the env config sets faults={env.faults!r}: give fault settings with --faults, which also runs "
+                         f"the '{BASELINE_FAULTS}' baseline and labels every result with its setting")
+    if env.scenario != defaults.scenario:
+        raise UsageError(f"the env config sets scenario={env.scenario!r}: give scenarios with --scenarios, which names "
+                         "every result's group")
+    if env.observation != defaults.observation:
+        raise UsageError(f"the env config sets observation={env.observation!r}: each controller reads the observation it "
+                         "was trained on (a checkpoint records it), so the benchmark chooses it per controller")
+
+
 def plan_benchmark(controllers: ControllerSources = None, scenarios: str | None = None, faults: str | None = None,
                    episodes: int = DEFAULT_EPISODES, seed: int = 0, full: bool = False, workers: int = 1,
                    env: EnvConfig | None = None) -> Plan:
@@ -76,11 +91,18 @@ def plan_benchmark(controllers: ControllerSources = None, scenarios: str | None 
     if seed + episodes > len(seeds.TEST):
         raise UsageError(f"--seed {seed} + --episodes {episodes} exceeds the {len(seeds.TEST):,} held-out seeds")
     env = env or EnvConfig()
+    check_env_settings(env)
     labels, skipped, sources = resolve_controllers(controllers)
     if not labels:
         raise UsageError(f"no controller left to run ({'; '.join(f'{k}: {v}' for k, v in skipped.items())})")
-    return Plan(labels, skipped, parse_scenarios(scenarios, full, episodes, seed, env.robot_body, env), parse_faults(faults), episodes,
-                seed, workers, env, sources)
+    plan = Plan(labels, skipped, parse_scenarios(scenarios, full, episodes, seed, env.robot_body, env), parse_faults(faults),
+                episodes, seed, workers, env, sources)
+    if controllers is None:  # the defaults: one that runs on none of these scenarios sits the run out
+        idle = [label for label in labels if not any(label in plan.controllers_for(s) for s in plan.scenarios)]
+        why = "it steers to a goal point, and every scenario here holds a heading (goal_mode heading)"
+        plan = dataclasses.replace(plan, controllers=tuple(c for c in labels if c not in idle),
+                                   skipped={**skipped, **dict.fromkeys(idle, why)})
+    return plan
 
 
 def run_benchmark(controllers: ControllerSources = None, scenarios: str | None = None, faults: str | None = None, *,

@@ -6,9 +6,9 @@ import argparse
 import sys
 
 from ugv_avoid import seeds
-from ugv_avoid.benchmark.api import EpisodesFailed, plan_benchmark, run_benchmark
+from ugv_avoid.benchmark.api import EpisodesFailed, run_benchmark
 from ugv_avoid.benchmark.plan import (BASELINE_FAULTS, DEFAULT_EPISODES, DEFAULT_SCENARIOS, FAULT_SWEEP, FULL_RANDOM_FIELDS,
-                                      HEADING_GROUP, PROG, Plan)
+                                      HEADING_GROUP, PROG)
 from ugv_avoid.benchmark.report import summary_markdown
 from ugv_avoid.cli import OneLineParser, UsageError, add_backend_flags, add_config_arguments, load_env_settings, run_cli
 from ugv_avoid.controllers import NAMES, WITH_RULES
@@ -63,18 +63,8 @@ def build_parser() -> OneLineParser:
 
 
 def env_settings(args: argparse.Namespace):
-    """The EnvConfig of --config / --set; fault settings belong to --faults, which labels every result."""
-    env = load_env_settings(args.config, args.overrides)
-    if env.faults != BASELINE_FAULTS and args.faults is None:
-        raise UsageError(f"the env config sets faults={env.faults!r}: give fault settings with --faults, which also runs "
-                         f"the '{BASELINE_FAULTS}' baseline and labels every result with its setting")
-    return env
-
-
-def make_plan(args: argparse.Namespace) -> Plan:
-    """Check every argument and resolve it into a Plan (raising UsageError / LayoutError with one clear line)."""
-    return plan_benchmark(args.controllers, args.scenarios, args.faults, args.episodes, args.seed, args.full,
-                          args.workers if args.workers is not None else 1, env_settings(args))
+    """The EnvConfig of --config / --set (checked against the benchmark's own flags in `plan_benchmark`)."""
+    return load_env_settings(args.config, args.overrides)
 
 
 def print_summary(summary: dict) -> None:

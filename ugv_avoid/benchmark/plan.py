@@ -36,7 +36,7 @@ BASELINE_FAULTS = "none"
 #: The real-robot run's group: the paper field, steering to hold a heading (configs/env/heading.yaml).
 HEADING_GROUP = "heading"
 #: Controllers that steer to a goal point, so they sit out groups in goal mode "heading".
-NEEDS_GOAL_POINT = ("expert",)
+NEEDS_GOAL_POINT = ("expert", "expert-sensed")
 
 
 @dataclass(frozen=True)
@@ -111,8 +111,13 @@ class Plan:
 
     def controllers_for(self, scenario: Scenario) -> tuple[str, ...]:
         """The controllers that run on a scenario group: all, except those needing a goal point in heading mode."""
-        heading = merge(to_dict(self.env), dict(scenario.env))["goal_mode"] == "heading"
-        return tuple(c for c in self.controllers if not (heading and parse_spec(c).name in NEEDS_GOAL_POINT))
+        if merge(to_dict(self.env), dict(scenario.env))["goal_mode"] != "heading":
+            return self.controllers
+        return tuple(label for label in self.controllers if not self._needs_goal_point(label))
+
+    def _needs_goal_point(self, label: str) -> bool:
+        source = self.sources.get(label, label)  # a label's spec; an object of the Python API steers as it likes
+        return isinstance(source, str) and parse_spec(source).name in NEEDS_GOAL_POINT
 
     def tasks(self) -> list[Task]:
         items = [(f, s, seed) for f in self.faults for s in self.scenarios for seed in s.seeds]

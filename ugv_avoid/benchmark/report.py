@@ -25,12 +25,16 @@ from ugv_gym.layout import Layout
 
 # Random fields drawn in the trajectory figure: a grid of a few is enough to see how each controller moves.
 TRAJECTORY_RANDOM_PANELS = 6
-OUTPUT_FILES = ("results.csv", "traces.npz", "summary.json", "summary.md")
+OUTPUT_FILES = ("results.csv", "traces.npz", "summary.json", "summary.md", "min_distance_vs_step.png",
+                "min_distance_histogram.png", "success_vs_faults.png")
+OUTPUT_FOLDERS = ("tensorboard",)  # --tensorboard's event files
 
 
 def is_output(name: str) -> bool:
-    """Whether a file name is one a run writes (its files, its figures, an interrupted atomic write's temporary)."""
-    return name in OUTPUT_FILES or name.endswith(".png") or (name.startswith(".") and name.endswith(".tmp"))
+    """Whether a name in the output folder is one a run writes (its files and figures, `--tensorboard`'s folder,
+    an interrupted atomic write's temporary)."""
+    return (name in OUTPUT_FILES or name in OUTPUT_FOLDERS or (name.startswith("trajectories_") and name.endswith(".png"))
+            or (name.startswith(".") and name.endswith(".tmp")))
 
 
 def _mean(values: Iterable[float]) -> float:
@@ -56,7 +60,8 @@ def controller_summary(episodes: Sequence[BenchmarkEpisode]) -> dict[str, Any]:
         count = sum(r.outcome == outcome for r in results)
         summary[f"{outcome}_ci95"] = list(wilson_interval(count, len(results)))
     successes = [r for r in results if r.outcome == "success"]
-    clearances = [r.min_clearance_m for r in results if r.outcome != ERROR] or [math.nan]
+    ran = [r for r in results if r.outcome != ERROR]  # measurements come from the episodes that ran
+    clearances = [r.min_clearance_m for r in ran] or [math.nan]
     summary.update({
         "mean_spl": _mean(e.spl for e in episodes),
         "mean_path_length_success_m": _mean(r.path_length_m for r in successes),
@@ -66,8 +71,8 @@ def controller_summary(episodes: Sequence[BenchmarkEpisode]) -> dict[str, Any]:
         "median_min_clearance_m": float(np.median(clearances)),
         "errors": [e.error for e in episodes if e.result.outcome == ERROR][:5],
         "mean_fraction_sensed_above_10cm": _mean(r.fraction_sensed_above_10cm for r in results),
-        "mean_heading_changes": _mean(r.heading_changes for r in results),
-        "median_heading_changes": float(np.median([r.heading_changes for r in results])) if results else math.nan,
+        "mean_heading_changes": _mean(r.heading_changes for r in ran),
+        "median_heading_changes": float(np.median([r.heading_changes for r in ran])) if ran else math.nan,
         "mean_total_abs_steering_deg": _mean(r.total_abs_steering_deg for r in results),
         "median_latency_us": _median(r.median_latency_us for r in results),
     })

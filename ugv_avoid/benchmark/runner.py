@@ -87,7 +87,7 @@ def failed_episode(spec: str, task: Task, error: Exception, env: str = "{}") -> 
     result = EpisodeResult(controller=spec, scenario=task.scenario.label, seed=task.seed, outcome=ERROR, steps=0,
                            time_s=nan, path_length_m=nan, min_clearance_m=nan, fraction_sensed_above_10cm=nan,
                            heading_changes=0, total_abs_steering_deg=nan, median_latency_us=nan, episode_return=nan)
-    return BenchmarkEpisode(result, task.faults.label, nan, nan, env, error=message)
+    return BenchmarkEpisode(result, task.faults.label, nan, nan, env, cpu_model(), library_versions(), message)
 
 
 @dataclass
