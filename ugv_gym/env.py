@@ -13,7 +13,7 @@ from ugv_common.config import shown
 from ugv_gym.batch_geometry import ClearanceField
 from ugv_gym.env_config import EnvConfig, RewardConfig, load_env_config
 from ugv_gym.geodesic import GeodesicField
-from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached
+from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached, step_cost
 from ugv_gym.kinematics import Pose, action_to_deflection_deg, paper_deg_to_ccw_rad, wrap_angle_deg
 from ugv_gym.layout import Layout
 from ugv_gym.observation import OBS_BEARING_MAX_DEG, OBS_DISTANCE_MAX_CM, Observer, observation_space
@@ -26,16 +26,6 @@ from ugv_gym.world import World
 # (ugv_gym.env_config, ugv_gym.observation).
 __all__ = ["EnvConfig", "OBS_BEARING_MAX_DEG", "OBS_DISTANCE_MAX_CM", "RewardConfig", "UGVAvoidEnv", "load_env_config",
            "step_cost"]
-
-
-def step_cost(collided: bool, clearance_m: float, cost_clearance_m: float = 0.0) -> float:
-    """The safety cost of one step: 1 with a contact; else, below `cost_clearance_m` > 0 of clearance,
-    `(cost_clearance_m - clearance_m) / cost_clearance_m`; else 0."""
-    if collided:
-        return 1.0
-    if cost_clearance_m > 0.0 and clearance_m < cost_clearance_m:
-        return (cost_clearance_m - clearance_m) / cost_clearance_m
-    return 0.0
 
 
 class UGVAvoidEnv(gym.Env):
@@ -221,7 +211,7 @@ class UGVAvoidEnv(gym.Env):
             "clearance": weights.clearance * max(0.0, weights.clearance_threshold_m - clearance),
         }
         observation, info = self._observe(result.collided, reached, reward_terms)
-        info["cost"] = step_cost(result.collided, clearance, cfg.cost_clearance_m)
+        info["cost"] = float(step_cost(result.collided, clearance, cfg.cost_clearance_m))
         info["deflection_deg"] = deflection_deg
         info["substeps"] = result.substeps
         terminated = reached or (result.collided and cfg.on_collision == "terminate")

@@ -1,4 +1,5 @@
-"""The goal of an episode, for a batch of robots: how far it is, where it lies, whether it is reached.
+"""The goal of an episode, for a batch of robots: how far it is, where it lies, whether it is reached; and
+the safety cost of a step (`info["cost"]`), which both envs report alike.
 
 Two modes (`EnvConfig.goal_mode`):
 
@@ -54,3 +55,11 @@ def goal_bearing_deg(x: np.ndarray, y: np.ndarray, heading_rad: np.ndarray, goal
     else:
         direction = np.full(np.shape(x), math.radians(goal_heading_deg))
     return relative_bearing_deg(np.asarray(heading_rad, dtype=float), direction)
+
+
+def step_cost(collided, clearance_m, cost_clearance_m: float = 0.0):
+    """The safety cost of one step: 1 with a contact; else, below `cost_clearance_m` > 0 of clearance,
+    `(cost_clearance_m - clearance_m) / cost_clearance_m`; else 0. Elementwise over arrays (the vector env)."""
+    near = (np.clip((cost_clearance_m - np.asarray(clearance_m, dtype=float)) / cost_clearance_m, 0.0, None)
+            if cost_clearance_m > 0.0 else 0.0)
+    return np.where(collided, 1.0, near)

@@ -49,7 +49,7 @@ from ugv_gym.batch_geometry import (ObstacleArrays, SceneBatch, body_arrays, bod
                                     turn_then_advance)
 from ugv_gym.env_config import EnvConfig, load_env_config
 from ugv_gym.geodesic import GeodesicField
-from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached
+from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached, step_cost
 from ugv_gym.kinematics import action_to_deflection_deg, paper_deg_to_ccw_rad, wrap_angle_deg
 from ugv_gym.layout import Layout
 from ugv_gym.observation import Observer, observation_space
@@ -64,6 +64,7 @@ SERVED_SETTINGS = frozenset({
     "step_length_range_m", "max_turn_deg", "turn_rate_deg_s", "speed_m_s", "max_substep_displacement_m", "sensors",
     "ideal_max_range_m", "sensor_models", "samples_per_step", "fusion", "adaptive_fusion", "faults", "on_collision",
     "goal_mode", "goal_radius_m", "goal_heading_deg", "far_side_margin_m", "reward", "observation", "memory",
+    "cost_clearance_m",
 })
 REWARD_TERMS = ("progress", "goal", "collision", "step", "clearance")
 
@@ -394,6 +395,8 @@ class UGVAvoidVectorEnv(VectorEnv):
             "clearance_m": self.clearance_m[index],
             "collision": collided,
             "contacts": self.contacts[index],
+            # The single env's `info["cost"]`, 0 at a reset (a robot that has not moved yet).
+            "cost": np.where(self.steps[index] == 0, 0.0, step_cost(collided, self.clearance_m[index], cfg.cost_clearance_m)),
             "reached_goal": reached,
             "distance_to_goal_m": self.goal_distance_m[index],
             "path_length_m": self.path_length_m[index],

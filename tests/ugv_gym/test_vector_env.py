@@ -23,7 +23,7 @@ def first_episodes(count: int, seed: int, **settings) -> dict[str, float]:
     singles = [gym.make("UGVAvoid-v0", **settings) for _ in range(count)]
     observations, _ = vector.reset(seed=seed)
     single_obs = [env.reset(seed=seed + i)[0] for i, env in enumerate(singles)]
-    worst = {"pose": 0.0, "rays": 0.0, "clearance": 0.0, "reward": 0.0, "observation": 0.0}
+    worst = {"pose": 0.0, "rays": 0.0, "clearance": 0.0, "reward": 0.0, "observation": 0.0, "cost": 0.0}
     worst["observation"] = float(max(np.abs(observations[i] - single_obs[i]).max() for i in range(count)))
     rng = np.random.default_rng(seed)
     running = np.ones(count, dtype=bool)
@@ -42,6 +42,7 @@ def first_episodes(count: int, seed: int, **settings) -> dict[str, float]:
             worst["rays"] = max(worst["rays"], float(np.abs(s_info["ray_distances_m"] - info["ray_distances_m"][i]).max()))
             worst["clearance"] = max(worst["clearance"], abs(s_info["clearance_m"] - info["clearance_m"][i]))
             worst["reward"] = max(worst["reward"], abs(reward - rewards[i]))
+            worst["cost"] = max(worst["cost"], abs(s_info["cost"] - info["cost"][i]))
             worst["observation"] = max(worst["observation"], float(np.abs(obs - observations[i]).max()))
             if s_info["contacts"] and contact_single[i] is None:
                 contact_single[i] = step
@@ -81,10 +82,12 @@ def test_first_contact_agrees_in_at_least_995_of_1000_random_action_episodes():
     {"on_collision": "continue", "step_length_action": True},
     {"goal_mode": "heading"},
     {"reward": {"progress_metric": "geodesic", "clearance": -2.0}},
+    {"on_collision": "continue", "cost_clearance_m": 0.15},  # the safe-RL cost, graded near obstacles
 ])
 def test_other_settings_agree_too(settings):
     result = first_episodes(8, seed=7, scenario="random", sensors="ideal", **settings)
     assert result["pose"] < 1e-6 and result["rays"] < 1e-6 and result["reward"] < 1e-6, result
+    assert result["cost"] < 1e-6, result
     assert result["contact_agreement"] == 1.0, result
 
 
