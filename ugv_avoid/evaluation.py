@@ -189,9 +189,11 @@ def run_episodes(env, controller: Controller, field_seeds: Iterable[int], name: 
 
 
 def observation_of(controller: Any) -> str:
-    """The env observation a controller reads: "memory" for one trained on the obstacle memory (its
-    `observation` attribute says so), else "standard"."""
-    return "memory" if getattr(controller, "observation", "standard") == "memory" else "standard"
+    """The env observation a controller reads: "memory" for one trained on the obstacle memory, else
+    "standard". A controller says so by `env_observation` (a PPO model: the env it was trained in) or by
+    `observation` (the FNNs)."""
+    declared = getattr(controller, "env_observation", None) or getattr(controller, "observation", "standard")
+    return "memory" if declared == "memory" else "standard"
 
 
 def episodes_in_fresh_env(context: tuple[Controller, EnvConfig | Mapping[str, Any]], field_seeds: Iterable[int]) -> list[EpisodeResult]:

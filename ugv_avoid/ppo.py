@@ -91,7 +91,8 @@ class PPOController:
     def __init__(self, path: str | Path, env: gym.Env | None = None):
         self.directory = self.resolve(Path(path))
         self.meta, self.policy, self.normalizer = read_model(self.directory)
-        self.observation = self.meta.observation
+        self.observation = self.meta.observation  # the policy's inputs: standard, or extended by the goal distance
+        self.env_observation = self.meta.env.get("observation", "standard")  # the env's (standard or memory)
         # The actions are fractions of the max_turn_deg of the env it was trained in.
         self.max_turn_deg = self.meta.max_turn_deg
         self.env = env

@@ -58,3 +58,20 @@ def test_force_reuses_a_folder_with_the_tensorboard_events_and_keeps_foreign_pic
         with claim_output_folder(out, True, is_output):
             pass
     assert (out / "photo.png").read_bytes() == b"mine"
+
+
+def test_a_ppo_model_trained_on_the_obstacle_memory_is_fed_the_memory(tmp_path):
+    import json
+    import shutil
+
+    from ugv_avoid.controllers import SHIPPED
+    from ugv_avoid.evaluation import observation_of
+    from ugv_avoid.ppo import PPOController
+
+    model = tmp_path / "ppo"
+    shutil.copytree(SHIPPED["ppo"], model)
+    meta = json.loads((model / "controller.json").read_text())
+    assert observation_of(PPOController(model)) == meta["env"].get("observation", "standard") == "standard"
+    meta["env"]["observation"] = "memory"
+    (model / "controller.json").write_text(json.dumps(meta))
+    assert observation_of(PPOController(model)) == "memory"
