@@ -23,6 +23,7 @@ from ugv_avoid.evaluation import Controller, EpisodeResult, episode_result
 from ugv_gym.layout import Layout
 from ugv_gym.vector_env import UGVAvoidVectorEnv
 
+MAX_ROBOTS = 256  # robots stepped at once beyond which a batch only adds memory (the kernels' cost per robot is flat)
 Episode = tuple[int | None, Any]  # (seed, layout: a Layout, a layout mapping, or None for the scenario's)
 
 

@@ -198,8 +198,16 @@ def observation_of(controller: Any) -> str:
 
 def episodes_in_fresh_env(context: tuple[Controller, EnvConfig | Mapping[str, Any]], field_seeds: Iterable[int]) -> list[EpisodeResult]:
     """`run_episodes` on a fresh env of `context = (controller, env)` with the observation the controller reads
-    (`observation_of`), closed after (a parallel job)."""
+    (`observation_of`), closed after (a parallel job); batched on the vector env where the controller acts on
+    batches (`ugv_avoid.batch_evaluation`: the same episodes and metrics)."""
+    from ugv_avoid.batch_evaluation import MAX_ROBOTS, can_batch, run_batch
+
     controller, env_settings = context
+    field_seeds = list(field_seeds)
+    if can_batch(controller) and len(field_seeds) > 1:
+        settings = {"config": env_settings} if isinstance(env_settings, EnvConfig) else dict(env_settings or {})
+        return run_batch(controller, [(seed, None) for seed in field_seeds], {**settings, "observation": observation_of(controller)},
+                         robots=min(MAX_ROBOTS, len(field_seeds)))
     env = make_env(env_settings, observation=observation_of(controller))
     try:
         return run_episodes(env, controller, field_seeds)

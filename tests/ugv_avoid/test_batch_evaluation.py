@@ -41,3 +41,19 @@ def test_results_do_not_depend_on_the_number_of_robots(fnn):
     few = [_without_latency(r) for r in run_batch(fnn, episodes, overrides, robots=2, name="fnn")]
     many = [_without_latency(r) for r in run_batch(fnn, episodes, overrides, robots=6, name="fnn")]
     assert few == many
+
+
+def test_closed_loop_rates_are_batched_and_equal_the_per_episode_ones(fnn, monkeypatch):
+    """train-fnn's closed-loop selection and search score through `closed_loop`: batched on the vector env for
+    a batched controller, with the per-episode rates (realistic sensors: the same noise per seed)."""
+    from ugv_avoid import batch_evaluation, evaluation
+
+    env = {"scenario": "random"}
+    calls = []
+    real = batch_evaluation.run_batch
+    monkeypatch.setattr(batch_evaluation, "run_batch", lambda *a, **k: calls.append(len(a[1])) or real(*a, **k))
+    batched = evaluation.closed_loop(fnn, SEEDS[:8], env)
+    assert calls == [8]  # one batch of the eight fields
+    monkeypatch.setattr(batch_evaluation, "can_batch", lambda controller: False)
+    single = evaluation.closed_loop(fnn, SEEDS[:8], env)
+    assert batched == single

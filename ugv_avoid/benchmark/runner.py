@@ -21,7 +21,7 @@ import uuid
 from dataclasses import dataclass, replace
 from typing import Any, Mapping
 
-from ugv_avoid.batch_evaluation import can_batch, run_batch_with_layouts
+from ugv_avoid.batch_evaluation import MAX_ROBOTS, can_batch, run_batch_with_layouts
 from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task, env_record, episode_env
 from ugv_avoid.cli import UsageError
 from ugv_avoid.controllers import build_controller
@@ -32,8 +32,7 @@ from ugv_gym.env_config import EnvConfig
 from ugv_gym.layout import Layout
 from ugv_gym.planner import PlanningError, shortest_path_length
 
-#: Robots stepped at once by one job (a batch of more only adds memory: the kernels' cost per robot is flat by then).
-MAX_BATCH = 256
+MAX_BATCH = MAX_ROBOTS  # episodes of one job
 
 RESULT_COLUMNS = {
     "controller": "the controller's label: its spec (fuzzy, fnn-table2, fnn-table3, fnn-paper, fnn[:PATH], fnn-design, "
