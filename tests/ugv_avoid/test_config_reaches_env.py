@@ -135,6 +135,22 @@ def built_envs(monkeypatch):
 
     monkeypatch.setattr(env_module.UGVAvoidEnv, "__init__", init)
     monkeypatch.setattr(env_module.UGVAvoidEnv, "reset", reset)
+    # Batched closed-loop stages run on the vector env: its envs and the layouts its robots start on count too.
+    from ugv_gym import vector_env
+
+    original_vector_init, original_start = vector_env.UGVAvoidVectorEnv.__init__, vector_env.UGVAvoidVectorEnv._start_episodes
+
+    def vector_init(self, *args, **kwargs):
+        original_vector_init(self, *args, **kwargs)
+        built.append(self.config)
+
+    def start_episodes(self, index, *args, **kwargs):
+        result = original_start(self, index, *args, **kwargs)
+        layouts_seen.extend(self.layouts[n].name for n in index)
+        return result
+
+    monkeypatch.setattr(vector_env.UGVAvoidVectorEnv, "__init__", vector_init)
+    monkeypatch.setattr(vector_env.UGVAvoidVectorEnv, "_start_episodes", start_episodes)
     return built, layouts_seen
 
 
