@@ -17,8 +17,8 @@ bias are the env's, drawn from `env.np_random`, so the memory adds no draws of i
 for a seed. It clears on reset.
 
 Batch-native: every array has a leading robot axis (n), and the state is arrays only (a ring buffer of
-points and their step stamps), so the single env (n = 1) and a vector env call the same `ObstacleMemory`.
-Units: metres and radians inside, centimetres for readings in and out.
+points and their step stamps), so the single env (n = 1) and a vector env call the same `ObstacleMemory`;
+a step is two numba kernels over the robots observed (`_remember`, `_nearest_per_sector`). Units: metres and radians inside, centimetres for readings in and out.
 """
 
 from __future__ import annotations
@@ -27,10 +27,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from ugv_common.config import ConfigError, check_positive, check_range
 from ugv_gym.geometry import RobotBody
-from ugv_gym.hits import BeamGeometry, Odometry, hit_mask, to_world
+from ugv_gym.hits import BeamGeometry, Odometry, hit_mask
 
 _NEVER = np.iinfo(np.int64).min // 2  # the stamp of an empty slot: older than any age limit
 
@@ -91,8 +92,6 @@ class ObstacleMemory:
         self._first_angle, self._spacing = float(angles[0]), float((angles[-1] - angles[0]) / (len(angles) - 1))
         if not np.allclose(np.diff(angles), self._spacing):
             raise ValueError("ObstacleMemory: the sensor directions must be evenly spaced")
-        self._mount_x, self._mount_y = self.beams.mounts[:, 0], self.beams.mounts[:, 1]
-        self._slots = np.arange(groups)[None, :]
 
     def reset(self, rows, start_xy: np.ndarray, compass_rad: np.ndarray) -> None:
         """Clear the memory of `rows` (a bool mask or indices) and start their odometry at the known start
@@ -116,43 +115,75 @@ class ObstacleMemory:
         Returns:
             (m, 5) the nearest obstacle per sector [cm]: the smaller of the reading and the memory.
         """
-        rows = np.arange(self.count) if rows is None else np.asarray(rows)
-        distance_cm = np.asarray(distance_cm, dtype=float)
-        advanced_m = np.asarray(advanced_m, dtype=float)
-        moved = advanced_m > 0
-        steps = self.steps[rows] = self.steps[rows] + moved
-        self.odometry.advance(advanced_m, np.where(moved, compass_rad, self.odometry.poses[rows, 2]), rows)
+        rows = np.arange(self.count) if rows is None else np.asarray(rows, dtype=np.int64)
+        distance_cm = np.ascontiguousarray(distance_cm, dtype=float)
         hits = hit_mask(distance_cm, no_reading, self.config.max_range_cm)
-        # Ring buffer: each step writes its five beams' slots, so a slot is overwritten after max_age_steps.
-        slots = (steps[:, None] % self.config.max_age_steps) * self._slots.shape[1] + self._slots
-        column = rows[:, None]
-        self.points[column, slots] = to_world(self.beams.body_points(np.minimum(distance_cm, 1e6)), self.odometry.poses[rows])
-        self.stamps[column, slots] = np.where(hits, steps[:, None], _NEVER)
+        _remember(rows, distance_cm, hits, np.asarray(compass_rad, dtype=float), np.asarray(advanced_m, dtype=float),
+                  self.points, self.stamps, self.steps, self.odometry.poses, self.beams.mounts, self.beams.directions,
+                  self.config.max_age_steps, _NEVER)
         return np.minimum(distance_cm, self.sector_distances_cm(rows))
 
     def sector_distances_cm(self, rows: np.ndarray | None = None) -> np.ndarray:
         """(m, 5) the nearest remembered hit per sector of the robots `rows` (None: all), from each sensor's
-        mount [cm] (inf: none).
-
-        Written for few numpy calls (a control step runs it once): the sensors' directions are 45 deg apart,
-        so a point's sector is its bearing rounded to the nearest sensor direction.
-        """
-        rows = np.arange(self.count) if rows is None else np.asarray(rows)
+        mount [cm] (inf: none)."""
+        rows = np.arange(self.count) if rows is None else np.asarray(rows, dtype=np.int64)
         config = self.config
-        poses = self.odometry.poses[rows]
-        points, stamps = self.points[rows], self.stamps[rows]
-        cos, sin = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
-        dx, dy = points[..., 0] - poses[:, 0:1], points[..., 1] - poses[:, 1:2]
-        along, across = dx * cos + dy * sin, dy * cos - dx * sin  # body frame: x forward, y left
-        bearing = np.arctan2(across, along)  # counter-clockwise from the heading
-        first, spacing = self._first_angle, self._spacing
-        sector = np.rint((bearing - first) / spacing).astype(np.int64)
-        usable = (self.steps[rows, None] - stamps <= config.max_age_steps - 1) & (sector >= 0) & (sector < len(self._mount_x))
-        usable &= along * along + across * across <= config.max_distance_m**2
-        sector = np.clip(sector, 0, len(self._mount_x) - 1)
-        usable &= np.abs(bearing - self.beams.angles_rad[sector]) <= self._half_width
-        distance = np.hypot(along - self._mount_x[sector], across - self._mount_y[sector]) * 100.0
-        nearest = np.full((len(rows), len(self._mount_x)), np.inf)
-        local = np.broadcast_to(np.arange(len(rows))[:, None], sector.shape)
-        np.minimum.at(nearest, (local[usable], sector[usable]), distance[usable])
-        return nearest
+        return _nearest_per_sector(rows, self.points, self.stamps, self.steps, self.odometry.poses, self.beams.mounts,
+                                   self.beams.angles_rad, config.max_age_steps, config.max_distance_m, self._half_width,
+                                   self._first_angle, self._spacing)
+
+
+# The two kernels of a step, compiled (a step runs each once; in numpy they were about 40 small array calls,
+# whose overhead, not their arithmetic on 100 slots, made the memory cost twice the sensors' step).
+@njit(cache=True)
+def _remember(rows, distance_cm, hits, compass_rad, advanced_m, points, stamps, steps, poses, mounts, directions,
+              max_age, never):
+    """Advance the odometry of the robots `rows` by their commanded step along the compass heading, and write
+    each one's five beam hits (placed by the odometry pose) into its ring buffer's slots of this step."""
+    groups = mounts.shape[0]
+    for r in range(len(rows)):
+        n = rows[r]
+        if advanced_m[r] > 0:
+            steps[n] += 1
+            poses[n, 0] += advanced_m[r] * np.cos(compass_rad[r])
+            poses[n, 1] += advanced_m[r] * np.sin(compass_rad[r])
+            poses[n, 2] = compass_rad[r]
+        cos, sin = np.cos(poses[n, 2]), np.sin(poses[n, 2])
+        base = (steps[n] % max_age) * groups
+        for g in range(groups):
+            reach_m = min(distance_cm[r, g], 1e6) / 100.0
+            bx = mounts[g, 0] + reach_m * directions[g, 0]
+            by = mounts[g, 1] + reach_m * directions[g, 1]
+            points[n, base + g, 0] = bx * cos - by * sin + poses[n, 0]
+            points[n, base + g, 1] = bx * sin + by * cos + poses[n, 1]
+            stamps[n, base + g] = steps[n] if hits[r, g] else never
+
+
+@njit(cache=True)
+def _nearest_per_sector(rows, points, stamps, steps, poses, mounts, angles, max_age, max_distance_m, half_width,
+                        first_angle, spacing):
+    """(m, 5) the nearest live remembered point in each sensor's sector of the robots `rows` [cm] (inf: none).
+
+    A point's sector is its bearing from the body centre rounded to the nearest sensor direction (the five are
+    evenly spaced); it counts if within `half_width` of that direction and `max_distance_m` of the centre, and
+    its distance is taken from that sensor's mount."""
+    groups = mounts.shape[0]
+    out = np.full((len(rows), groups), np.inf)
+    for r in range(len(rows)):
+        n = rows[r]
+        cos, sin = np.cos(poses[n, 2]), np.sin(poses[n, 2])
+        for j in range(points.shape[1]):
+            if steps[n] - stamps[n, j] > max_age - 1:
+                continue
+            dx, dy = points[n, j, 0] - poses[n, 0], points[n, j, 1] - poses[n, 1]
+            along, across = dx * cos + dy * sin, dy * cos - dx * sin  # body frame: x forward, y left
+            if along * along + across * across > max_distance_m * max_distance_m:
+                continue
+            bearing = np.arctan2(across, along)  # counter-clockwise from the heading
+            sector = int(np.rint((bearing - first_angle) / spacing))
+            if sector < 0 or sector >= groups or abs(bearing - angles[sector]) > half_width:
+                continue
+            distance = np.hypot(along - mounts[sector, 0], across - mounts[sector, 1]) * 100.0
+            if distance < out[r, sector]:
+                out[r, sector] = distance
+    return out
