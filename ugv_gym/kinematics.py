@@ -86,8 +86,11 @@ def action_to_deflection_deg(action: float | np.ndarray, max_turn_deg: float) ->
     return min(max(float(action), -1.0), 1.0) * max_turn_deg
 
 
-def deflection_to_action(deflection_deg: float, max_turn_deg: float) -> float:
-    """The action component that asks the env for the deflection TG [deg]: TG / `max_turn_deg`, clipped to [-1, 1]."""
+def deflection_to_action(deflection_deg: float | np.ndarray, max_turn_deg: float) -> float | np.ndarray:
+    """The action component that asks the env for the deflection TG [deg]: TG / `max_turn_deg`, clipped to [-1, 1]
+    (element-wise for an array, one per robot of the vector env)."""
+    if isinstance(deflection_deg, np.ndarray):
+        return np.clip(deflection_deg / max_turn_deg, -1.0, 1.0)
     return min(max(float(deflection_deg) / max_turn_deg, -1.0), 1.0)
 
 

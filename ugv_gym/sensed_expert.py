@@ -23,6 +23,12 @@ Each step:
    steps) is taken instead; when none is safe with the margin, the margin is dropped; when none is safe at
    all, the pursuit TG is kept.
 
+With `score_candidates=True` the teacher also scores every candidate TG of that 5 deg grid
+(`candidate_scores`): the cost-to-go at the end of its motion (the turn, then two steps) and whether the
+motion is clear with and without the margin. That is what cost-sensitive imitation learns from: the cost
+of every choice, not only the teacher's one, so that a learner that cannot tell which side the teacher's
+route takes is still told that both sides are good and straight ahead is not.
+
 Units: metres, radians for poses (counter-clockwise from +x), TG in degrees, negative = turn left.
 """
 
@@ -34,6 +40,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
@@ -44,9 +51,34 @@ from ugv_gym.kinematics import Pose, paper_deg_to_ccw_rad, relative_bearing_deg
 from ugv_gym.sensed_map import SensedMap
 
 POSE_SOURCES = ("true", "odometry")
-_CANDIDATE_STEP_DEG = 5.0
+CANDIDATE_STEP_DEG = 5.0  # the candidate TGs of the safety filter and the scores, this far apart
 _TURN_SAMPLE_DEG = 10.0
 _LETHAL_COST = 1e4  # prohibitive but finite: a robot already inside still has a way out
+#: Steps along a candidate's heading at whose end its cost-to-go is read (the horizon of the safety check).
+_SCORE_STEPS = 2
+
+
+def candidate_grid_deg(max_turn_deg: float) -> np.ndarray:
+    """The candidate TGs [deg]: -max_turn_deg, then every `CANDIDATE_STEP_DEG` up to max_turn_deg."""
+    return np.arange(-max_turn_deg, max_turn_deg + 1e-9, CANDIDATE_STEP_DEG)
+
+
+@dataclass(frozen=True)
+class CandidateScores:
+    """The teacher's view of every candidate TG at one state (arrays over the candidates, 5 deg apart).
+
+    Attributes:
+        deflection_deg: (K,) the candidate TGs [deg], -max_turn_deg .. max_turn_deg.
+        cost_to_go_m: (K,) the cost-to-go [m of clearance-weighted path] at the end of the candidate's turn and
+            two steps, from the teacher's Dijkstra on the sensed map (bilinear between cell centres).
+        clear_with_margin: (K,) the motion keeps the body grown by `safety_m` off every sensed point and wall.
+        clear: (K,) the motion keeps the bare body off them.
+    """
+
+    deflection_deg: np.ndarray
+    cost_to_go_m: np.ndarray
+    clear_with_margin: np.ndarray
+    clear: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -85,6 +117,38 @@ class SensedExpertConfig:
             check_positive(name, getattr(self, name), allow_zero=True)
 
 
+@njit(cache=True)
+def _clear_motions(x0: float, y0: float, heading: float, turns: np.ndarray, fractions: np.ndarray, advances: np.ndarray,
+                   points: np.ndarray, half_l: float, half_w: float, width: float, height: float) -> np.ndarray:
+    """(c,) whether each turn [rad] (sampled at `fractions` of it), then each of `advances` [m] along the final
+    heading, keep the body rectangle (half sizes [m]) off every point (k, 2) and inside the field."""
+    out = np.ones(len(turns), dtype=np.bool_)
+    samples = len(fractions) + len(advances)
+    for c in range(len(turns)):
+        final = heading + turns[c]
+        cos_final, sin_final = np.cos(final), np.sin(final)
+        for s in range(samples):
+            if s < len(fractions):
+                theta, x, y = heading + turns[c] * fractions[s], x0, y0
+            else:
+                theta = final
+                x, y = x0 + cos_final * advances[s - len(fractions)], y0 + sin_final * advances[s - len(fractions)]
+            cos, sin = np.cos(theta), np.sin(theta)
+            corner_x = abs(cos) * half_l + abs(sin) * half_w
+            corner_y = abs(sin) * half_l + abs(cos) * half_w
+            if not (x - corner_x >= 0 and x + corner_x <= width and y - corner_y >= 0 and y + corner_y <= height):
+                out[c] = False
+                break
+            for k in range(points.shape[0]):
+                dx, dy = points[k, 0] - x, points[k, 1] - y
+                if abs(dx * cos + dy * sin) <= half_l and abs(-dx * sin + dy * cos) <= half_w:
+                    out[c] = False
+                    break
+            if not out[c]:
+                break
+    return out
+
+
 @functools.lru_cache(maxsize=4)
 def _grid_graph(rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, csr_matrix, np.ndarray]:
     """The 8-connected grid as directed edges (src, dst, length in cells) and a CSR matrix whose data
@@ -113,11 +177,13 @@ class SensedExpertController:
     field size, start and goal.
 
     Args:
-        env: a `UGVAvoid-v0` env (wrapped or not) in goal mode "point".
+        env: a `UGVAvoid-v0` env (wrapped or not) in goal mode "point", or a vector env's robot
+            (`ugv_gym.vector_env.UGVAvoidVectorEnv.robot`).
         config: a `SensedExpertConfig`; keyword overrides are its fields.
+        score_candidates: also score every candidate TG at each decision (`candidate_scores`).
     """
 
-    def __init__(self, env: Any, config: SensedExpertConfig | None = None, **overrides: Any):
+    def __init__(self, env: Any, config: SensedExpertConfig | None = None, score_candidates: bool = False, **overrides: Any):
         self.env = env.unwrapped
         if getattr(self.env, "config", None) is None or self.env.config.goal_mode != "point":
             raise ValueError("env: the sensed-map teacher needs a UGVAvoid-v0 env in goal mode 'point'")
@@ -141,6 +207,10 @@ class SensedExpertController:
         self._odometry = Odometry(1)
         self.replans = 0
         self.last_choice = "pursuit"
+        self.score_candidates = bool(score_candidates)
+        self.candidates_deg = candidate_grid_deg(self.max_turn_deg)
+        self._scores: CandidateScores | None = None
+        self._advances = np.array([0.5, 1.0, 2.0]) * self.step_length_m  # the advance, sampled, and one step beyond
 
     def __repr__(self) -> str:
         return f"SensedExpertController({self.config})"
@@ -155,6 +225,7 @@ class SensedExpertController:
         self._step = -1
         self._version = -1
         self._used_costs = None
+        self._scores = None
         start = np.array([[layout.start.x, layout.start.y, 0.0]])
         self._odometry.reset(slice(None), start, np.array([env.measurement.heading_rad]))
 
@@ -231,7 +302,7 @@ class SensedExpertController:
         matrix.data = (length * 0.5 * (costs[src] + costs[dst]))[order]
         goal_row, goal_col = sensed.cells(np.array([self.env.layout.goal]))
         self._goal_cell = int(goal_row[0] * cols + goal_col[0])
-        _, self._next = dijkstra(matrix, directed=True, indices=self._goal_cell, return_predecessors=True)
+        self._cost_to_go, self._next = dijkstra(matrix, directed=True, indices=self._goal_cell, return_predecessors=True)
         self._used_costs = costs
         self.replans += 1
 
@@ -264,12 +335,18 @@ class SensedExpertController:
 
     def _safe_deflection(self, pose: Pose, pursuit_deg: float) -> float:
         """The pursuit TG if its motion is clear of the sensed hits, else the nearest clear TG."""
-        candidates = np.arange(-self.max_turn_deg, self.max_turn_deg + 1e-9, _CANDIDATE_STEP_DEG)
-        candidates = np.concatenate([[pursuit_deg], candidates[np.argsort(np.abs(candidates - pursuit_deg), kind="stable")]])
+        grid = self.candidates_deg
+        candidates = np.concatenate([[pursuit_deg], grid[np.argsort(np.abs(grid - pursuit_deg), kind="stable")]])
         reach = self.circumradius + 2 * self.step_length_m + self.config.safety_m
         points = self.map.points_near(pose.x, pose.y, reach)
-        for margin in (self.config.safety_m, 0.0):
-            clear = self._clear(pose, candidates, points, margin)
+        margins = (self.config.safety_m, 0.0)
+        if self.score_candidates:  # the grid's flags at both margins serve the decision too
+            order = np.concatenate([[0], 1 + np.argsort(np.abs(grid - pursuit_deg), kind="stable")])
+            flags = [self._clear(pose, np.concatenate([[pursuit_deg], grid]), points, margin) for margin in margins]
+            self._scores = CandidateScores(grid, self._cost_to_go_after(pose, grid), flags[0][1:], flags[1][1:])
+            flags = [f[order] for f in flags]
+        for m, margin in enumerate(margins):
+            clear = flags[m] if self.score_candidates else self._clear(pose, candidates, points, margin)
             if clear.any():
                 choice = int(np.argmax(clear))
                 self.last_choice = "pursuit" if choice == 0 else "safety"
@@ -277,34 +354,39 @@ class SensedExpertController:
         self.last_choice = "blocked"
         return pursuit_deg
 
+    def candidate_scores(self) -> CandidateScores:
+        """The scores of every candidate TG at the last decision (`score_candidates=True`)."""
+        if self._scores is None:
+            raise RuntimeError("candidate_scores: build the teacher with score_candidates=True and call deflection_deg first")
+        return self._scores
+
+    def _cost_to_go_after(self, pose: Pose, candidates_deg: np.ndarray) -> np.ndarray:
+        """(c,) the cost-to-go [m] at the end of each TG's turn and `_SCORE_STEPS` steps, bilinear between
+        the cell centres of the last Dijkstra (unreachable cells: the lethal cost over the field's diagonal)."""
+        sensed = self.map
+        if self._used_costs is None:  # near the goal the pursuit needs no route: plan one for the scores
+            self.route(pose)
+        headings = pose.heading + paper_deg_to_ccw_rad(candidates_deg)
+        reach = _SCORE_STEPS * self.step_length_m
+        fx = (pose.x + reach * np.cos(headings)) / sensed.cell_m - 0.5
+        fy = (pose.y + reach * np.sin(headings)) / sensed.cell_m - 0.5
+        rows, cols = sensed.shape
+        grid = self._cost_to_go.reshape(rows, cols) * sensed.cell_m
+        grid = np.where(np.isfinite(grid), grid, _LETHAL_COST * math.hypot(sensed.width_m, sensed.height_m))
+        x0 = np.clip(np.floor(fx).astype(int), 0, cols - 2)
+        y0 = np.clip(np.floor(fy).astype(int), 0, rows - 2)
+        tx, ty = np.clip(fx - x0, 0.0, 1.0), np.clip(fy - y0, 0.0, 1.0)
+        return ((1 - ty) * ((1 - tx) * grid[y0, x0] + tx * grid[y0, x0 + 1])
+                + ty * ((1 - tx) * grid[y0 + 1, x0] + tx * grid[y0 + 1, x0 + 1]))
+
     def _clear(self, pose: Pose, candidates_deg: np.ndarray, points: np.ndarray, margin: float) -> np.ndarray:
-        """(c,) whether each TG's turn, advance and one step beyond keep the grown body off every point
-        and inside the field."""
-        turns = paper_deg_to_ccw_rad(candidates_deg)
+        """(c,) whether each TG's turn (sampled every `_TURN_SAMPLE_DEG` of the largest), advance and one step
+        beyond keep the body grown by `margin` [m] off every point and inside the field."""
         samples = max(2, math.ceil(self.max_turn_deg / _TURN_SAMPLE_DEG) + 1)
-        fractions = np.linspace(0.0, 1.0, samples)
-        headings = pose.heading + turns[:, None] * fractions[None, :]  # (c, s) during the turn
-        final = pose.heading + turns
-        advances = np.array([0.5, 1.0, 2.0]) * self.step_length_m
-        heading_all = np.concatenate([headings, np.repeat(final[:, None], len(advances), axis=1)], axis=1)
-        x = np.concatenate([np.full(headings.shape, pose.x), pose.x + np.cos(final)[:, None] * advances], axis=1)
-        y = np.concatenate([np.full(headings.shape, pose.y), pose.y + np.sin(final)[:, None] * advances], axis=1)
-        cos, sin = np.cos(heading_all), np.sin(heading_all)
-        half_l, half_w = self.half_length + margin, self.half_width + margin
-        clear = np.ones(len(candidates_deg), dtype=bool)
-        if len(points):
-            dx = points[None, None, :, 0] - x[..., None]
-            dy = points[None, None, :, 1] - y[..., None]
-            along = dx * cos[..., None] + dy * sin[..., None]
-            across = -dx * sin[..., None] + dy * cos[..., None]
-            touching = (np.abs(along) <= half_l) & (np.abs(across) <= half_w)
-            clear &= ~touching.any(axis=(1, 2))
-        # The body's corners against the known walls.
-        corner_x = np.abs(cos) * half_l + np.abs(sin) * half_w
-        corner_y = np.abs(sin) * half_l + np.abs(cos) * half_w
         layout = self.env.layout
-        inside = (x - corner_x >= 0) & (x + corner_x <= layout.width) & (y - corner_y >= 0) & (y + corner_y <= layout.height)
-        return clear & inside.all(axis=1)
+        return _clear_motions(pose.x, pose.y, pose.heading, np.asarray(paper_deg_to_ccw_rad(candidates_deg), dtype=float),
+                              np.linspace(0.0, 1.0, samples), self._advances, np.ascontiguousarray(points, dtype=float),
+                              self.half_length + margin, self.half_width + margin, float(layout.width), float(layout.height))
 
     # -- the common call ------------------------------------------------------------------------------
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,

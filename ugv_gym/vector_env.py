@@ -50,12 +50,12 @@ from ugv_gym.batch_geometry import (ObstacleArrays, SceneBatch, body_arrays, bod
 from ugv_gym.env_config import EnvConfig, load_env_config
 from ugv_gym.geodesic import GeodesicField
 from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached
-from ugv_gym.kinematics import action_to_deflection_deg, paper_deg_to_ccw_rad, wrap_angle_deg
+from ugv_gym.kinematics import Pose, action_to_deflection_deg, paper_deg_to_ccw_rad, wrap_angle_deg
 from ugv_gym.layout import Layout
 from ugv_gym.observation import Observer, observation_space
 from ugv_gym.scenarios import random_layout, resolve_layout
 from ugv_gym.sensing import make_sensors
-from ugv_gym.sensors import generator_list
+from ugv_gym.sensors import Measurement, generator_list
 
 #: EnvConfig fields the vector env serves; a field not listed that differs from its default is refused.
 SERVED_SETTINGS = frozenset({
@@ -169,6 +169,7 @@ class UGVAvoidVectorEnv(VectorEnv):
         self._started = False
         self._all = np.arange(count)
         self._last_obs = np.zeros((count, 6), dtype=np.float32)
+        self._last_measurement: dict[str, np.ndarray] = {}  # each robot's latest readings, for `robot`
 
     # -- episodes -------------------------------------------------------------------------------------
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
@@ -384,6 +385,7 @@ class UGVAvoidVectorEnv(VectorEnv):
         bearing = goal_bearing_deg(poses[:, 0], poses[:, 1], measurement.heading_rad, self.goal_xy[index], cfg.goal_mode,
                                    cfg.goal_heading_deg)
         no_reading = measurement.details.get("fusion_no_reading")
+        self._keep_measurement(index, measurement, no_reading)
         observations = self.observer.observe(index, measurement.distances_cm, no_reading, measurement.heading_rad, bearing,
                                              poses[:, :2], self.commanded_step_m[index], self.steps[index] == 0)
         info = {
@@ -402,6 +404,24 @@ class UGVAvoidVectorEnv(VectorEnv):
         }
         info.update(measurement.details)
         return observations, info
+
+    def _keep_measurement(self, index: np.ndarray, measurement: Measurement, no_reading: np.ndarray | None) -> None:
+        kept = self._last_measurement
+        if not kept:
+            count = self.num_envs
+            kept.update(distances_cm=np.zeros((count, 5)), heading_rad=np.zeros(count), true_distances_m=np.zeros((count, 5)))
+            if no_reading is not None:
+                kept["fusion_no_reading"] = np.zeros((count, 5), dtype=bool)
+        kept["distances_cm"][index] = measurement.distances_cm
+        kept["heading_rad"][index] = measurement.heading_rad
+        kept["true_distances_m"][index] = measurement.true_distances_m
+        if no_reading is not None:
+            kept["fusion_no_reading"][index] = no_reading
+
+    def robot(self, i: int) -> "RobotView":
+        """Robot i seen as one env (its layout, pose, step count and latest readings), for a controller that
+        is bound to one env, such as the planning teachers (`ugv_gym.expert`, `ugv_gym.sensed_expert`)."""
+        return RobotView(self, i)
 
     def _goal_distance(self, index: np.ndarray, poses: np.ndarray) -> np.ndarray:
         cfg = self.config
@@ -475,3 +495,38 @@ class UGVAvoidVectorEnv(VectorEnv):
                 continue
             out[key] = self.robot_info(value, i) if isinstance(value, dict) else value[i]
         return out
+
+
+class RobotView:
+    """Robot i of a `UGVAvoidVectorEnv` with the attributes a single env offers to controllers bound to it:
+    `config`, `body`, `layout`, `world.pose` (the true pose), `steps` and `measurement` (the robot's latest
+    readings: fused distances, compass heading, exact beam distances, the fusion's no-reading flags). A view
+    reads the vector env's arrays when asked, so it stays current as the env steps."""
+
+    def __init__(self, env: UGVAvoidVectorEnv, i: int):
+        self._env, self.index = env, int(i)
+        self.config, self.body = env.config, env.body
+        self.world = self  # `world.pose`, as the single env's World offers it
+
+    @property
+    def unwrapped(self) -> "RobotView":
+        return self
+
+    @property
+    def layout(self) -> Layout | None:
+        return self._env.layouts[self.index]
+
+    @property
+    def pose(self) -> Pose:
+        x, y, heading = self._env.poses[self.index]
+        return Pose(float(x), float(y), float(heading))
+
+    @property
+    def steps(self) -> int:
+        return int(self._env.steps[self.index])
+
+    @property
+    def measurement(self) -> Measurement:
+        kept, i = self._env._last_measurement, self.index
+        details = {"fusion_no_reading": kept["fusion_no_reading"][i]} if "fusion_no_reading" in kept else {}
+        return Measurement(kept["distances_cm"][i], float(kept["heading_rad"][i]), kept["true_distances_m"][i], details)
