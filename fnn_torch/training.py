@@ -23,6 +23,14 @@ continues from it as if never interrupted.
 For imitation with an anchor, ``anchor`` maps parameter names to target values and the loss gains
 ``anchor_weight * sum((p - anchor)^2)``; ``frozen`` names parameters that the optimiser leaves alone.
 
+Cost-sensitive imitation (AggreVaTe's idea, with the teacher's costs of every choice): ``costs`` (n, K) gives,
+per sample, what the teacher would pay for each of K candidate deflections ``candidates_deg`` (K,) (e.g. its
+cost-to-go after each, in metres, plus penalties for motions that touch a sensed obstacle), and the loss gains
+``cost_weight`` times the mean cost at the *predicted* deflection, interpolated linearly between the
+candidates. Squared error alone averages two good answers (pass an obstacle on the left or on the right) into a
+bad one (straight into it); the cost at the prediction is low at either answer and high between them, so
+its gradient moves a prediction off the blocked middle to the nearer good side instead.
+
 Threads: :func:`fit` leaves torch's thread settings alone. For this model one intra-op thread
 (``torch.set_num_threads(1)``) is the fastest on the project's 2-core machines, and two threads are
 dozens of times slower whenever another process holds the second core (scripts/bench_fnn.py measures it).
@@ -64,6 +72,7 @@ class TrainingConfig:
         patience: stop after this many epochs without a better validation loss; None = never.
         target_loss: stop once the training loss is below this; None = never.
         anchor_weight: weight of the anchor penalty (needs ``anchor`` in :func:`fit`); 0 = off.
+        cost_weight: weight of the candidate-cost term (needs ``costs`` in :func:`fit`); 0 = plain squared error.
     """
 
     PRESET_FOLDER: ClassVar[str] = "fnn/training"
@@ -78,6 +87,7 @@ class TrainingConfig:
     patience: int | None = 200
     target_loss: float | None = None
     anchor_weight: float = 0.0
+    cost_weight: float = 0.0
 
     def __post_init__(self) -> None:
         check_choice("optimizer", self.optimizer, OPTIMIZERS)
@@ -92,6 +102,7 @@ class TrainingConfig:
         if self.target_loss is not None:
             check_positive("target_loss", self.target_loss)
         check_positive("anchor_weight", self.anchor_weight, allow_zero=True)
+        check_positive("cost_weight", self.cost_weight, allow_zero=True)
 
 
 def training_config(preset: str = "adam", **overrides) -> TrainingConfig:
@@ -176,20 +187,38 @@ def _epoch_generator(seed: int, epoch: int) -> torch.Generator:
     return torch.Generator().manual_seed(int(state))
 
 
-def loss_fn(predicted_deg: torch.Tensor, target_deg: torch.Tensor, weights: torch.Tensor | None = None) -> torch.Tensor:
-    """The training loss: mean squared error of the deflections divided by 80 (action units), optionally
-    a weighted mean (``sum(w e^2) / sum(w)``)."""
-    squared = (predicted_deg - target_deg) ** 2
+def loss_fn(predicted_deg: torch.Tensor, target_deg: torch.Tensor, weights: torch.Tensor | None = None,
+            costs: torch.Tensor | None = None, candidates_deg: torch.Tensor | None = None,
+            cost_weight: float = 0.0) -> torch.Tensor:
+    """The training loss: mean squared error of the deflections divided by 80 (action units), plus, with
+    `costs`, `cost_weight` times the cost at the predicted deflection (`cost_at`); optionally a weighted mean
+    over the samples (``sum(w l) / sum(w)``)."""
+    per_sample = (predicted_deg - target_deg) ** 2 / MAX_DEFLECTION_DEG**2
+    if costs is not None and cost_weight > 0:
+        per_sample = per_sample + cost_weight * cost_at(predicted_deg, costs, candidates_deg)
     if weights is None:
-        return torch.mean(squared) / MAX_DEFLECTION_DEG**2
-    return (weights * squared).sum() / weights.sum() / MAX_DEFLECTION_DEG**2
+        return torch.mean(per_sample)
+    return (weights * per_sample).sum() / weights.sum()
+
+
+def cost_at(predicted_deg: torch.Tensor, costs: torch.Tensor, candidates_deg: torch.Tensor) -> torch.Tensor:
+    """(n,) each sample's cost at its predicted deflection, linear between the evenly spaced candidates
+    (K,) [deg] whose costs are `costs` (n, K); a prediction beyond the candidates takes the end one's cost."""
+    step = candidates_deg[1] - candidates_deg[0]
+    position = ((predicted_deg - candidates_deg[0]) / step).clamp(0.0, len(candidates_deg) - 1.0)
+    low = position.detach().floor().clamp(max=len(candidates_deg) - 2).long()
+    fraction = position - low
+    below = costs.gather(1, low[:, None])[:, 0]
+    above = costs.gather(1, (low + 1)[:, None])[:, 0]
+    return below + fraction * (above - below)
 
 
 def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, preset: str = "adam", seed: int = 0,
         anchor: Mapping[str, torch.Tensor | float] | None = None, frozen: Iterable[str] = (),
         resume: FitState | None = None, callback: Callable[[FitState], None] | None = None,
         callback_every: int = 100, progress: bool = True, config: TrainingConfig | None = None,
-        weights: torch.Tensor | None = None, **overrides) -> FitResult:
+        weights: torch.Tensor | None = None, costs: torch.Tensor | None = None,
+        candidates_deg: torch.Tensor | None = None, **overrides) -> FitResult:
     """Fit ``model`` (inputs -> deflection [deg]) to ``targets_deg``; the model is updated in place.
 
     Args:
@@ -212,6 +241,9 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
         config: a complete :class:`TrainingConfig` instead of ``preset`` and ``overrides`` (e.g. the ``fit`` of a
             train-fnn config).
         weights: (n,) positive sample weights of the loss (training and validation); None = all 1.
+        costs: (n, K) each sample's cost of every candidate deflection (see the module docstring); used
+            with ``cost_weight > 0``.
+        candidates_deg: (K,) the candidate deflections [deg], evenly spaced and increasing.
         **overrides: fields of :class:`TrainingConfig` replacing the preset's.
 
     Returns:
@@ -245,16 +277,31 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
         if weights.shape != (len(inputs),) or not bool((weights > 0).all()):
             raise ValueError(f"weights must be (n,) = ({len(inputs)},) and positive, got shape {tuple(weights.shape)}")
         weights = weights.to(dtype)
+    if (costs is not None) != (config.cost_weight > 0):
+        raise ValueError("costs and cost_weight go together: give costs (n, K) and cost_weight > 0"
+                         f" (got costs={'none' if costs is None else tuple(costs.shape)}, cost_weight={config.cost_weight})")
+    if costs is not None:
+        if candidates_deg is None or candidates_deg.ndim != 1 or len(candidates_deg) < 2 or costs.shape != (len(inputs), len(candidates_deg)):
+            raise ValueError(f"costs must be (n, K) = ({len(inputs)}, len(candidates_deg)) with at least 2 candidates, got "
+                             f"{tuple(costs.shape)} and candidates {None if candidates_deg is None else tuple(candidates_deg.shape)}")
+        if not bool((candidates_deg[1:] > candidates_deg[:-1]).all()) or not bool(torch.isfinite(costs).all()):
+            raise ValueError("candidates_deg must increase and costs must be finite")
+        costs, candidates_deg = costs.to(dtype), candidates_deg.to(dtype)
     anchor = {name: torch.as_tensor(value, dtype=dtype).expand_as(named[name]) for name, value in anchor.items()}
     split = torch.randperm(len(inputs), generator=torch.Generator().manual_seed(seed))
     validation_size = int(round(config.validation_fraction * len(inputs)))
     train_index, validation_index = split[validation_size:], split[:validation_size]
     if len(train_index) == 0:
         raise ValueError(f"no training samples left after a validation_fraction of {config.validation_fraction}")
-    train_inputs, train_targets = inputs[train_index], targets_deg[train_index]
-    validation_inputs, validation_targets = inputs[validation_index], targets_deg[validation_index]
-    train_weights = None if weights is None else weights[train_index]
-    validation_weights = None if weights is None else weights[validation_index]
+    # Every per-sample tensor, split alike: inputs, targets, then the optional weights and costs.
+    columns = [inputs, targets_deg, weights, costs]
+    train = [None if c is None else c[train_index] for c in columns]
+    validation = [None if c is None else c[validation_index] for c in columns]
+    train_inputs = train[0]
+
+    def data_loss_of(batch: list) -> torch.Tensor:
+        batch_inputs, batch_targets, batch_weights, batch_costs = batch
+        return loss_fn(model(batch_inputs), batch_targets, batch_weights, batch_costs, candidates_deg, config.cost_weight)
 
     trainable = [parameter for name, parameter in named.items() if name not in frozen]
     # foreach: one fused call over the parameters instead of a Python loop (26 scalars: 3x faster steps).
@@ -285,18 +332,17 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
         while state.epoch < config.epochs:
             model.train()
             if batch_size >= len(train_inputs):
-                batches = [(train_inputs, train_targets, train_weights)]  # full batch: no copy of the data per epoch
+                batches = [train]  # full batch: no copy of the data per epoch
             else:
                 order = torch.randperm(len(train_inputs), generator=_epoch_generator(seed, state.epoch))
-                batches = [(train_inputs[index], train_targets[index], None if weights is None else train_weights[index])
-                           for index in order.split(batch_size)]
+                batches = [[None if c is None else c[index] for c in train] for index in order.split(batch_size)]
             weighted_loss = 0.0
-            for batch_inputs, batch_targets, batch_weights in batches:
+            for batch in batches:
                 optimizer.zero_grad(set_to_none=True)
-                data_loss = loss_fn(model(batch_inputs), batch_targets, batch_weights)
+                data_loss = data_loss_of(batch)
                 (data_loss + anchor_penalty()).backward()
                 optimizer.step()
-                weighted_loss += data_loss.item() * len(batch_inputs)
+                weighted_loss += data_loss.item() * len(batch[0])
             state.epoch += 1
             train_loss = weighted_loss / len(train_inputs)
             state.history["train_loss"].append(train_loss)
@@ -304,7 +350,7 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
             if validation_size:
                 model.eval()
                 with torch.no_grad():
-                    monitored = loss_fn(model(validation_inputs), validation_targets, validation_weights).item()
+                    monitored = data_loss_of(validation).item()
                 state.history["val_loss"].append(monitored)
             if monitored < state.best_loss:
                 state.best_loss, state.best_epoch, state.epochs_since_best = monitored, state.epoch, 0

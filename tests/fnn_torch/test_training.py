@@ -164,3 +164,51 @@ def test_the_presets_are_the_shipped_yaml_files_and_adam_is_the_default():
     assert load_yaml(config_path("fnn", "training", "paper.yaml"))["optimizer"] == "sgd"
     # A preset with overrides: the preset's values, changed key by key.
     assert training_config("paper", epochs=7) == dataclasses.replace(PRESETS["paper"], epochs=7)
+
+
+def test_cost_at_interpolates_between_the_candidates_and_holds_beyond_them():
+    from fnn_torch.training import cost_at
+
+    candidates = torch.tensor([-10.0, 0.0, 10.0], dtype=torch.float64)
+    costs = torch.tensor([[0.0, 1.0, 3.0], [2.0, 2.0, 0.0]], dtype=torch.float64)
+    predicted = torch.tensor([5.0, -30.0], dtype=torch.float64)
+    assert torch.allclose(cost_at(predicted, costs, candidates), torch.tensor([2.0, 2.0], dtype=torch.float64))
+    predicted = torch.tensor([-2.5, 10.0], dtype=torch.float64, requires_grad=True)
+    value = cost_at(predicted, costs, candidates)
+    assert torch.allclose(value, torch.tensor([0.75, 0.0], dtype=torch.float64))
+    value.sum().backward()
+    assert torch.allclose(predicted.grad, torch.tensor([0.1, -0.2], dtype=torch.float64))  # the slopes [cost / deg]
+
+
+class Constant(torch.nn.Module):
+    """One deflection for every input: the smallest model that can average two answers."""
+
+    def __init__(self):
+        super().__init__()
+        self.deflection = torch.nn.Parameter(torch.tensor(2.0, dtype=torch.float64))
+
+    def forward(self, inputs):
+        return self.deflection.expand(len(inputs))
+
+
+def test_cost_sensitive_fit_picks_a_side_where_squared_error_averages_two():
+    """Half the labels pass an obstacle on the left (-40 deg), half on the right (+40): squared error learns the
+    average, straight into it; with the teacher's costs (both sides cheap, straight ahead costly) the fit leaves
+    the blocked middle for a side."""
+    n = 200
+    inputs = torch.zeros((n, 6), dtype=torch.float64)
+    targets = torch.tensor([-40.0, 40.0] * (n // 2), dtype=torch.float64)
+    candidates = torch.linspace(-80.0, 80.0, 33, dtype=torch.float64)
+    costs = (1.0 - (candidates.abs() - 40.0).abs() / 40.0).clamp(min=0.0)  # 0 at +-40, 1 straight ahead
+    costs = (1.0 - costs).expand(n, -1).contiguous()
+    settings = dict(learning_rate=0.5, epochs=400, patience=None, validation_fraction=0.0, progress=False)
+    plain = Constant()
+    fit(plain, inputs, targets, **settings)
+    assert abs(plain.deflection.item()) < 2.0
+    sensitive = Constant()
+    fit(sensitive, inputs, targets, costs=costs, candidates_deg=candidates, cost_weight=5.0, **settings)
+    assert abs(sensitive.deflection.item()) > 30.0
+    with pytest.raises(ValueError, match="costs and cost_weight go together"):
+        fit(Constant(), inputs, targets, costs=costs, candidates_deg=candidates, **settings)
+    with pytest.raises(ValueError, match=r"costs must be \(n, K\)"):
+        fit(Constant(), inputs, targets, costs=costs[:, :5], candidates_deg=candidates, cost_weight=1.0, **settings)

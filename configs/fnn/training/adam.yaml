@@ -8,3 +8,4 @@ validation_fraction: 0.2
 patience: 200              # epochs without a better validation loss
 target_loss: null
 anchor_weight: 0.0
+cost_weight: 0.0

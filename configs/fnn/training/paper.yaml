@@ -8,3 +8,4 @@ validation_fraction: 0.0
 patience: null
 target_loss: 0.001
 anchor_weight: 0.0
+cost_weight: 0.0
