@@ -8,21 +8,29 @@ state with the robot axis first, like the FNN's steering memory, is kept per rob
 loop. An episode's result does not depend on which robot ran it or how many ran beside it (each robot's
 generator is seeded by its episode's seed), so `robots` only changes the speed; with ideal sensors the
 results equal the pymunk env's up to the vector env's equivalence (see tests/ugv_gym/test_vector_env.py).
-`median_latency_us` is the wall time of one batched `predict` call divided by the robots it served.
+`median_latency_us` is the wall time of one batched `predict` call divided by the robots it served. The env
+observes as the controller reads (`ugv_avoid.evaluation.observation_of`: the obstacle memory for a model
+trained on it). `before_predict` lets a caller see each step's robots before the controller acts: the
+imitation datasets label them with one teacher per robot there (`ugv_avoid.datasets`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
-from typing import Any, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
-from ugv_avoid.evaluation import Controller, EpisodeResult, episode_result
+from ugv_avoid.evaluation import Controller, EpisodeResult, check_action_scale, episode_result, observation_of
+from ugv_gym.env_config import EnvConfig
 from ugv_gym.vector_env import UGVAvoidVectorEnv
 
 Episode = tuple[int | None, Any]  # (seed, layout: a Layout, a layout mapping, or None for the scenario's)
+#: `before_predict(env, robots, episodes, observations)`: the running robots' indices (M,), the index in the
+#: episode list of the episode each runs (M,), and their observations (M, 6), before `predict` sees them.
+BeforePredict = Callable[[UGVAvoidVectorEnv, np.ndarray, np.ndarray, np.ndarray], None]
 
 
 class _Record:
@@ -36,24 +44,31 @@ class _Record:
         self.total_reward = 0.0
 
 
-def run_batch(controller: Controller, episodes: Sequence[Episode], env_overrides: dict[str, Any] | None = None,
+def run_batch(controller: Controller, episodes: Sequence[Episode], env_overrides: EnvConfig | Mapping[str, Any] | None = None,
               robots: int = 64, name: str = "", record_trace: bool = False,
-              heading_change_threshold_deg: float = 10.0) -> list[EpisodeResult]:
+              heading_change_threshold_deg: float = 10.0, before_predict: BeforePredict | None = None) -> list[EpisodeResult]:
     """Run `episodes` (seed, layout) of `controller` batched on `robots` robots; results in episode order.
 
     Args:
         controller: anything with the batched common `predict`.
         episodes: (seed, layout) pairs; the seed picks a random field (scenario "random") and drives the noise.
-        env_overrides: `EnvConfig` settings, as for `gym.make`.
+        env_overrides: an `EnvConfig`, or its settings as for `gym.make` (`observation` is the controller's).
         robots: robots stepped at once (at most the number of episodes).
         name, record_trace, heading_change_threshold_deg: as for `run_episode`.
+        before_predict: called at every step before `predict` (see `BeforePredict`).
     """
     episodes = list(episodes)
     if not episodes:
         return []
     count = max(1, min(robots, len(episodes)))
-    env = UGVAvoidVectorEnv(count, autoreset_mode=AutoresetMode.DISABLED, **(env_overrides or {}))
+    if isinstance(env_overrides, EnvConfig):
+        config = dataclasses.replace(env_overrides, observation=observation_of(controller))
+        env = UGVAvoidVectorEnv(count, config=config, autoreset_mode=AutoresetMode.DISABLED)
+    else:
+        overrides = {**(env_overrides or {}), "observation": observation_of(controller)}
+        env = UGVAvoidVectorEnv(count, autoreset_mode=AutoresetMode.DISABLED, **overrides)
     max_turn = env.config.max_turn_deg
+    check_action_scale(controller, max_turn, name)
     results: list[EpisodeResult | None] = [None] * len(episodes)
     seeds = [episodes[i][0] for i in range(count)]
     observations, info = env.reset(seed=seeds, options={"layouts": [episodes[i][1] for i in range(count)]})
@@ -64,6 +79,8 @@ def run_batch(controller: Controller, episodes: Sequence[Episode], env_overrides
     while any(r is not None for r in records):
         running = np.array([r is not None for r in records])
         index = np.flatnonzero(running)
+        if before_predict is not None:
+            before_predict(env, index, np.array([records[i].episode for i in index]), observations[index])
         start = time.perf_counter_ns()
         sub_state = None if state is None else state[index]
         action, new_state = controller.predict(observations[index], state=sub_state, episode_start=starting[index], deterministic=True)

@@ -1,11 +1,13 @@
-"""Imitation datasets: the expert's steering on the observations the env's own sensors and fusion produce.
+"""Imitation datasets: a teacher's steering on the observations the env's own sensors and fusion produce.
 
-`collect_expert` rolls the planning expert out on seeded fields and records, per step, the observation the
-controllers would see, the previous deflection (the behaviour FNN's memory input), the expert's deflection
-(the label), the field's seed and the step. With `dart_noise_deg`, the executed action is perturbed (DART)
-while the label stays the expert's clean choice, so the data covers states slightly off the expert's path.
-`collect_on_policy` is DAgger's half: another controller drives and the expert, replanned from every
-visited pose, labels.
+`collect` runs seeded fields on the vector env (`ugv_avoid.batch_evaluation.run_batch`, one teacher per
+robot) and records, per step, the observation the controllers would see, the previous deflection (the
+steering memory's input), the teacher's deflection (the label), the field's seed and the step, and with
+`score` the sensed-map teacher's cost of every candidate TG (what cost-sensitive imitation learns from).
+The teacher drives (`collect_expert`; with `dart_noise_deg` the executed action is perturbed, DART, while
+the label stays the teacher's clean choice, so the data covers states slightly off its path), or a learner
+drives and the teacher labels every state it reaches (`collect_on_policy`: DAgger's half). A field's rows
+depend only on its seed, not on how many robots ran beside it.
 
 Saved as `.npz` (written with fixed zip timestamps, so the same seeds give the same bytes) plus a `.json`
 metadata file (the resolved config, the seeds, the package version).
@@ -16,6 +18,7 @@ from __future__ import annotations
 import io
 import math
 import zipfile
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -24,12 +27,13 @@ import numpy as np
 from tqdm.auto import tqdm
 
 import ugv_avoid
-from ugv_avoid.evaluation import check_action_scale, make_env
+from ugv_avoid.evaluation import check_action_scale
+from ugv_common.config import check_choice
 from ugv_avoid.io import write_bytes, write_json
 from ugv_gym.env_config import EnvConfig
 from ugv_gym.kinematics import action_to_deflection_deg, deflection_to_action
 
-COLUMNS = ("observations", "previous_deg", "labels_deg", "seeds", "steps")
+COLUMNS = ("observations", "previous_deg", "labels_deg", "seeds", "steps", "candidate_cost_m", "candidate_clear")
 #: Who labels: the planner with the true map (`ugv_gym.expert`), or the sensed-map teacher that knows only
 #: what the robot's readings returned (`ugv_gym.sensed_expert`).
 TEACHERS = ("true_map", "sensed")
@@ -45,6 +49,10 @@ class Dataset:
         labels_deg: (n,) float32 the expert's deflection TG for this state [deg].
         seeds: (n,) int64 scenario seed of the episode (-1 for the paper field).
         steps: (n,) int32 step index within the episode.
+        candidate_cost_m: (n, K) float32 the sensed-map teacher's cost-to-go after each candidate TG
+            (`ugv_gym.sensed_expert.CandidateScores`: K = 33 TGs 5 deg apart), or (n, 0) unscored.
+        candidate_clear: (n, K) int8 each candidate's motion: 2 clear with the safety margin, 1 clear
+            without it, 0 touching a sensed point or wall; (n, 0) unscored.
     """
 
     observations: np.ndarray
@@ -52,6 +60,20 @@ class Dataset:
     labels_deg: np.ndarray
     seeds: np.ndarray
     steps: np.ndarray
+    candidate_cost_m: np.ndarray | None = None
+    candidate_clear: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        count = len(self.labels_deg)
+        if self.candidate_cost_m is None:
+            self.candidate_cost_m = np.zeros((count, 0), np.float32)
+        if self.candidate_clear is None:
+            self.candidate_clear = np.zeros((count, 0), np.int8)
+
+    @property
+    def scored(self) -> bool:
+        """Whether every row holds the teacher's candidate scores."""
+        return self.candidate_cost_m.shape[1] > 0
 
     @classmethod
     def empty(cls) -> "Dataset":
@@ -64,9 +86,33 @@ class Dataset:
     @classmethod
     def concatenate(cls, parts: Iterable["Dataset"]) -> "Dataset":
         parts = list(parts)
+        parts = [p for p in parts if len(p)] or parts[:1]  # an empty part has no candidate columns to join
         if not parts:
             return cls.empty()
         return cls(*(np.concatenate([getattr(p, name) for p in parts]) for name in COLUMNS))
+
+    def candidate_costs(self, touch_m: float, margin_m: float) -> np.ndarray:
+        """(n, K) what each candidate TG costs the teacher at each state, relative to its best choice [m]
+        (the costs of cost-sensitive imitation, `fnn_torch.training.cost_at`):
+
+        - the cost-to-go after the candidate's motion (`candidate_cost_m`), at most `touch_m` above the best;
+        - plus `margin_m` if its motion is clear only without the safety margin;
+        - plus `touch_m` x (1 + the distance to the nearest candidate whose motion is clear, in candidates)
+          if it touches a sensed point or wall, so that the cost also falls toward the way out.
+
+        Raises:
+            ValueError: the dataset holds no scores (collected without `score`).
+        """
+        if not self.scored:
+            raise ValueError("candidate_costs: the dataset holds no candidate scores (collect it with score=True)")
+        cost = self.candidate_cost_m.astype(np.float64)
+        best = cost.min(axis=1, keepdims=True)
+        cost = np.minimum(cost, best + touch_m)
+        clear = self.candidate_clear
+        cost = cost + margin_m * (clear == 1)
+        touching = clear == 0
+        cost = cost + touch_m * touching * (1.0 + _distance_to_clear(~touching))
+        return cost - cost.min(axis=1, keepdims=True)
 
     def inputs(self, memory_decay: float | None = None) -> np.ndarray:
         """Model inputs: (n, 6) observations, or with `memory_decay` (n, 7) with the steering memory appended
@@ -111,111 +157,188 @@ class Dataset:
         path = Path(path)
         try:
             with np.load(path, allow_pickle=False) as data:
-                arrays = [data[name] for name in COLUMNS]
+                arrays = [data[name] if name in data or not name.startswith("candidate_") else None for name in COLUMNS]
         except (OSError, KeyError, ValueError, zipfile.BadZipFile) as error:
             raise ValueError(f"{path}: not a dataset written by ugv_avoid.datasets ({error})") from None
         return cls(*arrays)
 
 
-def _reset(env, seed: int):
-    if seed == -1:
-        from ugv_gym.scenarios import paper_layout
+def _distance_to_clear(clear: np.ndarray) -> np.ndarray:
+    """(n, K) for each candidate, how many candidates away the nearest clear one is (0 where it is clear; K
+    when none is)."""
+    count = clear.shape[1]
+    left = np.full(clear.shape, float(count))
+    right = np.full(clear.shape, float(count))
+    for k in range(count):
+        left[:, k] = np.where(clear[:, k], 0.0, left[:, k - 1] + 1.0 if k else count)
+        j = count - 1 - k
+        right[:, j] = np.where(clear[:, j], 0.0, right[:, j + 1] + 1.0 if k else count)
+    return np.minimum(np.minimum(left, right), count)
 
-        return env.reset(seed=0, options={"layout": paper_layout(env.unwrapped.body)})
-    return env.reset(seed=seed)
+
+def _episodes(seeds: list[int], body) -> list[tuple[int, Any]]:
+    """(seed, layout) pairs for `run_batch`: seed -1 is the paper field (noise seed 0)."""
+    from ugv_gym.scenarios import paper_layout
+
+    return [(0, paper_layout(body)) if seed == -1 else (seed, None) for seed in seeds]
+
+
+class _Labeller:
+    """One teacher per robot of the vector env; labels (and with `score`, scores the candidate TGs of) the
+    state of every running robot before the driver acts (`run_batch`'s `before_predict`), and records the
+    rows of each episode."""
+
+    def __init__(self, teacher: str, score: bool, count: int):
+        check_choice("teacher", teacher, TEACHERS)
+        self.teacher, self.score = teacher, score
+        self.rows: dict[int, list] = {}
+        self.labels = np.zeros(0)
+        self._teachers: dict[int, Any] = {}
+        self._robots = np.zeros(0, dtype=np.int64)
+        self._previous = np.zeros(0)
+
+    def _teacher_for(self, env, robot: int):
+        if robot not in self._teachers:
+            view = env.robot(robot)
+            if self.teacher == "sensed":
+                from ugv_gym.sensed_expert import SensedExpertController
+
+                self._teachers[robot] = SensedExpertController(view, score_candidates=self.score)
+            else:
+                from ugv_gym.expert import ExpertController
+
+                self._teachers[robot] = ExpertController(view)
+        return self._teachers[robot]
+
+    def __call__(self, env, robots: np.ndarray, episodes: np.ndarray, observations: np.ndarray) -> None:
+        from ugv_gym.planner import PlanningError
+
+        if len(self._previous) < env.num_envs:
+            self._previous = np.zeros(env.num_envs)
+        labels = np.full(len(robots), np.nan)
+        for row, (robot, episode) in enumerate(zip(robots.tolist(), episodes.tolist())):
+            teacher, view = self._teacher_for(env, robot), env.robot(robot)
+            step = view.steps
+            if step == 0:
+                self._previous[robot] = 0.0
+                if self.teacher == "sensed":
+                    teacher.reset()
+            try:
+                label = teacher.deflection_deg() if self.teacher == "sensed" else teacher.deflection_deg(view.layout, view.pose)
+            except PlanningError:  # no route from here any more (the body squeezed into a pocket): no label
+                continue
+            labels[row] = label
+            scores = teacher.candidate_scores() if self.score else None
+            self.rows.setdefault(episode, []).append((observations[row], self._previous[robot], label, step, scores))
+        self.labels, self._robots = labels, robots
+
+    def executed(self, deflection_deg: np.ndarray) -> None:
+        """The driver's deflections for the robots just labelled: the next step's `previous_deg`."""
+        self._previous[self._robots] = deflection_deg
+
+
+class _Driver:
+    """The batched controller of a collection run: the teacher (its labels, with DART noise from one
+    generator per episode) or a learner (DAgger); tells the labeller what was executed."""
+
+    def __init__(self, labeller: _Labeller, max_turn_deg: float, observation: str, learner=None,
+                 dart_noise_deg: float = 0.0, noise_rngs: dict[int, np.random.Generator] | None = None):
+        self.labeller, self.max_turn_deg, self.observation = labeller, float(max_turn_deg), observation
+        self.learner, self.dart_noise_deg, self.noise_rngs = learner, dart_noise_deg, noise_rngs or {}
+        self.episodes = np.zeros(0, dtype=np.int64)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        if self.learner is not None:
+            action, state = self.learner.predict(observation, state=state, episode_start=episode_start)
+            executed = action_to_deflection_deg(np.asarray(action, dtype=float).reshape(len(observation)), self.max_turn_deg)
+        else:
+            executed = np.nan_to_num(self.labeller.labels.copy())
+            if self.dart_noise_deg > 0:
+                executed += np.array([self.noise_rngs[e].normal(0.0, self.dart_noise_deg) for e in self.episodes])
+            executed = np.clip(executed, -self.max_turn_deg, self.max_turn_deg)
+            action = deflection_to_action(executed, self.max_turn_deg).astype(np.float32)[:, None]
+        self.labeller.executed(executed)
+        return action, state
+
+
+def collect(seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = None, *, learner=None,
+            teacher: str = "true_map", dart_noise_deg: float = 0.0, noise_seed: int = 0, score: bool = False,
+            robots: int = 64, progress: bool = True, description: str = "teacher data") -> tuple[Dataset, list[str]]:
+    """Labelled rollouts on the vector env: the teacher drives (with DART noise) or `learner` does (DAgger);
+    the teacher labels every state reached. Returns the dataset (rows in seed order, then step order) and each
+    episode's outcome.
+
+    Args:
+        seeds: scenario seeds, e.g. `ugv_avoid.seeds.take(seeds.TRAIN, 60)` (-1: the paper field).
+        env: the UGVAvoid-v0 config, or a mapping of its fields (the scenario is always random; its
+            `observation` is what the rows record).
+        learner: the controller that drives (anything with the batched `predict`); None: the teacher drives.
+        teacher: who labels (`TEACHERS`): the sensed-map teacher collects the readings of the very run it
+            labels; the true-map expert plans a fresh route from each visited pose (a state from which no
+            route exists gets no label).
+        dart_noise_deg: with the teacher driving, Gaussian noise on the executed deflection [deg] (DART); the
+            label stays the teacher's clean choice.
+        noise_seed: seeds the DART noise (one generator per episode, from (noise_seed, seed)).
+        score: record the sensed-map teacher's scores of every candidate TG (`candidate_cost_m`, `candidate_clear`).
+        robots: robots stepped at once (only the speed depends on it).
+        progress: show a progress bar (episodes finished).
+    """
+    from ugv_avoid.batch_evaluation import run_batch
+    from ugv_gym.env_config import load_env_config
+
+    if score and teacher != "sensed":
+        raise ValueError("score: only the sensed-map teacher scores candidate TGs")
+    config = env if isinstance(env, EnvConfig) else load_env_config(None, **dict(env or {}))
+    config = dataclasses.replace(config, scenario="random")
+    if learner is not None:
+        check_action_scale(learner, config.max_turn_deg)
+    seeds = list(seeds)
+    episodes = _episodes(seeds, config.body)
+    labeller = _Labeller(teacher, score, min(robots, len(seeds)))
+    rngs = {i: np.random.default_rng([noise_seed, seed + 1]) for i, seed in enumerate(seeds)}
+    driver = _Driver(labeller, config.max_turn_deg, config.observation, learner, dart_noise_deg, rngs)
+    bar = tqdm(total=len(seeds), desc=description, unit="field", disable=not progress)
+
+    def before_predict(vector_env, index, episode_ids, observations):
+        labeller(vector_env, index, episode_ids, observations)
+        driver.episodes = episode_ids
+        bar.update(int(episode_ids.max()) + 1 - len(index) - bar.n)  # episodes started and no longer running
+
+    results = run_batch(driver, episodes, config, robots=robots, before_predict=before_predict)
+    bar.update(len(seeds) - bar.n)
+    bar.close()
+    parts = [_rows_to_dataset(labeller.rows.get(i, []), seed) for i, seed in enumerate(seeds)]
+    return Dataset.concatenate(parts), [r.outcome for r in results]
 
 
 def collect_expert(seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = None, dart_noise_deg: float = 0.0,
-                   noise_seed: int = 0, progress: bool = True, teacher: str = "true_map") -> Dataset:
-    """Roll the teacher out on `seeds` (-1 = the paper field) and record (observation, teacher TG) pairs.
-
-    Args:
-        seeds: scenario seeds, e.g. `ugv_avoid.seeds.take(seeds.TRAIN, 60)`.
-        env: the UGVAvoid-v0 config, or a mapping of its fields (the scenario is always random).
-        dart_noise_deg: standard deviation of Gaussian noise added to the executed deflection [deg].
-        noise_seed: seeds the DART noise (one generator per episode, from (noise_seed, seed)).
-        progress: show a progress bar.
-        teacher: "true_map" (the planning expert) or "sensed" (the sensed-map teacher).
-    """
-    env = make_env(env, scenario="random")
-    expert = make_teacher(teacher, env)
-    max_turn = env.unwrapped.config.max_turn_deg
-    parts = []
-    seeds = list(seeds)
-    for seed in tqdm(seeds, desc="expert data", unit="field", disable=not progress):
-        rng = np.random.default_rng([noise_seed, seed + 1])
-        obs, _ = _reset(env, seed)
-        rows, previous, step = [], 0.0, 0
-        terminated = truncated = False
-        state, start = None, True
-        while not (terminated or truncated):
-            action, state = expert.predict(obs, state=state, episode_start=np.array([start]))
-            start = False
-            label = action_to_deflection_deg(action[0], max_turn)
-            rows.append((obs, previous, label, step))
-            executed = label + (rng.normal(0.0, dart_noise_deg) if dart_noise_deg > 0 else 0.0)
-            executed = min(max(executed, -max_turn), max_turn)
-            obs, _, terminated, truncated, _ = env.step(np.array([deflection_to_action(executed, max_turn)], dtype=np.float32))
-            previous, step = executed, step + 1
-        parts.append(_rows_to_dataset(rows, seed))
-    env.close()
-    return Dataset.concatenate(parts)
-
-
-def make_teacher(teacher: str, env):
-    """The labelling controller `teacher` (see `TEACHERS`) bound to `env`."""
-    if teacher == "true_map":
-        from ugv_gym.expert import ExpertController
-
-        return ExpertController(env)
-    if teacher == "sensed":
-        from ugv_gym.sensed_expert import SensedExpertController
-
-        return SensedExpertController(env)
-    raise ValueError(f"teacher: expected one of {list(TEACHERS)}, got {teacher!r}")
+                   noise_seed: int = 0, progress: bool = True, teacher: str = "true_map", score: bool = False,
+                   robots: int = 64) -> Dataset:
+    """The teacher drives (with DART noise) and labels: `collect` without a learner."""
+    data, _ = collect(seeds, env, teacher=teacher, dart_noise_deg=dart_noise_deg, noise_seed=noise_seed, score=score,
+                      robots=robots, progress=progress)
+    return data
 
 
 def collect_on_policy(controller, seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = None,
-                      progress: bool = True, description: str = "DAgger data", teacher: str = "true_map") -> tuple[Dataset, list[str]]:
-    """DAgger: `controller` (anything with the common `predict()`) drives; the teacher labels every state
-    it visits. Returns the dataset and each episode's outcome.
-
-    The true-map expert replans from each visited pose; states from which no route exists any more (the
-    body squeezed into a pocket) get no label and end the episode, as they teach nothing it can show. The
-    sensed-map teacher collects the readings of the run the controller drives, so it knows exactly what
-    the robot has sensed, and labels every state.
-    """
-    from ugv_gym.planner import PlanningError
-
-    env = make_env(env, scenario="random")
-    check_action_scale(controller, env.unwrapped.config.max_turn_deg)
-    expert = make_teacher(teacher, env)
-    parts, outcomes = [], []
-    for seed in tqdm(list(seeds), desc=description, unit="field", disable=not progress):
-        obs, info = _reset(env, seed)
-        rows, previous, step = [], 0.0, 0
-        terminated = truncated = False
-        state = None
-        while not (terminated or truncated):
-            inner = env.unwrapped
-            try:
-                label = expert.deflection_deg() if teacher == "sensed" else expert.deflection_deg(inner.layout, inner.world.pose)
-            except PlanningError:
-                break
-            rows.append((obs, previous, label, step))
-            action, state = controller.predict(obs, state=state, episode_start=np.array([step == 0]))
-            obs, _, terminated, truncated, info = env.step(action)
-            previous, step = info["deflection_deg"], step + 1
-        outcomes.append("success" if info["reached_goal"] else "collision" if info["contacts"] else "timeout")
-        parts.append(_rows_to_dataset(rows, seed))
-    env.close()
-    return Dataset.concatenate(parts), outcomes
+                      progress: bool = True, description: str = "DAgger data", teacher: str = "true_map",
+                      score: bool = False, robots: int = 64) -> tuple[Dataset, list[str]]:
+    """DAgger: `controller` (anything with the batched `predict`) drives and the teacher labels every state it
+    reaches: `collect` with a learner. Returns the dataset and each episode's outcome."""
+    return collect(seeds, env, learner=controller, teacher=teacher, score=score, robots=robots, progress=progress,
+                   description=description)
 
 
 def _rows_to_dataset(rows: list, seed: int) -> Dataset:
     if not rows:
         return Dataset.empty()
-    observations, previous, labels, steps = zip(*rows)
+    observations, previous, labels, steps, scores = zip(*rows)
     count = len(rows)
+    if scores[0] is None:
+        costs, clear = np.zeros((count, 0), np.float32), np.zeros((count, 0), np.int8)
+    else:
+        costs = np.array([s.cost_to_go_m for s in scores], dtype=np.float32)
+        clear = np.array([s.clear.astype(np.int8) + s.clear_with_margin for s in scores], dtype=np.int8)
     return Dataset(np.array(observations, dtype=np.float32), np.array(previous, dtype=np.float32),
-                   np.array(labels, dtype=np.float32), np.full(count, seed, dtype=np.int64), np.array(steps, dtype=np.int32))
+                   np.array(labels, dtype=np.float32), np.full(count, seed, dtype=np.int64), np.array(steps, dtype=np.int32),
+                   costs, clear)

@@ -193,22 +193,25 @@ def observation_of(controller: Any) -> str:
     return "memory" if getattr(controller, "observation", "standard") == "memory" else "standard"
 
 
-def closed_loop(controller: Controller, field_seeds: Iterable[int], env: EnvConfig | Mapping[str, Any]) -> dict[str, float]:
-    """Success / collision / timeout rates of `controller` on the given fields (a fresh env of `env`, closed after),
-    with the observation the controller reads (`observation_of`)."""
-    env = make_env(env, observation=observation_of(controller))
-    try:
-        return summarize(run_episodes(env, controller, field_seeds))
-    finally:
-        env.close()
+def closed_loop(controller: Controller, field_seeds: Iterable[int], env: EnvConfig | Mapping[str, Any],
+                robots: int = 64) -> dict[str, float]:
+    """Success / collision / timeout rates of `controller` (with the batched `predict`) on the given fields,
+    run `robots` at a time on the vector env of `env` (`ugv_avoid.batch_evaluation.run_batch`), with the
+    observation the controller reads (`observation_of`)."""
+    from ugv_avoid.batch_evaluation import run_batch  # it builds on this module
+
+    return summarize(run_batch(controller, [(seed, None) for seed in field_seeds], env, robots=robots))
 
 
 def summarize(results: Iterable[EpisodeResult]) -> dict[str, float]:
-    """Success / collision / timeout rates of a batch of episodes, plus the count."""
+    """Success / collision / timeout rates of a batch of episodes, the count, the median heading changes per
+    episode and the mean share of steps whose smallest sensed distance exceeds 10 cm."""
     results = list(results)
     count = len(results)
     rates = {f"{o}_rate": (sum(r.outcome == o for r in results) / count if count else math.nan) for o in OUTCOMES}
-    return {"episodes": count, **rates}
+    smoothness = {"median_heading_changes": float(np.median([r.heading_changes for r in results])) if count else math.nan,
+                  "sensed_above_10cm": float(np.mean([r.fraction_sensed_above_10cm for r in results])) if count else math.nan}
+    return {"episodes": count, **rates, **smoothness}
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:

@@ -86,7 +86,12 @@ class TrainFNNConfig:
         validation_fields: closed-loop selection fields (from seeds.VALIDATION).
         test_fields: fields of the final short evaluation (from seeds.TEST, held out; 0: none).
         fit: how each round is fitted (`fnn_torch.training.TrainingConfig`: `preset` adam or paper, epochs,
-            learning_rate, ...); `fit.anchor_weight` > 0 anchors the behaviour model to its design.
+            learning_rate, ...); `fit.anchor_weight` > 0 anchors the behaviour model to its design;
+            `fit.cost_weight` > 0 adds the sensed-map teacher's cost at the predicted TG to the loss
+            (cost-sensitive imitation, `ugv_avoid.datasets.Dataset.candidate_costs`).
+        touch_cost_m, margin_cost_m: what a candidate TG whose motion touches a sensed point costs, and one
+            clear only without the teacher's safety margin [m of path] (`Dataset.candidate_costs`).
+        robots: robots of the vector env that runs the rollouts and the closed-loop validation at once.
         selection: "closed_loop" (keep the round that drives best on the validation fields) or
             "imitation" (keep the last round's fit, selected by imitation loss).
         checkpoint_every: epochs between resumable fit checkpoints.
@@ -118,6 +123,9 @@ class TrainFNNConfig:
     test_fields: int = 30
     fit: TrainingConfig = field(default_factory=lambda: TrainingConfig(learning_rate=0.3, epochs=60, batch_size=512,
                                                                        patience=10))
+    touch_cost_m: float = 1.0
+    margin_cost_m: float = 0.3
+    robots: int = 64
     selection: str = "closed_loop"
     checkpoint_every: int = 50
     search_generations: int = 0
@@ -133,7 +141,11 @@ class TrainFNNConfig:
         check_choice("distance_sets", self.distance_sets, DISTANCE_SET_COUNTS)
         if self.test_fields < 0:
             raise ConfigError(f"test_fields: must be >= 0 (0: no held-out evaluation), got {self.test_fields}")
-        for name in ("train_fields", "dagger_fields", "validation_fields", "checkpoint_every",
+        check_positive("touch_cost_m", self.touch_cost_m, allow_zero=True)
+        check_positive("margin_cost_m", self.margin_cost_m, allow_zero=True)
+        if self.fit.cost_weight > 0 and self.teacher != "sensed":
+            raise ConfigError("fit.cost_weight: the candidate costs come from the sensed-map teacher (teacher: sensed)")
+        for name in ("train_fields", "dagger_fields", "validation_fields", "checkpoint_every", "robots",
                      "search_population", "search_fields"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name}: must be >= 1, got {getattr(self, name)}")
@@ -220,13 +232,15 @@ class Run:
                 continue
             if k == 0:
                 field_seeds = self.expert_seeds()
-                data = collect_expert(field_seeds, config.env, dart_noise_deg=config.dart_noise_deg,
-                                      noise_seed=config.seed, progress=config.progress, teacher=config.teacher)
+                data = collect_expert(field_seeds, config.env, dart_noise_deg=config.dart_noise_deg, noise_seed=config.seed,
+                                      progress=config.progress, teacher=config.teacher, score=config.teacher == "sensed",
+                                      robots=config.robots)
                 extra = {"kind": "expert", "dart_noise_deg": config.dart_noise_deg}
             else:
                 field_seeds = self.dagger_seeds(k)
                 data, outcomes = collect_on_policy(model, field_seeds, config.env, progress=config.progress,
-                                                   description=f"DAgger round {k}", teacher=config.teacher)
+                                                   description=f"DAgger round {k}", teacher=config.teacher,
+                                                   score=config.teacher == "sensed", robots=config.robots)
                 extra = {"kind": "dagger", "round": k, "driver_outcomes": outcomes}
             data.save(path, {"config": to_dict(config), "seeds": field_seeds, **extra})
             parts.append(data)
@@ -252,9 +266,15 @@ class Run:
 
         inputs = torch.as_tensor(data.inputs(memory_decay(model)))
         targets = torch.as_tensor(data.labels_deg.astype(np.float64))
+        costs = candidates = None
+        if config.fit.cost_weight > 0:
+            from ugv_gym.sensed_expert import candidate_grid_deg
+
+            costs = torch.as_tensor(data.candidate_costs(config.touch_cost_m, config.margin_cost_m))
+            candidates = torch.as_tensor(candidate_grid_deg(config.env.max_turn_deg))
         result = fit(model, inputs, targets, config=config.fit, seed=config.seed + round_index, anchor=anchor,
                      frozen=frozen, resume=resume, callback=save, callback_every=config.checkpoint_every,
-                     progress=config.progress)
+                     progress=config.progress, costs=costs, candidates_deg=candidates)
         return result
 
     def execute(self) -> dict[str, Any]:
@@ -270,7 +290,7 @@ class Run:
         selected_state = {k: v.clone() for k, v in model.state_dict().items()}
         if config.closed_loop_selection and self.state["best"] is None:
             # The starting point (the design) is candidate 0, so training is only kept if it drives better.
-            score = closed_loop(model, validation, config.env)
+            score = closed_loop(model, validation, config.env, config.robots)
             start = ("table2" if config.model == "grid" else "design") if config.initial_model is None else "initial"
             self.state["best"] = {"round": start, "success_rate": score["success_rate"], "collision_rate": score["collision_rate"]}
             self.state["candidates"] = [{"round": start, **score}]
@@ -306,7 +326,7 @@ class Run:
             self.state["history"]["train_loss"].extend(history["train_loss"])
             self.state["history"]["val_loss"].extend(history["val_loss"])
             if config.closed_loop_selection:
-                score = closed_loop(model, validation, config.env)
+                score = closed_loop(model, validation, config.env, config.robots)
                 record.update({"validation_" + k: v for k, v in score.items()})
                 self.state["candidates"].append({"round": round_index, **score})
                 self.say(f"round {round_index}: {len(data)} samples, validation success {score['success_rate']:.0%} "
@@ -352,7 +372,7 @@ class Run:
             scores = []
             for candidate in candidates:
                 self._set_values(model, dict(zip(names, candidate.tolist())))
-                score = closed_loop(model, fields, config.env)
+                score = closed_loop(model, fields, config.env, config.robots)
                 scores.append((score["success_rate"], -score["collision_rate"]))
             order = sorted(range(len(candidates)), key=lambda i: scores[i], reverse=True)
             elite = np.array([candidates[i] for i in order[:elite_count]])
@@ -365,7 +385,7 @@ class Run:
             self.save_state()
             self.say(f"search generation {g}: best {scores[order[0]][0]:.0%}, mean candidate {scores[0][0]:.0%} on {len(fields)} training fields")
         self._set_values(model, search["mean"])
-        score = closed_loop(model, validation, config.env)
+        score = closed_loop(model, validation, config.env, config.robots)
         self.state["candidates"].append({"round": "search", **score})
         self.say(f"search result: validation success {score['success_rate']:.0%} collision {score['collision_rate']:.0%}")
         best = self.state["best"]

@@ -6,7 +6,7 @@ import pytest
 
 from ugv_avoid.batch_evaluation import run_batch
 from ugv_avoid.controllers import make_controller
-from ugv_avoid.evaluation import make_env, run_episode
+from ugv_avoid.evaluation import make_env, observation_of, run_episode
 
 SEEDS = list(range(1_000_000, 1_000_010))
 
@@ -22,7 +22,7 @@ def fnn():
 
 def test_batched_episodes_measure_like_the_per_episode_loop(fnn):
     overrides = {"scenario": "random", "sensors": "ideal"}
-    env = make_env(overrides)
+    env = make_env(overrides, observation=observation_of(fnn))  # run_batch observes as the controller reads
     single = [run_episode(env, fnn, seed=seed, name="fnn") for seed in SEEDS]
     batched = run_batch(fnn, [(seed, None) for seed in SEEDS], overrides, robots=4, name="fnn")
     assert [r.seed for r in batched] == SEEDS

@@ -41,9 +41,9 @@ def test_expert_dataset_is_byte_identical_for_the_same_seeds(tmp_path):
 
 
 def test_on_policy_rollout_is_labelled_by_the_replanning_expert():
-    class Straight:  # drives straight into whatever is ahead
+    class Straight:  # drives straight into whatever is ahead (a batched controller, as DAgger's drivers are)
         def predict(self, obs, state=None, episode_start=None, deterministic=True):
-            return np.zeros(1, dtype=np.float32), state
+            return np.zeros((len(obs), 1), dtype=np.float32), state
 
     data, outcomes = collect_on_policy(Straight(), seeds.take(seeds.TRAIN, 2), {"sensors": "ideal"}, progress=False)
     assert len(outcomes) == 2 and len(data) > 0
@@ -171,3 +171,35 @@ def test_the_presets_are_yaml_files_and_sensed_is_the_default():
     assert (config.env.scenario, config.env.sensors) == ("random", "ideal")
     with pytest.raises(ValueError, match="env.scenario: train-fnn draws its fields from the seed ranges"):
         from_dict(train_fnn.TrainFNNConfig, {"env": {"scenario": "paper"}})
+
+
+def test_sensed_teacher_rows_and_scores_do_not_depend_on_the_number_of_robots():
+    field_seeds = seeds.take(seeds.TRAIN, 3)
+    settings = dict(teacher="sensed", dart_noise_deg=8.0, score=True, progress=False)
+    few = collect_expert(field_seeds, {"observation": "memory"}, robots=1, **settings)
+    many = collect_expert(field_seeds, {"observation": "memory"}, robots=3, **settings)
+    for name in ("observations", "previous_deg", "labels_deg", "seeds", "steps", "candidate_cost_m", "candidate_clear"):
+        assert np.array_equal(getattr(few, name), getattr(many, name)), name
+    assert few.candidate_cost_m.shape == (len(few), 33) and set(np.unique(few.candidate_clear)) <= {0, 1, 2}
+    # The teacher's own choice is never a touching motion when a clear one exists.
+    grid = np.linspace(-80.0, 80.0, 33)
+    chosen = np.abs(grid[None, :] - few.labels_deg[:, None]).argmin(axis=1)
+    has_clear = (few.candidate_clear > 0).any(axis=1)
+    assert np.mean(few.candidate_clear[np.arange(len(few)), chosen][has_clear] > 0) > 0.95
+
+
+def test_candidate_costs_are_relative_to_the_best_and_fall_toward_the_way_out():
+    # One state: cost-to-go falling to the right; the middle five candidates touch, two more only lack the margin.
+    cost_to_go = np.linspace(3.0, 2.0, 33, dtype=np.float32)[None]
+    clear = np.full((1, 33), 2, dtype=np.int8)
+    clear[0, 14:19] = 0
+    clear[0, [13, 19]] = 1
+    data = Dataset(np.zeros((1, 6), np.float32), np.zeros(1, np.float32), np.zeros(1, np.float32), np.zeros(1, np.int64),
+                   np.zeros(1, np.int32), cost_to_go, clear)
+    costs = data.candidate_costs(touch_m=1.0, margin_m=0.3)[0]
+    assert costs.min() == 0.0 and costs.argmin() == 32  # the cheapest route, clear
+    assert costs[13] - costs[12] == pytest.approx(0.3 - 1.0 / 32, abs=1e-6)  # the margin penalty
+    assert costs[16] > costs[15] > costs[14] > costs[13]  # inside the touching run the cost falls toward its edges
+    assert costs[16] > costs[17] > costs[18] > costs[19]
+    with pytest.raises(ValueError, match="holds no candidate scores"):
+        Dataset.empty().candidate_costs(1.0, 0.3)
