@@ -21,6 +21,7 @@ Every number of the design is an ``nn.Parameter`` named ``<group>_<set>_centre``
 from __future__ import annotations
 
 import io
+import math
 import os
 import re
 from collections.abc import Mapping
@@ -38,7 +39,7 @@ from fnn_torch.atomic import atomic_write_bytes, atomic_write_text
 from fnn_torch.checkpoint import read_checkpoint
 from fnn_torch.policy import MAX_DEFLECTION_DEG, as_observation_batch, deflection_to_action
 from fnn_torch.settings import CONFIG_DIR
-from ugv_common.config import check_keys
+from ugv_common.config import check_keys, parse_yaml, read_text_file, shown
 
 DESIGN_PATH = CONFIG_DIR / "behaviour.yaml"
 FORMAT = "fnn_torch.BehaviourFusionFNN/1"
@@ -155,10 +156,9 @@ class BehaviourDesign:
     @classmethod
     def load(cls, path: str | os.PathLike | None = None) -> "BehaviourDesign":
         path = Path(path) if path is not None else DESIGN_PATH
-        try:
-            document = yaml.safe_load(path.read_text(encoding="utf-8"))
-        except (OSError, yaml.YAMLError) as error:
-            raise ValueError(f"{path}: cannot read the behaviour design ({error})") from None
+        document = parse_yaml(read_text_file(path, "behaviour design"), str(path))
+        if not isinstance(document, Mapping):
+            raise ValueError(f"{path}: expected a mapping (the behaviour design), got {shown(document)}")
         return cls(document, source=str(path))
 
     def initial_values(self) -> dict[str, float]:
@@ -389,13 +389,24 @@ class BehaviourFusionFNN(nn.Module):
         """Read a checkpoint written by :meth:`save` (its parameter names must match the design).
 
         Raises:
-            ValueError: not such a checkpoint, or parameters that do not fit the design.
+            ValueError: naming the file and the field: not such a checkpoint (or one holding anything but
+                tensors and plain data, which is not loaded), or parameters that do not fit the design, are
+                not finite, or give a width <= 0.
         """
         path = Path(path)
         checkpoint = read_checkpoint(path, FORMAT)
+        check_keys(str(path), checkpoint, ("format", "design_source", "values"))
         design = design if design is not None else BehaviourDesign.load()
-        values = checkpoint["values"]
+        values = checkpoint.get("values")
+        if not isinstance(values, Mapping):
+            raise ValueError(f"{path}: values: expected a mapping of parameter values, got {type(values).__name__}")
         expected = set(design.initial_values())
         if set(values) != expected:
-            raise ValueError(f"{path}: parameters {sorted(set(values) ^ expected)} do not match the design {design.source}")
+            names = sorted(map(str, set(values) ^ expected))
+            raise ValueError(f"{path}: values: parameters {names[:8]} do not match the design {design.source}")
+        for name, value in values.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"{path}: values.{name}: expected a finite number, got {shown(value)}")
+            if name.endswith("_width") and not value > 0:
+                raise ValueError(f"{path}: values.{name}: a width must be > 0, got {value!r}")
         return cls(design, values)

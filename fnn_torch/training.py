@@ -1,8 +1,22 @@
 """Fitting a deflection model to labelled inputs (paper section 3.3.2, Eqs. 14-16), generic on tensors.
 
-The loss is the mean squared error of the deflection scaled to the env's action, ``(TG / 80)^2``
-averaged over the samples: the paper does not define its error, and on this scale its "allowable error
-0.001" is an RMS error of about 2.5 deg.
+The paper updates its parameters by gradient descent on an error E (Eqs. 14-16) that it never defines, so
+the error is an option, ``loss`` (:data:`LOSSES`), with five readings:
+
+* ``"normalised"`` (default): the mean squared error of the deflection scaled to the env's action,
+  ``mean(((TG - TG*) / 80)^2)``; on this scale the paper's "allowable error 0.001" is an RMS error of
+  about 2.5 deg.
+* ``"degrees"``: the mean squared error in deg^2, ``mean((TG - TG*)^2)``, 6400 times the normalised one.
+* ``"half_sse"``: ``1/2 sum((TG - TG*)^2)`` over the batch [deg^2], the textbook backpropagation error
+  behind Eqs. 14-16; with ``batch_size=1`` it is the per-sample (online) update of classical
+  backpropagation, full batch it grows with the number of samples.
+* ``"rms"``: the root mean square error [deg], ``sqrt(mean((TG - TG*)^2))``, the usual sense of an
+  "allowable error" in degrees; its gradient is that of ``degrees`` divided by ``2 * rms``.
+* ``"mae"``: the mean absolute error [deg], ``mean(|TG - TG*|)``.
+
+The loss of an epoch is reported in the loss's own units over all of the epoch's samples (the sum of the
+batch losses for ``half_sse``, the root of the mean of their squares for ``rms``, the mean for the others);
+``target_loss`` is compared with it.
 
 Presets (YAML files in the shipped ``configs/fnn/training/``; :data:`PRESETS` holds them parsed):
 
@@ -50,12 +64,22 @@ from torch import nn
 from tqdm import tqdm
 
 from fnn_torch.policy import MAX_DEFLECTION_DEG
-from ugv_common.config import ConfigError, check_choice, check_keys, check_positive, check_range, from_dict
+from ugv_common.config import ConfigError, check_choice, check_count, check_keys, check_positive, check_range, from_dict, shown
 from ugv_common.resources import preset_names
 
 OPTIMIZERS = ("sgd", "adam")
 STOP_REASONS = ("epochs", "target_loss", "early_stopping")
-LOSS_DESCRIPTION = "MSE of TG / 80 (deflection in action units)"
+#: The readings of the paper's undefined error E: name -> what it is (see the module docstring).
+LOSSES = {
+    "normalised": "MSE of TG / 80 (deflection in action units)",
+    "degrees": "MSE of TG [deg^2]",
+    "half_sse": "1/2 sum of squared TG errors over the batch [deg^2]",
+    "rms": "RMS error of TG [deg]",
+    "mae": "mean absolute error of TG [deg]",
+}
+LOSS_DESCRIPTION = LOSSES["normalised"]
+#: The readings that are a mean over the samples: the candidate-cost term (`cost_weight`) adds to these only.
+MEAN_LOSSES = ("normalised", "degrees", "mae")
 
 
 @dataclass(frozen=True)
@@ -72,7 +96,9 @@ class TrainingConfig:
         patience: stop after this many epochs without a better validation loss; None = never.
         target_loss: stop once the training loss is below this; None = never.
         anchor_weight: weight of the anchor penalty (needs ``anchor`` in :func:`fit`); 0 = off.
-        cost_weight: weight of the candidate-cost term (needs ``costs`` in :func:`fit`); 0 = plain squared error.
+        loss: the error E, a name of :data:`LOSSES`.
+        cost_weight: weight of the candidate-cost term (needs ``costs`` in :func:`fit`; a mean reading of
+            ``loss``: normalised, degrees or mae); 0 = off.
     """
 
     PRESET_FOLDER: ClassVar[str] = "fnn/training"
@@ -87,22 +113,29 @@ class TrainingConfig:
     patience: int | None = 200
     target_loss: float | None = None
     anchor_weight: float = 0.0
+    loss: str = "normalised"
     cost_weight: float = 0.0
 
     def __post_init__(self) -> None:
         check_choice("optimizer", self.optimizer, OPTIMIZERS)
-        check_positive("learning_rate", self.learning_rate)
+        check_choice("loss", self.loss, LOSSES)
+        check_range("learning_rate", self.learning_rate, 1e-10, 10.0)
         for name in ("epochs", "batch_size", "patience"):
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
-                raise ConfigError(f"{name}: must be an integer >= 1{'' if name == 'epochs' else ' or null'}, got {value!r}")
+                raise ConfigError(f"{name}: must be an integer >= 1{'' if name == 'epochs' else ' or null'}, got {shown(value)}")
+            if value is not None:  # ceilings far beyond any run: a count near 10^18 is a typo, not a budget
+                check_count(name, value, 1, 10**6 if name == "epochs" else 10**8)
         check_range("validation_fraction", self.validation_fraction, 0.0, 1.0)
         if self.validation_fraction == 1.0:
             raise ConfigError(f"validation_fraction: must be in [0, 1), got {self.validation_fraction}")
         if self.target_loss is not None:
-            check_positive("target_loss", self.target_loss)
-        check_positive("anchor_weight", self.anchor_weight, allow_zero=True)
-        check_positive("cost_weight", self.cost_weight, allow_zero=True)
+            check_positive("target_loss", self.target_loss)  # only compared with: any positive number will do
+        check_range("anchor_weight", self.anchor_weight, 0.0, 1e6)
+        check_range("cost_weight", self.cost_weight, 0.0, 1e6)
+        if self.cost_weight > 0 and self.loss not in MEAN_LOSSES:
+            raise ConfigError(f"cost_weight: the candidate-cost term is added to a mean loss ({', '.join(MEAN_LOSSES)}), "
+                              f"got loss {self.loss!r}")
 
 
 def training_config(preset: str = "adam", **overrides) -> TrainingConfig:
@@ -165,7 +198,7 @@ class FitResult:
 
     Attributes:
         history: ``{"train_loss": [...], "val_loss": [...]}``, one entry per epoch, in the units of
-            :func:`loss_fn` (MSE of TG / 80).
+            the config's ``loss`` (see the module docstring; default the MSE of TG / 80).
         stop_reason: one of :data:`STOP_REASONS`.
         best_epoch: the epoch whose parameters the model holds at the end (with validation: the best one).
         state: the :class:`FitState` after the last epoch run (resumable with ``epochs`` raised).
@@ -187,18 +220,36 @@ def _epoch_generator(seed: int, epoch: int) -> torch.Generator:
     return torch.Generator().manual_seed(int(state))
 
 
-def loss_fn(predicted_deg: torch.Tensor, target_deg: torch.Tensor, weights: torch.Tensor | None = None,
-            costs: torch.Tensor | None = None, candidates_deg: torch.Tensor | None = None,
-            cost_weight: float = 0.0) -> torch.Tensor:
-    """The training loss: mean squared error of the deflections divided by 80 (action units), plus, with
-    `costs`, `cost_weight` times the cost at the predicted deflection (`cost_at`); optionally a weighted mean
-    over the samples (``sum(w l) / sum(w)``)."""
-    per_sample = (predicted_deg - target_deg) ** 2 / MAX_DEFLECTION_DEG**2
+def loss_fn(predicted_deg: torch.Tensor, target_deg: torch.Tensor, loss: str = "normalised",
+            weights: torch.Tensor | None = None, costs: torch.Tensor | None = None,
+            candidates_deg: torch.Tensor | None = None, cost_weight: float = 0.0) -> torch.Tensor:
+    """The training loss of a batch under the reading ``loss`` of :data:`LOSSES` (see the module docstring).
+
+    Args:
+        predicted_deg, target_deg: (batch,) deflections [deg].
+        loss: ``"normalised"`` (MSE of TG / 80), ``"degrees"`` (MSE [deg^2]), ``"half_sse"`` (1/2 sum of
+            squared errors [deg^2]), ``"rms"`` (RMS error [deg]) or ``"mae"`` (mean absolute error [deg]).
+        weights: (batch,) positive sample weights, or None (all 1): the means become weighted means
+            (``sum(w e^2) / sum(w)``), the sum a weighted sum.
+        costs, candidates_deg, cost_weight: with ``costs`` (batch, K) and ``cost_weight > 0`` (a mean reading
+            only), the loss gains ``cost_weight`` times the (weighted) mean cost at the predicted deflection
+            (:func:`cost_at`).
+    """
+    check_choice("loss", loss, LOSSES)
+    error = predicted_deg - target_deg
+    per_sample = torch.abs(error) if loss == "mae" else error**2
+    if loss == "half_sse":
+        return 0.5 * (per_sample.sum() if weights is None else (weights * per_sample).sum())
+    if loss == "normalised":
+        per_sample = per_sample / MAX_DEFLECTION_DEG**2
     if costs is not None and cost_weight > 0:
+        if loss not in MEAN_LOSSES:
+            raise ValueError(f"cost_weight: the candidate-cost term is added to a mean loss, got loss {loss!r}")
         per_sample = per_sample + cost_weight * cost_at(predicted_deg, costs, candidates_deg)
-    if weights is None:
-        return torch.mean(per_sample)
-    return (weights * per_sample).sum() / weights.sum()
+    mean = per_sample.mean() if weights is None else (weights * per_sample).sum() / weights.sum()
+    if loss == "rms":
+        return torch.sqrt(mean)
+    return mean  # normalised, degrees, mae
 
 
 def cost_at(predicted_deg: torch.Tensor, costs: torch.Tensor, candidates_deg: torch.Tensor) -> torch.Tensor:
@@ -301,7 +352,8 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
 
     def data_loss_of(batch: list) -> torch.Tensor:
         batch_inputs, batch_targets, batch_weights, batch_costs = batch
-        return loss_fn(model(batch_inputs), batch_targets, batch_weights, batch_costs, candidates_deg, config.cost_weight)
+        return loss_fn(model(batch_inputs), batch_targets, config.loss, batch_weights, batch_costs, candidates_deg,
+                       config.cost_weight)
 
     trainable = [parameter for name, parameter in named.items() if name not in frozen]
     # foreach: one fused call over the parameters instead of a Python loop (26 scalars: 3x faster steps).
@@ -326,6 +378,9 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
         return config.anchor_weight * sum(((named[name] - value) ** 2).sum() for name, value in anchor.items())
 
     batch_size = config.batch_size or len(train_inputs)
+    # An epoch's loss over all its samples: half_sse is the sum of its batch losses, rms the root of the
+    # mean of their squares, the others the mean of the batch losses weighted by batch size.
+    summed, rooted = config.loss == "half_sse", config.loss == "rms"
     stop_reason = "epochs"
     bar = tqdm(total=config.epochs, initial=state.epoch, disable=not progress, desc="fit", unit="epoch")
     try:
@@ -336,15 +391,18 @@ def fit(model: nn.Module, inputs: torch.Tensor, targets_deg: torch.Tensor, *, pr
             else:
                 order = torch.randperm(len(train_inputs), generator=_epoch_generator(seed, state.epoch))
                 batches = [[None if c is None else c[index] for c in train] for index in order.split(batch_size)]
-            weighted_loss = 0.0
+            epoch_loss = 0.0
             for batch in batches:
                 optimizer.zero_grad(set_to_none=True)
                 data_loss = data_loss_of(batch)
                 (data_loss + anchor_penalty()).backward()
                 optimizer.step()
-                weighted_loss += data_loss.item() * len(batch[0])
+                value = data_loss.item()
+                epoch_loss += value if summed else (value**2 if rooted else value) * len(batch[0])
             state.epoch += 1
-            train_loss = weighted_loss / len(train_inputs)
+            train_loss = epoch_loss if summed else epoch_loss / len(train_inputs)
+            if rooted:
+                train_loss = train_loss**0.5
             state.history["train_loss"].append(train_loss)
             monitored = train_loss
             if validation_size:
@@ -389,9 +447,12 @@ def _check_resume(resume: FitState, config: TrainingConfig, seed: int, frozen: l
         raise ValueError(f"resume: the state was trained with seed {resume.seed}, not {seed}")
     if sorted(resume.frozen) != frozen:
         raise ValueError(f"resume: the state froze {resume.frozen}, not {frozen}")
+    defaults = dataclasses.asdict(TrainingConfig())
     for name, value in dataclasses.asdict(config).items():
-        # epochs may grow; preset only says where the values came from, the values themselves are compared.
-        if name not in ("epochs", "preset") and resume.config.get(name) != value:
-            raise ValueError(f"resume: the state used {name}={resume.config.get(name)!r}, not {value!r}")
+        # epochs may grow; preset only says where the values came from, the values themselves are compared. A
+        # key missing from the state predates its option, so the state ran with the option's default.
+        stored = resume.config.get(name, defaults[name])
+        if name not in ("epochs", "preset") and stored != value:
+            raise ValueError(f"resume: the state used {name}={stored!r}, not {value!r}")
     if config.epochs < resume.epoch:
         raise ValueError(f"resume: the state has already run {resume.epoch} epochs, more than epochs={config.epochs}")

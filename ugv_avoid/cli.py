@@ -1,5 +1,6 @@
 """What every console entry point shares: argument parsing that fails in one line, `--version`, the
-`--config` / `--set key=value` pair, and run directories.
+`--config` / `--set key=value` pair, run directories, and the mapping of what ends a run to one line and
+an exit status (the statuses: `ugv_avoid.launch`).
 
 Every CLI takes `--config` (the config it runs on: a training config for train-fnn / train-ppo, an env config
 for ugv-benchmark, ugv-replay, export-fnn and the demo) and repeatable `--set KEY=VALUE` overrides of its
@@ -15,15 +16,22 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence, TypeVar
 
+from ugv_avoid.launch import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE
 from ugv_common import __version__
-from ugv_common.config import ConfigError, apply_overrides, from_dict, load_yaml, to_dict
+from ugv_common.config import ConfigError, apply_overrides, from_dict, load_yaml, merge, to_dict
 from ugv_common.resources import preset_file
 
 T = TypeVar("T")
+#: The prefix of env keys in `--set env.KEY=VALUE`; an env config's own CLI takes the key with or without it.
+ENV_PREFIX = "env."
 
 
 class UsageError(Exception):
     """A bad command-line argument or config value; the CLI prints it as one line and exits 2."""
+
+
+class WorkFailed(Exception):
+    """The work ran but did not succeed (its outputs say how far it got); the CLI prints one line and exits 1."""
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -57,24 +65,67 @@ def add_config_arguments(parser: argparse.ArgumentParser, what: str, default: st
 
 
 def training_parser(prog: str, description: str, default_config: str, set_example: str, resume_help: str) -> OneLineParser:
-    """The flags every training CLI shares: --config, --set (repeatable), --out, --resume."""
+    """The flags every training CLI shares: --config, --env-config, --set (repeatable), --out, --resume."""
     parser = OneLineParser(prog=prog, description=description)
     add_config_arguments(parser, "the training config", default_config, set_example)
+    parser.add_argument("--env-config", metavar="PRESET|YAML", default=None,
+                        help="env settings for training and evaluation, merged into the training config's env before "
+                             "--set: an env preset of the shipped configs/env/ (e.g. paper_conditions) or a YAML file of "
+                             "EnvConfig keys; --set env.KEY=VALUE then overrides single keys")
     parser.add_argument("--out", default="runs", help="parent directory of the new run directory (default: runs/)")
     parser.add_argument("--resume", metavar="DIR", help=resume_help)
     return parser
 
 
+def add_backend_flags(parser: argparse.ArgumentParser, what: str) -> None:
+    """--backend / --workers / --address: where `what` runs (`ugv_avoid.parallel`); results do not depend on it."""
+    from ugv_avoid.parallel import BACKENDS
+
+    parser.add_argument("--backend", choices=BACKENDS, default="local",
+                        help=f"where {what} run: 'local' (this machine) or 'ray' (Ray tasks; needs the ray extra). The "
+                             "results are the same on either. Default: local")
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help="local: N parallel processes (default: 1, this process); ray: at most N tasks at once "
+                             "(default: every CPU of the cluster)")
+    parser.add_argument("--address", metavar="ADDR", default=None,
+                        help="with --backend ray: the cluster to join (host:port, or 'auto' for the one `ray start` "
+                             "started on this machine); default: start a local Ray")
+
+
+def backend_from_args(args: argparse.Namespace):
+    """The `ugv_avoid.parallel.Backend` of add_backend_flags' flags (UsageError for a bad combination)."""
+    from ugv_avoid.parallel import make_backend
+
+    try:
+        return make_backend(args.backend, args.workers, args.address)
+    except ValueError as err:
+        raise UsageError(f"--{err}") from None
+
+
 def run_cli(prog: str, body: Callable[[], int]) -> int:
-    """Run a CLI body; turn user errors (bad config, bad layout, bad arguments) into one line + exit 2."""
+    """Run a CLI body and map what ends it to one line on stderr and an exit status (module table)."""
     try:
         return body()
-    except (UsageError, ValueError, FileNotFoundError) as err:
-        print(f"{prog}: error: {err}", file=sys.stderr)
-        return 2
+    except (UsageError, ValueError, FileNotFoundError) as err:  # ConfigError, LayoutError, ... are ValueErrors
+        status, message = EXIT_USAGE, os_error_text(err) if isinstance(err, OSError) else str(err)
+    except OSError as err:
+        status, message = EXIT_FAILED, os_error_text(err)
+    except WorkFailed as err:
+        status, message = EXIT_FAILED, str(err)
     except KeyboardInterrupt:
         print(f"\n{prog}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    print(f"{prog}: error: {' '.join(message.split())}", file=sys.stderr)  # one line, whatever the message held
+    return status
+
+
+def os_error_text(err: OSError) -> str:
+    """`path: reason` of an OSError (the path first, as every other error names its file)."""
+    reason = err.strerror or str(err)
+    if err.filename is None:
+        return reason
+    target = f" -> {err.filename2}" if err.filename2 is not None else ""
+    return f"{err.filename}{target}: {reason}"
 
 
 def with_overrides(cls: type[T], data: Mapping[str, Any], overrides: Sequence[str], source: str) -> T:
@@ -101,18 +152,28 @@ def with_overrides(cls: type[T], data: Mapping[str, Any], overrides: Sequence[st
     raise combined
 
 
-def load_config(cls: type[T], spec: str | Path, overrides: Sequence[str] = ()) -> T:
+def load_config(cls: type[T], spec: str | Path, overrides: Sequence[str] = (), env_config: str | Path | None = None) -> T:
     """Config dataclass `cls` from `--config` (a YAML file, or the name of one at the top of the shipped
-    configs/, e.g. ``train_fnn_shipped``) plus `--set key=value` overrides (see :func:`with_overrides`)."""
+    configs/, e.g. ``train_fnn_shipped``), the `--env-config` settings merged into its `env` key, then `--set
+    key=value` overrides (see :func:`with_overrides`)."""
     path = preset_file("--config", spec, "", "config")
-    return with_overrides(cls, load_yaml(path), overrides, str(path))
+    data, source = load_yaml(path), str(path)
+    if env_config is not None:
+        data = merge(data, {"env": load_yaml(preset_file("--env-config", env_config, "env", "env"))})
+        source = f"{path} with --env-config {env_config}"
+    return with_overrides(cls, data, overrides, source)
 
 
 def load_env_settings(spec: str | Path | None, overrides: Sequence[str] = ()):
-    """The `EnvConfig` of `--config` (an env preset name or a YAML file; None: the defaults) and `--set`."""
+    """The `EnvConfig` of `--config` (an env preset name or a YAML file; None: the defaults) and `--set`.
+
+    A `--set` key may carry an `env.` prefix (`env.sensors=ideal`), as the training configs' env keys do;
+    EnvConfig has no key named env, so the two spellings cannot collide.
+    """
     from ugv_gym.env_config import EnvConfig, load_env_config
 
     base = load_env_config(spec)
+    overrides = [text.strip()[len(ENV_PREFIX):] if text.strip().startswith(ENV_PREFIX) else text for text in overrides]
     return with_overrides(EnvConfig, to_dict(base), overrides, f"--config {spec}" if spec is not None else "the defaults")
 
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 import io
 import math
 import zipfile
-import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping
@@ -34,6 +33,8 @@ from ugv_gym.env_config import EnvConfig
 from ugv_gym.kinematics import action_to_deflection_deg, deflection_to_action
 
 COLUMNS = ("observations", "previous_deg", "labels_deg", "seeds", "steps", "candidate_cost_m", "candidate_clear")
+#: dtype kind and row shape per column (None: any number K of candidates, the same for both candidate columns).
+_COLUMN_LAYOUT = (("f", (6,)), ("f", ()), ("f", ()), ("i", ()), ("i", ()), ("f", None), ("i", None))
 #: Who labels: the planner with the true map (`ugv_gym.expert`), or the sensed-map teacher that knows only
 #: what the robot's readings returned (`ugv_gym.sensed_expert`).
 TEACHERS = ("true_map", "sensed")
@@ -158,8 +159,22 @@ class Dataset:
         try:
             with np.load(path, allow_pickle=False) as data:
                 arrays = [data[name] if name in data or not name.startswith("candidate_") else None for name in COLUMNS]
-        except (OSError, KeyError, ValueError, zipfile.BadZipFile) as error:
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as error:
             raise ValueError(f"{path}: not a dataset written by ugv_avoid.datasets ({error})") from None
+        rows = len(arrays[0])
+        candidates = next((a.shape[1] for a in arrays[5:] if a is not None and a.ndim == 2), 0)
+        for name, array, (kind, tail) in zip(COLUMNS, arrays, _COLUMN_LAYOUT):
+            if array is None:  # a dataset collected without candidate scores
+                continue
+            tail = (candidates,) if tail is None else tail
+            if array.dtype.kind != kind or array.shape != (rows, *tail):
+                raise ValueError(f"{path}: {name}: expected {rows} rows of shape {tail} ({kind}), got {array.dtype} {array.shape}")
+            if kind == "f" and not np.all(np.isfinite(array)):
+                raise ValueError(f"{path}: {name}: holds NaN or infinite values")
+        if (arrays[5] is None) != (arrays[6] is None):
+            raise ValueError(f"{path}: candidate_cost_m / candidate_clear: one without the other")
+        if arrays[6] is not None and not np.isin(arrays[6], (0, 1, 2)).all():
+            raise ValueError(f"{path}: candidate_clear: expected 0, 1 or 2 (touching, clear without / with the margin)")
         return cls(*arrays)
 
 
@@ -188,7 +203,7 @@ class _Labeller:
     state of every running robot before the driver acts (`run_batch`'s `before_predict`), and records the
     rows of each episode."""
 
-    def __init__(self, teacher: str, score: bool, count: int):
+    def __init__(self, teacher: str, score: bool):
         check_choice("teacher", teacher, TEACHERS)
         self.teacher, self.score = teacher, score
         self.rows: dict[int, list] = {}
@@ -199,15 +214,7 @@ class _Labeller:
 
     def _teacher_for(self, env, robot: int):
         if robot not in self._teachers:
-            view = env.robot(robot)
-            if self.teacher == "sensed":
-                from ugv_gym.sensed_expert import SensedExpertController
-
-                self._teachers[robot] = SensedExpertController(view, score_candidates=self.score)
-            else:
-                from ugv_gym.expert import ExpertController
-
-                self._teachers[robot] = ExpertController(view)
+            self._teachers[robot] = make_teacher(self.teacher, env.robot(robot), self.score)
         return self._teachers[robot]
 
     def __call__(self, env, robots: np.ndarray, episodes: np.ndarray, observations: np.ndarray) -> None:
@@ -263,15 +270,17 @@ class _Driver:
 
 def collect(seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = None, *, learner=None,
             teacher: str = "true_map", dart_noise_deg: float = 0.0, noise_seed: int = 0, score: bool = False,
-            robots: int = 64, progress: bool = True, description: str = "teacher data") -> tuple[Dataset, list[str]]:
+            robots: int = 64, progress: bool = True, description: str = "teacher data",
+            executor=None) -> tuple[Dataset, list[str]]:
     """Labelled rollouts on the vector env: the teacher drives (with DART noise) or `learner` does (DAgger);
     the teacher labels every state reached. Returns the dataset (rows in seed order, then step order) and each
     episode's outcome.
 
     Args:
         seeds: scenario seeds, e.g. `ugv_avoid.seeds.take(seeds.TRAIN, 60)` (-1: the paper field).
-        env: the UGVAvoid-v0 config, or a mapping of its fields (the scenario is always random; its
-            `observation` is what the rows record).
+        env: the UGVAvoid-v0 config as it is (its scenario too: random fields or the user's layouts), or a
+            mapping of its fields (random fields unless it names a scenario); its `observation` is what the
+            rows record.
         learner: the controller that drives (anything with the batched `predict`); None: the teacher drives.
         teacher: who labels (`TEACHERS`): the sensed-map teacher collects the readings of the very run it
             labels; the true-map expert plans a fresh route from each visited pose (a state from which no
@@ -282,19 +291,25 @@ def collect(seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = No
         score: record the sensed-map teacher's scores of every candidate TG (`candidate_cost_m`, `candidate_clear`).
         robots: robots stepped at once (only the speed depends on it).
         progress: show a progress bar (episodes finished).
+        executor: a `ugv_avoid.parallel.Executor` to run the fields on (one job per field, one robot each);
+            the data are the same bytes, since each field's rows depend on its seeds only.
     """
     from ugv_avoid.batch_evaluation import run_batch
     from ugv_gym.env_config import load_env_config
 
     if score and teacher != "sensed":
         raise ValueError("score: only the sensed-map teacher scores candidate TGs")
-    config = env if isinstance(env, EnvConfig) else load_env_config(None, **dict(env or {}))
-    config = dataclasses.replace(config, scenario="random")
+    config = env if isinstance(env, EnvConfig) else load_env_config(None, **{"scenario": "random", **dict(env or {})})
     if learner is not None:
         check_action_scale(learner, config.max_turn_deg)
     seeds = list(seeds)
+    if executor is not None and not executor.backend.in_process:
+        settings = dict(learner=learner, teacher=teacher, dart_noise_deg=dart_noise_deg, noise_seed=noise_seed, score=score)
+        with tqdm(total=len(seeds), desc=description, unit="field", disable=not progress) as bar:
+            parts = executor.map(_collect_job, [[seed] for seed in seeds], (config, settings), on_result=lambda *_: bar.update())
+        return Dataset.concatenate(data for data, _ in parts), [outcome for _, outcomes in parts for outcome in outcomes]
     episodes = _episodes(seeds, config.body)
-    labeller = _Labeller(teacher, score, min(robots, len(seeds)))
+    labeller = _Labeller(teacher, score)
     rngs = {i: np.random.default_rng([noise_seed, seed + 1]) for i, seed in enumerate(seeds)}
     driver = _Driver(labeller, config.max_turn_deg, config.observation, learner, dart_noise_deg, rngs)
     bar = tqdm(total=len(seeds), desc=description, unit="field", disable=not progress)
@@ -311,22 +326,41 @@ def collect(seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = No
     return Dataset.concatenate(parts), [r.outcome for r in results]
 
 
+def _collect_job(context, seeds: list[int]) -> tuple[Dataset, list[str]]:
+    """`collect` of a few fields in a worker (one robot: the rows are the same as beside others)."""
+    env, settings = context
+    return collect(seeds, env, robots=1, progress=False, **settings)
+
+
 def collect_expert(seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = None, dart_noise_deg: float = 0.0,
                    noise_seed: int = 0, progress: bool = True, teacher: str = "true_map", score: bool = False,
-                   robots: int = 64) -> Dataset:
+                   robots: int = 64, executor=None) -> Dataset:
     """The teacher drives (with DART noise) and labels: `collect` without a learner."""
     data, _ = collect(seeds, env, teacher=teacher, dart_noise_deg=dart_noise_deg, noise_seed=noise_seed, score=score,
-                      robots=robots, progress=progress)
+                      robots=robots, progress=progress, executor=executor)
     return data
+
+
+def make_teacher(teacher: str, env, score: bool = False):
+    """The labelling controller `teacher` (see `TEACHERS`) bound to `env` (a single env, or a vector env's
+    robot); with `score`, the sensed-map teacher also scores every candidate TG."""
+    check_choice("teacher", teacher, TEACHERS)
+    if teacher == "true_map":
+        from ugv_gym.expert import ExpertController
+
+        return ExpertController(env)
+    from ugv_gym.sensed_expert import SensedExpertController
+
+    return SensedExpertController(env, score_candidates=score)
 
 
 def collect_on_policy(controller, seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = None,
                       progress: bool = True, description: str = "DAgger data", teacher: str = "true_map",
-                      score: bool = False, robots: int = 64) -> tuple[Dataset, list[str]]:
+                      score: bool = False, robots: int = 64, executor=None) -> tuple[Dataset, list[str]]:
     """DAgger: `controller` (anything with the batched `predict`) drives and the teacher labels every state it
     reaches: `collect` with a learner. Returns the dataset and each episode's outcome."""
     return collect(seeds, env, learner=controller, teacher=teacher, score=score, robots=robots, progress=progress,
-                   description=description)
+                   description=description, executor=executor)
 
 
 def _rows_to_dataset(rows: list, seed: int) -> Dataset:

@@ -36,7 +36,8 @@ class EpisodeResult:
         min_clearance_m: smallest exact body-to-obstacle distance over the episode (true geometry).
         fraction_sensed_above_10cm: share of steps whose smallest sensed distance exceeds 10 cm (the paper's
             Fig. 10 criterion).
-        heading_changes: steps whose |TG| exceeds the threshold (the paper's smoothness count).
+        heading_changes: steps whose |TG| exceeds the threshold: the paper compares "the number of movement
+            direction changes" (section 5.2); the threshold is the project's.
         total_abs_steering_deg: sum of |TG| over the episode.
         median_latency_us: median wall time of one `predict` call [us].
         episode_return: sum of rewards.
@@ -193,14 +194,32 @@ def observation_of(controller: Any) -> str:
     return "memory" if getattr(controller, "observation", "standard") == "memory" else "standard"
 
 
-def closed_loop(controller: Controller, field_seeds: Iterable[int], env: EnvConfig | Mapping[str, Any],
-                robots: int = 64) -> dict[str, float]:
-    """Success / collision / timeout rates of `controller` (with the batched `predict`) on the given fields,
-    run `robots` at a time on the vector env of `env` (`ugv_avoid.batch_evaluation.run_batch`), with the
-    observation the controller reads (`observation_of`)."""
+def batched_episodes(context: tuple[Controller, EnvConfig | Mapping[str, Any], int], field_seeds: Iterable[int]) -> list[EpisodeResult]:
+    """The fields `field_seeds` of `context = (controller, env, robots)`, `robots` at a time on the vector env of
+    `env` (`ugv_avoid.batch_evaluation.run_batch`), with the observation the controller reads (a parallel job).
+    An episode's result depends on its seed only, not on the robots beside it."""
     from ugv_avoid.batch_evaluation import run_batch  # it builds on this module
 
-    return summarize(run_batch(controller, [(seed, None) for seed in field_seeds], env, robots=robots))
+    controller, env_settings, robots = context
+    return run_batch(controller, [(seed, None) for seed in field_seeds], env_settings, robots=robots)
+
+
+def closed_loop(controller: Controller, field_seeds: Iterable[int], env: EnvConfig | Mapping[str, Any],
+                executor=None, robots: int = 64) -> dict[str, float]:
+    """Success / collision / timeout rates, median heading changes and share of steps sensed > 10 cm of
+    `controller` (with the batched `predict`) on the given fields (`summarize`), run on the vector env of `env`
+    with the observation the controller reads (`batched_episodes`).
+
+    Args:
+        executor: a `ugv_avoid.parallel.Executor` to run the fields on (one job per field); the rates are the
+            same as in this process, since every episode is fixed by its seed.
+        robots: robots stepped at once in this process (only the speed depends on it).
+    """
+    field_seeds = list(field_seeds)
+    if executor is None or executor.backend.in_process:
+        return summarize(batched_episodes((controller, env, robots), field_seeds))
+    chunks = executor.map(batched_episodes, [[seed] for seed in field_seeds], (controller, env, 1))
+    return summarize(result for chunk in chunks for result in chunk)
 
 
 def summarize(results: Iterable[EpisodeResult]) -> dict[str, float]:

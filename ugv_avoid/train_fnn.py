@@ -39,14 +39,16 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 
+from fnn_torch.checkpoint import check_finite, check_state_dict, load_torch_file
 from ugv_avoid import seeds
-from ugv_avoid.cli import UsageError, load_config, new_run_dir, run_cli, training_parser
+from ugv_avoid.cli import UsageError, add_backend_flags, backend_from_args, load_config, new_run_dir, run_cli, training_parser
 from ugv_avoid.datasets import TEACHERS, Dataset, collect_expert, collect_on_policy
 from ugv_avoid.evaluation import closed_loop
 from ugv_avoid.io import atomic_path, write_json, write_text, write_yaml
+from ugv_avoid.parallel import open_executor
 from fnn_torch.grid_fnn import DISTANCE_SET_COUNTS
 from fnn_torch.training import TrainingConfig
-from ugv_common.config import ConfigError, check_choice, check_positive, to_dict
+from ugv_common.config import ConfigError, check_choice, check_count, check_range, read_json_file, to_dict
 from ugv_gym.env_config import EnvConfig
 
 #: --config's default: configs/train_fnn.yaml.
@@ -76,8 +78,10 @@ class TrainFNNConfig:
         initial_model: a behaviour-FNN checkpoint to start from instead of the written design (the anchor
             stays the design); e.g. to continue tuning a shipped model.
         seed: seeds the fit (split, batch order) and the DART noise; fields come from the seed ranges.
-        env: the UGVAvoid-v0 config for data and evaluation (EnvConfig keys; the scenario must be random;
-            `observation: memory` gives the learner the obstacle memory).
+        env: the UGVAvoid-v0 config for data, selection and evaluation (EnvConfig keys, all honoured).
+            `scenario` is random fields by default; a layout file, a folder of them or a list trains on those
+            layouts, the field seeds then driving the sensor noise (and which layout each episode gets);
+            `observation: memory` gives the learner the obstacle memory.
         train_fields: expert-rollout fields (from seeds.TRAIN).
         include_paper_field: also roll the expert out on the paper field.
         dart_noise_deg: DART noise on the expert's executed deflection [deg].
@@ -139,24 +143,24 @@ class TrainFNNConfig:
         check_choice("selection", self.selection, ("closed_loop", "imitation"))
         check_choice("teacher", self.teacher, TEACHERS)
         check_choice("distance_sets", self.distance_sets, DISTANCE_SET_COUNTS)
-        if self.test_fields < 0:
-            raise ConfigError(f"test_fields: must be >= 0 (0: no held-out evaluation), got {self.test_fields}")
-        check_positive("touch_cost_m", self.touch_cost_m, allow_zero=True)
-        check_positive("margin_cost_m", self.margin_cost_m, allow_zero=True)
+        # Counts and rates, each with its floor and a ceiling far beyond any sensible run.
+        check_count("test_fields", self.test_fields, 0, 10_000)  # 0: no held-out evaluation
+        for name, high in (("train_fields", 10_000), ("dagger_fields", 10_000), ("validation_fields", len(seeds.VALIDATION)),
+                           ("checkpoint_every", 10**6), ("robots", 10_000), ("search_population", 1000), ("search_fields", 10_000)):
+            check_count(name, getattr(self, name), 1, high)
+        check_count("dagger_rounds", self.dagger_rounds, 0, 100)
+        check_count("search_generations", self.search_generations, 0, 10_000)
+        check_count("seed", self.seed, 0, 2**32 - 1)
+        check_range("dart_noise_deg", self.dart_noise_deg, 0.0, 90.0)
+        check_range("search_sigma", self.search_sigma, 1e-6, 10.0)
+        fields = self.train_fields + self.dagger_rounds * self.dagger_fields + self.search_generations * self.search_fields
+        if fields > len(seeds.TRAIN):
+            raise ConfigError(f"train_fields + dagger_rounds x dagger_fields + search_generations x search_fields: "
+                              f"{fields:,} training fields, more than the {len(seeds.TRAIN):,} training seeds")
+        check_range("touch_cost_m", self.touch_cost_m, 0.0, 100.0)
+        check_range("margin_cost_m", self.margin_cost_m, 0.0, 100.0)
         if self.fit.cost_weight > 0 and self.teacher != "sensed":
             raise ConfigError("fit.cost_weight: the candidate costs come from the sensed-map teacher (teacher: sensed)")
-        for name in ("train_fields", "dagger_fields", "validation_fields", "checkpoint_every", "robots",
-                     "search_population", "search_fields"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"{name}: must be >= 1, got {getattr(self, name)}")
-        for name in ("dagger_rounds", "search_generations", "seed"):
-            if getattr(self, name) < 0:
-                raise ConfigError(f"{name}: must be >= 0, got {getattr(self, name)}")
-        check_positive("dart_noise_deg", self.dart_noise_deg, allow_zero=True)
-        check_positive("search_sigma", self.search_sigma)
-        if self.env.scenario != "random":
-            raise ConfigError(f"env.scenario: train-fnn draws its fields from the seed ranges, so it must be 'random', "
-                              f"got {self.env.scenario!r}")
         if self.search_generations and self.model != "behaviour":
             raise ConfigError("search_generations: the closed-loop search tunes the behaviour model only")
         if self.search_generations and not self.closed_loop_selection:
@@ -195,15 +199,54 @@ def memory_decay(model) -> float | None:
     return getattr(model, "memory_decay", None)
 
 
+# --------------------------------------------------------------------------------------------- checkpoints
+# A run directory may come from someone else: its torch files are read as tensors and plain data only, and
+# every part is checked before it is used (`ValueError` naming the file and the field).
+def read_fit_state(path: Path, model):
+    """The resumable fit state of `checkpoints/fit_round_<k>.pt`, checked against `model`."""
+    from fnn_torch.training import FitState
+
+    data = load_torch_file(path, "fit checkpoint")
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: not a fit checkpoint (expected a mapping, got {type(data).__name__})")
+    for name in ("model_state", "best_model_state"):
+        if data.get(name) is not None:
+            check_state_dict(str(path), data[name], model.state_dict(), field=name)
+    check_finite(str(path), "optimizer_state", data.get("optimizer_state"))
+    try:
+        return FitState.from_dict(data)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{path}: not a fit checkpoint ({error})") from None
+
+
+def read_fitted_round(path: Path, model) -> tuple[dict, dict, dict]:
+    """(model state, round record, loss history) of a finished fit, `checkpoints/fitted_round_<k>.pt`."""
+    data = load_torch_file(path, "fitted-round checkpoint")
+    if not isinstance(data, dict) or set(data) != {"model_state", "record", "history"}:
+        raise ValueError(f"{path}: not a fitted-round checkpoint (expected model_state, record and history)")
+    history = data["history"]
+    if not isinstance(data["record"], dict) or not isinstance(history, dict) or any(
+            not isinstance(history.get(key), list) for key in ("train_loss", "val_loss")):
+        raise ValueError(f"{path}: record / history: expected a mapping and two loss lists")
+    return check_state_dict(str(path), data["model_state"], model.state_dict(), field="model_state"), data["record"], history
+
+
 # --------------------------------------------------------------------------------------------- the run
 class Run:
     """A train-fnn run directory and its resumable progress (`checkpoints/state.json`)."""
 
-    def __init__(self, directory: Path, config: TrainFNNConfig):
-        self.directory, self.config = directory, config
+    def __init__(self, directory: Path, config: TrainFNNConfig, executor=None, on_validation=None):
+        # Where the fields of data collection, selection and search run (`ugv_avoid.parallel`; None: here).
+        # Every field's episode is fixed by its seeds, so the run's result does not depend on it.
+        self.directory, self.config, self.executor = directory, config, executor
+        # Called with (round, validation rates) after each round's closed-loop selection; an exception it
+        # raises ends the run there (tune-fnn prunes a trial this way).
+        self.on_validation = on_validation
         self.state_path = directory / "checkpoints" / "state.json"
         if self.state_path.exists():
-            self.state = json.loads(self.state_path.read_text())
+            self.state = read_json_file(self.state_path, "train-fnn state")
+            if not isinstance(self.state, dict) or not isinstance(self.state.get("rounds"), list):
+                raise ValueError(f"{self.state_path}: not a train-fnn state (expected an object with rounds)")
         else:
             self.state = {"rounds": [], "best": None, "history": {"train_loss": [], "val_loss": [], "round_starts": []}}
 
@@ -234,13 +277,14 @@ class Run:
                 field_seeds = self.expert_seeds()
                 data = collect_expert(field_seeds, config.env, dart_noise_deg=config.dart_noise_deg, noise_seed=config.seed,
                                       progress=config.progress, teacher=config.teacher, score=config.teacher == "sensed",
-                                      robots=config.robots)
+                                      robots=config.robots, executor=self.executor)
                 extra = {"kind": "expert", "dart_noise_deg": config.dart_noise_deg}
             else:
                 field_seeds = self.dagger_seeds(k)
                 data, outcomes = collect_on_policy(model, field_seeds, config.env, progress=config.progress,
                                                    description=f"DAgger round {k}", teacher=config.teacher,
-                                                   score=config.teacher == "sensed", robots=config.robots)
+                                                   score=config.teacher == "sensed", robots=config.robots,
+                                                   executor=self.executor)
                 extra = {"kind": "dagger", "round": k, "driver_outcomes": outcomes}
             data.save(path, {"config": to_dict(config), "seeds": field_seeds, **extra})
             parts.append(data)
@@ -258,7 +302,7 @@ class Run:
         checkpoint = self.directory / "checkpoints" / f"fit_round_{round_index}.pt"
         resume = None
         if checkpoint.exists():
-            resume = FitState.from_dict(torch.load(checkpoint, map_location="cpu", weights_only=False))
+            resume = read_fit_state(checkpoint, model)
 
         def save(state: FitState) -> None:
             with atomic_path(checkpoint) as tmp:
@@ -290,7 +334,7 @@ class Run:
         selected_state = {k: v.clone() for k, v in model.state_dict().items()}
         if config.closed_loop_selection and self.state["best"] is None:
             # The starting point (the design) is candidate 0, so training is only kept if it drives better.
-            score = closed_loop(model, validation, config.env, config.robots)
+            score = closed_loop(model, validation, config.env, self.executor, config.robots)
             start = ("table2" if config.model == "grid" else "design") if config.initial_model is None else "initial"
             self.state["best"] = {"round": start, "success_rate": score["success_rate"], "collision_rate": score["collision_rate"]}
             self.state["candidates"] = [{"round": start, **score}]
@@ -298,7 +342,7 @@ class Run:
             self.say(f"{start}: validation success {score['success_rate']:.0%} collision {score['collision_rate']:.0%}")
         best_path = self.directory / "checkpoints" / "best_model.pt"
         if best_path.exists():
-            selected_state = torch.load(best_path, map_location="cpu", weights_only=True)
+            selected_state = check_state_dict(str(best_path), load_torch_file(best_path, "model state"), model.state_dict())
         start_state = {k: v.clone() for k, v in model.state_dict().items()}
         for round_index in range(rounds + 1):
             done = {r["round"] for r in self.state["rounds"]}
@@ -310,9 +354,8 @@ class Run:
                 model.load_state_dict(start_state)
             fitted = self.directory / "checkpoints" / f"fitted_round_{round_index}.pt"
             if fitted.exists():  # the fit finished before an interruption: do not train past its stop
-                saved = torch.load(fitted, map_location="cpu", weights_only=False)
-                model.load_state_dict(saved["model_state"])
-                record, history = saved["record"], saved["history"]
+                model_state, record, history = read_fitted_round(fitted, model)
+                model.load_state_dict(model_state)
             else:
                 result = self.fit_round(round_index, model, data, design_values)
                 record = {"round": round_index, "samples": len(data), "epochs": result.state.epoch,
@@ -326,7 +369,7 @@ class Run:
             self.state["history"]["train_loss"].extend(history["train_loss"])
             self.state["history"]["val_loss"].extend(history["val_loss"])
             if config.closed_loop_selection:
-                score = closed_loop(model, validation, config.env, config.robots)
+                score = closed_loop(model, validation, config.env, self.executor, config.robots)
                 record.update({"validation_" + k: v for k, v in score.items()})
                 self.state["candidates"].append({"round": round_index, **score})
                 self.say(f"round {round_index}: {len(data)} samples, validation success {score['success_rate']:.0%} "
@@ -335,6 +378,8 @@ class Run:
                 if (score["success_rate"], -score["collision_rate"]) > (best["success_rate"], -best["collision_rate"]):
                     self.state["best"] = {"round": round_index, "success_rate": score["success_rate"], "collision_rate": score["collision_rate"]}
                     selected_state = {k: v.clone() for k, v in model.state_dict().items()}
+                if self.on_validation is not None:
+                    self.on_validation(round_index, score)
             else:
                 selected_state = {k: v.clone() for k, v in model.state_dict().items()}
                 self.say(f"round {round_index}: {len(data)} samples, {record['epochs']} epochs ({record['stop_reason']})")
@@ -372,7 +417,7 @@ class Run:
             scores = []
             for candidate in candidates:
                 self._set_values(model, dict(zip(names, candidate.tolist())))
-                score = closed_loop(model, fields, config.env, config.robots)
+                score = closed_loop(model, fields, config.env, self.executor, config.robots)
                 scores.append((score["success_rate"], -score["collision_rate"]))
             order = sorted(range(len(candidates)), key=lambda i: scores[i], reverse=True)
             elite = np.array([candidates[i] for i in order[:elite_count]])
@@ -385,7 +430,7 @@ class Run:
             self.save_state()
             self.say(f"search generation {g}: best {scores[order[0]][0]:.0%}, mean candidate {scores[0][0]:.0%} on {len(fields)} training fields")
         self._set_values(model, search["mean"])
-        score = closed_loop(model, validation, config.env, config.robots)
+        score = closed_loop(model, validation, config.env, self.executor, config.robots)
         self.state["candidates"].append({"round": "search", **score})
         self.say(f"search result: validation success {score['success_rate']:.0%} collision {score['collision_rate']:.0%}")
         best = self.state["best"]
@@ -415,7 +460,7 @@ class Run:
                                                          "rounds": [json.loads(p.with_suffix(".json").read_text())["summary"]
                                                                     for p in sorted((directory / "datasets").glob("round_*.npz"))]})
         write_selection(directory, self.state)
-        plot_training_curve(directory, self.state)
+        plot_training_curve(directory, self.state, self.config.fit.loss)
         if self.state.get("candidates"):
             plot_learning_curve(directory / "learning_curve.png", self.state["candidates"])
         if not self.config.test_fields:
@@ -432,14 +477,15 @@ class Run:
         from fnn_torch.fnn import FuzzyNeuralNetwork
 
         test = seeds.take(seeds.TEST, self.config.test_fields)
-        rows = {"trained FNN": closed_loop(model, test, self.config.env),
-                "FNN, Table 2 (untrained)": closed_loop(FuzzyNeuralNetwork.from_table2(), test, self.config.env),
-                "fuzzy controller (Table 2, centroid)": closed_loop(FuzzyController.from_table2(), test, self.config.env)}
+        rows = {"trained FNN": closed_loop(model, test, self.config.env, self.executor),
+                "FNN, Table 2 (untrained)": closed_loop(FuzzyNeuralNetwork.from_table2(), test, self.config.env, self.executor),
+                "fuzzy controller (Table 2, centroid)": closed_loop(FuzzyController.from_table2(), test, self.config.env,
+                                                                    self.executor)}
         if memory_decay(model) is not None:
-            rows["behaviour design (untrained)"] = closed_loop(new_model("behaviour"), test, self.config.env)
+            rows["behaviour design (untrained)"] = closed_loop(new_model("behaviour"), test, self.config.env, self.executor)
         if self.config.model == "grid":
             start = new_model("grid", self.config.env.observation, self.config.distance_sets)
-            rows["same structure, Table 2 start (untrained)"] = closed_loop(start, test, self.config.env)
+            rows["same structure, Table 2 start (untrained)"] = closed_loop(start, test, self.config.env, self.executor)
         return {"fields": f"seeds.TEST[0:{len(test)}]", "model": self.config.model, "preset": self.config.preset, "results": rows}
 
 
@@ -462,8 +508,9 @@ def write_selection(directory: Path, state: dict[str, Any]) -> None:
         writer.writerows(rows)
 
 
-def plot_training_curve(directory: Path, state: dict[str, Any]) -> None:
-    """training_curve.png: training and validation loss (MSE of TG / 80) over all epochs of all rounds."""
+def plot_training_curve(directory: Path, state: dict[str, Any], loss: str = "normalised") -> None:
+    """training_curve.png: training and validation loss (in the run's loss units) over all epochs of all rounds."""
+    from fnn_torch.training import LOSSES
     import matplotlib
 
     matplotlib.use("Agg")
@@ -478,7 +525,7 @@ def plot_training_curve(directory: Path, state: dict[str, Any]) -> None:
         ax.axvline(start, color="gray", lw=0.8, ls="--")
     ax.set_yscale("log")
     ax.set_xlabel("epoch (all rounds; dashed lines: a new DAgger round)")
-    ax.set_ylabel("MSE of TG / 80")
+    ax.set_ylabel(LOSSES[loss])
     ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -516,6 +563,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = training_parser("train-fnn", "Train an FNN by imitating the planning expert (see the presets in the module docs).",
                              DEFAULT_CONFIG, "--set preset=paper or --set train_fields=80",
                              "continue the run in DIR from its checkpoints (its config is reused)")
+    add_backend_flags(parser, "the fields of expert data, DAgger collection, closed-loop selection, search and evaluation")
 
     def body() -> int:
         args = parser.parse_args(argv)
@@ -524,17 +572,18 @@ def main(argv: list[str] | None = None) -> int:
             run_dir = Path(args.resume)
             if not (run_dir / "config.yaml").exists():
                 raise UsageError(f"--resume {run_dir}: not a train-fnn run directory (no config.yaml)")
-            if args.overrides:
-                raise UsageError("--resume continues a run with its own config; --set cannot change it")
+            if args.overrides or args.env_config:
+                raise UsageError("--resume continues a run with its own config; --set and --env-config cannot change it")
             config = load_config(TrainFNNConfig, run_dir / "config.yaml")
         else:
-            config = load_config(TrainFNNConfig, args.config, args.overrides)
+            config = load_config(TrainFNNConfig, args.config, args.overrides, args.env_config)
             run_dir = new_run_dir(args.out, "fnn")
             write_yaml(run_dir / "config.yaml", to_dict(config))
         print(f"train-fnn: run directory {run_dir}", file=sys.stderr)
         start = time.perf_counter()
         try:
-            Run(run_dir, config).execute()
+            with open_executor(backend_from_args(args)) as executor:
+                Run(run_dir, config, executor).execute()
         except KeyboardInterrupt:
             print(f"\ntrain-fnn: interrupted; resume with: train-fnn --resume {run_dir}", file=sys.stderr)
             raise

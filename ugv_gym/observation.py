@@ -2,7 +2,7 @@
 of sensor logs: [d1..d5, theta] as float32.
 
 - d1..d5: the distance each sensor group reports [cm] (fused, or exact with ideal sensors), clipped to the
-  paper's domain 0..100 cm (farther readings are treated as 100);
+  paper's 0..100 domain (section 3.2.1), read in cm (docs/design.md 5.1); farther readings are treated as 100;
 - theta: the bearing of the goal relative to the heading [deg], negative = left (the paper's sign), in
   [-180, 180).
 
@@ -17,7 +17,7 @@ import numpy as np
 
 from ugv_gym.obstacle_memory import ObstacleMemory
 
-OBS_DISTANCE_MAX_CM = 100.0  # the paper's distance domain: farther readings are treated as 100
+OBS_DISTANCE_MAX_CM = 100.0  # the paper's 0..100 domain (3.2.1), in cm (docs/design.md 5.1); farther reads 100
 OBS_BEARING_MAX_DEG = 180.0
 GROUPS = 5
 
@@ -50,7 +50,7 @@ class Observer:
     """
 
     def __init__(self, config, count: int = 1):
-        self.memory = ObstacleMemory(config.body, config.memory, count) if config.observation == "memory" else None
+        self.memory = ObstacleMemory(config.robot_body, config.memory, count) if config.observation == "memory" else None
 
     def observe(self, rows: np.ndarray, distances_cm: np.ndarray, no_reading: np.ndarray | None, compass_rad: np.ndarray,
                 bearings_deg: np.ndarray, start_xy: np.ndarray, advanced_m: np.ndarray, fresh: np.ndarray) -> np.ndarray:

@@ -23,13 +23,13 @@ def make_sensors(config: EnvConfig, with_faults: bool = True, count: int = 1) ->
         count: robots the (batch-native) sensors serve: 1 for the single env, N for the vector env.
     """
     if config.sensors == "ideal":
-        return IdealSensors(config.body, config.ideal_max_range_m, count)
+        return IdealSensors(config.robot_body, config.ideal_max_range_m, count)
     return realistic_sensors(config, with_faults, count)
 
 
 def realistic_sensors(config: EnvConfig, with_faults: bool = True, count: int = 1) -> RealisticSensors:
     """The realistic sensors of `config`, whatever its `sensors` setting says (the fusion's home)."""
-    return RealisticSensors(config.body, config.sensor_models, config.samples_per_step, config.fusion,
+    return RealisticSensors(config.robot_body, config.sensor_models, config.samples_per_step, config.fusion,
                             config.adaptive_fusion, resolve_faults(config.faults) if with_faults else None, count)
 
 

@@ -53,13 +53,14 @@ from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached
 from ugv_gym.kinematics import Pose, action_to_deflection_deg, paper_deg_to_ccw_rad, wrap_angle_deg
 from ugv_gym.layout import Layout
 from ugv_gym.observation import Observer, observation_space
-from ugv_gym.scenarios import random_layout, resolve_layout
+from ugv_gym.scenarios import DRAWN_SCENARIOS, fixed_layouts, resolve_layout
 from ugv_gym.sensing import make_sensors
 from ugv_gym.sensors import Measurement, generator_list
 
 #: EnvConfig fields the vector env serves; a field not listed that differs from its default is refused.
 SERVED_SETTINGS = frozenset({
-    "scenario", "random_field", "body_length_m", "body_width_m", "step_length_m", "step_length_action",
+    "scenario", "random_field", "body", "body_length_m", "body_width_m", "body_radius_m", "step_length_m",
+    "step_length_action",
     "step_length_range_m", "max_turn_deg", "turn_rate_deg_s", "speed_m_s", "max_substep_displacement_m", "sensors",
     "ideal_max_range_m", "sensor_models", "samples_per_step", "fusion", "adaptive_fusion", "faults", "on_collision",
     "goal_mode", "goal_radius_m", "goal_heading_deg", "far_side_margin_m", "reward", "observation", "memory",
@@ -138,12 +139,12 @@ class UGVAvoidVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, (2 if cfg.step_length_action else 1,), np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.body = cfg.body
+        self.body = cfg.robot_body
         self.body_vertices, self.body_radius = body_arrays(self.body)
         self.body_normals = body_normals(self.body_vertices)
-        self.fixed_layout = None if cfg.scenario == "random" else resolve_layout(cfg.scenario, self.body)
-        if self.fixed_layout is not None:
-            ObstacleArrays.from_layout(self.fixed_layout)  # an obstacle the kernels cannot take fails here
+        self.fixed_layouts = fixed_layouts(cfg.scenario, self.body)
+        for layout in self.fixed_layouts or ():
+            ObstacleArrays.from_layout(layout)  # an obstacle the kernels cannot take fails here
         count = self.num_envs
         self.sensors = make_sensors(cfg, count=count)
         self.observer = Observer(cfg, count)
@@ -227,10 +228,12 @@ class UGVAvoidVectorEnv(VectorEnv):
             spec = None if layouts is None else layouts[j]
             if spec is not None:
                 layout = spec if isinstance(spec, Layout) else resolve_layout(spec, self.body)
-            elif self.fixed_layout is not None:
-                layout = self.fixed_layout
+            elif self.fixed_layouts is not None:
+                # As the single env draws it: one layout draws nothing, several are picked by the reset's seed.
+                count = len(self.fixed_layouts)
+                layout = self.fixed_layouts[int(self.rngs[n].integers(count)) if count > 1 else 0]
             else:
-                layout = random_layout(self.rngs[n], cfg.random_field, self.body)
+                layout = DRAWN_SCENARIOS[cfg.scenario](self.rngs[n], cfg.random_field, self.body)
             self.layouts[n] = layout
             self._scenario_names[n] = layout.name
             self.scenes.set(int(n), ObstacleArrays.from_layout(layout))

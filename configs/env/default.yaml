@@ -23,8 +23,10 @@ random_field:
   min_gap_m: 0.0
   route_margin_m: 0.1
   max_attempts: 200
+body: rectangle
 body_length_m: 0.28
 body_width_m: 0.26
+body_radius_m: null
 step_length_m: 0.05
 step_length_action: false
 step_length_range_m:
@@ -92,6 +94,7 @@ reward:
   clearance_threshold_m: 0.1
   progress_metric: euclidean
   geodesic_cell_m: 0.1
+cost_clearance_m: 0.0      # info['cost']: 0 = 1 per contact step only; > 0 also charges steps closer than this [m]
 observation: standard      # or memory: d1..d5 = nearest obstacle per sector, readings + recent hits (ugv_gym/obstacle_memory.py)
 memory:
   max_age_steps: 20

@@ -3,6 +3,7 @@ bit for bit (with faults; with the behaviour FNN's memory; with validity derived
 line number (reject vs skip), and one-line errors (exit 2) for bad files, columns and controllers."""
 
 import csv
+import itertools
 import json
 import math
 
@@ -114,7 +115,7 @@ def test_the_harsh_episode_exercised_faults_and_the_memory(recorded):
     spec, log, infos, commands = recorded["behaviour-harsh"]
     assert any(info["faults_active"]["dropout"].any() for info in infos)
     assert sum(info["fusion_no_reading"].sum() for info in infos) > 0
-    log_steps = read_sensor_log(log).steps
+    log_steps = list(read_sensor_log(log).steps())
     assert [s.samples for s in log_steps] == [5] * len(log_steps)
     observations = np.array([np.append(np.clip(info["fused_distance_cm"], 0.0, 100.0), step.goal_bearing_deg)
                              for info, step in zip(infos, log_steps)])
@@ -128,7 +129,7 @@ def test_validity_derived_from_the_windows_replays_a_fault_free_log_exactly(reco
     parsed = read_sensor_log(bare)
     assert not parsed.has_validity
     config = load_env_config(parsed.env_config)
-    for step, info in zip(parsed.steps, infos):
+    for step, info in zip(parsed.steps(), infos):
         assert derive_validity(step.readings_cm, config.sensor_models).tolist() == info["range_valid"].tolist()
     code, _, _ = run([bare, "--controller", spec, "--out", tmp_path / "out", "--no-plot"], capsys)
     assert code == 0
@@ -154,13 +155,14 @@ def test_replay_function_carries_fusion_and_controller_state(recorded):
     spec, log, infos, commands = recorded["behaviour-harsh"]
     parsed = read_sensor_log(log)
     config = load_env_config(parsed.env_config)
-    steps = replay(parsed, make_controller(spec, None), config)
+    steps = list(replay(parsed, make_controller(spec, None), config))
     assert [s.deflection_deg for s in steps[:-1]] == commands
     # Replaying from a fresh start again gives the same (nothing leaks between runs) ...
-    assert [s.deflection_deg for s in replay(parsed, make_controller(spec, None), config)[:-1]] == commands
+    assert [s.deflection_deg for s in list(replay(parsed, make_controller(spec, None), config))[:-1]] == commands
     # ... and the fusion state matters: fusing each step from a fresh estimator changes the result.
-    parsed.steps = parsed.steps[1:]
-    shifted = replay(parsed, make_controller(spec, None), config)
+    all_steps = parsed.steps
+    parsed.steps = lambda on_skip=None: itertools.islice(all_steps(on_skip), 1, None)
+    shifted = list(replay(parsed, make_controller(spec, None), config))
     assert [s.fused_distance_cm.tolist() for s in shifted] != [info["fused_distance_cm"].tolist() for info in infos[1:]]
 
 
@@ -188,7 +190,7 @@ def test_malformed_rows_are_rejected_by_default_naming_the_first_line(recorded, 
     code, out, err = run([bad, "--controller", spec, "--out", tmp_path / "out"], capsys)
     assert code == 2 and out == ""
     assert err == (f"ugv-replay: error: {bad}:{lines[0]}: us_d3_cm: expected a reading in cm (empty or nan for no answer), "
-                   "got '12.5cm' (and 2 more malformed rows); --on-malformed skip leaves them out\n")
+                   "got '12.5cm'; --on-malformed skip leaves such rows out\n")
     assert not (tmp_path / "out").exists()
 
 
@@ -240,11 +242,11 @@ def test_every_flag_has_help():
 
 @pytest.mark.parametrize("content, argv, message", [
     (None, [], "cannot read the sensor log (No such file or directory)"),
-    (b"\xff\xfe\x00garbage", [], "cannot read the sensor log (not UTF-8 text)"),
+    (b"\xff\xfe\x00garbage", [], "log.csv:1: not UTF-8 text"),
     (b"# only a comment\n", [], "no header line"),
     (b"time_s,us_d1_cm\n0,1\n", [], "missing columns us_d2_cm, us_d3_cm"),
     (b"time_s,step,compass_dg\n", [], "unknown column 'compass_dg' (did you mean 'compass_deg'?)"),
-    ("{header}\n", [], "no usable data row"),
+    ("{header}\n", ["--goal-heading", "0"], "no usable data row"),
     ("{header},us_d1_valid\n", [], "validity columns must be all present or all absent"),
     ("{header}\n0,1,2,3,4,5,6,7,8,9,10,90\n", [], "has no goal_bearing_deg column: pass --goal-heading DEG"),
     ("{header}\n0,1,2,3,4,5,6,7,8,9,10,90\n", ["--controller", "expert"], "cannot replay"),
@@ -269,3 +271,70 @@ def test_bad_input_exits_2_with_one_line(content, argv, message, tmp_path, capsy
     assert err.startswith("ugv-replay: error: ") and message in err, err
     assert err.count("\n") == 1 and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+# ------------------------------------------------------------------------------------------ hostile logs
+def robot_log(tmp_path, rows, prefix="", name="robot.csv", header=None):
+    header = header or ["time_s", *(f"us_d{g}_cm" for g in range(1, 6)), *(f"ir_d{g}_cm" for g in range(1, 6)), "compass_deg"]
+    path = tmp_path / name
+    path.write_bytes((prefix + ",".join(header) + "\n" + "".join(",".join(map(str, r)) + "\n" for r in rows)).encode("utf-8"))
+    return path
+
+
+ROW = [120, 85, 40, 90, 400, 70, 60, 38.2, 75, 150, 91.0]
+
+
+def test_a_byte_order_mark_before_the_header_is_accepted(tmp_path, capsys):
+    log = robot_log(tmp_path, [[0.0, *ROW], [0.2, *ROW]], prefix="\ufeff")
+    code, _, err = run([log, "--controller", "fuzzy", "--out", tmp_path / "out", "--goal-heading", "90"], capsys)
+    assert code == 0, err
+    assert len(read_rows(tmp_path / "out" / "replay.csv")) == 2
+
+
+@pytest.mark.parametrize("comment, message", [
+    ("# env_config: [1,2,3]\n", "robot.csv:1: env_config must be a JSON object of env settings, got [1, 2, 3]"),
+    ("# env_config: " + "[" * 50_000 + "\n", "robot.csv:1: env_config: nested too deeply"),
+    ("# " + "x" * 70_000 + "\n", "robot.csv:1: longer than 65,536 characters before the header"),
+])
+def test_a_bad_preamble_is_one_line(tmp_path, capsys, comment, message):
+    log = robot_log(tmp_path, [[0.0, *ROW]], prefix=comment)
+    code, _, err = run([log, "--controller", "fuzzy", "--out", tmp_path / "out", "--goal-heading", "90"], capsys)
+    assert code == 2 and err.count("\n") == 1 and message in err, err
+
+
+def test_time_running_backwards_is_a_malformed_row(tmp_path, capsys):
+    log = robot_log(tmp_path, [[0.0, *ROW], [0.4, *ROW], [0.2, *ROW], [0.6, *ROW]])
+    code, _, err = run([log, "--controller", "fuzzy", "--out", tmp_path / "out", "--goal-heading", "90"], capsys)
+    assert code == 2 and "robot.csv:4: time_s 0.2 after 0.4 (line 3): time must not run backwards" in err
+    code, _, err = run([log, "--controller", "fuzzy", "--out", tmp_path / "out", "--goal-heading", "90",
+                        "--on-malformed", "skip"], capsys)
+    assert code == 0 and [r["time_s"] for r in read_rows(tmp_path / "out" / "replay.csv")] == ["0.0", "0.4", "0.6"]
+
+
+def test_unusable_readings_are_named_by_line_and_skipped(recorded, tmp_path, capsys):
+    # A NaN flagged valid once aborted the whole replay from inside the fusion, naming no line, even with skip.
+    spec, log, _, _ = recorded["table2-clean"]
+    lines = log.read_text().splitlines()
+    first_data = next(i for i, line in enumerate(lines) if not line.startswith("#")) + 1
+    fields = lines[first_data + 6].split(",")
+    fields[COLUMNS.index("ir_d2_cm")] = "nan"
+    fields[COLUMNS.index("ir_d2_valid")] = "1"
+    lines[first_data + 6] = ",".join(fields)
+    lines.insert(first_data + 9, "1," * 5000)  # a junk row
+    bad = tmp_path / "bad.csv"
+    bad.write_text("\n".join(lines) + "\n")
+    code, _, err = run([bad, "--controller", spec, "--out", tmp_path / "out"], capsys)
+    assert code == 2 and f"bad.csv:{first_data + 7}: ir_d2_cm: nan is flagged valid (ir_d2_valid=1)" in err
+    code, out, err = run([bad, "--controller", spec, "--out", tmp_path / "out", "--on-malformed", "skip"], capsys)
+    assert code == 0 and "2 malformed rows skipped" in out
+    assert [int(r["line"]) for r in read_rows(tmp_path / "out" / "malformed.csv")] == [first_data + 7, first_data + 10]
+    assert all(math.isfinite(float(r["tg_deg"])) for r in read_rows(tmp_path / "out" / "replay.csv"))
+
+
+def test_the_plot_keeps_a_bounded_number_of_steps():
+    from ugv_avoid.replay import PlotSamples
+
+    plot = PlotSamples(limit=100)
+    for index in range(10_000):
+        plot.add(index)
+    assert len(plot.steps) < 100 and plot.steps[:3] == [0, plot.stride, 2 * plot.stride] and plot.stride == 128

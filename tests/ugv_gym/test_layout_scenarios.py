@@ -9,9 +9,9 @@ import pytest
 import shapely
 from env_helpers import empty_layout
 
-from ugv_gym.geometry import RobotBody
+from ugv_gym.geometry import CircleBody, RobotBody
 from ugv_gym.layout import Layout, LayoutError, load_layout
-from ugv_gym.scenarios import RandomFieldConfig, ScenarioError, paper_layout, random_layout, route_exists
+from ugv_gym.scenarios import RandomFieldConfig, ScenarioError, paper_layout, paper_random_layout, random_layout, route_exists
 
 CIRCLE = {"type": "circle", "center": [2.0, 1.5], "radius": 0.3}
 
@@ -28,10 +28,10 @@ BAD_LAYOUTS = [
     (with_obstacle({"center": [3, 3], "radius": 0.2}), r"obstacles\[1\]\.type: missing"),
     ({k: v for k, v in empty_layout().items() if k != "goal"}, r"goal: missing"),
     (with_obstacle({"type": "circle", "center": [3, 3], "radius": float("nan")}), r"obstacles\[1\]\.radius: must be finite"),
-    (with_obstacle({"type": "circle", "center": [3, 3], "radius": 0.0}), r"obstacles\[1\]\.radius: must be > 0"),
-    (with_obstacle({"type": "rectangle", "center": [3, 3], "size": [0.4, -0.1]}), r"obstacles\[1\]\.size\[1\]: must be > 0"),
+    (with_obstacle({"type": "circle", "center": [3, 3], "radius": 0.0}), r"obstacles\[1\]\.radius: must be in \[0.001, 200\] m, got 0.0"),
+    (with_obstacle({"type": "rectangle", "center": [3, 3], "size": [0.4, -0.1]}), r"obstacles\[1\]\.size\[1\]: must be in \[0.001, 200\] m, got -0.1"),
     (with_obstacle({"type": "rectangle", "center": [3, "x"], "size": [0.4, 0.1]}), r"obstacles\[1\]\.center\[1\]: expected a number"),
-    ({**empty_layout(), "field": {"width": -5.0, "height": 5.0}}, r"field\.width: must be > 0"),
+    ({**empty_layout(), "field": {"width": -5.0, "height": 5.0}}, r"field\.width: must be in \[0.3, 100\] m, got -5.0"),
     (with_obstacle({"type": "polygon", "vertices": [[3, 3], [3.5, 3]]}), r"obstacles\[1\]\.vertices: a polygon needs at least 3 vertices"),
     (with_obstacle({"type": "polygon", "vertices": [[3, 3], [4, 4], [4, 3], [3, 4]]}), r"obstacles\[1\]\.vertices: polygon is self-intersecting"),
     (with_obstacle({"type": "polygon", "vertices": [[3, 3], [4, 3], [3.5, 3.2], [4, 4], [3, 4]]}), r"obstacles\[1\]\.vertices: polygon is not convex"),
@@ -70,11 +70,11 @@ def test_impossible_layout_is_rejected_by_the_env():
 def test_unparseable_and_unreadable_files_name_the_file(tmp_path):
     broken = tmp_path / "broken.yaml"
     broken.write_text("field: {width: 5.0, height: [\n")
-    with pytest.raises(LayoutError, match="broken.yaml: cannot parse layout file"):
+    with pytest.raises(LayoutError, match=r"broken.yaml: not valid YAML \(expected the node content, but found '<stream end>' at line 2, column 1\)"):
         load_layout(broken)
     bad_json = tmp_path / "bad.json"
     bad_json.write_text("{not json")
-    with pytest.raises(LayoutError, match="bad.json: cannot parse"):
+    with pytest.raises(LayoutError, match="bad.json: not valid JSON"):
         load_layout(bad_json)
     with pytest.raises(LayoutError, match="missing.yaml: cannot read layout file"):
         load_layout(tmp_path / "missing.yaml")
@@ -157,3 +157,39 @@ def test_impossible_random_field_settings_raise_a_clear_error():
 def test_bad_random_field_config_names_the_key(override, message):
     with pytest.raises(ValueError, match=message):
         gym.make("UGVAvoid-v0", scenario="random", random_field=override)
+
+
+@pytest.mark.parametrize("body", [RobotBody(), CircleBody()], ids=["rectangle", "circle"])
+def test_paper_random_fields_are_the_papers_description_feasible_and_deterministic(body):
+    config = RandomFieldConfig()
+    paper = paper_layout(body)
+    layouts = [paper_random_layout(np.random.default_rng(seed), config, body) for seed in range(25)]
+    assert layouts == [paper_random_layout(np.random.default_rng(seed), config, body) for seed in range(25)]
+    assert len(set(map(repr, layouts))) == 25
+    for layout in layouts:
+        assert layout.name == "paper-random"
+        assert (layout.width, layout.height, layout.start, layout.goal) == (paper.width, paper.height, paper.start, paper.goal)
+        assert sorted(o.kind for o in layout.obstacles) == ["circle"] * 3 + ["polygon"] * 3 + ["rectangle"] * 3
+        assert route_exists(layout, body.circumradius_m + config.route_margin_m)
+        geometries = layout.obstacle_geometries()
+        field = shapely.box(0.0, 0.0, layout.width, layout.height)
+        assert all(field.contains(g) for g in geometries)
+        for i, a in enumerate(geometries):
+            assert not any(a.intersects(b) for b in geometries[i + 1:])
+        keepouts = shapely.points([(layout.start.x, layout.start.y), layout.goal]).tolist()
+        assert all(g.distance(k) > config.keepout_m for g in geometries for k in keepouts)
+    # The obstacles are spread over the field, not placed in one region.
+    centres = np.array([shapely.centroid(g).coords[0] for layout in layouts for g in layout.obstacle_geometries()])
+    assert centres.min(axis=0) == pytest.approx([0.3, 0.3], abs=0.4) and centres.max(axis=0) == pytest.approx([4.7, 4.7], abs=0.4)
+
+
+def test_the_env_draws_a_paper_random_field_per_seed():
+    env = gym.make("UGVAvoid-v0", scenario="paper-random").unwrapped
+    _, info = env.reset(seed=7)
+    first = env.layout
+    env.reset(seed=8)
+    assert env.layout != first and info["scenario"] == "paper-random"
+    env.reset(seed=7)
+    assert env.layout == first == paper_random_layout(np.random.default_rng(7), env.config.random_field, env.body)
+    with pytest.raises(ValueError, match="scenario: expected one of .*did you mean 'paper-random'"):
+        gym.make("UGVAvoid-v0", scenario="paper_random")

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
-import os
-import platform
 import time
 from pathlib import Path
 from typing import Any, Iterable, Sequence
@@ -14,16 +13,24 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from ugv_avoid import figures, seeds
-from ugv_avoid.benchmark.plan import Plan
-from ugv_avoid.benchmark.runner import CSV_COLUMNS, RESULT_COLUMNS, BenchmarkEpisode, TaskResult
+from ugv_avoid.benchmark.plan import Plan, env_record, episode_env
+from ugv_avoid.benchmark.runner import BENCHMARK_OUTCOMES, CSV_COLUMNS, ERROR, RESULT_COLUMNS, BenchmarkEpisode, TaskResult
 from ugv_avoid.benchmark.traces import write_traces
-from ugv_avoid.evaluation import OUTCOMES, summarize, wilson_interval
+from ugv_avoid.evaluation import summarize, wilson_interval
 from ugv_avoid.io import write_bytes, write_json, write_text
-from ugv_common.config import to_dict
+from ugv_avoid.machine import machine_description
+from ugv_common.config import difference, to_dict
+from ugv_gym.env_config import EnvConfig
 from ugv_gym.layout import Layout
 
 # Random fields drawn in the trajectory figure: a grid of a few is enough to see how each controller moves.
 TRAJECTORY_RANDOM_PANELS = 6
+OUTPUT_FILES = ("results.csv", "traces.npz", "summary.json", "summary.md")
+
+
+def is_output(name: str) -> bool:
+    """Whether a file name is one a run writes (its files, its figures, an interrupted atomic write's temporary)."""
+    return name in OUTPUT_FILES or name.endswith(".png") or (name.startswith(".") and name.endswith(".tmp"))
 
 
 def _mean(values: Iterable[float]) -> float:
@@ -31,15 +38,25 @@ def _mean(values: Iterable[float]) -> float:
     return float(np.mean(values)) if values else math.nan
 
 
+def _median(values: Iterable[float]) -> float:
+    values = [v for v in values if math.isfinite(v)]
+    return float(np.median(values)) if values else math.nan
+
+
 def controller_summary(episodes: Sequence[BenchmarkEpisode]) -> dict[str, Any]:
-    """Rates with 95% Wilson intervals and the mean metrics of one controller's episodes."""
+    """Rates with 95% Wilson intervals and the mean metrics of one controller's episodes.
+
+    Rates count every episode, failed ones (outcome error) included; the measurements come from the
+    episodes that ran."""
     results = [e.result for e in episodes]
     summary: dict[str, Any] = dict(summarize(results))
-    for outcome in OUTCOMES:
+    errors = sum(r.outcome == ERROR for r in results)
+    summary["error_rate"] = errors / len(results) if results else math.nan
+    for outcome in BENCHMARK_OUTCOMES:
         count = sum(r.outcome == outcome for r in results)
         summary[f"{outcome}_ci95"] = list(wilson_interval(count, len(results)))
     successes = [r for r in results if r.outcome == "success"]
-    clearances = [r.min_clearance_m for r in results]
+    clearances = [r.min_clearance_m for r in results if r.outcome != ERROR] or [math.nan]
     summary.update({
         "mean_spl": _mean(e.spl for e in episodes),
         "mean_path_length_success_m": _mean(r.path_length_m for r in successes),
@@ -47,11 +64,12 @@ def controller_summary(episodes: Sequence[BenchmarkEpisode]) -> dict[str, Any]:
         "min_clearance_m": float(np.min(clearances)),
         "mean_min_clearance_m": float(np.mean(clearances)),
         "median_min_clearance_m": float(np.median(clearances)),
+        "errors": [e.error for e in episodes if e.result.outcome == ERROR][:5],
         "mean_fraction_sensed_above_10cm": _mean(r.fraction_sensed_above_10cm for r in results),
         "mean_heading_changes": _mean(r.heading_changes for r in results),
         "median_heading_changes": float(np.median([r.heading_changes for r in results])) if results else math.nan,
         "mean_total_abs_steering_deg": _mean(r.total_abs_steering_deg for r in results),
-        "median_latency_us": float(np.nanmedian([r.median_latency_us for r in results])),
+        "median_latency_us": _median(r.median_latency_us for r in results),
     })
     return summary
 
@@ -65,24 +83,12 @@ def group_episodes(plan: Plan, episodes: Sequence[BenchmarkEpisode]) -> list[dic
             groups.append({
                 "scenario": scenario.label,
                 "faults": faults.label,
+                "env": json.loads(env_record(episode_env(plan.env, scenario, faults))),
                 "seeds": [scenario.seeds[0], scenario.seeds[-1]],
                 "controllers": {spec: controller_summary([e for e in chosen if e.result.controller == spec])
-                                for spec in plan.controllers},
+                                for spec in plan.controllers_for(scenario)},
             })
     return groups
-
-
-def machine_description() -> str:
-    """CPU model, logical CPUs, OS and Python, for the record of where a result was measured."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        cpu = cpu or "unknown CPU"  # no /proc (not Linux): keep the platform module's answer
-    return f"{cpu}, {os.cpu_count()} logical CPUs, {platform.system()} {platform.release()}, Python {platform.python_version()}"
 
 
 def _percent(rate: float, ci: Sequence[float]) -> str:
@@ -100,9 +106,11 @@ def summary_markdown(summary: dict[str, Any]) -> str:
         "",
         f"Command: `{summary['command']}`  ",
         f"Machine: {summary['machine']}  ",
-        f"Wall time: {summary['wall_time_s']:.1f} s with {summary['workers']} worker(s)  ",
+        f"Wall time: {summary['wall_time_s']:.1f} s on {summary['backend']}  ",
         f"Seeds: held-out test seeds from {summary['seed_start']:,}; {summary['episodes_per_fixed_scenario']} episode(s) "
-        "per fixed scenario, one per random field",
+        "per fixed scenario, one per random field  ",
+        f"Env config (what differs from the defaults; summary.json has it whole): "
+        f"`{json.dumps(difference(summary['env'], to_dict(EnvConfig())), sort_keys=True)}`",
     ]
     if summary["skipped_controllers"]:
         lines += ["", "Skipped (not in the tables):", ""]
@@ -115,7 +123,9 @@ def summary_markdown(summary: dict[str, Any]) -> str:
               "| heading changes mean / median | steering [deg] | latency [us] |")
     for group in summary["groups"]:
         faults = "" if len(summary["faults"]) == 1 else f", faults: {group['faults']}"
-        lines += [f"## {group['scenario']}{faults}", "", header, "|" + "---|" * 11]
+        lines += [f"## {group['scenario']}{faults}", "", f"Env settings of its episodes: `{json.dumps(group['env'], sort_keys=True)}`",
+                  "", header, "|" + "---|" * 11]
+        failed = {spec: s for spec, s in group["controllers"].items() if s["error_rate"] > 0}
         for spec, s in group["controllers"].items():
             lines.append(
                 f"| {spec} | {s['episodes']} | {_percent(s['success_rate'], s['success_ci95'])} "
@@ -124,6 +134,9 @@ def summary_markdown(summary: dict[str, Any]) -> str:
                 f"| {_number(100 * s['mean_fraction_sensed_above_10cm'], 1)}% | {_number(s['mean_heading_changes'], 1)} / "
                 f"{_number(s['median_heading_changes'], 0)} "
                 f"| {_number(s['mean_total_abs_steering_deg'], 0)} | {_number(s['median_latency_us'], 0)} |")
+        for spec, s in failed.items():
+            lines.append(f"\n**{spec}: {100 * s['error_rate']:.0f}% of the episodes failed** (outcome error in results.csv; "
+                         f"counted as not successful): {s['errors'][0]}")
         lines.append("")
     lines += ["## Figures", ""] + [f"![{name}]({name})" for name in summary["figures"]] + [""]
     return "\n".join(lines)
@@ -144,31 +157,37 @@ def make_figures(plan: Plan, task_results: Sequence[TaskResult], episodes: Seque
     baseline = plan.faults[0].label
     by_instance: dict[tuple[str, int], tuple[Layout, dict[str, figures.Run]]] = {}
     for task in task_results:
-        if task.episodes[0].faults != baseline:
+        if task.episodes[0].faults != baseline or task.layout is None:
             continue
-        runs = {e.result.controller: figures.Run(e.result.trace, e.result.outcome) for e in task.episodes}
+        runs = {e.result.controller: figures.Run(e.result.trace, e.result.outcome) for e in task.episodes
+                if e.result.outcome != ERROR}
         by_instance[(task.episodes[0].result.scenario, task.episodes[0].result.seed)] = (task.layout, runs)
     output: dict[str, bytes] = {}
     for scenario in plan.scenarios:
         shown = scenario.seeds[:TRAJECTORY_RANDOM_PANELS] if scenario.is_random else scenario.seeds[:1]
         panels = []
         for seed in shown:
+            if (scenario.label, seed) not in by_instance:
+                continue
             layout, runs = by_instance[(scenario.label, seed)]
-            title = f"random field, seed {seed}" if scenario.is_random else f"{scenario.label} (seed {seed})"
+            title = f"{scenario.label} field, seed {seed}" if scenario.is_random else f"{scenario.label} (seed {seed})"
             panels.append((title, layout, runs))
-        output[f"trajectories_{scenario.label}.png"] = figures.trajectory_figure(panels, plan.controllers)
+        if panels:  # none when every episode of the scenario failed
+            output[f"trajectories_{scenario.label}.png"] = figures.trajectory_figure(panels, plan.controllers, plan.body)
     # Fig. 9 is the paper field's run; without it, the first scenario's first episode.
     first = plan.scenarios[0]
-    _, runs = by_instance[(first.label, first.seeds[0])]
-    output["min_distance_vs_step.png"] = figures.min_distance_figure(
-        f"minimum sensed distance per step: {first.label}, seed {first.seeds[0]}", runs, plan.controllers)
+    _, runs = by_instance.get((first.label, first.seeds[0]), (None, {}))
+    if runs:
+        output["min_distance_vs_step.png"] = figures.min_distance_figure(
+            f"minimum sensed distance per step: {first.label}, seed {first.seeds[0]}", runs, plan.controllers)
     # Fig. 10 counts the readings each decision was taken on (the last reading follows no decision).
     histogram = {}
     for scenario in plan.scenarios:
-        chosen = [e for e in episodes if e.faults == baseline and e.result.scenario == scenario.label]
+        chosen = [e for e in episodes if e.faults == baseline and e.result.scenario == scenario.label and e.result.outcome != ERROR]
         histogram[f"{scenario.label} ({len(scenario.seeds)} episode(s) per controller)"] = {
-            spec: np.concatenate([figures.min_sensed_distance_cm(e.result.trace)[:-1] for e in chosen if e.result.controller == spec])
-            for spec in plan.controllers}
+            spec: np.concatenate([np.zeros(0)] + [figures.min_sensed_distance_cm(e.result.trace)[:-1] for e in chosen
+                                                  if e.result.controller == spec])
+            for spec in plan.controllers_for(scenario)}
     output["min_distance_histogram.png"] = figures.distance_histogram_figure(histogram, plan.controllers)
     if len(plan.faults) > 1:
         success = {}
@@ -177,7 +196,7 @@ def make_figures(plan: Plan, task_results: Sequence[TaskResult], episodes: Seque
             for faults in plan.faults:
                 chosen = [e for e in episodes if e.faults == faults.label and e.result.controller == spec]
                 wins = sum(e.result.outcome == "success" for e in chosen)
-                points.append((wins / len(chosen), *wilson_interval(wins, len(chosen))))
+                points.append((wins / len(chosen) if chosen else math.nan, *wilson_interval(wins, len(chosen))))
             success[spec] = points
         output["success_vs_faults.png"] = figures.fault_figure([f.label for f in plan.faults], success, plan.controllers)
     return output
@@ -194,11 +213,13 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
-def write_outputs(out: Path, plan: Plan, task_results: Sequence[TaskResult], command: str, started: float) -> dict[str, Any]:
+def write_outputs(out: Path, plan: Plan, task_results: Sequence[TaskResult], command: str, started: float,
+                  backend: str = "local") -> dict[str, Any]:
     """Write every output file atomically into `out`; return the summary.
 
     Args:
         started: `time.perf_counter()` at the start of the run, for the wall time recorded in the summary [s].
+        backend: where the episodes ran (`ugv_avoid.parallel.Backend.describe()`).
     """
     episodes = [e for task in task_results for e in task.episodes]
     write_text(out / "results.csv", results_csv(episodes))
@@ -208,9 +229,11 @@ def write_outputs(out: Path, plan: Plan, task_results: Sequence[TaskResult], com
         write_bytes(out / name, png)
     summary = {
         "command": command,
+        "out": str(out),
         "machine": machine_description(),
         "wall_time_s": time.perf_counter() - started,
         "workers": plan.workers,
+        "backend": backend,
         "controllers": list(plan.controllers),
         "skipped_controllers": plan.skipped,
         "scenarios": {s.label: s.source for s in plan.scenarios},

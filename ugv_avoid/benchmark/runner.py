@@ -1,30 +1,42 @@
-"""Running the plan: one episode per (task, controller), in this process or in worker processes.
+"""Running the plan: one episode per (task, controller), in this process, in worker processes or on Ray.
 
 One episode is one (fault setting, scenario, seed, controller); the seed alone fixes the field and every
-sensor-noise and fault draw, so a result does not depend on which process runs it or in which order.
+sensor-noise and fault draw, so a result does not depend on which process runs it or in which order. Where
+the tasks run is `ugv_avoid.parallel`'s business: a task is one job, and each worker process keeps its own
+`EpisodeRunner` (envs and loaded controllers) between the tasks it runs.
+
+An episode that raises (a controller that fails mid-run, a model that cannot be built for a scenario) is
+recorded with outcome `error` and its message, and the run goes on: one bad controller never costs the
+results of the others. Ctrl-C still stops the run.
 """
 
 from __future__ import annotations
 
+import json
 import math
-import multiprocessing
+import uuid
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, Mapping
 
-from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task
+from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task, env_record, episode_env
 from ugv_avoid.cli import UsageError
-from ugv_avoid.controllers import make_controller
-from ugv_avoid.evaluation import EpisodeResult, observation_of, run_episode
+from ugv_avoid.controllers import build_controller
+from ugv_avoid.evaluation import OUTCOMES, EpisodeResult, observation_of, run_episode
+from ugv_avoid.machine import cpu_model, library_versions
+from ugv_avoid.parallel import Backend, map_jobs
 from ugv_gym.env_config import EnvConfig
 from ugv_gym.layout import Layout
 from ugv_gym.planner import PlanningError, shortest_path_length
 
 RESULT_COLUMNS = {
-    "controller": "the controller spec (fuzzy, fnn-table2, fnn-paper, fnn[:PATH], fnn-design, ppo[:PATH], expert, expert-sensed)",
-    "scenario": "paper, random, or the layout file's stem",
+    "controller": "the controller's label: its spec (fuzzy, fnn-table2, fnn-table3, fnn-paper, fnn[:PATH], fnn-design, "
+                  "ppo[:PATH], expert, expert-sensed, sb3:PATH, module:attr; @RULES: the rule base) or the LABEL of LABEL=SPEC",
+    "scenario": "paper, random, paper-random, heading, or the layout file's stem",
     "faults": "the fault setting (a preset name or the fault file's stem; none without --faults)",
+    "env": "the env settings the episode ran with that differ from EnvConfig's defaults (JSON; "
+           "ugv_gym.load_env_config(json.loads(env)) rebuilds its config)",
     "seed": "reset seed: picks a random field and every sensor-noise and fault draw",
-    "outcome": "success, collision or timeout",
+    "outcome": "success, collision or timeout; error when the episode failed (see the error column)",
     "steps": "control steps",
     "time_s": "simulated time [s]",
     "path_length_m": "distance the body centre travelled [m]",
@@ -32,13 +44,21 @@ RESULT_COLUMNS = {
     "spl": "success x shortest_path_m / max(path_length_m, shortest_path_m)",
     "min_clearance_m": "smallest exact body-to-obstacle distance [m]",
     "fraction_sensed_above_10cm": "share of steps whose minimum sensed distance exceeds 10 cm",
-    "heading_changes": "steps with |TG| > 10 deg (the paper's smoothness count)",
+    "heading_changes": "steps with |TG| > 10 deg (the paper's \"number of movement direction changes\", 5.2; the "
+                       "10 deg threshold is the project's)",
     "total_abs_steering_deg": "sum of |TG| [deg]",
     "median_latency_us": "median wall time of one controller decision [us]",
+    "cpu": "the CPU model of the process that ran the episode",
+    "library_versions": "Python and the versions of the libraries that computed it (numpy, torch, pymunk, ...)",
+    "error": "why the episode failed (outcome error): the exception and its message; empty otherwise",
 }
+ERROR = "error"  # the outcome of an episode that failed
+BENCHMARK_OUTCOMES = (*OUTCOMES, ERROR)
 CSV_COLUMNS = tuple(RESULT_COLUMNS)
 # Wall time: the one column that differs between two runs of the same command.
 WALL_TIME_COLUMNS = ("median_latency_us",)
+# Where a row was computed: equal for runs on one machine, and the first thing to compare across machines.
+MACHINE_COLUMNS = ("cpu", "library_versions")
 
 
 @dataclass
@@ -49,16 +69,31 @@ class BenchmarkEpisode:
     faults: str
     shortest_path_m: float
     spl: float
+    env: str = "{}"
+    cpu: str = ""
+    library_versions: str = ""
+    error: str = ""
 
     def row(self) -> dict[str, Any]:
-        values = {**self.result.row(), "faults": self.faults, "shortest_path_m": self.shortest_path_m, "spl": self.spl}
+        values = {**self.result.row(), "faults": self.faults, "env": self.env, "shortest_path_m": self.shortest_path_m,
+                  "spl": self.spl, "cpu": self.cpu, "library_versions": self.library_versions, "error": self.error}
         return {column: values[column] for column in CSV_COLUMNS}
+
+
+def failed_episode(spec: str, task: Task, error: Exception, env: str = "{}") -> BenchmarkEpisode:
+    """The row of an episode that raised `error`: outcome `error`, no measurements, the message kept."""
+    message = " ".join(f"{type(error).__name__}: {error}".split())[:500]
+    nan = math.nan
+    result = EpisodeResult(controller=spec, scenario=task.scenario.label, seed=task.seed, outcome=ERROR, steps=0,
+                           time_s=nan, path_length_m=nan, min_clearance_m=nan, fraction_sensed_above_10cm=nan,
+                           heading_changes=0, total_abs_steering_deg=nan, median_latency_us=nan, episode_return=nan)
+    return BenchmarkEpisode(result, task.faults.label, nan, nan, env, error=message)
 
 
 @dataclass
 class TaskResult:
     index: int
-    layout: Layout
+    layout: Layout | None  # None when no episode of the task got as far as its field
     episodes: list[BenchmarkEpisode]
 
 
@@ -72,50 +107,75 @@ def spl(success: bool, path_length_m: float, shortest_path_m: float) -> float:
 
 
 class EpisodeRunner:
-    """Runs tasks; keeps one env per (scenario, fault setting) and one controller per env and spec.
+    """Runs tasks; keeps one env per distinct env setting and one controller per setting and label.
 
     Reusing envs and controllers across episodes is safe for reproducibility: `reset(seed=...)` replaces
     the env's generator and rebuilds its world and sensor state, and every controller is either stateless
-    or (the expert) replans at `episode_start`.
+    or resets its memory at `episode_start` (the expert replans there).
+
+    Args:
+        env_config: the env config every episode starts from (`Plan.env`).
+        sources: label -> spec string, controller object or factory (`Plan.sources`); a label missing from
+            it is its own spec.
     """
 
-    def __init__(self, env_config: EnvConfig | None = None):
+    def __init__(self, env_config: EnvConfig | None = None, sources: Mapping[str, Any] | None = None):
         self.env_config = env_config or EnvConfig()
-        self._envs: dict[tuple[str, str | None], Any] = {}
-        self._controllers: dict[tuple[str, str | None, str], Any] = {}
+        self.sources = dict(sources or {})
+        # Keyed by the episode's env settings: one env per distinct setting, one controller per setting and label.
+        self._envs: dict[str, tuple[Any, str, dict | None]] = {}
+        self._controllers: dict[tuple[str, str], Any] = {}
         self._shortest: dict[str, float] = {}
 
-    def env(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard"):
-        key = (scenario.source, faults.spec, observation)
+    def _settings(self, scenario: Scenario, faults: FaultSetting, observation: str) -> dict[str, Any]:
+        return {**episode_env(self.env_config, scenario, faults), "observation": observation}
+
+    def _env_key(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard") -> str:
+        return json.dumps(self._settings(scenario, faults, observation), sort_keys=True) + f"#{scenario.start_heading_deg}"
+
+    def _env_entry(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard") -> tuple[Any, str, dict | None]:
+        """(env, its `env` record, the group's reset options) of a scenario group, a fault setting and the
+        observation a controller reads."""
+        key = self._env_key(scenario, faults, observation)
         if key not in self._envs:
+            settings = self._settings(scenario, faults, observation)
             import gymnasium as gym
 
             import ugv_gym  # noqa: F401  (registers UGVAvoid-v0)
 
-            kwargs = {} if faults.spec is None else {"faults": faults.spec}
-            self._envs[key] = gym.make("UGVAvoid-v0", config=self.env_config, scenario=scenario.source,
-                                       observation=observation, **kwargs)
+            env = gym.make("UGVAvoid-v0", **settings)
+            options = None
+            if scenario.start_heading_deg is not None:  # the fixed field, started at another heading
+                layout = env.unwrapped.fixed_layouts[0]
+                options = {"layout": replace(layout, start=replace(layout.start, heading_deg=scenario.start_heading_deg))}
+            self._envs[key] = (env, env_record(settings), options)
         return self._envs[key]
 
-    def controller(self, spec: str, scenario: Scenario, faults: FaultSetting):
-        """The controller `spec` and the env it reads (with the observation it was trained on)."""
-        key = (scenario.source, faults.spec, spec)
+    def env(self, scenario: Scenario, faults: FaultSetting, observation: str = "standard"):
+        return self._env_entry(scenario, faults, observation)[0]
+
+    def controller(self, label: str, scenario: Scenario, faults: FaultSetting):
+        """The controller `label` and the env entry it reads (with the observation it was trained on)."""
+        key = (self._env_key(scenario, faults), label)
         if key not in self._controllers:
-            controller = make_controller(spec, self.env(scenario, faults))
-            self._controllers[key] = (controller, self.env(scenario, faults, observation_of(controller)))
+            controller = build_controller(self.sources.get(label, label), self.env(scenario, faults))
+            self._controllers[key] = (controller, self._env_entry(scenario, faults, observation_of(controller)))
         return self._controllers[key]
 
     def check_controllers(self, plan: Plan) -> None:
         """Build every controller once now, so that a bad model fails in one line before any episode runs."""
         for spec in plan.controllers:
+            scenario = next((s for s in plan.scenarios if spec in plan.controllers_for(s)), None)
+            if scenario is None:
+                raise UsageError(f"--controllers: {spec} runs on none of the scenarios (it needs a goal point; goal_mode is heading)")
             try:
-                self.controller(spec, plan.scenarios[0], plan.faults[0])
+                self.controller(spec, scenario, plan.faults[0])
             except ValueError as err:
                 raise UsageError(f"--controllers: {spec}: {err}") from None
 
     def shortest_path_m(self, env, scenario: Scenario, seed: int) -> float:
         # A fixed scenario has one layout whatever the seed: plan it once.
-        key = f"{scenario.source}#{seed}" if scenario.is_random else scenario.source
+        key = f"{scenario.label}#{seed}" if scenario.is_random else scenario.label
         if key not in self._shortest:
             unwrapped = env.unwrapped
             try:
@@ -130,57 +190,60 @@ class EpisodeRunner:
         episodes = []
         layout = None
         for spec in task.controllers:
-            controller, env = self.controller(spec, task.scenario, task.faults)
+            record = env_record(self._settings(task.scenario, task.faults, "standard"))
             try:
-                result = run_episode(env, controller, seed=task.seed, name=spec, record_trace=True)
-            except Exception as err:
-                # Not a user error: say which episode failed, and keep the traceback.
-                raise RuntimeError(f"{spec} on {task.scenario.label} seed {task.seed} (faults {task.faults.label}): "
-                                   f"{type(err).__name__}: {err}") from err
+                controller, (env, record, options) = self.controller(spec, task.scenario, task.faults)
+                result = run_episode(env, controller, seed=task.seed, options=options, name=spec, record_trace=True)
+            except Exception as err:  # recorded as an `error` row; Ctrl-C (not an Exception) still stops the run
+                episodes.append(failed_episode(spec, task, err, record))
+                continue
             layout = env.unwrapped.layout
             shortest = self.shortest_path_m(env, task.scenario, task.seed)
             result = replace(result, scenario=task.scenario.label)
             episodes.append(BenchmarkEpisode(result, task.faults.label, shortest,
-                                             spl(result.outcome == "success", result.path_length_m, shortest)))
+                                             spl(result.outcome == "success", result.path_length_m, shortest), record,
+                                             cpu_model(), library_versions()))
         return TaskResult(task.index, layout, episodes)
 
 
-_WORKER_RUNNER: EpisodeRunner | None = None
+@dataclass(frozen=True)
+class RunnerContext:
+    """What every task of a run shares: the controllers' sources, and a token naming the run, under which
+    each worker process keeps its EpisodeRunner."""
+
+    token: str
+    sources: Mapping[str, Any]
+    env_config: EnvConfig
 
 
-def _init_worker(env_config: EnvConfig) -> None:
-    global _WORKER_RUNNER
-    import torch
-
-    # One process per core already: torch's own threads would only compete for the same cores.
-    torch.set_num_threads(1)
-    _WORKER_RUNNER = EpisodeRunner(env_config)
+# token -> the EpisodeRunner of this process for that run (in the main process: the one passed to run_plan).
+_RUNNERS: dict[str, EpisodeRunner] = {}
 
 
-def _run_task(task: Task) -> TaskResult:
-    return _WORKER_RUNNER.run(task)
+def _run_task(context: RunnerContext, task: Task) -> TaskResult:
+    runner = _RUNNERS.get(context.token)
+    if runner is None:
+        _RUNNERS.clear()  # a worker (a reused Ray worker too) holds the runner of one run at a time
+        runner = _RUNNERS[context.token] = EpisodeRunner(context.env_config, context.sources)
+    return runner.run(task)
 
 
-def run_plan(plan: Plan, runner: EpisodeRunner, progress: bool = True) -> list[TaskResult]:
-    """Run every task (in `plan.workers` processes when > 1) and return the results in task order."""
+def run_plan(plan: Plan, runner: EpisodeRunner, progress: bool = True, backend: Backend | None = None) -> list[TaskResult]:
+    """Run every task on `backend` (default: `plan.workers` local processes) and return the results in task order.
+
+    `runner` runs the tasks that run in this process; worker processes build their own from `plan.sources`.
+    """
     from tqdm.auto import tqdm
 
+    backend = backend or Backend("local", plan.workers)
     tasks = plan.tasks()
-    bar = tqdm(total=len(tasks) * len(plan.controllers), desc=PROG, unit="episode", disable=not progress, dynamic_ncols=True)
-    results: list[TaskResult] = []
+    context = RunnerContext(uuid.uuid4().hex, dict(plan.sources), plan.env)
+    _RUNNERS[context.token] = runner
+    bar = tqdm(total=sum(len(task.controllers) for task in tasks), desc=PROG, unit="episode", disable=not progress,
+               dynamic_ncols=True)
     try:
-        workers = min(plan.workers, len(tasks))
-        if workers <= 1:
-            for task in tasks:
-                results.append(runner.run(task))
-                bar.update(len(task.controllers))
-        else:
-            # spawn, not fork: forking a process that has started torch's threads can deadlock.
-            context = multiprocessing.get_context("spawn")
-            with context.Pool(workers, initializer=_init_worker, initargs=(runner.env_config,)) as pool:
-                for result in pool.imap_unordered(_run_task, tasks):
-                    results.append(result)
-                    bar.update(len(result.episodes))
+        results = map_jobs(_run_task, tasks, context, backend, on_result=lambda _, result: bar.update(len(result.episodes)))
     finally:
         bar.close()
-    return sorted(results, key=lambda r: r.index)
+        _RUNNERS.pop(context.token, None)
+    return results

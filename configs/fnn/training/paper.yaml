@@ -8,4 +8,5 @@ validation_fraction: 0.0
 patience: null
 target_loss: 0.001
 anchor_weight: 0.0
-cost_weight: 0.0
+loss: normalised           # the paper's undefined error E read as the MSE of TG / 80 (fnn_torch.training.LOSSES)
+cost_weight: 0.0            # the candidate-cost term (fnn_torch.training.cost_at); 0 = off
