@@ -209,11 +209,12 @@ def test_an_epochs_loss_is_reported_in_the_readings_units(table3_labels, loss):
     inputs, targets = table3_labels[0][:30].double(), table3_labels[1][:30].double() + 5.0
     with torch.no_grad():
         expected = loss_fn(FuzzyNeuralNetwork.from_table2(dtype=torch.float64)(inputs), targets, loss).item()
-    # Per-sample steps too small to move anything: the epoch's loss is that of the untouched model.
+    # Per-sample steps at the smallest learning rate allowed barely move anything: the epoch's loss is that of
+    # the untouched model to 1e-7 (a wrong reading of the units would be off by far more).
     model = FuzzyNeuralNetwork.from_table2(dtype=torch.float64)
-    result = fit(model, inputs, targets, preset="paper", loss=loss, learning_rate=1e-12, epochs=1, batch_size=1,
+    result = fit(model, inputs, targets, preset="paper", loss=loss, learning_rate=1e-10, epochs=1, batch_size=1,
                  target_loss=None, progress=False)
-    assert result.history["train_loss"][0] == pytest.approx(expected, rel=1e-9)
+    assert result.history["train_loss"][0] == pytest.approx(expected, rel=1e-7)
 
 
 def test_cost_at_interpolates_between_the_candidates_and_holds_beyond_them():
