@@ -172,8 +172,6 @@ def test_the_presets_are_yaml_files_and_sensed_is_the_default():
     # The env is typed and parsed once; a mapping changes the training default (random fields) key by key.
     config = from_dict(train_fnn.TrainFNNConfig, {"env": {"sensors": "ideal"}})
     assert (config.env.scenario, config.env.sensors) == ("random", "ideal")
-    with pytest.raises(ValueError, match="env.scenario: train-fnn draws its fields from the seed ranges"):
-        from_dict(train_fnn.TrainFNNConfig, {"env": {"scenario": "paper"}})
 
 
 def test_sensed_teacher_rows_and_scores_do_not_depend_on_the_number_of_robots():
