@@ -16,6 +16,7 @@ from ugv_avoid.evaluation import make_env
 from ugv_common.config import ConfigError, to_dict
 from ugv_gym import env as env_module
 from ugv_gym.env_config import EnvConfig
+from ugv_gym.vector_env import UGVAvoidVectorEnv
 
 LAYOUT = """\
 field: {{width: 3.0, height: 3.0}}
@@ -134,6 +135,20 @@ def built_envs(monkeypatch):
 
     monkeypatch.setattr(env_module.UGVAvoidEnv, "__init__", init)
     monkeypatch.setattr(env_module.UGVAvoidEnv, "reset", reset)
+    # train-fnn collects and selects on the vector env: its config and its robots' layouts count too.
+    original_vector_init, original_vector_reset = UGVAvoidVectorEnv.__init__, UGVAvoidVectorEnv.reset
+
+    def vector_init(self, *args, **kwargs):
+        original_vector_init(self, *args, **kwargs)
+        built.append(self.config)
+
+    def vector_reset(self, *args, **kwargs):
+        result = original_vector_reset(self, *args, **kwargs)
+        layouts_seen.extend(layout.name for layout in self.layouts if layout is not None)
+        return result
+
+    monkeypatch.setattr(UGVAvoidVectorEnv, "__init__", vector_init)
+    monkeypatch.setattr(UGVAvoidVectorEnv, "reset", vector_reset)
     return built, layouts_seen
 
 
@@ -151,7 +166,9 @@ def test_train_fnn_trains_selects_and_evaluates_on_the_given_layouts(layouts, tm
     built, seen = built_envs
     expected = configured_env(tmp_path, "fnn-*", train_fnn.TrainFNNConfig)
     assert expected.scenario == str(layouts) and expected.sensors == "ideal" and expected.reward.goal == 3.0
-    assert built and all(config == expected for config in built)
+    # Each controller runs on the observation it reads (the untrained paper FNN of the evaluation: standard).
+    assert built and all(dataclasses.replace(config, observation=expected.observation) == expected for config in built)
+    assert expected.observation in {config.observation for config in built}
     # Expert data, DAgger, selection and the held-out evaluation all ran on the user's two layouts only.
     assert set(seen) == {"left", "right"}
 
