@@ -1,14 +1,14 @@
 # The recipe of the shipped FNN (models/fnn/): the default `sensed` preset (the grown FNN from Table 2 on
-# the obstacle memory, imitating the sensed-map teacher) with more teacher data, more DAgger rounds and a
-# larger closed-loop validation set.
+# the obstacle memory, imitating the sensed-map teacher with its candidate costs in the loss) with more
+# teacher data, more DAgger rounds and a larger closed-loop validation set.
 # train-fnn --config configs/train_fnn_shipped.yaml
 preset: sensed
 seed: 0
-train_fields: 80
+train_fields: 120
 include_paper_field: false
-dagger_rounds: 5
-dagger_fields: 30
-validation_fields: 60
+dagger_rounds: 8
+dagger_fields: 40
+validation_fields: 300
 test_fields: 0
 checkpoint_every: 50
 progress: false

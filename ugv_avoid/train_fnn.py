@@ -7,7 +7,7 @@ a config change the preset's values key by key (e.g. `--set fit.epochs=500`):
 
 | preset | model | data | fit | selection |
 |---|---|---|---|---|
-| `sensed` (default) | the grown FNN (`GridFNN`, 3 sets per distance, per-rule singletons) from Table 2, on the obstacle memory | sensed-map teacher runs with DART noise + DAgger rounds labelled by the sensed-map teacher | Adam in batches, refitted from the Table 2 start each round | closed-loop success on validation fields |
+| `sensed` (default) | the grown FNN (`GridFNN`, 3 sets per distance, per-rule singletons) from Table 2, on the obstacle memory | sensed-map teacher runs with DART noise + DAgger rounds labelled (and every candidate TG scored) by the sensed-map teacher | Adam in batches on squared error + the teacher's cost of the predicted TG, refitted from the Table 2 start each round | closed-loop success on validation fields |
 | `paper` | the paper's 26-parameter FNN from Table 2 | expert paths | full-batch gradient descent, lr 0.001, stop at loss 0.001 or 3000 epochs | the final parameters |
 | `adam` | the paper's FNN (or `model=paper_per_rule`) | expert paths | Adam, 20% validation split, early stopping | best validation loss |
 | `dagger` | the per-rule-consequent FNN (160 singletons) | expert paths + DAgger rounds | as `adam` | best validation loss |
@@ -17,7 +17,11 @@ Why the default differs from the paper's recipe: the true-map expert's labels de
 beams have not seen, so squared-error imitation averages contradictory labels and learns "drive straight"
 (docs/design.md 5.11); the sensed-map teacher knows only what the readings returned and the learner sees the
 obstacle memory, so both know nearly the same; DAgger shows the teacher's answer on the states the model
-itself reaches, and only closed-loop success (never imitation loss) decides which candidate is kept. The
+itself reaches, and only closed-loop success (never imitation loss) decides which candidate is kept. Where
+the teacher's side of an obstacle rests on what the learner's inputs do not carry, squared error averages
+the two sides into a straight line; the teacher's cost of the predicted TG (`fit.cost_weight`) is low at
+either side and high between, so it pushes the prediction to a side, and it keeps later DAgger rounds from
+undoing earlier ones (measured in the README). The
 `anchored` preset is how `fnn-design` (the behaviour-fusion hand design) was tuned.
 
 Seeds: training data from `seeds.TRAIN`, selection on `seeds.VALIDATION`, the final short evaluation on
@@ -126,7 +130,7 @@ class TrainFNNConfig:
     validation_fields: int = 30
     test_fields: int = 30
     fit: TrainingConfig = field(default_factory=lambda: TrainingConfig(learning_rate=0.3, epochs=60, batch_size=512,
-                                                                       patience=10))
+                                                                       patience=10, cost_weight=1.0))
     touch_cost_m: float = 1.0
     margin_cost_m: float = 0.3
     robots: int = 64

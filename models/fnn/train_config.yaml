@@ -1,10 +1,10 @@
 preset: sensed
 seed: 0
-train_fields: 80
+train_fields: 120
 include_paper_field: false
-dagger_rounds: 5
-dagger_fields: 30
-validation_fields: 60
+dagger_rounds: 8
+dagger_fields: 40
+validation_fields: 300
 test_fields: 0
 checkpoint_every: 50
 progress: false

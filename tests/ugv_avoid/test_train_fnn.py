@@ -60,8 +60,9 @@ def test_corrupt_dataset_names_the_file(tmp_path):
 
 def test_tiny_end_to_end_run_writes_every_artefact(tmp_path, capsys):
     """The default recipe end to end: sensed-map teacher data on the obstacle memory, a DAgger round labelled
-    by the sensed teacher, closed-loop selection from the Table 2 start, the learning curve, the checkpoint's
-    record of its origin and recipe."""
+    by the sensed teacher, every row with the teacher's scores of each candidate TG and the fit on its costs,
+    closed-loop selection from the Table 2 start, the learning curve, the checkpoint's record of its origin and
+    recipe."""
     assert train_fnn.main([*TINY, "--out", str(tmp_path)]) == 0
     run = run_dir_of(tmp_path)
     for name in ("config.yaml", "dataset_summary.json", "training_curve.png", "learning_curve.png", "parameters.txt",
@@ -75,9 +76,13 @@ def test_tiny_end_to_end_run_writes_every_artefact(tmp_path, capsys):
     assert rounds[0]["config"]["preset"] == "sensed" and rounds[1]["kind"] == "dagger"
     # The data were seen through the obstacle memory: some reading is smaller than what the sensors alone saw.
     assert (run / "selection.csv").read_text().splitlines()[1].startswith("table2")
+    for k in (0, 1):  # cost-sensitive imitation: the teacher scored every candidate TG of every row
+        data = Dataset.load(run / "datasets" / f"round_{k}.npz")
+        assert data.scored and data.candidate_costs(1.0, 0.3).shape == (len(data), 33)
     model = load_fnn(run / "model.pt")
     assert type(model).__name__ == "GridFNN" and model.observation == "memory"
     assert model.recipe["train_fnn_config"]["teacher"] == "sensed" and model.recipe["train_fnn_config"]["train_fields"] == 3
+    assert model.recipe["train_fnn_config"]["fit"]["cost_weight"] == 1.0
     assert [c["round"] for c in model.recipe["candidates"]] == ["table2", 0, 1]
     checkpoint = torch.load(run / "model.pt", weights_only=True)
     assert checkpoint["origin"]["parameters"] == "table2"
