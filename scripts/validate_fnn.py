@@ -1,0 +1,70 @@
+#!/usr/bin/env python
+"""Judge learned FNNs on validation fields that no train-fnn selection used.
+
+    python scripts/validate_fnn.py [--fields 500] [--offset 1000] [--run DIR ...] [SPEC ...]
+
+train-fnn selects on `seeds.VALIDATION[0:validation_fields]`; the maximum of several noisy candidates on
+those fields flatters the kept one. This script judges on `seeds.VALIDATION[offset:offset+fields]` instead
+(never the test range, so it may be used to compare recipes): every fitted round of each `--run` (its
+`checkpoints/fitted_round_<k>.pt`, the learning curve a recipe really has) and each controller SPEC (e.g.
+`fnn`, `fnn:runs/x/model.pt`, `fnn-design`), realistic sensors, each on the observation it reads, batched on
+the vector env. Prints one line per model: success, collision and timeout rates, median heading changes per
+episode, and the mean share of steps whose smallest sensed distance exceeds 10 cm.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import torch
+
+from ugv_avoid import seeds
+from ugv_avoid.controllers import load_fnn, make_controller
+from ugv_avoid.evaluation import closed_loop
+from ugv_avoid.train_fnn import new_model, read_fitted_round
+from ugv_gym.env_config import EnvConfig
+
+
+def fitted_rounds(run: Path):
+    """(label, model) for each fitted round of a grid-model train-fnn run, in round order."""
+    selected = load_fnn(run / "model.pt")
+    paths = sorted(run.glob("checkpoints/fitted_round_*.pt"), key=lambda p: int(p.stem.rsplit("_", 1)[1]))
+    if not paths:
+        raise SystemExit(f"validate_fnn: {run}: no checkpoints/fitted_round_*.pt (not a train-fnn run directory)")
+    for path in paths:
+        model = new_model("grid", selected.observation, selected.distance_sets)
+        state, _, _ = read_fitted_round(path, model)
+        model.load_state_dict(state)
+        yield f"{run.name} round {path.stem.rsplit('_', 1)[1]}", model
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("specs", nargs="*", help="controller specs to judge, e.g. fnn or fnn:PATH")
+    parser.add_argument("--run", type=Path, action="append", default=[], help="a train-fnn run directory whose fitted rounds to judge (repeatable)")
+    parser.add_argument("--fields", type=int, default=500, help="validation fields per model (default 500)")
+    parser.add_argument("--offset", type=int, default=1000,
+                        help="first validation seed index (default 1000: beyond any selection set train-fnn uses by default)")
+    args = parser.parse_args(argv)
+    if not args.specs and not args.run:
+        parser.error("give at least one SPEC or --run DIR")
+    torch.set_num_threads(1)
+    fields = seeds.take(seeds.VALIDATION, args.fields, args.offset)
+    env = EnvConfig(scenario="random")
+    models = [(spec, make_controller(spec, None)) for spec in args.specs]
+    for run in args.run:
+        models.extend(fitted_rounds(run))
+    for label, model in models:
+        start = time.perf_counter()
+        r = closed_loop(model, fields, env)
+        print(f"{label}: seeds.VALIDATION[{args.offset}:{args.offset + args.fields}] success {r['success_rate']:.1%} "
+              f"collision {r['collision_rate']:.1%} timeout {r['timeout_rate']:.1%} median heading changes "
+              f"{r['median_heading_changes']:.0f} sensed > 10 cm {r['sensed_above_10cm']:.1%} "
+              f"({time.perf_counter() - start:.0f} s)", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
