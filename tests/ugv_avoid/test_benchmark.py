@@ -151,6 +151,7 @@ def test_figures_are_pngs(run_dir):
     assert not (run_dir / "success_vs_faults.png").exists()
 
 
+@pytest.mark.slow  # half a minute; test_own_controllers checks --workers 2 against --workers 1 in the default run
 def test_workers_2_equal_workers_1(run_dir, layout_file, tmp_path):
     out = tmp_path / "parallel"
     assert main(base_args(layout_file, out) + ["--workers", "2"]) == 0

@@ -24,6 +24,7 @@ def states(study):
     return sorted(t.state.name for t in study.get_trials(deepcopy=False))
 
 
+@pytest.mark.slow  # about a minute; the default run keeps the local resume test below and the Ray equality tests
 def test_tune_ppo_on_ray_workers_completes_and_resumes_from_its_storage(local_ray, tmp_path):
     storage = f"sqlite:///{tmp_path / 'study.db'}"
     common = ["--storage", storage, "--study-name", "s", "--out", str(tmp_path / "trials"), *TINY_PPO]
