@@ -7,7 +7,7 @@ a config change the preset's values key by key (e.g. `--set fit.epochs=500`):
 
 | preset | model | data | fit | selection |
 |---|---|---|---|---|
-| `sensed` (default) | the grown FNN (`GridFNN`, 3 sets per distance, per-rule singletons) from Table 2, on the obstacle memory | sensed-map teacher runs with DART noise + DAgger rounds labelled by the sensed-map teacher | Adam in batches, refitted from the Table 2 start each round | closed-loop success on validation fields |
+| `sensed` (default) | the grown FNN (`GridFNN`, 3 sets per distance, per-rule singletons) from Table 2, on the obstacle memory | sensed-map teacher runs with DART noise + DAgger rounds labelled (and every candidate TG scored) by the sensed-map teacher | Adam in batches on squared error + the teacher's cost of the predicted TG, refitted from the Table 2 start each round | closed-loop success on validation fields |
 | `paper` | the paper's 26-parameter FNN from Table 2 | expert paths | full-batch gradient descent, lr 0.001, stop at loss 0.001 or 3000 epochs | the final parameters |
 | `adam` | the paper's FNN (or `model=paper_per_rule`) | expert paths | Adam, 20% validation split, early stopping | best validation loss |
 | `dagger` | the per-rule-consequent FNN (160 singletons) | expert paths + DAgger rounds | as `adam` | best validation loss |
@@ -17,7 +17,11 @@ Why the default differs from the paper's recipe: the true-map expert's labels de
 beams have not seen, so squared-error imitation averages contradictory labels and learns "drive straight"
 (docs/design.md 5.11); the sensed-map teacher knows only what the readings returned and the learner sees the
 obstacle memory, so both know nearly the same; DAgger shows the teacher's answer on the states the model
-itself reaches, and only closed-loop success (never imitation loss) decides which candidate is kept. The
+itself reaches, and only closed-loop success (never imitation loss) decides which candidate is kept. Where
+the teacher's side of an obstacle rests on what the learner's inputs do not carry, squared error averages
+the two sides into a straight line; the teacher's cost of the predicted TG (`fit.cost_weight`) is low at
+either side and high between, so it pushes the prediction to a side, and it keeps later DAgger rounds from
+undoing earlier ones (measured in the README). The
 `anchored` preset is how `fnn-design` (the behaviour-fusion hand design) was tuned.
 
 Seeds: training data from `seeds.TRAIN`, selection on `seeds.VALIDATION`, the final short evaluation on
@@ -90,7 +94,12 @@ class TrainFNNConfig:
         validation_fields: closed-loop selection fields (from seeds.VALIDATION).
         test_fields: fields of the final short evaluation (from seeds.TEST, held out; 0: none).
         fit: how each round is fitted (`fnn_torch.training.TrainingConfig`: `preset` adam or paper, epochs,
-            learning_rate, ...); `fit.anchor_weight` > 0 anchors the behaviour model to its design.
+            learning_rate, ...); `fit.anchor_weight` > 0 anchors the behaviour model to its design;
+            `fit.cost_weight` > 0 adds the sensed-map teacher's cost at the predicted TG to the loss
+            (cost-sensitive imitation, `ugv_avoid.datasets.Dataset.candidate_costs`).
+        touch_cost_m, margin_cost_m: what a candidate TG whose motion touches a sensed point costs, and one
+            clear only without the teacher's safety margin [m of path] (`Dataset.candidate_costs`).
+        robots: robots of the vector env that runs the rollouts and the closed-loop validation at once.
         selection: "closed_loop" (keep the round that drives best on the validation fields) or
             "imitation" (keep the last round's fit, selected by imitation loss).
         checkpoint_every: epochs between resumable fit checkpoints.
@@ -121,7 +130,10 @@ class TrainFNNConfig:
     validation_fields: int = 30
     test_fields: int = 30
     fit: TrainingConfig = field(default_factory=lambda: TrainingConfig(learning_rate=0.3, epochs=60, batch_size=512,
-                                                                       patience=10))
+                                                                       patience=10, cost_weight=1.0))
+    touch_cost_m: float = 1.0
+    margin_cost_m: float = 0.3
+    robots: int = 64
     selection: str = "closed_loop"
     checkpoint_every: int = 50
     search_generations: int = 0
@@ -138,7 +150,7 @@ class TrainFNNConfig:
         # Counts and rates, each with its floor and a ceiling far beyond any sensible run.
         check_count("test_fields", self.test_fields, 0, 10_000)  # 0: no held-out evaluation
         for name, high in (("train_fields", 10_000), ("dagger_fields", 10_000), ("validation_fields", len(seeds.VALIDATION)),
-                           ("checkpoint_every", 10**6), ("search_population", 1000), ("search_fields", 10_000)):
+                           ("checkpoint_every", 10**6), ("robots", 10_000), ("search_population", 1000), ("search_fields", 10_000)):
             check_count(name, getattr(self, name), 1, high)
         check_count("dagger_rounds", self.dagger_rounds, 0, 100)
         check_count("search_generations", self.search_generations, 0, 10_000)
@@ -149,6 +161,10 @@ class TrainFNNConfig:
         if fields > len(seeds.TRAIN):
             raise ConfigError(f"train_fields + dagger_rounds x dagger_fields + search_generations x search_fields: "
                               f"{fields:,} training fields, more than the {len(seeds.TRAIN):,} training seeds")
+        check_range("touch_cost_m", self.touch_cost_m, 0.0, 100.0)
+        check_range("margin_cost_m", self.margin_cost_m, 0.0, 100.0)
+        if self.fit.cost_weight > 0 and self.teacher != "sensed":
+            raise ConfigError("fit.cost_weight: the candidate costs come from the sensed-map teacher (teacher: sensed)")
         if self.search_generations and self.model != "behaviour":
             raise ConfigError("search_generations: the closed-loop search tunes the behaviour model only")
         if self.search_generations and not self.closed_loop_selection:
@@ -263,14 +279,15 @@ class Run:
                 continue
             if k == 0:
                 field_seeds = self.expert_seeds()
-                data = collect_expert(field_seeds, config.env, dart_noise_deg=config.dart_noise_deg,
-                                      noise_seed=config.seed, progress=config.progress, teacher=config.teacher,
-                                      executor=self.executor)
+                data = collect_expert(field_seeds, config.env, dart_noise_deg=config.dart_noise_deg, noise_seed=config.seed,
+                                      progress=config.progress, teacher=config.teacher, score=config.teacher == "sensed",
+                                      robots=config.robots, executor=self.executor)
                 extra = {"kind": "expert", "dart_noise_deg": config.dart_noise_deg}
             else:
                 field_seeds = self.dagger_seeds(k)
                 data, outcomes = collect_on_policy(model, field_seeds, config.env, progress=config.progress,
                                                    description=f"DAgger round {k}", teacher=config.teacher,
+                                                   score=config.teacher == "sensed", robots=config.robots,
                                                    executor=self.executor)
                 extra = {"kind": "dagger", "round": k, "driver_outcomes": outcomes}
             data.save(path, {"config": to_dict(config), "seeds": field_seeds, **extra})
@@ -297,9 +314,15 @@ class Run:
 
         inputs = torch.as_tensor(data.inputs(memory_decay(model)))
         targets = torch.as_tensor(data.labels_deg.astype(np.float64))
+        costs = candidates = None
+        if config.fit.cost_weight > 0:
+            from ugv_gym.sensed_expert import candidate_grid_deg
+
+            costs = torch.as_tensor(data.candidate_costs(config.touch_cost_m, config.margin_cost_m))
+            candidates = torch.as_tensor(candidate_grid_deg(config.env.max_turn_deg))
         result = fit(model, inputs, targets, config=config.fit, seed=config.seed + round_index, anchor=anchor,
                      frozen=frozen, resume=resume, callback=save, callback_every=config.checkpoint_every,
-                     progress=config.progress)
+                     progress=config.progress, costs=costs, candidates_deg=candidates)
         return result
 
     def execute(self) -> dict[str, Any]:
@@ -315,7 +338,7 @@ class Run:
         selected_state = {k: v.clone() for k, v in model.state_dict().items()}
         if config.closed_loop_selection and self.state["best"] is None:
             # The starting point (the design) is candidate 0, so training is only kept if it drives better.
-            score = closed_loop(model, validation, config.env, self.executor)
+            score = closed_loop(model, validation, config.env, self.executor, config.robots)
             start = ("table2" if config.model == "grid" else "design") if config.initial_model is None else "initial"
             self.state["best"] = {"round": start, "success_rate": score["success_rate"], "collision_rate": score["collision_rate"]}
             self.state["candidates"] = [{"round": start, **score}]
@@ -350,7 +373,7 @@ class Run:
             self.state["history"]["train_loss"].extend(history["train_loss"])
             self.state["history"]["val_loss"].extend(history["val_loss"])
             if config.closed_loop_selection:
-                score = closed_loop(model, validation, config.env, self.executor)
+                score = closed_loop(model, validation, config.env, self.executor, config.robots)
                 record.update({"validation_" + k: v for k, v in score.items()})
                 self.state["candidates"].append({"round": round_index, **score})
                 self.say(f"round {round_index}: {len(data)} samples, validation success {score['success_rate']:.0%} "
@@ -398,7 +421,7 @@ class Run:
             scores = []
             for candidate in candidates:
                 self._set_values(model, dict(zip(names, candidate.tolist())))
-                score = closed_loop(model, fields, config.env, self.executor)
+                score = closed_loop(model, fields, config.env, self.executor, config.robots)
                 scores.append((score["success_rate"], -score["collision_rate"]))
             order = sorted(range(len(candidates)), key=lambda i: scores[i], reverse=True)
             elite = np.array([candidates[i] for i in order[:elite_count]])
@@ -411,7 +434,7 @@ class Run:
             self.save_state()
             self.say(f"search generation {g}: best {scores[order[0]][0]:.0%}, mean candidate {scores[0][0]:.0%} on {len(fields)} training fields")
         self._set_values(model, search["mean"])
-        score = closed_loop(model, validation, config.env, self.executor)
+        score = closed_loop(model, validation, config.env, self.executor, config.robots)
         self.state["candidates"].append({"round": "search", **score})
         self.say(f"search result: validation success {score['success_rate']:.0%} collision {score['collision_rate']:.0%}")
         best = self.state["best"]
