@@ -196,47 +196,43 @@ def observation_of(controller: Any) -> str:
     return "memory" if declared == "memory" else "standard"
 
 
-def episodes_in_fresh_env(context: tuple[Controller, EnvConfig | Mapping[str, Any]], field_seeds: Iterable[int]) -> list[EpisodeResult]:
-    """`run_episodes` on a fresh env of `context = (controller, env)` with the observation the controller reads
-    (`observation_of`), closed after (a parallel job); batched on the vector env where the controller acts on
-    batches (`ugv_avoid.batch_evaluation`: the same episodes and metrics)."""
-    from ugv_avoid.batch_evaluation import MAX_ROBOTS, can_batch, run_batch
+def batched_episodes(context: tuple[Controller, EnvConfig | Mapping[str, Any], int], field_seeds: Iterable[int]) -> list[EpisodeResult]:
+    """The fields `field_seeds` of `context = (controller, env, robots)`, `robots` at a time on the vector env of
+    `env` (`ugv_avoid.batch_evaluation.run_batch`), with the observation the controller reads (a parallel job).
+    An episode's result depends on its seed only, not on the robots beside it."""
+    from ugv_avoid.batch_evaluation import run_batch  # it builds on this module
 
-    controller, env_settings = context
-    field_seeds = list(field_seeds)
-    if can_batch(controller) and len(field_seeds) > 1:
-        settings = {"config": env_settings} if isinstance(env_settings, EnvConfig) else dict(env_settings or {})
-        return run_batch(controller, [(seed, None) for seed in field_seeds], {**settings, "observation": observation_of(controller)},
-                         robots=min(MAX_ROBOTS, len(field_seeds)))
-    env = make_env(env_settings, observation=observation_of(controller))
-    try:
-        return run_episodes(env, controller, field_seeds)
-    finally:
-        env.close()
+    controller, env_settings, robots = context
+    return run_batch(controller, [(seed, None) for seed in field_seeds], env_settings, robots=robots)
 
 
 def closed_loop(controller: Controller, field_seeds: Iterable[int], env: EnvConfig | Mapping[str, Any],
-                executor=None) -> dict[str, float]:
-    """Success / collision / timeout rates of `controller` on the given fields (a fresh env of `env`, closed after),
-    with the observation the controller reads (`observation_of`).
+                executor=None, robots: int = 64) -> dict[str, float]:
+    """Success / collision / timeout rates, median heading changes and share of steps sensed > 10 cm of
+    `controller` (with the batched `predict`) on the given fields (`summarize`), run on the vector env of `env`
+    with the observation the controller reads (`batched_episodes`).
 
     Args:
         executor: a `ugv_avoid.parallel.Executor` to run the fields on (one job per field); the rates are the
             same as in this process, since every episode is fixed by its seed.
+        robots: robots stepped at once in this process (only the speed depends on it).
     """
     field_seeds = list(field_seeds)
     if executor is None or executor.backend.in_process:
-        return summarize(episodes_in_fresh_env((controller, env), field_seeds))
-    chunks = executor.map(episodes_in_fresh_env, [[seed] for seed in field_seeds], (controller, env))
+        return summarize(batched_episodes((controller, env, robots), field_seeds))
+    chunks = executor.map(batched_episodes, [[seed] for seed in field_seeds], (controller, env, 1))
     return summarize(result for chunk in chunks for result in chunk)
 
 
 def summarize(results: Iterable[EpisodeResult]) -> dict[str, float]:
-    """Success / collision / timeout rates of a batch of episodes, plus the count."""
+    """Success / collision / timeout rates of a batch of episodes, the count, the median heading changes per
+    episode and the mean share of steps whose smallest sensed distance exceeds 10 cm."""
     results = list(results)
     count = len(results)
     rates = {f"{o}_rate": (sum(r.outcome == o for r in results) / count if count else math.nan) for o in OUTCOMES}
-    return {"episodes": count, **rates}
+    smoothness = {"median_heading_changes": float(np.median([r.heading_changes for r in results])) if count else math.nan,
+                  "sensed_above_10cm": float(np.mean([r.fraction_sensed_above_10cm for r in results])) if count else math.nan}
+    return {"episodes": count, **rates, **smoothness}
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:

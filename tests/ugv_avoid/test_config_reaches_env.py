@@ -16,6 +16,7 @@ from ugv_avoid.evaluation import make_env
 from ugv_common.config import ConfigError, to_dict
 from ugv_gym import env as env_module
 from ugv_gym.env_config import EnvConfig
+from ugv_gym.vector_env import UGVAvoidVectorEnv
 
 LAYOUT = """\
 field: {{width: 3.0, height: 3.0}}
@@ -135,22 +136,20 @@ def built_envs(monkeypatch):
 
     monkeypatch.setattr(env_module.UGVAvoidEnv, "__init__", init)
     monkeypatch.setattr(env_module.UGVAvoidEnv, "reset", reset)
-    # Batched closed-loop stages run on the vector env: its envs and the layouts its robots start on count too.
-    from ugv_gym import vector_env
-
-    original_vector_init, original_start = vector_env.UGVAvoidVectorEnv.__init__, vector_env.UGVAvoidVectorEnv._start_episodes
+    # train-fnn collects and selects on the vector env: its config and its robots' layouts count too.
+    original_vector_init, original_vector_reset = UGVAvoidVectorEnv.__init__, UGVAvoidVectorEnv.reset
 
     def vector_init(self, *args, **kwargs):
         original_vector_init(self, *args, **kwargs)
         built.append(self.config)
 
-    def start_episodes(self, index, *args, **kwargs):
-        result = original_start(self, index, *args, **kwargs)
-        layouts_seen.extend(self.layouts[n].name for n in index)
+    def vector_reset(self, *args, **kwargs):
+        result = original_vector_reset(self, *args, **kwargs)
+        layouts_seen.extend(layout.name for layout in self.layouts if layout is not None)
         return result
 
-    monkeypatch.setattr(vector_env.UGVAvoidVectorEnv, "__init__", vector_init)
-    monkeypatch.setattr(vector_env.UGVAvoidVectorEnv, "_start_episodes", start_episodes)
+    monkeypatch.setattr(UGVAvoidVectorEnv, "__init__", vector_init)
+    monkeypatch.setattr(UGVAvoidVectorEnv, "reset", vector_reset)
     return built, layouts_seen
 
 

@@ -41,9 +41,9 @@ def test_expert_dataset_is_byte_identical_for_the_same_seeds(tmp_path):
 
 
 def test_on_policy_rollout_is_labelled_by_the_replanning_expert():
-    class Straight:  # drives straight into whatever is ahead
+    class Straight:  # drives straight into whatever is ahead (a batched controller, as DAgger's drivers are)
         def predict(self, obs, state=None, episode_start=None, deterministic=True):
-            return np.zeros(1, dtype=np.float32), state
+            return np.zeros((len(obs), 1), dtype=np.float32), state
 
     data, outcomes = collect_on_policy(Straight(), seeds.take(seeds.TRAIN, 2), {"sensors": "ideal"}, progress=False)
     assert len(outcomes) == 2 and len(data) > 0
@@ -60,8 +60,9 @@ def test_corrupt_dataset_names_the_file(tmp_path):
 
 def test_tiny_end_to_end_run_writes_every_artefact(tmp_path, capsys):
     """The default recipe end to end: sensed-map teacher data on the obstacle memory, a DAgger round labelled
-    by the sensed teacher, closed-loop selection from the Table 2 start, the learning curve, the checkpoint's
-    record of its origin and recipe."""
+    by the sensed teacher, every row with the teacher's scores of each candidate TG and the fit on its costs,
+    closed-loop selection from the Table 2 start, the learning curve, the checkpoint's record of its origin and
+    recipe."""
     assert train_fnn.main([*TINY, "--out", str(tmp_path)]) == 0
     run = run_dir_of(tmp_path)
     for name in ("config.yaml", "dataset_summary.json", "training_curve.png", "learning_curve.png", "parameters.txt",
@@ -75,9 +76,13 @@ def test_tiny_end_to_end_run_writes_every_artefact(tmp_path, capsys):
     assert rounds[0]["config"]["preset"] == "sensed" and rounds[1]["kind"] == "dagger"
     # The data were seen through the obstacle memory: some reading is smaller than what the sensors alone saw.
     assert (run / "selection.csv").read_text().splitlines()[1].startswith("table2")
+    for k in (0, 1):  # cost-sensitive imitation: the teacher scored every candidate TG of every row
+        data = Dataset.load(run / "datasets" / f"round_{k}.npz")
+        assert data.scored and data.candidate_costs(1.0, 0.3).shape == (len(data), 33)
     model = load_fnn(run / "model.pt")
     assert type(model).__name__ == "GridFNN" and model.observation == "memory"
     assert model.recipe["train_fnn_config"]["teacher"] == "sensed" and model.recipe["train_fnn_config"]["train_fields"] == 3
+    assert model.recipe["train_fnn_config"]["fit"]["cost_weight"] == 1.0
     assert [c["round"] for c in model.recipe["candidates"]] == ["table2", 0, 1]
     checkpoint = torch.load(run / "model.pt", weights_only=True)
     assert checkpoint["origin"]["parameters"] == "table2"
@@ -172,3 +177,35 @@ def test_the_presets_are_yaml_files_and_sensed_is_the_default():
     # The env is typed and parsed once; a mapping changes the training default (random fields) key by key.
     config = from_dict(train_fnn.TrainFNNConfig, {"env": {"sensors": "ideal"}})
     assert (config.env.scenario, config.env.sensors) == ("random", "ideal")
+
+
+def test_sensed_teacher_rows_and_scores_do_not_depend_on_the_number_of_robots():
+    field_seeds = seeds.take(seeds.TRAIN, 3)
+    settings = dict(teacher="sensed", dart_noise_deg=8.0, score=True, progress=False)
+    few = collect_expert(field_seeds, {"observation": "memory"}, robots=1, **settings)
+    many = collect_expert(field_seeds, {"observation": "memory"}, robots=3, **settings)
+    for name in ("observations", "previous_deg", "labels_deg", "seeds", "steps", "candidate_cost_m", "candidate_clear"):
+        assert np.array_equal(getattr(few, name), getattr(many, name)), name
+    assert few.candidate_cost_m.shape == (len(few), 33) and set(np.unique(few.candidate_clear)) <= {0, 1, 2}
+    # The teacher's own choice is never a touching motion when a clear one exists.
+    grid = np.linspace(-80.0, 80.0, 33)
+    chosen = np.abs(grid[None, :] - few.labels_deg[:, None]).argmin(axis=1)
+    has_clear = (few.candidate_clear > 0).any(axis=1)
+    assert np.mean(few.candidate_clear[np.arange(len(few)), chosen][has_clear] > 0) > 0.95
+
+
+def test_candidate_costs_are_relative_to_the_best_and_fall_toward_the_way_out():
+    # One state: cost-to-go falling to the right; the middle five candidates touch, two more only lack the margin.
+    cost_to_go = np.linspace(3.0, 2.0, 33, dtype=np.float32)[None]
+    clear = np.full((1, 33), 2, dtype=np.int8)
+    clear[0, 14:19] = 0
+    clear[0, [13, 19]] = 1
+    data = Dataset(np.zeros((1, 6), np.float32), np.zeros(1, np.float32), np.zeros(1, np.float32), np.zeros(1, np.int64),
+                   np.zeros(1, np.int32), cost_to_go, clear)
+    costs = data.candidate_costs(touch_m=1.0, margin_m=0.3)[0]
+    assert costs.min() == 0.0 and costs.argmin() == 32  # the cheapest route, clear
+    assert costs[13] - costs[12] == pytest.approx(0.3 - 1.0 / 32, abs=1e-6)  # the margin penalty
+    assert costs[16] > costs[15] > costs[14] > costs[13]  # inside the touching run the cost falls toward its edges
+    assert costs[16] > costs[17] > costs[18] > costs[19]
+    with pytest.raises(ValueError, match="holds no candidate scores"):
+        Dataset.empty().candidate_costs(1.0, 0.3)
