@@ -25,12 +25,29 @@ from gymnasium.vector import AutoresetMode
 
 from ugv_avoid.evaluation import Controller, EpisodeResult, check_action_scale, episode_result, observation_of
 from ugv_gym.env_config import EnvConfig
+from ugv_gym.layout import Layout
 from ugv_gym.vector_env import UGVAvoidVectorEnv
 
+MAX_ROBOTS = 256  # robots stepped at once beyond which a batch only adds memory (the kernels' cost per robot is flat)
 Episode = tuple[int | None, Any]  # (seed, layout: a Layout, a layout mapping, or None for the scenario's)
 #: `before_predict(env, robots, episodes, observations)`: the running robots' indices (M,), the index in the
 #: episode list of the episode each runs (M,), and their observations (M, 6), before `predict` sees them.
 BeforePredict = Callable[[UGVAvoidVectorEnv, np.ndarray, np.ndarray, np.ndarray], None]
+
+
+def can_batch(controller: Any) -> bool:
+    """Whether `controller` is known to act on a batch of observations alone, its memory (if any) in an array
+    with the robot axis first: the fuzzy controllers and FNNs, and the project's PPO on the standard or memory
+    observation. The benchmark runs the rest episode by episode: the experts read the true state of the one
+    env they are bound to, the extended-observation PPO its goal distance, and a user's controller may take
+    one observation at a time."""
+    from fnn_torch.behaviour import BehaviourFusionFNN
+    from fnn_torch.policy import DeflectionPolicy
+    from ugv_avoid.ppo import PPOController
+
+    if isinstance(controller, PPOController):
+        return controller.observation == "standard"
+    return isinstance(controller, (DeflectionPolicy, BehaviourFusionFNN))
 
 
 class _Record:
@@ -57,9 +74,18 @@ def run_batch(controller: Controller, episodes: Sequence[Episode], env_overrides
         name, record_trace, heading_change_threshold_deg: as for `run_episode`.
         before_predict: called at every step before `predict` (see `BeforePredict`).
     """
+    return run_batch_with_layouts(controller, episodes, env_overrides, robots, name, record_trace,
+                                  heading_change_threshold_deg, before_predict)[0]
+
+
+def run_batch_with_layouts(controller: Controller, episodes: Sequence[Episode],
+                           env_overrides: EnvConfig | Mapping[str, Any] | None = None, robots: int = 64, name: str = "",
+                           record_trace: bool = False, heading_change_threshold_deg: float = 10.0,
+                           before_predict: BeforePredict | None = None) -> tuple[list[EpisodeResult], list[Layout]]:
+    """`run_batch`, and the field each episode ran on (in episode order)."""
     episodes = list(episodes)
     if not episodes:
-        return []
+        return [], []
     count = max(1, min(robots, len(episodes)))
     if isinstance(env_overrides, EnvConfig):
         config = dataclasses.replace(env_overrides, observation=observation_of(controller))
@@ -70,6 +96,7 @@ def run_batch(controller: Controller, episodes: Sequence[Episode], env_overrides
     max_turn = env.config.max_turn_deg
     check_action_scale(controller, max_turn, name)
     results: list[EpisodeResult | None] = [None] * len(episodes)
+    fields: list[Layout | None] = [None] * len(episodes)
     seeds = [episodes[i][0] for i in range(count)]
     observations, info = env.reset(seed=seeds, options={"layouts": [episodes[i][1] for i in range(count)]})
     records: list[_Record | None] = [_Record(i, seeds[i], observations[i], info["pose"][i], info["clearance_m"][i]) for i in range(count)]
@@ -106,6 +133,7 @@ def run_batch(controller: Controller, episodes: Sequence[Episode], env_overrides
                 results[record.episode] = episode_result(
                     name, info["scenario"][i], record.seed, record.poses, record.sensed, record.actions, record.clearances,
                     record.latencies_ns, record.total_reward, last, record_trace, heading_change_threshold_deg)
+                fields[record.episode] = env.layouts[i]
                 records[i] = None
                 finished.append(i)
         refill = [i for i in finished if following + finished.index(i) < len(episodes)]
@@ -121,4 +149,4 @@ def run_batch(controller: Controller, episodes: Sequence[Episode], env_overrides
                 records[i] = _Record(chosen[i], new_seeds[i], observations[i], info["pose"][i], info["clearance_m"][i])
                 starting[i] = True
     env.close()
-    return results
+    return results, fields

@@ -2,7 +2,10 @@
 
 PPO sees exactly what the fuzzy controllers see (the six inputs d1..d5 [cm], theta [deg]) and acts on the
 same one-dimensional action (TG / 80). `observation="extended"` appends the distance to the goal, a
-clearly named separate variant.
+clearly named separate variant. Two variants give the policy a memory of what it just passed, which six
+inputs do not show: frame stacking (`frame_stack`: the last k normalised observations) and a recurrent
+policy (`policy="lstm"`, sb3-contrib's RecurrentPPO). Either keeps its memory in `predict`'s state, one row
+per robot, so a batched evaluation runs many episodes at once.
 """
 
 from __future__ import annotations
@@ -21,18 +24,19 @@ OBSERVATIONS = tuple(OBSERVATION_SIZES)
 DISTANCE_SCALE_M = 7.1  # the diagonal of the 5 x 5 m field: the extended input stays within [0, 1]
 
 
-def training_seed(index: int, count: int, offset: int, resets: int) -> int:
-    """The seed of the `resets`-th reset of env (or robot) `index` of `count`: TRAIN[offset + index + resets * count]."""
-    return seeds.TRAIN[(offset + index + resets * count) % len(seeds.TRAIN)]
+def training_seed(index: int, count: int, offset: int, resets: int, fields: int = len(seeds.TRAIN)) -> int:
+    """The seed of the `resets`-th reset of env (or robot) `index` of `count`: TRAIN[(offset + index + resets *
+    count) mod fields], cycling through the first `fields` training fields."""
+    return seeds.TRAIN[(offset + index + resets * count) % fields]
 
 
 class TrainingSeeds(gym.Wrapper):
     """Reset on the training seeds only: env `index` of `count` takes TRAIN[offset + index + k * count] at its
     k-th reset, so every field PPO learns on is a training field and runs are reproducible."""
 
-    def __init__(self, env: gym.Env, index: int, count: int, offset: int = 0):
+    def __init__(self, env: gym.Env, index: int, count: int, offset: int = 0, fields: int = len(seeds.TRAIN)):
         super().__init__(env)
-        self.index, self.count, self.offset = index, count, offset
+        self.index, self.count, self.offset, self.fields = index, count, offset, fields
         self.resets = 0
 
     def set_reset_count(self, resets: int) -> None:
@@ -40,7 +44,7 @@ class TrainingSeeds(gym.Wrapper):
         self.resets = int(resets)
 
     def reset(self, *, seed=None, options=None):
-        seed = training_seed(self.index, self.count, self.offset, self.resets)
+        seed = training_seed(self.index, self.count, self.offset, self.resets, self.fields)
         self.resets += 1
         return self.env.reset(seed=seed, options=options)
 
@@ -60,16 +64,72 @@ class ExtendedObservation(gym.ObservationWrapper):
 
 
 def make_env(env_config: EnvConfig | Mapping[str, Any], observation: str, index: int = 0, count: int = 1,
-             seed_offset: int = 0, train_seeds: bool = True):
+             seed_offset: int = 0, train_seeds: bool = True, fields: int = len(seeds.TRAIN)):
     """Build one (wrapped) UGVAvoid-v0 for PPO from its env config (or a mapping of EnvConfig fields)."""
     from ugv_avoid.evaluation import make_env as make_base_env
 
     env = make_base_env(env_config)
     if train_seeds:
-        env = TrainingSeeds(env, index, count, seed_offset)
+        env = TrainingSeeds(env, index, count, seed_offset, fields)
     if observation == "extended":
         env = ExtendedObservation(env)
     return env
+
+
+def algorithm(policy: str):
+    """The SB3 algorithm class of a policy kind ("mlp": PPO, "lstm": sb3-contrib's RecurrentPPO)."""
+    if policy == "lstm":
+        from sb3_contrib import RecurrentPPO
+
+        return RecurrentPPO
+    from stable_baselines3 import PPO
+
+    return PPO
+
+
+class DeterministicPolicy:
+    """An SB3 policy's deterministic action, each robot's row computed on its own (a batch of one).
+
+    torch's float32 matrix kernels round a row differently with the batch it is in (up to 4e-7 here), and a
+    policy that steers bang-bang turns that into another trajectory within a few hundred steps: computed as
+    a batch of one, an episode gets the same actions whether it runs alone or among 255 others, and the same
+    bits as SB3's own `predict` on one observation. Supports SB3's `ActorCriticPolicy` (the action is the
+    Gaussian's mean) and sb3-contrib's recurrent one (one LSTM step, then the same layers).
+    """
+
+    def __init__(self, policy):
+        self.policy = policy
+
+    def latent(self, observation):
+        policy = self.policy
+        return policy.extract_features(observation, policy.pi_features_extractor)
+
+    def act(self, latent):
+        return self.policy.action_net(self.policy.mlp_extractor.forward_actor(latent))
+
+    def __call__(self, inputs: np.ndarray) -> np.ndarray:
+        """Actions (n, action size) for normalised inputs (n, k)."""
+        import torch
+
+        with torch.no_grad():
+            x = torch.as_tensor(inputs, dtype=torch.float32)
+            return np.concatenate([self.act(self.latent(x[i:i + 1])).numpy() for i in range(len(x))])
+
+    def recurrent(self, inputs: np.ndarray, hidden: np.ndarray, cell: np.ndarray):
+        """(actions, hidden, cell) after one LSTM step; hidden and cell (n, units), zero where an episode starts."""
+        import torch
+
+        actions, hiddens, cells = [], [], []
+        with torch.no_grad():
+            x = torch.as_tensor(inputs, dtype=torch.float32)
+            h = torch.as_tensor(hidden, dtype=torch.float32)
+            c = torch.as_tensor(cell, dtype=torch.float32)
+            for i in range(len(x)):
+                out, (h_i, c_i) = self.policy.lstm_actor(self.latent(x[i:i + 1]).unsqueeze(0), (h[None, i:i + 1], c[None, i:i + 1]))
+                actions.append(self.act(out[0]).numpy())
+                hiddens.append(h_i[0].numpy())
+                cells.append(c_i[0].numpy())
+        return np.concatenate(actions), np.concatenate(hiddens), np.concatenate(cells)
 
 
 class PPOController:
@@ -77,6 +137,11 @@ class PPOController:
 
     Reads the model folder format of :mod:`ugv_avoid.ppo_files`: no file is unpickled, so a folder from
     someone else cannot run code.
+
+    A frame-stacked or recurrent policy keeps its memory in `predict`'s state, one row per robot: the stack
+    of the last `frame_stack` normalised observations (M, frame_stack x inputs), or the LSTM's hidden and
+    cell state (M, 2, 1, units); `episode_start` clears a robot's row. Deterministic actions are computed
+    by `DeterministicPolicy`, a batch of one per robot, so a robot's action does not depend on its batch.
 
     Args:
         path: a run directory (uses its `best/` model, else `final/`) or a model directory holding
@@ -95,6 +160,8 @@ class PPOController:
         self.env_observation = self.meta.env.get("observation", "standard")  # the env's (standard or memory)
         # The actions are fractions of the max_turn_deg of the env it was trained in.
         self.max_turn_deg = self.meta.max_turn_deg
+        self.policy_kind, self.frame_stack = self.meta.policy, self.meta.frame_stack
+        self.deterministic_policy = DeterministicPolicy(self.policy)
         self.env = env
 
     @staticmethod
@@ -108,15 +175,44 @@ class PPOController:
         return observation if self.normalizer is None else self.normalizer(observation)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """Actions (1,) for one observation (6,), or (n, 1) for (n, 6); the new state (see the class)."""
         observation = np.asarray(observation, dtype=np.float32)
         if observation.shape[-1:] != (6,) or observation.ndim not in (1, 2):
             raise ValueError(f"observation: expected shape (6,) or (n, 6), got {observation.shape}")
         if not np.all(np.isfinite(observation)):
             raise ValueError("observation: must be finite")
+        single = observation.ndim == 1
+        batch = observation.reshape(-1, 6)
         if self.observation == "extended":
-            if self.env is None or observation.ndim != 1:
+            if self.env is None or not single:
                 raise ValueError("the extended-observation PPO needs its env and one observation at a time")
             distance = min(self.env.unwrapped.goal_distance_m / DISTANCE_SCALE_M, 1.0)
-            observation = np.append(observation, np.float32(distance)).astype(np.float32)
-        action, _ = self.policy.predict(self.normalize(observation), deterministic=deterministic)
-        return np.clip(action, -1.0, 1.0).astype(np.float32), state
+            batch = np.append(batch, [[distance]], axis=1).astype(np.float32)
+        inputs = self.normalize(batch)
+        count = len(inputs)
+        starting = np.ones(count, dtype=bool) if episode_start is None or state is None else \
+            np.asarray(episode_start, dtype=bool).reshape(count)
+        if self.frame_stack > 1:
+            stack = np.zeros((count, self.frame_stack * inputs.shape[1]), np.float32) if state is None else \
+                np.array(state, dtype=np.float32).reshape(count, -1)
+            stack[starting] = 0.0  # VecFrameStack's start of an episode: zeros before the first observation
+            state = inputs = np.concatenate([stack[:, inputs.shape[1]:], inputs], axis=1)
+        if self.policy_kind == "lstm":
+            units = self.policy.lstm_actor.hidden_size
+            hidden = np.zeros((count, 2, 1, units), np.float32) if state is None else \
+                np.array(state, dtype=np.float32).reshape(count, 2, 1, units)
+            hidden[starting] = 0.0  # a new episode starts from a zero state, as RecurrentPPO trains it
+            if deterministic:
+                action, h, c = self.deterministic_policy.recurrent(inputs, hidden[:, 0, 0], hidden[:, 1, 0])
+                state = np.stack([h, c], axis=1)[:, :, None, :]
+            else:
+                carried = tuple(np.ascontiguousarray(hidden[:, k].transpose(1, 0, 2)) for k in range(2))
+                action, (h, c) = self.policy.predict(inputs, state=carried, episode_start=starting, deterministic=False)
+                state = np.stack([h, c], axis=0).transpose(2, 0, 1, 3).astype(np.float32)
+        elif deterministic:
+            action = self.deterministic_policy(inputs)
+        else:
+            action, _ = self.policy.predict(inputs, deterministic=False)
+        action = np.clip(np.asarray(action, np.float32).reshape(count, -1), -1.0, 1.0)
+        return (action[0] if single else action), state
+

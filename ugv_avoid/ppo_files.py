@@ -4,12 +4,13 @@ A model folder (`best/`, `final/`, the shipped `models/ppo/`) holds three data f
 
 | file | content | read with |
 |---|---|---|
-| `controller.json` | format, observation variant, action size, hidden layers, activation, whether observations are normalised, the env settings it was trained with | `json` |
+| `controller.json` | format, observation variant, action size, hidden layers, activation, whether observations are normalised, the policy kind (`mlp` or `lstm`, with its LSTM units) and frame stack, the env settings it was trained with | `json` |
 | `policy.pth` | the policy network's `state_dict` (tensors only) | `torch.load(weights_only=True)` |
 | `vecnormalize.npz` | VecNormalize's observation statistics: `mean`, `var`, `count`, `clip_obs`, `epsilon` | `np.load(allow_pickle=False)` |
 
-The policy is rebuilt from `controller.json` (stable-baselines3's `ActorCriticPolicy` with the saved layers)
-and given the saved weights. SB3's own `model.zip` is not used: `PPO.load` unpickles the `data` entry
+The policy is rebuilt from `controller.json` (stable-baselines3's `ActorCriticPolicy` with the saved layers,
+or sb3-contrib's `RecurrentActorCriticPolicy` for an LSTM policy; a frame-stacked policy reads `frame_stack`
+observations at once) and given the saved weights. SB3's own `model.zip` is not used: `PPO.load` unpickles the `data` entry
 (learning-rate schedule, spaces), which can run any code. A training checkpoint (`checkpoints/latest/`)
 adds `optimizer.pth` (the optimizer's `state_dict`) and `state.json`. Every file is checked as it is read:
 its size, its fields, the shapes, dtypes and finiteness of its arrays, and that they fit each other; a
@@ -43,7 +44,12 @@ OBSERVATION_SIZES = {"standard": 6, "extended": 7}
 ACTIVATIONS = ("tanh",)  # SB3's MlpPolicy default, the only one train-ppo uses
 MAX_META_BYTES = 1 << 20
 MAX_NORMALIZER_BYTES = 1 << 20
-_META_KEYS = ("format", "observation", "action_size", "policy_layers", "activation", "normalize_observations", "env")
+_META_KEYS = ("format", "observation", "action_size", "policy_layers", "activation", "normalize_observations", "env",
+              "policy", "frame_stack", "lstm_hidden_size")
+#: The policy kinds: SB3's PPO with a feed-forward policy, or sb3-contrib's RecurrentPPO (an LSTM policy).
+POLICIES = ("mlp", "lstm")
+MAX_FRAME_STACK = 64
+MAX_LSTM_UNITS = 4096
 
 
 @dataclass(frozen=True)
@@ -56,9 +62,13 @@ class PolicyMeta:
     normalize_observations: bool
     env: dict[str, Any]
     activation: str = "tanh"
+    policy: str = "mlp"  # one of POLICIES
+    frame_stack: int = 1  # the policy reads the last `frame_stack` normalised observations, oldest first
+    lstm_hidden_size: int = 64  # units of the LSTM (policy "lstm")
 
     @property
     def observation_size(self) -> int:
+        """Values in one observation (what the normaliser sees); the policy reads `frame_stack` of them."""
         return OBSERVATION_SIZES[self.observation]
 
     @property
@@ -69,7 +79,8 @@ class PolicyMeta:
     def to_dict(self) -> dict[str, Any]:
         return {"format": FORMAT, "observation": self.observation, "action_size": self.action_size,
                 "policy_layers": list(self.policy_layers), "activation": self.activation,
-                "normalize_observations": self.normalize_observations, "env": self.env}
+                "normalize_observations": self.normalize_observations, "env": self.env, "policy": self.policy,
+                "frame_stack": self.frame_stack, "lstm_hidden_size": self.lstm_hidden_size}
 
 
 @dataclass(frozen=True)
@@ -173,21 +184,52 @@ def read_meta(directory: Path) -> PolicyMeta:
         check_range("max_turn_deg", env.get("max_turn_deg", EnvConfig.max_turn_deg), *ENV_LIMITS["max_turn_deg"])
     except ConfigError as error:
         raise _fail(path, "env", str(error)) from None
-    return PolicyMeta(observation, action_size, tuple(layers), normalize, env, document["activation"])
+    # Absent in folders written before the recurrent and frame-stacked variants: a plain MLP on one observation.
+    policy = document.get("policy", "mlp")
+    if policy not in POLICIES:
+        raise _fail(path, "policy", f"expected one of {list(POLICIES)}, got {shown(policy)}")
+    counts = {}
+    for name, high in (("frame_stack", MAX_FRAME_STACK), ("lstm_hidden_size", MAX_LSTM_UNITS)):
+        value = document.get(name, getattr(PolicyMeta, name))
+        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= high:
+            raise _fail(path, name, f"expected an integer in [1, {high}], got {shown(value)}")
+        counts[name] = value
+    if policy == "lstm" and counts["frame_stack"] > 1:
+        raise _fail(path, "frame_stack", f"an lstm policy reads one observation at a time, got {counts['frame_stack']}")
+    return PolicyMeta(observation, action_size, tuple(layers), normalize, env, document["activation"], policy, **counts)
+
+
+def policy_kwargs(meta: PolicyMeta) -> dict[str, Any]:
+    """The SB3 `policy_kwargs` of the policy `meta` describes (train-ppo builds its model with the same)."""
+    import torch
+
+    layers = list(meta.policy_layers)
+    kwargs: dict[str, Any] = {"net_arch": {"pi": layers, "vf": layers}, "activation_fn": torch.nn.Tanh}
+    if meta.policy == "lstm":
+        kwargs.update(lstm_hidden_size=meta.lstm_hidden_size, n_lstm_layers=1)
+    return kwargs
+
+
+def policy_class(policy: str):
+    """SB3's `ActorCriticPolicy` ("mlp") or sb3-contrib's `RecurrentActorCriticPolicy` ("lstm")."""
+    if policy == "lstm":
+        from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
+
+        return RecurrentActorCriticPolicy
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    return ActorCriticPolicy
 
 
 def build_policy(meta: PolicyMeta):
-    """A fresh SB3 `ActorCriticPolicy` of the shape `meta` describes (the global torch RNG is left as it was)."""
+    """A fresh policy of the shape `meta` describes (the global torch RNG is left as it was)."""
     import gymnasium as gym
     import torch
-    from stable_baselines3.common.policies import ActorCriticPolicy
 
-    observation_space = gym.spaces.Box(-np.inf, np.inf, (meta.observation_size,), np.float32)
+    observation_space = gym.spaces.Box(-np.inf, np.inf, (meta.observation_size * meta.frame_stack,), np.float32)
     action_space = gym.spaces.Box(-1.0, 1.0, (meta.action_size,), np.float32)
-    layers = list(meta.policy_layers)
     with torch.random.fork_rng(devices=[]):
-        return ActorCriticPolicy(observation_space, action_space, lambda _: 0.0,
-                                 net_arch={"pi": layers, "vf": layers}, activation_fn=torch.nn.Tanh)
+        return policy_class(meta.policy)(observation_space, action_space, lambda _: 0.0, **policy_kwargs(meta))
 
 
 def load_policy(directory: Path, meta: PolicyMeta):

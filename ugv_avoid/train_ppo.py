@@ -28,10 +28,12 @@ import numpy as np
 
 from ugv_avoid import seeds
 from ugv_avoid.cli import UsageError, load_config, new_run_dir, run_cli, training_parser
+from ugv_avoid.batch_evaluation import run_batch
 from ugv_avoid.evaluation import run_episodes, summarize
 from ugv_avoid.io import atomic_path, write_json, write_yaml
-from ugv_avoid.ppo import OBSERVATIONS, PPOController, make_env
-from ugv_avoid.ppo_files import LEGACY_FILES, ObservationNormalizer, PolicyMeta, read_model, read_optimizer_state, write_model
+from ugv_avoid.ppo import OBSERVATIONS, PPOController, algorithm, make_env
+from ugv_avoid.ppo_files import (LEGACY_FILES, MAX_FRAME_STACK, MAX_LSTM_UNITS, POLICIES, ObservationNormalizer, PolicyMeta,
+                                 policy_kwargs, read_model, read_optimizer_state, write_model)
 from ugv_common.config import ConfigError, apply_overrides, check_choice, check_count, check_range, from_dict, read_json_file, shown, to_dict
 from ugv_common.optional import install_hint, is_installed
 from ugv_gym.env_config import EnvConfig
@@ -57,6 +59,15 @@ class PPOTrainConfig:
             defaults to random, the training fields (PPO resets on seeds.TRAIN, validates on seeds.VALIDATION);
             a layout file, a folder of them or a list trains on those layouts, the seeds then driving the sensor
             noise and which layout each episode gets.
+        train_fields: training episodes cycle through the first `train_fields` training fields (seeds.TRAIN);
+            each is drawn, and its geodesic grid planned, once per process (a new field costs ~40 ms, over
+            a hundred steps' worth), so a pool within the field caches (8,192) trains several times faster
+            than fresh fields every episode; the sensor noise differs at every visit.
+        policy: "mlp" (SB3's PPO, a feed-forward policy) or "lstm" (sb3-contrib's RecurrentPPO: an LSTM
+            before the policy and value layers, its state carried from step to step).
+        frame_stack: the policy reads the last `frame_stack` (normalised) observations, oldest first (SB3's
+            VecFrameStack; zeros before the episode's first): 1 = only the current one.
+        lstm_hidden_size: units of the LSTM (policy "lstm").
         policy_layers: hidden layer sizes of the policy and value networks.
         learning_rate, learning_rate_final: linear schedule from the first to the second.
         ent_coef, ent_coef_final: entropy bonus, linearly annealed.
@@ -74,6 +85,10 @@ class PPOTrainConfig:
     normalize_observations: bool = True
     observation: str = "standard"
     env: EnvConfig = field(default_factory=lambda: EnvConfig(scenario="random"))
+    train_fields: int = len(seeds.TRAIN)
+    policy: str = "mlp"
+    frame_stack: int = 1
+    lstm_hidden_size: int = 64
     policy_layers: tuple[int, ...] = (128, 128)
     learning_rate: float = 3e-4
     learning_rate_final: float = 3e-5
@@ -96,9 +111,10 @@ class PPOTrainConfig:
 
     def __post_init__(self) -> None:
         # Counts and rates, each with its floor and a ceiling far beyond any sensible run.
-        for name, high in (("total_timesteps", 10**10), ("n_envs", 256), ("n_steps", 10**6), ("batch_size", 10**7),
+        for name, high in (("total_timesteps", 10**10), ("n_envs", 4096), ("train_fields", len(seeds.TRAIN)), ("n_steps", 10**6), ("batch_size", 10**7),
                            ("n_epochs", 1000), ("eval_every_steps", 10**10), ("eval_episodes", len(seeds.VALIDATION)),
-                           ("checkpoint_every_steps", 10**10)):
+                           ("checkpoint_every_steps", 10**10), ("frame_stack", MAX_FRAME_STACK),
+                           ("lstm_hidden_size", MAX_LSTM_UNITS)):
             check_count(name, getattr(self, name), 1, high)
         for name in ("learning_rate", "learning_rate_final"):
             check_range(name, getattr(self, name), 1e-10, 1.0)
@@ -111,6 +127,9 @@ class PPOTrainConfig:
         check_range("vf_coef", self.vf_coef, 0.0, 1000.0)
         check_choice("vec_env", self.vec_env, ("vector", "dummy", "subproc"))
         check_choice("observation", self.observation, OBSERVATIONS)
+        check_choice("policy", self.policy, POLICIES)
+        if self.policy == "lstm" and self.frame_stack > 1:
+            raise ConfigError(f"frame_stack: an lstm policy keeps its own memory; use frame_stack 1, got {self.frame_stack}")
         if not 1 <= len(self.policy_layers) <= 8:
             raise ConfigError(f"policy_layers: need 1 to 8 hidden layers, got {len(self.policy_layers)}")
         for index, size in enumerate(self.policy_layers):
@@ -121,19 +140,29 @@ class PPOTrainConfig:
 
 
 def evaluate_policy_on_validation(directory: Path, config: PPOTrainConfig) -> dict[str, float]:
-    """Success/collision/timeout rates and mean return of a saved model on the first VALIDATION fields."""
-    from ugv_avoid.ppo import make_env as make
+    """Success/collision/timeout rates and mean return of a saved model on the first VALIDATION fields.
 
-    env = make(config.env, config.observation, train_seeds=False)
-    results = run_episodes(env, PPOController(directory, env=env), seeds.take(seeds.VALIDATION, config.eval_episodes))
-    env.close()
+    Batched on the vector env (`run_batch`, the same episodes and metrics as one env per episode), except
+    for the extended observation, which reads the goal distance from its env one step at a time.
+    """
+    field_seeds = seeds.take(seeds.VALIDATION, config.eval_episodes)
+    if config.observation == "extended":
+        from ugv_avoid.ppo import make_env as make
+
+        env = make(config.env, config.observation, train_seeds=False)
+        results = run_episodes(env, PPOController(directory, env=env), field_seeds)
+        env.close()
+    else:
+        results = run_batch(PPOController(directory), [(seed, None) for seed in field_seeds], {"config": config.env},
+                            robots=len(field_seeds))
     return {**summarize(results), "mean_return": float(np.mean([r.episode_return for r in results]))}
 
 
 def policy_meta(config: PPOTrainConfig) -> PolicyMeta:
     """What a model folder of this run says about its policy (`controller.json`)."""
     return PolicyMeta(config.observation, 2 if config.env.step_length_action else 1, tuple(config.policy_layers),
-                      config.normalize_observations, to_dict(config.env))
+                      config.normalize_observations, to_dict(config.env), policy=config.policy,
+                      frame_stack=config.frame_stack, lstm_hidden_size=config.lstm_hidden_size)
 
 
 def save_model(model, directory: Path, config: PPOTrainConfig, with_optimizer: bool = False) -> None:
@@ -275,10 +304,11 @@ def build_vec_env(config: PPOTrainConfig, seed_offset: int):
     if config.vec_env == "vector":
         from ugv_avoid.sb3_vec_env import training_vec_env
 
-        return VecMonitor(training_vec_env(config.env, config.observation, config.n_envs, seed_offset))
+        return VecMonitor(training_vec_env(config.env, config.observation, config.n_envs, seed_offset, config.train_fields))
 
     def factory(index: int):
-        return lambda: Monitor(make_env(config.env, config.observation, index, config.n_envs, seed_offset))
+        return lambda: Monitor(make_env(config.env, config.observation, index, config.n_envs, seed_offset,
+                                        fields=config.train_fields))
 
     cls = DummyVecEnv if config.vec_env == "dummy" else SubprocVecEnv
     return cls([factory(i) for i in range(config.n_envs)])
@@ -293,25 +323,26 @@ def train(config: PPOTrainConfig, run_dir: Path, resume: bool = False,
             raises ends the run there (tune-ppo prunes a trial this way).
     """
     import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecNormalize
+    from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
     torch.set_num_threads(1)
     latest = run_dir / "checkpoints" / "latest"
     # Training fields start at an offset set by the seed, so two seeds see different training fields.
-    seed_offset = (config.seed * 7919) % len(seeds.TRAIN)
+    seed_offset = (config.seed * 7919) % config.train_fields
     venv = build_vec_env(config, seed_offset)
-    if config.normalize_observations:
-        venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0)
+    normalized = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0) if config.normalize_observations else None
+    venv = normalized or venv
+    if config.frame_stack > 1:
+        # After the normaliser: the statistics stay those of one observation, which the controller stacks.
+        venv = VecFrameStack(venv, config.frame_stack)
     # A resumed model is built exactly like a new one (which also seeds it the same way), then given the
     # checkpoint's weights, optimizer state, statistics and counters: SB3's PPO.load would unpickle code.
-    model = PPO(
-        "MlpPolicy", venv, seed=config.seed, device="cpu", verbose=0,
+    model = algorithm(config.policy)(
+        "MlpLstmPolicy" if config.policy == "lstm" else "MlpPolicy", venv, seed=config.seed, device="cpu", verbose=0,
         learning_rate=_linear(config.learning_rate, config.learning_rate_final),
         n_steps=config.n_steps, batch_size=config.batch_size, n_epochs=config.n_epochs, gamma=config.gamma,
         gae_lambda=config.gae_lambda, clip_range=config.clip_range, ent_coef=config.ent_coef,
-        vf_coef=config.vf_coef, max_grad_norm=config.max_grad_norm,
-        policy_kwargs={"net_arch": {"pi": list(config.policy_layers), "vf": list(config.policy_layers)}},
+        vf_coef=config.vf_coef, max_grad_norm=config.max_grad_norm, policy_kwargs=policy_kwargs(policy_meta(config)),
         tensorboard_log=str(run_dir / "tensorboard") if config.tensorboard else None,
     )
     if resume:
@@ -324,7 +355,7 @@ def train(config: PPOTrainConfig, run_dir: Path, resume: bool = False,
         except (ValueError, KeyError, RuntimeError) as error:
             raise ValueError(f"{latest / 'optimizer.pth'}: does not fit the policy ({error})") from None
         if normalizer is not None:
-            normalizer.apply_to(venv)
+            normalizer.apply_to(normalized)
         model.num_timesteps, model._n_updates = state["timesteps"], state["n_updates"]
         # Continue each env's seed schedule where the checkpoint left it (episodes in flight at the
         # checkpoint restart on the next training field).

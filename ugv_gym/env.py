@@ -11,13 +11,13 @@ import numpy as np
 
 from ugv_common.config import shown
 from ugv_gym.batch_geometry import ClearanceField
-from ugv_gym.env_config import EnvConfig, RewardConfig, load_env_config
-from ugv_gym.geodesic import GeodesicField
+from ugv_gym.env_config import REWARD_TERMS, EnvConfig, RewardConfig, load_env_config
+from ugv_gym.geodesic import geodesic_field
 from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached, step_cost
 from ugv_gym.kinematics import Pose, action_to_deflection_deg, paper_deg_to_ccw_rad, wrap_angle_deg
 from ugv_gym.layout import Layout
 from ugv_gym.observation import OBS_BEARING_MAX_DEG, OBS_DISTANCE_MAX_CM, Observer, observation_space
-from ugv_gym.scenarios import DRAWN_SCENARIOS, fixed_layouts, resolve_layout
+from ugv_gym.scenarios import DRAWN_SCENARIOS, fixed_layouts, resolve_layout, seeded_random_layout
 from ugv_gym.sensing import make_sensors
 from ugv_gym.sensors import Measurement, measure_in_world
 from ugv_gym.world import World
@@ -83,6 +83,10 @@ class UGVAvoidEnv(gym.Env):
     - collision: `reward.collision` on a step with a contact
     - step: `reward.step` every step
     - clearance: `reward.clearance` x metres of clearance below `reward.clearance_threshold_m`
+    - smoothness: `reward.smoothness` x |TG - previous TG| / `max_turn_deg` (action smoothness; the previous
+      TG is 0 at the start of an episode)
+    - steering: `reward.steering` x max(0, |TG| - `reward.steering_threshold_deg`) / `max_turn_deg` (the
+      steering the benchmark counts as heading changes)
 
     ## Cost (safe RL)
     `info["cost"]` follows the safety-gymnasium convention (a per-step cost beside the reward, for
@@ -131,6 +135,7 @@ class UGVAvoidEnv(gym.Env):
         self.world: World | None = None
         self._renderer = None
         self.last_step_length_m = 0.0
+        self.last_deflection_deg = 0.0
 
     # -- episode --------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -147,6 +152,9 @@ class UGVAvoidEnv(gym.Env):
             # One layout draws nothing, so the noise of a single-layout scenario does not depend on this.
             count = len(self.fixed_layouts)
             self.layout = self.fixed_layouts[int(self.np_random.integers(count)) if count > 1 else 0]
+        elif seed is not None:  # a freshly seeded generator: its field (and its state after it) may be cached
+            self.layout, self.np_random.bit_generator.state = seeded_random_layout(seed, self.config.random_field, self.body,
+                                                                                   self.config.scenario)
         else:
             self.layout = DRAWN_SCENARIOS[self.config.scenario](self.np_random, self.config.random_field, self.body)
         self.world = World(self.layout, self.body)
@@ -157,11 +165,12 @@ class UGVAvoidEnv(gym.Env):
         self.path_length_m = 0.0
         self.time_s = 0.0
         self.trail = [(self.layout.start.x, self.layout.start.y)]
+        self.last_deflection_deg = 0.0
         self.goal_distance_m = self._goal_distance(self.world.pose)
         self.geodesic = None
         if self.config.reward.progress_metric == "geodesic":
             # Free cells keep half the body width (plus 2 cm) from everything: where the centre can drive.
-            self.geodesic = GeodesicField(self.layout, self.body.width_m / 2 + 0.02, self.config.reward.geodesic_cell_m)
+            self.geodesic = geodesic_field(self.layout, self.body.width_m / 2 + 0.02, self.config.reward.geodesic_cell_m)
         self.progress_distance_m = self._progress_distance(self.world.pose)
         self.clearance_m = self.clearance_field.distance(*self.world.pose)
         observation, info = self._observe(collided=False, reached=False, reward_terms=dict.fromkeys(self._reward_names, 0.0))
@@ -170,7 +179,7 @@ class UGVAvoidEnv(gym.Env):
             self.render()
         return observation, info
 
-    _reward_names = ("progress", "goal", "collision", "step", "clearance")
+    _reward_names = REWARD_TERMS
 
     def step(self, action):
         if self.world is None:
@@ -209,7 +218,10 @@ class UGVAvoidEnv(gym.Env):
             "collision": weights.collision if result.collided else 0.0,
             "step": weights.step,
             "clearance": weights.clearance * max(0.0, weights.clearance_threshold_m - clearance),
+            "smoothness": weights.smoothness * abs(deflection_deg - self.last_deflection_deg) / cfg.max_turn_deg,
+            "steering": weights.steering * max(0.0, abs(deflection_deg) - weights.steering_threshold_deg) / cfg.max_turn_deg,
         }
+        self.last_deflection_deg = deflection_deg
         observation, info = self._observe(result.collided, reached, reward_terms)
         info["cost"] = float(step_cost(result.collided, clearance, cfg.cost_clearance_m))
         info["deflection_deg"] = deflection_deg

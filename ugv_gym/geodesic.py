@@ -14,6 +14,7 @@ blocked take the nearest free cell's value plus the straight distance to it.
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 
 import numpy as np
 import shapely
@@ -26,6 +27,28 @@ from ugv_gym.layout import Layout
 
 _NEIGHBOURS = [(0, 1, 1.0), (1, 0, 1.0), (1, 1, math.sqrt(2.0)), (1, -1, math.sqrt(2.0))]
 MAX_CELLS = 4_000_000  # a 20 x 20 m field at 1 cm, a 100 x 100 m one at 5 cm: about 1 GB of work arrays
+FIELD_CACHE_SIZE = 8192  # fields kept by `geodesic_field` (about 20 kB each on a 5 x 5 m field at 10 cm)
+# (id(layout), inflation, cell) -> (layout, field); the layout is held so that its id cannot be reused.
+_FIELDS: OrderedDict[tuple[int, float, float], tuple[Layout, "GeodesicField"]] = OrderedDict()
+
+
+def geodesic_field(layout: Layout, inflation_m: float, cell_m: float) -> "GeodesicField":
+    """`GeodesicField(layout, inflation_m, cell_m)`, kept for the last `FIELD_CACHE_SIZE` layouts.
+
+    Keyed by the layout object (layouts are frozen): a scenario's fixed layout, and a seed's random field
+    (`scenarios.seeded_random_layout` hands back the same object), is planned once per process. A field is
+    read-only, so sharing it changes no result.
+    """
+    key = (id(layout), float(inflation_m), float(cell_m))
+    cached = _FIELDS.get(key)
+    if cached is not None and cached[0] is layout:
+        _FIELDS.move_to_end(key)
+        return cached[1]
+    field = GeodesicField(layout, inflation_m, cell_m)
+    _FIELDS[key] = (layout, field)
+    if len(_FIELDS) > FIELD_CACHE_SIZE:
+        _FIELDS.popitem(last=False)
+    return field
 
 
 class GeodesicField:
@@ -46,11 +69,17 @@ class GeodesicField:
         xs, ys = np.arange(nx) * cell_m, np.arange(ny) * cell_m
         grid_x, grid_y = np.meshgrid(xs, ys, indexing="ij")
         free = (grid_x >= inflation_m) & (grid_x <= layout.width - inflation_m) & (grid_y >= inflation_m) & (grid_y <= layout.height - inflation_m)
-        points = shapely.points(grid_x.ravel(), grid_y.ravel())
+        points = shapely.points(grid_x, grid_y)
         for obstacle in layout.obstacles:
             core, radius = core_and_radius(obstacle)
-            shapely.prepare(core)
-            free &= ~shapely.dwithin(core, points, radius + inflation_m).reshape(nx, ny)
+            reach = radius + inflation_m
+            # Only the grid points inside the obstacle's bounding box grown by `reach` can be that near.
+            minx, miny, maxx, maxy = core.bounds
+            i0, j0 = max(0, math.floor((minx - reach) / cell_m)), max(0, math.floor((miny - reach) / cell_m))
+            i1, j1 = min(nx, math.ceil((maxx + reach) / cell_m) + 1), min(ny, math.ceil((maxy + reach) / cell_m) + 1)
+            if i0 < i1 and j0 < j1:
+                shapely.prepare(core)
+                free[i0:i1, j0:j1] &= ~shapely.dwithin(core, points[i0:i1, j0:j1], reach)
         index = np.full((nx, ny), -1, dtype=np.int64)
         index[free] = np.arange(int(free.sum()))
         rows, cols, weights = [], [], []

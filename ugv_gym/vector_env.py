@@ -47,13 +47,13 @@ from gymnasium.vector.utils import batch_space
 
 from ugv_gym.batch_geometry import (ObstacleArrays, SceneBatch, body_arrays, body_clearance, body_normals, cast_rays,
                                     turn_then_advance)
-from ugv_gym.env_config import EnvConfig, load_env_config
-from ugv_gym.geodesic import GeodesicField
+from ugv_gym.env_config import REWARD_TERMS, EnvConfig, load_env_config
+from ugv_gym.geodesic import GeodesicField, geodesic_field
 from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached, step_cost
 from ugv_gym.kinematics import Pose, action_to_deflection_deg, paper_deg_to_ccw_rad, wrap_angle_deg
 from ugv_gym.layout import Layout
 from ugv_gym.observation import Observer, observation_space
-from ugv_gym.scenarios import DRAWN_SCENARIOS, fixed_layouts, resolve_layout
+from ugv_gym.scenarios import DRAWN_SCENARIOS, fixed_layouts, resolve_layout, seeded_random_layout
 from ugv_gym.sensing import make_sensors
 from ugv_gym.sensors import Measurement, generator_list
 
@@ -66,7 +66,6 @@ SERVED_SETTINGS = frozenset({
     "goal_mode", "goal_radius_m", "goal_heading_deg", "far_side_margin_m", "reward", "observation", "memory",
     "cost_clearance_m",
 })
-REWARD_TERMS = ("progress", "goal", "collision", "step", "clearance")
 
 
 class VectorEnvError(ValueError):
@@ -150,6 +149,7 @@ class UGVAvoidVectorEnv(VectorEnv):
         self.sensors = make_sensors(cfg, count=count)
         self.observer = Observer(cfg, count)
         self.commanded_step_m = np.zeros(count)  # the last step length commanded (what odometry knows)
+        self.last_deflection_deg = np.zeros(count)  # the last TG commanded (the smoothness term)
         self.scenes = SceneBatch.empty(count)
         self.rngs: list[np.random.Generator | None] = [None] * count
         self._generators = None  # the same generators as a numba typed list, for the sensors' draw kernel
@@ -233,6 +233,8 @@ class UGVAvoidVectorEnv(VectorEnv):
                 # As the single env draws it: one layout draws nothing, several are picked by the reset's seed.
                 count = len(self.fixed_layouts)
                 layout = self.fixed_layouts[int(self.rngs[n].integers(count)) if count > 1 else 0]
+            elif seed is not None:  # a freshly seeded generator: its field (and its state after it) may be cached
+                layout, self.rngs[n].bit_generator.state = seeded_random_layout(seed, cfg.random_field, self.body, cfg.scenario)
             else:
                 layout = DRAWN_SCENARIOS[cfg.scenario](self.rngs[n], cfg.random_field, self.body)
             self.layouts[n] = layout
@@ -243,12 +245,13 @@ class UGVAvoidVectorEnv(VectorEnv):
             self.field_size[n] = layout.width, layout.height
             self.geodesics[n] = None
             if cfg.reward.progress_metric == "geodesic":
-                self.geodesics[n] = GeodesicField(layout, self.body.width_m / 2 + 0.02, cfg.reward.geodesic_cell_m)
+                self.geodesics[n] = geodesic_field(layout, self.body.width_m / 2 + 0.02, cfg.reward.geodesic_cell_m)
         if self._generators is None and all(rng is not None for rng in self.rngs):
             self._generators = generator_list(self.rngs)
         rngs = [self.rngs[n] for n in index]
         self.sensors.reset(rngs, index)
         self.steps[index] = 0
+        self.last_deflection_deg[index] = 0.0
         self.contacts[index] = 0
         self.path_length_m[index] = 0.0
         self.time_s[index] = 0.0
@@ -373,7 +376,10 @@ class UGVAvoidVectorEnv(VectorEnv):
             "collision": np.where(collided, weights.collision, 0.0),
             "step": np.where(moved, weights.step, 0.0),
             "clearance": np.where(moved, weights.clearance * np.maximum(0.0, weights.clearance_threshold_m - clearance), 0.0),
+            "smoothness": weights.smoothness * np.abs(deflection_deg - self.last_deflection_deg[index]) / cfg.max_turn_deg,
+            "steering": weights.steering * np.maximum(0.0, np.abs(deflection_deg) - weights.steering_threshold_deg) / cfg.max_turn_deg,
         }
+        self.last_deflection_deg[index] = np.where(moved, deflection_deg, self.last_deflection_deg[index])
         return collided, reached, terms, deflection_deg, substeps
 
     # -- sensing, goal, clearance --------------------------------------------------------------------

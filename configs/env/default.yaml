@@ -92,6 +92,9 @@ reward:
   step: -0.01
   clearance: 0.0
   clearance_threshold_m: 0.1
+  smoothness: 0.0            # x |TG - previous TG| / max_turn_deg (an action-smoothness penalty when negative)
+  steering: 0.0              # x max(0, |TG| - steering_threshold_deg) / max_turn_deg
+  steering_threshold_deg: 10.0
   progress_metric: euclidean
   geodesic_cell_m: 0.1
 cost_clearance_m: 0.0      # info['cost']: 0 = 1 per contact step only; > 0 also charges steps closer than this [m]

@@ -1,9 +1,11 @@
-"""Running the plan: one episode per (task, controller), in this process, in worker processes or on Ray.
+"""Running the plan: jobs of episodes, batched on the vector env, in this process, in worker processes or on Ray.
 
 One episode is one (fault setting, scenario, seed, controller); the seed alone fixes the field and every
-sensor-noise and fault draw, so a result does not depend on which process runs it or in which order. Where
-the tasks run is `ugv_avoid.parallel`'s business: a task is one job, and each worker process keeps its own
-`EpisodeRunner` (envs and loaded controllers) between the tasks it runs.
+sensor-noise and fault draw, so a result does not depend on which process runs it, in which order, or beside
+which other episodes. A job is a batch of episodes of one controller on one (fault setting, scenario), run
+at once on the vector env where the controller acts on batches (`make_jobs`, `EpisodeRunner.run`). Where
+the jobs run is `ugv_avoid.parallel`'s business; each worker process keeps its own `EpisodeRunner` (envs
+and loaded controllers) between the jobs it runs.
 
 An episode that raises (a controller that fails mid-run, a model that cannot be built for a scenario) is
 recorded with outcome `error` and its message, and the run goes on: one bad controller never costs the
@@ -12,12 +14,14 @@ results of the others. Ctrl-C still stops the run.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import uuid
 from dataclasses import dataclass, replace
 from typing import Any, Mapping
 
+from ugv_avoid.batch_evaluation import MAX_ROBOTS, can_batch, run_batch_with_layouts
 from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task, env_record, episode_env
 from ugv_avoid.cli import UsageError
 from ugv_avoid.controllers import build_controller
@@ -27,6 +31,8 @@ from ugv_avoid.parallel import Backend, map_jobs
 from ugv_gym.env_config import EnvConfig
 from ugv_gym.layout import Layout
 from ugv_gym.planner import PlanningError, shortest_path_length
+
+MAX_BATCH = MAX_ROBOTS  # episodes of one job
 
 RESULT_COLUMNS = {
     "controller": "the controller's label: its spec (fuzzy, fnn-table2, fnn-table3, fnn-paper, fnn[:PATH], fnn-design, "
@@ -47,7 +53,8 @@ RESULT_COLUMNS = {
     "heading_changes": "steps with |TG| > 10 deg (the paper's \"number of movement direction changes\", 5.2; the "
                        "10 deg threshold is the project's)",
     "total_abs_steering_deg": "sum of |TG| [deg]",
-    "median_latency_us": "median wall time of one controller decision [us]",
+    "median_latency_us": "median wall time of one controller decision [us]; in a batched episode, of one batched "
+                         "call divided by the robots it served",
     "cpu": "the CPU model of the process that ran the episode",
     "library_versions": "Python and the versions of the libraries that computed it (numpy, torch, pymunk, ...)",
     "error": "why the episode failed (outcome error): the exception and its message; empty otherwise",
@@ -80,14 +87,15 @@ class BenchmarkEpisode:
         return {column: values[column] for column in CSV_COLUMNS}
 
 
-def failed_episode(spec: str, task: Task, error: Exception, env: str = "{}") -> BenchmarkEpisode:
+def failed_episode(spec: str, scenario: Scenario, faults: FaultSetting, seed: int, error: Exception,
+                   env: str = "{}") -> BenchmarkEpisode:
     """The row of an episode that raised `error`: outcome `error`, no measurements, the message kept."""
     message = " ".join(f"{type(error).__name__}: {error}".split())[:500]
     nan = math.nan
-    result = EpisodeResult(controller=spec, scenario=task.scenario.label, seed=task.seed, outcome=ERROR, steps=0,
+    result = EpisodeResult(controller=spec, scenario=scenario.label, seed=seed, outcome=ERROR, steps=0,
                            time_s=nan, path_length_m=nan, min_clearance_m=nan, fraction_sensed_above_10cm=nan,
                            heading_changes=0, total_abs_steering_deg=nan, median_latency_us=nan, episode_return=nan)
-    return BenchmarkEpisode(result, task.faults.label, nan, nan, env, cpu_model(), library_versions(), message)
+    return BenchmarkEpisode(result, faults.label, nan, nan, env, cpu_model(), library_versions(), message)
 
 
 @dataclass
@@ -106,12 +114,44 @@ def spl(success: bool, path_length_m: float, shortest_path_m: float) -> float:
     return shortest_path_m / max(path_length_m, shortest_path_m)
 
 
+@dataclass(frozen=True)
+class Job:
+    """A batch of episodes of one controller on one (fault setting, scenario): the tasks `tasks` with their seeds.
+
+    Batched controllers run the whole job at once on the vector env (`ugv_avoid.batch_evaluation`); the others
+    (the experts read the true state of their env, a user's controller may take one observation at a time)
+    run it episode by episode. Either way an episode's result depends on its seed alone, not on its job.
+    """
+
+    faults: FaultSetting
+    scenario: Scenario
+    controller: str
+    tasks: tuple[int, ...]
+    seeds: tuple[int, ...]
+
+
+def make_jobs(plan: Plan, max_batch: int = MAX_BATCH) -> list[Job]:
+    """The plan's tasks as jobs: per (fault setting, scenario) and controller, batches of at most `max_batch`
+    episodes, and at least `plan.workers` batches where there are enough episodes (so the workers share them)."""
+    jobs = []
+    # `Plan.tasks` lists each (fault setting, scenario) group's tasks one after another.
+    for _, group in itertools.groupby(plan.tasks(), key=lambda task: (id(task.faults), id(task.scenario))):
+        tasks = list(group)
+        faults, scenario = tasks[0].faults, tasks[0].scenario
+        size = max(1, min(max_batch, math.ceil(len(tasks) / max(1, plan.workers or 1))))
+        for spec in tasks[0].controllers:  # the same for every task of a group (`Plan.controllers_for`)
+            for start in range(0, len(tasks), size):
+                chunk = tasks[start:start + size]
+                jobs.append(Job(faults, scenario, spec, tuple(t.index for t in chunk), tuple(t.seed for t in chunk)))
+    return jobs
+
+
 class EpisodeRunner:
-    """Runs tasks; keeps one env per distinct env setting and one controller per setting and label.
+    """Runs jobs; keeps one env per distinct env setting and one controller per setting and label.
 
     Reusing envs and controllers across episodes is safe for reproducibility: `reset(seed=...)` replaces
-    the env's generator and rebuilds its world and sensor state, and every controller is either stateless
-    or resets its memory at `episode_start` (the expert replans there).
+    the env's generator and rebuilds its world and sensor state, and every controller is either stateless,
+    keeps its memory in `predict`'s state or resets it at `episode_start` (the expert replans there).
 
     Args:
         env_config: the env config every episode starts from (`Plan.env`).
@@ -173,37 +213,59 @@ class EpisodeRunner:
             except ValueError as err:
                 raise UsageError(f"--controllers: {spec}: {err}") from None
 
-    def shortest_path_m(self, env, scenario: Scenario, seed: int) -> float:
-        # A fixed scenario has one layout whatever the seed: plan it once.
-        key = f"{scenario.label}#{seed}" if scenario.is_random else scenario.label
+    def shortest_path_m(self, env, layout: Layout, scenario: Scenario, seed: int) -> float:
+        # A random field per seed; a fixed scenario's layouts (one, or those of a folder or list) planned once each.
+        key = f"{scenario.label}#{seed}" if scenario.is_random else f"{scenario.label}#{layout.name}"
         if key not in self._shortest:
             unwrapped = env.unwrapped
             try:
-                length = shortest_path_length(unwrapped.layout, unwrapped.body, goal_radius_m=unwrapped.config.goal_radius_m)
+                length = shortest_path_length(layout, unwrapped.body, goal_radius_m=unwrapped.config.goal_radius_m)
             except PlanningError:
                 length = math.nan
             self._shortest[key] = length
         return self._shortest[key]
 
-    def run(self, task: Task) -> TaskResult:
-        """Every controller of `task` for one episode on its scenario instance."""
-        episodes = []
-        layout = None
-        for spec in task.controllers:
-            record = env_record(self._settings(task.scenario, task.faults, "standard"))
-            try:
-                controller, (env, record, options) = self.controller(spec, task.scenario, task.faults)
-                result = run_episode(env, controller, seed=task.seed, options=options, name=spec, record_trace=True)
-            except Exception as err:  # recorded as an `error` row; Ctrl-C (not an Exception) still stops the run
-                episodes.append(failed_episode(spec, task, err, record))
+    def episodes(self, job: Job) -> list[tuple[EpisodeResult, Layout]]:
+        """The job's episodes with their fields, batched on the vector env where the controller allows it."""
+        controller, (_, _, options) = self.controller(job.controller, job.scenario, job.faults)
+        if can_batch(controller):
+            settings = self._settings(job.scenario, job.faults, observation_of(controller))
+            layout = None if options is None else options["layout"]
+            results, layouts = run_batch_with_layouts(controller, [(seed, layout) for seed in job.seeds], settings,
+                                                      robots=len(job.seeds), name=job.controller, record_trace=True)
+            return list(zip(results, layouts))
+        return [self.episode(job, seed) for seed in job.seeds]
+
+    def episode(self, job: Job, seed: int) -> tuple[EpisodeResult, Layout]:
+        """One episode of the job in its single env."""
+        controller, (env, _, options) = self.controller(job.controller, job.scenario, job.faults)
+        result = run_episode(env, controller, seed=seed, options=options, name=job.controller, record_trace=True)
+        return result, env.unwrapped.layout
+
+    def run(self, job: Job) -> list[tuple[int, Layout | None, BenchmarkEpisode]]:
+        """Every episode of `job`: (task index, its field or None, the episode or its `error` row)."""
+        record = env_record(self._settings(job.scenario, job.faults, "standard"))
+        try:
+            done: list[Any] = self.episodes(job)
+        except Exception:  # a batch fails as a whole: rerun it episode by episode, so only those that fail are errors
+            done = []
+            for seed in job.seeds:
+                try:
+                    done.append(self.episode(job, seed))
+                except Exception as err:  # an `error` row; Ctrl-C (not an Exception) still stops the run
+                    done.append(err)
+        out = []
+        for index, seed, item in zip(job.tasks, job.seeds, done):
+            if isinstance(item, Exception):
+                out.append((index, None, failed_episode(job.controller, job.scenario, job.faults, seed, item, record)))
                 continue
-            layout = env.unwrapped.layout
-            shortest = self.shortest_path_m(env, task.scenario, task.seed)
-            result = replace(result, scenario=task.scenario.label)
-            episodes.append(BenchmarkEpisode(result, task.faults.label, shortest,
-                                             spl(result.outcome == "success", result.path_length_m, shortest), record,
-                                             cpu_model(), library_versions()))
-        return TaskResult(task.index, layout, episodes)
+            result, layout = item
+            shortest = self.shortest_path_m(self.env(job.scenario, job.faults), layout, job.scenario, seed)
+            result = replace(result, scenario=job.scenario.label)
+            out.append((index, layout, BenchmarkEpisode(result, job.faults.label, shortest,
+                                                        spl(result.outcome == "success", result.path_length_m, shortest),
+                                                        record, cpu_model(), library_versions())))
+        return out
 
 
 @dataclass(frozen=True)
@@ -220,30 +282,37 @@ class RunnerContext:
 _RUNNERS: dict[str, EpisodeRunner] = {}
 
 
-def _run_task(context: RunnerContext, task: Task) -> TaskResult:
+def _run_job(context: RunnerContext, job: Job) -> list[tuple[int, Layout | None, BenchmarkEpisode]]:
     runner = _RUNNERS.get(context.token)
     if runner is None:
         _RUNNERS.clear()  # a worker (a reused Ray worker too) holds the runner of one run at a time
         runner = _RUNNERS[context.token] = EpisodeRunner(context.env_config, context.sources)
-    return runner.run(task)
+    return runner.run(job)
 
 
 def run_plan(plan: Plan, runner: EpisodeRunner, progress: bool = True, backend: Backend | None = None) -> list[TaskResult]:
-    """Run every task on `backend` (default: `plan.workers` local processes) and return the results in task order.
+    """Run every job on `backend` (default: `plan.workers` local processes) and return the results per task, in
+    task order, each task's episodes in the plan's controller order.
 
-    `runner` runs the tasks that run in this process; worker processes build their own from `plan.sources`.
+    `runner` runs the jobs that run in this process; worker processes build their own from `plan.sources`.
     """
     from tqdm.auto import tqdm
 
     backend = backend or Backend("local", plan.workers)
-    tasks = plan.tasks()
+    jobs = make_jobs(plan)
     context = RunnerContext(uuid.uuid4().hex, dict(plan.sources), plan.env)
     _RUNNERS[context.token] = runner
-    bar = tqdm(total=sum(len(task.controllers) for task in tasks), desc=PROG, unit="episode", disable=not progress,
-               dynamic_ncols=True)
+    bar = tqdm(total=sum(len(job.seeds) for job in jobs), desc=PROG, unit="episode", disable=not progress, dynamic_ncols=True)
     try:
-        results = map_jobs(_run_task, tasks, context, backend, on_result=lambda _, result: bar.update(len(result.episodes)))
+        finished = map_jobs(_run_job, jobs, context, backend, on_result=lambda _, result: bar.update(len(result)))
     finally:
         bar.close()
         _RUNNERS.pop(context.token, None)
-    return results
+    order = {label: k for k, label in enumerate(plan.controllers)}
+    layouts: dict[int, Layout | None] = {}
+    episodes: dict[int, list[BenchmarkEpisode]] = {}
+    for index, layout, episode in (row for rows in finished for row in rows):
+        layouts[index] = layouts.get(index) or layout
+        episodes.setdefault(index, []).append(episode)
+    return [TaskResult(index, layouts[index], sorted(episodes[index], key=lambda e: order[e.result.controller]))
+            for index in sorted(episodes)]
