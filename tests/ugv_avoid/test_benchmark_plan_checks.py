@@ -34,8 +34,8 @@ def test_env_settings_that_the_benchmark_sets_itself_are_refused(setting, flag):
 
 def test_a_factory_that_raises_is_one_clear_error():
     class NeedsNoEnv:
-        def __init__(self):
-            pass
+        def __init__(self):  # takes no env: called as a factory f(env), it raises TypeError
+            self.steps = 0
 
         def predict(self, observation, state=None, episode_start=None, deterministic=True):
             return observation[:1], state
@@ -50,13 +50,13 @@ def test_force_reuses_a_folder_with_the_tensorboard_events_and_keeps_foreign_pic
     (out / "tensorboard" / "events.out").write_text("x")
     (out / "results.csv").write_text("x")
     (out / "trajectories_paper.png").write_bytes(b"x")
-    with claim_output_folder(out, True, is_output):
-        pass
+    with claim_output_folder(out, True, is_output) as claimed:
+        assert claimed == out
     assert sorted(p.name for p in out.iterdir()) == [".lock"]
     (out / "photo.png").write_bytes(b"mine")
     with pytest.raises(UsageError, match="photo.png is not one"):
         with claim_output_folder(out, True, is_output):
-            pass
+            raise AssertionError("a folder holding a foreign file was claimed")
     assert (out / "photo.png").read_bytes() == b"mine"
 
 

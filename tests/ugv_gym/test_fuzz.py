@@ -27,7 +27,7 @@ THOROUGH = settings(FAST, max_examples=400)
 
 
 class TookTooLong(Exception):
-    pass
+    """A generated input took longer than the time bound to be refused or built."""
 
 
 @contextlib.contextmanager
