@@ -18,6 +18,8 @@ from typing import Any
 
 import torch
 
+from ugv_common.config import checked_file_size
+
 #: The largest torch file read [bytes], before and after expansion: far above any model here (the PPO
 #: policy is 150 kB, an FNN checkpoint 10 kB, a fit checkpoint of the behaviour FNN 60 kB).
 MAX_TORCH_FILE_BYTES = 64 * 2**20
@@ -43,12 +45,7 @@ def load_torch_file(path: str | os.PathLike, what: str = "checkpoint", max_bytes
             plain data (which could run code, so it is not loaded). The message names the file.
     """
     path = Path(path)
-    try:
-        size = path.stat().st_size
-    except OSError as error:
-        raise ValueError(f"{path}: cannot read the {what} ({error.strerror or error})") from None
-    if size > max_bytes:
-        raise ValueError(f"{path}: {size:,} bytes, larger than any {what} ({max_bytes:,} bytes at most); not loaded")
+    checked_file_size(path, what, max_bytes)
     if zipfile.is_zipfile(path):  # torch's format is a zip archive; bound what it expands to
         try:
             with zipfile.ZipFile(path) as archive:

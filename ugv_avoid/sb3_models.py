@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from ugv_avoid.ppo_files import NORMALIZER_FILE, read_normalizer
+from ugv_common.config import checked_file_size
 from ugv_common.optional import MissingDependency, install_hint
 
 # The largest zip read, and the largest entry in it [bytes]: far above any policy for six inputs.
@@ -220,12 +221,7 @@ def describe(path: str | Path) -> ModelDescription:
 
 
 def _load_data(path: Path) -> dict[str, Any]:
-    try:
-        size = path.stat().st_size
-    except OSError as error:
-        raise ValueError(f"{path}: cannot read the model ({error.strerror or error})") from None
-    if size > MAX_ZIP_BYTES:
-        raise ValueError(f"{path}: {size:,} bytes, larger than any model read here ({MAX_ZIP_BYTES:,} at most)")
+    checked_file_size(path, "model", MAX_ZIP_BYTES)
     try:
         with zipfile.ZipFile(path) as archive:
             text = _read_entry(path, archive, "data")

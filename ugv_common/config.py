@@ -152,6 +152,18 @@ def read_json_file(path: str | Path, what: str, max_bytes: int = MAX_YAML_BYTES)
     return parse_json(read_text_file(path, what, max_bytes), str(path))
 
 
+def checked_file_size(path: str | Path, what: str, max_bytes: int) -> int:
+    """The size of `path` [bytes], or a ValueError naming the file when it cannot be read or exceeds `max_bytes`
+    (checked before anything is loaded, so that a huge file handed over costs nothing)."""
+    try:
+        size = Path(path).stat().st_size
+    except OSError as error:
+        raise ValueError(f"{path}: cannot read the {what} ({error.strerror or error})") from None
+    if size > max_bytes:
+        raise ValueError(f"{path}: {size:,} bytes, larger than any {what} ({max_bytes:,} bytes at most); not loaded")
+    return size
+
+
 def read_text_file(path: str | Path, what: str, max_bytes: int = MAX_YAML_BYTES) -> str:
     """The text of a UTF-8 file (a byte-order mark is dropped), or a ConfigError naming the file.
 
