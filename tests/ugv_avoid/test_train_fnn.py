@@ -92,6 +92,29 @@ def test_tiny_end_to_end_run_writes_every_artefact(tmp_path, capsys):
     assert "c_M" in capsys.readouterr().out  # the learned parameters are printed
 
 
+def test_several_fit_seeds_per_round_are_each_a_candidate_and_the_best_is_kept(tmp_path):
+    """fit_seeds: each round fits its data several times (other seeds), every fit is judged closed-loop, and the
+    kept model is the best candidate's own fit (seed 0 stays the round's learning-curve checkpoint)."""
+    args = [*TINY, "--set", "fit_seeds=2", "--set", "test_fields=0", "--set", "validation_fields=3", "--out", str(tmp_path)]
+    assert train_fnn.main(args) == 0
+    run = run_dir_of(tmp_path)
+    model = load_fnn(run / "model.pt")
+    candidates = model.recipe["candidates"]
+    assert [(c["round"], c.get("fit_seed")) for c in candidates] == [("table2", None), (0, 0), (0, 1), (1, 0), (1, 1)]
+    fits = {(k, s): run / "checkpoints" / (f"fitted_round_{k}.pt" if s == 0 else f"fit_seeds/fitted_round_{k}_{s}.pt")
+            for k in (0, 1) for s in (0, 1)}
+    states = {key: torch.load(path, weights_only=True)["model_state"] for key, path in fits.items()}
+    # The two seeds fit the same data to different parameters.
+    assert not torch.equal(states[(0, 0)]["rule_outputs"], states[(0, 1)]["rule_outputs"])
+    best = model.recipe["selected"]
+    scores = [(c["success_rate"], -c["collision_rate"]) for c in candidates]
+    assert (best["success_rate"], -best["collision_rate"]) == max(scores)
+    if best["round"] != "table2":
+        kept = torch.load(run / "model.pt", weights_only=True)["state_dict"]
+        assert torch.equal(kept["rule_outputs"], states[(best["round"], best["fit_seed"])]["rule_outputs"])
+    assert (run / "learning_curve.png").exists()
+
+
 def test_anchored_preset_still_trains_the_behaviour_design(tmp_path, capsys):
     assert train_fnn.main([*TINY, "--set", "preset=anchored", "--set", "dagger_rounds=0", "--set", "test_fields=0",
                            "--out", str(tmp_path)]) == 0
