@@ -48,7 +48,7 @@ class Dataset:
         observations: (n, 6) float32 [d1..d5 cm, theta deg], exactly as the env returned them.
         previous_deg: (n,) float32 deflection executed at the step before [deg] (0 at an episode start).
         labels_deg: (n,) float32 the expert's deflection TG for this state [deg].
-        seeds: (n,) int64 scenario seed of the episode (-1 for the paper field).
+        seeds: (n,) int64 scenario seed of the episode; on the paper field -1 - its noise seed (`paper_field_seed`).
         steps: (n,) int32 step index within the episode.
         candidate_cost_m: (n, K) float32 the sensed-map teacher's cost-to-go after each candidate TG
             (`ugv_gym.sensed_expert.CandidateScores`: K = 33 TGs 5 deg apart), or (n, 0) unscored.
@@ -191,11 +191,23 @@ def _distance_to_clear(clear: np.ndarray) -> np.ndarray:
     return np.minimum(np.minimum(left, right), count)
 
 
+def paper_field_seed(noise_seed: int) -> int:
+    """The seed `collect` reads as the paper field's layout with sensor-noise seed `noise_seed` (>= 0): -1 - noise_seed."""
+    if noise_seed < 0:
+        raise ValueError(f"paper_field_seed: noise seed must be >= 0, got {noise_seed}")
+    return -1 - noise_seed
+
+
 def _episodes(seeds: list[int], body) -> list[tuple[int, Any]]:
-    """(seed, layout) pairs for `run_batch`: seed -1 is the paper field (noise seed 0)."""
+    """(seed, layout) pairs for `run_batch`: a negative seed is the paper field (`paper_field_seed`)."""
     from ugv_gym.scenarios import paper_layout
 
-    return [(0, paper_layout(body)) if seed == -1 else (seed, None) for seed in seeds]
+    return [(-1 - seed, paper_layout(body)) if seed < 0 else (seed, None) for seed in seeds]
+
+
+def _noise_rng(noise_seed: int, seed: int) -> np.random.Generator:
+    """The DART noise generator of one episode (a random field's seed, or a paper field's negative one)."""
+    return np.random.default_rng([noise_seed, seed + 1] if seed >= -1 else [noise_seed, 0, -seed])
 
 
 class _Labeller:
@@ -277,7 +289,8 @@ def collect(seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = No
     episode's outcome.
 
     Args:
-        seeds: scenario seeds, e.g. `ugv_avoid.seeds.take(seeds.TRAIN, 60)` (-1: the paper field).
+        seeds: scenario seeds, e.g. `ugv_avoid.seeds.take(seeds.TRAIN, 60)`; a negative seed is the paper field
+            with sensor-noise seed -1 - seed (`paper_field_seed`; -1: noise seed 0).
         env: the UGVAvoid-v0 config as it is (its scenario too: random fields or the user's layouts), or a
             mapping of its fields (random fields unless it names a scenario); its `observation` is what the
             rows record.
@@ -308,9 +321,9 @@ def collect(seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = No
         with tqdm(total=len(seeds), desc=description, unit="field", disable=not progress) as bar:
             parts = executor.map(_collect_job, [[seed] for seed in seeds], (config, settings), on_result=lambda *_: bar.update())
         return Dataset.concatenate(data for data, _ in parts), [outcome for _, outcomes in parts for outcome in outcomes]
-    episodes = _episodes(seeds, config.body)
+    episodes = _episodes(seeds, config.robot_body)
     labeller = _Labeller(teacher, score)
-    rngs = {i: np.random.default_rng([noise_seed, seed + 1]) for i, seed in enumerate(seeds)}
+    rngs = {i: _noise_rng(noise_seed, seed) for i, seed in enumerate(seeds)}
     driver = _Driver(labeller, config.max_turn_deg, config.observation, learner, dart_noise_deg, rngs)
     bar = tqdm(total=len(seeds), desc=description, unit="field", disable=not progress)
 

@@ -46,7 +46,7 @@ import torch
 from fnn_torch.checkpoint import check_finite, check_state_dict, load_torch_file
 from ugv_avoid import seeds
 from ugv_avoid.cli import UsageError, add_backend_flags, backend_from_args, load_config, new_run_dir, run_cli, training_parser
-from ugv_avoid.datasets import TEACHERS, Dataset, collect_expert, collect_on_policy
+from ugv_avoid.datasets import TEACHERS, Dataset, collect_expert, collect_on_policy, paper_field_seed
 from ugv_avoid.evaluation import closed_loop
 from ugv_avoid.io import atomic_path, write_json, write_text, write_yaml
 from ugv_avoid.parallel import open_executor
@@ -61,6 +61,9 @@ MODELS = ("grid", "behaviour", "paper", "paper_per_rule")
 # Parameters of the behaviour design that training leaves alone: the bearing sets (the geometry of the
 # goal's direction), the steepness of the side choice (what makes it decisive) and the straight-on output.
 BEHAVIOUR_FROZEN = ("theta_L", "theta_LF", "theta_FR", "theta_RF", "theta_R", "theta_width", "side_steepness", "out_straight")
+# Paper-field episodes take their sensor-noise seeds from seeds.TRAIN[PAPER_NOISE_OFFSET:] (round k: the k-th
+# block of paper_field_episodes), apart from the random fields' seeds.
+PAPER_NOISE_OFFSET = 90_000
 # Fit seed s of round k fits with seed `seed + k + FIT_SEED_STRIDE * s` (s = 0: the seed of a single-fit run).
 FIT_SEED_STRIDE = 1000
 # The closed-loop search needs no gradient, so it may also tune how decisive the side choice is.
@@ -89,7 +92,10 @@ class TrainFNNConfig:
             layouts, the field seeds then driving the sensor noise (and which layout each episode gets);
             `observation: memory` gives the learner the obstacle memory.
         train_fields: expert-rollout fields (from seeds.TRAIN).
-        include_paper_field: also roll the expert out on the paper field.
+        include_paper_field: also roll the expert out on the paper field (one episode, sensor-noise seed 0).
+        paper_field_episodes: episodes on the paper field's layout (each with its own sensor-noise seed from
+            `seeds.TRAIN[PAPER_NOISE_OFFSET:]`) added to the teacher data and to every DAgger round; 0: none.
+            The layout is the paper's own; the benchmark judges it with test-range noise seeds, never these.
         dart_noise_deg: DART noise on the expert's executed deflection [deg].
         dagger_rounds: DAgger rounds after the expert data.
         dagger_fields: fields the model drives per DAgger round (next seeds of TRAIN).
@@ -131,6 +137,7 @@ class TrainFNNConfig:
     env: EnvConfig = field(default_factory=lambda: EnvConfig(scenario="random", observation="memory"))
     train_fields: int = 40
     include_paper_field: bool = False
+    paper_field_episodes: int = 0
     dart_noise_deg: float = 10.0
     dagger_rounds: int = 2
     dagger_fields: int = 20
@@ -161,14 +168,18 @@ class TrainFNNConfig:
                            ("checkpoint_every", 10**6), ("fit_seeds", 100), ("robots", 10_000), ("search_population", 1000), ("search_fields", 10_000)):
             check_count(name, getattr(self, name), 1, high)
         check_count("dagger_rounds", self.dagger_rounds, 0, 100)
+        check_count("paper_field_episodes", self.paper_field_episodes, 0, 1000)
         check_count("search_generations", self.search_generations, 0, 10_000)
         check_count("seed", self.seed, 0, 2**32 - 1)
         check_range("dart_noise_deg", self.dart_noise_deg, 0.0, 90.0)
         check_range("search_sigma", self.search_sigma, 1e-6, 10.0)
         fields = self.train_fields + self.dagger_rounds * self.dagger_fields + self.search_generations * self.search_fields
-        if fields > len(seeds.TRAIN):
+        if fields > PAPER_NOISE_OFFSET:
             raise ConfigError(f"train_fields + dagger_rounds x dagger_fields + search_generations x search_fields: "
-                              f"{fields:,} training fields, more than the {len(seeds.TRAIN):,} training seeds")
+                              f"{fields:,} training fields, more than the {PAPER_NOISE_OFFSET:,} training seeds for random fields")
+        if (self.dagger_rounds + 1) * self.paper_field_episodes > len(seeds.TRAIN) - PAPER_NOISE_OFFSET:
+            raise ConfigError(f"paper_field_episodes: {self.paper_field_episodes} per round over {self.dagger_rounds + 1} rounds need more "
+                              f"than the {len(seeds.TRAIN) - PAPER_NOISE_OFFSET:,} paper-field noise seeds")
         check_range("touch_cost_m", self.touch_cost_m, 0.0, 100.0)
         check_range("margin_cost_m", self.margin_cost_m, 0.0, 100.0)
         if self.fit.cost_weight > 0 and self.teacher != "sensed":
@@ -269,12 +280,18 @@ class Run:
         print(f"train-fnn: {text}", file=sys.stderr)
 
     # Fields: expert data takes TRAIN[0:train_fields]; DAgger round k takes the next dagger_fields.
+    # Paper-field episodes of round k (`paper_field_episodes`) follow its random fields.
     def expert_seeds(self) -> list[int]:
         chosen = seeds.take(seeds.TRAIN, self.config.train_fields)
-        return ([-1] if self.config.include_paper_field else []) + chosen
+        return ([-1] if self.config.include_paper_field else []) + chosen + self.paper_seeds(0)
 
     def dagger_seeds(self, round_index: int) -> list[int]:
-        return seeds.take(seeds.TRAIN, self.config.dagger_fields, self.config.train_fields + (round_index - 1) * self.config.dagger_fields)
+        chosen = seeds.take(seeds.TRAIN, self.config.dagger_fields, self.config.train_fields + (round_index - 1) * self.config.dagger_fields)
+        return chosen + self.paper_seeds(round_index)
+
+    def paper_seeds(self, round_index: int) -> list[int]:
+        count = self.config.paper_field_episodes
+        return [paper_field_seed(noise) for noise in seeds.take(seeds.TRAIN, count, PAPER_NOISE_OFFSET + round_index * count)]
 
     def dataset(self, round_index: int, model) -> Dataset:
         """The aggregated dataset up to `round_index`, collecting the missing rounds (saved as they come)."""

@@ -115,6 +115,26 @@ def test_several_fit_seeds_per_round_are_each_a_candidate_and_the_best_is_kept(t
     assert (run / "learning_curve.png").exists()
 
 
+def test_paper_field_episodes_join_every_round_with_their_own_training_noise_seeds(tmp_path):
+    from ugv_avoid.datasets import paper_field_seed
+
+    args = [*TINY, "--set", "paper_field_episodes=1", "--set", "test_fields=0", "--set", "validation_fields=1",
+            "--set", "fit.epochs=2", "--out", str(tmp_path)]
+    assert train_fnn.main(args) == 0
+    run = run_dir_of(tmp_path)
+    for k in (0, 1):
+        meta = json.loads((run / "datasets" / f"round_{k}.json").read_text())
+        noise = seeds.TRAIN[train_fnn.PAPER_NOISE_OFFSET + k]
+        assert meta["seeds"][-1] == paper_field_seed(noise) == -1 - noise
+        data = Dataset.load(run / "datasets" / f"round_{k}.npz")
+        assert (data.seeds == -1 - noise).sum() > 5  # the paper field's rows, labelled like any other
+    # The paper field with another noise seed is another episode on the same layout.
+    a = collect_expert([paper_field_seed(1)], {"sensors": "realistic"}, teacher="sensed", progress=False)
+    b = collect_expert([paper_field_seed(2)], {"sensors": "realistic"}, teacher="sensed", progress=False)
+    assert not np.array_equal(a.observations[:20], b.observations[:20])
+    assert np.allclose(a.observations[0, 5], b.observations[0, 5], atol=10.0)  # same start and goal: bearings alike
+
+
 def test_anchored_preset_still_trains_the_behaviour_design(tmp_path, capsys):
     assert train_fnn.main([*TINY, "--set", "preset=anchored", "--set", "dagger_rounds=0", "--set", "test_fields=0",
                            "--out", str(tmp_path)]) == 0
