@@ -1,20 +1,26 @@
 """export-fnn: write a trained FNN in a form the robot runs: C, ONNX, or readable YAML.
 
     export-fnn CHECKPOINT --format c|onnx|yaml --out PATH [--config PRESET|YAML] [--set KEY=VALUE ...] [--no-fusion]
-               [--max-samples N]
+               [--no-memory] [--max-samples N]
 
-CHECKPOINT is an FNN checkpoint of either kind (train-fnn's model.pt: the paper's FNN or the behaviour-fusion
-FNN), or a built-in model: `table2` / `table3` (the paper's FNN with Table 2 / Table 3 values) or `behaviour`
-(the behaviour design's initial values).
+CHECKPOINT is an FNN checkpoint of any kind (train-fnn's model.pt: the paper's FNN, the grown FNN -- the
+shipped `models/fnn/model.pt` -- or the behaviour-fusion FNN), or a built-in model: `table2` / `table3` (the
+paper's FNN with Table 2 / Table 3 values), `grid` (the grown FNN at its Table 2 start) or `behaviour` (the
+behaviour design's initial values).
 
 - `c`: `PATH.h` + `PATH.c` (a `.c` / `.h` suffix of PATH is dropped): C99, float32, no heap, no library
   call; `float fnn_steer(const float in[6])` (in: d1..d5 [cm], theta [deg]; out: TG [deg], negative = left),
   `fnn_reset()`, and for the behaviour FNN the pure `fnn_steer_with_memory(const float in[7])`. Unless
   `--no-fusion`, the same pair holds the adaptive fusion of one ultrasonic + infrared pair
   (`ugv_fuse_pair`), with the sensor models and fusion settings of the env config `--config` (alias
-  `--env-config`) as `--set` changes it.
-- `onnx`: PATH, an ONNX model (input `inputs` (batch, 6) or (batch, 7) with TG_prev, output
-  `deflection_deg` (batch,)).
+  `--env-config`) as `--set` changes it. A model on the obstacle memory (`observation="memory"`: the grown
+  FNN, the shipped `fnn`) takes as d1..d5 the memory's nearest obstacle per sector; unless `--no-memory`,
+  the pair then also holds the memory step (`ugv_memory_reset`, `ugv_memory_observe`, with the env config's
+  `memory` settings and sensor mounts), which needs libm (link with -lm).
+- `onnx`: PATH, an ONNX model of the controller alone (input `inputs` (batch, 6), or (batch, 7) with the
+  behaviour FNN's steering memory; output `deflection_deg` (batch,)); a memory model's d1..d5 come from the
+  obstacle memory, which the robot runs beside it (the C's `ugv_memory_observe`, or
+  `ugv_gym.obstacle_memory`).
 - `yaml`: PATH, every parameter with units, the sets as breakpoints and the rules as text.
 
 The output depends only on the model (and for C on the fusion settings): the same checkpoint gives the same
@@ -32,7 +38,7 @@ from ugv_avoid.cli import OneLineParser, UsageError, add_config_arguments, load_
 from ugv_gym.fusion_c import DEFAULT_MAX_SAMPLES, MAX_SAMPLES_LIMIT
 
 PROG = "export-fnn"
-BUILT_IN = ("table2", "table3", "behaviour")
+BUILT_IN = ("table2", "table3", "grid", "behaviour")
 
 
 def build_parser() -> OneLineParser:
@@ -43,15 +49,21 @@ def build_parser() -> OneLineParser:
         description="Export a trained FNN for the robot: a C99 header + source pair (float32, no heap, no libm; with "
                     "the adaptive pair fusion), an ONNX model, or the parameters as readable YAML.")
     parser.add_argument("checkpoint", metavar="CHECKPOINT",
-                        help="an FNN checkpoint of either kind (train-fnn's model.pt), or a built-in model: "
-                             f"{', '.join(BUILT_IN)} (the paper's FNN from Table 2 / Table 3, the behaviour design as written)")
+                        help="an FNN checkpoint of any kind (train-fnn's model.pt; the shipped fnn is "
+                             "models/fnn/model.pt), or a built-in model: "
+                             f"{', '.join(BUILT_IN)} (the paper's FNN from Table 2 / Table 3, the grown FNN at its "
+                             "Table 2 start, the behaviour design as written)")
     parser.add_argument("--format", required=True, choices=EXPORT_FORMATS,
                         help="c: PATH.h + PATH.c; onnx: an ONNX model at PATH; yaml: the parameters at PATH")
     parser.add_argument("--out", required=True, metavar="PATH",
                         help="where to write (for c, the stem: a .c or .h suffix is dropped; parent folders are created)")
     add_config_arguments(parser, "c only: the env config whose sensor models and adaptive_fusion settings the C fusion "
-                                 "gets", "default", "adaptive_fusion.gate_sigma=4", aliases=("--env-config",))
+                                 "gets (and, for a model on the obstacle memory, its memory settings and sensor mounts)",
+                         "default", "adaptive_fusion.gate_sigma=4", aliases=("--env-config",))
     parser.add_argument("--no-fusion", action="store_true", help="c only: leave the pair fusion out of the C")
+    parser.add_argument("--no-memory", action="store_true",
+                        help="c only: leave the obstacle memory step out of the C of a model on observation='memory' "
+                             "(the robot then computes d1..d5 itself, as ugv_gym/obstacle_memory.py does)")
     parser.add_argument("--max-samples", type=int, default=None, metavar="N",
                         help="c only: most samples per sensor and step the C fusion accepts (its stack buffers; at "
                              f"most {MAX_SAMPLES_LIMIT}); default: the larger of {DEFAULT_MAX_SAMPLES} and the env "
@@ -66,6 +78,10 @@ def load_model(spec: str):
             from fnn_torch.behaviour import BehaviourFusionFNN
 
             return BehaviourFusionFNN()
+        if spec == "grid":
+            from fnn_torch.grid_fnn import GridFNN
+
+            return GridFNN()
         from fnn_torch.fnn import FuzzyNeuralNetwork
 
         return FuzzyNeuralNetwork.from_table2() if spec == "table2" else FuzzyNeuralNetwork.from_table3()
@@ -95,6 +111,18 @@ def fusion_section(env_config: str, max_samples: int | None, overrides: Sequence
                     f"{Path(env_config).name}{changed})", header, source)
 
 
+def memory_section(env_config: str, overrides: Sequence[str] = ()):
+    """The C of the obstacle memory with the `memory` settings and robot body of `env_config` and `overrides`."""
+    from fnn_torch.export import CSection
+    from ugv_gym.obstacle_memory_c import obstacle_memory_c
+
+    config = load_env_settings(env_config, overrides)
+    header, source = obstacle_memory_c(config.memory, config.robot_body)
+    changed = f" with {', '.join(overrides)}" if overrides else ""
+    return CSection(f"obstacle memory of d1..d5 (ugv_memory_observe; env config {Path(env_config).name}{changed})",
+                    header, source, libraries="libm (cos, sin, atan2, sqrt: link with -lm)")
+
+
 def _run(argv: list[str] | None) -> int:
     from fnn_torch.export import write_export
 
@@ -102,10 +130,14 @@ def _run(argv: list[str] | None) -> int:
     if args.max_samples is not None and not 1 <= args.max_samples <= MAX_SAMPLES_LIMIT:
         raise UsageError(f"--max-samples must be in [1, {MAX_SAMPLES_LIMIT}] (the C keeps that many samples on the "
                          f"stack), got {args.max_samples}")
-    if args.format != "c" and (args.no_fusion or args.max_samples is not None or args.overrides):
-        raise UsageError("--no-fusion, --max-samples and --set apply to --format c only")
+    if args.format != "c" and (args.no_fusion or args.no_memory or args.max_samples is not None or args.overrides):
+        raise UsageError("--no-fusion, --no-memory, --max-samples and --set apply to --format c only")
     model = load_model(args.checkpoint)
-    sections = [] if args.format != "c" or args.no_fusion else [fusion_section(args.config, args.max_samples, args.overrides)]
+    sections = []
+    if args.format == "c" and not args.no_fusion:
+        sections.append(fusion_section(args.config, args.max_samples, args.overrides))
+    if args.format == "c" and not args.no_memory and getattr(model, "observation", "standard") == "memory":
+        sections.append(memory_section(args.config, args.overrides))
     paths = write_export(model, args.format, args.out, sections)
     print(f"{PROG}: {type(model).__name__} -> {', '.join(map(str, paths))}")
     return 0

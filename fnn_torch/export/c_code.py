@@ -17,14 +17,16 @@ from pathlib import Path
 import numpy as np
 
 from fnn_torch.behaviour import BehaviourFusionFNN
-from fnn_torch.export.model_info import FORMAT, check_model, describe, has_memory, model_fingerprint
+from fnn_torch.export.model_info import (FORMAT, check_model, describe, has_memory, model_fingerprint,
+                                         reads_obstacle_memory)
 from fnn_torch.export.tracing import BOOLEAN_OPS, INPUT_NAMES, trace_behaviour
 from fnn_torch.fnn import FuzzyNeuralNetwork
+from fnn_torch.grid_fnn import SET_LABELS, GridFNN
 from fnn_torch.membership import BEARING_DOMAIN_DEG, DISTANCE_DOMAIN, DISTANCE_UNITS
 from fnn_torch.parameters import (BEARING_CENTRE_NAMES, BEARING_WIDTH_NAME, DISTANCE_WIDTH_NAMES, FAR_CENTRE_NAMES,
                                   NEAR_CENTRE_NAMES, OUTPUT_NAMES)
 from fnn_torch.policy import MAX_DEFLECTION_DEG
-from fnn_torch.rules import NUM_DISTANCE_COMBINATIONS
+from fnn_torch.rules import BEARING_LABELS, NUM_DISTANCE_COMBINATIONS
 
 
 @dataclass(frozen=True)
@@ -35,11 +37,14 @@ class CSection:
         title: one line naming the part, for the banner.
         header: declarations for the header (types, prototypes, documentation comments).
         source: definitions for the source file (may rely on ``<math.h>``, already included).
+        libraries: what the part needs beyond the controller's freestanding C (e.g. "libm: cos, sin"), for
+            the banner; empty: nothing.
     """
 
     title: str
     header: str
     source: str
+    libraries: str = ""
 
 
 @dataclass(frozen=True)
@@ -194,6 +199,134 @@ void fnn_reset(void)
     return header, source
 
 
+# ------------------------------------------------------------------------------------------ the grown FNN in C
+def _grid_fnn_c(model: GridFNN) -> tuple[str, str]:
+    """(header part, source part) of the grown FNN (`fnn_torch.grid_fnn`): the same five layers over a full grid
+    of `sets`^5 x 5 rules with one singleton each, evaluated as `GridFNN._evaluate` does."""
+    values = model.values()
+    sets = model.distance_sets
+    labels = SET_LABELS[sets]
+    combinations = sets**5
+    low, high = DISTANCE_DOMAIN
+    bearing_low, bearing_high = BEARING_DOMAIN_DEG
+    if reads_obstacle_memory(model):
+        distances = (f"""d1..d5: the nearest obstacle in the left (-90 deg), left-front (-45), front (0),
+ *             right-front (+45) and right (+90 deg) sector [cm], from the obstacle memory (ugv_memory_observe,
+ *             fed the fused readings, the compass and the step advanced; ugv_gym/obstacle_memory.py is the
+ *             reference); each is clipped to {low:g}..{high:g} cm.""")
+    else:
+        distances = (f"""d1..d5: fused distance of the left (-90 deg), left-front (-45), front (0), right-front (+45)
+ *             and right (+90 deg) sensor group [cm]; each is clipped to {low:g}..{high:g} cm.""")
+    header = f"""\
+/* fnn_steer: the deflection TG [deg] for one observation; stateless and reentrant.
+ *   in[0..4]  {distances}
+ *   in[5]     theta: bearing of the goal relative to the heading [deg], negative = goal to the left; clipped
+ *             to {bearing_low:g}..{bearing_high:g}.
+ *   returns   TG [deg], negative = turn left (counter-clockwise); 0 where no rule fires. Inputs must be
+ *             finite (a NaN propagates to the output). */
+float fnn_steer(const float in[6]);
+
+/* fnn_reset: nothing to reset (the FNN itself has no state); kept so firmware can treat every FNN kind alike. */
+void fnn_reset(void);
+"""
+    outputs = values["rule_outputs"].reshape(combinations, len(BEARING_LABELS))
+    width = max(len(c_float(v)) for v in outputs.ravel())
+    rows = []
+    for c, row in enumerate(outputs):
+        digits = [(c // sets ** (4 - i)) % sets for i in range(5)]
+        name = " ".join(f"d{i + 1}={labels[d]}" for i, d in enumerate(digits))
+        cells = ", ".join(f"{c_float(v):>{width}}" for v in row)
+        rows.append(f"    {{ {cells} }}, /* {c:3d}: {name} */")
+    middle = ""
+    middle_degree = ""
+    if sets == 3:
+        middle = (f"static const float fnn_mid_centre[5] = {_c_list(values['mid_centre'])}; /* M centres */\n"
+                  f"static const float fnn_mid_width[5] = {_c_list(values['mid_width'])}; /* M half-widths (Eq. 10) */\n")
+        middle_degree = """
+        {
+            const float value = 1.0f - fabsf(x - fnn_mid_centre[i]) * (1.0f / fnn_mid_width[i]);
+            degree[i][1] = value > 0.0f ? value : 0.0f; /* M: Eq. 10, half-width reading */
+        }"""
+    source = f"""\
+/* The grown FNN's parameters (fnn_torch/grid_fnn.py): distances in cm (the 0..100 domain), angles in degrees. */
+static const float fnn_near_centre[5] = {_c_list(values['near_centre'])}; /* N: c_i1 (Eq. 8) */
+static const float fnn_far_centre[5] = {_c_list(values['far_centre'])}; /* F: c_i2 (Eq. 9) */
+static const float fnn_distance_width[5] = {_c_list(values['width'])}; /* sigma_i of N and F */
+{middle}static const float fnn_bearing_centre[5] = {_c_list(values['bearing_centre'])}; /* c_61..c_65: L, LF, FR, RF, R */
+static const float fnn_bearing_width = {c_float(float(values['bearing_width']))}; /* sigma6 */
+
+/* The {combinations * 5} rule singletons [deg]: row c is the distance-set combination c = s1 {sets}^4 + s2 {sets}^3 + ... + s5
+ * (s_i = 0..{sets - 1} = {", ".join(labels)} of d_i, d1 the most significant); columns are the bearing sets L, LF, FR, RF, R. */
+static const float fnn_rule_output[{combinations}][5] = {{
+{chr(10).join(rows)}
+}};
+
+static float fnn_clip(float x, float low, float high)
+{{
+    return x < low ? low : (x > high ? high : x);
+}}
+
+float fnn_steer(const float in[6])
+{{
+    float degree[5][{sets}]; /* {", ".join(labels)} degrees of d1..d5 */
+    float bearing[5];   /* degrees of L, LF, FR, RF, R (Eq. 10) */
+    float bearing_sum = 0.0f;
+    /* The sum of all firing strengths factorises: prod_i sum_s degree[i][s] * sum_k bearing_k (the grid is full). */
+    float denominator = 1.0f;
+    float numerator = 0.0f;
+    const float theta = fnn_clip(in[5], {c_float(bearing_low)}, {c_float(bearing_high)});
+    int i, c, k;
+
+    for (i = 0; i < 5; ++i) {{
+        const float x = fnn_clip(in[i], {c_float(low)}, {c_float(high)});
+        const float slope = 1.0f / fnn_distance_width[i];
+        degree[i][0] = fnn_clip(1.0f - (x - fnn_near_centre[i]) * slope, 0.0f, 1.0f); /* N: Eq. 8 */
+        degree[i][{sets - 1}] = fnn_clip(1.0f - (fnn_far_centre[i] - x) * slope, 0.0f, 1.0f); /* F: Eq. 9 */{middle_degree}
+        {{
+            float total = 0.0f;
+            int s;
+            for (s = 0; s < {sets}; ++s) {{
+                total += degree[i][s];
+            }}
+            denominator *= total;
+        }}
+    }}
+    for (k = 0; k < 5; ++k) {{
+        const float value = 1.0f - fabsf(theta - fnn_bearing_centre[k]) * (1.0f / fnn_bearing_width);
+        bearing[k] = value > 0.0f ? value : 0.0f; /* Eq. 10, half-width reading */
+        bearing_sum += bearing[k];
+    }}
+    denominator *= bearing_sum;
+    if (denominator == 0.0f) {{
+        return 0.0f; /* no rule fires: straight on (as GridFNN) */
+    }}
+    /* Eqs. 11-13: strength of combination c (product AND), times the bearing-weighted outputs of its five rules. */
+    for (c = 0; c < {combinations}; ++c) {{
+        float strength = 1.0f;
+        float weighted = 0.0f;
+        int rest = c;
+        for (i = 4; i >= 0; --i) {{
+            strength *= degree[i][rest % {sets}];
+            rest /= {sets};
+        }}
+        if (strength == 0.0f) {{
+            continue; /* most combinations do not fire: a distance rarely has more than two sets */
+        }}
+        for (k = 0; k < 5; ++k) {{
+            weighted += bearing[k] * fnn_rule_output[c][k];
+        }}
+        numerator += strength * weighted;
+    }}
+    return numerator / denominator;
+}}
+
+void fnn_reset(void)
+{{
+}}
+"""
+    return header, source
+
+
 # ------------------------------------------------------------------------------------------ the behaviour FNN in C
 def _behaviour_c(model: BehaviourFusionFNN) -> tuple[str, str]:
     trace = trace_behaviour(model)
@@ -322,7 +455,7 @@ def export_c(model, stem: str = "fnn", sections: Sequence[CSection] = ()) -> CEx
     """The model (and ``sections``) as one C99 header + source pair.
 
     Args:
-        model: a FuzzyNeuralNetwork or BehaviourFusionFNN.
+        model: a FuzzyNeuralNetwork, GridFNN or BehaviourFusionFNN.
         stem: file name without suffix; the source includes ``<stem>.h``.
         sections: more code for the same pair, placed after the FNN.
 
@@ -335,18 +468,22 @@ def export_c(model, stem: str = "fnn", sections: Sequence[CSection] = ()) -> CEx
     check_model(model)
     if isinstance(model, FuzzyNeuralNetwork):
         fnn_header, fnn_source = _paper_fnn_c(model)
+    elif isinstance(model, GridFNN):
+        fnn_header, fnn_source = _grid_fnn_c(model)
     else:
         fnn_header, fnn_source = _behaviour_c(model)
     guard = f"{_identifier(Path(stem).name)}_H"
     fingerprint = model_fingerprint(model)
     parts = "".join(f"\n *   - {section.title}" for section in sections)
+    needs = "".join(f";\n * except {section.title.split(' (')[0]}, which needs {section.libraries}"
+                    for section in sections if section.libraries)
     banner = f"""\
 /* Generated by export-fnn ({FORMAT}); do not edit: regenerate from the checkpoint.
  * Model: {describe(model)}
  * Model sha256: {fingerprint}
  * Contents:
  *   - the controller: fnn_steer (and fnn_reset{', fnn_steer_with_memory' if has_memory(model) else ''}){parts}
- * Portable C99, float32, no heap, no library calls (fabsf from <math.h> only, which compilers inline).
+ * Portable C99, float32, no heap, no library calls (fabsf from <math.h> only, which compilers inline){needs}.
  * Units: distances in cm, angles in degrees; negative angles are to the left, as in the paper. */
 """
     section_headers = "".join(f"\n/* ==== {s.title} ==== */\n{s.header}" for s in sections)
@@ -362,6 +499,7 @@ extern "C" {{
 
 #define FNN_INPUTS 6 /* fnn_steer's inputs: d1..d5 [cm], theta [deg] */
 #define FNN_HAS_MEMORY {1 if has_memory(model) else 0} /* 1: the controller keeps a steering memory (see fnn_steer) */
+#define FNN_OBSTACLE_MEMORY {1 if reads_obstacle_memory(model) else 0} /* 1: d1..d5 are the obstacle memory's nearest obstacle per sector */
 
 /* ==== the controller ==== */
 {fnn_header}{section_headers}

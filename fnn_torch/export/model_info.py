@@ -9,8 +9,11 @@ from __future__ import annotations
 import hashlib
 import json
 
+import numpy as np
+
 from fnn_torch.behaviour import BehaviourFusionFNN
 from fnn_torch.fnn import FuzzyNeuralNetwork
+from fnn_torch.grid_fnn import SET_LABELS, GridFNN
 
 #: Version of the export formats, written into every file.
 FORMAT = "fnn_torch.export/1"
@@ -22,13 +25,31 @@ INPUT_DESCRIPTIONS = (
     ("d5", "cm", "right sensor group (+90 deg)"),
     ("theta", "deg", "bearing of the goal relative to the heading, negative = to the left"),
 )
+#: d1..d5 of a model on the env's obstacle memory (``observation="memory"``, ``ugv_gym.obstacle_memory``).
+OBSTACLE_MEMORY_INPUTS = tuple(
+    (name, unit, f"nearest obstacle in the {side} sector ({angle} deg +/- 22.5 by default): the smaller of the fused "
+                 "reading and the obstacle memory's remembered hits (ugv_memory_observe in the C export)")
+    for (name, unit, _), side, angle in zip(INPUT_DESCRIPTIONS[:5], ("left", "left-front", "front", "right-front", "right"),
+                                           ("-90", "-45", "0", "+45", "+90"))) + INPUT_DESCRIPTIONS[5:]
 MEMORY_INPUT = ("m", "deg", "steering memory: m_k = decay m_(k-1) + (1 - decay) TG_(k-1), 0 at the start")
 OUTPUT_DESCRIPTION = ("TG", "deg", "deflection: turn in place by TG, negative = left (counter-clockwise)")
 
 
 def check_model(model) -> None:
-    if not isinstance(model, (FuzzyNeuralNetwork, BehaviourFusionFNN)):
-        raise ValueError(f"export: expected a FuzzyNeuralNetwork or BehaviourFusionFNN, got {type(model).__name__}")
+    if not isinstance(model, (FuzzyNeuralNetwork, GridFNN, BehaviourFusionFNN)):
+        raise ValueError(f"export: expected a FuzzyNeuralNetwork, GridFNN or BehaviourFusionFNN, got {type(model).__name__}")
+
+
+def reads_obstacle_memory(model) -> bool:
+    """Whether d1..d5 of the model are the obstacle memory's per-sector distances (a GridFNN on
+    ``observation="memory"``, the shipped ``fnn``) rather than the fused readings."""
+    return getattr(model, "observation", "standard") == "memory"
+
+
+def input_descriptions(model) -> tuple[tuple[str, str, str], ...]:
+    """(name, unit, meaning) of each input of the exported function, in order."""
+    inputs = OBSTACLE_MEMORY_INPUTS if reads_obstacle_memory(model) else INPUT_DESCRIPTIONS
+    return inputs + ((MEMORY_INPUT,) if has_memory(model) else ())
 
 
 def has_memory(model) -> bool:
@@ -49,6 +70,10 @@ def model_fingerprint(model) -> str:
                    "rule_base_sha256": model.rule_base.fingerprint,
                    "parameters": {name: float(value).hex() for name, value in model.parameter_values().items()},
                    "rule_outputs": [float(v).hex() for v in model.rule_output_values().detach().double().tolist()]}
+    elif isinstance(model, GridFNN):
+        content = {"model": "GridFNN", "distance_sets": model.distance_sets, "observation": model.observation,
+                   "parameters": {name: [float(v).hex() for v in np.asarray(value, dtype=float).ravel()]
+                                  for name, value in model.values().items()}}
     else:
         design = model.design
         content = {"model": "BehaviourFusionFNN",
@@ -64,6 +89,10 @@ def describe(model) -> str:
     if isinstance(model, FuzzyNeuralNetwork):
         return (f"FuzzyNeuralNetwork (the paper's FNN, Eqs. 8-13): {len(model.rule_base)} rules, consequents="
                 f"{model.consequents}, triangle={model.triangle}, distance_unit={model.distance_unit}")
+    if isinstance(model, GridFNN):
+        return (f"GridFNN (the grown FNN, Eqs. 8-13 over a full grid): {model.distance_sets} sets per distance "
+                f"({'/'.join(SET_LABELS[model.distance_sets])}), {model.distance_sets ** 5 * 5} rules with per-rule "
+                f"singletons, observation={model.observation}")
     rules = sum(len(b.rules) for b in model.design.behaviours)
     return (f"BehaviourFusionFNN: behaviours {', '.join(b.name for b in model.design.behaviours)}; {rules} rules, "
             f"{len(model.values())} parameters")

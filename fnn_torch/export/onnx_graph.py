@@ -11,10 +11,11 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from fnn_torch.behaviour import BehaviourFusionFNN
-from fnn_torch.export.model_info import (FORMAT, INPUT_DESCRIPTIONS, MEMORY_INPUT, check_model, describe, has_memory,
-                                         input_count, model_fingerprint)
+from fnn_torch.export.model_info import (FORMAT, check_model, describe, input_count, input_descriptions,
+                                         model_fingerprint)
 from fnn_torch.export.tracing import INPUT_NAMES, trace_behaviour
 from fnn_torch.fnn import FuzzyNeuralNetwork
+from fnn_torch.grid_fnn import GridFNN
 from fnn_torch.membership import BEARING_DOMAIN_DEG, DISTANCE_DOMAIN, DISTANCE_UNITS
 from fnn_torch.parameters import (BEARING_CENTRE_NAMES, BEARING_WIDTH_NAME, DISTANCE_WIDTH_NAMES, FAR_CENTRE_NAMES,
                                   NEAR_CENTRE_NAMES, OUTPUT_NAMES)
@@ -118,6 +119,52 @@ def _paper_fnn_onnx(model: FuzzyNeuralNetwork, b: _OnnxBuilder) -> None:
     b.node("Div", [numerator, nonzero], name="deflection_deg")
 
 
+def _grid_fnn_onnx(model: GridFNN, b: _OnnxBuilder) -> None:
+    """The grown FNN: (batch, 5, sets) degrees, the sets^5 combination strengths gathered from them, times the
+    bearing-weighted rule singletons (`GridFNN._evaluate`'s sums, in another order)."""
+    values = model.values()
+    sets = model.distance_sets
+    combinations = sets**5
+    low, high = DISTANCE_DOMAIN
+    bearing_low, bearing_high = BEARING_DOMAIN_DEG
+    axis1 = b.constant([1], np.int64)
+    one, zero = b.constant(1.0), b.constant(0.0)
+    distances = b.node("Slice", ["inputs", b.constant([0], np.int64), b.constant([5], np.int64), axis1])
+    distances = b.node("Clip", [distances, b.constant(low), b.constant(high)], name="distances_domain")  # (batch, 5)
+    theta = b.node("Slice", ["inputs", b.constant([5], np.int64), b.constant([6], np.int64), axis1])
+    theta = b.node("Clip", [theta, b.constant(bearing_low), b.constant(bearing_high)], name="theta_domain")  # (batch, 1)
+    slope = b.node("Reciprocal", [b.initializer("distance_widths", values["width"])])
+    near_c = b.initializer("near_centres", values["near_centre"])
+    far_c = b.initializer("far_centres", values["far_centre"])
+    degrees = [b.node("Clip", [b.node("Sub", [one, b.node("Mul", [b.node("Sub", [distances, near_c]), slope])]), zero, one],
+                      name="near_degrees")]  # Eq. 8, (batch, 5)
+    if sets == 3:
+        mid_slope = b.node("Reciprocal", [b.initializer("mid_widths", values["mid_width"])])
+        offset = b.node("Abs", [b.node("Sub", [distances, b.initializer("mid_centres", values["mid_centre"])])])
+        degrees.append(b.node("Max", [b.node("Sub", [one, b.node("Mul", [offset, mid_slope])]), zero], name="mid_degrees"))
+    degrees.append(b.node("Clip", [b.node("Sub", [one, b.node("Mul", [b.node("Sub", [far_c, distances]), slope])]), zero, one],
+                          name="far_degrees"))  # Eq. 9
+    unsqueeze = b.constant([2], np.int64)
+    stacked = b.node("Concat", [b.node("Unsqueeze", [d, unsqueeze]) for d in degrees], axis=2)  # (batch, 5, sets)
+    flat = b.node("Reshape", [stacked, b.constant([0, 5 * sets], np.int64)])  # column i * sets + s
+    # Combination c = s1 sets^4 + ... + s5 (d1 most significant, as GridFNN's grid) takes column i * sets + s_i.
+    digits = np.array([[(c // sets ** (4 - i)) % sets for i in range(5)] for c in range(combinations)])
+    gathered = b.node("Gather", [flat, b.constant(digits + sets * np.arange(5), np.int64)], axis=1)  # (batch, C, 5)
+    strengths = b.node("ReduceProd", [gathered], axes=[2], keepdims=0, name="combination_strengths")  # Eq. 11
+    offset = b.node("Abs", [b.node("Sub", [theta, b.initializer("bearing_centres", values["bearing_centre"])])])
+    bearing_w = b.initializer("bearing_width", float(values["bearing_width"]))
+    bearing = b.node("Max", [b.node("Sub", [one, b.node("Mul", [offset, b.node("Reciprocal", [bearing_w])])]), zero],
+                     name="bearing_degrees")  # Eq. 10, (batch, 5)
+    outputs = b.initializer("rule_outputs", values["rule_outputs"].reshape(combinations, 5).T)  # (5, C)
+    weighted = b.node("MatMul", [bearing, outputs])  # (batch, C): each combination's five rules, bearing-weighted
+    numerator = b.node("ReduceSum", [b.node("Mul", [strengths, weighted]), axis1], keepdims=0)
+    set_sums = b.node("ReduceSum", [stacked, unsqueeze], keepdims=0)  # (batch, 5)
+    denominator = b.node("Mul", [b.node("ReduceProd", [set_sums], axes=[1], keepdims=0),
+                                 b.node("ReduceSum", [bearing, axis1], keepdims=0)])
+    nonzero = b.node("Add", [denominator, b.node("Cast", [b.node("Equal", [denominator, zero])], to=b.onnx.TensorProto.FLOAT)])
+    b.node("Div", [numerator, nonzero], name="deflection_deg")
+
+
 def _behaviour_onnx(model: BehaviourFusionFNN, b: _OnnxBuilder) -> None:
     trace = trace_behaviour(model)
     graph = trace.graph
@@ -161,13 +208,14 @@ def export_onnx(model) -> bytes:
     builder = _OnnxBuilder()
     if isinstance(model, FuzzyNeuralNetwork):
         _paper_fnn_onnx(model, builder)
+    elif isinstance(model, GridFNN):
+        _grid_fnn_onnx(model, builder)
     else:
         _behaviour_onnx(model, builder)
-    inputs = [f"{name} [{unit}]" for name, unit, _ in INPUT_DESCRIPTIONS]
-    if has_memory(model):
-        inputs.append(f"{MEMORY_INPUT[0]} [{MEMORY_INPUT[1]}]")
+    inputs = [f"{name} [{unit}]" for name, unit, _ in input_descriptions(model)]
     doc = (f"{describe(model)}. inputs (batch, {input_count(model)}): {', '.join(inputs)}; "
            "output deflection_deg (batch,): TG [deg], negative = turn left.")
     metadata = {"model_sha256": model_fingerprint(model), "inputs": ", ".join(inputs),
+                "input_meanings": "; ".join(f"{name}: {meaning}" for name, _, meaning in input_descriptions(model)),
                 "output": "deflection_deg: TG [deg], negative = turn left", "export_format": FORMAT}
     return builder.model(input_count(model), doc, metadata)

@@ -6,9 +6,9 @@ import numpy as np
 import torch
 import yaml
 
-from fnn_torch.export.model_info import (FORMAT, INPUT_DESCRIPTIONS, MEMORY_INPUT, OUTPUT_DESCRIPTION, check_model,
-                                         has_memory, model_fingerprint)
+from fnn_torch.export.model_info import FORMAT, OUTPUT_DESCRIPTION, check_model, input_descriptions, model_fingerprint
 from fnn_torch.fnn import FuzzyNeuralNetwork
+from fnn_torch.grid_fnn import SET_LABELS, GridFNN
 from fnn_torch.parameters import (BEARING_CENTRE_NAMES, BEARING_WIDTH_NAME, DISTANCE_WIDTH_NAMES, FAR_CENTRE_NAMES,
                                   NEAR_CENTRE_NAMES, OUTPUT_NAMES)
 from fnn_torch.rules import BEARING_LABELS, DEFLECTION_LABELS, DISTANCE_NAMES
@@ -27,9 +27,7 @@ def export_yaml(model) -> str:
     shortest decimal of the model's dtype), the fuzzy sets as breakpoints, and the rules as text."""
     check_model(model)
     dtype = next(iter(model.parameters())).dtype
-    inputs = [{"name": n, "unit": u, "meaning": m} for n, u, m in INPUT_DESCRIPTIONS]
-    if has_memory(model):
-        inputs.append(dict(zip(("name", "unit", "meaning"), MEMORY_INPUT)))
+    inputs = [{"name": n, "unit": u, "meaning": m} for n, u, m in input_descriptions(model)]
     document: dict = {"format": FORMAT, "model": type(model).__name__, "model_sha256": model_fingerprint(model),
                       "inputs": inputs, "output": dict(zip(("name", "unit", "meaning"), OUTPUT_DESCRIPTION))}
     if isinstance(model, FuzzyNeuralNetwork):
@@ -51,6 +49,16 @@ def export_yaml(model) -> str:
         else:
             document["rules"] = [{"rule": str(rule), "TG_deg": _readable(value, dtype)}
                                  for rule, value in zip(model.rule_base, model.rule_outputs.detach().double().tolist())]
+    elif isinstance(model, GridFNN):
+        values = model.values()
+        document["distance_sets"] = list(SET_LABELS[model.distance_sets])
+        document["observation"] = model.observation
+        document["parameters"] = {name: [_readable(v, dtype) for v in np.ravel(value)] if np.ndim(value) else _readable(value, dtype)
+                                  for name, value in values.items() if name != "rule_outputs"}
+        document["rule_outputs_deg"] = {
+            "rows": f"distance-set combination c = s1 {model.distance_sets}^4 + ... + s5 (d1 most significant)",
+            "columns": list(BEARING_LABELS),
+            "values": [[_readable(v, dtype) for v in row] for row in values["rule_outputs"].reshape(-1, len(BEARING_LABELS))]}
     else:
         design = model.design
         document["parameters"] = {name: _readable(value, dtype) for name, value in model.values().items()}

@@ -8,6 +8,7 @@ import copy
 import ctypes
 import itertools
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,10 +20,12 @@ from fnn_torch.behaviour import BehaviourFusionFNN
 from fnn_torch.export import (CSection, c_float, compile_c, export_c, export_onnx, export_yaml, model_fingerprint,
                               output_paths, undefined_symbols, write_export)
 from fnn_torch.fnn import FuzzyNeuralNetwork
+from fnn_torch.grid_fnn import GridFNN, table2_values
 from fnn_torch.parameters import PARAMETER_NAMES, WIDTH_NAMES, FuzzyParameters
 
 TOLERANCE_DEG = 1e-3
 RANDOM_INPUTS = 12_000
+SHIPPED_FNN = Path(__file__).resolve().parents[2] / "models" / "fnn" / "model.pt"
 
 HARNESS = """\
 #include STEM_H
@@ -77,6 +80,21 @@ def perturbed_behaviour_fnn(seed: int, **overrides) -> BehaviourFusionFNN:
     return BehaviourFusionFNN(model.design, values)
 
 
+def perturbed_grid_fnn(seed: int, distance_sets: int = 3) -> GridFNN:
+    """The grown FNN moved the way training moves it: centres by a few units, widths by up to 10%, every rule
+    singleton anywhere in +/-120 deg (trained singletons leave +/-80)."""
+    rng = np.random.default_rng(seed)
+    values = {}
+    for name, value in table2_values(distance_sets).items():
+        if name == "rule_outputs":
+            values[name] = rng.uniform(-120.0, 120.0, np.shape(value))
+        elif "width" in name:
+            values[name] = value * rng.uniform(0.9, 1.1, np.shape(value))
+        else:
+            values[name] = value + rng.normal(0.0, 3.0, np.shape(value))
+    return GridFNN(distance_sets, values)
+
+
 MODELS = {
     "table2": lambda: FuzzyNeuralNetwork.from_table2(),
     "table3": lambda: FuzzyNeuralNetwork.from_table3(),
@@ -86,6 +104,10 @@ MODELS = {
     # The literal Eq. 10 jumps from 0.5 to 0 at c +/- sigma6 / 2; with Table 2's whole numbers those edges are
     # exact in float32 and float64 alike, so both land on the same side of each jump.
     "literal-mm": lambda: FuzzyNeuralNetwork.from_table2(triangle="literal", distance_unit="mm"),
+    "grid-table2": lambda: GridFNN(),
+    "grid-perturbed": lambda: perturbed_grid_fnn(6),
+    "grid-2-sets-perturbed": lambda: perturbed_grid_fnn(7, distance_sets=2),
+    "shipped-fnn": lambda: GridFNN.load(SHIPPED_FNN),
     "behaviour": lambda: BehaviourFusionFNN(),
     "behaviour-perturbed": lambda: perturbed_behaviour_fnn(4),
 }
@@ -105,6 +127,14 @@ def breakpoints(model) -> list[list[float]]:
         for k in range(5):
             centre = v[f"c6{k + 1}"]
             edges[5] += [centre - half, centre, centre + half]
+    elif isinstance(model, GridFNN):
+        v = model.values()
+        for i in range(5):
+            edges[i] += [v["near_centre"][i], v["near_centre"][i] + v["width"][i], v["far_centre"][i] - v["width"][i],
+                         v["far_centre"][i]]
+            if model.distance_sets == 3:
+                edges[i] += [v["mid_centre"][i] + offset * v["mid_width"][i] for offset in (-1.0, 0.0, 1.0)]
+        edges[5] += [centre + offset * float(v["bearing_width"]) for centre in v["bearing_centre"] for offset in (-1, 0, 1)]
     else:
         v = model.values()
         for i, column in enumerate(("d1", "d2", "d3", "d4", "d5")):
@@ -173,7 +203,7 @@ def test_c_matches_torch_on_random_inputs_and_domain_edges(name, tmp_path):
 
 @requires_cc
 def test_c_compiles_strict_c99_with_no_library_symbols(tmp_path):
-    for name in ("perturbed-per-rule", "behaviour"):
+    for name in ("perturbed-per-rule", "grid-perturbed", "behaviour"):
         source = write_pair(tmp_path / name, export_c(MODELS[name](), "fnn"))
         for level in ("-O2", "-O0", "-Os"):
             flags = [flag if flag != "-O2" else level for flag in compile_c.__kwdefaults__["flags"]]
@@ -221,7 +251,7 @@ def test_paper_fnn_reset_is_a_no_op_and_steer_is_stateless(tmp_path):
 
 
 def test_c_is_deterministic_and_carries_sections(tmp_path):
-    for name in ("perturbed-per-rule", "behaviour-perturbed"):
+    for name in ("perturbed-per-rule", "grid-perturbed", "behaviour-perturbed"):
         a, b = export_c(MODELS[name](), "robot"), export_c(MODELS[name](), "robot")
         assert (a.header, a.source) == (b.header, b.source)
     section = CSection("extra part", "int extra_answer(void);\n", "int extra_answer(void)\n{\n    return 42;\n}\n")
@@ -255,6 +285,22 @@ def test_c_holds_the_parameters_and_rule_table_as_const_data():
     assert "[cm]" in header and "theta" in header and "negative = turn left" in header
     behaviour_header = export_c(BehaviourFusionFNN()).header
     assert "float fnn_steer_with_memory(const float in[7]);" in behaviour_header and "void fnn_reset(void);" in behaviour_header
+
+
+def test_grid_fnn_c_holds_its_rule_grid_and_says_what_d1_to_d5_are():
+    model = MODELS["shipped-fnn"]()
+    pair = export_c(model)
+    outputs = model.values()["rule_outputs"].reshape(243, 5)
+    assert "static const float fnn_rule_output[243][5] = {" in pair.source
+    row = ", ".join(c_float(v) for v in outputs[121])  # combination 121 = (M, M, M, M, M)
+    assert row in " ".join(pair.source.split()) and "/* 121: d1=M d2=M d3=M d4=M d5=M */" in pair.source
+    # The shipped fnn reads the obstacle memory: the header and the banner say so, and how to compute it.
+    assert model.observation == "memory"
+    assert "nearest obstacle in the left (-90 deg)" in pair.header and "ugv_memory_observe" in pair.header
+    assert "observation=memory" in pair.header and "#define FNN_OBSTACLE_MEMORY 1" in pair.header
+    assert "#define FNN_OBSTACLE_MEMORY 0" in export_c(GridFNN(observation="standard")).header
+    assert "fused distance of the left (-90 deg)" in export_c(GridFNN(observation="standard")).header
+    assert model_fingerprint(model) != model_fingerprint(GridFNN()) != model_fingerprint(GridFNN(2))
 
 
 def test_c_float_literals_read_back_as_the_same_float32():
@@ -295,13 +341,18 @@ def test_onnx_names_its_parameters_and_units():
     metadata = {p.key: p.value for p in model.metadata_props}
     assert "d1 [cm]" in metadata["inputs"] and "theta [deg]" in metadata["inputs"]
     assert metadata["model_sha256"] == model_fingerprint(FuzzyNeuralNetwork.from_table2())
+    grid = onnx.load_from_string(export_onnx(GridFNN.load(SHIPPED_FNN)))
+    grid_initializers = {i.name: onnx.numpy_helper.to_array(i) for i in grid.graph.initializer}
+    assert grid_initializers["rule_outputs"].shape == (5, 243) and grid_initializers["mid_centres"].shape == (5,)
+    grid_metadata = {p.key: p.value for p in grid.metadata_props}
+    assert "nearest obstacle in the left sector" in grid_metadata["input_meanings"]
     behaviour = onnx.load_from_string(export_onnx(BehaviourFusionFNN()))
     assert {"side_steepness", "out_avoid_front"} <= {i.name for i in behaviour.graph.initializer}
 
 
 # ------------------------------------------------------------------------------------------ YAML
 def test_yaml_holds_every_parameter_exactly_with_units_and_rules():
-    for name in ("perturbed-per-rule", "table3", "behaviour-perturbed"):
+    for name in ("perturbed-per-rule", "table3", "grid-perturbed", "behaviour-perturbed"):
         model = MODELS[name]()
         text = export_yaml(model)
         assert text == export_yaml(MODELS[name]())
@@ -318,6 +369,14 @@ def test_yaml_holds_every_parameter_exactly_with_units_and_rules():
             else:
                 assert rules == [str(rule) for rule in model.rule_base]
                 assert set(document["parameters"]) == set(PARAMETER_NAMES)
+        elif isinstance(model, GridFNN):
+            values = model.values()
+            assert document["distance_sets"] == ["N", "M", "F"] and document["observation"] == "memory"
+            assert np.array(document["rule_outputs_deg"]["values"], dtype=np.float32).tolist() == \
+                values.pop("rule_outputs").reshape(243, 5).tolist()
+            assert {k: np.float32(v).tolist() for k, v in document["parameters"].items()} == \
+                {k: v.tolist() for k, v in values.items()}
+            continue
         else:
             values = model.values()
             assert [b["name"] for b in document["behaviours"]] == ["goal", "avoid", "keep"]
@@ -328,7 +387,7 @@ def test_yaml_holds_every_parameter_exactly_with_units_and_rules():
 
 # ------------------------------------------------------------------------------------------ refusals
 def test_export_refuses_what_it_cannot_write(monkeypatch, tmp_path):
-    with pytest.raises(ValueError, match="expected a FuzzyNeuralNetwork or BehaviourFusionFNN"):
+    with pytest.raises(ValueError, match="expected a FuzzyNeuralNetwork, GridFNN or BehaviourFusionFNN"):
         export_c(torch.nn.Linear(6, 1))
     with pytest.raises(ValueError, match=r"export format: unknown value 'json'; choose from \['c', 'onnx', 'yaml'\]"):
         output_paths("json", tmp_path / "x")
