@@ -222,8 +222,9 @@ def _grid_fnn_c(model: GridFNN) -> tuple[str, str]:
  *   in[0..4]  {distances}
  *   in[5]     theta: bearing of the goal relative to the heading [deg], negative = goal to the left; clipped
  *             to {bearing_low:g}..{bearing_high:g}.
- *   returns   TG [deg], negative = turn left (counter-clockwise); 0 where no rule fires. Inputs must be
- *             finite (a NaN propagates to the output). */
+ *   returns   TG [deg], negative = turn left (counter-clockwise); 0 where no rule fires; equal to GridFNN.forward,
+ *             so not clipped: trained singletons may leave +/-{MAX_DEFLECTION_DEG:g}, and the turn commanded is TG clipped to
+ *             +/-{MAX_DEFLECTION_DEG:g} deg (as the env's action). Inputs must be finite (a NaN propagates to the output). */
 float fnn_steer(const float in[6]);
 
 /* fnn_reset: nothing to reset (the FNN itself has no state); kept so firmware can treat every FNN kind alike. */
