@@ -49,7 +49,7 @@ def write_log(path: Path, rows: int, seed: int = 0) -> None:
             bearing = np.round(20 * np.cos(step / 40.0), 2)
             for i in range(n):
                 writer.writerow([f"{step[i] * 0.3:.1f}", step[i], *["" if np.isnan(v) else v for v in us[i]], *ir[i],
-                                 compass[i], bearing[i], *map(int, us_valid[i]), *map(int, ir_valid[i]), ""])
+                                 compass[i], bearing[i], *map(int, us_valid[i]), *map(int, ir_valid[i]), "", ""])
 
 
 def run_replay(log: Path, out: Path, controller: str) -> tuple[float, float, float, str]:

@@ -11,6 +11,16 @@ recurrent state carried too) and turns it into the deflection exactly as `UGVAvo
 recorded with `ugv_gym.sensor_log.SensorLogRecorder` therefore replays to the simulator's commands bit for
 bit.
 
+A controller on the obstacle memory (`observation="memory"`: the shipped `fnn`, a GridFNN, or a PPO model
+trained on it) sees d1..d5 as the env builds them there (`ugv_gym.observation.Observer`): the fused readings
+joined with the hits of the recent steps, carried along by odometry. The odometry is the env's: the robot
+advances along the compass heading (`compass_deg`, required) by the step length, which is the log's
+`advance_m` column where it has one, else the env config's `step_length_m` (a config whose step length
+varies, `step_length_action`, needs the column: without it the replay stops with one line naming the log
+and the column). The memory starts empty at the log's first step, and every control step of the log is
+one step of it. The env takes the heading in radians and the log holds it wrapped in degrees, so such a
+replay matches the simulator's commands to rounding (1e-9 deg), not bit for bit.
+
 The env config (sensor models, fusion settings, `max_turn_deg`) is the one the log names in its
 `# env_config:` comment, else `default`; `--config` (alias `--env-config`) replaces it and `--set` changes
 its keys. The goal bearing is the log's
@@ -23,11 +33,15 @@ Outputs in DIR:
   log), `samples` (k); `fused_d1_cm` .. `fused_d5_cm` (fused distance before the clip to 0..100) and
   `variance_d1_cm2` ..; `weight_us_d1` .. `weight_us_d5`, `weight_ir_d1` .. (each sensor's weight; a group's
   two sum to 1, or 0 without a reading); `valid_us_d1` .. `valid_ir_d5` (valid samples of k); `gated_d1` ..,
-  `no_reading_d1` .. (0/1, see `ugv_gym.fusion`); `theta_deg` (the observation's goal bearing); `tg_deg` (the
-  controller's deflection, negative = left); `logged_tg_deg` (the log's command, empty if none).
-- `replay.png`: fused distances, ultrasonic weights and the deflection against time (unless `--no-plot`).
-- `summary.json`: the log, controller, env config, counts, the malformed rows skipped (line and reason) and,
-  where the log has commands, the largest difference from them.
+  `no_reading_d1` .. (0/1, see `ugv_gym.fusion`); `observed_d1_cm` .. `observed_d5_cm` (d1..d5 as the
+  controller saw them: clipped to 0..100, and with a memory controller the nearest obstacle per sector);
+  `theta_deg` (the observation's goal bearing); `tg_deg` (the controller's deflection, negative = left);
+  `logged_tg_deg` (the log's command, empty if none).
+- `replay.png`: the distances the controller saw, ultrasonic weights and the deflection against time
+  (unless `--no-plot`).
+- `summary.json`: the log, controller, env config, the observation (and for the memory, where its odometry's
+  step length came from), counts, the malformed rows skipped (line and reason) and, where the log has
+  commands, the largest difference from them.
 - `malformed.csv` (`line,reason`), when rows were skipped. Every skipped row is also printed.
 
 Exit status (`ugv_avoid.launch`): 0 done; 1 an output could not be written; 2, with one line, a bad argument,
@@ -44,7 +58,7 @@ import math
 import sys
 from collections.abc import Iterator
 from contextlib import ExitStack
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -52,12 +66,12 @@ import numpy as np
 
 from ugv_avoid.cli import OneLineParser, UsageError, add_config_arguments, load_env_settings, run_cli
 from ugv_avoid.controllers import NAMES, make_controller, parse_spec
-from ugv_avoid.evaluation import check_action_scale
+from ugv_avoid.evaluation import check_action_scale, observation_of
 from ugv_avoid.io import atomic_path, write_bytes, write_json
 from ugv_common.config import ConfigError
 from ugv_gym.env_config import EnvConfig
 from ugv_gym.kinematics import action_to_deflection_deg, relative_bearing_deg
-from ugv_gym.observation import build_observations
+from ugv_gym.observation import Observer
 from ugv_gym.sensor_log import GROUPS, ON_MALFORMED, SENSOR_PREFIXES, SensorLog, derive_validity, read_sensor_log
 from ugv_gym.sensing import make_fusion
 
@@ -69,7 +83,7 @@ REPLAY_COLUMNS = (
     *(f"fused_{g}_cm" for g in GROUPS), *(f"variance_{g}_cm2" for g in GROUPS),
     *(f"weight_{s}_{g}" for s in SENSOR_PREFIXES for g in GROUPS),
     *(f"valid_{s}_{g}" for s in SENSOR_PREFIXES for g in GROUPS),
-    *(f"gated_{g}" for g in GROUPS), *(f"no_reading_{g}" for g in GROUPS),
+    *(f"gated_{g}" for g in GROUPS), *(f"no_reading_{g}" for g in GROUPS), *(f"observed_{g}_cm" for g in GROUPS),
     "theta_deg", "tg_deg", "logged_tg_deg",
 )
 
@@ -89,7 +103,7 @@ class ReplayStep:
     valid_samples: np.ndarray  # (5, 2) int
     gated: np.ndarray  # (5,) bool
     no_reading: np.ndarray  # (5,) bool
-    observation: np.ndarray  # (6,) float32, what the controller saw
+    observation: np.ndarray  # (6,) float32, what the controller saw (d1..d5 [cm], theta [deg])
     deflection_deg: float
     logged_deflection_deg: float | None
 
@@ -100,7 +114,8 @@ class ReplayStep:
         counts = [*self.valid_samples.T.ravel().tolist(), *map(int, self.gated.tolist()), *map(int, self.no_reading.tolist())]
         logged = "" if self.logged_deflection_deg is None else repr(self.logged_deflection_deg)
         return [str(self.step), repr(self.time_s), str(self.first_line), str(self.last_line), str(self.samples),
-                *map(repr, floats), *map(str, counts), repr(float(self.observation[5])), repr(self.deflection_deg), logged]
+                *map(repr, floats), *map(str, counts), *map(repr, self.observation.tolist()), repr(self.deflection_deg),
+                logged]
 
 
 def replay_fusion(config: EnvConfig):
@@ -108,6 +123,22 @@ def replay_fusion(config: EnvConfig):
     if config.sensors != "realistic":
         raise UsageError("the env config has sensors='ideal', which fuse nothing; a log replays through sensors='realistic'")
     return make_fusion(config)
+
+
+def memory_advance(log: SensorLog, config: EnvConfig, controller, spec: str) -> float | None:
+    """The odometry step length [m] for a controller on the obstacle memory: the env config's fixed
+    `step_length_m`, or None when the log's `advance_m` column gives it per step; None too for a controller
+    on the standard observation (no memory). See the module docstring.
+
+    Raises:
+        UsageError: a memory controller, a varying step length and no `advance_m` column.
+    """
+    if observation_of(controller) != "memory" or log.has_advance:
+        return None
+    if config.step_length_action:
+        raise UsageError(f"{log.path}: no advance_m column: the obstacle memory of --controller {spec} needs the step "
+                         "length advanced between control steps, and the env config varies it (step_length_action)")
+    return config.step_length_m
 
 
 def resolve_goal_heading(log: SensorLog, config: EnvConfig, goal_heading_deg: float | None) -> float | None:
@@ -127,24 +158,32 @@ def resolve_goal_heading(log: SensorLog, config: EnvConfig, goal_heading_deg: fl
 
 
 def replay(log: SensorLog, controller, config: EnvConfig, goal_heading_deg: float | None = None,
-           on_skip=None) -> Iterator[ReplayStep]:
+           on_skip=None, spec: str = "the controller") -> Iterator[ReplayStep]:
     """Fuse every step of `log` and run `controller` on it, as one episode of the simulator would; the steps
     come one by one as the log is read (flat memory).
 
     Args:
         log: the parsed log.
         controller: anything with the common `predict()`; its recurrent state is carried across the steps.
-        config: the env config (sensor models, fusion, `max_turn_deg`).
+            One on the obstacle memory (`ugv_avoid.evaluation.observation_of`) sees the memory's d1..d5.
+        config: the env config (sensor models, fusion, `max_turn_deg`, the memory's settings and step length).
         goal_heading_deg: hold this compass heading [deg, counter-clockwise from +x] instead of the log's
             goal bearing (see `resolve_goal_heading`).
         on_skip: called with each malformed row the log leaves out (see `SensorLog.steps`).
+        spec: how the controller was named, for errors.
 
     Raises:
-        UsageError: no goal bearing in the log and no goal heading.
+        UsageError: no goal bearing in the log and no goal heading; a memory controller whose odometry the
+            log and config cannot give (`memory_advance`).
         SensorLogError: (reject) a malformed row.
     """
     goal_heading_deg = resolve_goal_heading(log, config, goal_heading_deg)
     fusion = replay_fusion(config)
+    step_length_m = memory_advance(log, config, controller, spec)
+    # The env's observer, with the memory where the controller reads it (the env config may say "standard":
+    # a log recorded under another controller).
+    observer = Observer(replace(config, observation=observation_of(controller)))
+    origin = np.zeros((1, 2))  # odometry starts at the origin: the memory uses only relative positions
     state, episode_start = None, True
     for step in log.steps(on_skip):
         readings = np.array(step.readings_cm, dtype=float)
@@ -155,7 +194,13 @@ def replay(log: SensorLog, controller, config: EnvConfig, goal_heading_deg: floa
         else:
             bearing = step.goal_bearing_deg
         # The observation exactly as UGVAvoidEnv._observe builds it.
-        observation = build_observations(fused.distance_cm, np.array([bearing]))[0]
+        advance_m = 0.0 if episode_start else (step_length_m if step_length_m is not None else step.advance_m)
+        if observer.memory is not None and advance_m is None:
+            raise UsageError(f"{log.path}:{step.last_line}: advance_m is empty; the obstacle memory needs the step "
+                             "length advanced since the previous step")
+        observation = observer.observe(np.zeros(1, dtype=np.int64), fused.distance_cm, fused.no_reading,
+                                       np.array([math.radians(step.compass_deg)]), np.array([bearing]), origin,
+                                       np.array([advance_m or 0.0]), np.array([episode_start]))[0]
         action, state = controller.predict(observation, state=state, episode_start=np.array([episode_start]),
                                            deterministic=True)
         episode_start = False
@@ -185,7 +230,8 @@ class PlotSamples:
 
 
 def replay_figure(steps: list[ReplayStep], title: str) -> bytes:
-    """replay.png: fused distances (clipped, as the controller saw them), ultrasonic weights, deflection."""
+    """replay.png: d1..d5 as the controller saw them (clipped; the memory's with a memory controller),
+    ultrasonic weights, deflection."""
     from matplotlib.figure import Figure
 
     time = np.array([s.time_s for s in steps])
@@ -201,7 +247,7 @@ def replay_figure(steps: list[ReplayStep], title: str) -> bytes:
         if missing.any():
             weight_axes.plot(time[missing], np.full(missing.sum(), -0.08 - 0.03 * g), "|", color=line.get_color(),
                              markersize=6)
-    distance_axes.set_ylabel("fused distance [cm]")
+    distance_axes.set_ylabel("d1..d5 seen [cm]")
     distance_axes.set_ylim(-3, 103)
     distance_axes.legend(loc="upper right", ncols=5, fontsize="small")
     distance_axes.set_title(title, fontsize="medium")
@@ -270,14 +316,12 @@ def _run(argv: list[str] | None) -> int:
     log = read_sensor_log(args.log, args.on_malformed)
     config, config_source = _env_config(args, log)
     controller = make_controller(args.controller, None)
-    if getattr(controller, "observation", "standard") != "standard":
-        raise UsageError(f"--controller {args.controller} reads the {controller.observation!r} observation (the goal "
-                         "distance, or the obstacle memory), which replay does not reproduce from a sensor log")
     try:
         check_action_scale(controller, config.max_turn_deg, args.controller)
     except ValueError as error:
         raise UsageError(str(error)) from None
     goal_heading = resolve_goal_heading(log, config, args.goal_heading)
+    memory_advance(log, config, controller, args.controller)  # a missing odometry column stops here, before DIR
     out = Path(args.out)
     created = not out.exists()
     try:
@@ -317,7 +361,7 @@ def _write_outputs(out: Path, log: SensorLog, controller, config: EnvConfig, goa
                 malformed_file.write("line,reason\n")
             malformed_file.write(f"{row.line},{json.dumps(row.reason)}\n")
 
-        for step in replay(log, controller, config, goal_heading, on_skip=skipped):
+        for step in replay(log, controller, config, goal_heading, on_skip=skipped, spec=args.controller):
             writer.writerow(step.row())
             plot.add(step)
             steps += 1
@@ -334,6 +378,8 @@ def _write_outputs(out: Path, log: SensorLog, controller, config: EnvConfig, goa
         "log": str(log.path), "controller": args.controller, "env_config": config_source,
         "goal_bearing": "the log's goal_bearing_deg" if goal_heading is None else f"held compass heading {goal_heading:g} deg",
         "validity": "the log's validity columns" if log.has_validity else "derived from the sensor models' windows",
+        "observation": observation_of(controller),
+        "memory_odometry": _odometry_source(log, config, controller, args.controller),
         "data_rows": log.data_rows, "control_steps": steps, "samples_per_step": samples,
         "malformed_rows": log.malformed_count,
         "malformed_rows_skipped": [{"line": r.line, "reason": r.reason} for r in log.malformed],
@@ -343,6 +389,14 @@ def _write_outputs(out: Path, log: SensorLog, controller, config: EnvConfig, goa
     }
     write_json(out / "summary.json", summary)
     return summary
+
+
+def _odometry_source(log: SensorLog, config: EnvConfig, controller, spec: str) -> str | None:
+    """Where the memory's step length came from (summary.json), None without a memory."""
+    if observation_of(controller) != "memory":
+        return None
+    step_length_m = memory_advance(log, config, controller, spec)
+    return "the log's advance_m column" if step_length_m is None else f"the env config's step_length_m {step_length_m:g} m"
 
 
 def main(argv: list[str] | None = None) -> int:

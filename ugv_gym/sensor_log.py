@@ -22,11 +22,12 @@ sampling), and a control step is the k consecutive rows that share a `step`.
 | `goal_bearing_deg` | deg | no | bearing of the goal relative to the heading, negative = left, as the controller saw it. **Simulator-only in point-goal mode**: it needs the true position. Without it, `ugv-replay` holds a compass heading (`--goal-heading`), the paper's real-robot run |
 | `us_d1_valid` .. `ir_d5_valid` | 0/1 | no (all or none) | the driver's validity flag of each reading. Without them validity follows the sensor models' windows: ultrasonic `min_range_cm <= r < max_range_cm`, infrared `min_range_cm <= r <= max_range_cm` |
 | `tg_deg` | deg | no | the deflection the robot commanded after this step's readings (empty on the last step) |
+| `advance_m` | m | no | odometry: the step length the robot advanced since the previous step's readings (0 or empty on the first step). Needed only to replay a controller on the obstacle memory (`observation="memory"`) under an env config whose step length varies (`step_length_action`); otherwise the env config's `step_length_m` is the advance |
 
 A range cell that is empty, `nan` or negative is a sample the driver did not deliver (a dropout): it is
 data, not a malformed row, unless its validity flag says 1 (then the row is malformed: the fusion cannot
 weigh it). `time_s` never decreases from row to row, nor `step`; a row that goes back is malformed. A
-malformed row is reported by its line number: `reject` (default) stops at it, `skip` leaves it out. Of a step's rows, the last one's time, compass, goal bearing and command count
+malformed row is reported by its line number: `reject` (default) stops at it, `skip` leaves it out. Of a step's rows, the last one's time, compass, goal bearing, command and advance count
 (the values when the decision was taken). The recorder writes the columns in the order above, numbers in
 Python's shortest exact form, so a replay sees bit for bit what the simulator's fusion saw.
 """
@@ -56,7 +57,7 @@ RANGE_COLUMNS = tuple(f"{sensor}_{group}_cm" for sensor in SENSOR_PREFIXES for g
 VALID_COLUMNS = tuple(f"{sensor}_{group}_valid" for sensor in SENSOR_PREFIXES for group in GROUPS)
 REQUIRED_COLUMNS = ("time_s", *RANGE_COLUMNS, "compass_deg")
 #: Every column, in the documented order (the recorder writes all of them).
-COLUMNS = ("time_s", "step", *RANGE_COLUMNS, "compass_deg", "goal_bearing_deg", *VALID_COLUMNS, "tg_deg")
+COLUMNS = ("time_s", "step", *RANGE_COLUMNS, "compass_deg", "goal_bearing_deg", *VALID_COLUMNS, "tg_deg", "advance_m")
 ON_MALFORMED = ("reject", "skip")
 MAX_LINE_CHARACTERS = 1 << 16  # a longer line is malformed (a row of the format is ~400 characters)
 MAX_MALFORMED_KEPT = 1000  # malformed rows kept in SensorLog.malformed; every one is still reported
@@ -80,6 +81,7 @@ class LogStep:
         compass_deg: the last row's compass heading [deg, counter-clockwise from +x].
         goal_bearing_deg: the last row's goal bearing [deg], None without the column.
         tg_deg: the last row's logged command [deg], None when absent or empty.
+        advance_m: the last row's odometry advance since the previous step [m], None when absent or empty.
     """
 
     step: int
@@ -91,6 +93,7 @@ class LogStep:
     compass_deg: float
     goal_bearing_deg: float | None
     tg_deg: float | None
+    advance_m: float | None = None
 
     @property
     def samples(self) -> int:
@@ -134,6 +137,10 @@ class SensorLog:
     @property
     def has_validity(self) -> bool:
         return VALID_COLUMNS[0] in self.columns
+
+    @property
+    def has_advance(self) -> bool:
+        return "advance_m" in self.columns
 
     def steps(self, on_skip: Callable[[MalformedRow], None] | None = None) -> Iterator[LogStep]:
         """The control steps in file order, read as they are asked for.
@@ -239,6 +246,7 @@ class _RowParser:
         self.compass = position["compass_deg"]
         self.bearing = position.get("goal_bearing_deg")
         self.command = position.get("tg_deg")
+        self.advance = position.get("advance_m")
         self.ranges = [position[name] for name in RANGE_COLUMNS]  # sensor-major, as RANGE_COLUMNS
         self.validity = [position[name] for name in VALID_COLUMNS] if VALID_COLUMNS[0] in position else None
 
@@ -285,6 +293,11 @@ class _RowParser:
         if self.command is not None:
             text = fields[self.command]
             row["tg_deg"] = _finite(text, "tg_deg") if text else None
+        if self.advance is not None:
+            text = fields[self.advance]
+            row["advance_m"] = _finite(text, "advance_m") if text else None
+            if text and not row["advance_m"] >= 0.0:
+                raise ValueError(f"advance_m: expected a step length >= 0 m, got {shown(text)}")
         return row
 
 
@@ -383,7 +396,8 @@ def _step(group: list[tuple[int, dict[str, Any]]], position: int) -> LogStep:
     valid = _by_group([row["valid"] for _, row in group]) if "valid" in last else None
     return LogStep(step=last.get("step", position), first_line=group[0][0], last_line=group[-1][0],
                    time_s=last["time_s"], readings_cm=_by_group([row["readings"] for _, row in group]), valid=valid,
-                   compass_deg=last["compass_deg"], goal_bearing_deg=last.get("goal_bearing_deg"), tg_deg=last.get("tg_deg"))
+                   compass_deg=last["compass_deg"], goal_bearing_deg=last.get("goal_bearing_deg"), tg_deg=last.get("tg_deg"),
+                   advance_m=last.get("advance_m"))
 
 
 def _by_group(rows: list[list]) -> list[list[list]]:
@@ -419,7 +433,7 @@ class SensorLogRecorder(gym.Wrapper):
     rows of a step when the command that follows it is known, the last step at the episode's end). Every
     column of the format is written: the raw readings and the driver's validity flags of all k samples,
     the compass reading, the goal bearing the controller saw (simulator-only in point-goal mode), the
-    command, and the env config as a comment, so that `ugv-replay` reproduces the simulator's fused
+    command, the step length advanced (the obstacle memory's odometry), and the env config as a comment, so that `ugv-replay` reproduces the simulator's fused
     observations and commands bit for bit.
 
     Args:
@@ -458,16 +472,16 @@ class SensorLogRecorder(gym.Wrapper):
         self._writer = csv.writer(self._file, lineterminator="\n")
         self._writer.writerow(COLUMNS)
         self._step = 0
-        self._pending = self._rows(observation, info)
+        self._pending = self._rows(observation, info, advance_m=0.0)
         return observation, info
 
     def step(self, action):
         observation, reward, terminated, truncated, info = self.env.step(action)
         if self._writer is not None:
             command = repr(float(info["deflection_deg"]))
-            self._writer.writerows([row[:-1] + [command] for row in self._pending])
+            self._writer.writerows([row[:-2] + [command, row[-1]] for row in self._pending])
             self._step += 1
-            self._pending = self._rows(observation, info)
+            self._pending = self._rows(observation, info, advance_m=self.env.unwrapped.last_step_length_m)
             if terminated or truncated:
                 self._finish()
         return observation, reward, terminated, truncated, info
@@ -476,7 +490,7 @@ class SensorLogRecorder(gym.Wrapper):
         self._finish()
         return super().close()
 
-    def _rows(self, observation, info) -> list[list[str]]:
+    def _rows(self, observation, info, advance_m: float) -> list[list[str]]:
         """The k rows of one observation, command cell empty (filled in when the next step tells it)."""
         readings = np.asarray(info["range_readings_cm"], dtype=float)  # (5, 2, k)
         valid = np.asarray(info["range_valid"], dtype=bool)
@@ -486,7 +500,7 @@ class SensorLogRecorder(gym.Wrapper):
             ranges = [repr(float(readings[g, s, sample])) for s in range(2) for g in range(len(GROUPS))]
             flags = ["1" if valid[g, s, sample] else "0" for s in range(2) for g in range(len(GROUPS))]
             rows.append(common + ranges + [repr(float(info["compass_heading_deg"])), repr(float(observation[5]))]
-                        + flags + [""])
+                        + flags + ["", repr(float(advance_m))])
         return rows
 
     def _finish(self) -> None:

@@ -1,6 +1,8 @@
 """ugv-replay and the sensor log: a recorded episode replays to the simulator's fused observations and commands
-bit for bit (with faults; with the behaviour FNN's memory; with validity derived), malformed rows reported by
-line number (reject vs skip), and one-line errors (exit 2) for bad files, columns and controllers."""
+bit for bit (with faults; with the behaviour FNN's memory; with validity derived), and a controller on the
+obstacle memory (the shipped fnn) to its observations and commands to rounding, its odometry from the log's
+advance_m or the config's step length; malformed rows reported by line number (reject vs skip), and one-line
+errors (exit 2) for bad files, columns and controllers."""
 
 import csv
 import itertools
@@ -53,6 +55,13 @@ def recorded(tmp_path_factory, behaviour_checkpoint):
         "behaviour-harsh": (spec, *record(directory / "harsh", spec, seed=11, scenario="random", faults="harsh")),
         "table2-clean": ("fnn-table2", *record(directory / "clean", "fnn-table2", seed=5, scenario="random")),
     }
+
+
+@pytest.fixture(scope="module")
+def memory_episode(tmp_path_factory):
+    """The shipped fnn (a GridFNN on observation="memory") on a random field with mild faults."""
+    directory = tmp_path_factory.mktemp("memory_logs")
+    return record(directory, "fnn", seed=8, max_steps=150, scenario="random", faults="mild", observation="memory")
 
 
 def read_rows(path):
@@ -164,6 +173,71 @@ def test_replay_function_carries_fusion_and_controller_state(recorded):
     parsed.steps = lambda on_skip=None: itertools.islice(all_steps(on_skip), 1, None)
     shifted = list(replay(parsed, make_controller(spec, None), config))
     assert [s.fused_distance_cm.tolist() for s in shifted] != [info["fused_distance_cm"].tolist() for info in infos[1:]]
+
+
+# ------------------------------------------------------------------------------------------ the obstacle memory
+MEMORY_TOLERANCE_DEG = 1e-9  # the env's heading in radians, the log's wrapped in degrees: rounding apart
+
+
+@pytest.mark.parametrize("odometry", ["advance_m column", "config step length"])
+def test_a_memory_controller_replays_to_the_simulators_observations_and_commands(memory_episode, odometry, tmp_path, capsys):
+    log, infos, commands = memory_episode
+    if odometry == "config step length":
+        log = rewrite(log, tmp_path / "no_advance.csv", keep=lambda name: name != "advance_m")
+    code, out, err = run([log, "--controller", "fnn", "--out", tmp_path / "out", "--no-plot"], capsys)
+    assert code == 0 and err == "", err
+    rows = read_rows(tmp_path / "out" / "replay.csv")
+    assert len(rows) == len(infos) == len(commands) + 1 >= 30
+    replayed = np.array([float(r["tg_deg"]) for r in rows[:-1]])
+    assert np.abs(replayed - np.array(commands)).max() <= MEMORY_TOLERANCE_DEG
+    seen = np.array([[float(r[f"observed_d{g}_cm"]) for g in range(1, 6)] for r in rows])
+    fused = np.array([info["fused_distance_cm"] for info in infos])
+    for row, info in zip(rows, infos):
+        assert [float(row[f"fused_d{g}_cm"]) for g in range(1, 6)] == info["fused_distance_cm"].tolist()
+    # The memory made a difference (the replay above would prove nothing otherwise): d1..d5 the controller saw
+    # are often nearer than the readings.
+    assert (seen < np.clip(fused, 0.0, 100.0) - 1.0).any(axis=1).mean() > 0.3
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["observation"] == "memory"
+    assert summary["memory_odometry"] == ("the log's advance_m column" if odometry == "advance_m column"
+                                          else "the env config's step_length_m 0.05 m")
+    assert summary["max_abs_difference_from_logged_deg"] <= MEMORY_TOLERANCE_DEG
+
+
+def test_the_memory_observations_equal_the_envs(memory_episode):
+    log, infos, commands = memory_episode
+    parsed = read_sensor_log(log)
+    steps = list(replay(parsed, make_controller("fnn", None), load_env_config(parsed.env_config)))
+    env = gym.make("UGVAvoid-v0", max_episode_steps=150, scenario="random", faults="mild", observation="memory")
+    controller = make_controller("fnn", env)
+    observation, _ = env.reset(seed=8)
+    for step in steps[:-1]:
+        assert np.abs(step.observation - observation).max() <= 1e-4  # float32 observations, rounding apart
+        observation = env.step(controller.predict(observation)[0])[0]
+    # A wrong odometry (a 10 cm step where the robot made 5) misplaces the remembered hits: other commands.
+    parsed_no_advance = rewrite(log, log.with_name("wrong.csv"), keep=lambda name: name != "advance_m")
+    wrong = list(replay(read_sensor_log(parsed_no_advance), make_controller("fnn", None),
+                        load_env_config({**parsed.env_config, "step_length_m": 0.1})))
+    assert max(abs(a.deflection_deg - b) for a, b in zip(wrong, commands)) > 1.0
+
+
+def test_a_memory_replay_needs_the_step_length_a_varying_config_does_not_give(memory_episode, tmp_path, capsys):
+    log, _, _ = memory_episode
+    bare = rewrite(log, tmp_path / "bare.csv", keep=lambda name: name != "advance_m")
+    code, out, err = run([bare, "--controller", "fnn", "--out", tmp_path / "out", "--set", "step_length_action=true"], capsys)
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert f"{bare}: no advance_m column" in err and "step_length_action" in err
+    assert not (tmp_path / "out").exists()
+    # A controller on the readings alone needs no odometry.
+    code, _, err = run([bare, "--controller", "fnn-table2", "--out", tmp_path / "out", "--no-plot",
+                        "--set", "step_length_action=true"], capsys)
+    assert code == 0, err
+    # An empty advance_m in a step after the first is named by its line (step 5: its five sample rows).
+    holed = rewrite(log, tmp_path / "holed.csv",
+                    edit=lambda number, fields: fields[:-1] + [""] if fields[COLUMNS.index("step")] == "5" else fields)
+    code, _, err = run([holed, "--controller", "fnn", "--out", tmp_path / "holed_out"], capsys)
+    assert code == 2 and err.count("\n") == 1
+    assert "advance_m is empty" in err and str(holed) in err
 
 
 # ------------------------------------------------------------------------------------------ malformed rows
