@@ -2,13 +2,15 @@
 
     python scripts/bench_export.py [--calls N] [--inputs N] [--no-valgrind]
 
-For each controller (the paper's FNN with Table 2, its per-rule variant, the behaviour-fusion FNN) it
-exports the C pair (with the adaptive pair fusion), compiles it with the machine's compiler and prints:
+For each controller (the paper's FNN with Table 2, its per-rule variant, the shipped fnn -- the grown FNN on
+the obstacle memory -- and the behaviour-fusion FNN) it exports the C pair (with the adaptive pair fusion,
+and the obstacle memory for the shipped fnn), compiles it with the machine's compiler and prints:
 
 - the largest difference [deg] of the C and of the ONNX model from the torch module (float64) on random
   inputs across and beyond the domains (d1..d5 in -10..110 cm, theta in -100..100 deg, memory -90..90 deg);
-- instructions per call of `fnn_steer` and of `ugv_fuse_pair` (one group, k = 5 realistic samples per
-  sensor), counted by valgrind's callgrind (`--toggle-collect`), where valgrind is installed;
+- instructions per call of `fnn_steer`, of `ugv_fuse_pair` (one group, k = 5 realistic samples per
+  sensor) and of `ugv_memory_observe` (a full memory: every group a hit each step, turning 20 deg a step),
+  counted by valgrind's callgrind (`--toggle-collect`), where valgrind is installed;
 - nanoseconds per call from a timing loop on this machine (median of 5 runs; a shared machine is noisy);
 - bytes of code (.text), constant data (.rodata), data and bss of the object file, from `size -A`, at -O2
   and -Os, for the controller alone and with the fusion, and each main function's own size (`nm -S`).
@@ -37,7 +39,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from fnn_torch.behaviour import BehaviourFusionFNN  # noqa: E402
 from fnn_torch.export import STRICT_C_FLAGS, compile_c, export_c, export_onnx, find_c_compiler  # noqa: E402
 from fnn_torch.fnn import FuzzyNeuralNetwork  # noqa: E402
-from ugv_avoid.export_cli import fusion_section  # noqa: E402
+from fnn_torch.grid_fnn import GridFNN  # noqa: E402
+from ugv_avoid.export_cli import fusion_section, memory_section  # noqa: E402
+
+SHIPPED_FNN = Path(__file__).resolve().parent.parent / "models" / "fnn" / "model.pt"
 
 BENCH_C = r"""
 #define _POSIX_C_SOURCE 199309L /* clock_gettime */
@@ -68,7 +73,7 @@ static double now_ns(void)
     return (double)t.tv_sec * 1e9 + (double)t.tv_nsec;
 }
 
-/* bench eval IN OUT N | bench steer N | bench fuse N   (files of float32; see bench_export.py) */
+/* bench eval IN OUT N | bench steer N | bench fuse N | bench memory N (files of float32; see bench_export.py) */
 int main(int argc, char **argv)
 {
     long n, i;
@@ -99,6 +104,22 @@ int main(int argc, char **argv)
         fnn_reset();
         start = now_ns();
         for (i = 0; i < n; ++i) sink += fnn_steer(inputs[i % TABLE]);
+    } else if (argv[1][0] == 'm') {
+#if FNN_OBSTACLE_MEMORY
+        static ugv_memory memory;
+        ugv_memory_real d[5];
+        ugv_memory_reset(&memory, 0.0f, 0.0f, 0.0f);
+        start = now_ns();
+        for (i = 0; i < n; ++i) {
+            ugv_memory_real fused[5];
+            int g;
+            for (g = 0; g < 5; ++g) fused[g] = (ugv_memory_real)(20.0f + inputs[i % TABLE][g] * 0.5f);
+            ugv_memory_observe(&memory, fused, NULL, (ugv_memory_real)(0.35f * (float)(i % 18)), 0.05f, d);
+            sink += (float)d[2];
+        }
+#else
+        return 5;
+#endif
     } else {
         ugv_pair_state state;
         ugv_pair_result result;
@@ -119,6 +140,7 @@ int main(int argc, char **argv)
 def models() -> dict:
     return {"paper FNN, Table 2 (shared)": FuzzyNeuralNetwork.from_table2(),
             "paper FNN, per-rule": FuzzyNeuralNetwork.from_table2(consequents="per_rule"),
+            "fnn (grown FNN, 1215 rules; models/fnn)": GridFNN.load(SHIPPED_FNN),
             "behaviour-fusion FNN": BehaviourFusionFNN()}
 
 
@@ -211,18 +233,21 @@ def main(argv: list[str] | None = None) -> int:
     print(f"compiler: {version}; flags: {' '.join(STRICT_C_FLAGS)}")
     print(f"accuracy on {args.inputs:,} random inputs; time per call: median of 5 runs of {args.calls:,} calls\n")
     fusion = fusion_section("default", None)
+    memory = memory_section("default")
     rows, sizes = [], []
+    memory_ir = memory_ns = None
     for name, model in models().items():
         with tempfile.TemporaryDirectory() as temporary:
             directory = Path(temporary)
             width = 7 if isinstance(model, BehaviourFusionFNN) else 6
-            pair = export_c(model, "fnn", [fusion])
+            reads_memory = getattr(model, "observation", "standard") == "memory"
+            pair = export_c(model, "fnn", [fusion] + ([memory] if reads_memory else []))
             (directory / "fnn.h").write_text(pair.header)
             (directory / "fnn.c").write_text(pair.source)
             (directory / "bench.c").write_text(BENCH_C)
             bench_flags = [f for f in STRICT_C_FLAGS if f not in ("-pedantic", "-Wconversion")]  # the harness uses stdio
             executable = compile_c([directory / "fnn.c", directory / "bench.c"], directory / "bench", flags=bench_flags,
-                                   extra=["-g"])
+                                   extra=["-g", "-lm"])
             # Accuracy.
             inputs = random_inputs(args.inputs, width)
             inputs.tofile(directory / "eval.bin")
@@ -240,6 +265,9 @@ def main(argv: list[str] | None = None) -> int:
             steer_ir = None if args.no_valgrind else callgrind_instructions(executable, "steer", "fnn_steer", 20_000)
             fuse_ir = None if args.no_valgrind else callgrind_instructions(executable, "fuse", "ugv_fuse_pair", 20_000)
             steer_ns, fuse_ns = timed_ns(executable, "steer", args.calls), timed_ns(executable, "fuse", args.calls)
+            if reads_memory:
+                memory_ir = None if args.no_valgrind else callgrind_instructions(executable, "memory", "ugv_memory_observe", 20_000)
+                memory_ns = timed_ns(executable, "memory", args.calls)
             rows.append((name, c_error, o_error, steer_ir, steer_ns))
             # Size.
             alone = export_c(model, "fnn")
@@ -250,7 +278,8 @@ def main(argv: list[str] | None = None) -> int:
                 only = compile_c([directory / "alone.c"], directory / f"alone{level}.o", object_only=True, flags=flags)
                 both = compile_c([directory / "fnn.c"], directory / f"fnn{level}.o", object_only=True, flags=flags)
                 functions = symbol_sizes(both, ("fnn_steer", "fnn_steer_with_memory", "ugv_fuse_pair", "ugv_estimate",
-                                                "fnn_param", "fnn_rule_consequent", "fnn_rule_output"))
+                                                "fnn_param", "fnn_rule_consequent", "fnn_rule_output",
+                                                "ugv_memory_observe"))
                 sizes.append((name, level, section_sizes(only), section_sizes(both), functions))
     print("| controller | max error C [deg] | max error ONNX [deg] | fnn_steer instructions/call | fnn_steer ns/call |")
     print("|---|---|---|---|---|")
@@ -260,7 +289,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {name} | {c_error:.2e} | {onnx_text} | {ir_text} | {steer_ns:.0f} |")
     ir_text = "n/a (no valgrind)" if fuse_ir is None else f"{fuse_ir:,.0f}"
     print(f"\nugv_fuse_pair (one group, k = 5): {ir_text} instructions/call, {fuse_ns:.0f} ns/call")
-    print("\nobject file bytes (size -A): controller alone | controller + pair fusion")
+    if memory_ns is not None:
+        ir_text = "n/a (no valgrind)" if memory_ir is None else f"{memory_ir:,.0f}"
+        print(f"ugv_memory_observe (float, every slot live): {ir_text} instructions/call, {memory_ns:.0f} ns/call")
+    print("\nobject file bytes (size -A): controller alone | controller + pair fusion (+ obstacle memory for fnn)")
     print("| controller | opt | text | rodata | data | bss | + fusion: text | rodata | data | bss | function sizes (nm -S) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for name, level, only, both, functions in sizes:

@@ -276,7 +276,10 @@ float fnn_steer(const float in[6])
     float denominator = 1.0f;
     float numerator = 0.0f;
     const float theta = fnn_clip(in[5], {c_float(bearing_low)}, {c_float(bearing_high)});
-    int i, c, k;
+    int active[5][{sets}]; /* the nonzero sets of each distance */
+    int fired[5];
+    int a[5];
+    int i, k;
 
     for (i = 0; i < 5; ++i) {{
         const float x = fnn_clip(in[i], {c_float(low)}, {c_float(high)});
@@ -301,22 +304,39 @@ float fnn_steer(const float in[6])
     if (denominator == 0.0f) {{
         return 0.0f; /* no rule fires: straight on (as GridFNN) */
     }}
-    /* Eqs. 11-13: strength of combination c (product AND), times the bearing-weighted outputs of its five rules. */
-    for (c = 0; c < {combinations}; ++c) {{
-        float strength = 1.0f;
-        float weighted = 0.0f;
-        int rest = c;
-        for (i = 4; i >= 0; --i) {{
-            strength *= degree[i][rest % {sets}];
-            rest /= {sets};
+    /* Eqs. 11-13 over the combinations that fire (only they add to the sum): where neighbouring sets overlap
+     * as at the Table 2 start, at most two sets of a distance are nonzero, so at most 2^5 of the {combinations}.
+     * Each one's strength (product AND) times the bearing-weighted outputs of its five rules. */
+    for (i = 0; i < 5; ++i) {{
+        int s;
+        fired[i] = 0;
+        for (s = 0; s < {sets}; ++s) {{
+            if (degree[i][s] != 0.0f) {{
+                active[i][fired[i]++] = s;
+            }}
         }}
-        if (strength == 0.0f) {{
-            continue; /* most combinations do not fire: a distance rarely has more than two sets */
+    }}
+    for (a[0] = 0; a[0] < fired[0]; ++a[0]) {{
+        for (a[1] = 0; a[1] < fired[1]; ++a[1]) {{
+            for (a[2] = 0; a[2] < fired[2]; ++a[2]) {{
+                for (a[3] = 0; a[3] < fired[3]; ++a[3]) {{
+                    for (a[4] = 0; a[4] < fired[4]; ++a[4]) {{
+                        float strength = 1.0f;
+                        float weighted = 0.0f;
+                        int c = 0;
+                        for (i = 0; i < 5; ++i) {{
+                            const int s = active[i][a[i]];
+                            strength *= degree[i][s];
+                            c = c * {sets} + s; /* d1 the most significant */
+                        }}
+                        for (k = 0; k < 5; ++k) {{
+                            weighted += bearing[k] * fnn_rule_output[c][k];
+                        }}
+                        numerator += strength * weighted;
+                    }}
+                }}
+            }}
         }}
-        for (k = 0; k < 5; ++k) {{
-            weighted += bearing[k] * fnn_rule_output[c][k];
-        }}
-        numerator += strength * weighted;
     }}
     return numerator / denominator;
 }}
