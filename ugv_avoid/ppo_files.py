@@ -19,7 +19,6 @@ mismatch is a `ValueError` naming the file and the field.
 
 from __future__ import annotations
 
-import json
 import math
 import pickle
 import zipfile
@@ -30,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from ugv_avoid.io import atomic_path, write_json
-from ugv_common.config import ConfigError, check_range, read_json_file, shown
+from ugv_common.config import ConfigError, check_range, checked_file_size, read_json_file, shown
 from ugv_gym.env_config import LIMITS as ENV_LIMITS
 from ugv_gym.env_config import EnvConfig
 
@@ -44,6 +43,7 @@ OBSERVATION_SIZES = {"standard": 6, "extended": 7}
 ACTIVATIONS = ("tanh",)  # SB3's MlpPolicy default, the only one train-ppo uses
 MAX_META_BYTES = 1 << 20
 MAX_NORMALIZER_BYTES = 1 << 20
+MAX_LEGACY_ZIP_BYTES = 256 << 20  # an older folder's SB3 model.zip
 _META_KEYS = ("format", "observation", "action_size", "policy_layers", "activation", "normalize_observations", "env",
               "policy", "frame_stack", "lstm_hidden_size")
 #: The policy kinds: SB3's PPO with a feed-forward policy, or sb3-contrib's RecurrentPPO (an LSTM policy).
@@ -157,6 +157,11 @@ def read_meta(directory: Path) -> PolicyMeta:
         raise ValueError(f"{path}: expected a JSON object, got {type(document).__name__}")
     if "format" not in document and any((directory / name).exists() for name in LEGACY_FILES):
         raise ValueError(legacy_message(directory))
+    return parse_meta(path, document)
+
+
+def parse_meta(path: Path, document: dict[str, Any]) -> PolicyMeta:
+    """Check the fields of a `controller.json` document read from `path` (named in every error)."""
     if document.get("format") != FORMAT:
         raise _fail(path, "format", f"expected {FORMAT!r}, got {shown(document.get('format'))}")
     unknown = sorted(set(document) - set(_META_KEYS))
@@ -338,16 +343,28 @@ def convert_legacy(directory: Path, normalized: bool = True) -> None:
     import torch
 
     old_meta_path = directory / META_FILE
-    old_meta = json.loads(old_meta_path.read_text(encoding="utf-8"))
-    with zipfile.ZipFile(directory / "model.zip") as archive:
-        state = torch.load(io.BytesIO(archive.read("policy.pth")), map_location="cpu", weights_only=True)
+    old_meta = read_json_file(old_meta_path, "PPO controller description", MAX_META_BYTES)
+    if not isinstance(old_meta, dict):
+        raise ValueError(f"{old_meta_path}: expected a JSON object, got {type(old_meta).__name__}")
     env = old_meta.get("env", {})
-    meta = PolicyMeta(old_meta["observation"], 2 if env.get("step_length_action") else 1,
-                      tuple(old_meta["policy_layers"]), normalized, env)
+    if not isinstance(env, dict):
+        raise _fail(old_meta_path, "env", f"expected a mapping of env settings, got {shown(env)}")
+    # The older format's fields, checked as the current format's are.
+    meta = parse_meta(old_meta_path, {
+        "format": FORMAT, "observation": old_meta.get("observation"),
+        "action_size": 2 if env.get("step_length_action") else 1, "policy_layers": old_meta.get("policy_layers"),
+        "activation": ACTIVATIONS[0], "normalize_observations": normalized, "env": env})
+    from fnn_torch.checkpoint import check_state_dict
+
+    archive_path = directory / "model.zip"
+    checked_file_size(archive_path, "model", MAX_LEGACY_ZIP_BYTES)
+    with zipfile.ZipFile(archive_path) as archive:
+        state = torch.load(io.BytesIO(archive.read("policy.pth")), map_location="cpu", weights_only=True)
     policy = build_policy(meta)
-    policy.load_state_dict(state)
+    policy.load_state_dict(check_state_dict(str(archive_path), state, policy.state_dict(), field="policy.pth"))
     normalizer = None
     if normalized:
+        checked_file_size(directory / "vecnormalize.pkl", "VecNormalize statistics", MAX_NORMALIZER_BYTES)
         with open(directory / "vecnormalize.pkl", "rb") as handle:
             stats = _ArraysOnlyUnpickler(handle).load()
         normalizer = ObservationNormalizer(np.asarray(stats["mean"], np.float64), np.asarray(stats["var"], np.float64),

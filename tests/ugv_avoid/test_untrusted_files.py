@@ -91,6 +91,55 @@ def test_an_sb3_zip_with_a_serialized_schedule_is_never_unpickled(tmp_path, mark
         PPOController(folder)
 
 
+def legacy_folder(folder, marker, meta, policy_state=None, statistics=None):
+    """An older ugv-avoid model folder: controller.json, an SB3 model.zip, a pickled vecnormalize.pkl."""
+    import pickle
+
+    folder.mkdir()
+    sb3_zip_with_payload(folder / "model.zip", marker, policy_state)
+    (folder / "controller.json").write_text(json.dumps(meta))
+    statistics = statistics or {"mean": np.zeros(6), "var": np.ones(6), "count": 10.0, "clip_obs": 10.0, "epsilon": 1e-8}
+    (folder / "vecnormalize.pkl").write_bytes(pickle.dumps(statistics))
+    return folder
+
+
+def test_the_converter_turns_an_older_folder_into_data_files(tmp_path, marker):
+    from ugv_avoid.ppo_files import build_policy, convert_legacy
+
+    meta = PolicyMeta("standard", 1, (8,), True, {})
+    weights = build_policy(meta).state_dict()
+    folder = legacy_folder(tmp_path / "old", marker, {"observation": "standard", "policy_layers": [8]}, weights)
+    convert_legacy(folder)
+    assert sorted(p.name for p in folder.iterdir()) == ["controller.json", "policy.pth", "vecnormalize.npz"]
+    read_meta, policy, normalizer = read_model(folder)
+    assert read_meta.policy_layers == (8,) and normalizer.count == 10.0
+    assert all(torch.equal(policy.state_dict()[k], v) for k, v in weights.items())
+
+
+@pytest.mark.parametrize("meta, message", [
+    ({"observation": "standard", "policy_layers": "8"}, r"controller.json: policy_layers: expected 1 to 8 layer sizes"),
+    ({"observation": "memory?", "policy_layers": [8]}, r"controller.json: observation: expected one of"),
+    ({"observation": "standard", "policy_layers": [8], "env": [1]}, r"controller.json: env: expected a mapping"),
+    ([1, 2], r"controller.json: expected a JSON object, got list"),
+])
+def test_the_converter_checks_the_older_controller_json(tmp_path, marker, meta, message):
+    from ugv_avoid.ppo_files import convert_legacy
+
+    folder = legacy_folder(tmp_path / "old", marker, meta)
+    with pytest.raises(ValueError, match=message):
+        convert_legacy(folder)
+    assert (folder / "model.zip").exists()  # nothing removed when the conversion fails
+
+
+def test_the_converter_checks_the_older_weights(tmp_path, marker):
+    from ugv_avoid.ppo_files import convert_legacy
+
+    folder = legacy_folder(tmp_path / "old", marker, {"observation": "standard", "policy_layers": [8]},
+                           {"mlp_extractor.policy_net.0.weight": torch.full((8, 6), float("nan"))})
+    with pytest.raises(ValueError, match=r"model.zip: policy.pth"):
+        convert_legacy(folder)
+
+
 def test_a_policy_holding_code_is_refused(ppo_copy, marker):
     torch_payload(ppo_copy / "policy.pth", marker)
     with pytest.raises(ValueError, match=r"policy.pth: refused: it names code to run on loading \(Unsupported global"):
