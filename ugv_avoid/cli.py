@@ -94,10 +94,15 @@ def add_backend_flags(parser: argparse.ArgumentParser, what: str) -> None:
 
 def backend_from_args(args: argparse.Namespace):
     """The `ugv_avoid.parallel.Backend` of add_backend_flags' flags (UsageError for a bad combination)."""
+    return checked_backend(args.backend, args.workers, args.address)
+
+
+def checked_backend(name: str, workers: int | None, address: str | None):
+    """`ugv_avoid.parallel.make_backend`, its errors as a UsageError naming the flag."""
     from ugv_avoid.parallel import make_backend
 
     try:
-        return make_backend(args.backend, args.workers, args.address)
+        return make_backend(name, workers, address)
     except ValueError as err:
         raise UsageError(f"--{err}") from None
 

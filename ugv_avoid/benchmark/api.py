@@ -25,10 +25,10 @@ from ugv_avoid import seeds
 from ugv_avoid.benchmark.plan import BASELINE_FAULTS, DEFAULT_EPISODES, PROG, Plan, parse_controllers, parse_faults, parse_scenarios
 from ugv_avoid.benchmark.report import is_output, write_outputs
 from ugv_avoid.benchmark.runner import ERROR, EpisodeRunner, run_plan
-from ugv_avoid.cli import UsageError, WorkFailed, new_run_dir
+from ugv_avoid.cli import UsageError, WorkFailed, checked_backend, new_run_dir
 from ugv_avoid.controllers import check_label, parse_spec
 from ugv_avoid.output_folder import claim_output_folder
-from ugv_avoid.parallel import make_backend, reproducible_torch
+from ugv_avoid.parallel import reproducible_torch
 from ugv_avoid.tracking import require_tensorboard, write_summary_scalars
 from ugv_gym.env_config import EnvConfig
 
@@ -134,10 +134,7 @@ def run_benchmark(controllers: ControllerSources = None, scenarios: str | None =
     started = time.perf_counter()
     # Every process that runs episodes, this one included, runs torch on one thread and MKL reproducibly.
     reproducible_torch()
-    try:
-        run_on = make_backend(backend, workers, address)
-    except ValueError as err:
-        raise UsageError(f"--{err}") from None
+    run_on = checked_backend(backend, workers, address)
     if tensorboard:
         require_tensorboard("--tensorboard")
     plan = plan_benchmark(controllers, scenarios, faults, episodes, seed, full, run_on.workers or 1, env)
