@@ -316,6 +316,9 @@ def _run(argv: list[str] | None) -> int:
     log = read_sensor_log(args.log, args.on_malformed)
     config, config_source = _env_config(args, log)
     controller = make_controller(args.controller, None)
+    if getattr(controller, "observation", "standard") not in ("standard", "memory"):
+        raise UsageError(f"--controller {args.controller} reads the {controller.observation!r} observation (the goal "
+                         "distance), which replay does not reproduce from a sensor log")
     try:
         check_action_scale(controller, config.max_turn_deg, args.controller)
     except ValueError as error:
