@@ -37,7 +37,8 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from fnn_torch.behaviour import BehaviourFusionFNN  # noqa: E402
-from fnn_torch.export import STRICT_C_FLAGS, compile_c, export_c, export_onnx, find_c_compiler  # noqa: E402
+from fnn_torch.export import (STRICT_C_FLAGS, compile_c, export_c, export_onnx, find_c_compiler,  # noqa: E402
+                              reads_obstacle_memory)
 from fnn_torch.fnn import FuzzyNeuralNetwork  # noqa: E402
 from fnn_torch.grid_fnn import GridFNN  # noqa: E402
 from ugv_avoid.export_cli import fusion_section, memory_section  # noqa: E402
@@ -240,7 +241,7 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory() as temporary:
             directory = Path(temporary)
             width = 7 if isinstance(model, BehaviourFusionFNN) else 6
-            reads_memory = getattr(model, "observation", "standard") == "memory"
+            reads_memory = reads_obstacle_memory(model)
             pair = export_c(model, "fnn", [fusion] + ([memory] if reads_memory else []))
             (directory / "fnn.h").write_text(pair.header)
             (directory / "fnn.c").write_text(pair.source)

@@ -124,7 +124,7 @@ def memory_section(env_config: str, overrides: Sequence[str] = ()):
 
 
 def _run(argv: list[str] | None) -> int:
-    from fnn_torch.export import write_export
+    from fnn_torch.export import reads_obstacle_memory, write_export
 
     args = build_parser().parse_args(argv)
     if args.max_samples is not None and not 1 <= args.max_samples <= MAX_SAMPLES_LIMIT:
@@ -136,7 +136,7 @@ def _run(argv: list[str] | None) -> int:
     sections = []
     if args.format == "c" and not args.no_fusion:
         sections.append(fusion_section(args.config, args.max_samples, args.overrides))
-    if args.format == "c" and not args.no_memory and getattr(model, "observation", "standard") == "memory":
+    if args.format == "c" and not args.no_memory and reads_obstacle_memory(model):
         sections.append(memory_section(args.config, args.overrides))
     paths = write_export(model, args.format, args.out, sections)
     print(f"{PROG}: {type(model).__name__} -> {', '.join(map(str, paths))}")

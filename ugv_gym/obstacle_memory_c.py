@@ -6,7 +6,8 @@ sensor mounts of `body` as constants; `export-fnn --format c` puts it in the sam
 the controller when the model reads the memory. It is a line-by-line port of the two kernels of a step
 (`_remember`, `_nearest_per_sector`: the same odometry, ring buffer, age and distance limits, sector rule
 and mount distances) for one robot, kept beside the module it ports so that a change there is seen here;
-tests/ugv_gym/test_obstacle_memory_c.py holds the two to each other on recorded episodes.
+tests/ugv_avoid/test_obstacle_memory_c.py holds the two to each other on long random runs (turns, far readings,
+no-reading flags), and tests/ugv_avoid/test_export_cli.py runs the whole exported pair through a simulated episode.
 
 Unlike the FNN and the fusion, the memory needs libm: `cos`/`sin` of the heading once a step, `atan2` and
 `sqrt` once per remembered hit (link with -lm). Arithmetic is in `ugv_memory_real`: float, or double where

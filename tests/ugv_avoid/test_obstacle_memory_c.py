@@ -1,6 +1,7 @@
 """The obstacle memory's C port (ugv_gym.obstacle_memory_c) against ObstacleMemory: long random runs with
 turns, far readings and no-reading flags, in double (to rounding) and in float32 (within 1e-3 cm), for the
-default settings and others; what the C needs from libm."""
+default settings and others; what the C needs from libm. It lives with the glue tests: it needs both ugv_gym
+and fnn_torch (the C toolchain helper)."""
 
 import ctypes
 import math
