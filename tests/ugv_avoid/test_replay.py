@@ -385,6 +385,21 @@ def test_time_running_backwards_is_a_malformed_row(tmp_path, capsys):
     assert code == 0 and [r["time_s"] for r in read_rows(tmp_path / "out" / "replay.csv")] == ["0.0", "0.4", "0.6"]
 
 
+def test_a_robot_log_with_odometry_replays_the_memory_controller_and_a_bad_advance_is_malformed(tmp_path, capsys):
+    header = ["time_s", *(f"us_d{g}_cm" for g in range(1, 6)), *(f"ir_d{g}_cm" for g in range(1, 6)), "compass_deg",
+              "advance_m"]
+    rows = [[0.0, *ROW, ""], [0.4, *ROW, 0.05], [0.8, *ROW, -0.05], [1.2, *ROW, "nan"], [1.6, *ROW, 0.05]]
+    log = robot_log(tmp_path, rows, header=header)
+    code, _, err = run([log, "--controller", "fnn", "--out", tmp_path / "out", "--goal-heading", "90"], capsys)
+    assert code == 2 and "robot.csv:4: advance_m: expected a step length >= 0 m, got '-0.05'" in err, err
+    code, _, err = run([log, "--controller", "fnn", "--out", tmp_path / "out", "--goal-heading", "90",
+                        "--on-malformed", "skip", "--no-plot"], capsys)
+    assert code == 0 and "robot.csv:5: advance_m: expected a finite number, got 'nan'" in err
+    assert [r["time_s"] for r in read_rows(tmp_path / "out" / "replay.csv")] == ["0.0", "0.4", "1.6"]
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["observation"] == "memory" and summary["memory_odometry"] == "the log's advance_m column"
+
+
 def test_unusable_readings_are_named_by_line_and_skipped(recorded, tmp_path, capsys):
     # A NaN flagged valid once aborted the whole replay from inside the fusion, naming no line, even with skip.
     spec, log, _, _ = recorded["table2-clean"]
