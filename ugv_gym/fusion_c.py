@@ -89,7 +89,8 @@ def pair_fusion_c(fusion: AdaptiveFusion, max_samples: int = DEFAULT_MAX_SAMPLES
  *        or both 0 without a reading), gated (the pair disagreed beyond {cfg.gate_sigma:g} sigma and the nearer
  *        reading was taken: the infrared fold-over guard) and no_reading (no valid reading: out-of-range
  *        evidence, a held value, or {fusion.far_cm:g} cm).
- * Feed the fused distance, clipped to 0..100, to fnn_steer as d1..d5.
+ * Feed the fused distance, clipped to 0..100, to fnn_steer as d1..d5 (for a controller on the obstacle
+ * memory, FNN_OBSTACLE_MEMORY 1: through ugv_memory_observe first).
  *
  * State (ugv_pair_state, one per group: five on the robot; ugv_pair_reset each at the start of a run):
  *   per sensor: residual_ratio, the running ratio of observed to modelled sample variance (memory
