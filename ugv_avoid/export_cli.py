@@ -47,7 +47,8 @@ def build_parser() -> OneLineParser:
     parser = OneLineParser(
         prog=PROG,
         description="Export a trained FNN for the robot: a C99 header + source pair (float32, no heap, no libm; with "
-                    "the adaptive pair fusion), an ONNX model, or the parameters as readable YAML.")
+                    "the adaptive pair fusion, and for a model on the obstacle memory the memory step, which needs "
+                    "libm), an ONNX model, or the parameters as readable YAML.")
     parser.add_argument("checkpoint", metavar="CHECKPOINT",
                         help="an FNN checkpoint of any kind (train-fnn's model.pt; the shipped fnn is "
                              "models/fnn/model.pt), or a built-in model: "
