@@ -427,3 +427,19 @@ def test_the_plot_keeps_a_bounded_number_of_steps():
     for index in range(10_000):
         plot.add(index)
     assert len(plot.steps) < 100 and plot.steps[:3] == [0, plot.stride, 2 * plot.stride] and plot.stride == 128
+
+
+def test_a_controller_on_the_goal_distance_observation_is_refused(tmp_path, capsys, monkeypatch):
+    """A log carries no goal distance, so a controller reading the extended observation cannot be replayed."""
+    (tmp_path / "goal_reader.py").write_text(
+        "class GoalReader:\n"
+        "    observation = 'extended'\n"
+        "    def predict(self, observation, deterministic=True):\n"
+        "        return [0.0], None\n"
+        "controller = GoalReader()\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    log = robot_log(tmp_path, [[0.0, *ROW], [1.0, *ROW]])
+    code, out, err = run([log, "--controller", "goal_reader:controller", "--out", tmp_path / "out"], capsys)
+    assert code == 2 and out == ""
+    assert "reads the 'extended' observation (the goal distance)" in err and err.count("\n") == 1, err
+    assert not (tmp_path / "out").exists()
