@@ -110,8 +110,8 @@ class TrainFNNConfig:
         fit_seeds: fits per round, each with its own seed (split, batch order) on the same data; with
             closed-loop selection every fit is a candidate (what drives best on the validation fields is kept,
             and drives the next DAgger round), with imitation selection the one of lowest validation loss.
-            Measured: on one round's data, fits that differ only in their seed drive 88-94% on the same
-            validation fields, so more fits give the selection more to choose from.
+            Fits of one round's data that differ only in their seed drive 88-93% on the same 1000 validation
+            fields; in the shipped recipe a second fit per round never beat the first (README), so it keeps 1.
         robots: robots of the vector env that runs the rollouts and the closed-loop validation at once.
         selection: "closed_loop" (keep the round that drives best on the validation fields) or
             "imitation" (keep the last round's fit, selected by imitation loss).
