@@ -14,7 +14,9 @@ whose smallest sensed distance exceeds 10 cm, and the failure causes:
   oblique surface); the bearing of the contact point from the centre, relative to the heading, is listed;
 - timeout: the time limit ran out (the route kept changing, or the robot kept turning in place).
 
-`--set` overrides `SensedExpertConfig` fields (e.g. `--set arc_half_angle_deg=7.5`).
+`--set` overrides `SensedExpertConfig` fields (e.g. `--set arc_half_angle_deg=7.5`); `--observation memory`
+runs the env with the obstacle memory, which is what a coached teacher (`--set coach_margin_m=0.3`) reads
+as the learner's inputs.
 """
 
 from __future__ import annotations
@@ -52,11 +54,11 @@ def _contact(env, sensed_points: np.ndarray) -> tuple[str, float]:
     return ("sensed" if near else "unsensed"), bearing
 
 
-def run_fields(job: tuple[str, str, dict, list[int]]) -> list[dict]:
+def run_fields(job: tuple[str, str, str, dict, list[int]]) -> list[dict]:
     from ugv_gym.sensed_expert import SensedExpertController
 
-    sensors, pose_source, overrides, field_seeds = job
-    env = make_env({"scenario": "random", "sensors": sensors})
+    sensors, pose_source, observation, overrides, field_seeds = job
+    env = make_env({"scenario": "random", "sensors": sensors, "observation": observation})
     teacher = SensedExpertController(env, pose_source=pose_source, **overrides)
     rows = []
     for seed in field_seeds:
@@ -84,6 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--pose", default="true", help="comma-separated pose sources: true, odometry (default true)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="a SensedExpertConfig field (repeatable)")
+    parser.add_argument("--observation", default="standard", help="the env's observation: standard or memory (default standard)")
     parser.add_argument("--offset", type=int, default=0, help="first validation field (default 0)")
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     args = parser.parse_args(argv)
@@ -98,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
         for pose_source in args.pose.split(","):
             start = time.perf_counter()
             chunks = [field_seeds[i::args.workers] for i in range(args.workers)]
-            jobs = [(sensors, pose_source, overrides, chunk) for chunk in chunks if chunk]
+            jobs = [(sensors, pose_source, args.observation, overrides, chunk) for chunk in chunks if chunk]
             if args.workers > 1:
                 with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
                     rows = [row for part in pool.map(run_fields, jobs) for row in part]

@@ -107,6 +107,9 @@ class TrainFNNConfig:
             (cost-sensitive imitation, `ugv_avoid.datasets.Dataset.candidate_costs`).
         touch_cost_m, margin_cost_m: what a candidate TG whose motion touches a sensed point costs, and one
             clear only without the teacher's safety margin [m of path] (`Dataset.candidate_costs`).
+        coach_margin_m: None (off), or the labels are coached before each fit: where the teacher turns to one
+            side and a candidate on the side the learner's own inputs favour costs at most this much more
+            [m of path], that candidate is the label (`Dataset.coached_labels`; teacher: sensed).
         fit_seeds: fits per round, each with its own seed (split, batch order) on the same data; with
             closed-loop selection every fit is a candidate (what drives best on the validation fields is kept,
             and drives the next DAgger round), with imitation selection the one of lowest validation loss.
@@ -147,6 +150,7 @@ class TrainFNNConfig:
                                                                        patience=10, cost_weight=1.0))
     touch_cost_m: float = 1.0
     margin_cost_m: float = 0.3
+    coach_margin_m: float | None = None
     fit_seeds: int = 1
     robots: int = 64
     selection: str = "closed_loop"
@@ -182,6 +186,10 @@ class TrainFNNConfig:
                               f"than the {len(seeds.TRAIN) - PAPER_NOISE_OFFSET:,} paper-field noise seeds")
         check_range("touch_cost_m", self.touch_cost_m, 0.0, 100.0)
         check_range("margin_cost_m", self.margin_cost_m, 0.0, 100.0)
+        if self.coach_margin_m is not None:
+            check_range("coach_margin_m", self.coach_margin_m, 0.0, 100.0)
+            if self.teacher != "sensed":
+                raise ConfigError("coach_margin_m: coaching needs the candidate scores of the sensed-map teacher (teacher: sensed)")
         if self.fit.cost_weight > 0 and self.teacher != "sensed":
             raise ConfigError("fit.cost_weight: the candidate costs come from the sensed-map teacher (teacher: sensed)")
         if self.search_generations and self.model != "behaviour":
@@ -339,7 +347,8 @@ class Run:
                 torch.save(state.to_dict(), tmp)
 
         inputs = torch.as_tensor(data.inputs(memory_decay(model)))
-        targets = torch.as_tensor(data.labels_deg.astype(np.float64))
+        labels = data.labels_deg if config.coach_margin_m is None else data.coached_labels(config.coach_margin_m)
+        targets = torch.as_tensor(labels.astype(np.float64))
         costs = candidates = None
         if config.fit.cost_weight > 0:
             from ugv_gym.sensed_expert import candidate_grid_deg

@@ -56,11 +56,53 @@ _TURN_SAMPLE_DEG = 10.0
 _LETHAL_COST = 1e4  # prohibitive but finite: a robot already inside still has a way out
 #: Steps along a candidate's heading at whose end its cost-to-go is read (the horizon of the safety check).
 _SCORE_STEPS = 2
+#: Within this many cm the two sides of the obstacle memory count as equally free (`coached_deflection_deg`).
+COACH_TIE_CM = 5.0
 
 
 def candidate_grid_deg(max_turn_deg: float) -> np.ndarray:
     """The candidate TGs [deg]: -max_turn_deg, then every `CANDIDATE_STEP_DEG` up to max_turn_deg."""
     return np.arange(-max_turn_deg, max_turn_deg + 1e-9, CANDIDATE_STEP_DEG)
+
+
+def coached_deflection_deg(observations: np.ndarray, deflection_deg: np.ndarray, cost_to_go_m: np.ndarray,
+                           clear_with_margin: np.ndarray, margin_m: float, tie_cm: float = COACH_TIE_CM) -> np.ndarray:
+    """(n,) the teacher's TGs [deg] coached toward the side the learner's own six inputs favour.
+
+    Imitation by coaching (He, Daume and Eisner, 2012): among the candidates the teacher rates about as good
+    as its own choice, take the one the learner can represent. The side of the teacher's turns comes from
+    its map and route, which d1..d5 and the goal bearing do not carry, so equal inputs get turns to both
+    sides and squared-error imitation averages them to straight on. The rule, on the inputs alone: the
+    freer side is the one whose two distances are larger on average (left d1, d2; right d4, d5) by more
+    than `tie_cm` [cm]; within `tie_cm`, the goal bearing's side. Where the teacher turns (|TG| >= one
+    candidate step) toward the other side, and some candidate on the freer side is clear with the safety
+    margin and costs at most `margin_m` [m of path] more than the teacher's own choice (the cost of the
+    grid candidate nearest its TG), the TG becomes the cheapest of those (ties: the smaller turn).
+
+    Args:
+        observations: (n, 6) d1..d5 [cm] and the goal bearing [deg, negative = left].
+        deflection_deg: (n,) the teacher's TGs.
+        cost_to_go_m, clear_with_margin: (n, K) the candidates' scores (`CandidateScores`), over
+            `candidate_grid_deg` of some max turn (K odd, `CANDIDATE_STEP_DEG` apart).
+        margin_m: how much more than its own choice the teacher may pay for the learner's side.
+        tie_cm: see above.
+    """
+    check_positive("margin_m", margin_m, allow_zero=True)
+    check_positive("tie_cm", tie_cm, allow_zero=True)
+    observations = np.atleast_2d(np.asarray(observations, dtype=np.float64))
+    labels = np.atleast_1d(np.asarray(deflection_deg, dtype=np.float64))
+    cost = np.atleast_2d(np.asarray(cost_to_go_m, dtype=np.float64))
+    count, candidates = cost.shape
+    max_turn = CANDIDATE_STEP_DEG * (candidates - 1) / 2
+    grid = candidate_grid_deg(max_turn)
+    left, right = observations[:, :2].mean(axis=1), observations[:, 3:5].mean(axis=1)
+    side = np.where(right > left + tie_cm, 1.0, np.where(left > right + tie_cm, -1.0, np.sign(observations[:, 5])))
+    nearest = np.clip(np.rint((labels + max_turn) / CANDIDATE_STEP_DEG).astype(int), 0, candidates - 1)
+    own = cost[np.arange(count), nearest]
+    eligible = np.atleast_2d(clear_with_margin) & (cost <= own[:, None] + margin_m) & (np.sign(grid)[None, :] == side[:, None])
+    coach = (np.abs(labels) >= CANDIDATE_STEP_DEG) & (np.sign(labels) != side) & eligible.any(axis=1)
+    ranked = np.where(eligible, cost + 1e-9 * np.abs(grid)[None, :], np.inf)
+    return np.where(coach, grid[np.argmin(ranked, axis=1)], labels)
 
 
 @dataclass(frozen=True)
@@ -96,6 +138,9 @@ class SensedExpertConfig:
         lookahead_m: pure-pursuit look-ahead along the route.
         safety_m: growth of the body rectangle in the safety filter.
         max_range_cm, join_m, arc_half_angle_deg: the map's (`SensedMap`).
+        coach_margin_m: None (off), or `predict` coaches its TG toward the side the learner's inputs (the
+            observation it is given) favour, paying at most this much more [m of path]
+            (`coached_deflection_deg`; the candidates are scored for it).
     """
 
     pose_source: str = "true"
@@ -108,9 +153,12 @@ class SensedExpertConfig:
     max_range_cm: float = 150.0
     join_m: float = 0.2
     arc_half_angle_deg: float = 0.0
+    coach_margin_m: float | None = None
 
     def __post_init__(self) -> None:
         check_choice("pose_source", self.pose_source, POSE_SOURCES)
+        if self.coach_margin_m is not None:
+            check_positive("coach_margin_m", self.coach_margin_m, allow_zero=True)
         for name in ("cell_m", "lethal_m", "lookahead_m", "max_range_cm"):
             check_positive(name, getattr(self, name))
         for name in ("margin_m", "clearance_weight", "safety_m", "join_m", "arc_half_angle_deg"):
@@ -207,7 +255,7 @@ class SensedExpertController:
         self._odometry = Odometry(1)
         self.replans = 0
         self.last_choice = "pursuit"
-        self.score_candidates = bool(score_candidates)
+        self.score_candidates = bool(score_candidates) or config.coach_margin_m is not None
         self.candidates_deg = candidate_grid_deg(self.max_turn_deg)
         self._scores: CandidateScores | None = None
         self._advances = np.array([0.5, 1.0, 2.0]) * self.step_length_m  # the advance, sampled, and one step beyond
@@ -400,4 +448,8 @@ class SensedExpertController:
         if bool(np.any(episode_start)) and self._step != self.env.steps:
             self.reset()
         deflection = self.deflection_deg()
+        if self.config.coach_margin_m is not None:
+            scores = self.candidate_scores()
+            deflection = float(coached_deflection_deg(observation, np.array([deflection]), scores.cost_to_go_m[None],
+                                                      scores.clear_with_margin[None], self.config.coach_margin_m)[0])
         return np.array([deflection / self.max_turn_deg], dtype=np.float32).clip(-1.0, 1.0), state

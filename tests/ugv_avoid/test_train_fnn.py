@@ -9,6 +9,7 @@ import torch
 import yaml
 
 import ugv_avoid.train_fnn as train_fnn
+from fnn_torch.training import TrainingConfig
 from ugv_avoid import seeds
 from ugv_avoid.controllers import load_fnn
 from ugv_avoid.datasets import Dataset, collect_expert, collect_on_policy
@@ -252,3 +253,30 @@ def test_candidate_costs_are_relative_to_the_best_and_fall_toward_the_way_out():
     assert costs[16] > costs[17] > costs[18] > costs[19]
     with pytest.raises(ValueError, match="holds no candidate scores"):
         Dataset.empty().candidate_costs(1.0, 0.3)
+
+
+def test_coached_labels_take_the_side_the_inputs_favour_within_the_margin():
+    """Imitation by coaching: a turn to the side the learner's inputs call blocked becomes the cheapest turn
+    to the freer side when that costs at most the margin more; other labels stay the teacher's."""
+    grid = np.linspace(-80.0, 80.0, 33)
+    cost = np.where(grid == -60, 2.0, np.where(grid == 60, 2.2, np.where(grid == 40, 2.25, 3.0)))
+    cost = np.tile(cost, (6, 1)).astype(np.float32)
+    clear = np.full((6, 33), 2, dtype=np.int8)
+    clear[1, grid > 0] = 1  # the freer side is clear only without the safety margin
+    blocked_left = [20, 20, 100, 100, 100, 0]
+    observations = np.array([blocked_left, blocked_left, [100] * 5 + [30], blocked_left, [100, 100, 100, 20, 20, 0],
+                             [60, 60, 100, 62, 62, -30]], np.float32)
+    labels = np.array([-60, -60, -60, 0, -60, 60], np.float32)
+    data = Dataset(observations, np.zeros(6, np.float32), labels, np.zeros(6, np.int64), np.zeros(6, np.int32), cost, clear)
+    coached = data.coached_labels(0.3)
+    # right freer: coached to the right; only margin-less clear there: kept; tie: the bearing (right) decides;
+    # straight on: kept; already on the freer side: kept; within the tie the bearing says left: coached left.
+    assert coached.tolist() == [60, -60, 60, 0, -60, -60]
+    assert data.coached_labels(0.1).tolist() == [-60, -60, -60, 0, -60, -60]  # the right turn costs 0.2 more
+    assert data.coached_labels(0.3, tie_cm=0.0)[5] == 60  # without a tie band, right (62 cm) is freer
+    with pytest.raises(ValueError, match="holds no candidate scores"):
+        Dataset.empty().coached_labels(0.3)
+    with pytest.raises(ValueError, match="margin_m"):
+        data.coached_labels(-0.1)
+    with pytest.raises(ValueError, match="coach_margin_m"):
+        train_fnn.TrainFNNConfig(teacher="true_map", fit=TrainingConfig(cost_weight=0.0), coach_margin_m=0.3)

@@ -69,3 +69,16 @@ def test_odometry_pose_source_and_bad_input():
         SensedExpertController(env, pose_source="gps")
     with pytest.raises(ValueError, match="shape"):
         teacher.predict(np.zeros((2, 6)))
+
+
+def test_a_coached_teacher_scores_its_candidates_and_still_reaches_the_goal():
+    """With `coach_margin_m` the teacher's TG follows the side the observation it is given favours (here the
+    obstacle memory, the learner's inputs) and it still drives around what it senses."""
+    layout = empty_layout(start=(0.6, 2.5, 0.0), goal=(4.5, 2.5), obstacles=[WALL, HIDDEN])
+    env = make_env({"scenario": "random", "sensors": "realistic", "observation": "memory"})
+    teacher = SensedExpertController(env, coach_margin_m=0.3)
+    assert teacher.score_candidates
+    result = run_episode(env, teacher, seed=1, options={"layout": layout})
+    assert result.outcome == "success" and result.min_clearance_m > 0.05
+    with pytest.raises(ValueError, match="coach_margin_m"):
+        SensedExpertController(env, coach_margin_m=-1.0)
