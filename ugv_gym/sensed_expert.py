@@ -58,6 +58,9 @@ _LETHAL_COST = 1e4  # prohibitive but finite: a robot already inside still has a
 _SCORE_STEPS = 2
 #: Within this many cm the two sides of the obstacle memory count as equally free (`coached_deflection_deg`).
 COACH_TIE_CM = 5.0
+#: Coaching applies to turns of at least this much [deg] with an obstacle ahead (d2..d4) nearer than `COACH_NEAR_CM`.
+COACH_MIN_TURN_DEG = 20.0
+COACH_NEAR_CM = 50.0
 
 
 def candidate_grid_deg(max_turn_deg: float) -> np.ndarray:
@@ -66,7 +69,8 @@ def candidate_grid_deg(max_turn_deg: float) -> np.ndarray:
 
 
 def coached_deflection_deg(observations: np.ndarray, deflection_deg: np.ndarray, cost_to_go_m: np.ndarray,
-                           clear_with_margin: np.ndarray, margin_m: float, tie_cm: float = COACH_TIE_CM) -> np.ndarray:
+                           clear_with_margin: np.ndarray, margin_m: float, tie_cm: float = COACH_TIE_CM,
+                           min_turn_deg: float = COACH_MIN_TURN_DEG, near_cm: float = COACH_NEAR_CM) -> np.ndarray:
     """(n,) the teacher's TGs [deg] coached toward the side the learner's own six inputs favour.
 
     Imitation by coaching (He, Daume and Eisner, 2012): among the candidates the teacher rates about as good
@@ -74,10 +78,12 @@ def coached_deflection_deg(observations: np.ndarray, deflection_deg: np.ndarray,
     its map and route, which d1..d5 and the goal bearing do not carry, so equal inputs get turns to both
     sides and squared-error imitation averages them to straight on. The rule, on the inputs alone: the
     freer side is the one whose two distances are larger on average (left d1, d2; right d4, d5) by more
-    than `tie_cm` [cm]; within `tie_cm`, the goal bearing's side. Where the teacher turns (|TG| >= one
-    candidate step) toward the other side, and some candidate on the freer side is clear with the safety
-    margin and costs at most `margin_m` [m of path] more than the teacher's own choice (the cost of the
-    grid candidate nearest its TG), the TG becomes the cheapest of those (ties: the smaller turn).
+    than `tie_cm` [cm]; within `tie_cm`, the goal bearing's side. Where the teacher turns by at least
+    `min_turn_deg` toward the other side with an obstacle ahead (the smallest of d2..d4 below `near_cm`),
+    and some candidate on the freer side is clear with the safety margin and costs at most `margin_m`
+    [m of path] more than the teacher's own choice (the cost of the grid candidate nearest its TG), the TG
+    becomes the cheapest of those (ties: the smaller turn). Mild turns and turns with nothing near ahead
+    stay the teacher's: coaching those toward open space (measured) makes the learner wander and time out.
 
     Args:
         observations: (n, 6) d1..d5 [cm] and the goal bearing [deg, negative = left].
@@ -85,7 +91,7 @@ def coached_deflection_deg(observations: np.ndarray, deflection_deg: np.ndarray,
         cost_to_go_m, clear_with_margin: (n, K) the candidates' scores (`CandidateScores`), over
             `candidate_grid_deg` of some max turn (K odd, `CANDIDATE_STEP_DEG` apart).
         margin_m: how much more than its own choice the teacher may pay for the learner's side.
-        tie_cm: see above.
+        tie_cm, min_turn_deg, near_cm: see above.
     """
     check_positive("margin_m", margin_m, allow_zero=True)
     check_positive("tie_cm", tie_cm, allow_zero=True)
@@ -100,7 +106,8 @@ def coached_deflection_deg(observations: np.ndarray, deflection_deg: np.ndarray,
     nearest = np.clip(np.rint((labels + max_turn) / CANDIDATE_STEP_DEG).astype(int), 0, candidates - 1)
     own = cost[np.arange(count), nearest]
     eligible = np.atleast_2d(clear_with_margin) & (cost <= own[:, None] + margin_m) & (np.sign(grid)[None, :] == side[:, None])
-    coach = (np.abs(labels) >= CANDIDATE_STEP_DEG) & (np.sign(labels) != side) & eligible.any(axis=1)
+    ahead = observations[:, 1:4].min(axis=1) < near_cm
+    coach = (np.abs(labels) >= max(min_turn_deg, CANDIDATE_STEP_DEG)) & ahead & (np.sign(labels) != side) & eligible.any(axis=1)
     ranked = np.where(eligible, cost + 1e-9 * np.abs(grid)[None, :], np.inf)
     return np.where(coach, grid[np.argmin(ranked, axis=1)], labels)
 

@@ -256,23 +256,24 @@ def test_candidate_costs_are_relative_to_the_best_and_fall_toward_the_way_out():
 
 
 def test_coached_labels_take_the_side_the_inputs_favour_within_the_margin():
-    """Imitation by coaching: a turn to the side the learner's inputs call blocked becomes the cheapest turn
-    to the freer side when that costs at most the margin more; other labels stay the teacher's."""
+    """Imitation by coaching: a turn toward the side the learner's inputs call blocked, with an obstacle
+    ahead, becomes the cheapest turn to the freer side when that costs at most the margin more; other
+    labels stay the teacher's."""
     grid = np.linspace(-80.0, 80.0, 33)
     cost = np.where(grid == -60, 2.0, np.where(grid == 60, 2.2, np.where(grid == 40, 2.25, 3.0)))
-    cost = np.tile(cost, (6, 1)).astype(np.float32)
-    clear = np.full((6, 33), 2, dtype=np.int8)
+    cost = np.tile(cost, (8, 1)).astype(np.float32)
+    clear = np.full((8, 33), 2, dtype=np.int8)
     clear[1, grid > 0] = 1  # the freer side is clear only without the safety margin
     blocked_left = [20, 20, 100, 100, 100, 0]
-    observations = np.array([blocked_left, blocked_left, [100] * 5 + [30], blocked_left, [100, 100, 100, 20, 20, 0],
-                             [60, 60, 100, 62, 62, -30]], np.float32)
-    labels = np.array([-60, -60, -60, 0, -60, 60], np.float32)
-    data = Dataset(observations, np.zeros(6, np.float32), labels, np.zeros(6, np.int64), np.zeros(6, np.int32), cost, clear)
-    coached = data.coached_labels(0.3)
-    # right freer: coached to the right; only margin-less clear there: kept; tie: the bearing (right) decides;
-    # straight on: kept; already on the freer side: kept; within the tie the bearing says left: coached left.
-    assert coached.tolist() == [60, -60, 60, 0, -60, -60]
-    assert data.coached_labels(0.1).tolist() == [-60, -60, -60, 0, -60, -60]  # the right turn costs 0.2 more
+    observations = np.array([blocked_left, blocked_left, [100, 100, 40, 100, 100, 30], blocked_left, [100, 100, 100, 20, 20, 0],
+                             [60, 60, 30, 62, 62, -30], [20, 80, 100, 100, 100, 0], blocked_left], np.float32)
+    labels = np.array([-60, -60, -60, 0, -60, 60, -60, -15], np.float32)
+    data = Dataset(observations, np.zeros(8, np.float32), labels, np.zeros(8, np.int64), np.zeros(8, np.int32), cost, clear)
+    # right freer: coached to the right; only margin-less clear there: kept; a tie: the bearing (right)
+    # decides; straight on: kept; already on the freer side: kept; within the tie the bearing says left:
+    # coached left; nothing within 50 cm ahead: kept; a mild turn: kept.
+    assert data.coached_labels(0.3).tolist() == [60, -60, 60, 0, -60, -60, -60, -15]
+    assert data.coached_labels(0.1).tolist() == [-60, -60, -60, 0, -60, -60, -60, -15]  # the right turn costs 0.2 more
     assert data.coached_labels(0.3, tie_cm=0.0)[5] == 60  # without a tie band, right (62 cm) is freer
     with pytest.raises(ValueError, match="holds no candidate scores"):
         Dataset.empty().coached_labels(0.3)
