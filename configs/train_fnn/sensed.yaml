@@ -15,3 +15,4 @@ fit: {preset: adam, learning_rate: 0.3, epochs: 60, batch_size: 512, patience: 1
 touch_cost_m: 1.0          # a candidate whose motion touches a sensed point: 1 m of path, plus 1 m per candidate to a clear one
 margin_cost_m: 0.3         # one clear only without the teacher's safety margin
 selection: closed_loop
+coach_margin_m: null       # off; coached labels (a margin in m) halve collisions but add timeouts, success unchanged (README)
