@@ -38,9 +38,9 @@ BeforePredict = Callable[[UGVAvoidVectorEnv, np.ndarray, np.ndarray, np.ndarray]
 def can_batch(controller: Any) -> bool:
     """Whether `controller` is known to act on a batch of observations alone, its memory (if any) in an array
     with the robot axis first: the fuzzy controllers and FNNs, and the project's PPO on the standard or memory
-    observation. The benchmark runs the rest episode by episode: the experts read the true state of the one
-    env they are bound to, the extended-observation PPO its goal distance, and a user's controller may take
-    one observation at a time."""
+    observation. The experts read the true state of the one env they are bound to (`bound_to_env`: the
+    benchmark runs them per robot); the benchmark runs the rest episode by episode: the extended-observation
+    PPO reads its goal distance, and a user's controller may take one observation at a time."""
     from fnn_torch.behaviour import BehaviourFusionFNN
     from fnn_torch.policy import DeflectionPolicy
     from ugv_avoid.ppo import PPOController
@@ -48,6 +48,53 @@ def can_batch(controller: Any) -> bool:
     if isinstance(controller, PPOController):
         return controller.observation == "standard"
     return isinstance(controller, (DeflectionPolicy, BehaviourFusionFNN))
+
+
+def bound_to_env(controller: Any) -> bool:
+    """Whether `controller` steers the one env it was built on, reading its true state or its readings (the
+    planning experts): the benchmark runs one per robot of the vector env (`PerRobot`)."""
+    from ugv_gym.expert import ExpertController
+    from ugv_gym.sensed_expert import SensedExpertController
+
+    return isinstance(controller, (ExpertController, SensedExpertController))
+
+
+class PerRobot:
+    """Controllers bound to one env each, run on the robots of one vector env.
+
+    `make(view)` builds the controller of one robot from its view (`UGVAvoidVectorEnv.robot(i)`, the single
+    env's attributes for that robot); a robot keeps its controller across the episodes it runs, which is safe
+    because the experts start afresh at `episode_start` (as they do when reused in one single env).
+
+    Args:
+        make: view -> controller (e.g. `lambda view: build_controller("expert", view)`).
+        max_turn_deg: the controllers' action scale, checked against the env's (None: not checked).
+    """
+
+    observation = "standard"
+
+    def __init__(self, make: Callable[[Any], Controller], max_turn_deg: float | None = None):
+        self.make = make
+        if max_turn_deg is not None:
+            self.max_turn_deg = float(max_turn_deg)
+        self._env: UGVAvoidVectorEnv | None = None
+        self._controllers: dict[int, Controller] = {}
+
+    def bind(self, env: UGVAvoidVectorEnv) -> None:
+        """Steer the robots of `env` from now on (their controllers are built on first use)."""
+        self._env, self._controllers = env, {}
+
+    def predict_robots(self, robots: np.ndarray, observations: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
+        """(M, 1) actions of the robots `robots` (M,) for their observations (M, 6), each by its own controller."""
+        if self._env is None:
+            raise RuntimeError("PerRobot: bind() it to a vector env first")
+        actions = np.empty((len(robots), 1), dtype=np.float32)
+        for row, robot in enumerate(robots.tolist()):
+            if robot not in self._controllers:
+                self._controllers[robot] = self.make(self._env.robot(robot))
+            action, _ = self._controllers[robot].predict(observations[row], episode_start=episode_start[row:row + 1])
+            actions[row] = np.asarray(action, dtype=np.float32).reshape(-1)[:1]
+        return actions
 
 
 class _Record:
@@ -95,6 +142,9 @@ def run_batch_with_layouts(controller: Controller, episodes: Sequence[Episode],
         env = UGVAvoidVectorEnv(count, autoreset_mode=AutoresetMode.DISABLED, **overrides)
     max_turn = env.config.max_turn_deg
     check_action_scale(controller, max_turn, name)
+    per_robot = isinstance(controller, PerRobot)
+    if per_robot:
+        controller.bind(env)
     results: list[EpisodeResult | None] = [None] * len(episodes)
     fields: list[Layout | None] = [None] * len(episodes)
     seeds = [episodes[i][0] for i in range(count)]
@@ -109,8 +159,12 @@ def run_batch_with_layouts(controller: Controller, episodes: Sequence[Episode],
         if before_predict is not None:
             before_predict(env, index, np.array([records[i].episode for i in index]), observations[index])
         start = time.perf_counter_ns()
-        sub_state = None if state is None else state[index]
-        action, new_state = controller.predict(observations[index], state=sub_state, episode_start=starting[index], deterministic=True)
+        if per_robot:
+            action, new_state = controller.predict_robots(index, observations[index], starting[index]), None
+        else:
+            sub_state = None if state is None else state[index]
+            action, new_state = controller.predict(observations[index], state=sub_state, episode_start=starting[index],
+                                                   deterministic=True)
         elapsed = (time.perf_counter_ns() - start) / len(index)
         actions = np.zeros((count,) + env.single_action_space.shape, dtype=np.float32)
         actions[index] = np.asarray(action, dtype=np.float32).reshape(len(index), -1)

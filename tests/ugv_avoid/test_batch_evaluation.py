@@ -4,8 +4,8 @@ import dataclasses
 
 import pytest
 
-from ugv_avoid.batch_evaluation import run_batch
-from ugv_avoid.controllers import make_controller
+from ugv_avoid.batch_evaluation import PerRobot, run_batch
+from ugv_avoid.controllers import build_controller, make_controller
 from ugv_avoid.evaluation import make_env, observation_of, run_episode
 
 SEEDS = list(range(1_000_000, 1_000_010))
@@ -41,3 +41,16 @@ def test_results_do_not_depend_on_the_number_of_robots(fnn):
     few = [_without_latency(r) for r in run_batch(fnn, episodes, overrides, robots=2, name="fnn")]
     many = [_without_latency(r) for r in run_batch(fnn, episodes, overrides, robots=6, name="fnn")]
     assert few == many
+
+
+@pytest.mark.parametrize("spec", ["expert", "expert-sensed"])
+def test_experts_run_per_robot_give_the_per_episode_results(spec):
+    """The planning experts, one per robot of the vector env, give the single env's episodes exactly (realistic
+    sensors: the same noise draws), whatever the number of robots."""
+    overrides = {"scenario": "random", "faults": "mild"}
+    env = make_env(overrides)
+    single = [_without_latency(run_episode(env, make_controller(spec, env), seed=seed, name=spec)) for seed in SEEDS[:4]]
+    for robots in (1, 3):
+        per_robot = PerRobot(lambda view: build_controller(spec, view), env.unwrapped.config.max_turn_deg)
+        batched = run_batch(per_robot, [(seed, None) for seed in SEEDS[:4]], overrides, robots=robots, name=spec)
+        assert [_without_latency(r) for r in batched] == single

@@ -299,8 +299,9 @@ def test_the_paper_random_and_heading_groups(layout_file):
 
 
 def test_batched_jobs_give_the_per_episode_rows(layout_file, tmp_path, monkeypatch):
-    """The benchmark batches each controller's episodes on the vector env; with ideal sensors every row equals
-    the row of the same episode run alone in the pymunk env (up to the vector env's 1e-6 equivalence)."""
+    """The benchmark batches each controller's episodes on the vector env (the expert one per robot); with ideal
+    sensors every row equals the row of the same episode run alone in the pymunk env (up to the vector env's
+    1e-6 equivalence)."""
     from ugv_avoid.benchmark import runner
 
     args = ["--controllers", "fuzzy,fnn-table2,ppo,expert", "--scenarios", f"random:6,{layout_file}", "--episodes", "2",
@@ -310,9 +311,10 @@ def test_batched_jobs_give_the_per_episode_rows(layout_file, tmp_path, monkeypat
     monkeypatch.setattr(runner, "run_batch_with_layouts", lambda controller, episodes, *a, **k: (
         batched_calls.append(len(episodes)) or real(controller, episodes, *a, **k)))
     assert main([*args, "--out", str(tmp_path / "batched")]) == 0
-    # One batch per (scenario, controller) that acts on batches; the expert (true state) runs episode by episode.
-    assert sorted(batched_calls) == [2, 2, 2, 6, 6, 6]
+    # One batch per (scenario, controller); the expert (true state) runs one per robot.
+    assert sorted(batched_calls) == [2, 2, 2, 2, 6, 6, 6, 6]
     monkeypatch.setattr(runner, "can_batch", lambda controller: False)
+    monkeypatch.setattr(runner, "bound_to_env", lambda controller: False)
     assert main([*args, "--out", str(tmp_path / "single")]) == 0
     columns, batched = read_rows(tmp_path / "batched" / "results.csv")
     _, single = read_rows(tmp_path / "single" / "results.csv")

@@ -21,7 +21,7 @@ import uuid
 from dataclasses import dataclass, replace
 from typing import Any, Mapping
 
-from ugv_avoid.batch_evaluation import MAX_ROBOTS, can_batch, run_batch_with_layouts
+from ugv_avoid.batch_evaluation import MAX_ROBOTS, PerRobot, bound_to_env, can_batch, run_batch_with_layouts
 from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task, env_record, episode_env
 from ugv_avoid.cli import UsageError
 from ugv_avoid.controllers import build_controller
@@ -118,9 +118,10 @@ def spl(success: bool, path_length_m: float, shortest_path_m: float) -> float:
 class Job:
     """A batch of episodes of one controller on one (fault setting, scenario): the tasks `tasks` with their seeds.
 
-    Batched controllers run the whole job at once on the vector env (`ugv_avoid.batch_evaluation`); the others
-    (the experts read the true state of their env, a user's controller may take one observation at a time)
-    run it episode by episode. Either way an episode's result depends on its seed alone, not on its job.
+    Batched controllers run the whole job at once on the vector env (`ugv_avoid.batch_evaluation`), and so do
+    the experts, one per robot (they read the true state or the readings of the env they are bound to); the
+    others (a user's controller may take one observation at a time) run it episode by episode. Either way an
+    episode's result depends on its seed alone, not on its job.
     """
 
     faults: FaultSetting
@@ -228,13 +229,16 @@ class EpisodeRunner:
     def episodes(self, job: Job) -> list[tuple[EpisodeResult, Layout]]:
         """The job's episodes with their fields, batched on the vector env where the controller allows it."""
         controller, (_, _, options) = self.controller(job.controller, job.scenario, job.faults)
-        if can_batch(controller):
-            settings = self._settings(job.scenario, job.faults, observation_of(controller))
-            layout = None if options is None else options["layout"]
-            results, layouts = run_batch_with_layouts(controller, [(seed, layout) for seed in job.seeds], settings,
-                                                      robots=len(job.seeds), name=job.controller, record_trace=True)
-            return list(zip(results, layouts))
-        return [self.episode(job, seed) for seed in job.seeds]
+        source = self.sources.get(job.controller, job.controller)
+        if bound_to_env(controller) and isinstance(source, str):  # one per robot, each bound to its robot's view
+            controller = PerRobot(lambda view: build_controller(source, view), getattr(controller, "max_turn_deg", None))
+        elif not can_batch(controller):
+            return [self.episode(job, seed) for seed in job.seeds]
+        settings = self._settings(job.scenario, job.faults, observation_of(controller))
+        layout = None if options is None else options["layout"]
+        results, layouts = run_batch_with_layouts(controller, [(seed, layout) for seed in job.seeds], settings,
+                                                  robots=len(job.seeds), name=job.controller, record_trace=True)
+        return list(zip(results, layouts))
 
     def episode(self, job: Job, seed: int) -> tuple[EpisodeResult, Layout]:
         """One episode of the job in its single env."""
