@@ -16,9 +16,10 @@ Which library does what:
   vertices whose segment shapely's `covers` predicate (GEOS, robust) says lies in the free space is an
   edge, and scipy's Dijkstra finds the shortest route. It is exact by construction (a shortest route in a
   polygonal domain bends only at its vertices) and has no geometric special cases: touching rings, slivers
-  and merged obstacles are just polygon vertices. The vertex graph is built once per component and
-  margin (about 30 ms for a nine-obstacle field); a replan only adds the edges of the start and the goal
-  (about 2 ms).
+  and merged obstacles are just polygon vertices. Three points of each segment are tested first (point
+  queries, far cheaper), which rejects most pairs before the whole segment is tested. The vertex graph is
+  built once per component and margin (about 10 ms for a nine-obstacle field); a replan only adds the
+  edges of the start and the goal (about 2 ms).
 - extremitypathfinder (the `extremity` extra) is the alternative (`search="extremitypathfinder"`): a reduced visibility graph on
   the extremities and A*. It finds the same routes (the tests check both agree to 1e-9 m), but in pure
   Python (numba is not a dependency) its graph takes about 0.4 s per layout and each query about 10 ms,
@@ -80,6 +81,9 @@ _INTERIOR_NUDGE_M = 1e-6
 # Segments are tested against the free space grown by this much: an edge along the boundary, or one that
 # grazes a vertex, must not be rejected for a rounding error.
 _COVER_TOLERANCE_M = 1e-7
+
+# Points of a segment tested before the segment itself (fractions along it; `_Component._visible`).
+_VISIBILITY_SAMPLES = (0.5, 0.25, 0.75)
 
 METHOD_EXTREMITY = "extremitypathfinder"
 METHOD_VISIBILITY_GRAPH = "visibility-graph"
@@ -275,7 +279,17 @@ class _Component:
         return nodes[order[::-1]]
 
     def _visible(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return shapely.covers(self.cover, shapely.linestrings(np.stack([a, b], axis=1)))
+        """(k,) whether each segment a -> b lies in the free space. A segment with a point outside it does
+        not, so a few of its points are tested first (cheap point queries on the prepared polygon), and only the segments whose
+        points all lie inside are tested whole: the same answer as testing every segment whole, faster."""
+        inside = np.ones(len(a), dtype=bool)
+        for t in _VISIBILITY_SAMPLES:  # a point intersects a polygon exactly where the polygon covers it
+            candidates = np.flatnonzero(inside)
+            xy = a[candidates] + t * (b[candidates] - a[candidates])
+            inside[candidates] = shapely.intersects_xy(self.cover, xy[:, 0], xy[:, 1])
+        candidates = np.flatnonzero(inside)
+        inside[candidates] = shapely.covers(self.cover, shapely.linestrings(np.stack([a[candidates], b[candidates]], axis=1)))
+        return inside
 
 
 def _polyline_length(waypoints: np.ndarray) -> float:

@@ -12,6 +12,7 @@ from ugv_gym.geometry import Circle, RobotBody, core_and_radius
 from ugv_gym.layout import Layout, StartPose
 from ugv_gym.planner import (
     DEFAULT_MARGIN_M,
+    _Component,
     Plan,
     PlanningError,
     RoutePlanner,
@@ -101,8 +102,8 @@ REPLAN_STARTS = [(0.5, 0.5), (1.0, 2.0), (2.0, 3.3), (3.0, 2.5)]  # the last one
 
 def test_visibility_graph_is_built_once_and_a_replan_checks_only_the_new_edges(monkeypatch):
     checked = []
-    original = shapely.covers
-    monkeypatch.setattr(shapely, "covers", lambda a, b, **k: (checked.append(np.size(b)), original(a, b, **k))[1])
+    original = _Component._visible
+    monkeypatch.setattr(_Component, "_visible", lambda self, a, b: (checked.append(len(a)), original(self, a, b))[1])
     planner = RoutePlanner(paper_layout())
     per_plan = []
     for start in REPLAN_STARTS:
@@ -114,6 +115,17 @@ def test_visibility_graph_is_built_once_and_a_replan_checks_only_the_new_edges(m
     vertices = len(component.exterior.coords) - 1 + sum(len(r.coords) - 1 for r in component.interiors)
     assert per_plan[0] >= vertices * (vertices - 1) // 2  # the first plan builds the vertex graph
     assert all(count <= 2 * vertices + 2 for count in per_plan[1:])  # a replan: start and goal edges only
+
+
+def test_visibility_prefilter_gives_the_whole_segment_test():
+    """Testing a few points of each segment first only skips segments that the whole test rejects too."""
+    planner = RoutePlanner(paper_layout())
+    component = planner._components_at(DEFAULT_MARGIN_M)[0]
+    vertices = np.vstack(component.rings())
+    i, j = np.triu_indices(len(vertices), 1)
+    whole = shapely.covers(component.cover, shapely.linestrings(np.stack([vertices[i], vertices[j]], axis=1)))
+    np.testing.assert_array_equal(component._visible(vertices[i], vertices[j]), whole)
+    assert 0 < whole.sum() < len(whole)
 
 
 def test_extremitypathfinder_graph_is_built_once_and_reused_for_replans(monkeypatch):
