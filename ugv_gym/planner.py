@@ -23,7 +23,7 @@ Which library does what:
 - extremitypathfinder (the `extremity` extra) is the alternative (`search="extremitypathfinder"`): a reduced visibility graph on
   the extremities and A*. It finds the same routes (the tests check both agree to 1e-9 m), but in pure
   Python (numba is not a dependency) its graph takes about 0.4 s per layout and each query about 10 ms,
-  12x and 5x the shapely graph. That decides it: a dataset rolls the expert over hundreds of fields and
+  40x and 5x the shapely graph. That decides it: a dataset rolls the expert over hundreds of fields and
   DAgger replans at every state it labels, inside the 3-minute train-fnn budget. When extremitypathfinder
   raises, finds nothing where shapely says start and goal are connected, or returns a route that leaves
   the free space (it is not written for touching rings or slivers), the planner falls back to the shapely
