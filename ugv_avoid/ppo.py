@@ -99,6 +99,7 @@ class DeterministicPolicy:
 
     def __init__(self, policy):
         self.policy = policy
+        self._layers = _plain_actor_layers(policy)
 
     def latent(self, observation):
         policy = self.policy
@@ -113,7 +114,15 @@ class DeterministicPolicy:
 
         with torch.no_grad():
             x = torch.as_tensor(inputs, dtype=torch.float32)
-            return np.concatenate([self.act(self.latent(x[i:i + 1])).numpy() for i in range(len(x))])
+            if self._layers is None:
+                return np.concatenate([self.act(self.latent(x[i:i + 1])).numpy() for i in range(len(x))])
+            out = np.empty((len(x), self._layers[-1][1].shape[0]), dtype=np.float32)
+            for i in range(len(x)):
+                row = x[i:i + 1]
+                for function, *parameters in self._layers:
+                    row = function(row, *parameters)
+                out[i] = row[0].numpy()
+            return out
 
     def recurrent(self, inputs: np.ndarray, hidden: np.ndarray, cell: np.ndarray):
         """(actions, hidden, cell) after one LSTM step; hidden and cell (n, units), zero where an episode starts."""
@@ -130,6 +139,30 @@ class DeterministicPolicy:
                 hiddens.append(h_i[0].numpy())
                 cells.append(c_i[0].numpy())
         return np.concatenate(actions), np.concatenate(hiddens), np.concatenate(cells)
+
+
+def _plain_actor_layers(policy) -> list[tuple] | None:
+    """The actor of an SB3 `ActorCriticPolicy` whose features are its flat inputs and whose actor is Linear and
+    tanh / ReLU layers, as (function, *parameters) calls: the very torch functions its modules call on a row
+    (`nn.Linear.forward` is `F.linear`), without the modules' per-call overhead, so the same bits ten times
+    faster. None for any other policy (it runs through its modules)."""
+    import torch
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    if not isinstance(getattr(policy, "pi_features_extractor", None), FlattenExtractor) or hasattr(policy, "lstm_actor"):
+        return None
+    modules = [*getattr(policy.mlp_extractor, "policy_net", []), policy.action_net]
+    layers: list[tuple] = []
+    for module in modules:
+        if type(module) is torch.nn.Linear:
+            layers.append((torch.nn.functional.linear, module.weight, module.bias))
+        elif type(module) is torch.nn.Tanh:
+            layers.append((torch.tanh,))
+        elif type(module) is torch.nn.ReLU:
+            layers.append((torch.relu,))
+        else:
+            return None
+    return layers if type(policy.action_net) is torch.nn.Linear else None
 
 
 class PPOController:

@@ -278,3 +278,15 @@ def test_train_ppo_resume_refuses_checkpoints_holding_code(ppo_run, tmp_path, ma
     (latest / "vecnormalize_full.pkl").write_bytes(pickle_payload(marker))  # the old checkpoint format
     assert train_ppo.main(["--resume", str(run), "--set", "total_timesteps=512"]) == 2
     assert "a checkpoint of an older train-ppo (pickles" in capsys.readouterr().err
+
+
+def test_the_shipped_ppo_acts_on_a_batch_as_on_each_row_and_through_its_modules():
+    """The deterministic MLP actor runs row by row through the very torch functions of its modules: a batch gets
+    each row's own bits, and those are the bits of the policy's modules."""
+    observations = np.load(REFERENCE, allow_pickle=False)["observations"]
+    controller = PPOController(SHIPPED_PPO)
+    batched, _ = controller.predict(observations)
+    rows = np.stack([controller.predict(o)[0] for o in observations])
+    assert np.array_equal(batched, rows)
+    controller.deterministic_policy._layers = None  # through the modules
+    assert np.array_equal(controller.predict(observations)[0], batched)
