@@ -41,7 +41,6 @@ from typing import Any
 
 import numpy as np
 from numba import njit
-from scipy import ndimage
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
@@ -149,10 +148,17 @@ def _clear_motions(x0: float, y0: float, heading: float, turns: np.ndarray, frac
     return out
 
 
+@njit(cache=True)
+def _edge_weights(half_length: np.ndarray, src: np.ndarray, dst: np.ndarray, costs: np.ndarray, out: np.ndarray) -> None:
+    """out[k] = half_length[k] * (costs[src[k]] + costs[dst[k]]): each edge's length times its two cells' mean cost."""
+    for k in range(len(out)):
+        out[k] = half_length[k] * (costs[src[k]] + costs[dst[k]])
+
+
 @functools.lru_cache(maxsize=4)
-def _grid_graph(rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, csr_matrix, np.ndarray]:
-    """The 8-connected grid as directed edges (src, dst, length in cells) and a CSR matrix whose data
-    order is `order` (so a replan only writes new weights)."""
+def _grid_graph(rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, csr_matrix]:
+    """The 8-connected grid as a CSR matrix and, in the order of its data, each edge's source cell, target
+    cell and half length in cells (so a replan only writes new weights)."""
     index = np.arange(rows * cols).reshape(rows, cols)
     src, dst, length = [], [], []
     for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
@@ -166,7 +172,7 @@ def _grid_graph(rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
     src, dst, length = np.concatenate(src), np.concatenate(dst), np.concatenate(length)
     matrix = csr_matrix((np.arange(1, len(src) + 1, dtype=float), (src, dst)), shape=(rows * cols, rows * cols))
     order = matrix.data.astype(np.int64) - 1
-    return src, dst, length, matrix, order
+    return src[order], dst[order], length[order] * 0.5, matrix
 
 
 class SensedExpertController:
@@ -225,6 +231,7 @@ class SensedExpertController:
         self._step = -1
         self._version = -1
         self._used_costs = None
+        self._hit_clearance: np.ndarray | None = None
         self._scores = None
         start = np.array([[layout.start.x, layout.start.y, 0.0]])
         self._odometry.reset(slice(None), start, np.array([env.measurement.heading_rad]))
@@ -257,17 +264,40 @@ class SensedExpertController:
         the map changed)."""
         if self._version == self.map.version:
             return self._costs_now
-        c, sensed = self.config, self.map
-        clearance = ndimage.distance_transform_edt(~sensed.occupied) * c.cell_m if sensed.occupied.any() else np.full(sensed.shape, np.inf)
-        xs, ys = sensed.cell_centres()
-        walls = np.minimum.outer(np.minimum(ys, sensed.height_m - ys), np.minimum(xs, sensed.width_m - xs))
-        clearance = np.minimum(clearance, walls)
+        c = self.config
+        clearance = np.minimum(self._clearance_to_hits(), self._walls)
         safe = self.circumradius + c.margin_m
         depth = np.clip((safe - clearance) / (safe - c.lethal_m), 0.0, 1.0)
         cost = 1.0 + c.clearance_weight * depth**2
         self._costs_now = np.where(clearance < c.lethal_m, _LETHAL_COST, cost).ravel()
         self._version = self.map.version
         return self._costs_now
+
+    def _clearance_to_hits(self) -> np.ndarray:
+        """(rows, cols) distance [m] from each cell to the nearest occupied cell, exact below the cost's safe
+        distance (and at least that beyond it, where every cell costs the same): the Euclidean distance
+        transform of the occupancy, kept up to date by each new cell's neighbourhood instead of recomputed.
+
+        It equals `ndimage.distance_transform_edt(~occupied) * cell_m` wherever that is below the safe
+        distance (the same float sqrt of the same squared cell offsets), so the costs are the same."""
+        sensed, cell = self.map, self.config.cell_m
+        if self._hit_clearance is None:
+            xs, ys = sensed.cell_centres()
+            self._walls = np.minimum.outer(np.minimum(ys, sensed.height_m - ys), np.minimum(xs, sensed.width_m - xs))
+            self._hit_clearance = np.full(sensed.shape, np.inf)
+            self._marked = np.zeros(sensed.shape, dtype=bool)
+            reach = math.ceil((self.circumradius + self.config.margin_m) / cell) + 1
+            offsets = np.arange(-reach, reach + 1)
+            self._reach = reach
+            self._offset_distance = np.sqrt((offsets[:, None] ** 2 + offsets[None, :] ** 2).astype(float)) * cell
+        rows, cols = sensed.shape
+        reach, clearance = self._reach, self._hit_clearance
+        for row, col in zip(*np.nonzero(sensed.occupied & ~self._marked)):
+            r0, r1, c0, c1 = max(0, row - reach), min(rows, row + reach + 1), max(0, col - reach), min(cols, col + reach + 1)
+            window = self._offset_distance[r0 - row + reach:r1 - row + reach, c0 - col + reach:c1 - col + reach]
+            np.minimum(clearance[r0:r1, c0:c1], window, out=clearance[r0:r1, c0:c1])
+        self._marked[:] = sensed.occupied
+        return clearance
 
     def route(self, pose: Pose) -> list[int]:
         """The cells of the cheapest route from the robot's cell to the goal (grid indices, row * cols + col).
@@ -298,8 +328,8 @@ class SensedExpertController:
     def _replan(self, costs: np.ndarray) -> None:
         sensed = self.map
         rows, cols = sensed.shape
-        src, dst, length, matrix, order = _grid_graph(rows, cols)
-        matrix.data = (length * 0.5 * (costs[src] + costs[dst]))[order]
+        src, dst, half_length, matrix = _grid_graph(rows, cols)
+        _edge_weights(half_length, src, dst, costs, matrix.data)
         goal_row, goal_col = sensed.cells(np.array([self.env.layout.goal]))
         self._goal_cell = int(goal_row[0] * cols + goal_col[0])
         self._cost_to_go, self._next = dijkstra(matrix, directed=True, indices=self._goal_cell, return_predecessors=True)

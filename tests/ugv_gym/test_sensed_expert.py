@@ -69,3 +69,26 @@ def test_odometry_pose_source_and_bad_input():
         SensedExpertController(env, pose_source="gps")
     with pytest.raises(ValueError, match="shape"):
         teacher.predict(np.zeros((2, 6)))
+
+
+def test_the_kept_clearance_gives_the_costs_of_the_distance_transform():
+    """The clearance kept up to date cell by cell equals scipy's Euclidean distance transform of the occupancy
+    wherever it matters (below the safe distance), so the cell costs and the routes are the same."""
+    from scipy import ndimage
+
+    env = make_env({"scenario": "random"})
+    env.reset(seed=5)
+    teacher = SensedExpertController(env)
+    teacher.reset()
+    sensed = teacher.map
+    safe = teacher.circumradius + teacher.config.margin_m
+    rng = np.random.default_rng(0)
+    for _ in range(6):  # hits arrive a few cells at a time, as readings add them
+        rows, cols = rng.integers(0, sensed.shape[0], 4), rng.integers(0, sensed.shape[1], 4)
+        sensed.occupied[rows, cols] = True
+        sensed.version += 1
+        kept = teacher._clearance_to_hits()
+        exact = ndimage.distance_transform_edt(~sensed.occupied) * teacher.config.cell_m
+        near = exact < safe
+        assert near.any() and np.array_equal(kept[near], exact[near])
+        assert np.all(kept[~near] >= safe)
