@@ -155,6 +155,21 @@ def _edge_weights(half_length: np.ndarray, src: np.ndarray, dst: np.ndarray, cos
         out[k] = half_length[k] * (costs[src[k]] + costs[dst[k]])
 
 
+@njit(cache=True)
+def _route_cells(predecessors: np.ndarray, start: int, goal: int) -> np.ndarray:
+    """The cells from `start` along Dijkstra's predecessors (towards its source, the goal) up to the goal, or up
+    to the last cell that has a predecessor when the goal is not reached."""
+    cells = np.empty(len(predecessors) + 1, dtype=np.int64)
+    cells[0], count, node = start, 1, start
+    while node != goal:
+        node = predecessors[node]
+        if node < 0:
+            break
+        cells[count] = node
+        count += 1
+    return cells[:count]
+
+
 @functools.lru_cache(maxsize=4)
 def _grid_graph(rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, csr_matrix]:
     """The 8-connected grid as a CSR matrix and, in the order of its data, each edge's source cell, target
@@ -299,7 +314,7 @@ class SensedExpertController:
         self._marked[:] = sensed.occupied
         return clearance
 
-    def route(self, pose: Pose) -> list[int]:
+    def route(self, pose: Pose) -> np.ndarray:
         """The cells of the cheapest route from the robot's cell to the goal (grid indices, row * cols + col).
 
         Adding hits only raises cell costs, so a route none of whose cells changed cost since the last
@@ -314,14 +329,9 @@ class SensedExpertController:
         for attempt in range(2):
             if self._used_costs is None or attempt:
                 self._replan(costs)
-            cells, node = [start], start
-            while node != self._goal_cell:
-                node = int(self._next[node])
-                if node < 0:
-                    break
-                cells.append(node)
+            cells = _route_cells(self._next, start, self._goal_cell)
             used = self._used_costs
-            if node == self._goal_cell and (used is costs or np.array_equal(used[cells], costs[cells])):
+            if cells[-1] == self._goal_cell and (used is costs or np.array_equal(used[cells], costs[cells])):
                 return cells
         return cells
 
