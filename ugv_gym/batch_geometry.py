@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -74,7 +75,15 @@ class ObstacleArrays:
     @classmethod
     def from_layout(cls, layout: Layout) -> "ObstacleArrays":
         """The arrays of a layout (cached per layout: fixed scenarios are converted once; read-only)."""
-        return _scene_arrays(layout)
+        # By identity first: hashing a frozen layout walks all its obstacles, at every reset of a robot.
+        kept = _SCENES_BY_ID.get(id(layout))
+        if kept is not None and kept[0] is layout:
+            return kept[1]
+        arrays = _scene_arrays(layout)
+        _SCENES_BY_ID[id(layout)] = (layout, arrays)  # the layout is kept, so its id is not reused meanwhile
+        while len(_SCENES_BY_ID) > _SCENE_CACHE_SIZE:
+            _SCENES_BY_ID.popitem(last=False)
+        return arrays
 
     @property
     def arrays(self) -> tuple[np.ndarray, ...]:
@@ -82,7 +91,11 @@ class ObstacleArrays:
         return self.polygons, self.normals, self.sizes, self.circles, self.bounds
 
 
-@functools.lru_cache(maxsize=1024)
+_SCENE_CACHE_SIZE = 1024
+_SCENES_BY_ID: OrderedDict[int, tuple[Layout, ObstacleArrays]] = OrderedDict()
+
+
+@functools.lru_cache(maxsize=_SCENE_CACHE_SIZE)
 def _scene_arrays(layout: Layout) -> ObstacleArrays:
     w, h = float(layout.width), float(layout.height)
     # The walls as segments, like the pymunk world's; a segment's vertex order does not matter.
