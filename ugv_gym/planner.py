@@ -57,6 +57,7 @@ All lengths in metres, world frame (origin lower-left, x right, y up).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -292,6 +293,15 @@ class _Component:
         return inside
 
 
+@functools.lru_cache(maxsize=64)
+def _free_components(layout: Layout, inflation_m: float, circle_segments: int) -> list[_Component]:
+    """The free space's connected components (with their searches, built on first use), shared by every planner
+    of the same layout and inflation in this process: the benchmark's SPL reference and the expert plan on the
+    same field."""
+    space = outer_free_space(layout, inflation_m, circle_segments)
+    return [_Component(p) for p in shapely.get_parts(space) if p.area > 0]
+
+
 def _polyline_length(waypoints: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum())
 
@@ -352,8 +362,7 @@ class RoutePlanner:
 
     def _components_at(self, margin_m: float) -> list[_Component]:
         if margin_m not in self._components:
-            space = outer_free_space(self.layout, self.body.circumradius_m + margin_m, self.circle_segments)
-            self._components[margin_m] = [_Component(p) for p in shapely.get_parts(space) if p.area > 0]
+            self._components[margin_m] = _free_components(self.layout, self.body.circumradius_m + margin_m, self.circle_segments)
         return self._components[margin_m]
 
     def plan(self, start_xy: Sequence[float] | None = None) -> Plan:

@@ -13,6 +13,7 @@ from ugv_gym.layout import Layout, StartPose
 from ugv_gym.planner import (
     DEFAULT_MARGIN_M,
     _Component,
+    _free_components,
     Plan,
     PlanningError,
     RoutePlanner,
@@ -104,6 +105,7 @@ def test_visibility_graph_is_built_once_and_a_replan_checks_only_the_new_edges(m
     checked = []
     original = _Component._visible
     monkeypatch.setattr(_Component, "_visible", lambda self, a, b: (checked.append(len(a)), original(self, a, b))[1])
+    _free_components.cache_clear()  # the free space is shared by the planners of one layout in a process
     planner = RoutePlanner(paper_layout())
     per_plan = []
     for start in REPLAN_STARTS:
@@ -115,6 +117,14 @@ def test_visibility_graph_is_built_once_and_a_replan_checks_only_the_new_edges(m
     vertices = len(component.exterior.coords) - 1 + sum(len(r.coords) - 1 for r in component.interiors)
     assert per_plan[0] >= vertices * (vertices - 1) // 2  # the first plan builds the vertex graph
     assert all(count <= 2 * vertices + 2 for count in per_plan[1:])  # a replan: start and goal edges only
+
+
+def test_planners_of_one_layout_share_its_free_space_and_graph():
+    """The SPL reference and the expert plan on the same field: the second planner reuses the first's graph."""
+    first, second = RoutePlanner(paper_layout()), RoutePlanner(paper_layout(), min_margin_m=-0.05)
+    first.plan()
+    assert second._components_at(DEFAULT_MARGIN_M) is first._components_at(DEFAULT_MARGIN_M)
+    np.testing.assert_array_equal(second.plan().waypoints, first.plan().waypoints)
 
 
 def test_visibility_prefilter_gives_the_whole_segment_test():
@@ -132,6 +142,7 @@ def test_extremitypathfinder_graph_is_built_once_and_reused_for_replans(monkeypa
     stores = []
     original = PolygonEnvironment.store
     monkeypatch.setattr(PolygonEnvironment, "store", lambda self, *a, **k: (stores.append(1), original(self, *a, **k))[1])
+    _free_components.cache_clear()
     planner = RoutePlanner(paper_layout(), search="extremitypathfinder")
     for start in REPLAN_STARTS:
         plan = planner.plan(start)
