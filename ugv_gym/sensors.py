@@ -339,31 +339,59 @@ def _speed_of_sound_m_s(temperature_c: float) -> float:
     return 331.3 + 0.606 * temperature_c
 
 
-_LAST_GENERATORS: list = [(), None]  # (generators, their typed list): the single env asks with the same one each step
+class GeneratorRows:
+    """Robots' generators as the draw kernel takes them: rows `rows` of a numba typed list of generators.
+
+    Putting a generator into a typed list costs about 0.25 ms (numba unboxes it), so a typed list is built
+    once for a set of robots and a subset of them (the robots a vector env observes while others stand
+    still) is a choice of its rows, not a new list. Iterating or indexing gives the generator objects
+    themselves, in row order (for the models that draw from Python).
+    """
+
+    def __init__(self, generators: typed.List, rows: np.ndarray, objects: Sequence[np.random.Generator]):
+        self.generators, self.rows, self.objects = generators, np.asarray(rows, dtype=np.int64), tuple(objects)
+
+    def subset(self, rows: np.ndarray) -> "GeneratorRows":
+        """The generators of rows `rows` of this one's (e.g. a vector env's slots)."""
+        rows = np.asarray(rows, dtype=np.int64)
+        return GeneratorRows(self.generators, self.rows[rows], [self.objects[i] for i in rows.tolist()])
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def __iter__(self):
+        return iter(self.objects)
+
+    def __getitem__(self, j: int) -> np.random.Generator:
+        return self.objects[j]
 
 
-def generator_list(rngs: Sequence[np.random.Generator]):
-    """The robots' generators as a numba typed list (what the draw kernel takes; a typed list passes through).
+_LAST_GENERATORS: list = [(), None]  # (generators, their GeneratorRows): the single env asks with the same one each step
+
+
+def generator_list(rngs: Sequence[np.random.Generator] | GeneratorRows) -> GeneratorRows:
+    """The robots' generators as the draw kernel takes them (`GeneratorRows`; one passes through).
 
     Building a typed list costs tens of microseconds, so the last one built is reused while the same
     generator objects are asked for again (the single env's `np_random`, step after step)."""
-    if isinstance(rngs, typed.List):
+    if isinstance(rngs, GeneratorRows):
         return rngs
     last, generators = _LAST_GENERATORS
     if len(last) == len(rngs) and (len(rngs) == 1 and last[0] is rngs[0] or all(a is b for a, b in zip(last, rngs))):
         return generators
     rngs = tuple(rngs)
-    generators = typed.List()
+    typed_list = typed.List()
     for rng in rngs:
-        generators.append(rng)
+        typed_list.append(rng)
+    generators = GeneratorRows(typed_list, np.arange(len(rngs)), rngs)
     _LAST_GENERATORS[:] = [rngs, generators]
     return generators
 
 
 @njit(cache=True)
-def _fill(rngs, first, first_uniform, second, second_uniform):
-    for j in range(len(rngs)):
-        rng = rngs[j]
+def _fill(rngs, rows, first, first_uniform, second, second_uniform):
+    for j in range(len(rows)):
+        rng = rngs[rows[j]]
         values = first[j].reshape(-1)
         for i in range(values.size):
             values[i] = rng.random() if first_uniform else rng.standard_normal()
@@ -379,8 +407,9 @@ def _draw(rngs: Sequence[np.random.Generator], draws: tuple[tuple[str, tuple[int
     `rng.random(shape)` then `rng.standard_normal(shape)`, on the generator's own state) without a Python call
     per robot. Two draws (`_fill`'s arity) serve every model here."""
     (first_kind, first_shape), (second_kind, second_shape) = draws
-    first, second = np.empty((len(rngs),) + first_shape), np.empty((len(rngs),) + second_shape)
-    _fill(generator_list(rngs), first, first_kind == "random", second, second_kind == "random")
+    rows = generator_list(rngs)
+    first, second = np.empty((len(rows),) + first_shape), np.empty((len(rows),) + second_shape)
+    _fill(rows.generators, rows.rows, first, first_kind == "random", second, second_kind == "random")
     return [first, second]
 
 

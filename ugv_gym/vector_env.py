@@ -223,9 +223,11 @@ class UGVAvoidVectorEnv(VectorEnv):
                 seed = self.seed_schedule(int(n), int(self.resets[n]))
             self.resets[n] += 1
             if seed is not None or self.rngs[n] is None:
-                self.rngs[n], _ = seeding.np_random(seed)
-                if self._generators is not None:
-                    self._generators[n] = self.rngs[n]
+                fresh, _ = seeding.np_random(seed)
+                if self.rngs[n] is None:
+                    self.rngs[n] = fresh
+                else:  # reseeded in place: the draw kernel's typed list holds this object (`generator_list`)
+                    self.rngs[n].bit_generator.state = fresh.bit_generator.state
             spec = None if layouts is None else layouts[j]
             if spec is not None:
                 layout = spec if isinstance(spec, Layout) else resolve_layout(spec, self.body)
@@ -390,7 +392,7 @@ class UGVAvoidVectorEnv(VectorEnv):
         distances = np.empty(origins.shape[:2])
         normals = np.empty(origins.shape)
         cast_rays(index, origins, directions, float(self.sensors.max_range_m), *self.scenes.arrays, distances, normals)
-        rngs = self._generators if len(index) == self.num_envs else [self.rngs[n] for n in index]
+        rngs = self._generators if len(index) == self.num_envs else self._generators.subset(index)
         measurement = self.sensors.measure(poses, distances, normals, directions, rngs, index)
         bearing = goal_bearing_deg(poses[:, 0], poses[:, 1], measurement.heading_rad, self.goal_xy[index], cfg.goal_mode,
                                    cfg.goal_heading_deg)

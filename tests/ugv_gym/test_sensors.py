@@ -312,3 +312,19 @@ def test_env_checkers_pass_without_warnings_with_realistic_sensors(faults):
     assert env.unwrapped.config.sensors == "realistic"
     check_env(env.unwrapped)  # warnings are errors in this test run
     sb3_check_env(gym.make("UGVAvoid-v0", scenario="random", faults=faults), warn=True)
+
+
+def test_a_subset_of_the_generators_draws_their_own_streams():
+    """The draw kernel on some rows of a typed list of generators draws what those generators give alone."""
+    from ugv_gym.sensors import _draw, generator_list
+
+    rngs = [np.random.default_rng(seed) for seed in range(5)]
+    twins = [np.random.default_rng(seed) for seed in range(5)]
+    rows = generator_list(rngs).subset(np.array([3, 1]))
+    assert list(rows) == [rngs[3], rngs[1]]
+    uniforms, normals = _draw(rows, (("random", (2, 3)), ("normal", (4,))))
+    for j, n in enumerate((3, 1)):
+        np.testing.assert_array_equal(uniforms[j], twins[n].random((2, 3)))
+        np.testing.assert_array_equal(normals[j], twins[n].standard_normal(4))
+    rngs[1].bit_generator.state = np.random.default_rng(9).bit_generator.state  # reseeded in place, as the vector env does
+    np.testing.assert_array_equal(_draw(rows, (("random", (1,)), ("random", (0,))))[0][1], np.random.default_rng(9).random(1))
