@@ -207,6 +207,8 @@ def _ratio(numerator, denominator):
     if isinstance(denominator, torch.Tensor):
         safe = denominator.clamp_min(1e-12)
         return torch.where(denominator > 1e-12, numerator / safe, torch.zeros_like(numerator))
+    if isinstance(denominator, np.ndarray):
+        return np.where(denominator > 1e-12, numerator / np.maximum(denominator, 1e-12), 0.0)
     return numerator / denominator if denominator > 1e-12 else 0.0
 
 
@@ -320,10 +322,15 @@ class BehaviourFusionFNN(nn.Module):
         return self.design.memory_decay
 
     def deflection_deg(self, observations: np.ndarray, memory_deg: np.ndarray | None = None) -> np.ndarray:
-        """(n, 6) checked observations (+ optional (n,) memory m [deg]) -> (n,) TG [deg], plain floats, no autograd."""
+        """(n, 6) checked observations (+ optional (n,) memory m [deg]) -> (n,) TG [deg], float64, no autograd.
+
+        The rows are evaluated at once as float64 columns: every operation is elementwise, so each row gets the
+        bits it gets alone as Python floats (tested)."""
         p = self.values()
+        observations = np.asarray(observations, dtype=float)
         memory = np.zeros(len(observations)) if memory_deg is None else np.asarray(memory_deg, dtype=float).reshape(-1)
-        return np.array([self._evaluate(p, [*row, m]) for row, m in zip(observations.tolist(), memory.tolist())])
+        output = self._evaluate(p, [*observations.T, memory])
+        return np.broadcast_to(np.asarray(output, dtype=float), (len(observations),)).copy()
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         """The common call: ``state`` is the steering memory m [deg] (None or a new episode: 0).

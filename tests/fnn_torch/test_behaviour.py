@@ -134,3 +134,19 @@ def test_predict_contract():
         model.predict(np.array([np.nan, 1, 1, 1, 1, 0]))
     with pytest.raises(ValueError, match="shape"):
         model.predict(np.zeros(5))
+
+
+def test_a_batch_gets_the_bits_of_each_row_alone():
+    """deflection_deg evaluates the rows at once as float64 columns; every operation is elementwise, so each
+    row gets the bits of the same function on Python floats, saturated and silent inputs included."""
+    fnn = BehaviourFusionFNN()
+    rng = np.random.default_rng(3)
+    observations = np.column_stack([rng.uniform(5.0, 160.0, (500, 5)), rng.uniform(-180.0, 180.0, 500)])
+    observations[::7, :5] = 150.0  # nothing near: no avoidance rule fires
+    observations[::11, 2] = 5.0
+    memory = rng.uniform(-80.0, 80.0, 500)
+    memory[::3] = 0.0
+    batched = fnn.deflection_deg(observations, memory)
+    values = fnn.values()
+    rows = np.array([fnn._evaluate(values, [*row, m]) for row, m in zip(observations.tolist(), memory.tolist())])
+    np.testing.assert_array_equal(batched.view(np.int64), rows.view(np.int64))
