@@ -92,6 +92,49 @@ def test_tiny_end_to_end_run_writes_every_artefact(tmp_path, capsys):
     assert "c_M" in capsys.readouterr().out  # the learned parameters are printed
 
 
+def test_several_fit_seeds_per_round_are_each_a_candidate_and_the_best_is_kept(tmp_path):
+    """fit_seeds: each round fits its data several times (other seeds), every fit is judged closed-loop, and the
+    kept model is the best candidate's own fit (seed 0 stays the round's learning-curve checkpoint)."""
+    args = [*TINY, "--set", "fit_seeds=2", "--set", "test_fields=0", "--set", "validation_fields=3", "--out", str(tmp_path)]
+    assert train_fnn.main(args) == 0
+    run = run_dir_of(tmp_path)
+    model = load_fnn(run / "model.pt")
+    candidates = model.recipe["candidates"]
+    assert [(c["round"], c.get("fit_seed")) for c in candidates] == [("table2", None), (0, 0), (0, 1), (1, 0), (1, 1)]
+    fits = {(k, s): run / "checkpoints" / (f"fitted_round_{k}.pt" if s == 0 else f"fit_seeds/fitted_round_{k}_{s}.pt")
+            for k in (0, 1) for s in (0, 1)}
+    states = {key: torch.load(path, weights_only=True)["model_state"] for key, path in fits.items()}
+    # The two seeds fit the same data to different parameters.
+    assert not torch.equal(states[(0, 0)]["rule_outputs"], states[(0, 1)]["rule_outputs"])
+    best = model.recipe["selected"]
+    scores = [(c["success_rate"], -c["collision_rate"]) for c in candidates]
+    assert (best["success_rate"], -best["collision_rate"]) == max(scores)
+    if best["round"] != "table2":
+        kept = torch.load(run / "model.pt", weights_only=True)["state_dict"]
+        assert torch.equal(kept["rule_outputs"], states[(best["round"], best["fit_seed"])]["rule_outputs"])
+    assert (run / "learning_curve.png").exists()
+
+
+def test_paper_field_episodes_join_every_round_with_their_own_training_noise_seeds(tmp_path):
+    from ugv_avoid.datasets import paper_field_seed
+
+    args = [*TINY, "--set", "paper_field_episodes=1", "--set", "test_fields=0", "--set", "validation_fields=1",
+            "--set", "fit.epochs=2", "--out", str(tmp_path)]
+    assert train_fnn.main(args) == 0
+    run = run_dir_of(tmp_path)
+    for k in (0, 1):
+        meta = json.loads((run / "datasets" / f"round_{k}.json").read_text())
+        noise = seeds.TRAIN[train_fnn.PAPER_NOISE_OFFSET + k]
+        assert meta["seeds"][-1] == paper_field_seed(noise) == -1 - noise
+        data = Dataset.load(run / "datasets" / f"round_{k}.npz")
+        assert (data.seeds == -1 - noise).sum() > 5  # the paper field's rows, labelled like any other
+    # The paper field with another noise seed is another episode on the same layout.
+    a = collect_expert([paper_field_seed(1)], {"sensors": "realistic"}, teacher="sensed", progress=False)
+    b = collect_expert([paper_field_seed(2)], {"sensors": "realistic"}, teacher="sensed", progress=False)
+    assert not np.array_equal(a.observations[:20], b.observations[:20])
+    assert np.allclose(a.observations[0, 5], b.observations[0, 5], atol=10.0)  # same start and goal: bearings alike
+
+
 def test_anchored_preset_still_trains_the_behaviour_design(tmp_path, capsys):
     assert train_fnn.main([*TINY, "--set", "preset=anchored", "--set", "dagger_rounds=0", "--set", "test_fields=0",
                            "--out", str(tmp_path)]) == 0
