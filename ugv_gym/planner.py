@@ -16,13 +16,14 @@ Which library does what:
   vertices whose segment shapely's `covers` predicate (GEOS, robust) says lies in the free space is an
   edge, and scipy's Dijkstra finds the shortest route. It is exact by construction (a shortest route in a
   polygonal domain bends only at its vertices) and has no geometric special cases: touching rings, slivers
-  and merged obstacles are just polygon vertices. The vertex graph is built once per component and
-  margin (about 30 ms for a nine-obstacle field); a replan only adds the edges of the start and the goal
-  (about 2 ms).
+  and merged obstacles are just polygon vertices. Three points of each segment are tested first (point
+  queries, far cheaper), which rejects most pairs before the whole segment is tested. The vertex graph is
+  built once per component and margin (about 10 ms for a nine-obstacle field); a replan only adds the
+  edges of the start and the goal (about 2 ms).
 - extremitypathfinder (the `extremity` extra) is the alternative (`search="extremitypathfinder"`): a reduced visibility graph on
   the extremities and A*. It finds the same routes (the tests check both agree to 1e-9 m), but in pure
   Python (numba is not a dependency) its graph takes about 0.4 s per layout and each query about 10 ms,
-  12x and 5x the shapely graph. That decides it: a dataset rolls the expert over hundreds of fields and
+  40x and 5x the shapely graph. That decides it: a dataset rolls the expert over hundreds of fields and
   DAgger replans at every state it labels, inside the 3-minute train-fnn budget. When extremitypathfinder
   raises, finds nothing where shapely says start and goal are connected, or returns a route that leaves
   the free space (it is not written for touching rings or slivers), the planner falls back to the shapely
@@ -56,6 +57,7 @@ All lengths in metres, world frame (origin lower-left, x right, y up).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -80,6 +82,9 @@ _INTERIOR_NUDGE_M = 1e-6
 # Segments are tested against the free space grown by this much: an edge along the boundary, or one that
 # grazes a vertex, must not be rejected for a rounding error.
 _COVER_TOLERANCE_M = 1e-7
+
+# Points of a segment tested before the segment itself (fractions along it; `_Component._visible`).
+_VISIBILITY_SAMPLES = (0.5, 0.25, 0.75)
 
 METHOD_EXTREMITY = "extremitypathfinder"
 METHOD_VISIBILITY_GRAPH = "visibility-graph"
@@ -275,7 +280,26 @@ class _Component:
         return nodes[order[::-1]]
 
     def _visible(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return shapely.covers(self.cover, shapely.linestrings(np.stack([a, b], axis=1)))
+        """(k,) whether each segment a -> b lies in the free space. A segment with a point outside it does
+        not, so a few of its points are tested first (cheap point queries on the prepared polygon), and only the segments whose
+        points all lie inside are tested whole: the same answer as testing every segment whole, faster."""
+        inside = np.ones(len(a), dtype=bool)
+        for t in _VISIBILITY_SAMPLES:  # a point intersects a polygon exactly where the polygon covers it
+            candidates = np.flatnonzero(inside)
+            xy = a[candidates] + t * (b[candidates] - a[candidates])
+            inside[candidates] = shapely.intersects_xy(self.cover, xy[:, 0], xy[:, 1])
+        candidates = np.flatnonzero(inside)
+        inside[candidates] = shapely.covers(self.cover, shapely.linestrings(np.stack([a[candidates], b[candidates]], axis=1)))
+        return inside
+
+
+@functools.lru_cache(maxsize=64)
+def _free_components(layout: Layout, inflation_m: float, circle_segments: int) -> list[_Component]:
+    """The free space's connected components (with their searches, built on first use), shared by every planner
+    of the same layout and inflation in this process: the benchmark's SPL reference and the expert plan on the
+    same field."""
+    space = outer_free_space(layout, inflation_m, circle_segments)
+    return [_Component(p) for p in shapely.get_parts(space) if p.area > 0]
 
 
 def _polyline_length(waypoints: np.ndarray) -> float:
@@ -338,8 +362,7 @@ class RoutePlanner:
 
     def _components_at(self, margin_m: float) -> list[_Component]:
         if margin_m not in self._components:
-            space = outer_free_space(self.layout, self.body.circumradius_m + margin_m, self.circle_segments)
-            self._components[margin_m] = [_Component(p) for p in shapely.get_parts(space) if p.area > 0]
+            self._components[margin_m] = _free_components(self.layout, self.body.circumradius_m + margin_m, self.circle_segments)
         return self._components[margin_m]
 
     def plan(self, start_xy: Sequence[float] | None = None) -> Plan:

@@ -12,6 +12,8 @@ from ugv_gym.geometry import Circle, RobotBody, core_and_radius
 from ugv_gym.layout import Layout, StartPose
 from ugv_gym.planner import (
     DEFAULT_MARGIN_M,
+    _Component,
+    _free_components,
     Plan,
     PlanningError,
     RoutePlanner,
@@ -101,8 +103,9 @@ REPLAN_STARTS = [(0.5, 0.5), (1.0, 2.0), (2.0, 3.3), (3.0, 2.5)]  # the last one
 
 def test_visibility_graph_is_built_once_and_a_replan_checks_only_the_new_edges(monkeypatch):
     checked = []
-    original = shapely.covers
-    monkeypatch.setattr(shapely, "covers", lambda a, b, **k: (checked.append(np.size(b)), original(a, b, **k))[1])
+    original = _Component._visible
+    monkeypatch.setattr(_Component, "_visible", lambda self, a, b: (checked.append(len(a)), original(self, a, b))[1])
+    _free_components.cache_clear()  # the free space is shared by the planners of one layout in a process
     planner = RoutePlanner(paper_layout())
     per_plan = []
     for start in REPLAN_STARTS:
@@ -116,10 +119,30 @@ def test_visibility_graph_is_built_once_and_a_replan_checks_only_the_new_edges(m
     assert all(count <= 2 * vertices + 2 for count in per_plan[1:])  # a replan: start and goal edges only
 
 
+def test_planners_of_one_layout_share_its_free_space_and_graph():
+    """The SPL reference and the expert plan on the same field: the second planner reuses the first's graph."""
+    first, second = RoutePlanner(paper_layout()), RoutePlanner(paper_layout(), min_margin_m=-0.05)
+    first.plan()
+    assert second._components_at(DEFAULT_MARGIN_M) is first._components_at(DEFAULT_MARGIN_M)
+    np.testing.assert_array_equal(second.plan().waypoints, first.plan().waypoints)
+
+
+def test_visibility_prefilter_gives_the_whole_segment_test():
+    """Testing a few points of each segment first only skips segments that the whole test rejects too."""
+    planner = RoutePlanner(paper_layout())
+    component = planner._components_at(DEFAULT_MARGIN_M)[0]
+    vertices = np.vstack(component.rings())
+    i, j = np.triu_indices(len(vertices), 1)
+    whole = shapely.covers(component.cover, shapely.linestrings(np.stack([vertices[i], vertices[j]], axis=1)))
+    np.testing.assert_array_equal(component._visible(vertices[i], vertices[j]), whole)
+    assert 0 < whole.sum() < len(whole)
+
+
 def test_extremitypathfinder_graph_is_built_once_and_reused_for_replans(monkeypatch):
     stores = []
     original = PolygonEnvironment.store
     monkeypatch.setattr(PolygonEnvironment, "store", lambda self, *a, **k: (stores.append(1), original(self, *a, **k))[1])
+    _free_components.cache_clear()
     planner = RoutePlanner(paper_layout(), search="extremitypathfinder")
     for start in REPLAN_STARTS:
         plan = planner.plan(start)

@@ -82,3 +82,26 @@ def test_a_coached_teacher_scores_its_candidates_and_still_reaches_the_goal():
     assert result.outcome == "success" and result.min_clearance_m > 0.05
     with pytest.raises(ValueError, match="coach_margin_m"):
         SensedExpertController(env, coach_margin_m=-1.0)
+
+
+def test_the_kept_clearance_gives_the_costs_of_the_distance_transform():
+    """The clearance kept up to date cell by cell equals scipy's Euclidean distance transform of the occupancy
+    wherever it matters (below the safe distance), so the cell costs and the routes are the same."""
+    from scipy import ndimage
+
+    env = make_env({"scenario": "random"})
+    env.reset(seed=5)
+    teacher = SensedExpertController(env)
+    teacher.reset()
+    sensed = teacher.map
+    safe = teacher.circumradius + teacher.config.margin_m
+    rng = np.random.default_rng(0)
+    for _ in range(6):  # hits arrive a few cells at a time, as readings add them
+        rows, cols = rng.integers(0, sensed.shape[0], 4), rng.integers(0, sensed.shape[1], 4)
+        sensed.occupied[rows, cols] = True
+        sensed.version += 1
+        kept = teacher._clearance_to_hits()
+        exact = ndimage.distance_transform_edt(~sensed.occupied) * teacher.config.cell_m
+        near = exact < safe
+        assert near.any() and np.array_equal(kept[near], exact[near])
+        assert np.all(kept[~near] >= safe)
