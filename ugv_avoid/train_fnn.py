@@ -107,9 +107,10 @@ class TrainFNNConfig:
             (cost-sensitive imitation, `ugv_avoid.datasets.Dataset.candidate_costs`).
         touch_cost_m, margin_cost_m: what a candidate TG whose motion touches a sensed point costs, and one
             clear only without the teacher's safety margin [m of path] (`Dataset.candidate_costs`).
-        coach_margin_m: None (off), or the labels are coached before each fit: where the teacher turns to one
-            side and a candidate on the side the learner's own inputs favour costs at most this much more
-            [m of path], that candidate is the label (`Dataset.coached_labels`; teacher: sensed).
+        coach_margin_m: None (off), or the labels are coached before each fit: where the teacher turns hard
+            near an obstacle away from the side the learner's own inputs favour, and a candidate on that side
+            costs at most this much more [m of path], that candidate is the label (`Dataset.coached_labels`;
+            teacher: sensed). Measured: collisions halve, timeouts replace them, success unchanged (README).
         fit_seeds: fits per round, each with its own seed (split, batch order) on the same data; with
             closed-loop selection every fit is a candidate (what drives best on the validation fields is kept,
             and drives the next DAgger round), with imitation selection the one of lowest validation loss.
