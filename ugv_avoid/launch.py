@@ -17,19 +17,45 @@ the env stack happen inside `launch`, where a Ctrl-C is caught.
 from __future__ import annotations
 
 import importlib
+import signal
 import sys
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
+# Set by the Ctrl-C handler. A KeyboardInterrupt raised inside a library's C callback is printed and dropped
+# (measured: numba's compiler, llvmlite's object-cache callback, while a kernel compiles on its first call), so
+# the work would go on as if nothing had been pressed; the flag keeps the request.
+_interrupted = False
+
+
+def _on_interrupt(signum, frame) -> None:
+    global _interrupted
+    _interrupted = True
+    raise KeyboardInterrupt
+
+
+def raise_if_interrupted() -> None:
+    """Raise KeyboardInterrupt if Ctrl-C was pressed and a library swallowed it; long loops call this between
+    units of work."""
+    if _interrupted:
+        raise KeyboardInterrupt
+
 
 def launch(module: str, prog: str) -> None:
-    """Import the CLI module `module` and run its `main()`; exit with its status (130 on Ctrl-C meanwhile)."""
+    """Import the CLI module `module` and run its `main()`; exit with its status (130 on Ctrl-C meanwhile, also
+    when a library swallowed the KeyboardInterrupt)."""
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not when embedded with a handler of its own
+        signal.signal(signal.SIGINT, _on_interrupt)
     try:
         main = importlib.import_module(module).main
     except KeyboardInterrupt:
         print(f"\n{prog}: interrupted", file=sys.stderr)
         raise SystemExit(EXIT_INTERRUPTED) from None
-    raise SystemExit(main())
+    status = main()
+    if _interrupted and status == EXIT_OK:  # pressed, but the KeyboardInterrupt never reached the CLI
+        print(f"\n{prog}: interrupted", file=sys.stderr)
+        status = EXIT_INTERRUPTED
+    raise SystemExit(status)
 
 
 def train_fnn() -> None:

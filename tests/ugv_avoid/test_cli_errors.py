@@ -142,3 +142,37 @@ def test_a_failing_episode_is_recorded_and_the_run_goes_on(tmp_path, monkeypatch
     for name in ("traces.npz", "summary.json", "summary.md", "trajectories_random.png", "min_distance_histogram.png"):
         assert (out / name).exists(), name
     assert "fnn-table2: 100% of the episodes failed" in (out / "summary.md").read_text()
+
+
+SWALLOWING_CLI = '''
+import ctypes, ctypes.util, os, signal
+
+def main():
+    # A library that runs Python in a C callback drops an exception raised there (ctypes prints "Exception
+    # ignored"; numba's compiler does this through llvmlite): Ctrl-C arrives inside qsort's comparator.
+    libc = ctypes.CDLL(ctypes.util.find_library("c"))
+    compare = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_int))
+    def cmp(a, b):
+        os.kill(os.getpid(), signal.SIGINT)
+        return a[0] - b[0]
+    values = (ctypes.c_int * 2)(2, 1)
+    libc.qsort(values, 2, ctypes.sizeof(ctypes.c_int), compare(cmp))
+    return 0
+'''
+
+
+def test_a_ctrl_c_a_library_swallowed_still_ends_the_cli_as_interrupted(tmp_path):
+    (tmp_path / "swallowing_cli.py").write_text(SWALLOWING_CLI)
+    code = f"import sys; sys.path.insert(0, {str(tmp_path)!r}); from ugv_avoid.launch import launch; launch('swallowing_cli', 'prog')"
+    process = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert "Exception ignored" in process.stderr  # the library did drop it
+    assert process.returncode == EXIT_INTERRUPTED and process.stderr.strip().endswith("prog: interrupted")
+
+
+def test_the_benchmark_stops_between_jobs_on_a_swallowed_ctrl_c(tmp_path, monkeypatch):
+    from ugv_avoid import launch
+    from ugv_avoid.benchmark import run_benchmark
+
+    monkeypatch.setattr(launch, "_interrupted", True)  # as _on_interrupt leaves it when a library ate the exception
+    with pytest.raises(KeyboardInterrupt):
+        run_benchmark("fuzzy", "random:1", out=tmp_path / "out", progress=False)

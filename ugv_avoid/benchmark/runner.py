@@ -26,6 +26,7 @@ from ugv_avoid.benchmark.plan import PROG, FaultSetting, Plan, Scenario, Task, e
 from ugv_avoid.cli import UsageError
 from ugv_avoid.controllers import build_controller
 from ugv_avoid.evaluation import OUTCOMES, EpisodeResult, observation_of, run_episode
+from ugv_avoid.launch import raise_if_interrupted
 from ugv_avoid.machine import cpu_model, library_versions
 from ugv_avoid.parallel import Backend, map_jobs
 from ugv_gym.env_config import EnvConfig
@@ -307,8 +308,13 @@ def run_plan(plan: Plan, runner: EpisodeRunner, progress: bool = True, backend: 
     context = RunnerContext(uuid.uuid4().hex, dict(plan.sources), plan.env)
     _RUNNERS[context.token] = runner
     bar = tqdm(total=sum(len(job.seeds) for job in jobs), desc=PROG, unit="episode", disable=not progress, dynamic_ncols=True)
+
+    def job_done(_, result) -> None:
+        bar.update(len(result))
+        raise_if_interrupted()  # a Ctrl-C that a library swallowed stops the run here
+
     try:
-        finished = map_jobs(_run_job, jobs, context, backend, on_result=lambda _, result: bar.update(len(result)))
+        finished = map_jobs(_run_job, jobs, context, backend, on_result=job_done)
     finally:
         bar.close()
         _RUNNERS.pop(context.token, None)
