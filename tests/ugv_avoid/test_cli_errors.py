@@ -73,11 +73,17 @@ def test_a_write_refused_by_the_system_is_one_line(tmp_path, monkeypatch, capsys
     assert one_error_line(capsys, "export-fnn") == f"export-fnn: error: {tmp_path / 'm.yaml'}: Permission denied"
 
 
+def ctrl_c_as_in_a_terminal() -> None:
+    """In the child: Ctrl-C's default disposition. A shell starts background jobs with SIGINT ignored, and
+    Python keeps it ignored (as a CLI must: `nohup`, `&`), so a test run from one would never see it."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_during_start_up_prints_no_traceback(tmp_path):
     # The import of torch and the env stack takes seconds; an interrupt in it once printed a traceback.
     code = "from ugv_avoid.launch import ugv_benchmark; ugv_benchmark()"
     process = subprocess.Popen([sys.executable, "-c", code, *BENCHMARK, "--out", str(tmp_path / "out")],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=ctrl_c_as_in_a_terminal)
     time.sleep(1.0)
     process.send_signal(signal.SIGINT)
     _, err = process.communicate(timeout=120)
@@ -164,7 +170,8 @@ def main():
 def test_a_ctrl_c_a_library_swallowed_still_ends_the_cli_as_interrupted(tmp_path):
     (tmp_path / "swallowing_cli.py").write_text(SWALLOWING_CLI)
     code = f"import sys; sys.path.insert(0, {str(tmp_path)!r}); from ugv_avoid.launch import launch; launch('swallowing_cli', 'prog')"
-    process = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    process = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                             preexec_fn=ctrl_c_as_in_a_terminal)
     assert "Exception ignored" in process.stderr  # the library did drop it
     assert process.returncode == EXIT_INTERRUPTED and process.stderr.strip().endswith("prog: interrupted")
 
