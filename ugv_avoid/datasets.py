@@ -221,6 +221,8 @@ def _episodes(seeds: list[int], body) -> list[tuple[int, Any]]:
 
 def _noise_rng(noise_seed: int, seed: int) -> np.random.Generator:
     """The DART noise generator of one episode (a random field's seed, or a paper field's negative one)."""
+    # Seed -1 (the paper field with noise seed 0, all that existed before paper_field_episodes) keeps the
+    # stream it always had, so earlier runs' datasets still reproduce bit for bit.
     return np.random.default_rng([noise_seed, seed + 1] if seed >= -1 else [noise_seed, 0, -seed])
 
 
