@@ -71,7 +71,7 @@ def test_a_ppo_model_trained_on_the_obstacle_memory_is_fed_the_memory(tmp_path):
     model = tmp_path / "ppo"
     shutil.copytree(SHIPPED["ppo"], model)
     meta = json.loads((model / "controller.json").read_text())
-    assert observation_of(PPOController(model)) == meta["env"].get("observation", "standard") == "standard"
-    meta["env"]["observation"] = "memory"
+    assert observation_of(PPOController(model)) == meta["env"]["observation"] == "memory"
+    meta["env"]["observation"] = "standard"
     (model / "controller.json").write_text(json.dumps(meta))
-    assert observation_of(PPOController(model)) == "memory"
+    assert observation_of(PPOController(model)) == "standard"

@@ -125,7 +125,10 @@ def test_deterministic_actions_are_torchs_and_do_not_depend_on_the_batch():
     batched, _ = controller.predict(observations)
     alone = np.array([controller.predict(o)[0] for o in observations])
     assert np.array_equal(batched, alone)
-    torch_actions, _ = controller.policy.predict(controller.normalize(observations), deterministic=True)
+    inputs = controller.normalize(observations)
+    if controller.frame_stack > 1:  # a fresh episode's stack: zeros before the first observation
+        inputs = np.concatenate([np.zeros((len(inputs), (controller.frame_stack - 1) * 6), np.float32), inputs], axis=1)
+    torch_actions, _ = controller.policy.predict(inputs, deterministic=True)
     np.testing.assert_allclose(batched, np.clip(torch_actions, -1, 1), atol=1e-5)
 
 

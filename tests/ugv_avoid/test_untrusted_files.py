@@ -7,6 +7,7 @@ asserts the marker never appears and the refusal is a one-line ValueError (or ex
 
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,7 +24,9 @@ from ugv_avoid.ppo import PPOController
 from ugv_avoid.ppo_files import ObservationNormalizer, PolicyMeta, read_model, write_model
 
 SHIPPED_PPO = SHIPPED["ppo"]
-REFERENCE = "tests/ugv_avoid/data/ppo_shipped_reference.npz"
+#: The first release's shipped PPO, converted from its SB3 pickles, and the actions SB3 gave it before that.
+CONVERTED_PPO = Path("tests/ugv_avoid/data/ppo_converted")
+REFERENCE = "tests/ugv_avoid/data/ppo_converted_reference.npz"
 
 
 @pytest.fixture
@@ -41,15 +44,16 @@ def ppo_copy(tmp_path):
 
 
 # ------------------------------------------------------------------------------------------ PPO model folders
-def test_the_shipped_ppo_gives_the_actions_of_its_sb3_original():
-    """models/ppo was converted from SB3's model.zip + vecnormalize.pkl (scripts/convert_ppo_model.py). The
-    reference holds 405 observations and the actions that `PPO.load` with the pickled statistics gave for them
-    before the conversion (commit ea0dd38); the pickle-free loader must give the same float32 actions."""
+def test_a_converted_ppo_gives_the_actions_of_its_sb3_original():
+    """The first release's models/ppo was converted from SB3's model.zip + vecnormalize.pkl
+    (scripts/convert_ppo_model.py). The reference holds 405 observations and the actions that `PPO.load` with
+    the pickled statistics gave for them before the conversion (commit ea0dd38); the pickle-free loader must
+    give the same float32 actions."""
     reference = np.load(REFERENCE, allow_pickle=False)
-    controller = PPOController(SHIPPED_PPO)
+    controller = PPOController(CONVERTED_PPO)
     actions = np.stack([controller.predict(o)[0] for o in reference["observations"]])
     assert np.array_equal(actions, reference["actions"])
-    assert sorted(p.name for p in SHIPPED_PPO.iterdir() if p.suffix in (".pkl", ".zip")) == []
+    assert sorted(p.name for p in CONVERTED_PPO.iterdir() if p.suffix in (".pkl", ".zip")) == []
 
 
 def test_a_written_model_acts_like_sb3_itself(tmp_path):
@@ -163,7 +167,7 @@ def test_a_folder_without_its_statistics_is_refused_not_run_unnormalised(ppo_cop
 
 @pytest.mark.parametrize("change, message", [
     (lambda meta: meta.update(observation="extended"),
-     r"policy.pth: state_dict.mlp_extractor.policy_net.0.weight: shape \(128, 6\), expected \(128, 7\)"),
+     r"policy.pth: state_dict.mlp_extractor.policy_net.0.weight: shape \(128, 24\), expected \(128, 28\)"),
     (lambda meta: meta.update(policy_layers=[8]), r"policy.pth: state_dict: parameters do not fit the model \(missing \[\], "
                                                   r"unexpected \['mlp_extractor.policy_net.2.bias'"),
     (lambda meta: meta.update(observation="wide"), r"controller.json: observation: expected one of"),
