@@ -1,10 +1,11 @@
 #!/usr/bin/env python
 """Compare PPO models on the validation fields, the set models are selected on (never the test range).
 
-    python scripts/validate_ppo.py models/ppo runs/ppo12/fs/ppo-*/best [--fields 500]
+    python scripts/validate_ppo.py models/ppo runs/ppo12/fs/ppo-*/best [--fields 500] [--offset 0]
 
-Each model drives the first `--fields` random fields of `seeds.VALIDATION` with the default env (realistic
-sensors), all episodes batched on the vector env (`ugv_avoid.batch_evaluation.run_batch`, the per-episode
+Each model drives `--fields` random fields of `seeds.VALIDATION` from `--offset` on with the default env
+(realistic sensors; train-ppo's evaluations, which pick a run's `best/`, use the first `eval_episodes`, so an
+offset past them judges a kept model on fields its selection never saw), all episodes batched on the vector env (`ugv_avoid.batch_evaluation.run_batch`, the per-episode
 metrics). Prints, per model: success, collision and timeout rates with 95% Wilson intervals, and the mean /
 median heading changes (steps with |TG| > 10 deg). Prints figures; asserts nothing.
 """
@@ -24,9 +25,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("models", nargs="+", help="PPO run or model folders")
     parser.add_argument("--fields", type=int, default=500, help="validation fields per model (default 500)")
+    parser.add_argument("--offset", type=int, default=0, help="first validation field (default 0)")
     parser.add_argument("--robots", type=int, default=256, help="robots stepped at once (speed only; default 256)")
     args = parser.parse_args()
-    field_seeds = seeds.take(seeds.VALIDATION, args.fields)
+    field_seeds = seeds.take(seeds.VALIDATION, args.fields, offset=args.offset)
     print(f"{args.fields} validation fields (seeds {field_seeds[0]}..{field_seeds[-1]}), default env (realistic sensors)")
     print("| model | success | collision | timeout | heading changes mean / median |")
     print("|---|---|---|---|---|")

@@ -1,6 +1,7 @@
 # Frame-stacked MLP PPO on the obstacle memory (env observation "memory": d1..d5 are the nearest remembered
-# obstacle per sector, the inputs the shipped fnn reads), otherwise configs/ppo/frame_stack.yaml.
-total_timesteps: 10000000
+# obstacle per sector, the inputs the shipped fnn reads), otherwise configs/ppo/frame_stack.yaml with twice its
+# budget. The shipped models/ppo is this run's best/ (README, "PPO results").
+total_timesteps: 20000000
 n_envs: 256
 train_fields: 4096
 vec_env: vector
