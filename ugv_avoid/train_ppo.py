@@ -75,6 +75,10 @@ class PPOTrainConfig:
         eval_every_steps, eval_episodes: validation on VALIDATION seeds; the best success rate is kept.
         checkpoint_every_steps: resumable checkpoint period.
         seed: seeds the networks, the sampling and the training-field offset.
+        torch_threads: torch's threads for the policy's forward passes and SB3's updates. 1 (default): a run
+            repeats bit for bit on any machine. 2 on two cores is about 1.2x faster end to end (README, "PPO
+            results"); torch's kernels may round differently with another thread count, so such a run then
+            repeats bit for bit only with the same count.
         tensorboard: write TensorBoard logs to <run>/tensorboard (needs the `tensorboard` extra).
         progress_bar: show a progress bar.
     """
@@ -106,6 +110,7 @@ class PPOTrainConfig:
     eval_episodes: int = 50
     checkpoint_every_steps: int = 100_000
     seed: int = 0
+    torch_threads: int = 1
     tensorboard: bool = False
     progress_bar: bool = True
 
@@ -113,7 +118,7 @@ class PPOTrainConfig:
         # Counts and rates, each with its floor and a ceiling far beyond any sensible run.
         for name, high in (("total_timesteps", 10**10), ("n_envs", 4096), ("train_fields", len(seeds.TRAIN)), ("n_steps", 10**6), ("batch_size", 10**7),
                            ("n_epochs", 1000), ("eval_every_steps", 10**10), ("eval_episodes", len(seeds.VALIDATION)),
-                           ("checkpoint_every_steps", 10**10), ("frame_stack", MAX_FRAME_STACK),
+                           ("checkpoint_every_steps", 10**10), ("frame_stack", MAX_FRAME_STACK), ("torch_threads", 256),
                            ("lstm_hidden_size", MAX_LSTM_UNITS)):
             check_count(name, getattr(self, name), 1, high)
         for name in ("learning_rate", "learning_rate_final"):
@@ -278,7 +283,8 @@ def plot_learning_curve(run_dir: Path, state: dict[str, Any]) -> None:
         top.plot(steps, [e["timeout_rate"] for e in evaluations], "^-", label="timeout")
     top.set_ylabel("rate on validation fields")
     top.set_ylim(-0.02, 1.02)
-    top.legend(loc="center right")
+    if evaluations:  # no evaluation yet: no lines to name (matplotlib warns on an empty legend)
+        top.legend(loc="center right")
     top.grid(alpha=0.3)
     returns = np.array(state["train_returns"]) if state["train_returns"] else np.zeros((0, 2))
     if len(returns):
@@ -323,9 +329,18 @@ def train(config: PPOTrainConfig, run_dir: Path, resume: bool = False,
             raises ends the run there (tune-ppo prunes a trial this way).
     """
     import torch
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(config.torch_threads)
+    try:
+        return _train(config, run_dir, resume, on_evaluation)
+    finally:
+        torch.set_num_threads(previous)  # the caller's setting again (a test process, tune-ppo's trials)
+
+
+def _train(config: PPOTrainConfig, run_dir: Path, resume: bool, on_evaluation) -> Path:
     from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
-    torch.set_num_threads(1)
     latest = run_dir / "checkpoints" / "latest"
     # Training fields start at an offset set by the seed, so two seeds see different training fields.
     seed_offset = (config.seed * 7919) % config.train_fields

@@ -39,6 +39,20 @@ def test_tiny_run_writes_a_loadable_deterministic_model_and_resumes(tmp_path):
     assert [e["timesteps"] for e in state["evaluations"]][:2] == [256, 512]  # the first run's evaluations are kept
 
 
+def test_two_torch_threads_repeat_bit_for_bit_and_leave_the_callers_setting(tmp_path):
+    import torch
+
+    before = torch.get_num_threads()
+    weights = []
+    for name in ("a", "b"):
+        assert train_ppo.main([*TINY, "--set", "eval_every_steps=100000", "--set", "torch_threads=2", "--out", str(tmp_path / name)]) == 0
+        (run,) = list((tmp_path / name).iterdir())
+        weights.append(torch.load(run / "final" / "policy.pth", weights_only=True))
+        assert torch.get_num_threads() == before
+    assert weights[0].keys() == weights[1].keys()
+    assert all(torch.equal(weights[0][key], weights[1][key]) for key in weights[0])
+
+
 def test_missing_or_corrupt_model_gives_a_clear_error(tmp_path):
     with pytest.raises(ValueError, match="no PPO model found"):
         PPOController(tmp_path)
@@ -55,6 +69,7 @@ def test_missing_or_corrupt_model_gives_a_clear_error(tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["--set", "n_env=2"], "unknown config key 'n_env' \\(did you mean 'n_envs'\\?\\)"),
     (["--set", "vec_env=threads"], "vec_env: unknown value 'threads'"),
+    (["--set", "torch_threads=0"], "torch_threads: must be"),
     (["--set", "learning_rate=-1"], "learning_rate: must be in \\[1e-10, 1.0\\], got -1"),
     (["--set", "n_envs=100000000000000000000000000000"], "n_envs: must be <= 4,096"),
     (["--set", "env={rewrad: {}}"], "rewrad"),
