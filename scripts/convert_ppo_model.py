@@ -5,8 +5,8 @@ pickle-free format that `ugv_avoid.ppo.PPOController` reads (see `ugv_avoid/ppo_
 
 Only `policy.pth` is taken out of `model.zip` (weights only), and `vecnormalize.pkl` is read with an unpickler
 that accepts numpy arrays and nothing else, so converting runs no code from the folder either. The two
-pickles are removed afterwards. The first release's shipped PPO was converted this way (same actions, tested; kept as
-the fixture `tests/ugv_avoid/data/ppo_converted/`).
+pickles are removed afterwards. The first release's shipped PPO was converted this way (same actions, tested;
+kept as the fixture `tests/ugv_avoid/data/ppo_converted/`).
 """
 
 from __future__ import annotations
