@@ -6,8 +6,9 @@
 Each model drives `--fields` random fields of `seeds.VALIDATION` from `--offset` on with the default env
 (realistic sensors; train-ppo's evaluations, which pick a run's `best/`, use the first `eval_episodes`, so an
 offset past them judges a kept model on fields its selection never saw), all episodes batched on the vector
-env (`ugv_avoid.batch_evaluation.run_batch`, the per-episode metrics). Prints, per model: success, collision and timeout rates with 95% Wilson intervals, and the mean /
-median heading changes (steps with |TG| > 10 deg). Prints figures; asserts nothing.
+env (`ugv_avoid.batch_evaluation.run_batch`, the per-episode metrics). Prints, per model: success, collision
+and timeout rates with 95% Wilson intervals, and the mean / median heading changes (steps with |TG| > 10
+deg). Prints figures; asserts nothing.
 """
 
 from __future__ import annotations
