@@ -267,6 +267,12 @@ def write_evaluations(run_dir: Path, evaluations: list[dict[str, Any]]) -> None:
         writer.writerows(evaluations)
 
 
+def _legend(axes, loc: str) -> None:
+    """A legend of the axes' labelled lines; none before there are any (matplotlib warns on an empty legend)."""
+    if axes.get_legend_handles_labels()[0]:
+        axes.legend(loc=loc)
+
+
 def plot_learning_curve(run_dir: Path, state: dict[str, Any]) -> None:
     """learning_curve.png: validation success/collision rates and training returns vs environment steps."""
     import matplotlib
@@ -283,8 +289,7 @@ def plot_learning_curve(run_dir: Path, state: dict[str, Any]) -> None:
         top.plot(steps, [e["timeout_rate"] for e in evaluations], "^-", label="timeout")
     top.set_ylabel("rate on validation fields")
     top.set_ylim(-0.02, 1.02)
-    if evaluations:  # no evaluation yet: no lines to name (matplotlib warns on an empty legend)
-        top.legend(loc="center right")
+    _legend(top, "center right")
     top.grid(alpha=0.3)
     returns = np.array(state["train_returns"]) if state["train_returns"] else np.zeros((0, 2))
     if len(returns):
@@ -295,7 +300,7 @@ def plot_learning_curve(run_dir: Path, state: dict[str, Any]) -> None:
         bottom.plot(steps, [e["mean_return"] for e in evaluations], "o-", label="validation")
     bottom.set_xlabel("environment steps")
     bottom.set_ylabel("episode return")
-    bottom.legend(loc="lower right")
+    _legend(bottom, "lower right")
     bottom.grid(alpha=0.3)
     fig.tight_layout()
     with atomic_path(run_dir / "learning_curve.png") as tmp:
@@ -338,7 +343,8 @@ def train(config: PPOTrainConfig, run_dir: Path, resume: bool = False,
         torch.set_num_threads(previous)  # the caller's setting again (a test process, tune-ppo's trials)
 
 
-def _train(config: PPOTrainConfig, run_dir: Path, resume: bool, on_evaluation) -> Path:
+def _train(config: PPOTrainConfig, run_dir: Path, resume: bool,
+           on_evaluation: Callable[[int, dict[str, float]], None] | None) -> Path:
     from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
     latest = run_dir / "checkpoints" / "latest"
