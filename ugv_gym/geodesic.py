@@ -113,9 +113,47 @@ class GeodesicField:
 
     def distance(self, x: float, y: float) -> float:
         """Geodesic distance [m] from (x, y) to the goal (bilinear between grid points)."""
-        fx = min(max(x / self.cell, 0.0), self.shape[0] - 1.000001)
-        fy = min(max(y / self.cell, 0.0), self.shape[1] - 1.000001)
+        fx, fy = _grid_position(x, y, self.cell, self.shape[0], self.shape[1])
         i, j = int(fx), int(fy)
-        tx, ty = fx - i, fy - j
         v = self.values
-        return float((v[i, j] * (1 - tx) + v[i + 1, j] * tx) * (1 - ty) + (v[i, j + 1] * (1 - tx) + v[i + 1, j + 1] * tx) * ty)
+        return float(_bilinear(v[i, j], v[i + 1, j], v[i, j + 1], v[i + 1, j + 1], fx - i, fy - j))
+
+
+class GeodesicBatch:
+    """The geodesic fields of the N robots of a vector env, padded into one (N, nx, ny) array so that one
+    step reads every robot's distance at once; each value equals `GeodesicField.distance`'s, bit for bit
+    (the same operations in the same order, elementwise).
+
+    The padding is the largest field seen (a 5 x 5 m field at the default 10 cm: 51 x 51, 21 kB a robot).
+    """
+
+    def __init__(self, count: int):
+        self.values = np.zeros((count, 2, 2))
+        self.cell = np.ones(count)
+        self.shape = np.full((count, 2), 2)
+
+    def set(self, n: int, field: GeodesicField) -> None:
+        """Robot n reads `field` from now on."""
+        nx, ny = field.shape
+        if nx > self.values.shape[1] or ny > self.values.shape[2]:
+            grown = np.zeros((len(self.values), max(nx, self.values.shape[1]), max(ny, self.values.shape[2])))
+            grown[:, :self.values.shape[1], :self.values.shape[2]] = self.values
+            self.values = grown
+        self.values[n, :nx, :ny] = field.values
+        self.cell[n], self.shape[n] = field.cell, (nx, ny)
+
+    def distance(self, index: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        """(M,) geodesic distances [m] of robots `index` (M,) at positions `xy` (M, 2)."""
+        fx, fy = _grid_position(xy[:, 0], xy[:, 1], self.cell[index], self.shape[index, 0], self.shape[index, 1])
+        i, j = fx.astype(np.int64), fy.astype(np.int64)  # fx, fy >= 0: truncation is int()'s floor
+        v = self.values
+        return _bilinear(v[index, i, j], v[index, i + 1, j], v[index, i, j + 1], v[index, i + 1, j + 1], fx - i, fy - j)
+
+
+def _grid_position(x, y, cell, nx, ny):
+    """Grid coordinates of (x, y), clamped inside the grid (floats or arrays)."""
+    return np.minimum(np.maximum(x / cell, 0.0), nx - 1.000001), np.minimum(np.maximum(y / cell, 0.0), ny - 1.000001)
+
+
+def _bilinear(v00, v10, v01, v11, tx, ty):
+    return (v00 * (1 - tx) + v10 * tx) * (1 - ty) + (v01 * (1 - tx) + v11 * tx) * ty

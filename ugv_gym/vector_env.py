@@ -48,7 +48,7 @@ from gymnasium.vector.utils import batch_space
 from ugv_gym.batch_geometry import (ObstacleArrays, SceneBatch, body_arrays, body_clearance, body_normals, cast_rays,
                                     turn_then_advance)
 from ugv_gym.env_config import REWARD_TERMS, EnvConfig, load_env_config
-from ugv_gym.geodesic import GeodesicField, geodesic_field
+from ugv_gym.geodesic import GeodesicBatch, geodesic_field
 from ugv_gym.goal import goal_bearing_deg, goal_distance_m, goal_reached, step_cost
 from ugv_gym.kinematics import Pose, action_to_deflection_deg, paper_deg_to_ccw_rad, wrap_angle_deg
 from ugv_gym.layout import Layout
@@ -155,7 +155,7 @@ class UGVAvoidVectorEnv(VectorEnv):
         self._generators = None  # the same generators as a numba typed list, for the sensors' draw kernel
         self.layouts: list[Layout | None] = [None] * count
         self._scenario_names = np.full(count, "", dtype=object)
-        self.geodesics: list[GeodesicField | None] = [None] * count
+        self.geodesics = GeodesicBatch(count) if cfg.reward.progress_metric == "geodesic" else None
         self.poses = np.zeros((count, 3))
         self.goal_xy = np.zeros((count, 2))
         self.field_size = np.zeros((count, 2))
@@ -245,9 +245,8 @@ class UGVAvoidVectorEnv(VectorEnv):
             self.poses[n] = layout.start.x, layout.start.y, math.radians(layout.start.heading_deg)
             self.goal_xy[n] = layout.goal
             self.field_size[n] = layout.width, layout.height
-            self.geodesics[n] = None
-            if cfg.reward.progress_metric == "geodesic":
-                self.geodesics[n] = geodesic_field(layout, self.body.width_m / 2 + 0.02, cfg.reward.geodesic_cell_m)
+            if self.geodesics is not None:
+                self.geodesics.set(int(n), geodesic_field(layout, self.body.width_m / 2 + 0.02, cfg.reward.geodesic_cell_m))
         if self._generators is None and all(rng is not None for rng in self.rngs):
             self._generators = generator_list(self.rngs)
         rngs = [self.rngs[n] for n in index]
@@ -443,9 +442,9 @@ class UGVAvoidVectorEnv(VectorEnv):
                                cfg.goal_heading_deg)
 
     def _progress_distance(self, index: np.ndarray, poses: np.ndarray) -> np.ndarray:
-        if self.config.reward.progress_metric != "geodesic":
+        if self.geodesics is None:
             return self.goal_distance_m[index]
-        return np.array([self.geodesics[n].distance(x, y) for n, (x, y) in zip(index, poses[:, :2])])
+        return self.geodesics.distance(index, poses[:, :2])
 
     def _clearance(self, index: np.ndarray, poses: np.ndarray) -> np.ndarray:
         out = np.empty(len(index))

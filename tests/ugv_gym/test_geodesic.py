@@ -55,3 +55,23 @@ def test_geodesic_fields_are_planned_once_per_layout():
     assert geodesic_field(layout, 0.15, 0.05) is not first  # another grid
     fresh = GeodesicField(layout, 0.15, 0.1)
     assert np.array_equal(fresh.values, first.values)
+
+
+def test_the_batch_reads_each_robots_field_bit_for_bit_as_the_field_does():
+    from ugv_gym.geodesic import GeodesicBatch
+
+    small = GeodesicField(Layout.from_dict(empty_layout(goal=(4.5, 4.5))), inflation_m=0.15, cell_m=0.1)
+    wall = {"type": "rectangle", "center": [2.5, 2.0], "size": [0.2, 4.0]}
+    large = Layout.from_dict(empty_layout(width=7.0, height=6.0, goal=(6.0, 1.0), obstacles=[wall]))
+    large = GeodesicField(large, inflation_m=0.15, cell_m=0.05)
+    batch = GeodesicBatch(3)
+    batch.set(0, small)
+    batch.set(2, large)  # grows the padding; robot 0's field stays as it was
+    batch.set(1, small)
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(-0.5, 7.5, size=(200, 2))  # outside the fields too: clamped like the field's own lookup
+    index = rng.integers(0, 3, size=200)
+    got = batch.distance(index, xy)
+    fields = [small, small, large]
+    expected = np.array([fields[n].distance(x, y) for n, (x, y) in zip(index, xy)])
+    assert np.array_equal(got, expected)
