@@ -178,7 +178,7 @@ def run_batch_with_layouts(controller: Controller, episodes: Sequence[Episode],
             record = records[i]
             record.latencies_ns.append(elapsed)
             record.total_reward += float(rewards[i])
-            record.actions.append(float(np.clip(actions[i, 0], -1.0, 1.0)) * max_turn)
+            record.actions.append(min(max(float(actions[i, 0]), -1.0), 1.0) * max_turn)  # np.clip's value, per robot in plain floats
             record.poses.append(info["pose"][i])
             record.sensed.append(observations[i, :5].copy())
             record.clearances.append(info["clearance_m"][i])

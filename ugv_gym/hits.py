@@ -75,7 +75,11 @@ def rotate(vectors: np.ndarray, angle_rad: np.ndarray) -> np.ndarray:
     """(n, k, 2) vectors rotated counter-clockwise by (n,) angles [rad]."""
     cos, sin = np.cos(angle_rad)[:, None], np.sin(angle_rad)[:, None]
     x, y = vectors[..., 0], vectors[..., 1]
-    return np.stack([x * cos - y * sin, x * sin + y * cos], axis=-1)
+    rotated_x = x * cos - y * sin
+    out = np.empty(rotated_x.shape + (2,), dtype=rotated_x.dtype)  # np.stack's result, without its overhead
+    out[..., 0] = rotated_x
+    out[..., 1] = x * sin + y * cos
+    return out
 
 
 def to_world(points_body: np.ndarray, poses: np.ndarray) -> np.ndarray:

@@ -287,6 +287,7 @@ class SensedExpertController:
         self.candidates_deg = candidate_grid_deg(self.max_turn_deg)
         self._scores: CandidateScores | None = None
         self._advances = np.array([0.5, 1.0, 2.0]) * self.step_length_m  # the advance, sampled, and one step beyond
+        self._turn_fractions = np.linspace(0.0, 1.0, max(2, math.ceil(self.max_turn_deg / _TURN_SAMPLE_DEG) + 1))  # of the turn, sampled
 
     def __repr__(self) -> str:
         return f"SensedExpertController({self.config})"
@@ -337,7 +338,7 @@ class SensedExpertController:
         c = self.config
         clearance = np.minimum(self._clearance_to_hits(), self._walls)
         safe = self.circumradius + c.margin_m
-        depth = np.clip((safe - clearance) / (safe - c.lethal_m), 0.0, 1.0)
+        depth = np.minimum(np.maximum((safe - clearance) / (safe - c.lethal_m), 0.0), 1.0)  # np.clip, without its wrapper
         cost = 1.0 + c.clearance_weight * depth**2
         self._costs_now = np.where(clearance < c.lethal_m, _LETHAL_COST, cost).ravel()
         self._version = self.map.version
@@ -468,19 +469,19 @@ class SensedExpertController:
         rows, cols = sensed.shape
         grid = self._cost_to_go.reshape(rows, cols) * sensed.cell_m
         grid = np.where(np.isfinite(grid), grid, _LETHAL_COST * math.hypot(sensed.width_m, sensed.height_m))
-        x0 = np.clip(np.floor(fx).astype(int), 0, cols - 2)
-        y0 = np.clip(np.floor(fy).astype(int), 0, rows - 2)
-        tx, ty = np.clip(fx - x0, 0.0, 1.0), np.clip(fy - y0, 0.0, 1.0)
+        # np.clip's values, by maximum/minimum (np.clip's wrapper costs more than these 33 points' arithmetic)
+        x0 = np.minimum(np.maximum(np.floor(fx).astype(int), 0), cols - 2)
+        y0 = np.minimum(np.maximum(np.floor(fy).astype(int), 0), rows - 2)
+        tx, ty = np.minimum(np.maximum(fx - x0, 0.0), 1.0), np.minimum(np.maximum(fy - y0, 0.0), 1.0)
         return ((1 - ty) * ((1 - tx) * grid[y0, x0] + tx * grid[y0, x0 + 1])
                 + ty * ((1 - tx) * grid[y0 + 1, x0] + tx * grid[y0 + 1, x0 + 1]))
 
     def _clear(self, pose: Pose, candidates_deg: np.ndarray, points: np.ndarray, margin: float) -> np.ndarray:
         """(c,) whether each TG's turn (sampled every `_TURN_SAMPLE_DEG` of the largest), advance and one step
         beyond keep the body grown by `margin` [m] off every point and inside the field."""
-        samples = max(2, math.ceil(self.max_turn_deg / _TURN_SAMPLE_DEG) + 1)
         layout = self.env.layout
         return _clear_motions(pose.x, pose.y, pose.heading, np.asarray(paper_deg_to_ccw_rad(candidates_deg), dtype=float),
-                              np.linspace(0.0, 1.0, samples), self._advances, np.ascontiguousarray(points, dtype=float),
+                              self._turn_fractions, self._advances, np.ascontiguousarray(points, dtype=float),
                               self.half_length + margin, self.half_width + margin, float(layout.width), float(layout.height))
 
     # -- the common call ------------------------------------------------------------------------------

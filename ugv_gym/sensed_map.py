@@ -22,6 +22,7 @@ global cost-to-go. Units: metres, radians counter-clockwise from +x; readings in
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -89,8 +90,10 @@ class SensedMap:
     def cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(k, 2) world points [m] -> (rows, cols) grid indices, clipped to the grid."""
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        cols = np.clip((xy[:, 0] / self.cell_m).astype(int), 0, self.shape[1] - 1)
-        rows = np.clip((xy[:, 1] / self.cell_m).astype(int), 0, self.shape[0] - 1)
+        # maximum/minimum, not np.clip: the same integers without np.clip's wrapper, which cost more than the
+        # arithmetic on these few points (the teacher asks several times a step).
+        cols = np.minimum(np.maximum((xy[:, 0] / self.cell_m).astype(int), 0), self.shape[1] - 1)
+        rows = np.minimum(np.maximum((xy[:, 1] / self.cell_m).astype(int), 0), self.shape[0] - 1)
         return rows, cols
 
     def cell_centres(self) -> tuple[np.ndarray, np.ndarray]:
@@ -161,7 +164,7 @@ class SensedMap:
         for a, b in pairs:
             length = float(np.hypot(*(b - a)))
             if 0 < length <= self.join_m:
-                t = np.linspace(0.0, 1.0, max(2, math.ceil(length / POINT_SPACING_M) + 1))[1:-1, None]
+                t = _interior_fractions(max(2, math.ceil(length / POINT_SPACING_M) + 1))
                 segments.append(a + t * (b - a))
         return segments
 
@@ -171,3 +174,12 @@ class SensedMap:
         points = origins[:, None, :] + along[..., None] * directions[:, None, :]
         rows, cols = self.cells(points.reshape(-1, 2))
         self.seen[rows, cols] = True
+
+
+@functools.lru_cache(maxsize=64)
+def _interior_fractions(count: int) -> np.ndarray:
+    """(count - 2, 1) the interior points of `np.linspace(0, 1, count)`, read-only (a join asks for the same few
+    counts at every step)."""
+    fractions = np.linspace(0.0, 1.0, count)[1:-1, None]
+    fractions.flags.writeable = False
+    return fractions
