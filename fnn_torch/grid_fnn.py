@@ -19,6 +19,14 @@ recipe that trained it.
 
 Inputs: (batch, 6) ``[d1..d5 cm, theta deg]`` (the env's ``observation="memory"`` puts the nearest remembered
 obstacle per sector in d1..d5; the model does not care where they come from). Output: (batch,) TG [deg].
+
+**Steering memory** (``steering_memory=True``, off by default): a seventh input, the behaviour FNN's steering
+memory m [deg] (``m_k = decay m_(k-1) + (1 - decay) TG_(k-1)``, 0 at an episode start, decay 0.75 as in
+``configs/fnn/behaviour.yaml``; ``predict`` keeps it as its recurrent state), with three sets stated from
+Table 2's output centres: TL a shoulder at w2 = -40 (1 below it, 0 at w3 = 0), ST a triangle at w3 = 0 and TR a
+shoulder at w4 = 40, all of width 40 (the centres' spacing), so the degrees sum to 1. The grid grows to
+3^5 x 3 x 5 = 3645 rules, each starting at its memory-free rule's singleton: the model at its start is the
+memory-free one. m says which way the robot has just been turning, which the six inputs do not.
 """
 
 from __future__ import annotations
@@ -38,7 +46,7 @@ from fnn_torch import membership
 from fnn_torch.atomic import atomic_write_bytes, atomic_write_text
 from fnn_torch.checkpoint import FLOAT_DTYPES, check_finite, read_checkpoint
 from fnn_torch.parameters import FuzzyParameters
-from fnn_torch.policy import DeflectionPolicy
+from fnn_torch.policy import MAX_DEFLECTION_DEG, DeflectionPolicy, as_observation_batch, deflection_to_action
 from fnn_torch.rules import BEARING_LABELS, DEFLECTION_LABELS, RuleBase
 from ugv_common.config import shown
 
@@ -47,9 +55,12 @@ DISTANCE_SET_COUNTS = (2, 3)
 #: Labels of the distance sets, near to far.
 SET_LABELS = {2: ("N", "F"), 3: ("N", "M", "F")}
 _VECTOR_PARAMETERS = ("near_centre", "far_centre", "width", "mid_centre", "mid_width", "bearing_centre")
+#: The steering memory's decay, the behaviour FNN's (configs/fnn/behaviour.yaml, memory_decay).
+MEMORY_DECAY = 0.75
+MEMORY_LABELS = ("TL", "ST", "TR")
 
 
-def table2_values(distance_sets: int = 3, rule_base: RuleBase | None = None) -> dict[str, np.ndarray]:
+def table2_values(distance_sets: int = 3, rule_base: RuleBase | None = None, steering_memory: bool = False) -> dict[str, np.ndarray]:
     """Every parameter's starting value by the rules of the module docstring, from Table 2 and the rule base."""
     if distance_sets not in DISTANCE_SET_COUNTS:
         raise ValueError(f"distance_sets: must be one of {DISTANCE_SET_COUNTS}, got {distance_sets!r}")
@@ -70,6 +81,10 @@ def table2_values(distance_sets: int = 3, rule_base: RuleBase | None = None) -> 
         distances = ["N" if labels[s] == "N" else "F" for s in sets]
         rule = rule_base.rule_for(distances, BEARING_LABELS[bearing])
         grid[index] = centres[DEFLECTION_LABELS.index(rule.deflection)]
+    if steering_memory:
+        values["memory_centre"] = centres[1:4].copy()  # w2, w3, w4 = -40, 0, 40
+        values["memory_width"] = np.array(centres[2] - centres[1])
+        grid = np.repeat(grid[..., None, :], len(MEMORY_LABELS), axis=-2)  # every memory set starts as the rule was
     values["rule_outputs"] = grid
     return values
 
@@ -83,12 +98,13 @@ class GridFNN(nn.Module, DeflectionPolicy):
         dtype: parameter dtype.
         observation: the env observation the model reads, "memory" (default: d1..d5 from the obstacle memory)
             or "standard"; evaluation loops build the env with it (`ugv_avoid.evaluation.observation_of`).
+        steering_memory: add the steering memory m as a seventh input (see the module docstring).
     """
 
     def __init__(self, distance_sets: int = 3, values: Mapping[str, Any] | None = None, dtype: torch.dtype | None = None,
-                 observation: str = "memory"):
+                 observation: str = "memory", steering_memory: bool = False):
         super().__init__()
-        start = table2_values(distance_sets)
+        start = table2_values(distance_sets, steering_memory=steering_memory)
         if values is not None:
             unknown = set(values) - set(start)
             if unknown:
@@ -101,6 +117,9 @@ class GridFNN(nn.Module, DeflectionPolicy):
             raise ValueError(f"GridFNN: observation must be 'memory' or 'standard', got {observation!r}")
         self.distance_sets = distance_sets
         self.observation = observation
+        self.steering_memory = bool(steering_memory)
+        #: The steering memory's decay (train-fnn builds the seventh input from it), None without the input.
+        self.memory_decay = MEMORY_DECAY if steering_memory else None
         dtype = torch.get_default_dtype() if dtype is None else dtype
         self._names = tuple(start)
         for name, value in start.items():
@@ -124,27 +143,46 @@ class GridFNN(nn.Module, DeflectionPolicy):
         bearing_degrees = membership.triangle(theta[:, None], p["bearing_centre"], p["bearing_width"])
         return stack(sets, -1), bearing_degrees
 
+    def memory_degrees(self, memory_deg, p: Mapping[str, Any]):
+        """(batch, 3) degrees of the steering memory's TL, ST, TR (torch or numpy)."""
+        m = membership.clip(memory_deg, *membership.DEFLECTION_DOMAIN_DEG)
+        centre, width = p["memory_centre"], p["memory_width"]
+        stack = torch.stack if isinstance(m, torch.Tensor) else np.stack
+        return stack([membership.near_shoulder(m, centre[0], width), membership.triangle(m, centre[1], width),
+                      membership.far_shoulder(m, centre[2], width)], -1)
+
     def _evaluate(self, inputs, p: Mapping[str, Any]):
         """Eqs. 11-13 over the full grid, contracted one input at a time (no (batch, rules) array)."""
         mu, beta = self.memberships(inputs[:, :5], inputs[:, 5], p)
         sets = self.distance_sets
         batch = inputs.shape[0]
         outputs = p["rule_outputs"].reshape(-1, len(BEARING_LABELS))
-        table = beta @ outputs.T  # (batch, sets^5): sum over the bearing sets first
+        table = beta @ outputs.T  # (batch, sets^5 [x 3]): sum over the bearing sets first
+        denominator = mu.sum(-1).prod(-1) * beta.sum(-1)
+        if self.steering_memory:  # then over the memory's sets
+            memory = self.memory_degrees(inputs[:, 6], p)
+            table = (table.reshape(batch, -1, len(MEMORY_LABELS)) * memory[:, None, :]).sum(-1)
+            denominator = denominator * memory.sum(-1)
         for i in range(4, -1, -1):  # d5 is the least significant index of the grid
             table = (table.reshape(batch, -1, sets) * mu[:, i, None, :]).sum(-1)
         numerator = table.reshape(batch)
-        denominator = mu.sum(-1).prod(-1) * beta.sum(-1)
         safe = denominator + (denominator == 0)
         return numerator / safe
 
+    @property
+    def input_size(self) -> int:
+        """6, or 7 with the steering memory."""
+        return 7 if self.steering_memory else 6
+
     def forward(self, inputs: torch.Tensor) -> torch.Tensor:
-        if inputs.ndim != 2 or inputs.shape[1] != 6:
-            raise ValueError(f"inputs must have shape (batch, 6) = [d1..d5 cm, theta deg], got {tuple(inputs.shape)}")
+        if inputs.ndim != 2 or inputs.shape[1] != self.input_size:
+            layout = "[d1..d5 cm, theta deg" + (", m deg]" if self.steering_memory else "]")
+            raise ValueError(f"inputs must have shape (batch, {self.input_size}) = {layout}, got {tuple(inputs.shape)}")
         return self._evaluate(inputs.to(self.width.dtype), dict(self.named_parameters()))
 
-    def deflection_deg(self, observations: np.ndarray) -> np.ndarray:
-        """(n, 6) checked observations -> (n,) TG [deg], in numpy (a control step costs microseconds).
+    def deflection_deg(self, observations: np.ndarray, memory_deg: np.ndarray | None = None) -> np.ndarray:
+        """(n, 6) checked observations (and with the steering memory, its (n,) values [deg], 0 if None) ->
+        (n,) TG [deg], in numpy (a control step costs microseconds).
 
         The numpy copy of the parameters is refreshed whenever a parameter changed (torch counts in-place
         changes per tensor), so training and the control loop never disagree.
@@ -153,7 +191,24 @@ class GridFNN(nn.Module, DeflectionPolicy):
         if self._numpy_versions != versions:
             self._numpy_values = {name: value.detach().cpu().double().numpy() for name, value in self.named_parameters()}
             self._numpy_versions = versions
-        return self._evaluate(np.asarray(observations, dtype=float), self._numpy_values)
+        inputs = np.asarray(observations, dtype=float)
+        if self.steering_memory:
+            memory = np.zeros(len(inputs)) if memory_deg is None else np.asarray(memory_deg, dtype=float).reshape(-1)
+            inputs = np.column_stack([inputs, memory])
+        return self._evaluate(inputs, self._numpy_values)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """The common call (`DeflectionPolicy.predict`); with the steering memory, ``state`` is m [deg] per
+        observation (None or a new episode: 0) and the returned state ``decay * m + (1 - decay) * TG``."""
+        if not self.steering_memory:
+            return DeflectionPolicy.predict(self, observation, state, episode_start, deterministic)
+        batch, single = as_observation_batch(observation)
+        memory = np.zeros(len(batch)) if state is None else np.asarray(state, dtype=float).reshape(-1)
+        if episode_start is not None:
+            memory = np.where(np.asarray(episode_start, dtype=bool).reshape(-1), 0.0, memory)
+        deflection = np.clip(self.deflection_deg(batch, memory), -MAX_DEFLECTION_DEG, MAX_DEFLECTION_DEG)
+        decay = self.memory_decay
+        return deflection_to_action(deflection, single), decay * memory + (1.0 - decay) * deflection
 
     _numpy_versions: tuple | None = None
     _numpy_values: dict | None = None
@@ -163,10 +218,10 @@ class GridFNN(nn.Module, DeflectionPolicy):
         return {name: self._parameters[name].detach().cpu().numpy().copy() for name in self._names}
 
     def extra_repr(self) -> str:
-        rules = self.distance_sets**5 * len(BEARING_LABELS)
+        rules = self.distance_sets**5 * len(BEARING_LABELS) * (len(MEMORY_LABELS) if self.steering_memory else 1)
         count = sum(p.numel() for p in self.parameters())
         return (f"distance_sets={self.distance_sets} ({'/'.join(SET_LABELS[self.distance_sets])}), rules={rules}, "
-                f"parameters={count}, observation={self.observation}")
+                f"parameters={count}, observation={self.observation}, steering_memory={self.steering_memory}")
 
     def to_table(self) -> str:
         """Membership parameters per input (Table 3 layout, two decimals) and a summary of the rule outputs."""
@@ -178,8 +233,10 @@ class GridFNN(nn.Module, DeflectionPolicy):
                 row += f"  {v['mid_centre'][i]:6.2f}  {v['mid_width'][i]:6.2f}"
             lines.append(row)
         lines.append("theta  " + "  ".join(f"{c:7.2f}" for c in v["bearing_centre"]) + f"   sigma6 {float(v['bearing_width']):.2f}")
+        if self.steering_memory:
+            lines.append("m      " + "  ".join(f"{c:7.2f}" for c in v["memory_centre"]) + f"   width {float(v['memory_width']):.2f}")
         outputs = v["rule_outputs"].ravel()
-        start = table2_values(self.distance_sets)["rule_outputs"].ravel()
+        start = table2_values(self.distance_sets, steering_memory=self.steering_memory)["rule_outputs"].ravel()
         lines.append(f"rule outputs [deg]: {outputs.size} singletons, range {outputs.min():.1f} .. {outputs.max():.1f}, "
                      f"mean |change| from Table 2 {np.abs(outputs - start).mean():.2f}")
         return "\n".join(lines)
@@ -194,19 +251,23 @@ class GridFNN(nn.Module, DeflectionPolicy):
         path = Path(path)
         if path.suffix == ".yaml":
             raise ValueError(f"{path}: give the checkpoint path (e.g. model.pt); the .yaml twin is written beside it")
-        start = {name: torch.tensor(np.array(value)) for name, value in table2_values(self.distance_sets).items()}
+        start = {name: torch.tensor(np.array(value))
+                 for name, value in table2_values(self.distance_sets, steering_memory=self.steering_memory).items()}
         checkpoint = {"format": FORMAT, "distance_sets": self.distance_sets, "observation": self.observation,
+                      "steering_memory": self.steering_memory,
                       "state_dict": {k: v.detach().cpu().clone() for k, v in self.state_dict().items()},
                       "origin": {**self.origin, "initial_values": start}, "recipe": self.recipe}
         buffer = io.BytesIO()
         torch.save(checkpoint, buffer)
         values = self.values()
-        document = {"format": FORMAT, "distance_sets": self.distance_sets, "observation": self.observation, "origin": self.origin, "recipe": self.recipe,
+        document = {"format": FORMAT, "distance_sets": self.distance_sets, "observation": self.observation,
+                    "steering_memory": self.steering_memory, "origin": self.origin, "recipe": self.recipe,
                     "parameters": {name: values[name].tolist() for name in self._names if name != "rule_outputs"},
                     "rule_outputs_deg": values["rule_outputs"].reshape(-1, len(BEARING_LABELS)).round(4).tolist()}
         yaml_path = path.with_suffix(".yaml")
         atomic_write_text(yaml_path, "# GridFNN parameters; load() reads the torch checkpoint beside this file.\n"
-                          "# rule_outputs_deg: one row per distance-set combination (d1 most significant), columns L, LF, FR, RF, R.\n"
+                          "# rule_outputs_deg: one row per distance-set combination (d1 most significant)"
+                          + (", then memory set (TL, ST, TR)" if self.steering_memory else "") + ", columns L, LF, FR, RF, R.\n"
                           + yaml.safe_dump(document, sort_keys=False, width=120))
         atomic_write_bytes(path, buffer.getvalue())
         return yaml_path
@@ -230,9 +291,12 @@ class GridFNN(nn.Module, DeflectionPolicy):
         distance_sets = checkpoint.get("distance_sets")
         if distance_sets not in DISTANCE_SET_COUNTS or isinstance(distance_sets, bool):
             raise ValueError(f"{path}: distance_sets: must be one of {DISTANCE_SET_COUNTS}, got {shown(distance_sets)}")
+        steering_memory = checkpoint.get("steering_memory", False)
+        if not isinstance(steering_memory, bool):
+            raise ValueError(f"{path}: steering_memory: must be true or false, got {shown(steering_memory)}")
         try:
             model = cls(int(distance_sets), {k: v.numpy() for k, v in state.items()}, dtype=dtypes.pop(),
-                        observation=str(checkpoint.get("observation", "memory")))
+                        observation=str(checkpoint.get("observation", "memory")), steering_memory=steering_memory)
         except ValueError as error:
             raise ValueError(f"{path}: {error}") from None
         origin = dict(checkpoint.get("origin", {}))

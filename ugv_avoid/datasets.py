@@ -115,19 +115,21 @@ class Dataset:
         cost = cost + touch_m * touching * (1.0 + _distance_to_clear(~touching))
         return cost - cost.min(axis=1, keepdims=True)
 
-    def coached_labels(self, margin_m: float, tie_cm: float | None = None) -> np.ndarray:
+    def coached_labels(self, margin_m: float, tie_cm: float | None = None, memory_decay: float | None = None) -> np.ndarray:
         """(n,) the teacher's labels coached toward a side the learner's own inputs tell [deg]
-        (`ugv_gym.sensed_expert.coached_deflection_deg`, with its default `tie_cm` when None).
+        (`ugv_gym.sensed_expert.coached_deflection_deg`, with its default `tie_cm` when None); with
+        `memory_decay`, toward the side the steering memory of that decay turns to (`memory_side`).
 
         Raises:
             ValueError: the dataset holds no scores (collected without `score`), or a negative margin.
         """
         if not self.scored:
             raise ValueError("coached_labels: the dataset holds no candidate scores (collect it with score=True)")
-        from ugv_gym.sensed_expert import COACH_TIE_CM, coached_deflection_deg
+        from ugv_gym.sensed_expert import COACH_TIE_CM, coached_deflection_deg, memory_side
 
+        side = None if memory_decay is None else memory_side(self.inputs(memory_decay)[:, 6])
         return coached_deflection_deg(self.observations, self.labels_deg, self.candidate_cost_m, self.candidate_clear == 2,
-                                      margin_m, COACH_TIE_CM if tie_cm is None else tie_cm)
+                                      margin_m, COACH_TIE_CM if tie_cm is None else tie_cm, side=side)
 
     def inputs(self, memory_decay: float | None = None) -> np.ndarray:
         """Model inputs: (n, 6) observations, or with `memory_decay` (n, 7) with the steering memory appended

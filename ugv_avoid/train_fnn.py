@@ -58,6 +58,7 @@ from ugv_gym.env_config import EnvConfig
 #: --config's default: configs/train_fnn.yaml.
 DEFAULT_CONFIG = "train_fnn"
 MODELS = ("grid", "behaviour", "paper", "paper_per_rule")
+COACH_SIDES = ("inputs", "memory")
 # Parameters of the behaviour design that training leaves alone: the bearing sets (the geometry of the
 # goal's direction), the steepness of the side choice (what makes it decisive) and the straight-on output.
 BEHAVIOUR_FROZEN = ("theta_L", "theta_LF", "theta_FR", "theta_RF", "theta_R", "theta_width", "side_steepness", "out_straight")
@@ -80,6 +81,8 @@ class TrainFNNConfig:
         model: grid (`GridFNN`: the paper's FNN grown to `distance_sets` sets per distance with per-rule
             singletons), behaviour, paper (26 parameters) or paper_per_rule (160 output singletons).
         distance_sets: sets per distance of the grid model (2: the paper's N and F; 3 adds a middle set).
+        steering_memory: give the grid model the steering memory as a seventh input (`GridFNN`, which way
+            the robot has just been turning).
         teacher: who labels: "sensed" (the sensed-map teacher, `ugv_gym.sensed_expert`) or "true_map"
             (the planning expert on the true map, `ugv_gym.expert`).
         fit_from_start: fit every round afresh from the model's start on all the data so far (DAgger's
@@ -111,6 +114,9 @@ class TrainFNNConfig:
             near an obstacle away from the side the learner's own inputs favour, and a candidate on that side
             costs at most this much more [m of path], that candidate is the label (`Dataset.coached_labels`;
             teacher: sensed). Measured: collisions halve, timeouts replace them, success unchanged (README).
+        coach_side: the side coaching favours: "inputs" (the freer side by d1..d5, above) or "memory" (the
+            side the learner's own steering memory is turning to, so that a learner with the memory input
+            keeps a manoeuvre going the way it started; needs steering_memory).
         fit_seeds: fits per round, each with its own seed (split, batch order) on the same data; with
             closed-loop selection every fit is a candidate (what drives best on the validation fields is kept,
             and drives the next DAgger round), with imitation selection the one of lowest validation loss.
@@ -134,6 +140,7 @@ class TrainFNNConfig:
     preset: str = "sensed"
     model: str = "grid"
     distance_sets: int = 3
+    steering_memory: bool = False
     teacher: str = "sensed"
     fit_from_start: bool = True
     initial_model: str | None = None
@@ -152,6 +159,7 @@ class TrainFNNConfig:
     touch_cost_m: float = 1.0
     margin_cost_m: float = 0.3
     coach_margin_m: float | None = None
+    coach_side: str = "inputs"
     fit_seeds: int = 1
     robots: int = 64
     selection: str = "closed_loop"
@@ -167,6 +175,11 @@ class TrainFNNConfig:
         check_choice("selection", self.selection, ("closed_loop", "imitation"))
         check_choice("teacher", self.teacher, TEACHERS)
         check_choice("distance_sets", self.distance_sets, DISTANCE_SET_COUNTS)
+        check_choice("coach_side", self.coach_side, COACH_SIDES)
+        if self.steering_memory and self.model != "grid":
+            raise ConfigError(f"steering_memory: an input of the grid model (model: grid), got model: {self.model}")
+        if self.coach_side == "memory" and not self.steering_memory:
+            raise ConfigError("coach_side: 'memory' coaches toward the learner's steering memory, which needs steering_memory: true")
         # Counts and rates, each with its floor and a ceiling far beyond any sensible run.
         check_count("test_fields", self.test_fields, 0, 10_000)  # 0: no held-out evaluation
         for name, high in (("train_fields", 10_000), ("dagger_fields", 10_000), ("validation_fields", len(seeds.VALIDATION)),
@@ -211,12 +224,12 @@ class TrainFNNConfig:
 
 
 # --------------------------------------------------------------------------------------------- models
-def new_model(name: str, observation: str = "memory", distance_sets: int = 3):
+def new_model(name: str, observation: str = "memory", distance_sets: int = 3, steering_memory: bool = False):
     """A fresh model `name` (see `MODELS`) at its start: Table 2, or the behaviour design."""
     if name == "grid":
         from fnn_torch.grid_fnn import GridFNN
 
-        return GridFNN(distance_sets, dtype=torch.float64, observation=observation)
+        return GridFNN(distance_sets, dtype=torch.float64, observation=observation, steering_memory=steering_memory)
     if name == "behaviour":
         from fnn_torch.behaviour import BehaviourFusionFNN
 
@@ -227,7 +240,7 @@ def new_model(name: str, observation: str = "memory", distance_sets: int = 3):
 
 
 def memory_decay(model) -> float | None:
-    """The steering-memory decay of a model with memory (the behaviour FNN), else None."""
+    """The steering-memory decay of a model with memory (the behaviour FNN, a GridFNN with it), else None."""
     return getattr(model, "memory_decay", None)
 
 
@@ -348,7 +361,8 @@ class Run:
                 torch.save(state.to_dict(), tmp)
 
         inputs = torch.as_tensor(data.inputs(memory_decay(model)))
-        labels = data.labels_deg if config.coach_margin_m is None else data.coached_labels(config.coach_margin_m)
+        labels = data.labels_deg if config.coach_margin_m is None else data.coached_labels(
+            config.coach_margin_m, memory_decay=memory_decay(model) if config.coach_side == "memory" else None)
         targets = torch.as_tensor(labels.astype(np.float64))
         costs = candidates = None
         if config.fit.cost_weight > 0:
@@ -384,7 +398,7 @@ class Run:
 
     def execute(self) -> dict[str, Any]:
         config = self.config
-        model = new_model(config.model, config.env.observation, config.distance_sets)
+        model = new_model(config.model, config.env.observation, config.distance_sets, config.steering_memory)
         design_values = {k: v.item() for k, v in model.named_parameters()} if config.model == "behaviour" else None
         if config.initial_model is not None:
             from fnn_torch.behaviour import BehaviourFusionFNN
@@ -542,10 +556,10 @@ class Run:
                 "FNN, Table 2 (untrained)": closed_loop(FuzzyNeuralNetwork.from_table2(), test, self.config.env, self.executor),
                 "fuzzy controller (Table 2, centroid)": closed_loop(FuzzyController.from_table2(), test, self.config.env,
                                                                     self.executor)}
-        if memory_decay(model) is not None:
+        if self.config.model == "behaviour":
             rows["behaviour design (untrained)"] = closed_loop(new_model("behaviour"), test, self.config.env, self.executor)
         if self.config.model == "grid":
-            start = new_model("grid", self.config.env.observation, self.config.distance_sets)
+            start = new_model("grid", self.config.env.observation, self.config.distance_sets, self.config.steering_memory)
             rows["same structure, Table 2 start (untrained)"] = closed_loop(start, test, self.config.env, self.executor)
         return {"fields": f"seeds.TEST[0:{len(test)}]", "model": self.config.model, "preset": self.config.preset, "results": rows}
 

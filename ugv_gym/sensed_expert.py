@@ -60,6 +60,9 @@ COACH_TIE_CM = 5.0
 #: Coaching applies to turns of at least this much [deg] with an obstacle ahead (d2..d4) nearer than `COACH_NEAR_CM`.
 COACH_MIN_TURN_DEG = 20.0
 COACH_NEAR_CM = 50.0
+#: A steering memory within this of straight [deg] turns to neither side (`memory_side`): a memory of one 5 deg
+#: turn (1.25 deg) does not commit a manoeuvre, nor do four in a row (3.4 deg); one 25 deg turn (6.25 deg) does.
+COACH_MEMORY_TIE_DEG = 5.0
 
 
 def candidate_grid_deg(max_turn_deg: float) -> np.ndarray:
@@ -69,7 +72,8 @@ def candidate_grid_deg(max_turn_deg: float) -> np.ndarray:
 
 def coached_deflection_deg(observations: np.ndarray, deflection_deg: np.ndarray, cost_to_go_m: np.ndarray,
                            clear_with_margin: np.ndarray, margin_m: float, tie_cm: float = COACH_TIE_CM,
-                           min_turn_deg: float = COACH_MIN_TURN_DEG, near_cm: float = COACH_NEAR_CM) -> np.ndarray:
+                           min_turn_deg: float = COACH_MIN_TURN_DEG, near_cm: float = COACH_NEAR_CM,
+                           side: np.ndarray | None = None) -> np.ndarray:
     """(n,) the teacher's TGs [deg] coached toward the side the learner's own six inputs favour.
 
     Imitation by coaching (He, Daume and Eisner, 2012): among the candidates the teacher rates about as good
@@ -91,6 +95,8 @@ def coached_deflection_deg(observations: np.ndarray, deflection_deg: np.ndarray,
             `candidate_grid_deg` of some max turn (K odd, `CANDIDATE_STEP_DEG` apart).
         margin_m: how much more than its own choice the teacher may pay for the learner's side.
         tie_cm, min_turn_deg, near_cm: see above.
+        side: (n,) the side to coach toward instead of the inputs' freer side (-1 left, 1 right, 0: none, the
+            teacher's TG stays), e.g. the learner's own steering memory's (`memory_side`).
     """
     check_positive("margin_m", margin_m, allow_zero=True)
     check_positive("tie_cm", tie_cm, allow_zero=True)
@@ -101,14 +107,24 @@ def coached_deflection_deg(observations: np.ndarray, deflection_deg: np.ndarray,
     max_turn = CANDIDATE_STEP_DEG * (candidates - 1) / 2
     grid = candidate_grid_deg(max_turn)
     left, right = observations[:, :2].mean(axis=1), observations[:, 3:5].mean(axis=1)
-    side = np.where(right > left + tie_cm, 1.0, np.where(left > right + tie_cm, -1.0, np.sign(observations[:, 5])))
+    if side is None:
+        side = np.where(right > left + tie_cm, 1.0, np.where(left > right + tie_cm, -1.0, np.sign(observations[:, 5])))
+    else:
+        side = np.asarray(side, dtype=np.float64).reshape(count)
     nearest = np.clip(np.rint((labels + max_turn) / CANDIDATE_STEP_DEG).astype(int), 0, candidates - 1)
     own = cost[np.arange(count), nearest]
     eligible = np.atleast_2d(clear_with_margin) & (cost <= own[:, None] + margin_m) & (np.sign(grid)[None, :] == side[:, None])
     ahead = observations[:, 1:4].min(axis=1) < near_cm
-    coach = (np.abs(labels) >= max(min_turn_deg, CANDIDATE_STEP_DEG)) & ahead & (np.sign(labels) != side) & eligible.any(axis=1)
+    coach = ((np.abs(labels) >= max(min_turn_deg, CANDIDATE_STEP_DEG)) & ahead & (np.sign(labels) != side) & (side != 0)
+             & eligible.any(axis=1))
     ranked = np.where(eligible, cost + 1e-9 * np.abs(grid)[None, :], np.inf)
     return np.where(coach, grid[np.argmin(ranked, axis=1)], labels)
+
+
+def memory_side(memory_deg: np.ndarray, tie_deg: float = COACH_MEMORY_TIE_DEG) -> np.ndarray:
+    """(n,) the side a steering memory m [deg] is turning to: -1 left, 1 right, 0 within `tie_deg` of straight."""
+    memory = np.asarray(memory_deg, dtype=np.float64)
+    return np.where(memory > tie_deg, 1.0, np.where(memory < -tie_deg, -1.0, 0.0))
 
 
 @dataclass(frozen=True)
