@@ -38,6 +38,9 @@ OUTPUT_DESCRIPTION = ("TG", "deg", "deflection: turn in place by TG, negative = 
 def check_model(model) -> None:
     if not isinstance(model, (FuzzyNeuralNetwork, GridFNN, BehaviourFusionFNN)):
         raise ValueError(f"export: expected a FuzzyNeuralNetwork, GridFNN or BehaviourFusionFNN, got {type(model).__name__}")
+    if getattr(model, "steering_memory", False):
+        raise ValueError("export: a GridFNN with the steering memory input (steering_memory=True) has no C or ONNX form yet; "
+                         "export a GridFNN without it")
 
 
 def reads_obstacle_memory(model) -> bool:

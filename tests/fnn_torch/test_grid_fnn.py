@@ -71,3 +71,54 @@ def test_bad_input_and_files(tmp_path):
         GridFNN.load(tmp_path / "bad.pt")
     with pytest.raises(ValueError, match="observation"):
         GridFNN(3, observation="camera")
+
+
+# ------------------------------------------------------------------ the steering memory input
+def test_the_steering_memory_starts_as_the_memory_free_model_and_its_sets_come_from_the_output_centres():
+    table2 = FuzzyParameters.table2()
+    values = table2_values(3, steering_memory=True)
+    assert np.array_equal(values["memory_centre"], table2.output_centres[1:4])  # w2, w3, w4 = -40, 0, 40
+    assert float(values["memory_width"]) == 40.0
+    plain, memory = GridFNN(3, dtype=torch.float64), GridFNN(3, dtype=torch.float64, steering_memory=True)
+    x = random_inputs()
+    m = np.random.default_rng(1).uniform(-100, 100, len(x))
+    assert np.allclose(memory.deflection_deg(x, m), plain.deflection_deg(x), atol=1e-10)
+    assert np.allclose(memory(torch.as_tensor(np.column_stack([x, m]))).detach().numpy(), plain.deflection_deg(x), atol=1e-10)
+    degrees = memory.memory_degrees(np.array([-80.0, -40.0, -20.0, 0.0, 10.0, 40.0, 90.0]), memory.values())
+    assert np.allclose(degrees.sum(-1), 1.0)  # TL, ST, TR partition the deflection domain
+    assert np.allclose(degrees[[1, 3, 5]], np.eye(3))
+
+
+def test_the_steering_memory_carries_the_recent_turns_and_changes_the_output_once_trained():
+    model = GridFNN(3, dtype=torch.float64, steering_memory=True)
+    with torch.no_grad():
+        model.rule_outputs[..., 2, :] += 30.0  # the rules of "memory is TR" turn 30 deg further right
+    obs = np.tile([100.0, 100.0, 100.0, 100.0, 100.0, 0.0], (2, 1))
+    assert np.allclose(model.deflection_deg(obs, np.array([0.0, 40.0])), [0.0, 30.0])
+    # predict keeps m as the state: m' = 0.75 m + 0.25 TG, and an episode start forgets it
+    action, state = model.predict(obs, state=np.array([40.0, 40.0]), episode_start=np.array([False, True]))
+    assert np.allclose(action.ravel() * 80.0, [30.0, 0.0], atol=1e-5)
+    assert np.allclose(state, [0.75 * 40.0 + 0.25 * 30.0, 0.0])
+    with pytest.raises(ValueError, match=r"shape \(batch, 7\)"):
+        model(torch.zeros(3, 6, dtype=torch.float64))
+
+
+def test_a_steering_memory_checkpoint_round_trips_and_a_bad_flag_is_refused(tmp_path):
+    model = GridFNN(3, dtype=torch.float64, steering_memory=True)
+    with torch.no_grad():
+        model.rule_outputs[..., 0, :] -= 7.0
+    model.save(tmp_path / "m.pt")
+    loaded = GridFNN.load(tmp_path / "m.pt")
+    x, m = random_inputs(50), np.linspace(-60, 60, 50)
+    assert loaded.steering_memory and loaded.memory_decay == 0.75
+    assert np.array_equal(loaded.deflection_deg(x, m), model.deflection_deg(x, m))
+    assert "memory set (TL, ST, TR)" in (tmp_path / "m.yaml").read_text()
+    checkpoint = torch.load(tmp_path / "m.pt", weights_only=True)
+    checkpoint["steering_memory"] = "yes"
+    torch.save(checkpoint, tmp_path / "bad.pt")
+    with pytest.raises(ValueError, match="bad.pt: steering_memory: must be true or false"):
+        GridFNN.load(tmp_path / "bad.pt")
+    from fnn_torch.export import export_c
+
+    with pytest.raises(ValueError, match="steering memory input .* has no C or ONNX form yet"):
+        export_c(model)

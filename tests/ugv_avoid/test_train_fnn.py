@@ -281,3 +281,24 @@ def test_coached_labels_take_the_side_the_inputs_favour_within_the_margin():
         data.coached_labels(-0.1)
     with pytest.raises(ValueError, match="coach_margin_m"):
         train_fnn.TrainFNNConfig(teacher="true_map", fit=TrainingConfig(cost_weight=0.0), coach_margin_m=0.3)
+
+
+def test_coaching_toward_the_steering_memory_takes_the_side_the_learner_is_turning_to():
+    """coach_side: memory: the side is the learner's own steering memory's (m from the previous deflections
+    of each episode), not the inputs'; a memory within the tie of straight coaches nothing."""
+    grid = np.linspace(-80.0, 80.0, 33)
+    cost = np.tile(np.where(np.abs(grid) == 60, 2.0, 3.0), (5, 1)).astype(np.float32)
+    clear = np.full((5, 33), 2, dtype=np.int8)
+    ahead = [100, 100, 30, 100, 100, 0]  # both sides equally free: the inputs' rule takes the bearing's side
+    observations = np.array([ahead] * 5, np.float32)
+    previous = np.array([0, 40, -80, 2, 30], np.float32)  # turns executed before each row (rows are one episode)
+    labels = np.array([60, 60, 60, -60, 60], np.float32)
+    data = Dataset(observations, previous, labels, np.zeros(5, np.int64), np.arange(5, dtype=np.int32), cost, clear)
+    memory = data.inputs(0.75)[:, 6]
+    assert np.allclose(memory, [0.0, 10.0, -12.5, -8.875, 0.84375])  # none, right, left, left, within the tie
+    assert data.coached_labels(0.3, memory_decay=0.75).tolist() == [60, 60, -60, -60, 60]
+    assert data.coached_labels(0.3).tolist() == labels.tolist()  # the inputs' rule: a tie, the bearing 0 has no side
+    with pytest.raises(ValueError, match="coach_side: 'memory' .* needs steering_memory: true"):
+        train_fnn.TrainFNNConfig(coach_margin_m=0.3, coach_side="memory")
+    with pytest.raises(ValueError, match="steering_memory: an input of the grid model"):
+        train_fnn.TrainFNNConfig(model="behaviour", steering_memory=True)
