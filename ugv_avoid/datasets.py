@@ -233,9 +233,9 @@ class _Labeller:
     state of every running robot before the driver acts (`run_batch`'s `before_predict`), and records the
     rows of each episode."""
 
-    def __init__(self, teacher: str, score: bool):
+    def __init__(self, teacher: str, score: bool, teacher_config=None):
         check_choice("teacher", teacher, TEACHERS)
-        self.teacher, self.score = teacher, score
+        self.teacher, self.score, self.teacher_config = teacher, score, teacher_config
         self.rows: dict[int, list] = {}
         self.labels = np.zeros(0)
         self._teachers: dict[int, Any] = {}
@@ -244,7 +244,7 @@ class _Labeller:
 
     def _teacher_for(self, env, robot: int):
         if robot not in self._teachers:
-            self._teachers[robot] = make_teacher(self.teacher, env.robot(robot), self.score)
+            self._teachers[robot] = make_teacher(self.teacher, env.robot(robot), self.score, self.teacher_config)
         return self._teachers[robot]
 
     def __call__(self, env, robots: np.ndarray, episodes: np.ndarray, observations: np.ndarray) -> None:
@@ -301,7 +301,7 @@ class _Driver:
 def collect(seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = None, *, learner=None,
             teacher: str = "true_map", dart_noise_deg: float = 0.0, noise_seed: int = 0, score: bool = False,
             robots: int = 64, progress: bool = True, description: str = "teacher data",
-            executor=None) -> tuple[Dataset, list[str]]:
+            executor=None, teacher_config=None) -> tuple[Dataset, list[str]]:
     """Labelled rollouts on the vector env: the teacher drives (with DART noise) or `learner` does (DAgger);
     the teacher labels every state reached. Returns the dataset (rows in seed order, then step order) and each
     episode's outcome.
@@ -324,6 +324,8 @@ def collect(seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = No
         progress: show a progress bar (episodes finished).
         executor: a `ugv_avoid.parallel.Executor` to run the fields on (one job per field, one robot each);
             the data are the same bytes, since each field's rows depend on its seeds only.
+        teacher_config: the sensed-map teacher's settings (a `ugv_gym.sensed_expert.SensedExpertConfig`;
+            None: its defaults).
     """
     from ugv_avoid.batch_evaluation import run_batch
     from ugv_gym.env_config import load_env_config
@@ -335,12 +337,13 @@ def collect(seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = No
         check_action_scale(learner, config.max_turn_deg)
     seeds = list(seeds)
     if executor is not None and not executor.backend.in_process:
-        settings = dict(learner=learner, teacher=teacher, dart_noise_deg=dart_noise_deg, noise_seed=noise_seed, score=score)
+        settings = dict(learner=learner, teacher=teacher, dart_noise_deg=dart_noise_deg, noise_seed=noise_seed, score=score,
+                        teacher_config=teacher_config)
         with tqdm(total=len(seeds), desc=description, unit="field", disable=not progress) as bar:
             parts = executor.map(_collect_job, [[seed] for seed in seeds], (config, settings), on_result=lambda *_: bar.update())
         return Dataset.concatenate(data for data, _ in parts), [outcome for _, outcomes in parts for outcome in outcomes]
     episodes = _episodes(seeds, config.robot_body)
-    labeller = _Labeller(teacher, score)
+    labeller = _Labeller(teacher, score, teacher_config)
     rngs = {i: _noise_rng(noise_seed, seed) for i, seed in enumerate(seeds)}
     driver = _Driver(labeller, config.max_turn_deg, config.observation, learner, dart_noise_deg, rngs)
     bar = tqdm(total=len(seeds), desc=description, unit="field", disable=not progress)
@@ -365,33 +368,36 @@ def _collect_job(context, seeds: list[int]) -> tuple[Dataset, list[str]]:
 
 def collect_expert(seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = None, dart_noise_deg: float = 0.0,
                    noise_seed: int = 0, progress: bool = True, teacher: str = "true_map", score: bool = False,
-                   robots: int = 64, executor=None) -> Dataset:
+                   robots: int = 64, executor=None, teacher_config=None) -> Dataset:
     """The teacher drives (with DART noise) and labels: `collect` without a learner."""
     data, _ = collect(seeds, env, teacher=teacher, dart_noise_deg=dart_noise_deg, noise_seed=noise_seed, score=score,
-                      robots=robots, progress=progress, executor=executor)
+                      robots=robots, progress=progress, executor=executor, teacher_config=teacher_config)
     return data
 
 
-def make_teacher(teacher: str, env, score: bool = False):
+def make_teacher(teacher: str, env, score: bool = False, teacher_config=None):
     """The labelling controller `teacher` (see `TEACHERS`) bound to `env` (a single env, or a vector env's
-    robot); with `score`, the sensed-map teacher also scores every candidate TG."""
+    robot); with `score`, the sensed-map teacher also scores every candidate TG; `teacher_config` is its
+    `SensedExpertConfig` (None: the defaults)."""
     check_choice("teacher", teacher, TEACHERS)
     if teacher == "true_map":
+        if teacher_config is not None:
+            raise ValueError("teacher_config: settings of the sensed-map teacher (teacher: sensed)")
         from ugv_gym.expert import ExpertController
 
         return ExpertController(env)
     from ugv_gym.sensed_expert import SensedExpertController
 
-    return SensedExpertController(env, score_candidates=score)
+    return SensedExpertController(env, teacher_config, score_candidates=score)
 
 
 def collect_on_policy(controller, seeds: Iterable[int], env: EnvConfig | Mapping[str, Any] | None = None,
                       progress: bool = True, description: str = "DAgger data", teacher: str = "true_map",
-                      score: bool = False, robots: int = 64, executor=None) -> tuple[Dataset, list[str]]:
+                      score: bool = False, robots: int = 64, executor=None, teacher_config=None) -> tuple[Dataset, list[str]]:
     """DAgger: `controller` (anything with the batched `predict`) drives and the teacher labels every state it
     reaches: `collect` with a learner. Returns the dataset and each episode's outcome."""
     return collect(seeds, env, learner=controller, teacher=teacher, score=score, robots=robots, progress=progress,
-                   description=description, executor=executor)
+                   description=description, executor=executor, teacher_config=teacher_config)
 
 
 def _rows_to_dataset(rows: list, seed: int) -> Dataset:

@@ -54,6 +54,7 @@ from fnn_torch.grid_fnn import DISTANCE_SET_COUNTS
 from fnn_torch.training import TrainingConfig
 from ugv_common.config import ConfigError, check_choice, check_count, check_range, read_json_file, to_dict
 from ugv_gym.env_config import EnvConfig
+from ugv_gym.sensed_expert import SensedExpertConfig
 
 #: --config's default: configs/train_fnn.yaml.
 DEFAULT_CONFIG = "train_fnn"
@@ -85,6 +86,8 @@ class TrainFNNConfig:
             the robot has just been turning).
         teacher: who labels: "sensed" (the sensed-map teacher, `ugv_gym.sensed_expert`) or "true_map"
             (the planning expert on the true map, `ugv_gym.expert`).
+        teacher_config: the sensed-map teacher's settings (`SensedExpertConfig`, e.g. its map's
+            `max_range_cm` or its cost `margin_m`); the defaults are the `expert-sensed` controller's.
         fit_from_start: fit every round afresh from the model's start on all the data so far (DAgger's
             aggregate-and-refit) instead of warm-starting from the selected model.
         initial_model: a behaviour-FNN checkpoint to start from instead of the written design (the anchor
@@ -142,6 +145,7 @@ class TrainFNNConfig:
     distance_sets: int = 3
     steering_memory: bool = False
     teacher: str = "sensed"
+    teacher_config: SensedExpertConfig = field(default_factory=SensedExpertConfig)
     fit_from_start: bool = True
     initial_model: str | None = None
     seed: int = 0
@@ -174,6 +178,8 @@ class TrainFNNConfig:
         check_choice("model", self.model, MODELS)
         check_choice("selection", self.selection, ("closed_loop", "imitation"))
         check_choice("teacher", self.teacher, TEACHERS)
+        if self.teacher != "sensed" and self.teacher_config != SensedExpertConfig():
+            raise ConfigError("teacher_config: settings of the sensed-map teacher, which needs teacher: sensed")
         check_choice("distance_sets", self.distance_sets, DISTANCE_SET_COUNTS)
         check_choice("coach_side", self.coach_side, COACH_SIDES)
         if self.steering_memory and self.model != "grid":
@@ -298,6 +304,11 @@ class Run:
     def save_state(self) -> None:
         write_json(self.state_path, self.state)
 
+    @property
+    def teacher_config(self) -> SensedExpertConfig | None:
+        """What the labelling teacher is built with (None: the true-map expert, which has no settings)."""
+        return self.config.teacher_config if self.config.teacher == "sensed" else None
+
     def say(self, text: str) -> None:
         print(f"train-fnn: {text}", file=sys.stderr)
 
@@ -328,13 +339,14 @@ class Run:
                 field_seeds = self.expert_seeds()
                 data = collect_expert(field_seeds, config.env, dart_noise_deg=config.dart_noise_deg, noise_seed=config.seed,
                                       progress=config.progress, teacher=config.teacher, score=config.teacher == "sensed",
-                                      robots=config.robots, executor=self.executor)
+                                      robots=config.robots, executor=self.executor, teacher_config=self.teacher_config)
                 extra = {"kind": "expert", "dart_noise_deg": config.dart_noise_deg}
             else:
                 field_seeds = self.dagger_seeds(k)
                 data, outcomes = collect_on_policy(model, field_seeds, config.env, progress=config.progress,
                                                    description=f"DAgger round {k}", teacher=config.teacher,
                                                    score=config.teacher == "sensed", robots=config.robots,
+                                                   teacher_config=self.teacher_config,
                                                    executor=self.executor)
                 extra = {"kind": "dagger", "round": k, "driver_outcomes": outcomes}
             data.save(path, {"config": to_dict(config), "seeds": field_seeds, **extra})

@@ -238,6 +238,25 @@ def test_sensed_teacher_rows_and_scores_do_not_depend_on_the_number_of_robots():
     assert np.mean(few.candidate_clear[np.arange(len(few)), chosen][has_clear] > 0) > 0.95
 
 
+def test_the_sensed_teachers_settings_reach_the_teachers_that_label():
+    from ugv_common.config import from_dict
+    from ugv_gym.sensed_expert import SensedExpertConfig
+
+    field_seeds = seeds.take(seeds.TRAIN, 2)
+    settings = dict(teacher="sensed", score=True, progress=False, robots=2)
+    default = collect_expert(field_seeds, {"observation": "memory"}, **settings)
+    same = collect_expert(field_seeds, {"observation": "memory"}, teacher_config=SensedExpertConfig(), **settings)
+    wider = collect_expert(field_seeds, {"observation": "memory"}, teacher_config=SensedExpertConfig(margin_m=0.3), **settings)
+    assert np.array_equal(default.labels_deg, same.labels_deg)
+    assert len(wider) != len(default) or not np.array_equal(wider.candidate_cost_m, default.candidate_cost_m)
+    config = from_dict(train_fnn.TrainFNNConfig, {"teacher_config": {"max_range_cm": 100}})
+    assert config.teacher_config == SensedExpertConfig(max_range_cm=100.0)
+    with pytest.raises(ValueError, match="teacher_config.max_range_cm"):
+        from_dict(train_fnn.TrainFNNConfig, {"teacher_config": {"max_range_cm": -1}})
+    with pytest.raises(ValueError, match="teacher_config: settings of the sensed-map teacher"):
+        from_dict(train_fnn.TrainFNNConfig, {"teacher": "true_map", "fit": {"cost_weight": 0.0}, "teacher_config": {"margin_m": 0.2}})
+
+
 def test_candidate_costs_are_relative_to_the_best_and_fall_toward_the_way_out():
     # One state: cost-to-go falling to the right; the middle five candidates touch, two more only lack the margin.
     cost_to_go = np.linspace(3.0, 2.0, 33, dtype=np.float32)[None]
