@@ -37,7 +37,7 @@ from torch import nn
 from fnn_torch import membership
 from fnn_torch.atomic import atomic_write_bytes, atomic_write_text
 from fnn_torch.checkpoint import read_checkpoint
-from fnn_torch.policy import MAX_DEFLECTION_DEG, as_observation_batch, deflection_to_action
+from fnn_torch.policy import MAX_DEFLECTION_DEG, as_observation_batch, deflection_to_action, steering_memory_state
 from fnn_torch.settings import CONFIG_DIR
 from ugv_common.config import check_keys, parse_yaml, read_text_file, shown
 
@@ -343,9 +343,7 @@ class BehaviourFusionFNN(nn.Module):
             ValueError: wrong shape, or a NaN / infinite entry.
         """
         batch, single = as_observation_batch(observation)
-        memory = np.zeros(len(batch)) if state is None else np.asarray(state, dtype=float).reshape(-1)
-        if episode_start is not None:
-            memory = np.where(np.asarray(episode_start, dtype=bool).reshape(-1), 0.0, memory)
+        memory = steering_memory_state(state, episode_start, len(batch))
         deflection = np.clip(self.deflection_deg(batch, memory), -MAX_DEFLECTION_DEG, MAX_DEFLECTION_DEG)
         decay = self.design.memory_decay
         return deflection_to_action(deflection, single), decay * memory + (1.0 - decay) * deflection

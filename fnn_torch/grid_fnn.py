@@ -46,7 +46,8 @@ from fnn_torch import membership
 from fnn_torch.atomic import atomic_write_bytes, atomic_write_text
 from fnn_torch.checkpoint import FLOAT_DTYPES, check_finite, read_checkpoint
 from fnn_torch.parameters import FuzzyParameters
-from fnn_torch.policy import MAX_DEFLECTION_DEG, DeflectionPolicy, as_observation_batch, deflection_to_action
+from fnn_torch.policy import (MAX_DEFLECTION_DEG, DeflectionPolicy, as_observation_batch, deflection_to_action,
+                              steering_memory_state)
 from fnn_torch.rules import BEARING_LABELS, DEFLECTION_LABELS, RuleBase
 from ugv_common.config import shown
 
@@ -203,9 +204,7 @@ class GridFNN(nn.Module, DeflectionPolicy):
         if not self.steering_memory:
             return DeflectionPolicy.predict(self, observation, state, episode_start, deterministic)
         batch, single = as_observation_batch(observation)
-        memory = np.zeros(len(batch)) if state is None else np.asarray(state, dtype=float).reshape(-1)
-        if episode_start is not None:
-            memory = np.where(np.asarray(episode_start, dtype=bool).reshape(-1), 0.0, memory)
+        memory = steering_memory_state(state, episode_start, len(batch))
         deflection = np.clip(self.deflection_deg(batch, memory), -MAX_DEFLECTION_DEG, MAX_DEFLECTION_DEG)
         decay = self.memory_decay
         return deflection_to_action(deflection, single), decay * memory + (1.0 - decay) * deflection

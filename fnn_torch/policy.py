@@ -54,6 +54,15 @@ def deflection_to_action(deflection_deg: np.ndarray, single: bool) -> np.ndarray
     return action.astype(np.float32).reshape(-1, 1)
 
 
+def steering_memory_state(state, episode_start, count: int) -> np.ndarray:
+    """(count,) the steering memory m [deg] a memory controller's `predict` starts from: its `state`, 0 where
+    there is none or an episode starts (the behaviour FNN's, and the GridFNN's with the memory input)."""
+    memory = np.zeros(count) if state is None else np.asarray(state, dtype=float).reshape(-1)
+    if episode_start is not None:
+        memory = np.where(np.asarray(episode_start, dtype=bool).reshape(-1), 0.0, memory)
+    return memory
+
+
 class DeflectionPolicy:
     """Mixin giving a controller the stable-baselines3 ``predict`` from its ``deflection_deg``."""
 
