@@ -187,6 +187,7 @@ class RunCallback:
 
     def __init__(self, run_dir: Path, config: PPOTrainConfig, state: dict[str, Any],
                  on_evaluation: Callable[[int, dict[str, float]], None] | None = None):
+        import torch
         from stable_baselines3.common.callbacks import BaseCallback
         from tqdm.auto import tqdm
 
@@ -212,6 +213,14 @@ class RunCallback:
                     outer.state["next_checkpoint"] += config.checkpoint_every_steps
                     outer.checkpoint(self.model)
                 return True
+
+            def _on_rollout_start(self) -> None:
+                # The rollout's forward passes are a few small ops between env steps: a second thread only
+                # adds a wake-up to each (measured: 6x slower passes on two threads); the updates use them.
+                torch.set_num_threads(1)
+
+            def _on_rollout_end(self) -> None:
+                torch.set_num_threads(config.torch_threads)
 
             def _on_training_end(self) -> None:
                 outer.bar.close()

@@ -53,6 +53,29 @@ def test_two_torch_threads_repeat_bit_for_bit_and_leave_the_callers_setting(tmp_
     assert all(torch.equal(weights[0][key], weights[1][key]) for key in weights[0])
 
 
+def test_rollouts_run_on_one_torch_thread_and_updates_on_torch_threads(tmp_path, monkeypatch):
+    import torch
+    from stable_baselines3 import PPO
+
+    from ugv_avoid.sb3_vec_env import SB3VecEnv
+
+    seen = {"rollout": set(), "update": set()}
+    step_wait, update = SB3VecEnv.step_wait, PPO.train
+
+    def recording_step_wait(self):
+        seen["rollout"].add(torch.get_num_threads())
+        return step_wait(self)
+
+    def recording_update(self):
+        seen["update"].add(torch.get_num_threads())
+        return update(self)
+
+    monkeypatch.setattr(SB3VecEnv, "step_wait", recording_step_wait)
+    monkeypatch.setattr(PPO, "train", recording_update)
+    assert train_ppo.main([*TINY, "--set", "eval_every_steps=100000", "--set", "torch_threads=2", "--out", str(tmp_path)]) == 0
+    assert seen == {"rollout": {1}, "update": {2}}
+
+
 def test_missing_or_corrupt_model_gives_a_clear_error(tmp_path):
     with pytest.raises(ValueError, match="no PPO model found"):
         PPOController(tmp_path)
