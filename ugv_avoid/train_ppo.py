@@ -75,10 +75,11 @@ class PPOTrainConfig:
         eval_every_steps, eval_episodes: validation on VALIDATION seeds; the best success rate is kept.
         checkpoint_every_steps: resumable checkpoint period.
         seed: seeds the networks, the sampling and the training-field offset.
-        torch_threads: torch's threads for the policy's forward passes and SB3's updates. 1 (default): a run
-            repeats bit for bit on any machine. 2 on two cores is about 1.2x faster end to end (README, "PPO
-            results"); torch's kernels may round differently with another thread count, so such a run then
-            repeats bit for bit only with the same count.
+        torch_threads: torch's threads for SB3's updates (the rollout's forward passes always run on one: a
+            second thread only adds a wake-up to each of their small ops). 1 (default): a run repeats bit for
+            bit on any machine. 2 on two cores is about 1.3-1.5x faster end to end (README, "PPO results");
+            torch's kernels may round differently with another thread count, so such a run then repeats bit
+            for bit only with the same count.
         tensorboard: write TensorBoard logs to <run>/tensorboard (needs the `tensorboard` extra).
         progress_bar: show a progress bar.
     """

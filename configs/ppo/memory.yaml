@@ -1,6 +1,6 @@
 # Frame-stacked MLP PPO on the obstacle memory (env observation "memory": d1..d5 are the nearest remembered
 # obstacle per sector, the inputs the shipped fnn reads), otherwise configs/ppo/frame_stack.yaml with twice its
-# budget. The shipped models/ppo is this run's best/ (README, "PPO results").
+# budget. It trained the previous shipped ppo; configs/ppo/memory_safety.yaml trains the current one.
 total_timesteps: 20000000
 n_envs: 256
 train_fields: 4096

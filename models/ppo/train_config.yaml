@@ -91,9 +91,9 @@ env:
   reward:
     progress: 2.0
     goal: 10.0
-    collision: -10.0
+    collision: -25.0
     step: -0.01
-    clearance: -2.0
+    clearance: -5.0
     clearance_threshold_m: 0.1
     smoothness: -0.05
     steering: -0.1
@@ -130,5 +130,6 @@ eval_every_steps: 1000000
 eval_episodes: 100
 checkpoint_every_steps: 1000000
 seed: 0
+torch_threads: 2
 tensorboard: false
 progress_bar: false
