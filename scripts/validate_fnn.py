@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Judge learned FNNs on validation fields that no train-fnn selection used.
 
-    python scripts/validate_fnn.py [--fields 500] [--offset 1000] [--run DIR ...] [SPEC ...]
+    python scripts/validate_fnn.py [--fields 500] [--offset 1000] [--set KEY=VALUE ...] [--run DIR ...] [SPEC ...]
 
 train-fnn selects on `seeds.VALIDATION[0:validation_fields]`; the maximum of several noisy candidates on
 those fields flatters the kept one. This script judges on `seeds.VALIDATION[offset:offset+fields]` instead
@@ -9,7 +9,9 @@ those fields flatters the kept one. This script judges on `seeds.VALIDATION[offs
 `checkpoints/fitted_round_<k>.pt`, the learning curve a recipe really has) and each controller SPEC (e.g.
 `fnn`, `fnn:runs/x/model.pt`, `fnn-design`), realistic sensors, each on the observation it reads, batched on
 the vector env. Prints one line per model: success, collision and timeout rates, median heading changes per
-episode, and the mean share of steps whose smallest sensed distance exceeds 10 cm.
+episode, and the mean share of steps whose smallest sensed distance exceeds 10 cm. `--set` changes the env
+(any `EnvConfig` key, as `ugv-benchmark --set`), e.g. `--set memory.max_age_steps=60` for a model trained
+with that obstacle memory: a checkpoint records that it reads the memory, not the memory's settings.
 """
 
 from __future__ import annotations
@@ -21,10 +23,11 @@ from pathlib import Path
 import torch
 
 from ugv_avoid import seeds
+from ugv_avoid.cli import UsageError, load_env_settings
 from ugv_avoid.controllers import load_fnn, make_controller
 from ugv_avoid.evaluation import closed_loop
 from ugv_avoid.train_fnn import new_model, read_fitted_round
-from ugv_gym.env_config import EnvConfig
+from ugv_common.config import ConfigError
 
 
 def fitted_rounds(run: Path):
@@ -47,12 +50,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fields", type=int, default=500, help="validation fields per model (default 500)")
     parser.add_argument("--offset", type=int, default=1000,
                         help="first validation seed index (default 1000: beyond any selection set train-fnn uses by default)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="an env setting for every episode (repeatable; any EnvConfig key, nested keys dotted, "
+                             "e.g. memory.max_age_steps=60); the scenario is random")
     args = parser.parse_args(argv)
     if not args.specs and not args.run:
         parser.error("give at least one SPEC or --run DIR")
     torch.set_num_threads(1)
     fields = seeds.take(seeds.VALIDATION, args.fields, args.offset)
-    env = EnvConfig(scenario="random")
+    try:
+        env = load_env_settings(None, ["scenario=random", *args.overrides])
+    except (ConfigError, UsageError) as error:
+        parser.error(str(error))
     models = [(spec, make_controller(spec, None)) for spec in args.specs]
     for run in args.run:
         models.extend(fitted_rounds(run))

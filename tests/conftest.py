@@ -29,3 +29,19 @@ def local_ray(user_modules):
 
     with ray_session(num_cpus=2):
         yield ray
+
+
+@pytest.fixture
+def load_script():
+    """Import one of the repository's scripts/ by name (they are files, not a package)."""
+    import importlib.util
+    from pathlib import Path
+
+    def load(name: str):
+        spec = importlib.util.spec_from_file_location(name, Path(__file__).resolve().parents[1] / "scripts" / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+        return module
+
+    return load

@@ -1,27 +1,13 @@
 """scripts/paper_training.py and scripts/paper_claims.py: their measurements on cases with known answers."""
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 import torch
 
 from fnn_torch.parameters import FuzzyParameters
 
-SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 
-
-def load_script(name: str):
-    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_the_forward_pass_is_counted_operation_by_operation():
+def test_the_forward_pass_is_counted_operation_by_operation(load_script):
     counts = load_script("paper_claims").forward_operations()
     # Eq. 11: 160 products of six memberships; Eqs. 12-13: a sum of 160, 160 divisions, a weighted sum of 160.
     assert counts["layer 3 (Eq. 11, 160 products)"] == {"multiplications": 800}
@@ -30,7 +16,7 @@ def test_the_forward_pass_is_counted_operation_by_operation():
     assert sum(v for k, v in factorised.items() if k != "comparisons") < 800
 
 
-def test_distances_to_table3_and_the_move_from_table2():
+def test_distances_to_table3_and_the_move_from_table2(load_script):
     training = load_script("paper_training")
     table2 = training.parameter_vector(FuzzyParameters.table2().values)
     table3 = training.parameter_vector(FuzzyParameters.table3().values)
@@ -45,7 +31,7 @@ def test_distances_to_table3_and_the_move_from_table2():
 
 
 @pytest.mark.slow  # 3000 single-sample optimiser steps: about a minute on a loaded 2-core machine
-def test_the_online_reading_makes_exactly_3000_single_sample_updates():
+def test_the_online_reading_makes_exactly_3000_single_sample_updates(load_script):
     training = load_script("paper_training")
     rng = np.random.default_rng(0)
     inputs = torch.tensor(np.column_stack([rng.uniform(0, 100, (1200, 5)), rng.uniform(-80, 80, 1200)]))
