@@ -77,7 +77,7 @@ class PPOTrainConfig:
         seed: seeds the networks, the sampling and the training-field offset.
         torch_threads: torch's threads for SB3's updates (the rollout's forward passes always run on one: a
             second thread only adds a wake-up to each of their small ops). 1 (default): a run repeats bit for
-            bit on any machine. 2 on two cores is about 1.3-1.5x faster end to end (README, "PPO results");
+            bit on any machine. 2 on two cores is about 1.3-1.6x faster end to end (README, "PPO results");
             torch's kernels may round differently with another thread count, so such a run then repeats bit
             for bit only with the same count.
         tensorboard: write TensorBoard logs to <run>/tensorboard (needs the `tensorboard` extra).
