@@ -97,8 +97,9 @@ class GridFNN(nn.Module, DeflectionPolicy):
         distance_sets: 2 (N, F) or 3 (N, M, F).
         values: parameter values by name (default: the Table 2 start, `table2_values`).
         dtype: parameter dtype.
-        observation: the env observation the model reads, "memory" (default: d1..d5 from the obstacle memory)
-            or "standard"; evaluation loops build the env with it (`ugv_avoid.evaluation.observation_of`).
+        observation: the env observation the model reads, "memory" (default: d1..d5 from the obstacle memory),
+            "route" (the memory's d1..d5 and the bearing of the route on the robot's sensed map as theta) or
+            "standard"; evaluation loops build the env with it (`ugv_avoid.evaluation.observation_of`).
         steering_memory: add the steering memory m as a seventh input (see the module docstring).
     """
 
@@ -114,8 +115,8 @@ class GridFNN(nn.Module, DeflectionPolicy):
                 if np.shape(value) != np.shape(start[name]):
                     raise ValueError(f"GridFNN: {name} must have shape {np.shape(start[name])}, got {np.shape(value)}")
             start.update(values)
-        if observation not in ("memory", "standard"):
-            raise ValueError(f"GridFNN: observation must be 'memory' or 'standard', got {observation!r}")
+        if observation not in ("memory", "route", "standard"):
+            raise ValueError(f"GridFNN: observation must be 'memory', 'route' or 'standard', got {observation!r}")
         self.distance_sets = distance_sets
         self.observation = observation
         self.steering_memory = bool(steering_memory)

@@ -1,11 +1,13 @@
 #!/usr/bin/env python
-"""Cost of the obstacle memory: the realistic env step with `observation="memory"` against the standard one.
+"""Cost of the obstacle memory and of the route input: the realistic env step with `observation="memory"` and
+`observation="route"` against the standard one.
 
     python scripts/bench_memory.py [--steps 3000] [--rounds 5]
 
 Both envs step the same random actions on random fields; the two are timed in alternating blocks (so load
 from other processes falls on both alike) and the ratio of the medians is printed (target <= 1.5). The
-memory's own call (`ObstacleMemory.observe`, n = 1) is timed alone as well.
+memory's own call (`ObstacleMemory.observe`, n = 1) is timed alone as well. The route (a Dijkstra replan
+whenever a new hit changes a cell the route crosses) has no target; its ratio is printed for the record.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=3000, help="steps per block (default 3000)")
     parser.add_argument("--rounds", type=int, default=5, help="alternating blocks per env (default 5)")
     args = parser.parse_args(argv)
-    envs = {mode: make_env({"scenario": "random", "sensors": "realistic", "observation": mode}) for mode in ("standard", "memory")}
+    envs = {mode: make_env({"scenario": "random", "sensors": "realistic", "observation": mode}) for mode in ("standard", "memory", "route")}
     times = {mode: [] for mode in envs}
     for block in range(args.rounds):
         for mode, env in envs.items():
@@ -50,6 +52,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"realistic step, standard observation: {standard:.0f} us (median of {args.rounds} blocks of {args.steps})")
     print(f"realistic step, memory observation:   {memory:.0f} us")
     print(f"ratio memory / standard: {memory / standard:.2f} (target <= 1.5)")
+    route = statistics.median(times["route"])
+    print(f"realistic step, route observation:    {route:.0f} us (ratio to standard {route / standard:.2f})")
     alone = ObstacleMemory(RobotBody())
     alone.reset(slice(None), np.array([[1.0, 1.0]]), np.array([0.0]))
     rng = np.random.default_rng(0)

@@ -189,11 +189,11 @@ def run_episodes(env, controller: Controller, field_seeds: Iterable[int], name: 
 
 
 def observation_of(controller: Any) -> str:
-    """The env observation a controller reads: "memory" for one trained on the obstacle memory, else
-    "standard". A controller says so by `env_observation` (a PPO model: the env it was trained in) or by
-    `observation` (the FNNs)."""
+    """The env observation a controller reads: "memory" for one trained on the obstacle memory, "route" for
+    one on the memory and the route bearing, else "standard". A controller says so by `env_observation` (a PPO
+    model: the env it was trained in) or by `observation` (the FNNs)."""
     declared = getattr(controller, "env_observation", None) or getattr(controller, "observation", "standard")
-    return "memory" if declared == "memory" else "standard"
+    return declared if declared in ("memory", "route") else "standard"
 
 
 def batched_episodes(context: tuple[Controller, EnvConfig | Mapping[str, Any], int], field_seeds: Iterable[int]) -> list[EpisodeResult]:

@@ -317,8 +317,9 @@ def _run(argv: list[str] | None) -> int:
     config, config_source = _env_config(args, log)
     controller = make_controller(args.controller, None)
     if getattr(controller, "observation", "standard") not in ("standard", "memory"):
-        raise UsageError(f"--controller {args.controller} reads the {controller.observation!r} observation (the goal "
-                         "distance), which replay does not reproduce from a sensor log")
+        needs = "a route over the field to its goal" if controller.observation == "route" else "the goal distance"
+        raise UsageError(f"--controller {args.controller} reads the {controller.observation!r} observation ({needs}), "
+                         "which replay does not reproduce from a sensor log")
     try:
         check_action_scale(controller, config.max_turn_deg, args.controller)
     except ValueError as error:

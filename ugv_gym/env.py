@@ -56,6 +56,9 @@ class UGVAvoidEnv(gym.Env):
     `sensors="ideal"` they are exact ray distances and the true heading. With `observation="memory"`
     d1..d5 are the nearest obstacle per sector from the current readings and the hits of the last
     `memory.max_age_steps` steps carried along by odometry (`ugv_gym.obstacle_memory`); it clears on reset.
+    With `observation="route"` d1..d5 are the memory's and theta is the bearing of the point 0.25 m along
+    the cheapest route to the goal over a map of the episode's readings placed by that odometry
+    (`ugv_gym.sensed_route`); it needs goal mode "point".
 
     ## Info
     Every step: `pose`, `clearance_m`, `collision`, `contacts`, `cost`, `reached_goal`, `distance_to_goal_m`,
@@ -268,7 +271,8 @@ class UGVAvoidEnv(gym.Env):
         observation = self.observer.observe(np.zeros(1, dtype=np.int64), self.measurement.distances_cm[None],
                                             None if no_reading is None else no_reading[None],
                                             np.array([self.measurement.heading_rad]), bearing, start_xy,
-                                            np.array([self.last_step_length_m]), np.array([self.steps == 0]))[0]
+                                            np.array([self.last_step_length_m]), np.array([self.steps == 0]),
+                                            [self.layout])[0]
         info = {
             "pose": (pose.x, pose.y, wrap_angle_deg(math.degrees(pose.heading))),
             "clearance_m": self.clearance_m,

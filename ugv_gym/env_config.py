@@ -24,6 +24,8 @@ from ugv_gym.sensors import SensorConfig
 #: The named reward terms, in the order the env sums them (`info["reward_terms"]`; one weight each in RewardConfig).
 REWARD_TERMS = ("progress", "goal", "collision", "step", "clearance", "smoothness", "steering")
 REWARD_WEIGHT_LIMIT = 1e6  # |weight| of a reward term: far beyond any shaping, short of float trouble
+#: The env observations (`ugv_gym.observation`): the readings, the obstacle memory, the memory with the route bearing.
+OBSERVATIONS = ("standard", "memory", "route")
 # (floor, ceiling) of each physical setting. The floors keep a step finite and bounded in time: the number of
 # sub-steps is the step's sweep over max_substep_displacement_m, a turn lasts its angle over the turn rate.
 LIMITS = {
@@ -135,7 +137,9 @@ class EnvConfig:
             steps closer than this, linearly from 0 to 1 [m].
         observation: "standard" (d1..d5 are the current fused readings) or "memory" (d1..d5 are the
             nearest obstacle per sector from the current readings and the recent hits carried along by
-            odometry, `ugv_gym.obstacle_memory`; same six inputs).
+            odometry, `ugv_gym.obstacle_memory`; same six inputs) or "route" (d1..d5 as "memory", and theta
+            the bearing of the pursuit point of a route planned on the robot's own sensed map instead of the
+            goal bearing, `ugv_gym.sensed_route`; needs goal_mode "point").
         memory: settings of the obstacle memory (`ObstacleMemoryConfig`: max_age_steps, max_distance_m,
             max_range_cm, sector_half_width_deg).
     """
@@ -188,7 +192,10 @@ class EnvConfig:
         check_fault_spec("faults", self.faults)
         check_choice("on_collision", self.on_collision, ("terminate", "continue"))
         check_choice("goal_mode", self.goal_mode, ("point", "heading"))
-        check_choice("observation", self.observation, ("standard", "memory"))
+        check_choice("observation", self.observation, OBSERVATIONS)
+        if self.observation == "route" and self.goal_mode != "point":
+            raise ConfigError("observation: 'route' plans a route to the goal point; it needs goal_mode='point', "
+                              f"got {self.goal_mode!r}")
         if self.goal_mode == "heading" and self.reward.progress_metric == "geodesic":
             raise ConfigError("reward.progress_metric: 'geodesic' needs a goal point; use 'euclidean' with goal_mode='heading'")
         check_scenario(self.scenario)

@@ -7,15 +7,25 @@ of sensor logs: [d1..d5, theta] as float32.
   [-180, 180).
 
 With `observation="memory"` d1..d5 are instead the nearest obstacle per sector, from the readings and the
-recent hits carried along by odometry (`Observer`, `ugv_gym.obstacle_memory`).
+recent hits carried along by odometry (`Observer`, `ugv_gym.obstacle_memory`). `observation="route"` keeps
+those d1..d5 and makes theta the bearing of the point `lookahead_m` (0.25 m) along the cheapest route to the
+goal over the robot's own sensed map (`ugv_gym.sensed_route`: every reading of the episode placed by the
+memory's odometry; unknown space free, the field's walls known), with the sensed-map teacher's planner
+settings (`ugv_gym.sensed_expert.SensedExpertConfig`). Five beams cannot tell which side of an obstacle the
+route passes; this input can.
 """
 
 from __future__ import annotations
 
+from typing import Sequence
+
 import gymnasium as gym
 import numpy as np
 
+from ugv_gym.kinematics import Pose
 from ugv_gym.obstacle_memory import ObstacleMemory
+from ugv_gym.sensed_expert import SensedExpertConfig
+from ugv_gym.sensed_route import SensedRoute
 
 OBS_DISTANCE_MAX_CM = 100.0  # the paper's 0..100 domain (3.2.1), in cm (docs/design.md 5.1); farther reads 100
 OBS_BEARING_MAX_DEG = 180.0
@@ -41,7 +51,8 @@ def build_observations(distances_cm: np.ndarray, bearings_deg: np.ndarray) -> np
 class Observer:
     """Builds the observations of `count` robots step after step: the readings as they are
     (`observation="standard"`), or the nearest obstacle per sector from the readings and the obstacle memory
-    (`observation="memory"`, `ugv_gym.obstacle_memory`). The single env (count 1) and the vector env both
+    (`observation="memory"`, `ugv_gym.obstacle_memory`), and with `observation="route"` also the bearing
+    of each robot's route (`ugv_gym.sensed_route`) as theta. The single env (count 1) and the vector env both
     observe through it, so their observations agree.
 
     Args:
@@ -50,10 +61,16 @@ class Observer:
     """
 
     def __init__(self, config, count: int = 1):
-        self.memory = ObstacleMemory(config.robot_body, config.memory, count) if config.observation == "memory" else None
+        self.body = config.robot_body
+        uses_memory = config.observation in ("memory", "route")
+        self.memory = ObstacleMemory(self.body, config.memory, count) if uses_memory else None
+        #: Each robot's route planner of its current episode (`observation="route"`), else None.
+        self.routes: list[SensedRoute | None] | None = [None] * count if config.observation == "route" else None
+        self.route_config = SensedExpertConfig()
 
     def observe(self, rows: np.ndarray, distances_cm: np.ndarray, no_reading: np.ndarray | None, compass_rad: np.ndarray,
-                bearings_deg: np.ndarray, start_xy: np.ndarray, advanced_m: np.ndarray, fresh: np.ndarray) -> np.ndarray:
+                bearings_deg: np.ndarray, start_xy: np.ndarray, advanced_m: np.ndarray, fresh: np.ndarray,
+                layouts: Sequence | None = None) -> np.ndarray:
         """Observations (M, 6) float32 of robots `rows` (M,) after a reset or a step.
 
         Args:
@@ -65,10 +82,31 @@ class Observer:
             start_xy: (M, 2) each robot's known start position [m] (read where `fresh`).
             advanced_m: (M,) the commanded advance of the step just taken [m] (ignored where `fresh`).
             fresh: (M,) bool: the robot was just reset (its memory clears and its odometry starts).
+            layouts: (M,) each robot's field (its size and goal; read where `fresh`), for `observation="route"`.
         """
+        readings_cm = distances_cm
         if self.memory is not None:
             rows, fresh = np.asarray(rows), np.asarray(fresh, dtype=bool)
             if fresh.any():
                 self.memory.reset(rows[fresh], start_xy[fresh], compass_rad[fresh])
             distances_cm = self.memory.observe(distances_cm, no_reading, compass_rad, np.where(fresh, 0.0, advanced_m), rows)
+        if self.routes is not None:
+            bearings_deg = self._route_bearings(rows, readings_cm, no_reading, compass_rad, fresh, layouts)
         return build_observations(distances_cm, bearings_deg)
+
+    def _route_bearings(self, rows, readings_cm, no_reading, compass_rad, fresh, layouts) -> np.ndarray:
+        """(M,) the bearing of each robot's pursuit point [deg], after adding this step's readings to its map at
+        its odometry pose (the memory's: the commanded steps along the compass heading from the known start)."""
+        if layouts is None:
+            raise ValueError("observation 'route': the observer needs each robot's layout (its field and goal)")
+        bearings = np.empty(len(rows))
+        poses = self.memory.odometry.poses
+        for j, row in enumerate(np.asarray(rows).tolist()):
+            if fresh[j] or self.routes[row] is None:
+                layout = layouts[j]
+                self.routes[row] = SensedRoute(layout.width, layout.height, layout.goal, self.body, self.route_config)
+            pose = Pose(float(poses[row, 0]), float(poses[row, 1]), float(compass_rad[j]))
+            route = self.routes[row]
+            route.add_readings(pose, readings_cm[j], None if no_reading is None else no_reading[j])
+            bearings[j] = route.pursuit_bearing_deg(pose)
+        return bearings

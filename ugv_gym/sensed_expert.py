@@ -9,12 +9,10 @@ a memory of its readings can know what the teacher knew.
 Each step:
 
 1. **Map**: add the step's readings (`SensedMap.add_readings`: hits, joined surfaces, beam arcs).
-2. **Cost-to-go** (a navigation function, recomputed only when the map changed, since it does not depend on
-   the pose): Dijkstra (scipy) from the goal over an 8-connected grid whose cell cost grows as the clearance
-   to the nearest hit or wall falls below `circumradius + margin_m` and is prohibitive below
-   `lethal_m` (the circumradius: turning in place there can sweep a corner into the hit). Graded rather than forbidden, the
-   inflated zone never traps the robot: when a late hit puts its own cell inside, the cost falls away from
-   the hit and the route leads out.
+2. **Cost-to-go** (`ugv_gym.sensed_route.SensedRoute`, which `observation="route"` shares): Dijkstra (scipy)
+   from the goal over an 8-connected grid whose cell cost grows as the clearance to the nearest hit or wall
+   falls below `circumradius + margin_m` and is prohibitive below `lethal_m`, recomputed only when the map
+   changed.
 3. **Pure pursuit** along the cost-to-go's route from the robot's cell: TG faces the route point
    `lookahead_m` ahead (as the true-map expert does), clipped to +/- max_turn_deg.
 4. **Safety filter**, the proper way out: the motion of that TG (the turn in place, sampled every 10 deg,
@@ -34,25 +32,22 @@ Units: metres, radians for poses (counter-clockwise from +x), TG in degrees, neg
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numba import njit
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from ugv_common.config import check_choice, check_positive
 from ugv_gym.hits import Odometry
-from ugv_gym.kinematics import Pose, paper_deg_to_ccw_rad, relative_bearing_deg
+from ugv_gym.kinematics import Pose, paper_deg_to_ccw_rad
 from ugv_gym.sensed_map import SensedMap
+from ugv_gym.sensed_route import LETHAL_COST, SensedRoute
 
 POSE_SOURCES = ("true", "odometry")
 CANDIDATE_STEP_DEG = 5.0  # the candidate TGs of the safety filter and the scores, this far apart
 _TURN_SAMPLE_DEG = 10.0
-_LETHAL_COST = 1e4  # prohibitive but finite: a robot already inside still has a way out
 #: Steps along a candidate's heading at whose end its cost-to-go is read (the horizon of the safety check).
 _SCORE_STEPS = 2
 #: Within this many cm the two sides of the obstacle memory count as equally free (`coached_deflection_deg`).
@@ -219,48 +214,6 @@ def _clear_motions(x0: float, y0: float, heading: float, turns: np.ndarray, frac
     return out
 
 
-@njit(cache=True)
-def _edge_weights(half_length: np.ndarray, src: np.ndarray, dst: np.ndarray, costs: np.ndarray, out: np.ndarray) -> None:
-    """out[k] = half_length[k] * (costs[src[k]] + costs[dst[k]]): each edge's length times its two cells' mean cost."""
-    for k in range(len(out)):
-        out[k] = half_length[k] * (costs[src[k]] + costs[dst[k]])
-
-
-@njit(cache=True)
-def _route_cells(predecessors: np.ndarray, start: int, goal: int) -> np.ndarray:
-    """The cells from `start` along Dijkstra's predecessors (towards its source, the goal) up to the goal, or up
-    to the last cell that has a predecessor when the goal is not reached."""
-    cells = np.empty(len(predecessors) + 1, dtype=np.int64)
-    cells[0], count, node = start, 1, start
-    while node != goal:
-        node = predecessors[node]
-        if node < 0:
-            break
-        cells[count] = node
-        count += 1
-    return cells[:count]
-
-
-@functools.lru_cache(maxsize=4)
-def _grid_graph(rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, csr_matrix]:
-    """The 8-connected grid as a CSR matrix and, in the order of its data, each edge's source cell, target
-    cell and half length in cells (so a replan only writes new weights)."""
-    index = np.arange(rows * cols).reshape(rows, cols)
-    src, dst, length = [], [], []
-    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        a = index[max(0, -dr):rows - max(0, dr), max(0, -dc):cols - max(0, dc)]
-        b = index[max(0, dr):rows - max(0, -dr) or None, max(0, dc):cols - max(0, -dc) or None]
-        a, b = a.ravel(), b.ravel()
-        step = math.hypot(dr, dc)
-        src += [a, b]
-        dst += [b, a]
-        length += [np.full(len(a), step)] * 2
-    src, dst, length = np.concatenate(src), np.concatenate(dst), np.concatenate(length)
-    matrix = csr_matrix((np.arange(1, len(src) + 1, dtype=float), (src, dst)), shape=(rows * cols, rows * cols))
-    order = matrix.data.astype(np.int64) - 1
-    return src[order], dst[order], length[order] * 0.5, matrix
-
-
 class SensedExpertController:
     """The sensed-map teacher with the common `predict()`, bound to one env whose readings it collects.
 
@@ -291,13 +244,11 @@ class SensedExpertController:
         self.circumradius = body.circumradius_m
         self.max_turn_deg = float(self.env.config.max_turn_deg)
         self.step_length_m = float(self.env.config.step_length_m)
-        self.map: SensedMap | None = None
+        self.planner: SensedRoute | None = None
         self._layout = None
         self._step = -1
-        self._version = -1
-        self._used_costs: np.ndarray | None = None
         self._odometry = Odometry(1)
-        self.replans = 0
+        self._replans_before = 0
         self.last_choice = "pursuit"
         self.score_candidates = bool(score_candidates) or config.coach_margin_m is not None
         self.candidates_deg = candidate_grid_deg(self.max_turn_deg)
@@ -313,12 +264,11 @@ class SensedExpertController:
         """Forget every reading: a fresh map of the env's current field."""
         env, c = self.env, self.config
         layout = env.layout
-        self.map = SensedMap(layout.width, layout.height, env.body, c.cell_m, c.max_range_cm, c.join_m, c.arc_half_angle_deg)
+        if self.planner is not None:
+            self._replans_before += self.planner.replans
+        self.planner = SensedRoute(layout.width, layout.height, layout.goal, env.body, c)
         self._layout = layout
         self._step = -1
-        self._version = -1
-        self._used_costs = None
-        self._hit_clearance: np.ndarray | None = None
         self._scores = None
         start = np.array([[layout.start.x, layout.start.y, 0.0]])
         self._odometry.reset(slice(None), start, np.array([env.measurement.heading_rad]))
@@ -343,106 +293,24 @@ class SensedExpertController:
         if self.config.pose_source == "odometry" and env.steps > 0:
             self._odometry.advance(self.step_length_m * (env.steps - max(self._step, 0)), np.array([measurement.heading_rad]))
         self._step = env.steps
-        self.map.add_readings(tuple(self.pose()), measurement.distances_cm, measurement.details.get("fusion_no_reading"))
+        self.planner.add_readings(self.pose(), measurement.distances_cm, measurement.details.get("fusion_no_reading"))
+
+    @property
+    def map(self) -> SensedMap | None:
+        """The sensed map of the current episode (None before the first reset)."""
+        return None if self.planner is None else self.planner.map
+
+    @property
+    def replans(self) -> int:
+        """Dijkstra runs of this teacher so far, over all its episodes."""
+        return self._replans_before + (0 if self.planner is None else self.planner.replans)
 
     # -- planning -------------------------------------------------------------------------------------
-    def _cell_costs(self) -> np.ndarray:
-        """(rows * cols,) cost of each cell from its clearance to the nearest hit or wall (recomputed when
-        the map changed)."""
-        if self._version == self.map.version:
-            return self._costs_now
-        c = self.config
-        clearance = np.minimum(self._clearance_to_hits(), self._walls)
-        safe = self.circumradius + c.margin_m
-        depth = np.minimum(np.maximum((safe - clearance) / (safe - c.lethal_m), 0.0), 1.0)  # np.clip, without its wrapper
-        cost = 1.0 + c.clearance_weight * depth**2
-        self._costs_now = np.where(clearance < c.lethal_m, _LETHAL_COST, cost).ravel()
-        self._version = self.map.version
-        return self._costs_now
-
-    def _clearance_to_hits(self) -> np.ndarray:
-        """(rows, cols) distance [m] from each cell to the nearest occupied cell, exact below the cost's safe
-        distance (and at least that beyond it, where every cell costs the same): the Euclidean distance
-        transform of the occupancy, kept up to date by each new cell's neighbourhood instead of recomputed.
-
-        It equals `ndimage.distance_transform_edt(~occupied) * cell_m` wherever that is below the safe
-        distance (the same float sqrt of the same squared cell offsets), so the costs are the same."""
-        sensed, cell = self.map, self.config.cell_m
-        if self._hit_clearance is None:
-            xs, ys = sensed.cell_centres()
-            self._walls = np.minimum.outer(np.minimum(ys, sensed.height_m - ys), np.minimum(xs, sensed.width_m - xs))
-            self._hit_clearance = np.full(sensed.shape, np.inf)
-            self._marked = np.zeros(sensed.shape, dtype=bool)
-            reach = math.ceil((self.circumradius + self.config.margin_m) / cell) + 1
-            offsets = np.arange(-reach, reach + 1)
-            self._reach = reach
-            self._offset_distance = np.sqrt((offsets[:, None] ** 2 + offsets[None, :] ** 2).astype(float)) * cell
-        rows, cols = sensed.shape
-        reach, clearance = self._reach, self._hit_clearance
-        for row, col in zip(*np.nonzero(sensed.occupied & ~self._marked)):
-            r0, r1, c0, c1 = max(0, row - reach), min(rows, row + reach + 1), max(0, col - reach), min(cols, col + reach + 1)
-            window = self._offset_distance[r0 - row + reach:r1 - row + reach, c0 - col + reach:c1 - col + reach]
-            np.minimum(clearance[r0:r1, c0:c1], window, out=clearance[r0:r1, c0:c1])
-        self._marked[:] = sensed.occupied
-        return clearance
-
-    def route(self, pose: Pose) -> np.ndarray:
-        """The cells of the cheapest route from the robot's cell to the goal (grid indices, row * cols + col).
-
-        Adding hits only raises cell costs, so a route none of whose cells changed cost since the last
-        Dijkstra is still the cheapest one: Dijkstra reruns only when the robot's route crosses a changed
-        cell (or the goal is not reached), which gives the same route as replanning every step.
-        """
-        sensed = self.map
-        cols = sensed.shape[1]
-        row, col = sensed.cells(np.array([[pose.x, pose.y]]))
-        start = int(row[0] * cols + col[0])
-        costs = self._cell_costs()
-        for attempt in range(2):
-            if self._used_costs is None or attempt:
-                self._replan(costs)
-            cells = _route_cells(self._next, start, self._goal_cell)
-            used = self._used_costs
-            if cells[-1] == self._goal_cell and (used is costs or np.array_equal(used[cells], costs[cells])):
-                return cells
-        return cells
-
-    def _replan(self, costs: np.ndarray) -> None:
-        sensed = self.map
-        rows, cols = sensed.shape
-        src, dst, half_length, matrix = _grid_graph(rows, cols)
-        _edge_weights(half_length, src, dst, costs, matrix.data)
-        goal_row, goal_col = sensed.cells(np.array([self.env.layout.goal]))
-        self._goal_cell = int(goal_row[0] * cols + goal_col[0])
-        self._cost_to_go, self._next = dijkstra(matrix, directed=True, indices=self._goal_cell, return_predecessors=True)
-        self._used_costs = costs
-        self.replans += 1
-
-    def pursuit_point(self, pose: Pose) -> tuple[float, float]:
-        """The route point `lookahead_m` ahead of the robot's cell on the cheapest route [m]."""
-        sensed, goal = self.map, self.env.layout.goal
-        cols = sensed.shape[1]
-        xs, ys = sensed.cell_centres()
-        travelled, previous = 0.0, (pose.x, pose.y)
-        for node in self.route(pose)[1:]:
-            point = (float(xs[node % cols]), float(ys[node // cols]))
-            travelled += math.hypot(point[0] - previous[0], point[1] - previous[1])
-            previous = point
-            if travelled >= self.config.lookahead_m:
-                return previous
-        return float(goal[0]), float(goal[1])
-
     def deflection_deg(self) -> float:
         """The teacher's TG [deg] at the env's current state (adds the current readings first)."""
         self.observe()
         pose = self.pose()
-        goal = self.env.layout.goal
-        if math.hypot(goal[0] - pose.x, goal[1] - pose.y) <= self.config.lookahead_m:
-            target = (float(goal[0]), float(goal[1]))
-        else:
-            target = self.pursuit_point(pose)
-        bearing = relative_bearing_deg(pose.heading, math.atan2(target[1] - pose.y, target[0] - pose.x))
-        pursuit = min(max(bearing, -self.max_turn_deg), self.max_turn_deg)
+        pursuit = min(max(self.planner.pursuit_bearing_deg(pose), -self.max_turn_deg), self.max_turn_deg)
         return self._safe_deflection(pose, pursuit)
 
     def _safe_deflection(self, pose: Pose, pursuit_deg: float) -> float:
@@ -476,15 +344,14 @@ class SensedExpertController:
         """(c,) the cost-to-go [m] at the end of each TG's turn and `_SCORE_STEPS` steps, bilinear between
         the cell centres of the last Dijkstra (unreachable cells: the lethal cost over the field's diagonal)."""
         sensed = self.map
-        if self._used_costs is None:  # near the goal the pursuit needs no route: plan one for the scores
-            self.route(pose)
+        self.planner.ensure_planned(pose)
         headings = pose.heading + paper_deg_to_ccw_rad(candidates_deg)
         reach = _SCORE_STEPS * self.step_length_m
         fx = (pose.x + reach * np.cos(headings)) / sensed.cell_m - 0.5
         fy = (pose.y + reach * np.sin(headings)) / sensed.cell_m - 0.5
         rows, cols = sensed.shape
-        grid = self._cost_to_go.reshape(rows, cols) * sensed.cell_m
-        grid = np.where(np.isfinite(grid), grid, _LETHAL_COST * math.hypot(sensed.width_m, sensed.height_m))
+        grid = self.planner.cost_to_go.reshape(rows, cols) * sensed.cell_m
+        grid = np.where(np.isfinite(grid), grid, LETHAL_COST * math.hypot(sensed.width_m, sensed.height_m))
         # np.clip's values, by maximum/minimum (np.clip's wrapper costs more than these 33 points' arithmetic)
         x0 = np.minimum(np.maximum(np.floor(fx).astype(int), 0), cols - 2)
         y0 = np.minimum(np.maximum(np.floor(fy).astype(int), 0), rows - 2)

@@ -31,6 +31,9 @@ OBSTACLE_MEMORY_INPUTS = tuple(
                  "reading and the obstacle memory's remembered hits (ugv_memory_observe in the C export)")
     for (name, unit, _), side, angle in zip(INPUT_DESCRIPTIONS[:5], ("left", "left-front", "front", "right-front", "right"),
                                            ("-90", "-45", "0", "+45", "+90"))) + INPUT_DESCRIPTIONS[5:]
+#: theta of a model on ``observation="route"`` (``ugv_gym.sensed_route``): the robot runs the planner beside it.
+ROUTE_BEARING_INPUT = ("theta", "deg", "bearing of the point 0.25 m along the cheapest route to the goal over the robot's "
+                       "own sensed map (ugv_gym.sensed_route, run beside the controller), negative = to the left")
 MEMORY_INPUT = ("m", "deg", "steering memory: m_k = decay m_(k-1) + (1 - decay) TG_(k-1), 0 at the start")
 OUTPUT_DESCRIPTION = ("TG", "deg", "deflection: turn in place by TG, negative = left (counter-clockwise)")
 
@@ -45,13 +48,15 @@ def check_model(model) -> None:
 
 def reads_obstacle_memory(model) -> bool:
     """Whether d1..d5 of the model are the obstacle memory's per-sector distances (a GridFNN on
-    ``observation="memory"``, the shipped ``fnn``) rather than the fused readings."""
-    return getattr(model, "observation", "standard") == "memory"
+    ``observation="memory"`` or ``"route"``) rather than the fused readings."""
+    return getattr(model, "observation", "standard") in ("memory", "route")
 
 
 def input_descriptions(model) -> tuple[tuple[str, str, str], ...]:
     """(name, unit, meaning) of each input of the exported function, in order."""
     inputs = OBSTACLE_MEMORY_INPUTS if reads_obstacle_memory(model) else INPUT_DESCRIPTIONS
+    if getattr(model, "observation", "standard") == "route":
+        inputs = inputs[:5] + (ROUTE_BEARING_INPUT,)
     return inputs + ((MEMORY_INPUT,) if has_memory(model) else ())
 
 

@@ -100,7 +100,7 @@ def test_the_kept_clearance_gives_the_costs_of_the_distance_transform():
         rows, cols = rng.integers(0, sensed.shape[0], 4), rng.integers(0, sensed.shape[1], 4)
         sensed.occupied[rows, cols] = True
         sensed.version += 1
-        kept = teacher._clearance_to_hits()
+        kept = teacher.planner._clearance_to_hits()
         exact = ndimage.distance_transform_edt(~sensed.occupied) * teacher.config.cell_m
         near = exact < safe
         assert near.any() and np.array_equal(kept[near], exact[near])

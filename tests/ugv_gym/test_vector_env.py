@@ -121,7 +121,13 @@ def test_the_obstacle_memory_observes_as_in_the_single_env(sensors):
     assert differs
 
 
-@pytest.mark.parametrize("observation", ["standard", "memory"])
+def test_the_route_observes_as_in_the_single_env():
+    """observation="route" in the vector env: the single env's observations (route bearing included), step for step."""
+    result = first_episodes(8, seed=30, scenario="random", sensors="realistic", observation="route")
+    assert result["observation"] < 1e-4 and result["pose"] < 1e-6, result
+
+
+@pytest.mark.parametrize("observation", ["standard", "memory", "route"])
 def test_same_seed_same_rollout_bit_for_bit_whatever_n_and_slot(observation):
     settings = dict(scenario="random", faults="harsh", observation=observation)
 
