@@ -1,5 +1,6 @@
 # train-fnn default: the grown FNN (3 sets per distance, 1215 per-rule singletons) from Table 2, on the
-# obstacle memory (env observation "memory"), imitating the sensed-map teacher: DART-noised teacher runs,
+# route observation (env observation "route": the obstacle memory's d1..d5, theta the bearing of the route over
+# the robot's own sensed map), imitating the sensed-map teacher: DART-noised teacher runs,
 # then DAgger rounds, each candidate judged closed-loop on validation fields (see ugv_avoid/train_fnn.py).
 # `--set preset=paper` runs the paper's procedure on its 26-parameter FNN instead.
 preset: sensed

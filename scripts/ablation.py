@@ -4,10 +4,11 @@
     python scripts/ablation.py [--fields 100] [--run DIR] [--out runs/ablation] [--recipes] [--shipped]
 
 Rows, every one judged on seeds.TEST[0:fields] with realistic sensors (each controller with the observation
-it reads: the grown FNN on the obstacle memory, the others on the standard one):
+it reads: the grown FNN on the route observation or the obstacle memory, the others on the standard one):
 
 - fixed parameters: the fuzzy controller and the paper's FNN with Table 2 and Table 3, the grown FNN at its
-  Table 2 start, the behaviour design (the hand design, untrained);
+  Table 2 start (on the obstacle memory, and on the route observation), the behaviour design (the hand
+  design, untrained);
 - the stages of one train-fnn run of the default recipe (`--run DIR`, e.g. the shipped model's run; without
   it, a fresh default run is trained into `--out`): after imitation of the sensed-map teacher (round 0),
   after each DAgger round, and the one closed-loop selection kept;
@@ -15,7 +16,7 @@ it reads: the grown FNN on the obstacle memory, the others on the standard one):
   bound);
 - `--recipes`: also train the older recipes with train-fnn's default budgets (the paper's procedure,
   Adam, per-rule, DAgger on the true-map expert, the anchored behaviour design);
-- `--shipped`: the shipped models (models/fnn, models/fnn_design, models/fnn_paper).
+- `--shipped`: the shipped models (models/fnn, models/fnn_memory, models/fnn_design, models/fnn_paper).
 
 Writes ablation.csv, ablation.md and learning_curve.png (success and collisions vs training stage, on these
 fields) to `--out` and prints the table.
@@ -59,7 +60,8 @@ def fixed_rows():
         ("fuzzy controller, Table 2, Mamdani centroid", FuzzyController.from_table2()),
         ("paper FNN, Table 2 (untrained)", FuzzyNeuralNetwork.from_table2()),
         ("paper FNN, Table 3 (the paper's trained values)", FuzzyNeuralNetwork.from_table3()),
-        ("grown FNN (3 sets, 1215 rules, obstacle memory), Table 2 start (untrained)", new_model("grid")),
+        ("grown FNN (3 sets, 1215 rules, obstacle memory), Table 2 start (untrained)", new_model("grid", "memory")),
+        ("grown FNN (3 sets, 1215 rules, route input), Table 2 start (untrained)", new_model("grid", "route")),
         ("behaviour design (hand-written, untrained)", new_model("behaviour")),
     ]
 
@@ -111,13 +113,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{score['success_rate']:6.0%} {score['collision_rate']:6.0%}  {name}", file=sys.stderr)
         return score
 
-    for name, controller in fixed_rows():
-        score = record(name, controller)
-        if name.startswith("grown FNN"):
-            curve.append({"round": "table2", **score})
     start = time.perf_counter()
     run = args.run or train_default(out)
     seconds = 0.0 if args.run else time.perf_counter() - start
+    observation = load_fnn(run / "model.pt").observation
+    for name, controller in fixed_rows():
+        score = record(name, controller)
+        if getattr(controller, "observation", None) == observation:  # the run's own start: the curve's first point
+            curve.append({"round": "table2", **score})
     for name, index, model in stage_models(run):
         score = record(f"grown FNN, {name}", model, seconds if index == "selected" else 0.0)
         curve.append({"round": index if index != "selected" else "selected", **score})
@@ -139,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
             (recipe_run,) = [p for p in run_parent.iterdir() if p.is_dir()]
             record(name, load_fnn(recipe_run / "model.pt"), time.perf_counter() - start)
     if args.shipped:
-        for key in ("fnn", "fnn-design", "fnn-paper"):
+        for key in ("fnn", "fnn-memory", "fnn-design", "fnn-paper"):
             record(f"shipped {key}", load_fnn(SHIPPED[key]))
 
     with atomic_path(out / "ablation.csv") as tmp, open(tmp, "w", newline="") as handle:

@@ -6,7 +6,8 @@
 | `fnn-table2` | the paper's FNN, untrained (Table 2): same rules, weighted-average defuzzifier |
 | `fnn-table3` | the paper's FNN with the paper's trained values (Table 3, verbatim) |
 | `fnn-paper` | the paper's 26-parameter FNN trained by the paper's procedure (shipped) |
-| `fnn` / `fnn:PATH` | the shipped learned FNN (the grown FNN from Table 2, trained by DAgger against the sensed-map teacher, on the obstacle memory) or any FNN checkpoint |
+| `fnn` / `fnn:PATH` | the shipped learned FNN (the grown FNN from Table 2, trained by DAgger against the sensed-map teacher, on the route observation: the obstacle memory and the bearing of the route over the robot's own sensed map) or any FNN checkpoint |
+| `fnn-memory` | the same structure and training on the obstacle memory alone (goal bearing, no route planner beside it: the previous `fnn`) |
 | `fnn-design` | the behaviour-fusion FNN: the hand design, tuned by anchored imitation (the comparison controller) |
 | `ppo` / `ppo:PATH` | the shipped PPO baseline, or a train-ppo run / model directory |
 | `expert` | the planner + pure-pursuit expert with the true map and pose (reference upper bound) |
@@ -40,11 +41,12 @@ from ugv_common.resources import model_path
 MODELS_DIR = model_path()
 SHIPPED = {
     "fnn": MODELS_DIR / "fnn" / "model.pt",
+    "fnn-memory": MODELS_DIR / "fnn_memory" / "model.pt",
     "fnn-design": MODELS_DIR / "fnn_design" / "model.pt",
     "fnn-paper": MODELS_DIR / "fnn_paper" / "model.pt",
     "ppo": MODELS_DIR / "ppo",
 }
-NAMES = ("fuzzy", "fnn-table2", "fnn-table3", "fnn-paper", "fnn", "fnn-design", "ppo", "expert", "expert-sensed")
+NAMES = ("fuzzy", "fnn-table2", "fnn-table3", "fnn-paper", "fnn", "fnn-memory", "fnn-design", "ppo", "expert", "expert-sensed")
 WITH_PATH = ("fnn", "ppo", "sb3")
 PATH_ONLY = ("sb3",)
 WITH_RULES = ("fuzzy", "fnn-table2", "fnn-table3")
@@ -189,6 +191,16 @@ def load_fnn(path: str | Path):
     return FuzzyNeuralNetwork.load(path)
 
 
+def fnn_reads_route(spec: Spec) -> bool:
+    """Whether the FNN of an `fnn[:PATH]` spec reads `observation="route"` (so it needs a goal point); False
+    for a checkpoint that cannot be read (loading it later gives the one-line error)."""
+    path = spec.path or SHIPPED["fnn"]
+    try:
+        return getattr(load_fnn(path), "observation", "standard") == "route"
+    except ValueError:
+        return False
+
+
 def make_controller(spec: str, env):
     """Build the controller `spec` (see the module table) for `env`.
 
@@ -231,7 +243,7 @@ def _build(spec: str, env):
     target = path if path is not None else shipped
     if path is None and not shipped.exists():
         raise ValueError(f"shipped model {shipped} is missing; see README 'Reproducing the shipped models'")
-    if name in ("fnn", "fnn-design", "fnn-paper"):
+    if name in ("fnn", "fnn-memory", "fnn-design", "fnn-paper"):
         return load_fnn(target)
     from ugv_avoid.ppo import PPOController
 

@@ -7,7 +7,7 @@ a config change the preset's values key by key (e.g. `--set fit.epochs=500`):
 
 | preset | model | data | fit | selection |
 |---|---|---|---|---|
-| `sensed` (default) | the grown FNN (`GridFNN`, 3 sets per distance, per-rule singletons) from Table 2, on the obstacle memory | sensed-map teacher runs with DART noise + DAgger rounds labelled (and every candidate TG scored) by the sensed-map teacher | Adam in batches on squared error + the teacher's cost of the predicted TG, refitted from the Table 2 start each round | closed-loop success on validation fields |
+| `sensed` (default) | the grown FNN (`GridFNN`, 3 sets per distance, per-rule singletons) from Table 2, on the route observation (the obstacle memory's d1..d5, theta the bearing of the route over the robot's own sensed map) | sensed-map teacher runs with DART noise + DAgger rounds labelled (and every candidate TG scored) by the sensed-map teacher | Adam in batches on squared error + the teacher's cost of the predicted TG, refitted from the Table 2 start each round | closed-loop success on validation fields |
 | `paper` | the paper's 26-parameter FNN from Table 2 | expert paths | full-batch gradient descent, lr 0.001, stop at loss 0.001 or 3000 epochs | the final parameters |
 | `adam` | the paper's FNN (or `model=paper_per_rule`) | expert paths | Adam, 20% validation split, early stopping | best validation loss |
 | `dagger` | the per-rule-consequent FNN (160 singletons) | expert paths + DAgger rounds | as `adam` | best validation loss |
@@ -16,7 +16,7 @@ a config change the preset's values key by key (e.g. `--set fit.epochs=500`):
 Why the default differs from the paper's recipe: the true-map expert's labels depend on obstacles the five
 beams have not seen, so squared-error imitation averages contradictory labels and learns "drive straight"
 (docs/design.md 5.11); the sensed-map teacher knows only what the readings returned and the learner sees the
-obstacle memory, so both know nearly the same; DAgger shows the teacher's answer on the states the model
+obstacle memory and the bearing of a route planned on those same readings, so both know nearly the same; DAgger shows the teacher's answer on the states the model
 itself reaches, and only closed-loop success (never imitation loss) decides which candidate is kept. Where
 the teacher's side of an obstacle rests on what the learner's inputs do not carry, squared error averages
 the two sides into a straight line; the teacher's cost of the predicted TG (`fit.cost_weight`) is low at
@@ -96,7 +96,8 @@ class TrainFNNConfig:
         env: the UGVAvoid-v0 config for data, selection and evaluation (EnvConfig keys, all honoured).
             `scenario` is random fields by default; a layout file, a folder of them or a list trains on those
             layouts, the field seeds then driving the sensor noise (and which layout each episode gets);
-            `observation: memory` gives the learner the obstacle memory.
+            `observation: route` (the default) gives the learner the obstacle memory and the route bearing,
+            `observation: memory` the memory and the goal bearing.
         train_fields: expert-rollout fields (from seeds.TRAIN).
         include_paper_field: also roll the expert out on the paper field (one episode, sensor-noise seed 0).
         paper_field_episodes: episodes on the paper field's layout (each with its own sensor-noise seed from
@@ -149,7 +150,7 @@ class TrainFNNConfig:
     fit_from_start: bool = True
     initial_model: str | None = None
     seed: int = 0
-    env: EnvConfig = field(default_factory=lambda: EnvConfig(scenario="random", observation="memory"))
+    env: EnvConfig = field(default_factory=lambda: EnvConfig(scenario="random", observation="route"))
     train_fields: int = 40
     include_paper_field: bool = False
     paper_field_episodes: int = 0

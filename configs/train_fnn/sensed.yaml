@@ -1,5 +1,5 @@
 # train-fnn preset "sensed" (the default, and TrainFNNConfig's defaults): the grown FNN (GridFNN: 3 sets per
-# distance, 1215 per-rule singletons, all from Table 2) on the obstacle memory, imitating the sensed-map
+# distance, 1215 per-rule singletons, all from Table 2) on the route observation, imitating the sensed-map
 # teacher: DART-noised teacher runs, then DAgger rounds, each round refitted from the Table 2 start on all the
 # data so far, and the candidate kept that drives best on the validation fields. The loss adds to the squared
 # error the teacher's cost of the predicted TG (cost-sensitive imitation: both ways round an obstacle are
@@ -8,7 +8,7 @@ model: grid
 distance_sets: 3
 teacher: sensed            # the planner on the robot's own sensed hits (ugv_gym.sensed_expert)
 fit_from_start: true
-env: {observation: memory}
+env: {observation: route}  # d1..d5 from the obstacle memory; theta the bearing of the route over the sensed map
 dart_noise_deg: 10.0
 dagger_rounds: 2
 fit: {preset: adam, learning_rate: 0.3, epochs: 60, batch_size: 512, patience: 10, cost_weight: 1.0}

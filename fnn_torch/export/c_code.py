@@ -217,10 +217,16 @@ def _grid_fnn_c(model: GridFNN) -> tuple[str, str]:
     else:
         distances = (f"""d1..d5: fused distance of the left (-90 deg), left-front (-45), front (0), right-front (+45)
  *             and right (+90 deg) sensor group [cm]; each is clipped to {low:g}..{high:g} cm.""")
+    if getattr(model, "observation", "standard") == "route":
+        theta = ("""theta: bearing of the point 0.25 m along the cheapest route to the goal over the robot's own
+ *             sensed map, relative to the heading [deg], negative = to the left (the route planner runs beside
+ *             this file: ugv_gym/sensed_route.py, fed the fused readings at the odometry pose)""")
+    else:
+        theta = "theta: bearing of the goal relative to the heading [deg], negative = goal to the left"
     header = f"""\
 /* fnn_steer: the deflection TG [deg] for one observation; stateless and reentrant.
  *   in[0..4]  {distances}
- *   in[5]     theta: bearing of the goal relative to the heading [deg], negative = goal to the left; clipped
+ *   in[5]     {theta}; clipped
  *             to {bearing_low:g}..{bearing_high:g}.
  *   returns   TG [deg], negative = turn left (counter-clockwise); 0 where no rule fires; equal to GridFNN.forward,
  *             so not clipped: trained singletons may leave +/-{MAX_DEFLECTION_DEG:g}, and the turn commanded is TG clipped to

@@ -26,6 +26,7 @@ from fnn_torch.parameters import PARAMETER_NAMES, WIDTH_NAMES, FuzzyParameters
 TOLERANCE_DEG = 1e-3
 RANDOM_INPUTS = 12_000
 SHIPPED_FNN = Path(__file__).resolve().parents[2] / "models" / "fnn" / "model.pt"
+SHIPPED_FNN_MEMORY = Path(__file__).resolve().parents[2] / "models" / "fnn_memory" / "model.pt"
 
 HARNESS = """\
 #include STEM_H
@@ -108,6 +109,7 @@ MODELS = {
     "grid-perturbed": lambda: perturbed_grid_fnn(6),
     "grid-2-sets-perturbed": lambda: perturbed_grid_fnn(7, distance_sets=2),
     "shipped-fnn": lambda: GridFNN.load(SHIPPED_FNN),
+    "shipped-fnn-memory": lambda: GridFNN.load(SHIPPED_FNN_MEMORY),
     "behaviour": lambda: BehaviourFusionFNN(),
     "behaviour-perturbed": lambda: perturbed_behaviour_fnn(4),
 }
@@ -288,16 +290,22 @@ def test_c_holds_the_parameters_and_rule_table_as_const_data():
 
 
 def test_grid_fnn_c_holds_its_rule_grid_and_says_what_d1_to_d5_are():
-    model = MODELS["shipped-fnn"]()
+    model = MODELS["shipped-fnn-memory"]()
     pair = export_c(model)
     outputs = model.values()["rule_outputs"].reshape(243, 5)
     assert "static const float fnn_rule_output[243][5] = {" in pair.source
     row = ", ".join(c_float(v) for v in outputs[121])  # combination 121 = (M, M, M, M, M)
     assert row in " ".join(pair.source.split()) and "/* 121: d1=M d2=M d3=M d4=M d5=M */" in pair.source
-    # The shipped fnn reads the obstacle memory: the header and the banner say so, and how to compute it.
+    # fnn-memory reads the obstacle memory: the header and the banner say so, and how to compute it.
     assert model.observation == "memory"
     assert "nearest obstacle in the left (-90 deg)" in pair.header and "ugv_memory_observe" in pair.header
     assert "observation=memory" in pair.header and "#define FNN_OBSTACLE_MEMORY 1" in pair.header
+    assert "bearing of the goal" in pair.header
+    # The shipped fnn reads the route observation: the memory's d1..d5, and theta from the route planner.
+    route = MODELS["shipped-fnn"]()
+    header = export_c(route).header
+    assert route.observation == "route" and "#define FNN_OBSTACLE_MEMORY 1" in header
+    assert "bearing of the point 0.25 m along the cheapest route" in header and "bearing of the goal relative" not in header
     assert "#define FNN_OBSTACLE_MEMORY 0" in export_c(GridFNN(observation="standard")).header
     assert "fused distance of the left (-90 deg)" in export_c(GridFNN(observation="standard")).header
     assert model_fingerprint(model) != model_fingerprint(GridFNN()) != model_fingerprint(GridFNN(2))

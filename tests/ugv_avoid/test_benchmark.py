@@ -293,9 +293,10 @@ def test_the_paper_random_and_heading_groups(layout_file):
 
     shifted = benchmark.parse_scenarios("heading", full=False, episodes=1, seed=0, env=EnvConfig(goal_heading_deg=60.0))
     assert shifted[0].start_heading_deg == 60.0
-    plan = benchmark.Plan(("fuzzy", "expert"), {}, scenarios, (benchmark.FaultSetting("none", None),), 2, 4, 1)
-    assert plan.controllers_for(heading) == ("fuzzy",)  # the expert plans to a goal point
-    assert plan.controllers_for(by_label["random"]) == ("fuzzy", "expert")
+    plan = benchmark.Plan(("fuzzy", "expert", "fnn", "fnn-memory"), {}, scenarios, (benchmark.FaultSetting("none", None),), 2, 4, 1)
+    # The expert plans to a goal point, and so does the route the shipped fnn reads; fnn-memory steers by the bearing.
+    assert plan.controllers_for(heading) == ("fuzzy", "fnn-memory")
+    assert plan.controllers_for(by_label["random"]) == ("fuzzy", "expert", "fnn", "fnn-memory")
 
 
 def test_batched_jobs_give_the_per_episode_rows(layout_file, tmp_path, monkeypatch):

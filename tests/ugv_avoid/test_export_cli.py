@@ -21,6 +21,7 @@ from ugv_avoid.controllers import make_controller
 from ugv_avoid.export_cli import build_parser, main
 
 SHIPPED_FNN = Path(__file__).resolve().parents[2] / "models" / "fnn" / "model.pt"
+SHIPPED_FNN_MEMORY = Path(__file__).resolve().parents[2] / "models" / "fnn_memory" / "model.pt"
 
 
 @pytest.fixture(scope="module")
@@ -101,11 +102,11 @@ float robot_step(const double *us, const unsigned char *us_valid, const double *
 
 
 @requires_cc
-def test_the_shipped_fnn_in_c_drives_an_episode_to_the_simulators_commands(tmp_path, capsys):
-    """export-fnn models/fnn/model.pt --format c: the pair holds the controller, the fusion and the obstacle
+def test_the_memory_fnn_in_c_drives_an_episode_to_the_simulators_commands(tmp_path, capsys):
+    """export-fnn models/fnn_memory/model.pt --format c: the pair holds the controller, the fusion and the obstacle
     memory; run as firmware would (raw readings, compass and step length in, the turn out), it gives the
     simulator's commands on a recorded episode with faults."""
-    code, out, err = run([SHIPPED_FNN, "--format", "c", "--out", tmp_path / "robot"], capsys)
+    code, out, err = run([SHIPPED_FNN_MEMORY, "--format", "c", "--out", tmp_path / "robot"], capsys)
     assert code == 0 and err == "" and "GridFNN" in out
     header = (tmp_path / "robot.h").read_text()
     assert "ugv_memory_observe" in header and "int ugv_fuse_pair(" in header and "#define FNN_OBSTACLE_MEMORY 1" in header
@@ -116,7 +117,7 @@ def test_the_shipped_fnn_in_c_drives_an_episode_to_the_simulators_commands(tmp_p
     library = load_library(tmp_path / "build", pair, ROBOT_LOOP, defines=["-DUGV_FUSION_DOUBLE", "-DUGV_MEMORY_DOUBLE", "-lm"])
     library.robot_step.restype = ctypes.c_float
     env = gym.make("UGVAvoid-v0", observation="memory", scenario="random", faults="mild", max_episode_steps=150)
-    controller = make_controller("fnn", env)
+    controller = make_controller("fnn-memory", env)
     observation, info = env.reset(seed=21)
     unwrapped = env.unwrapped
     library.robot_reset(ctypes.c_double(unwrapped.layout.start.x), ctypes.c_double(unwrapped.layout.start.y),

@@ -1,6 +1,6 @@
 """ugv-replay and the sensor log: a recorded episode replays to the simulator's fused observations and commands
 bit for bit (with faults; with the behaviour FNN's memory; with validity derived), and a controller on the
-obstacle memory (the shipped fnn) to its observations and commands to rounding, its odometry from the log's
+obstacle memory (the shipped fnn-memory) to its observations and commands to rounding, its odometry from the log's
 advance_m or the config's step length; malformed rows reported by line number (reject vs skip), and one-line
 errors (exit 2) for bad files, columns and controllers."""
 
@@ -59,9 +59,9 @@ def recorded(tmp_path_factory, behaviour_checkpoint):
 
 @pytest.fixture(scope="module")
 def memory_episode(tmp_path_factory):
-    """The shipped fnn (a GridFNN on observation="memory") on a random field with mild faults."""
+    """The shipped fnn-memory (a GridFNN on observation="memory") on a random field with mild faults."""
     directory = tmp_path_factory.mktemp("memory_logs")
-    return record(directory, "fnn", seed=8, max_steps=150, scenario="random", faults="mild", observation="memory")
+    return record(directory, "fnn-memory", seed=8, max_steps=150, scenario="random", faults="mild", observation="memory")
 
 
 def read_rows(path):
@@ -184,7 +184,7 @@ def test_a_memory_controller_replays_to_the_simulators_observations_and_commands
     log, infos, commands = memory_episode
     if odometry == "config step length":
         log = rewrite(log, tmp_path / "no_advance.csv", keep=lambda name: name != "advance_m")
-    code, out, err = run([log, "--controller", "fnn", "--out", tmp_path / "out", "--no-plot"], capsys)
+    code, out, err = run([log, "--controller", "fnn-memory", "--out", tmp_path / "out", "--no-plot"], capsys)
     assert code == 0 and err == "", err
     rows = read_rows(tmp_path / "out" / "replay.csv")
     assert len(rows) == len(infos) == len(commands) + 1 >= 30
@@ -207,16 +207,16 @@ def test_a_memory_controller_replays_to_the_simulators_observations_and_commands
 def test_the_memory_observations_equal_the_envs(memory_episode):
     log, infos, commands = memory_episode
     parsed = read_sensor_log(log)
-    steps = list(replay(parsed, make_controller("fnn", None), load_env_config(parsed.env_config)))
+    steps = list(replay(parsed, make_controller("fnn-memory", None), load_env_config(parsed.env_config)))
     env = gym.make("UGVAvoid-v0", max_episode_steps=150, scenario="random", faults="mild", observation="memory")
-    controller = make_controller("fnn", env)
+    controller = make_controller("fnn-memory", env)
     observation, _ = env.reset(seed=8)
     for step in steps[:-1]:
         assert np.abs(step.observation - observation).max() <= 1e-4  # float32 observations, rounding apart
         observation = env.step(controller.predict(observation)[0])[0]
     # A wrong odometry (a 10 cm step where the robot made 5) misplaces the remembered hits: other commands.
     parsed_no_advance = rewrite(log, log.with_name("wrong.csv"), keep=lambda name: name != "advance_m")
-    wrong = list(replay(read_sensor_log(parsed_no_advance), make_controller("fnn", None),
+    wrong = list(replay(read_sensor_log(parsed_no_advance), make_controller("fnn-memory", None),
                         load_env_config({**parsed.env_config, "step_length_m": 0.1})))
     assert max(abs(a.deflection_deg - b) for a, b in zip(wrong, commands)) > 1.0
 
@@ -224,7 +224,7 @@ def test_the_memory_observations_equal_the_envs(memory_episode):
 def test_a_memory_replay_needs_the_step_length_a_varying_config_does_not_give(memory_episode, tmp_path, capsys):
     log, _, _ = memory_episode
     bare = rewrite(log, tmp_path / "bare.csv", keep=lambda name: name != "advance_m")
-    code, out, err = run([bare, "--controller", "fnn", "--out", tmp_path / "out", "--set", "step_length_action=true"], capsys)
+    code, out, err = run([bare, "--controller", "fnn-memory", "--out", tmp_path / "out", "--set", "step_length_action=true"], capsys)
     assert code == 2 and out == "" and err.count("\n") == 1
     assert f"{bare}: no advance_m column" in err and "step_length_action" in err
     assert not (tmp_path / "out").exists()
@@ -235,7 +235,7 @@ def test_a_memory_replay_needs_the_step_length_a_varying_config_does_not_give(me
     # An empty advance_m in a step after the first is named by its line (step 5: its five sample rows).
     holed = rewrite(log, tmp_path / "holed.csv",
                     edit=lambda number, fields: fields[:-1] + [""] if fields[COLUMNS.index("step")] == "5" else fields)
-    code, _, err = run([holed, "--controller", "fnn", "--out", tmp_path / "holed_out"], capsys)
+    code, _, err = run([holed, "--controller", "fnn-memory", "--out", tmp_path / "holed_out"], capsys)
     assert code == 2 and err.count("\n") == 1
     assert "advance_m is empty" in err and str(holed) in err
 
@@ -390,9 +390,9 @@ def test_a_robot_log_with_odometry_replays_the_memory_controller_and_a_bad_advan
               "advance_m"]
     rows = [[0.0, *ROW, ""], [0.4, *ROW, 0.05], [0.8, *ROW, -0.05], [1.2, *ROW, "nan"], [1.6, *ROW, 0.05]]
     log = robot_log(tmp_path, rows, header=header)
-    code, _, err = run([log, "--controller", "fnn", "--out", tmp_path / "out", "--goal-heading", "90"], capsys)
+    code, _, err = run([log, "--controller", "fnn-memory", "--out", tmp_path / "out", "--goal-heading", "90"], capsys)
     assert code == 2 and "robot.csv:4: advance_m: expected a step length >= 0 m, got '-0.05'" in err, err
-    code, _, err = run([log, "--controller", "fnn", "--out", tmp_path / "out", "--goal-heading", "90",
+    code, _, err = run([log, "--controller", "fnn-memory", "--out", tmp_path / "out", "--goal-heading", "90",
                         "--on-malformed", "skip", "--no-plot"], capsys)
     assert code == 0 and "robot.csv:5: advance_m: expected a finite number, got 'nan'" in err
     assert [r["time_s"] for r in read_rows(tmp_path / "out" / "replay.csv")] == ["0.0", "0.4", "1.6"]
@@ -442,4 +442,14 @@ def test_a_controller_on_the_goal_distance_observation_is_refused(tmp_path, caps
     code, out, err = run([log, "--controller", "goal_reader:controller", "--out", tmp_path / "out"], capsys)
     assert code == 2 and out == ""
     assert "reads the 'extended' observation (the goal distance)" in err and err.count("\n") == 1, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_controller_on_the_route_observation_is_refused(tmp_path, capsys):
+    """The route runs over the field to its goal, which a sensor log does not hold: the shipped fnn (on the
+    route observation) is refused in one line, and fnn-memory is the one to replay."""
+    log = robot_log(tmp_path, [[0.0, *ROW], [1.0, *ROW]])
+    code, out, err = run([log, "--controller", "fnn", "--out", tmp_path / "out"], capsys)
+    assert code == 2 and out == ""
+    assert "reads the 'route' observation (a route over the field to its goal)" in err and err.count("\n") == 1, err
     assert not (tmp_path / "out").exists()

@@ -60,7 +60,7 @@ def test_corrupt_dataset_names_the_file(tmp_path):
 
 
 def test_tiny_end_to_end_run_writes_every_artefact(tmp_path, capsys):
-    """The default recipe end to end: sensed-map teacher data on the obstacle memory, a DAgger round labelled
+    """The default recipe end to end: sensed-map teacher data on the route observation, a DAgger round labelled
     by the sensed teacher, every row with the teacher's scores of each candidate TG and the fit on its costs,
     closed-loop selection from the Table 2 start, the learning curve, the checkpoint's record of its origin and
     recipe."""
@@ -75,13 +75,12 @@ def test_tiny_end_to_end_run_writes_every_artefact(tmp_path, capsys):
                                           "fuzzy controller (Table 2, centroid)"}
     rounds = [json.loads((run / "datasets" / f"round_{k}.json").read_text()) for k in (0, 1)]
     assert rounds[0]["config"]["preset"] == "sensed" and rounds[1]["kind"] == "dagger"
-    # The data were seen through the obstacle memory: some reading is smaller than what the sensors alone saw.
     assert (run / "selection.csv").read_text().splitlines()[1].startswith("table2")
     for k in (0, 1):  # cost-sensitive imitation: the teacher scored every candidate TG of every row
         data = Dataset.load(run / "datasets" / f"round_{k}.npz")
         assert data.scored and data.candidate_costs(1.0, 0.3).shape == (len(data), 33)
     model = load_fnn(run / "model.pt")
-    assert type(model).__name__ == "GridFNN" and model.observation == "memory"
+    assert type(model).__name__ == "GridFNN" and model.observation == "route"
     assert model.recipe["train_fnn_config"]["teacher"] == "sensed" and model.recipe["train_fnn_config"]["train_fields"] == 3
     assert model.recipe["train_fnn_config"]["fit"]["cost_weight"] == 1.0
     assert [c["round"] for c in model.recipe["candidates"]] == ["table2", 0, 1]
@@ -212,7 +211,7 @@ def test_the_presets_are_yaml_files_and_sensed_is_the_default():
 
     assert preset_names("train_fnn") == ["adam", "anchored", "dagger", "paper", "sensed"]
     assert from_dict(train_fnn.TrainFNNConfig, {"preset": "sensed"}) == train_fnn.TrainFNNConfig()
-    assert (train_fnn.TrainFNNConfig().teacher, train_fnn.TrainFNNConfig().env.observation) == ("sensed", "memory")
+    assert (train_fnn.TrainFNNConfig().teacher, train_fnn.TrainFNNConfig().env.observation) == ("sensed", "route")
     paper = from_dict(train_fnn.TrainFNNConfig, {"preset": "paper", "fit": {"epochs": 5}})
     assert (paper.model, paper.dagger_rounds, paper.selection) == ("paper", 0, "imitation")
     # The older presets say that they imitate the true-map expert on the standard observation.

@@ -19,7 +19,7 @@ from typing import Any, Mapping
 
 from ugv_avoid import seeds
 from ugv_avoid.cli import UsageError
-from ugv_avoid.controllers import NAMES, SHIPPED, parse_spec, split_label
+from ugv_avoid.controllers import NAMES, SHIPPED, fnn_reads_route, parse_spec, split_label
 from ugv_common.config import difference, from_dict, merge, suggest, to_dict
 from ugv_gym.env_config import EnvConfig
 from ugv_gym.faults import check_fault_spec, fault_presets, resolve_faults
@@ -35,7 +35,8 @@ FAULT_SWEEP = ("none", "mild", "harsh")
 BASELINE_FAULTS = "none"
 #: The real-robot run's group: the paper field, steering to hold a heading (configs/env/heading.yaml).
 HEADING_GROUP = "heading"
-#: Controllers that steer to a goal point, so they sit out groups in goal mode "heading".
+#: Controllers that steer to a goal point, so they sit out groups in goal mode "heading" (so does an FNN on
+#: the route observation, whose route leads to the goal point: `fnn_reads_route`).
 NEEDS_GOAL_POINT = ("expert", "expert-sensed")
 
 
@@ -117,7 +118,10 @@ class Plan:
 
     def _needs_goal_point(self, label: str) -> bool:
         source = self.sources.get(label, label)  # a label's spec; an object of the Python API steers as it likes
-        return isinstance(source, str) and parse_spec(source).name in NEEDS_GOAL_POINT
+        if not isinstance(source, str):
+            return False
+        spec = parse_spec(source)
+        return spec.name in NEEDS_GOAL_POINT or (spec.name == "fnn" and fnn_reads_route(spec))
 
     def tasks(self) -> list[Task]:
         items = [(f, s, seed) for f in self.faults for s in self.scenarios for seed in s.seeds]

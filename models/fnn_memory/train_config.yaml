@@ -1,0 +1,13 @@
+# fnn-memory: the shipped FNN's recipe on the obstacle memory alone (the goal bearing as theta, no route):
+# train-fnn --config models/fnn_memory/train_config.yaml   (the `fnn` of the previous release)
+preset: sensed
+env: {observation: memory}
+seed: 0
+train_fields: 120
+include_paper_field: false
+dagger_rounds: 8
+dagger_fields: 40
+validation_fields: 300
+test_fields: 0
+checkpoint_every: 50
+progress: false
