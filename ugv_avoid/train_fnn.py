@@ -644,7 +644,8 @@ def plot_learning_curve(path: Path, candidates: list[dict[str, Any]]) -> None:
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(x, [100 * c["success_rate"] for c in candidates], "o-", label="success")
     ax.plot(x, [100 * c["collision_rate"] for c in candidates], "s--", label="collision")
-    ax.set_xticks(x, [_stage_label(lab) for lab in labels], **({"rotation": 45, "fontsize": 8} if len(labels) > 12 else {}))
+    # Rotated from 8 labels on: "imitation" and "DAgger k" side by side overlap at this width.
+    ax.set_xticks(x, [_stage_label(lab) for lab in labels], **({"rotation": 45, "fontsize": 8, "ha": "right"} if len(labels) > 7 else {}))
     ax.set_ylabel(f"% of {candidates[0].get('episodes', '')} validation fields")
     ax.set_ylim(0, 100)
     ax.set_title("closed-loop success vs training stage")
