@@ -12,11 +12,12 @@ torch-free ugv_gym, whose `__main__` only calls it.
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 from pathlib import Path
 
 from ugv_avoid.cli import OneLineParser, UsageError, add_config_arguments, load_env_settings, run_cli
 from ugv_avoid.controllers import NAMES, make_controller
-from ugv_avoid.evaluation import run_episode
+from ugv_avoid.evaluation import observation_of, run_episode
 from ugv_common.optional import require
 
 PROG = "python -m ugv_gym"
@@ -69,10 +70,16 @@ def _run(argv: list[str] | None) -> int:
             raise UsageError(f"--record {record}: the video must end in {' or '.join(VIDEO_SUFFIXES)}")
         require("moviepy", "video", "--record")  # before any episode runs
     config = load_env_settings(args.config, args.overrides)
-    env = gym.make("UGVAvoid-v0", config=config, render_mode="rgb_array" if record else "human")
+    render_mode = "rgb_array" if record else "human"
+    env = gym.make("UGVAvoid-v0", config=config, render_mode=render_mode)
     frames: list = []
     try:
         controller = make_controller(args.controller, env)
+        observation = observation_of(controller)
+        if observation != config.observation:  # a model drives on the observation it was trained on
+            env.close()
+            env = gym.make("UGVAvoid-v0", config=replace(config, observation=observation), render_mode=render_mode)
+            controller = make_controller(args.controller, env)
         for seed in range(args.seed, args.seed + args.episodes):
             keep = (lambda: frames.append(env.render())) if record else None
             result = run_episode(env, controller, seed=seed, name=args.controller, after_step=keep)

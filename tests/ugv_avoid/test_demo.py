@@ -25,6 +25,17 @@ def test_the_window_mode_runs_an_episode_headless(capsys):
     assert "fuzzy on paper, seed 0:" in capsys.readouterr().out
 
 
+def test_a_model_drives_on_the_observation_it_was_trained_on(capsys, monkeypatch):
+    """The shipped fnn reads the route observation: the demo builds the env with it, whatever the config says."""
+    import gymnasium as gym
+
+    made = []
+    real_make = gym.make
+    monkeypatch.setattr(gym, "make", lambda *a, **k: made.append(k["config"].observation) or real_make(*a, **k))
+    assert demo.main(["--controller", "fnn", "--set", "sensors=ideal"]) == 0
+    assert made[-1] == "route" and "fnn on paper, seed 0:" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("args, message", [
     (["--record", "out.avi"], r"the video must end in \.mp4 or \.gif"),
     (["--controller", "fuzy"], r"unknown controller 'fuzy' \(did you mean 'fuzzy'\?\)"),
