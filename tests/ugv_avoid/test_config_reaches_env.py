@@ -30,7 +30,8 @@ obstacles:
 STRING_VALUES = {"sensors": ["ideal"], "fusion": ["paper"], "faults": ["mild"], "on_collision": ["continue"],
                  "goal_mode": ["heading"], "reward.progress_metric": ["geodesic", "euclidean"], "body": ["circle"],
                  "body_radius_m": [0.2], "observation": ["standard", "memory"]}
-COMPANIONS = {"goal_mode": {"reward.progress_metric": "euclidean"}}
+# Heading mode has no goal point, which the geodesic progress and the route observation (train-fnn's) need.
+COMPANIONS = {"goal_mode": {"reward.progress_metric": "euclidean", "observation": "memory"}}
 DEFAULT_CONFIGS = {train_fnn.TrainFNNConfig: train_fnn.DEFAULT_CONFIG, train_ppo.PPOTrainConfig: train_ppo.DEFAULT_CONFIG}
 
 
