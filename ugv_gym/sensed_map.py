@@ -47,7 +47,7 @@ class SensedMap:
         max_range_cm: readings at or beyond this are not hits [cm] (`ugv_gym.hits.hit_mask`).
         join_m: hits closer than this are joined into a surface [m] (0: off).
         arc_half_angle_deg: half width of the arc marked for a reading [deg] (0: a point on the axis).
-        seen_range_m: a beam that returns nothing marks its cells seen up to this distance [m].
+        seen_range_m: a beam that returns nothing marks its cells seen up to this distance [m] (0: `seen` stays empty).
 
     Attributes:
         points: (k, 2) every hit, joined-surface and arc point [m], world frame.
@@ -120,7 +120,8 @@ class SensedMap:
         origins, directions = self.beams.world_beams(poses)
         origins, directions = origins[0], directions[0]
         distance_m = np.where(hits, distance_cm / 100.0, self.seen_range_m)
-        self._mark_seen(origins, directions, np.minimum(distance_m, self.seen_range_m) - np.where(hits, self.cell_m, 0.0))
+        if self.seen_range_m > 0:  # 0: `seen` is not recorded (a planner that never reads it saves the work)
+            self._mark_seen(origins, directions, np.minimum(distance_m, self.seen_range_m) - np.where(hits, self.cell_m, 0.0))
         hit_points = origins + distance_m[:, None] * directions
         new = []
         if hits.any():

@@ -58,13 +58,16 @@ class SensedRoute:
         self.config = config
         self.circumradius = body.circumradius_m
         self.goal = (float(goal_xy[0]), float(goal_xy[1]))
+        # seen_range_m=0: the route never reads which cells the beams swept, so the map does not record it.
         self.map = SensedMap(width_m, height_m, body, config.cell_m, config.max_range_cm, config.join_m,
-                             config.arc_half_angle_deg)
+                             config.arc_half_angle_deg, seen_range_m=0.0)
         self.replans = 0
         self.cost_to_go: np.ndarray | None = None
         self._version = -1
         self._used_costs: np.ndarray | None = None
+        self._used_version = -1
         self._hit_clearance: np.ndarray | None = None
+        self._cost_grid: np.ndarray | None = None
 
     def add_readings(self, pose: Pose, distance_cm: np.ndarray, no_reading: np.ndarray | None = None) -> None:
         """Add one step's fused readings d1..d5 [cm], taken at `pose`, to the map."""
@@ -72,23 +75,32 @@ class SensedRoute:
 
     # -- costs ----------------------------------------------------------------------------------------
     def cell_costs(self) -> np.ndarray:
-        """(rows * cols,) cost of each cell from its clearance to the nearest hit or wall (recomputed when
-        the map changed)."""
+        """(rows * cols,) cost of each cell from its clearance to the nearest hit or wall (updated when the map
+        changed, only in the neighbourhoods of the new hits: elsewhere the clearance, so the cost, is as
+        before). The array is updated in place: keep a copy to compare later costs with."""
         if self._version == self.map.version:
-            return self._costs_now
+            return self._cost_grid.ravel()
+        clearance = self._clearance_to_hits()
+        if self._cost_grid is None:
+            self._cost_grid = self._cost_of(np.minimum(clearance, self._walls))
+        else:
+            for r0, r1, c0, c1 in self._changed:
+                self._cost_grid[r0:r1, c0:c1] = self._cost_of(np.minimum(clearance[r0:r1, c0:c1], self._walls[r0:r1, c0:c1]))
+        self._version = self.map.version
+        return self._cost_grid.ravel()
+
+    def _cost_of(self, clearance: np.ndarray) -> np.ndarray:
+        """The cost of cells at `clearance` [m] to the nearest hit or wall (elementwise)."""
         c = self.config
-        clearance = np.minimum(self._clearance_to_hits(), self._walls)
         safe = self.circumradius + c.margin_m
         depth = np.minimum(np.maximum((safe - clearance) / (safe - c.lethal_m), 0.0), 1.0)  # np.clip, without its wrapper
-        cost = 1.0 + c.clearance_weight * depth**2
-        self._costs_now = np.where(clearance < c.lethal_m, LETHAL_COST, cost).ravel()
-        self._version = self.map.version
-        return self._costs_now
+        return np.where(clearance < c.lethal_m, LETHAL_COST, 1.0 + c.clearance_weight * depth**2)
 
     def _clearance_to_hits(self) -> np.ndarray:
         """(rows, cols) distance [m] from each cell to the nearest occupied cell, exact below the cost's safe
         distance (and at least that beyond it, where every cell costs the same): the Euclidean distance
-        transform of the occupancy, kept up to date by each new cell's neighbourhood instead of recomputed.
+        transform of the occupancy, kept up to date by each new cell's neighbourhood instead of recomputed
+        (the neighbourhoods updated are kept in `_changed`).
 
         It equals `ndimage.distance_transform_edt(~occupied) * cell_m` wherever that is below the safe
         distance (the same float sqrt of the same squared cell offsets), so the costs are the same."""
@@ -104,10 +116,12 @@ class SensedRoute:
             self._offset_distance = np.sqrt((offsets[:, None] ** 2 + offsets[None, :] ** 2).astype(float)) * cell
         rows, cols = sensed.shape
         reach, clearance = self._reach, self._hit_clearance
+        self._changed = []
         for row, col in zip(*np.nonzero(sensed.occupied & ~self._marked)):
             r0, r1, c0, c1 = max(0, row - reach), min(rows, row + reach + 1), max(0, col - reach), min(cols, col + reach + 1)
             window = self._offset_distance[r0 - row + reach:r1 - row + reach, c0 - col + reach:c1 - col + reach]
             np.minimum(clearance[r0:r1, c0:c1], window, out=clearance[r0:r1, c0:c1])
+            self._changed.append((r0, r1, c0, c1))
         self._marked[:] = sensed.occupied
         return clearance
 
@@ -128,8 +142,8 @@ class SensedRoute:
             if self._used_costs is None or attempt:
                 self._replan(costs)
             cells = _route_cells(self._next, start, self._goal_cell)
-            used = self._used_costs
-            if cells[-1] == self._goal_cell and (used is costs or np.array_equal(used[cells], costs[cells])):
+            unchanged = self._used_version == self.map.version or np.array_equal(self._used_costs[cells], costs[cells])
+            if cells[-1] == self._goal_cell and unchanged:
                 return cells
         return cells
 
@@ -146,7 +160,7 @@ class SensedRoute:
         goal_row, goal_col = sensed.cells(np.array([self.goal]))
         self._goal_cell = int(goal_row[0] * cols + goal_col[0])
         self.cost_to_go, self._next = dijkstra(matrix, directed=True, indices=self._goal_cell, return_predecessors=True)
-        self._used_costs = costs
+        self._used_costs, self._used_version = costs.copy(), self.map.version  # a copy: cell_costs updates in place
         self.replans += 1
 
     def pursuit_point(self, pose: Pose) -> tuple[float, float]:
