@@ -27,6 +27,7 @@ use the default `nearest_free` table. Trained models keep the rule base they wer
 
 from __future__ import annotations
 
+import functools
 import importlib
 import os
 import re
@@ -191,6 +192,7 @@ def load_fnn(path: str | Path):
     return FuzzyNeuralNetwork.load(path)
 
 
+@functools.lru_cache(maxsize=32)  # a benchmark plan asks once per episode of a heading-mode group
 def fnn_reads_route(spec: Spec) -> bool:
     """Whether the FNN of an `fnn[:PATH]` spec reads `observation="route"` (so it needs a goal point); False
     for a checkpoint that cannot be read (loading it later gives the one-line error)."""
