@@ -399,7 +399,7 @@ class UGVAvoidVectorEnv(VectorEnv):
         self._keep_measurement(index, measurement, no_reading)
         observations = self.observer.observe(index, measurement.distances_cm, no_reading, measurement.heading_rad, bearing,
                                              poses[:, :2], self.commanded_step_m[index], self.steps[index] == 0,
-                                             [self.layouts[i] for i in index.tolist()])
+                                             None if self.observer.routes is None else [self.layouts[i] for i in index.tolist()])
         info = {
             "pose": np.column_stack([poses[:, 0], poses[:, 1], wrap_angle_deg(np.degrees(poses[:, 2]))]),
             "clearance_m": self.clearance_m[index],
