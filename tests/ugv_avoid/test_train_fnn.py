@@ -320,3 +320,34 @@ def test_coaching_toward_the_steering_memory_takes_the_side_the_learner_is_turni
         train_fnn.TrainFNNConfig(coach_margin_m=0.3, coach_side="memory")
     with pytest.raises(ValueError, match="steering_memory: an input of the grid model"):
         train_fnn.TrainFNNConfig(model="behaviour", steering_memory=True)
+
+
+def recorded_in(recorded, loaded) -> bool:
+    """Every key of `recorded` holds the same value in `loaded` (which may hold more), recursively."""
+    if isinstance(recorded, dict):
+        return isinstance(loaded, dict) and all(k in loaded and recorded_in(v, loaded[k]) for k, v in recorded.items())
+    return recorded == loaded
+
+
+@pytest.mark.parametrize("model, recipe, observation, exact", [
+    ("fnn", "configs/train_fnn_shipped.yaml", "route", True),
+    # Trained before the config grew keys (steering_memory, teacher_config, reward.smoothness, ...), which
+    # its recipe therefore does not record; the ones it records are what its recipe file loads to.
+    ("fnn_memory", "models/fnn_memory/train_config.yaml", "memory", False),
+])
+def test_the_shipped_fnns_are_the_results_of_their_recipes(model, recipe, observation, exact):
+    """Each shipped learned FNN starts from Table 2, reads the observation it was trained on, and records the
+    train-fnn config that the recipe file in the repository loads to."""
+    from pathlib import Path
+
+    from ugv_avoid.cli import load_config
+    from ugv_common.config import to_dict
+
+    root = Path(__file__).resolve().parents[2]
+    path = root / "models" / model / "model.pt"
+    checkpoint = torch.load(path, weights_only=True)
+    assert checkpoint["origin"]["parameters"] == "table2" and checkpoint["observation"] == observation
+    shipped = load_fnn(path)
+    assert shipped.observation == observation and shipped.recipe["train_fnn_config"]["env"]["observation"] == observation
+    loaded = to_dict(load_config(train_fnn.TrainFNNConfig, root / recipe))
+    assert loaded == shipped.recipe["train_fnn_config"] if exact else recorded_in(shipped.recipe["train_fnn_config"], loaded)
