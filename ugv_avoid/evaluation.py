@@ -14,7 +14,7 @@ from typing import Any, Callable, Iterable, Mapping, Protocol
 
 import numpy as np
 
-from ugv_gym.env_config import EnvConfig
+from ugv_gym.env_config import OBSERVATIONS, EnvConfig
 
 OUTCOMES = ("success", "collision", "timeout")
 
@@ -193,7 +193,7 @@ def observation_of(controller: Any) -> str:
     one on the memory and the route bearing, else "standard". A controller says so by `env_observation` (a PPO
     model: the env it was trained in) or by `observation` (the FNNs)."""
     declared = getattr(controller, "env_observation", None) or getattr(controller, "observation", "standard")
-    return declared if declared in ("memory", "route") else "standard"
+    return declared if declared in OBSERVATIONS else "standard"
 
 
 def batched_episodes(context: tuple[Controller, EnvConfig | Mapping[str, Any], int], field_seeds: Iterable[int]) -> list[EpisodeResult]:
