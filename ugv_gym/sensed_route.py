@@ -6,7 +6,7 @@ point, and `observation="route"` (`ugv_gym.observation`) gives a learner its bea
 bearing, so that the side of a turn around an obstacle, which rests on the whole route, is an input.
 
 - **Cost-to-go** (a navigation function, recomputed only when the map changed, since it does not depend on
-  the pose): Dijkstra (scipy) from the goal over an 8-connected grid whose cell cost grows as the clearance
+  the pose): Dijkstra (`grid_cost_to_go`) from the goal over an 8-connected grid whose cell cost grows as the clearance
   to the nearest hit or wall falls below `circumradius + margin_m` and is prohibitive below `lethal_m` (the
   circumradius: turning in place there can sweep a corner into the hit). Graded rather than forbidden, the
   inflated zone never traps the robot: when a late hit puts its own cell inside, the cost falls away from
@@ -14,19 +14,23 @@ bearing, so that the side of a turn around an obstacle, which rests on the whole
 - **Pursuit point**: the route point `lookahead_m` ahead of the robot's cell, or the goal itself within
   `lookahead_m` of it.
 
+The cost-to-go and its predecessors are those scipy's `csgraph.dijkstra` gives on the grid as a CSR graph
+(edge weight = the edge's length in cells times its two cells' mean cost), bit for bit, ties included: equal
+paths are everywhere on a grid of equal costs, and which one scipy keeps decides the route, so the route
+observation a model was trained on. scipy cost a replan ~2.3 ms on a 100 x 100 grid, mostly branch misses in
+its binary heap; `grid_cost_to_go` gets the same arrays in a quarter of that (see its docstring for why they
+are the same). The test suite checks it against scipy on many grids.
+
 Units: metres, radians for poses (counter-clockwise from +x), bearings in degrees (negative = left).
 """
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from ugv_gym.geometry import RobotBody
 from ugv_gym.kinematics import Pose, relative_bearing_deg
@@ -36,6 +40,9 @@ if TYPE_CHECKING:
     from ugv_gym.sensed_expert import SensedExpertConfig
 
 LETHAL_COST = 1e4  # prohibitive but finite: a robot already inside still has a way out
+# An edge's length in cells times the mean of its two cells' costs: half the sum, scaled by this for a
+# diagonal (math.hypot(1, 1) * 0.5, the same float as the length times 0.5) and by 0.5 for a side.
+_DIAGONAL_HALF = math.hypot(1, 1) * 0.5
 
 
 class SensedRoute:
@@ -155,11 +162,9 @@ class SensedRoute:
     def _replan(self, costs: np.ndarray) -> None:
         sensed = self.map
         rows, cols = sensed.shape
-        src, dst, half_length, matrix = _grid_graph(rows, cols)
-        _edge_weights(half_length, src, dst, costs, matrix.data)
         goal_row, goal_col = sensed.cells(np.array([self.goal]))
         self._goal_cell = int(goal_row[0] * cols + goal_col[0])
-        self.cost_to_go, self._next = dijkstra(matrix, directed=True, indices=self._goal_cell, return_predecessors=True)
+        self.cost_to_go, self._next = grid_cost_to_go(costs, rows, cols, self._goal_cell)
         self._used_costs, self._used_version = costs.copy(), self.map.version  # a copy: cell_costs updates in place
         self.replans += 1
 
@@ -188,13 +193,6 @@ class SensedRoute:
 
 
 @njit(cache=True)
-def _edge_weights(half_length: np.ndarray, src: np.ndarray, dst: np.ndarray, costs: np.ndarray, out: np.ndarray) -> None:
-    """out[k] = half_length[k] * (costs[src[k]] + costs[dst[k]]): each edge's length times its two cells' mean cost."""
-    for k in range(len(out)):
-        out[k] = half_length[k] * (costs[src[k]] + costs[dst[k]])
-
-
-@njit(cache=True)
 def _route_cells(predecessors: np.ndarray, start: int, goal: int) -> np.ndarray:
     """The cells from `start` along Dijkstra's predecessors (towards its source, the goal) up to the goal, or up
     to the last cell that has a predecessor when the goal is not reached."""
@@ -209,21 +207,126 @@ def _route_cells(predecessors: np.ndarray, start: int, goal: int) -> np.ndarray:
     return cells[:count]
 
 
-@functools.lru_cache(maxsize=4)
-def _grid_graph(rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, csr_matrix]:
-    """The 8-connected grid as a CSR matrix and, in the order of its data, each edge's source cell, target
-    cell and half length in cells (so a replan only writes new weights)."""
-    index = np.arange(rows * cols).reshape(rows, cols)
-    src, dst, length = [], [], []
-    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        a = index[max(0, -dr):rows - max(0, dr), max(0, -dc):cols - max(0, dc)]
-        b = index[max(0, dr):rows - max(0, -dr) or None, max(0, dc):cols - max(0, -dc) or None]
-        a, b = a.ravel(), b.ravel()
-        step = math.hypot(dr, dc)
-        src += [a, b]
-        dst += [b, a]
-        length += [np.full(len(a), step)] * 2
-    src, dst, length = np.concatenate(src), np.concatenate(dst), np.concatenate(length)
-    matrix = csr_matrix((np.arange(1, len(src) + 1, dtype=float), (src, dst)), shape=(rows * cols, rows * cols))
-    order = matrix.data.astype(np.int64) - 1
-    return src[order], dst[order], length[order] * 0.5, matrix
+def grid_cost_to_go(costs: np.ndarray, rows: int, cols: int, source: int) -> tuple[np.ndarray, np.ndarray]:
+    """Dijkstra from cell `source` over the 8-connected `rows` x `cols` grid of cell `costs` (rows * cols,),
+    the weight of an edge being its length in cells times its two cells' mean cost.
+
+    Returns:
+        cost_to_go: (rows * cols,) float64, each cell's cost from `source` (inf: unreachable).
+        predecessors: (rows * cols,) int32, each cell's next cell towards `source` (-9999: the source, or
+            unreachable), exactly the arrays of
+            `scipy.sparse.csgraph.dijkstra(graph, indices=source, return_predecessors=True)`.
+
+    Raises:
+        ValueError: a cost that is not positive and finite (the bucket queue needs a lightest edge > 0).
+    """
+    costs = np.ascontiguousarray(costs, dtype=float)
+    if costs.shape != (rows * cols,):
+        raise ValueError(f"costs: expected shape ({rows * cols},) for a {rows} x {cols} grid, got {costs.shape}")
+    cost_to_go, predecessors, valid = _grid_dijkstra(costs, rows, cols, source, _DIAGONAL_HALF)
+    if not valid:
+        raise ValueError("costs: every cell cost must be positive and finite")
+    return cost_to_go, predecessors
+
+
+@njit(cache=True)
+def _grid_dijkstra(costs: np.ndarray, rows: int, cols: int, source: int, diagonal_half: float):
+    """`grid_cost_to_go`'s kernel: Dijkstra with a bucket queue (Dial's) in place of a heap, and scipy's ties.
+    Returns the cost-to-go, the predecessors and whether every cost was positive and finite (else nothing ran).
+
+    Why the arrays are scipy's, bit for bit:
+    - **Cost-to-go**: with positive weights and float sums that only grow (fl(d + w) >= d), every cell's value
+      is the smallest fl(d[v] + w(v, u)) over its neighbours v, which fixes it whatever order cells are taken
+      in, so long as each is taken after every cheaper one. scipy's heap and these buckets both do; each sum
+      is the same float expression, `d[v] + half * (cost[v] + cost[u])`.
+    - **Predecessors**: scipy sets one only on a strict improvement, and pops equal costs by the larger index
+      first (a max-heap of (-cost, index) pairs), so a cell's predecessor is the neighbour that reaches its
+      final cost and comes first in (cost, -index) order. Cells here leave a bucket in any order, so the
+      predecessor is kept to that rule explicitly: an equal reach from an earlier neighbour takes it over.
+    - **The buckets**: widths are a power of two no wider than the lightest edge (the smallest cost: the two
+      cells' mean times a length >= 1), so a cell's neighbours always land in later buckets (a cell is final
+      when its bucket is reached) and `cost * scale` is exact; a ring of buckets longer than the heaviest
+      edge serves the whole run. A one-cell border counted as done spares the bounds checks.
+    """
+    width = cols + 2
+    padded = (rows + 2) * width
+    done = np.ones(padded, dtype=np.bool_)
+    cost = np.empty(padded)
+    lightest, heaviest = np.inf, 0.0
+    for r in range(rows):
+        for c in range(cols):
+            p = (r + 1) * width + c + 1
+            done[p] = False
+            cost[p] = costs[r * cols + c]
+            if not (0.0 < cost[p] < np.inf):  # NaN too
+                return np.empty(0), np.empty(0, dtype=np.int32), False
+            lightest = min(lightest, cost[p])
+            heaviest = max(heaviest, cost[p])
+    scale = 1.0  # 1 / bucket width
+    while scale * lightest < 1.0:
+        scale *= 2.0
+    while scale * lightest >= 2.0:
+        scale *= 0.5
+    span = int(2.0 * diagonal_half * heaviest * scale) + 2
+    count = 1
+    while count < span:
+        count *= 2
+    mask = count - 1
+    head = np.full(count, -1, dtype=np.int64)  # each bucket's cells: a doubly linked list
+    following = np.empty(padded, dtype=np.int64)
+    preceding = np.empty(padded, dtype=np.int64)
+    dist = np.full(padded, np.inf)
+    pred = np.full(padded, -1, dtype=np.int64)
+    offsets = np.array([-width - 1, -width, -width + 1, -1, 1, width - 1, width, width + 1])
+    halves = np.array([diagonal_half, 0.5, diagonal_half, 0.5, 0.5, diagonal_half, 0.5, diagonal_half])
+    start = (source // cols + 1) * width + source % cols + 1
+    dist[start] = 0.0
+    head[0], following[start], preceding[start] = start, -1, -1
+    queued, bucket = 1, 0
+    while queued:
+        slot = bucket & mask
+        v = head[slot]
+        while v >= 0:
+            head[slot] = following[v]
+            if following[v] >= 0:
+                preceding[following[v]] = -1
+            queued -= 1
+            done[v] = True
+            dv, cv = dist[v], cost[v]
+            for k in range(8):
+                u = v + offsets[k]
+                if done[u]:
+                    continue
+                reach = dv + halves[k] * (cv + cost[u])
+                du = dist[u]
+                if du > reach:
+                    if du < np.inf:  # unlink u from its bucket
+                        if preceding[u] >= 0:
+                            following[preceding[u]] = following[u]
+                        else:
+                            head[int(du * scale) & mask] = following[u]
+                        if following[u] >= 0:
+                            preceding[following[u]] = preceding[u]
+                    else:
+                        queued += 1
+                    dist[u], pred[u] = reach, v
+                    b = int(reach * scale) & mask
+                    following[u], preceding[u] = head[b], -1
+                    if head[b] >= 0:
+                        preceding[head[b]] = u
+                    head[b] = u
+                elif du == reach:
+                    q = pred[u]
+                    if dv < dist[q] or (dv == dist[q] and v > q):
+                        pred[u] = v
+            v = head[slot]
+        bucket += 1
+    cost_to_go = np.empty(rows * cols)
+    predecessors = np.full(rows * cols, -9999, dtype=np.int32)
+    for r in range(rows):
+        for c in range(cols):
+            p = (r + 1) * width + c + 1
+            cost_to_go[r * cols + c] = dist[p]
+            if pred[p] >= 0:
+                predecessors[r * cols + c] = (pred[p] // width - 1) * cols + pred[p] % width - 1
+    return cost_to_go, predecessors, True

@@ -1,0 +1,152 @@
+"""The route planner's compiled parts give the arrays of the code they replace, bit for bit: the cost-to-go and
+predecessors of scipy's Dijkstra (ties included: on a grid of equal costs they are everywhere, and they decide
+the route), and so every observation of `observation="route"` and every action of the sensed-map teacher.
+
+The references live here, not in the package: scipy's `csgraph.dijkstra` on the grid as a CSR graph (the
+planner's way until it was replaced), swapped in by monkeypatching to rerun whole episodes the old way."""
+
+import hashlib
+import math
+
+import numpy as np
+import pytest
+import torch
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+import ugv_gym.sensed_route as sensed_route
+from ugv_avoid import seeds
+from ugv_avoid.controllers import make_controller
+from ugv_avoid.evaluation import make_env
+from ugv_gym.sensed_expert import SensedExpertController
+from ugv_gym.sensed_route import LETHAL_COST, grid_cost_to_go
+
+
+def grid_graph(rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, csr_matrix]:
+    """The 8-connected grid as a CSR matrix and, in the order of its data, each edge's source cell, target cell
+    and half length in cells (the planner's graph before `grid_cost_to_go`)."""
+    index = np.arange(rows * cols).reshape(rows, cols)
+    src, dst, length = [], [], []
+    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        a = index[max(0, -dr):rows - max(0, dr), max(0, -dc):cols - max(0, dc)]
+        b = index[max(0, dr):rows - max(0, -dr) or None, max(0, dc):cols - max(0, -dc) or None]
+        a, b = a.ravel(), b.ravel()
+        src += [a, b]
+        dst += [b, a]
+        length += [np.full(len(a), math.hypot(dr, dc))] * 2
+    src, dst, length = np.concatenate(src), np.concatenate(dst), np.concatenate(length)
+    matrix = csr_matrix((np.arange(1, len(src) + 1, dtype=float), (src, dst)), shape=(rows * cols, rows * cols))
+    order = matrix.data.astype(np.int64) - 1
+    return src[order], dst[order], length[order] * 0.5, matrix
+
+
+def scipy_cost_to_go(costs: np.ndarray, rows: int, cols: int, source: int) -> tuple[np.ndarray, np.ndarray]:
+    """The reference: scipy's Dijkstra from `source` on the grid graph weighted by the cell costs."""
+    src, dst, half_length, matrix = grid_graph(rows, cols)
+    matrix.data[:] = half_length * (costs[src] + costs[dst])
+    return dijkstra(matrix, directed=True, indices=source, return_predecessors=True)
+
+
+def random_costs(rng: np.random.Generator, rows: int, cols: int, kind: int) -> np.ndarray:
+    """Cell costs with exact ties everywhere: all equal (0), a few lethal cells (1), a few graded values as
+    well (2), or the planner's own cost of random clearances (3)."""
+    costs = np.ones(rows * cols)
+    if kind in (1, 2):
+        costs[rng.random(rows * cols) < 0.05] = LETHAL_COST
+    if kind == 2:
+        graded = rng.random(rows * cols) < 0.2
+        costs[graded] = 1.0 + 100.0 * rng.choice([0.0625, 0.25, 0.5], graded.sum()) ** 2
+    if kind == 3:
+        depth = np.minimum(np.maximum(rng.random(rows * cols) * 1.6 - 0.5, 0.0), 1.1)
+        costs = np.where(depth > 1.0, LETHAL_COST, 1.0 + 100.0 * np.minimum(depth, 1.0) ** 2)
+    return costs
+
+
+@pytest.mark.parametrize("rows, cols", [(2, 2), (3, 7), (7, 3), (10, 10), (17, 23), (40, 40), (100, 100), (60, 120)])
+def test_cost_to_go_and_predecessors_equal_scipys_on_tied_grids(rows, cols):
+    rng = np.random.default_rng(rows * 1000 + cols)
+    n = rows * cols
+    for trial in range(24):
+        costs = random_costs(rng, rows, cols, trial % 4)
+        source = [0, n - 1, cols - 1, (rows - 1) * cols, int(rng.integers(n)), n // 2][trial % 6]
+        expected_cost, expected_next = scipy_cost_to_go(costs, rows, cols, source)
+        cost, next_cell = grid_cost_to_go(costs, rows, cols, source)
+        assert cost.dtype == expected_cost.dtype and next_cell.dtype == expected_next.dtype
+        assert np.array_equal(cost, expected_cost), (trial, source)
+        assert np.array_equal(next_cell, expected_next), (trial, source)
+
+
+def test_one_row_and_one_cell_grids():
+    cost, next_cell = grid_cost_to_go(np.ones(1), 1, 1, 0)
+    assert cost.tolist() == [0.0] and next_cell.tolist() == [-9999]
+    cost, next_cell = grid_cost_to_go(np.array([1.0, 1.0, 3.0, 1.0]), 1, 4, 0)  # a corridor: sums of half-sums
+    assert cost.tolist() == [0.0, 1.0, 3.0, 5.0] and next_cell.tolist() == [-9999, 0, 1, 2]
+
+
+@pytest.mark.parametrize("costs", [np.zeros(4), np.array([1.0, np.inf, 1.0, 1.0]), np.array([1.0, np.nan, 1.0, 1.0]), np.ones(5)])
+def test_cost_to_go_rejects_costs_it_cannot_order(costs):
+    with pytest.raises(ValueError, match="costs"):
+        grid_cost_to_go(costs, 2, 2, 0)
+
+
+# -- whole episodes: the route observation and the sensed teacher, new against old --------------------------
+def digest(*arrays: np.ndarray) -> str:
+    return hashlib.sha1(b"".join(np.ascontiguousarray(a).tobytes() for a in arrays)).hexdigest()
+
+
+def planner_state(planner) -> str:
+    """Everything the planner computed: map points, occupied grid and version, costs, cost-to-go, replans."""
+    if planner is None:
+        return ""
+    sensed = planner.map
+    parts = [sensed.points, sensed.occupied, np.array([sensed.version, planner.replans])]
+    if planner._cost_grid is not None:  # read, not `cell_costs()`: that would update it before its time
+        parts.append(planner._cost_grid)
+    if planner.cost_to_go is not None:
+        parts += [planner.cost_to_go, planner._next]
+    return digest(*parts)
+
+
+def route_rollouts(field_seeds) -> list:
+    """Per step of the shipped fnn on `observation="route"`: the observation, the action and the planner's state."""
+    torch.set_num_threads(1)
+    env = make_env({"scenario": "random", "sensors": "realistic", "observation": "route"})
+    controller = make_controller("fnn", env)
+    records = []
+    for seed in field_seeds:
+        observation, _ = env.reset(seed=seed)
+        for _ in range(400):
+            action, _ = controller.predict(observation, deterministic=True)
+            observation, _, terminated, truncated, _ = env.step(action)
+            records.append((observation.tobytes(), np.asarray(action).tobytes(), planner_state(env.unwrapped.observer.routes[0])))
+            if terminated or truncated:
+                break
+    return records
+
+
+def teacher_rollouts(field_seeds) -> list:
+    """Per step of the sensed-map teacher: its action, its pursuit choice and its planner's state."""
+    env = make_env({"scenario": "random", "sensors": "realistic", "goal_mode": "point"})
+    teacher = SensedExpertController(env)
+    records = []
+    for seed in field_seeds:
+        observation, _ = env.reset(seed=seed)
+        for _ in range(400):
+            action, _ = teacher.predict(observation)
+            records.append((action.tobytes(), teacher.last_choice, planner_state(teacher.planner)))
+            observation, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                break
+    return records
+
+
+@pytest.mark.parametrize("rollouts", [route_rollouts, teacher_rollouts], ids=["route-observation", "sensed-teacher"])
+def test_episodes_equal_those_of_the_scipy_planner(rollouts, monkeypatch):
+    field_seeds = seeds.take(seeds.VALIDATION, 10)
+    new = rollouts(field_seeds)
+    with monkeypatch.context() as patch:
+        patch.setattr(sensed_route, "grid_cost_to_go", scipy_cost_to_go)
+        old = rollouts(field_seeds)
+    assert len(new) == len(old) > 500
+    for step, (a, b) in enumerate(zip(new, old)):
+        assert a == b, f"step {step} differs"
