@@ -85,52 +85,33 @@ class SensedRoute:
         """(rows * cols,) cost of each cell from its clearance to the nearest hit or wall (updated when the map
         changed, only in the neighbourhoods of the new hits: elsewhere the clearance, so the cost, is as
         before). The array is updated in place: keep a copy to compare later costs with."""
-        if self._version == self.map.version:
-            return self._cost_grid.ravel()
-        clearance = self._clearance_to_hits()
-        if self._cost_grid is None:
-            self._cost_grid = self._cost_of(np.minimum(clearance, self._walls))
-        else:
-            for r0, r1, c0, c1 in self._changed:
-                self._cost_grid[r0:r1, c0:c1] = self._cost_of(np.minimum(clearance[r0:r1, c0:c1], self._walls[r0:r1, c0:c1]))
-        self._version = self.map.version
+        if self._version != self.map.version:
+            self._clearance_to_hits()
+            self._version = self.map.version
         return self._cost_grid.ravel()
-
-    def _cost_of(self, clearance: np.ndarray) -> np.ndarray:
-        """The cost of cells at `clearance` [m] to the nearest hit or wall (elementwise)."""
-        c = self.config
-        safe = self.circumradius + c.margin_m
-        depth = np.minimum(np.maximum((safe - clearance) / (safe - c.lethal_m), 0.0), 1.0)  # np.clip, without its wrapper
-        return np.where(clearance < c.lethal_m, LETHAL_COST, 1.0 + c.clearance_weight * depth**2)
 
     def _clearance_to_hits(self) -> np.ndarray:
         """(rows, cols) distance [m] from each cell to the nearest occupied cell, exact below the cost's safe
         distance (and at least that beyond it, where every cell costs the same): the Euclidean distance
-        transform of the occupancy, kept up to date by each new cell's neighbourhood instead of recomputed
-        (the neighbourhoods updated are kept in `_changed`).
+        transform of the occupancy, kept up to date by each new cell's neighbourhood instead of recomputed,
+        and with it the cell costs in those neighbourhoods (`_update_costs`).
 
         It equals `ndimage.distance_transform_edt(~occupied) * cell_m` wherever that is below the safe
         distance (the same float sqrt of the same squared cell offsets), so the costs are the same."""
-        sensed, cell = self.map, self.config.cell_m
-        if self._hit_clearance is None:
+        sensed, c = self.map, self.config
+        first = self._hit_clearance is None
+        if first:
             xs, ys = sensed.cell_centres()
             self._walls = np.minimum.outer(np.minimum(ys, sensed.height_m - ys), np.minimum(xs, sensed.width_m - xs))
             self._hit_clearance = np.full(sensed.shape, np.inf)
             self._marked = np.zeros(sensed.shape, dtype=bool)
-            reach = math.ceil((self.circumradius + self.config.margin_m) / cell) + 1
+            self._cost_grid = np.empty(sensed.shape)
+            reach = math.ceil((self.circumradius + c.margin_m) / c.cell_m) + 1
             offsets = np.arange(-reach, reach + 1)
-            self._reach = reach
-            self._offset_distance = np.sqrt((offsets[:, None] ** 2 + offsets[None, :] ** 2).astype(float)) * cell
-        rows, cols = sensed.shape
-        reach, clearance = self._reach, self._hit_clearance
-        self._changed = []
-        for row, col in zip(*np.nonzero(sensed.occupied & ~self._marked)):
-            r0, r1, c0, c1 = max(0, row - reach), min(rows, row + reach + 1), max(0, col - reach), min(cols, col + reach + 1)
-            window = self._offset_distance[r0 - row + reach:r1 - row + reach, c0 - col + reach:c1 - col + reach]
-            np.minimum(clearance[r0:r1, c0:c1], window, out=clearance[r0:r1, c0:c1])
-            self._changed.append((r0, r1, c0, c1))
-        self._marked[:] = sensed.occupied
-        return clearance
+            self._offset_distance = np.sqrt((offsets[:, None] ** 2 + offsets[None, :] ** 2).astype(float)) * c.cell_m
+        _update_costs(sensed.occupied, self._marked, self._hit_clearance, self._walls, self._cost_grid, self._offset_distance,
+                      self.circumradius + c.margin_m, c.lethal_m, c.clearance_weight, LETHAL_COST, first)
+        return self._hit_clearance
 
     # -- the route ------------------------------------------------------------------------------------
     def route(self, pose: Pose) -> np.ndarray:
@@ -190,6 +171,37 @@ class SensedRoute:
         """The bearing of the pursuit point relative to the heading [deg, negative = left], in [-180, 180)."""
         target = self.pursuit_point(pose)
         return relative_bearing_deg(pose.heading, math.atan2(target[1] - pose.y, target[0] - pose.x))
+
+
+@njit(cache=True)
+def _update_costs(occupied: np.ndarray, marked: np.ndarray, clearance: np.ndarray, walls: np.ndarray, costs: np.ndarray,
+                  offset_distance: np.ndarray, safe: float, lethal: float, weight: float, lethal_cost: float,
+                  everywhere: bool) -> None:
+    """Bring `clearance` (rows, cols) [m] to the occupied cells not yet `marked` (each lowers its neighbourhood
+    to `offset_distance`, (2 reach + 1, 2 reach + 1) [m] around it), mark them, and recompute `costs` in those
+    neighbourhoods (or `everywhere`) from the clearance to the nearest hit or wall (`walls` [m]): `lethal_cost`
+    below `lethal` [m], else 1 + weight * depth^2, depth rising from 0 at `safe` [m] to 1 at `lethal`."""
+    rows, cols = occupied.shape
+    reach = offset_distance.shape[0] // 2
+    new = np.nonzero(occupied & ~marked)
+    for k in range(len(new[0])):
+        row, col = new[0][k], new[1][k]
+        for r in range(max(0, row - reach), min(rows, row + reach + 1)):
+            for c in range(max(0, col - reach), min(cols, col + reach + 1)):
+                clearance[r, c] = min(clearance[r, c], offset_distance[r - row + reach, c - col + reach])
+        marked[row, col] = True
+    span = safe - lethal
+    for k in range(1 if everywhere else len(new[0])):
+        if everywhere:
+            r0, r1, c0, c1 = 0, rows, 0, cols
+        else:
+            row, col = new[0][k], new[1][k]
+            r0, r1, c0, c1 = max(0, row - reach), min(rows, row + reach + 1), max(0, col - reach), min(cols, col + reach + 1)
+        for r in range(r0, r1):
+            for c in range(c0, c1):
+                nearest = min(clearance[r, c], walls[r, c])
+                depth = min(max((safe - nearest) / span, 0.0), 1.0)
+                costs[r, c] = lethal_cost if nearest < lethal else 1.0 + weight * (depth * depth)
 
 
 @njit(cache=True)

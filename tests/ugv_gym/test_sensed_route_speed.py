@@ -2,8 +2,9 @@
 predecessors of scipy's Dijkstra (ties included: on a grid of equal costs they are everywhere, and they decide
 the route), and so every observation of `observation="route"` and every action of the sensed-map teacher.
 
-The references live here, not in the package: scipy's `csgraph.dijkstra` on the grid as a CSR graph (the
-planner's way until it was replaced), swapped in by monkeypatching to rerun whole episodes the old way."""
+The references live here, not in the package: the planner's numpy and scipy code before it was compiled
+(`ReferenceRoute`: scipy's `csgraph.dijkstra` on the grid as a CSR graph, the cell costs by numpy windows),
+swapped in by monkeypatching to rerun whole episodes the old way."""
 
 import hashlib
 import math
@@ -14,12 +15,13 @@ import torch
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-import ugv_gym.sensed_route as sensed_route
+import ugv_gym.observation
+import ugv_gym.sensed_expert
 from ugv_avoid import seeds
 from ugv_avoid.controllers import make_controller
 from ugv_avoid.evaluation import make_env
 from ugv_gym.sensed_expert import SensedExpertController
-from ugv_gym.sensed_route import LETHAL_COST, grid_cost_to_go
+from ugv_gym.sensed_route import LETHAL_COST, SensedRoute, grid_cost_to_go
 
 
 def grid_graph(rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, csr_matrix]:
@@ -45,6 +47,60 @@ def scipy_cost_to_go(costs: np.ndarray, rows: int, cols: int, source: int) -> tu
     src, dst, half_length, matrix = grid_graph(rows, cols)
     matrix.data[:] = half_length * (costs[src] + costs[dst])
     return dijkstra(matrix, directed=True, indices=source, return_predecessors=True)
+
+
+class ReferenceRoute(SensedRoute):
+    """`SensedRoute` with its cell costs and cost-to-go computed the way they were before the compiled
+    kernels: numpy per neighbourhood, and scipy's Dijkstra."""
+
+    def cell_costs(self) -> np.ndarray:
+        if self._version == self.map.version:
+            return self._cost_grid.ravel()
+        clearance = self._clearance_to_hits()
+        if self._cost_grid is None:
+            self._cost_grid = self._cost_of(np.minimum(clearance, self._walls))
+        else:
+            for r0, r1, c0, c1 in self._changed:
+                self._cost_grid[r0:r1, c0:c1] = self._cost_of(np.minimum(clearance[r0:r1, c0:c1], self._walls[r0:r1, c0:c1]))
+        self._version = self.map.version
+        return self._cost_grid.ravel()
+
+    def _cost_of(self, clearance: np.ndarray) -> np.ndarray:
+        c = self.config
+        safe = self.circumradius + c.margin_m
+        depth = np.minimum(np.maximum((safe - clearance) / (safe - c.lethal_m), 0.0), 1.0)
+        return np.where(clearance < c.lethal_m, LETHAL_COST, 1.0 + c.clearance_weight * depth**2)
+
+    def _clearance_to_hits(self) -> np.ndarray:
+        sensed, cell = self.map, self.config.cell_m
+        if self._hit_clearance is None:
+            xs, ys = sensed.cell_centres()
+            self._walls = np.minimum.outer(np.minimum(ys, sensed.height_m - ys), np.minimum(xs, sensed.width_m - xs))
+            self._hit_clearance = np.full(sensed.shape, np.inf)
+            self._marked = np.zeros(sensed.shape, dtype=bool)
+            reach = math.ceil((self.circumradius + self.config.margin_m) / cell) + 1
+            offsets = np.arange(-reach, reach + 1)
+            self._reach = reach
+            self._offset_distance = np.sqrt((offsets[:, None] ** 2 + offsets[None, :] ** 2).astype(float)) * cell
+        rows, cols = sensed.shape
+        reach, clearance = self._reach, self._hit_clearance
+        self._changed = []
+        for row, col in zip(*np.nonzero(sensed.occupied & ~self._marked)):
+            r0, r1, c0, c1 = max(0, row - reach), min(rows, row + reach + 1), max(0, col - reach), min(cols, col + reach + 1)
+            window = self._offset_distance[r0 - row + reach:r1 - row + reach, c0 - col + reach:c1 - col + reach]
+            np.minimum(clearance[r0:r1, c0:c1], window, out=clearance[r0:r1, c0:c1])
+            self._changed.append((r0, r1, c0, c1))
+        self._marked[:] = sensed.occupied
+        return clearance
+
+    def _replan(self, costs: np.ndarray) -> None:
+        sensed = self.map
+        rows, cols = sensed.shape
+        goal_row, goal_col = sensed.cells(np.array([self.goal]))
+        self._goal_cell = int(goal_row[0] * cols + goal_col[0])
+        self.cost_to_go, self._next = scipy_cost_to_go(costs, rows, cols, self._goal_cell)
+        self._used_costs, self._used_version = costs.copy(), self.map.version
+        self.replans += 1
 
 
 def random_costs(rng: np.random.Generator, rows: int, cols: int, kind: int) -> np.ndarray:
@@ -145,8 +201,10 @@ def test_episodes_equal_those_of_the_scipy_planner(rollouts, monkeypatch):
     field_seeds = seeds.take(seeds.VALIDATION, 10)
     new = rollouts(field_seeds)
     with monkeypatch.context() as patch:
-        patch.setattr(sensed_route, "grid_cost_to_go", scipy_cost_to_go)
+        for module in (ugv_gym.observation, ugv_gym.sensed_expert):
+            patch.setattr(module, "SensedRoute", ReferenceRoute)
         old = rollouts(field_seeds)
     assert len(new) == len(old) > 500
+    assert any(state for *_, state in new)  # the planner ran
     for step, (a, b) in enumerate(zip(new, old)):
         assert a == b, f"step {step} differs"
