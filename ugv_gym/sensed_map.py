@@ -18,14 +18,18 @@ planner threads between sparse point hits:
 
 Points are kept exactly (for the teacher's body-sweep safety check); the grid (`cell_m`) is for the
 global cost-to-go. Units: metres, radians counter-clockwise from +x; readings in centimetres.
+
+A reading's work (placing five beams, joining, the wall band, the grid cells) is two small numba kernels,
+since numpy's per-call cost on these few points came to ~0.3 ms a step; they compute the same float
+expressions as numpy would (the heading's cosine and sine still come from numpy), which the test suite checks.
 """
 
 from __future__ import annotations
 
-import functools
 import math
 
 import numpy as np
+from numba import njit
 
 from ugv_common.config import check_positive, check_range
 from ugv_gym.hits import BeamGeometry, hit_mask
@@ -35,6 +39,7 @@ from ugv_gym.geometry import RobotBody
 POINT_SPACING_M = 0.02
 # Hits this close to the field boundary are the walls, which the map knows already [m].
 WALL_BAND_M = 0.03
+_NO_POINTS = np.zeros((0, 2))
 
 
 class SensedMap:
@@ -75,17 +80,17 @@ class SensedMap:
         self.shape = (max(1, math.ceil(height_m / cell_m)), max(1, math.ceil(width_m / cell_m)))
         self.occupied = np.zeros(self.shape, dtype=bool)
         self.seen = np.zeros(self.shape, dtype=bool)
-        self._chunks: list[np.ndarray] = []
-        self._points: np.ndarray | None = np.zeros((0, 2))
+        self._buffer = np.zeros((256, 2))  # the points, grown by doubling; `points` is its filled part
+        self._count = 0
         self._last_hits: np.ndarray = np.full((5, 2), np.nan)  # each beam's hit of the previous update
         self.version = 0
 
     # -- reading the map ------------------------------------------------------------------------------
     @property
     def points(self) -> np.ndarray:
-        if self._points is None:
-            self._points = np.concatenate(self._chunks) if self._chunks else np.zeros((0, 2))
-        return self._points
+        points = self._buffer[:self._count]
+        points.flags.writeable = False  # a view of the map's own store
+        return points
 
     def cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(k, 2) world points [m] -> (rows, cols) grid indices, clipped to the grid."""
@@ -116,35 +121,27 @@ class SensedMap:
         """
         distance_cm = np.asarray(distance_cm, dtype=float).reshape(5)
         hits = hit_mask(distance_cm, None if no_reading is None else np.asarray(no_reading).reshape(5), self.max_range_cm)
-        poses = np.asarray(pose, dtype=float).reshape(1, 3)
-        origins, directions = self.beams.world_beams(poses)
-        origins, directions = origins[0], directions[0]
-        distance_m = np.where(hits, distance_cm / 100.0, self.seen_range_m)
+        heading = np.array([pose[2]], dtype=float)
+        origins, directions, distance_m, hit_points = _place_beams(
+            float(pose[0]), float(pose[1]), float(np.cos(heading)[0]), float(np.sin(heading)[0]),  # numpy's, as `hits.rotate`
+            self.beams.mounts, self.beams.directions, distance_cm, hits, self.seen_range_m)
         if self.seen_range_m > 0:  # 0: `seen` is not recorded (a planner that never reads it saves the work)
             self._mark_seen(origins, directions, np.minimum(distance_m, self.seen_range_m) - np.where(hits, self.cell_m, 0.0))
-        hit_points = origins + distance_m[:, None] * directions
-        new = []
-        if hits.any():
-            new.append(hit_points[hits])
-            if self.arc_half_angle_rad > 0:
-                new.append(self._arcs(origins[hits], directions[hits], distance_m[hits]))
-            if self.join_m > 0:
-                new.extend(self._joins(hit_points, hits))
-        self._last_hits = np.where(hits[:, None], hit_points, np.nan)
-        if not new:
-            return 0
-        points = np.concatenate(new)
+        arcs = _NO_POINTS
+        if self.arc_half_angle_rad > 0 and hits.any():
+            arcs = self._arcs(origins[hits], directions[hits], distance_m[hits])
         # The walls are known: hits on them (or beyond, by noise) add nothing.
-        w = WALL_BAND_M
-        points = points[(points[:, 0] >= w) & (points[:, 0] <= self.width_m - w) & (points[:, 1] >= w) & (points[:, 1] <= self.height_m - w)]
+        points, changed = _add_points(hit_points, hits, arcs, self._last_hits, self.join_m, POINT_SPACING_M, self.width_m,
+                                      self.height_m, WALL_BAND_M, self.cell_m, self.occupied)
         if not len(points):
             return 0
-        self._chunks.append(points)
-        self._points = None
-        rows, cols = self.cells(points)
-        if not self.occupied[rows, cols].all():
-            self.occupied[rows, cols] = True
-            self.version += 1
+        if self._count + len(points) > len(self._buffer):
+            grown = np.zeros((2 * max(len(self._buffer), self._count + len(points)), 2))
+            grown[:self._count] = self._buffer[:self._count]
+            self._buffer = grown
+        self._buffer[self._count:self._count + len(points)] = points
+        self._count += len(points)
+        self.version += changed
         return len(points)
 
     def _arcs(self, origins: np.ndarray, directions: np.ndarray, distance_m: np.ndarray) -> np.ndarray:
@@ -156,19 +153,6 @@ class SensedMap:
             points.append(origin + radius * np.column_stack([np.cos(angles), np.sin(angles)]))
         return np.concatenate(points)
 
-    def _joins(self, hit_points: np.ndarray, hits: np.ndarray) -> list[np.ndarray]:
-        """Segments between hits that belong to one surface: a beam's previous and current hit, and the
-        current hits of neighbouring beams."""
-        pairs = [(self._last_hits[g], hit_points[g]) for g in range(5) if hits[g] and not np.isnan(self._last_hits[g, 0])]
-        pairs += [(hit_points[g], hit_points[g + 1]) for g in range(4) if hits[g] and hits[g + 1]]
-        segments = []
-        for a, b in pairs:
-            length = float(np.hypot(*(b - a)))
-            if 0 < length <= self.join_m:
-                t = _interior_fractions(max(2, math.ceil(length / POINT_SPACING_M) + 1))
-                segments.append(a + t * (b - a))
-        return segments
-
     def _mark_seen(self, origins: np.ndarray, directions: np.ndarray, lengths_m: np.ndarray) -> None:
         steps = np.arange(0.0, self.seen_range_m + 1e-9, self.cell_m / 2)
         along = np.minimum(steps[None, :], np.maximum(lengths_m, 0.0)[:, None])  # (5, s)
@@ -177,10 +161,87 @@ class SensedMap:
         self.seen[rows, cols] = True
 
 
-@functools.lru_cache(maxsize=64)
-def _interior_fractions(count: int) -> np.ndarray:
-    """(count - 2, 1) the interior points of `np.linspace(0, 1, count)`, read-only (a join asks for the same few
-    counts at every step)."""
-    fractions = np.linspace(0.0, 1.0, count)[1:-1, None]
-    fractions.flags.writeable = False
-    return fractions
+@njit(cache=True)
+def _place_beams(x: float, y: float, cos: float, sin: float, mounts: np.ndarray, body_directions: np.ndarray,
+                 distance_cm: np.ndarray, hits: np.ndarray, seen_range_m: float):
+    """The five beams at pose (x, y) with heading cosine and sine: origins (5, 2) and unit directions (5, 2) in
+    the world frame (`hits.to_world` / `hits.rotate`: the same products and sums), each beam's length [m] (its
+    reading for a hit, else `seen_range_m`) and its end point (5, 2) [m]."""
+    origins, directions = np.empty((5, 2)), np.empty((5, 2))
+    distance_m, ends = np.empty(5), np.empty((5, 2))
+    for g in range(5):
+        mx, my = mounts[g, 0], mounts[g, 1]
+        origins[g, 0], origins[g, 1] = (mx * cos - my * sin) + x, (mx * sin + my * cos) + y
+        dx, dy = body_directions[g, 0], body_directions[g, 1]
+        directions[g, 0], directions[g, 1] = dx * cos - dy * sin, dx * sin + dy * cos
+        distance_m[g] = distance_cm[g] / 100.0 if hits[g] else seen_range_m
+        ends[g, 0] = origins[g, 0] + distance_m[g] * directions[g, 0]
+        ends[g, 1] = origins[g, 1] + distance_m[g] * directions[g, 1]
+    return origins, directions, distance_m, ends
+
+
+@njit(cache=True)
+def _add_points(hit_points: np.ndarray, hits: np.ndarray, arcs: np.ndarray, last_hits: np.ndarray, join_m: float,
+                spacing: float, width: float, height: float, band: float, cell_m: float, occupied: np.ndarray):
+    """One update's new points [m], in order: the hits, the arc points, then the joined surfaces (a beam's
+    previous and current hit, then neighbouring beams' current hits, each pair within `join_m` joined by the
+    interior points of `np.linspace(0, 1, n)` at `spacing`), less those within `band` of the walls. Marks
+    their cells in `occupied` and keeps the hits in `last_hits` (NaN: no hit).
+
+    Returns:
+        The points (k, 2) and whether a cell became occupied (1, else 0).
+    """
+    joins = 0
+    pairs = np.empty((9, 2, 2))
+    counts = np.zeros(9, dtype=np.int64)
+    for g in range(9):  # beam g's previous and current hit, then beams g - 5 and g - 4 (neighbours)
+        if g < 5:
+            if not hits[g] or np.isnan(last_hits[g, 0]):
+                continue
+            a0, a1, b0, b1 = last_hits[g, 0], last_hits[g, 1], hit_points[g, 0], hit_points[g, 1]
+        else:
+            if not (hits[g - 5] and hits[g - 4]):
+                continue
+            a0, a1, b0, b1 = hit_points[g - 5, 0], hit_points[g - 5, 1], hit_points[g - 4, 0], hit_points[g - 4, 1]
+        dx, dy = b0 - a0, b1 - a1
+        length = np.hypot(dx, dy)
+        if 0 < length <= join_m:
+            counts[g] = max(2, math.ceil(length / spacing) + 1)
+            pairs[g, 0, 0], pairs[g, 0, 1], pairs[g, 1, 0], pairs[g, 1, 1] = a0, a1, dx, dy
+            joins += counts[g] - 2
+    points = np.empty((hits.sum() + len(arcs) + joins, 2))
+    k = 0
+    for g in range(5):
+        if hits[g]:
+            points[k] = hit_points[g]
+            k += 1
+    for i in range(len(arcs)):
+        points[k] = arcs[i]
+        k += 1
+    for g in range(9):
+        step = 1.0 / (counts[g] - 1) if counts[g] else 0.0
+        for i in range(1, counts[g] - 1):  # np.linspace(0, 1, n)[i] is i * (1 / (n - 1))
+            t = i * step
+            points[k, 0] = pairs[g, 0, 0] + t * pairs[g, 1, 0]
+            points[k, 1] = pairs[g, 0, 1] + t * pairs[g, 1, 1]
+            k += 1
+    for g in range(5):
+        if hits[g]:
+            last_hits[g] = hit_points[g]
+        else:
+            last_hits[g] = np.nan
+    kept = 0
+    for i in range(len(points)):
+        x, y = points[i, 0], points[i, 1]
+        if x >= band and x <= width - band and y >= band and y <= height - band:
+            points[kept] = points[i]
+            kept += 1
+    rows, cols = occupied.shape
+    changed = 0
+    for i in range(kept):  # `SensedMap.cells`: truncated, then clipped to the grid
+        col = min(max(int(points[i, 0] / cell_m), 0), cols - 1)
+        row = min(max(int(points[i, 1] / cell_m), 0), rows - 1)
+        if not occupied[row, col]:
+            occupied[row, col] = True
+            changed = 1
+    return points[:kept], changed

@@ -20,7 +20,9 @@ import ugv_gym.sensed_expert
 from ugv_avoid import seeds
 from ugv_avoid.controllers import make_controller
 from ugv_avoid.evaluation import make_env
+from ugv_gym.hits import hit_mask
 from ugv_gym.sensed_expert import SensedExpertController
+from ugv_gym.sensed_map import POINT_SPACING_M, WALL_BAND_M, SensedMap
 from ugv_gym.sensed_route import LETHAL_COST, SensedRoute, grid_cost_to_go
 
 
@@ -49,9 +51,70 @@ def scipy_cost_to_go(costs: np.ndarray, rows: int, cols: int, source: int) -> tu
     return dijkstra(matrix, directed=True, indices=source, return_predecessors=True)
 
 
+class ReferenceMap(SensedMap):
+    """`SensedMap` with its readings placed the way they were before the compiled kernels (numpy)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._chunks, self._points = [], np.zeros((0, 2))
+
+    @property
+    def points(self) -> np.ndarray:
+        if self._points is None:
+            self._points = np.concatenate(self._chunks) if self._chunks else np.zeros((0, 2))
+        return self._points
+
+    def add_readings(self, pose, distance_cm, no_reading=None) -> int:
+        distance_cm = np.asarray(distance_cm, dtype=float).reshape(5)
+        hits = hit_mask(distance_cm, None if no_reading is None else np.asarray(no_reading).reshape(5), self.max_range_cm)
+        origins, directions = self.beams.world_beams(np.asarray(pose, dtype=float).reshape(1, 3))
+        origins, directions = origins[0], directions[0]
+        distance_m = np.where(hits, distance_cm / 100.0, self.seen_range_m)
+        if self.seen_range_m > 0:
+            self._mark_seen(origins, directions, np.minimum(distance_m, self.seen_range_m) - np.where(hits, self.cell_m, 0.0))
+        hit_points = origins + distance_m[:, None] * directions
+        new = []
+        if hits.any():
+            new.append(hit_points[hits])
+            if self.arc_half_angle_rad > 0:
+                new.append(self._arcs(origins[hits], directions[hits], distance_m[hits]))
+            if self.join_m > 0:
+                new.extend(self._joins(hit_points, hits))
+        self._last_hits = np.where(hits[:, None], hit_points, np.nan)
+        if not new:
+            return 0
+        points = np.concatenate(new)
+        w = WALL_BAND_M
+        points = points[(points[:, 0] >= w) & (points[:, 0] <= self.width_m - w) & (points[:, 1] >= w) & (points[:, 1] <= self.height_m - w)]
+        if not len(points):
+            return 0
+        self._chunks.append(points)
+        self._points = None
+        rows, cols = self.cells(points)
+        if not self.occupied[rows, cols].all():
+            self.occupied[rows, cols] = True
+            self.version += 1
+        return len(points)
+
+    def _joins(self, hit_points, hits):
+        pairs = [(self._last_hits[g], hit_points[g]) for g in range(5) if hits[g] and not np.isnan(self._last_hits[g, 0])]
+        pairs += [(hit_points[g], hit_points[g + 1]) for g in range(4) if hits[g] and hits[g + 1]]
+        segments = []
+        for a, b in pairs:
+            length = float(np.hypot(*(b - a)))
+            if 0 < length <= self.join_m:
+                segments.append(a + np.linspace(0.0, 1.0, max(2, math.ceil(length / POINT_SPACING_M) + 1))[1:-1, None] * (b - a))
+        return segments
+
+
 class ReferenceRoute(SensedRoute):
-    """`SensedRoute` with its cell costs and cost-to-go computed the way they were before the compiled
-    kernels: numpy per neighbourhood, and scipy's Dijkstra."""
+    """`SensedRoute` with its map, cell costs and cost-to-go computed the way they were before the compiled
+    kernels: numpy (`ReferenceMap`, the costs per neighbourhood), and scipy's Dijkstra."""
+
+    def __init__(self, width_m, height_m, goal_xy, body, config):
+        super().__init__(width_m, height_m, goal_xy, body, config)
+        self.map = ReferenceMap(width_m, height_m, body, config.cell_m, config.max_range_cm, config.join_m,
+                                config.arc_half_angle_deg, seen_range_m=0.0)
 
     def cell_costs(self) -> np.ndarray:
         if self._version == self.map.version:
@@ -143,6 +206,27 @@ def test_one_row_and_one_cell_grids():
 def test_cost_to_go_rejects_costs_it_cannot_order(costs):
     with pytest.raises(ValueError, match="costs"):
         grid_cost_to_go(costs, 2, 2, 0)
+
+
+@pytest.mark.parametrize("settings", [{}, {"join_m": 0.0}, {"join_m": 0.5, "arc_half_angle_deg": 12.0, "seen_range_m": 1.0}])
+def test_map_updates_equal_numpys(settings):
+    """Random walks with readings near and far, timeouts, out-of-range evidence and hits on the walls: the same
+    points, occupied and seen cells, versions and counts as the numpy map."""
+    rng = np.random.default_rng(7)
+    points = versions = 0
+    for walk in range(20):
+        args = (4.0 + walk % 3, 5.0, None, 0.05, 150.0)
+        new, old = SensedMap(*args, **{"seen_range_m": 0.0, **settings}), ReferenceMap(*args, **{"seen_range_m": 0.0, **settings})
+        pose = np.array([rng.uniform(0.3, 3.5), rng.uniform(0.3, 4.5), rng.uniform(-np.pi, np.pi)])
+        for _ in range(60):
+            pose += [rng.normal(0, 0.04), rng.normal(0, 0.04), rng.normal(0, 0.3)]
+            distance = np.where(rng.random(5) < 0.3, 150.0, rng.uniform(3.0, 160.0, 5))
+            no_reading = rng.random(5) < 0.2 if walk % 2 else None
+            assert new.add_readings(tuple(pose), distance, no_reading) == old.add_readings(tuple(pose), distance, no_reading)
+            assert np.array_equal(new.points, old.points) and new.version == old.version
+            assert np.array_equal(new.occupied, old.occupied) and np.array_equal(new.seen, old.seen)
+        points, versions = points + len(new.points), versions + new.version
+    assert points > 2000 and versions > 200  # the walks did place points and change the grid
 
 
 # -- whole episodes: the route observation and the sensed teacher, new against old --------------------------
