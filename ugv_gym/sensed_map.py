@@ -101,6 +101,12 @@ class SensedMap:
         rows = np.minimum(np.maximum((xy[:, 1] / self.cell_m).astype(int), 0), self.shape[0] - 1)
         return rows, cols
 
+    def cell_index(self, x: float, y: float) -> int:
+        """The grid index (row * cols + col) of the cell of one point (x, y) [m]: `cells` without the arrays
+        (the same truncation and clipping)."""
+        rows, cols = self.shape
+        return min(max(int(y / self.cell_m), 0), rows - 1) * cols + min(max(int(x / self.cell_m), 0), cols - 1)
+
     def cell_centres(self) -> tuple[np.ndarray, np.ndarray]:
         """x (cols,) and y (rows,) of the cell centres [m]."""
         return (np.arange(self.shape[1]) + 0.5) * self.cell_m, (np.arange(self.shape[0]) + 0.5) * self.cell_m

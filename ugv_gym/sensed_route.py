@@ -75,6 +75,7 @@ class SensedRoute:
         self._used_version = -1
         self._hit_clearance: np.ndarray | None = None
         self._cost_grid: np.ndarray | None = None
+        self._centres = tuple(centres.tolist() for centres in self.map.cell_centres())  # x by column, y by row [m]
 
     def add_readings(self, pose: Pose, distance_cm: np.ndarray, no_reading: np.ndarray | None = None) -> None:
         """Add one step's fused readings d1..d5 [cm], taken at `pose`, to the map."""
@@ -121,16 +122,13 @@ class SensedRoute:
         Dijkstra is still the cheapest one: Dijkstra reruns only when the robot's route crosses a changed
         cell (or the goal is not reached), which gives the same route as replanning every step.
         """
-        sensed = self.map
-        cols = sensed.shape[1]
-        row, col = sensed.cells(np.array([[pose.x, pose.y]]))
-        start = int(row[0] * cols + col[0])
+        start = self.map.cell_index(pose.x, pose.y)
         costs = self.cell_costs()
         for attempt in range(2):
             if self._used_costs is None or attempt:
                 self._replan(costs)
-            cells = _route_cells(self._next, start, self._goal_cell)
-            unchanged = self._used_version == self.map.version or np.array_equal(self._used_costs[cells], costs[cells])
+            cells, unchanged = _route_cells(self._next, start, self._goal_cell, self._used_costs, costs,
+                                            self._used_version != self.map.version)
             if cells[-1] == self._goal_cell and unchanged:
                 return cells
         return cells
@@ -141,10 +139,8 @@ class SensedRoute:
             self.route(pose)
 
     def _replan(self, costs: np.ndarray) -> None:
-        sensed = self.map
-        rows, cols = sensed.shape
-        goal_row, goal_col = sensed.cells(np.array([self.goal]))
-        self._goal_cell = int(goal_row[0] * cols + goal_col[0])
+        rows, cols = self.map.shape
+        self._goal_cell = self.map.cell_index(*self.goal)
         self.cost_to_go, self._next = grid_cost_to_go(costs, rows, cols, self._goal_cell)
         self._used_costs, self._used_version = costs.copy(), self.map.version  # a copy: cell_costs updates in place
         self.replans += 1
@@ -155,12 +151,11 @@ class SensedRoute:
         goal, lookahead = self.goal, self.config.lookahead_m
         if math.hypot(goal[0] - pose.x, goal[1] - pose.y) <= lookahead:
             return goal
-        sensed = self.map
-        cols = sensed.shape[1]
-        xs, ys = sensed.cell_centres()
+        cols = self.map.shape[1]
+        xs, ys = self._centres
         travelled, previous = 0.0, (pose.x, pose.y)
-        for node in self.route(pose)[1:]:
-            point = (float(xs[node % cols]), float(ys[node // cols]))
+        for node in self.route(pose)[1:].tolist():
+            point = (xs[node % cols], ys[node // cols])
             travelled += math.hypot(point[0] - previous[0], point[1] - previous[1])
             previous = point
             if travelled >= lookahead:
@@ -205,9 +200,11 @@ def _update_costs(occupied: np.ndarray, marked: np.ndarray, clearance: np.ndarra
 
 
 @njit(cache=True)
-def _route_cells(predecessors: np.ndarray, start: int, goal: int) -> np.ndarray:
+def _route_cells(predecessors: np.ndarray, start: int, goal: int, used_costs: np.ndarray, costs: np.ndarray,
+                 compare: bool) -> tuple[np.ndarray, bool]:
     """The cells from `start` along Dijkstra's predecessors (towards its source, the goal) up to the goal, or up
-    to the last cell that has a predecessor when the goal is not reached."""
+    to the last cell that has a predecessor when the goal is not reached; and whether each of them still
+    costs what it cost at that Dijkstra (`used_costs` against `costs`; True without comparing unless `compare`)."""
     cells = np.empty(len(predecessors) + 1, dtype=np.int64)
     cells[0], count, node = start, 1, start
     while node != goal:
@@ -216,7 +213,13 @@ def _route_cells(predecessors: np.ndarray, start: int, goal: int) -> np.ndarray:
             break
         cells[count] = node
         count += 1
-    return cells[:count]
+    unchanged = True
+    if compare:
+        for k in range(count):
+            if used_costs[cells[k]] != costs[cells[k]]:
+                unchanged = False
+                break
+    return cells[:count], unchanged
 
 
 def grid_cost_to_go(costs: np.ndarray, rows: int, cols: int, source: int) -> tuple[np.ndarray, np.ndarray]:
