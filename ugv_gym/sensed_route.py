@@ -233,21 +233,22 @@ def grid_cost_to_go(costs: np.ndarray, rows: int, cols: int, source: int) -> tup
             `scipy.sparse.csgraph.dijkstra(graph, indices=source, return_predecessors=True)`.
 
     Raises:
-        ValueError: a cost that is not positive and finite (the bucket queue needs a lightest edge > 0).
+        ValueError: a cost that is not positive and finite, or above 2**24 times the smallest (the bucket
+            queue needs a lightest edge > 0, and holds a bucket per lightest cost up to the heaviest edge).
     """
     costs = np.ascontiguousarray(costs, dtype=float)
     if costs.shape != (rows * cols,):
         raise ValueError(f"costs: expected shape ({rows * cols},) for a {rows} x {cols} grid, got {costs.shape}")
     cost_to_go, predecessors, valid = _grid_dijkstra(costs, rows, cols, source, _DIAGONAL_HALF)
     if not valid:
-        raise ValueError("costs: every cell cost must be positive and finite")
+        raise ValueError("costs: every cell cost must be positive and finite, the largest at most 2**24 times the smallest")
     return cost_to_go, predecessors
 
 
 @njit(cache=True)
 def _grid_dijkstra(costs: np.ndarray, rows: int, cols: int, source: int, diagonal_half: float):
     """`grid_cost_to_go`'s kernel: Dijkstra with a bucket queue (Dial's) in place of a heap, and scipy's ties.
-    Returns the cost-to-go, the predecessors and whether every cost was positive and finite (else nothing ran).
+    Returns the cost-to-go, the predecessors and whether the costs were valid (`grid_cost_to_go`; else nothing ran).
 
     Why the arrays are scipy's, bit for bit:
     - **Cost-to-go**: with positive weights and float sums that only grow (fl(d + w) >= d), every cell's value
@@ -277,6 +278,8 @@ def _grid_dijkstra(costs: np.ndarray, rows: int, cols: int, source: int, diagona
                 return np.empty(0), np.empty(0, dtype=np.int32), False
             lightest = min(lightest, cost[p])
             heaviest = max(heaviest, cost[p])
+    if heaviest > lightest * 2.0**24:
+        return np.empty(0), np.empty(0, dtype=np.int32), False
     scale = 1.0  # 1 / bucket width
     while scale * lightest < 1.0:
         scale *= 2.0

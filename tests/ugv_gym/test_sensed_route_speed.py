@@ -202,7 +202,8 @@ def test_one_row_and_one_cell_grids():
     assert cost.tolist() == [0.0, 1.0, 3.0, 5.0] and next_cell.tolist() == [-9999, 0, 1, 2]
 
 
-@pytest.mark.parametrize("costs", [np.zeros(4), np.array([1.0, np.inf, 1.0, 1.0]), np.array([1.0, np.nan, 1.0, 1.0]), np.ones(5)])
+@pytest.mark.parametrize("costs", [np.zeros(4), np.array([1.0, np.inf, 1.0, 1.0]), np.array([1.0, np.nan, 1.0, 1.0]),
+                                   np.array([1.0, 1e8, 1.0, 1.0]), np.ones(5)])
 def test_cost_to_go_rejects_costs_it_cannot_order(costs):
     with pytest.raises(ValueError, match="costs"):
         grid_cost_to_go(costs, 2, 2, 0)
