@@ -6,7 +6,8 @@
 
 For each (sensors, pose source) it drives `SensedExpertController` on `seeds.VALIDATION[0:fields]` and prints
 success / collision / timeout, the median heading changes per episode (|TG| > 10 deg), the share of steps
-whose smallest sensed distance exceeds 10 cm, and the failure causes:
+whose smallest sensed distance exceeds 10 cm, the mean SPL (the benchmark's: success x shortest route / path
+length), and the failure causes:
 
 - collision, *sensed*: the body touched an obstacle within 5 cm of a point already in the teacher's map
   (the planner or its safety filter let it come too close to something it knew);
@@ -31,7 +32,9 @@ import numpy as np
 import shapely
 
 from ugv_avoid import seeds
+from ugv_avoid.benchmark.runner import spl
 from ugv_avoid.evaluation import make_env, run_episode
+from ugv_gym.planner import PlanningError, shortest_path_length
 
 SENSED_WITHIN_M = 0.05
 
@@ -63,8 +66,14 @@ def run_fields(job: tuple[str, str, str, dict, list[int]]) -> list[dict]:
     rows = []
     for seed in field_seeds:
         result = run_episode(env, teacher, seed=seed)
+        inner = env.unwrapped
+        try:
+            shortest = shortest_path_length(inner.layout, inner.body, goal_radius_m=inner.config.goal_radius_m)
+        except PlanningError:
+            shortest = math.nan
         row = {"seed": seed, "outcome": result.outcome, "heading_changes": result.heading_changes,
-               "sensed_above_10cm": result.fraction_sensed_above_10cm, "steps": result.steps}
+               "sensed_above_10cm": result.fraction_sensed_above_10cm, "steps": result.steps,
+               "spl": spl(result.outcome == "success", result.path_length_m, shortest)}
         if result.outcome == "collision":
             row["cause"], row["bearing_deg"] = _contact(env, teacher.map.points)
         rows.append(row)
@@ -117,7 +126,8 @@ def main(argv: list[str] | None = None) -> int:
                   f"success {outcomes['success'] / count:.1%}, collision {outcomes['collision'] / count:.1%}, "
                   f"timeout {outcomes['timeout'] / count:.1%}; heading changes median "
                   f"{np.median([r['heading_changes'] for r in rows]):.0f}; sensed > 10 cm "
-                  f"{np.mean([r['sensed_above_10cm'] for r in rows]):.1%}; {time.perf_counter() - start:.0f} s")
+                  f"{np.mean([r['sensed_above_10cm'] for r in rows]):.1%}; SPL {np.nanmean([r['spl'] for r in rows]):.3f}; "
+                  f"{time.perf_counter() - start:.0f} s")
             for cause, where in sorted(causes.items()):
                 print(f"  collisions, {cause}: {len(where)}: {' '.join(where)}")
             timeouts = [str(r["seed"]) for r in rows if r["outcome"] == "timeout"]
