@@ -185,7 +185,7 @@ def random_costs(rng: np.random.Generator, rows: int, cols: int, kind: int) -> n
 def test_cost_to_go_and_predecessors_equal_scipys_on_tied_grids(rows, cols):
     rng = np.random.default_rng(rows * 1000 + cols)
     n = rows * cols
-    for trial in range(24):
+    for trial in range(30):  # 8 shapes x 30: 240 grids
         costs = random_costs(rng, rows, cols, trial % 4)
         source = [0, n - 1, cols - 1, (rows - 1) * cols, int(rng.integers(n)), n // 2][trial % 6]
         expected_cost, expected_next = scipy_cost_to_go(costs, rows, cols, source)
