@@ -154,6 +154,8 @@ class SensedExpertConfig:
         clearance_weight: how steeply the cost grows inside the margin (cost 1 + weight at `lethal_m`).
         lookahead_m: pure-pursuit look-ahead along the route.
         safety_m: growth of the body rectangle in the safety filter.
+        extend_m: the map's surface extensions (`SensedMap`): a surface one beam followed over two steps is
+            continued this far past the newest hit, for the safety filter only (0: off).
         max_range_cm, join_m, arc_half_angle_deg: the map's (`SensedMap`).
         coach_margin_m: None (off), or `predict` coaches its TG toward the side the learner's inputs (the
             observation it is given) favour, paying at most this much more [m of path]
@@ -167,6 +169,7 @@ class SensedExpertConfig:
     clearance_weight: float = 100.0
     lookahead_m: float = 0.25
     safety_m: float = 0.03
+    extend_m: float = 0.0
     max_range_cm: float = 150.0
     join_m: float = 0.2
     arc_half_angle_deg: float = 0.0
@@ -178,7 +181,7 @@ class SensedExpertConfig:
             check_positive("coach_margin_m", self.coach_margin_m, allow_zero=True)
         for name in ("cell_m", "lethal_m", "lookahead_m", "max_range_cm"):
             check_positive(name, getattr(self, name))
-        for name in ("margin_m", "clearance_weight", "safety_m", "join_m", "arc_half_angle_deg"):
+        for name in ("margin_m", "clearance_weight", "safety_m", "extend_m", "join_m", "arc_half_angle_deg"):
             check_positive(name, getattr(self, name), allow_zero=True)
 
 
@@ -318,7 +321,7 @@ class SensedExpertController:
         grid = self.candidates_deg
         candidates = np.concatenate([[pursuit_deg], grid[np.argsort(np.abs(grid - pursuit_deg), kind="stable")]])
         reach = self.circumradius + 2 * self.step_length_m + self.config.safety_m
-        points = self.map.points_near(pose.x, pose.y, reach)
+        points = self.map.points_near(pose.x, pose.y, reach, extensions=True)
         margins = (self.config.safety_m, 0.0)
         if self.score_candidates:  # the grid's flags at both margins serve the decision too
             order = np.concatenate([[0], 1 + np.argsort(np.abs(grid - pursuit_deg), kind="stable")])

@@ -16,6 +16,13 @@ planner threads between sparse point hits:
 - **Seen space** (`seen`): every cell a beam crossed before its hit, up to its range, is marked seen, so a
   planner can tell swept space from never-seen space.
 
+And one guess, kept apart from the map: **surface extensions** (`extend_m`). A surface one beam has followed
+over two steps (consecutive hits within `join_m`) most likely goes on past the newest hit, where no beam
+looks yet: on an edge that converges with the robot's path, the front corner meets it there. The line
+through the two hits is continued `extend_m` beyond the newest one. These points are not in `points` or the
+grid (a route planned around guesses would be longer); only the teacher's body-sweep check reads them
+(`points_near(..., extensions=True)`).
+
 Points are kept exactly (for the teacher's body-sweep safety check); the grid (`cell_m`) is for the
 global cost-to-go. Units: metres, radians counter-clockwise from +x; readings in centimetres.
 """
@@ -35,6 +42,8 @@ from ugv_gym.geometry import RobotBody
 POINT_SPACING_M = 0.02
 # Hits this close to the field boundary are the walls, which the map knows already [m].
 WALL_BAND_M = 0.03
+# Two hits of one beam closer than this give no direction to extend a surface along (reading noise is ~1 cm) [m].
+MIN_EXTENSION_BASE_M = 0.01
 
 
 class SensedMap:
@@ -48,9 +57,12 @@ class SensedMap:
         join_m: hits closer than this are joined into a surface [m] (0: off).
         arc_half_angle_deg: half width of the arc marked for a reading [deg] (0: a point on the axis).
         seen_range_m: a beam that returns nothing marks its cells seen up to this distance [m] (0: `seen` stays empty).
+        extend_m: how far a surface followed by one beam is continued past its newest hit [m] (0: off; needs
+            `join_m` > 0, which says which consecutive hits are one surface).
 
     Attributes:
         points: (k, 2) every hit, joined-surface and arc point [m], world frame.
+        extensions: (e, 2) the surface extensions' points [m] (not in `points` or `occupied`).
         occupied: (rows, cols) bool grid, row = y, column = x; True where a point lies.
         seen: (rows, cols) bool grid; True where a beam has passed.
         version: incremented whenever `occupied` changes (a planner replans its cost-to-go then).
@@ -58,7 +70,7 @@ class SensedMap:
 
     def __init__(self, width_m: float, height_m: float, body: RobotBody | None = None, cell_m: float = 0.05,
                  max_range_cm: float = 150.0, join_m: float = 0.2, arc_half_angle_deg: float = 0.0,
-                 seen_range_m: float = 1.0):
+                 seen_range_m: float = 1.0, extend_m: float = 0.0):
         check_positive("width_m", width_m)
         check_positive("height_m", height_m)
         check_positive("cell_m", cell_m)
@@ -66,17 +78,21 @@ class SensedMap:
         check_positive("join_m", join_m, allow_zero=True)
         check_range("arc_half_angle_deg", arc_half_angle_deg, 0.0, 45.0)
         check_positive("seen_range_m", seen_range_m, allow_zero=True)
+        check_positive("extend_m", extend_m, allow_zero=True)
         self.width_m, self.height_m, self.cell_m = float(width_m), float(height_m), float(cell_m)
         self.beams = BeamGeometry(body or RobotBody())
         self.max_range_cm = float(max_range_cm)
         self.join_m = float(join_m)
         self.arc_half_angle_rad = math.radians(arc_half_angle_deg)
         self.seen_range_m = float(seen_range_m)
+        self.extend_m = float(extend_m)
         self.shape = (max(1, math.ceil(height_m / cell_m)), max(1, math.ceil(width_m / cell_m)))
         self.occupied = np.zeros(self.shape, dtype=bool)
         self.seen = np.zeros(self.shape, dtype=bool)
         self._chunks: list[np.ndarray] = []
         self._points: np.ndarray | None = np.zeros((0, 2))
+        self._extension_chunks: list[np.ndarray] = []
+        self._extensions: np.ndarray | None = np.zeros((0, 2))
         self._last_hits: np.ndarray = np.full((5, 2), np.nan)  # each beam's hit of the previous update
         self.version = 0
 
@@ -86,6 +102,12 @@ class SensedMap:
         if self._points is None:
             self._points = np.concatenate(self._chunks) if self._chunks else np.zeros((0, 2))
         return self._points
+
+    @property
+    def extensions(self) -> np.ndarray:
+        if self._extensions is None:
+            self._extensions = np.concatenate(self._extension_chunks)
+        return self._extensions
 
     def cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(k, 2) world points [m] -> (rows, cols) grid indices, clipped to the grid."""
@@ -100,9 +122,12 @@ class SensedMap:
         """x (cols,) and y (rows,) of the cell centres [m]."""
         return (np.arange(self.shape[1]) + 0.5) * self.cell_m, (np.arange(self.shape[0]) + 0.5) * self.cell_m
 
-    def points_near(self, x: float, y: float, radius_m: float) -> np.ndarray:
-        """(k, 2) map points within `radius_m` of (x, y) [m]."""
+    def points_near(self, x: float, y: float, radius_m: float, extensions: bool = False) -> np.ndarray:
+        """(k, 2) map points within `radius_m` of (x, y) [m] (in each axis), and with `extensions` the surface
+        extensions' points too."""
         points = self.points
+        if extensions and self._extension_chunks:
+            points = np.concatenate([points, self.extensions])
         near = np.abs(points[:, 0] - x) <= radius_m
         near &= np.abs(points[:, 1] - y) <= radius_m
         return points[near]
@@ -130,13 +155,15 @@ class SensedMap:
                 new.append(self._arcs(origins[hits], directions[hits], distance_m[hits]))
             if self.join_m > 0:
                 new.extend(self._joins(hit_points, hits))
+            if self.extend_m > 0 and self.join_m > 0:
+                extended = self._inside_walls(self._surface_extensions(hit_points, hits))
+                if len(extended):
+                    self._extension_chunks.append(extended)
+                    self._extensions = None
         self._last_hits = np.where(hits[:, None], hit_points, np.nan)
         if not new:
             return 0
-        points = np.concatenate(new)
-        # The walls are known: hits on them (or beyond, by noise) add nothing.
-        w = WALL_BAND_M
-        points = points[(points[:, 0] >= w) & (points[:, 0] <= self.width_m - w) & (points[:, 1] >= w) & (points[:, 1] <= self.height_m - w)]
+        points = self._inside_walls(np.concatenate(new))
         if not len(points):
             return 0
         self._chunks.append(points)
@@ -146,6 +173,11 @@ class SensedMap:
             self.occupied[rows, cols] = True
             self.version += 1
         return len(points)
+
+    def _inside_walls(self, points: np.ndarray) -> np.ndarray:
+        """The points off the walls' band: the walls are known, so hits on them (or beyond, by noise) add nothing."""
+        w = WALL_BAND_M
+        return points[(points[:, 0] >= w) & (points[:, 0] <= self.width_m - w) & (points[:, 1] >= w) & (points[:, 1] <= self.height_m - w)]
 
     def _arcs(self, origins: np.ndarray, directions: np.ndarray, distance_m: np.ndarray) -> np.ndarray:
         """Points on each beam's arc of radius `distance_m` around its origin, across +/- the half angle."""
@@ -168,6 +200,19 @@ class SensedMap:
                 t = _interior_fractions(max(2, math.ceil(length / POINT_SPACING_M) + 1))
                 segments.append(a + t * (b - a))
         return segments
+
+    def _surface_extensions(self, hit_points: np.ndarray, hits: np.ndarray) -> np.ndarray:
+        """(e, 2) points every `POINT_SPACING_M` up to `extend_m` past each beam's newest hit, on the line from
+        its previous hit when the two are one surface (within `join_m`) and far enough apart to give a direction."""
+        along = np.arange(1, math.ceil(self.extend_m / POINT_SPACING_M - 1e-9) + 1)[:, None] * POINT_SPACING_M
+        extensions = [np.zeros((0, 2))]
+        for g in range(5):
+            if hits[g] and not np.isnan(self._last_hits[g, 0]):
+                step = hit_points[g] - self._last_hits[g]
+                length = float(np.hypot(*step))
+                if MIN_EXTENSION_BASE_M < length <= self.join_m:
+                    extensions.append(hit_points[g] + along * (step / length))
+        return np.concatenate(extensions)
 
     def _mark_seen(self, origins: np.ndarray, directions: np.ndarray, lengths_m: np.ndarray) -> None:
         steps = np.arange(0.0, self.seen_range_m + 1e-9, self.cell_m / 2)

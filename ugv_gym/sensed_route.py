@@ -58,9 +58,10 @@ class SensedRoute:
         self.config = config
         self.circumradius = body.circumradius_m
         self.goal = (float(goal_xy[0]), float(goal_xy[1]))
-        # seen_range_m=0: the route never reads which cells the beams swept, so the map does not record it.
+        # seen_range_m=0: the route never reads which cells the beams swept, so the map does not record it. The
+        # surface extensions are the teacher's safety filter's (the route itself never reads them).
         self.map = SensedMap(width_m, height_m, body, config.cell_m, config.max_range_cm, config.join_m,
-                             config.arc_half_angle_deg, seen_range_m=0.0)
+                             config.arc_half_angle_deg, seen_range_m=0.0, extend_m=config.extend_m)
         self.replans = 0
         self.cost_to_go: np.ndarray | None = None
         self._version = -1
