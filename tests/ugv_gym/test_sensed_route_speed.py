@@ -80,6 +80,11 @@ class ReferenceMap(SensedMap):
                 new.append(self._arcs(origins[hits], directions[hits], distance_m[hits]))
             if self.join_m > 0:
                 new.extend(self._joins(hit_points, hits))
+            if self.extend_m > 0 and self.join_m > 0:
+                extended = self._inside_walls(self._surface_extensions(hit_points, hits))
+                if len(extended):
+                    self._extension_chunks.append(extended)
+                    self._extensions = None
         self._last_hits = np.where(hits[:, None], hit_points, np.nan)
         if not new:
             return 0
@@ -114,7 +119,7 @@ class ReferenceRoute(SensedRoute):
     def __init__(self, width_m, height_m, goal_xy, body, config):
         super().__init__(width_m, height_m, goal_xy, body, config)
         self.map = ReferenceMap(width_m, height_m, body, config.cell_m, config.max_range_cm, config.join_m,
-                                config.arc_half_angle_deg, seen_range_m=0.0)
+                                config.arc_half_angle_deg, seen_range_m=0.0, extend_m=config.extend_m)
 
     def cell_costs(self) -> np.ndarray:
         if self._version == self.map.version:
@@ -209,12 +214,13 @@ def test_cost_to_go_rejects_costs_it_cannot_order(costs):
         grid_cost_to_go(costs, 2, 2, 0)
 
 
-@pytest.mark.parametrize("settings", [{}, {"join_m": 0.0}, {"join_m": 0.5, "arc_half_angle_deg": 12.0, "seen_range_m": 1.0}])
+@pytest.mark.parametrize("settings", [{}, {"join_m": 0.0}, {"join_m": 0.5, "arc_half_angle_deg": 12.0, "seen_range_m": 1.0},
+                                      {"extend_m": 0.1}])
 def test_map_updates_equal_numpys(settings):
     """Random walks with readings near and far, timeouts, out-of-range evidence and hits on the walls: the same
-    points, occupied and seen cells, versions and counts as the numpy map."""
+    points, surface extensions, occupied and seen cells, versions and counts as the numpy map."""
     rng = np.random.default_rng(7)
-    points = versions = 0
+    points = versions = extensions = 0
     for walk in range(20):
         args = (4.0 + walk % 3, 5.0, None, 0.05, 150.0)
         new, old = SensedMap(*args, **{"seen_range_m": 0.0, **settings}), ReferenceMap(*args, **{"seen_range_m": 0.0, **settings})
@@ -226,8 +232,10 @@ def test_map_updates_equal_numpys(settings):
             assert new.add_readings(tuple(pose), distance, no_reading) == old.add_readings(tuple(pose), distance, no_reading)
             assert np.array_equal(new.points, old.points) and new.version == old.version
             assert np.array_equal(new.occupied, old.occupied) and np.array_equal(new.seen, old.seen)
-        points, versions = points + len(new.points), versions + new.version
+            assert np.array_equal(new.extensions, old.extensions)
+        points, versions, extensions = points + len(new.points), versions + new.version, extensions + len(new.extensions)
     assert points > 2000 and versions > 200  # the walks did place points and change the grid
+    assert (extensions > 500) if settings.get("extend_m") else (extensions == 0)
 
 
 # -- whole episodes: the route observation and the sensed teacher, new against old --------------------------
