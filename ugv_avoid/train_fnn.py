@@ -54,6 +54,7 @@ from fnn_torch.grid_fnn import DISTANCE_SET_COUNTS
 from fnn_torch.training import TrainingConfig
 from ugv_common.config import ConfigError, check_choice, check_count, check_range, read_json_file, to_dict
 from ugv_gym.env_config import EnvConfig
+from ugv_gym.observation import GROUPS
 from ugv_gym.sensed_expert import SensedExpertConfig
 
 #: --config's default: configs/train_fnn.yaml.
@@ -68,6 +69,8 @@ BEHAVIOUR_FROZEN = ("theta_L", "theta_LF", "theta_FR", "theta_RF", "theta_R", "t
 PAPER_NOISE_OFFSET = 90_000
 # Fit seed s of round k fits with seed `seed + k + FIT_SEED_STRIDE * s` (s = 0: the seed of a single-fit run).
 FIT_SEED_STRIDE = 1000
+# `behind_weight` weighs the rows whose bearing input (observation column GROUPS, after d1..d5) is beyond this [deg].
+BEARING_INPUT, BEHIND_DEG = GROUPS, 90.0
 # The closed-loop search needs no gradient, so it may also tune how decisive the side choice is.
 SEARCH_FROZEN = tuple(name for name in BEHAVIOUR_FROZEN if name != "side_steepness")
 
@@ -114,6 +117,9 @@ class TrainFNNConfig:
             (cost-sensitive imitation, `ugv_avoid.datasets.Dataset.candidate_costs`).
         touch_cost_m, margin_cost_m: what a candidate TG whose motion touches a sensed point costs, and one
             clear only without the teacher's safety margin [m of path] (`Dataset.candidate_costs`).
+        behind_weight: the loss weight of the rows whose bearing input points behind the robot (|theta| > 90
+            deg; 1: as every other row). With the route input those are the states after a replan turned the
+            route back, where the teacher turns hard and which are a few percent of the rows.
         coach_margin_m: None (off), or the labels are coached before each fit: where the teacher turns hard
             near an obstacle away from the side the learner's own inputs favour, and a candidate on that side
             costs at most this much more [m of path], that candidate is the label (`Dataset.coached_labels`;
@@ -163,6 +169,7 @@ class TrainFNNConfig:
                                                                        patience=10, cost_weight=1.0))
     touch_cost_m: float = 1.0
     margin_cost_m: float = 0.3
+    behind_weight: float = 1.0
     coach_margin_m: float | None = None
     coach_side: str = "inputs"
     fit_seeds: int = 1
@@ -207,6 +214,7 @@ class TrainFNNConfig:
                               f"than the {len(seeds.TRAIN) - PAPER_NOISE_OFFSET:,} paper-field noise seeds")
         check_range("touch_cost_m", self.touch_cost_m, 0.0, 100.0)
         check_range("margin_cost_m", self.margin_cost_m, 0.0, 100.0)
+        check_range("behind_weight", self.behind_weight, 1e-3, 1e3)
         if self.coach_margin_m is not None:
             check_range("coach_margin_m", self.coach_margin_m, 0.0, 100.0)
             if self.teacher != "sensed":
@@ -383,9 +391,12 @@ class Run:
 
             costs = torch.as_tensor(data.candidate_costs(config.touch_cost_m, config.margin_cost_m))
             candidates = torch.as_tensor(candidate_grid_deg(config.env.max_turn_deg))
+        weights = None
+        if config.behind_weight != 1.0:
+            weights = torch.where(inputs[:, BEARING_INPUT].abs() > BEHIND_DEG, config.behind_weight, 1.0).to(inputs.dtype)
         result = fit(model, inputs, targets, config=config.fit, seed=config.seed + round_index + FIT_SEED_STRIDE * fit_seed, anchor=anchor,
                      frozen=frozen, resume=resume, callback=save, callback_every=config.checkpoint_every,
-                     progress=config.progress, costs=costs, candidates_deg=candidates)
+                     progress=config.progress, weights=weights, costs=costs, candidates_deg=candidates)
         return result
 
     def fitted(self, round_index: int, fit_seed: int, model, data: Dataset, design_values):

@@ -115,6 +115,26 @@ def test_several_fit_seeds_per_round_are_each_a_candidate_and_the_best_is_kept(t
     assert (run / "learning_curve.png").exists()
 
 
+def test_behind_weight_weighs_the_rows_whose_bearing_points_behind_the_robot(tmp_path, monkeypatch):
+    """behind_weight: the fit's sample weights are behind_weight where |theta| > 90 deg and 1 elsewhere."""
+    import fnn_torch.training as training
+
+    seen = []
+    real_fit = training.fit
+
+    def recording_fit(model, inputs, targets, **kwargs):
+        seen.append((inputs.clone(), kwargs.get("weights")))
+        return real_fit(model, inputs, targets, **kwargs)
+
+    monkeypatch.setattr(training, "fit", recording_fit)
+    args = [*TINY, "--set", "dagger_rounds=0", "--set", "test_fields=0", "--set", "behind_weight=4", "--out", str(tmp_path)]
+    assert train_fnn.main(args) == 0
+    ((inputs, weights),) = seen
+    behind = inputs[:, 5].abs() > 90.0
+    assert torch.equal(weights, torch.where(behind, 4.0, 1.0).to(inputs.dtype))
+    assert load_fnn(run_dir_of(tmp_path) / "model.pt").recipe["train_fnn_config"]["behind_weight"] == 4.0
+
+
 def test_paper_field_episodes_join_every_round_with_their_own_training_noise_seeds(tmp_path):
     from ugv_avoid.datasets import paper_field_seed
 
@@ -191,6 +211,7 @@ def test_resume_after_ctrl_c_equals_an_uninterrupted_run(tmp_path, monkeypatch):
     (["--set", "train_feilds=3"], "--set train_feilds=3: unknown config key 'train_feilds' \\(did you mean 'train_fields'\\?\\)"),
     (["--set", "train_fields=0"], "train_fields: must be >= 1"),
     (["--set", "fit.loss=mse"], "fit.loss: unknown value 'mse'"),
+    (["--set", "behind_weight=0"], "behind_weight: must be in"),
     (["--set", "env={step_lenght_m: 0.1}"], "step_lenght_m"),
     (["--config", "/nonexistent.yaml"], "cannot read config file"),
     (["--resume", "/nonexistent"], "not a train-fnn run directory"),
