@@ -362,7 +362,7 @@ def test_the_shipped_fnns_are_the_results_of_their_recipes(model, recipe, observ
     from pathlib import Path
 
     from ugv_avoid.cli import load_config
-    from ugv_common.config import to_dict
+    from ugv_common.config import from_dict, to_dict
 
     root = Path(__file__).resolve().parents[2]
     path = root / "models" / model / "model.pt"
@@ -371,4 +371,8 @@ def test_the_shipped_fnns_are_the_results_of_their_recipes(model, recipe, observ
     shipped = load_fnn(path)
     assert shipped.observation == observation and shipped.recipe["train_fnn_config"]["env"]["observation"] == observation
     loaded = to_dict(load_config(train_fnn.TrainFNNConfig, root / recipe))
-    assert loaded == shipped.recipe["train_fnn_config"] if exact else recorded_in(shipped.recipe["train_fnn_config"], loaded)
+    recorded = shipped.recipe["train_fnn_config"]
+    if exact:  # keys added since (at their defaults, which change nothing) are filled in by the current schema
+        assert loaded == to_dict(from_dict(train_fnn.TrainFNNConfig, recorded))
+    else:
+        assert recorded_in(recorded, loaded)
