@@ -54,9 +54,6 @@ CONSEQUENT_MODES = ("shared", "per_rule")
 #: The 21 membership parameters, common to both consequent modes, in table order.
 MEMBERSHIP_PARAMETER_NAMES = tuple(name for name in PARAMETER_NAMES if name not in OUTPUT_NAMES)
 CHECKPOINT_FORMAT = "fnn_torch.FuzzyNeuralNetwork/1"
-#: Batches up to this size are evaluated in plain Python by ``deflection_deg`` / ``predict``; beyond it the
-#: tensor forward pass is faster (it costs ~460 us plus ~0.2 us per sample, the Python path ~80 us each).
-PYTHON_PATH_MAX_BATCH = 8
 _OPTION_KEYS = ("consequents", "triangle", "distance_unit")
 
 
@@ -180,15 +177,13 @@ class FuzzyNeuralNetwork(nn.Module, DeflectionPolicy):
     def deflection_deg(self, observations: np.ndarray) -> np.ndarray:
         """(n, 6) checked observations -> (n,) deflection [deg], without autograd.
 
-        Up to :data:`PYTHON_PATH_MAX_BATCH` observations are evaluated in float64 plain Python: one takes
-        about 80 us on the project's 2-core machines against about 460 us for a tensor forward pass of
-        batch 1, where per-operation overheads dominate. Larger batches go through :meth:`forward` in the
-        module's dtype. Both equal :meth:`forward` (tested).
+        Each observation is evaluated on its own in float64 plain Python (about 80 us on the project's 2-core
+        machines, against about 460 us for a tensor forward pass of batch 1), so a decision never depends on
+        the batch it came in: a robot of a vector env decides the same whichever robots are stepped with it,
+        and however many of them are still driving (a tensor path for large batches rounded differently, in
+        the module's dtype, and moved some benchmark rows with the worker count). Equal to :meth:`forward`
+        to rounding (tested).
         """
-        if len(observations) > PYTHON_PATH_MAX_BATCH:
-            with torch.no_grad():
-                inputs = torch.as_tensor(np.asarray(observations), dtype=self._parameters[BEARING_WIDTH_NAME].dtype)
-                return self(inputs).double().numpy()
         values = self.parameter_values()
         near_centres = [values[name] for name in NEAR_CENTRE_NAMES]
         far_centres = [values[name] for name in FAR_CENTRE_NAMES]

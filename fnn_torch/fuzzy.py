@@ -91,8 +91,10 @@ def centroid(memberships: np.ndarray, area_weights: np.ndarray, moment_weights: 
     Returns:
         (n,) centroid [deg]; 0 (ST) where the membership is 0 everywhere (no rule fired).
     """
-    area = memberships @ area_weights
-    moment = memberships @ moment_weights
+    # Row sums, not matrix-vector products: BLAS sums in an order that changes with the number of rows, and a
+    # robot's decision must not depend on how many robots are batched with it.
+    area = (memberships * area_weights).sum(axis=1)
+    moment = (memberships * moment_weights).sum(axis=1)
     return np.where(area > 0, moment / np.where(area > 0, area, 1.0), 0.0)
 
 

@@ -7,7 +7,6 @@ import torch
 from torch.func import functional_call
 
 from fnn_torch import PARAMETER_NAMES, FuzzyNeuralNetwork, FuzzyParameters
-from fnn_torch.fnn import PYTHON_PATH_MAX_BATCH
 from fnn_torch.rules import BEARING_LABELS
 
 FAR = 100.0
@@ -118,12 +117,9 @@ def test_factorised_plain_and_single_observation_forms_agree(draw_observations, 
     inputs = torch.from_numpy(observations)
     factorised = model(inputs)
     torch.testing.assert_close(model.forward_plain(inputs), factorised, rtol=0, atol=1e-10)
-    # The plain-Python path behind predict() for small batches, and the tensor path for large ones.
+    # The plain-Python path behind predict(), one observation at a time whatever the batch.
     single = np.concatenate([model.deflection_deg(observations[i : i + 1]) for i in range(300)])
     np.testing.assert_allclose(single, factorised[:300].detach().numpy(), rtol=0, atol=1e-10)
-    few = observations[300 : 300 + PYTHON_PATH_MAX_BATCH]
-    np.testing.assert_allclose(model.deflection_deg(few), model(torch.from_numpy(few)).detach().numpy(), rtol=0,
-                               atol=1e-10)
     np.testing.assert_allclose(model.deflection_deg(observations), factorised.detach().numpy(), rtol=0, atol=1e-10)
 
 

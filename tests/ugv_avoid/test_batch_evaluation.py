@@ -35,11 +35,15 @@ def test_batched_episodes_measure_like_the_per_episode_loop(fnn):
             assert b.heading_changes == a.heading_changes
 
 
-def test_results_do_not_depend_on_the_number_of_robots(fnn):
+@pytest.mark.parametrize("spec", ["fnn", "fuzzy", "fnn-table2"])
+def test_results_do_not_depend_on_the_number_of_robots(spec):
+    """Bit for bit whatever the batch: 12 robots at once (more than 8, where the FNN of Table 2 once switched
+    to a tensor path that rounded differently, until the batch had shrunk) and 3 at a time."""
     overrides = {"scenario": "random", "faults": "mild"}
-    episodes = [(seed, None) for seed in SEEDS[:6]]
-    few = [_without_latency(r) for r in run_batch(fnn, episodes, overrides, robots=2, name="fnn")]
-    many = [_without_latency(r) for r in run_batch(fnn, episodes, overrides, robots=6, name="fnn")]
+    controller = make_controller(spec, make_env(overrides))
+    episodes = [(seed, None) for seed in range(SEEDS[0], SEEDS[0] + 12)]
+    few = [_without_latency(r) for r in run_batch(controller, episodes, overrides, robots=3, name=spec)]
+    many = [_without_latency(r) for r in run_batch(controller, episodes, overrides, robots=12, name=spec)]
     assert few == many
 
 
