@@ -77,15 +77,16 @@ def training_parser(prog: str, description: str, default_config: str, set_exampl
     return parser
 
 
-def add_backend_flags(parser: argparse.ArgumentParser, what: str) -> None:
-    """--backend / --workers / --address: where `what` runs (`ugv_avoid.parallel`); results do not depend on it."""
+def add_backend_flags(parser: argparse.ArgumentParser, what: str, local_workers: str = "1, this process") -> None:
+    """--backend / --workers / --address: where `what` runs (`ugv_avoid.parallel`); results do not depend on it.
+    `local_workers` describes the command's default number of local processes (its own default applies it)."""
     from ugv_avoid.parallel import BACKENDS
 
     parser.add_argument("--backend", choices=BACKENDS, default="local",
                         help=f"where {what} run: 'local' (this machine) or 'ray' (Ray tasks; needs the ray extra). The "
                              "results are the same on either. Default: local")
     parser.add_argument("--workers", type=int, default=None, metavar="N",
-                        help="local: N parallel processes (default: 1, this process); ray: at most N tasks at once "
+                        help=f"local: N parallel processes (default: {local_workers}); ray: at most N tasks at once "
                              "(default: every CPU of the cluster)")
     parser.add_argument("--address", metavar="ADDR", default=None,
                         help="with --backend ray: the cluster to join (host:port, or 'auto' for the one `ray start` "

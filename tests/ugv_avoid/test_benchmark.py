@@ -50,7 +50,7 @@ def base_args(layout_file, out):
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory, layout_file):
     out = tmp_path_factory.mktemp("bench") / "run"
-    assert main(base_args(layout_file, out)) == 0
+    assert main(base_args(layout_file, out) + ["--workers", "1"]) == 0  # the reference the slow workers test compares with
     return out
 
 
@@ -306,7 +306,7 @@ def test_batched_jobs_give_the_per_episode_rows(layout_file, tmp_path, monkeypat
     from ugv_avoid.benchmark import runner
 
     args = ["--controllers", "fuzzy,fnn-table2,ppo,expert", "--scenarios", f"random:6,{layout_file}", "--episodes", "2",
-            "--set", "sensors=ideal"]
+            "--set", "sensors=ideal", "--workers", "1"]  # one process: the patches below reach every job
     batched_calls = []
     real = runner.run_batch_with_layouts
     monkeypatch.setattr(runner, "run_batch_with_layouts", lambda controller, episodes, *a, **k: (

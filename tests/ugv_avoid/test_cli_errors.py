@@ -138,7 +138,8 @@ def test_a_failing_episode_is_recorded_and_the_run_goes_on(tmp_path, monkeypatch
     monkeypatch.setattr(runner, "build_controller",
                         lambda spec, env: FailsMidway(real(spec, env)) if spec == "fnn-table2" else real(spec, env))
     out = tmp_path / "out"
-    assert benchmark_cli.main(["--controllers", "fuzzy,fnn-table2", "--scenarios", "random:2", "--out", str(out)]) == EXIT_FAILED
+    assert benchmark_cli.main(["--controllers", "fuzzy,fnn-table2", "--scenarios", "random:2", "--workers", "1",  # the patch is this process's
+                               "--out", str(out)]) == EXIT_FAILED
     line = one_error_line(capsys, "ugv-benchmark")
     assert "2 of 4 episodes failed" in line and "fnn-table2 on random seed 1000000: ValueError" in line
     with open(out / "results.csv", newline="") as handle:

@@ -35,7 +35,7 @@ def example_modules(monkeypatch):
 
 def test_a_python_controller_runs_as_object_and_factory_with_workers(example_modules, tmp_path):
     args = ["--controllers", "obj=my_controller:controller,mine=my_controller:GapFollower,fuzzy", "--scenarios", "random:2"]
-    assert benchmark.main(args + ["--out", str(tmp_path / "one")]) == 0
+    assert benchmark.main(args + ["--workers", "1", "--out", str(tmp_path / "one")]) == 0
     assert benchmark.main(args + ["--workers", "2", "--out", str(tmp_path / "two")]) == 0
     assert exact(tmp_path / "one" / "results.csv") == exact(tmp_path / "two" / "results.csv")
     results = rows(tmp_path / "one" / "results.csv")

@@ -117,7 +117,9 @@ def run_benchmark(controllers: ControllerSources = None, scenarios: str | None =
             label -> spec string, controller object or factory `f(env) -> controller`.
         scenarios, faults: as `--scenarios` / `--faults` (None: the defaults).
         episodes, seed, full: as `--episodes`, `--seed`, `--full`.
-        workers: local: parallel processes (default 1). ray: the most tasks in flight (default: every CPU).
+        workers: local: parallel processes (default 1: everything in this process, so the controller objects
+            given are the ones driven; `ugv-benchmark` defaults to every usable core). ray: the most tasks in
+            flight (default: every CPU).
         backend: "local" or "ray" (`ugv_avoid.parallel`); results are the same on either.
         address: the Ray cluster to join (None: a local Ray, or the session already connected).
         out: output folder, new or empty (default: a new runs/benchmark-<timestamp>); locked while the run writes.

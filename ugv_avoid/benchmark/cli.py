@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from ugv_avoid import seeds
@@ -43,7 +44,8 @@ def build_parser() -> OneLineParser:
                              f"fields run one episode each (default: {DEFAULT_EPISODES})")
     parser.add_argument("--seed", type=int, default=0, metavar="N",
                         help=f"offset into the held-out test seeds: episode k uses seed {seeds.TEST.start:,} + N + k (default: 0)")
-    add_backend_flags(parser, "episodes")
+    add_backend_flags(parser, "episodes", f"every core this process may use, {usable_cores()} here; the results are "
+                                          "those of 1, which runs everything in this process")
     parser.add_argument("--out", metavar="DIR", default=None,
                         help="output folder: new or empty (a non-empty one is refused unless --force), locked while the "
                              "run writes. Default: a new runs/benchmark-<timestamp>")
@@ -62,9 +64,24 @@ def build_parser() -> OneLineParser:
     return parser
 
 
+def usable_cores() -> int:
+    """The CPU cores this process may run on (its affinity, which a container or `taskset` narrows), at least 1."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return max(1, os.cpu_count() or 1)  # macOS and Windows have no affinity call
+
+
 def env_settings(args: argparse.Namespace):
     """The EnvConfig of --config / --set (checked against the benchmark's own flags in `plan_benchmark`)."""
     return load_env_settings(args.config, args.overrides)
+
+
+def local_workers(args: argparse.Namespace) -> int | None:
+    """--workers, or on the local backend without it every usable core (episodes are independent, so the rows
+    do not depend on it; a plan with fewer jobs starts fewer processes). Ray keeps its own default."""
+    if args.workers is None and args.backend == "local":
+        return usable_cores()
+    return args.workers
 
 
 def print_summary(summary: dict) -> None:
@@ -79,7 +96,7 @@ def _run(argv: list[str] | None) -> int:
     command = " ".join([PROG, *(sys.argv[1:] if argv is None else argv)])
     try:
         summary = run_benchmark(args.controllers, args.scenarios, args.faults, episodes=args.episodes, seed=args.seed,
-                                full=args.full, workers=args.workers, backend=args.backend, address=args.address,
+                                full=args.full, workers=local_workers(args), backend=args.backend, address=args.address,
                                 out=args.out, force=args.force, env=env_settings(args), tensorboard=args.tensorboard,
                                 command=command)
     except EpisodesFailed as failure:
