@@ -32,9 +32,8 @@ import numpy as np
 import shapely
 
 from ugv_avoid import seeds
-from ugv_avoid.benchmark.runner import spl
+from ugv_avoid.benchmark.runner import reference_path_m, spl
 from ugv_avoid.evaluation import make_env, run_episode
-from ugv_gym.planner import PlanningError, shortest_path_length
 
 SENSED_WITHIN_M = 0.05
 
@@ -67,10 +66,7 @@ def run_fields(job: tuple[str, str, str, dict, list[int]]) -> list[dict]:
     for seed in field_seeds:
         result = run_episode(env, teacher, seed=seed)
         inner = env.unwrapped
-        try:
-            shortest = shortest_path_length(inner.layout, inner.body, goal_radius_m=inner.config.goal_radius_m)
-        except PlanningError:
-            shortest = math.nan
+        shortest = reference_path_m(inner.layout, inner.body, inner.config.goal_radius_m)
         row = {"seed": seed, "outcome": result.outcome, "heading_changes": result.heading_changes,
                "sensed_above_10cm": result.fraction_sensed_above_10cm, "steps": result.steps,
                "spl": spl(result.outcome == "success", result.path_length_m, shortest)}

@@ -17,7 +17,6 @@ with that obstacle memory: a checkpoint records that it reads the memory, not th
 from __future__ import annotations
 
 import argparse
-import math
 import time
 from pathlib import Path
 
@@ -26,12 +25,10 @@ import torch
 
 from ugv_avoid import seeds
 from ugv_avoid.batch_evaluation import run_batch_with_layouts
-from ugv_avoid.benchmark.runner import spl
+from ugv_avoid.benchmark.runner import reference_path_m, spl
 from ugv_avoid.cli import UsageError, load_env_settings
 from ugv_avoid.controllers import load_fnn, make_controller
 from ugv_avoid.evaluation import summarize
-from ugv_gym.env_config import EnvConfig
-from ugv_gym.planner import PlanningError, shortest_path_length
 from ugv_avoid.train_fnn import new_model, read_fitted_round
 from ugv_common.config import ConfigError
 
@@ -78,21 +75,13 @@ def main(argv: list[str] | None = None) -> int:
         r = summarize(results)
         for seed, layout in zip(fields, layouts):
             if seed not in shortest:
-                shortest[seed] = _shortest_path_m(layout, env)
+                shortest[seed] = reference_path_m(layout, env.robot_body, env.goal_radius_m)
         mean_spl = np.nanmean([spl(res.outcome == "success", res.path_length_m, shortest[seed]) for seed, res in zip(fields, results)])
         print(f"{label}: seeds.VALIDATION[{args.offset}:{args.offset + args.fields}] success {r['success_rate']:.1%} "
               f"collision {r['collision_rate']:.1%} timeout {r['timeout_rate']:.1%} median heading changes "
               f"{r['median_heading_changes']:.0f} sensed > 10 cm {r['sensed_above_10cm']:.1%} SPL {mean_spl:.3f} "
               f"({time.perf_counter() - start:.0f} s)", flush=True)
     return 0
-
-
-def _shortest_path_m(layout, env: EnvConfig) -> float:
-    """The benchmark's SPL reference: the planner's shortest safe route to the goal disc [m] (nan: none)."""
-    try:
-        return shortest_path_length(layout, env.robot_body, goal_radius_m=env.goal_radius_m)
-    except PlanningError:
-        return math.nan
 
 
 if __name__ == "__main__":

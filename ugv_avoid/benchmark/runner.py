@@ -30,6 +30,7 @@ from ugv_avoid.launch import raise_if_interrupted
 from ugv_avoid.machine import cpu_model, library_versions
 from ugv_avoid.parallel import Backend, map_jobs
 from ugv_gym.env_config import EnvConfig
+from ugv_gym.geometry import Body
 from ugv_gym.layout import Layout
 from ugv_gym.planner import PlanningError, shortest_path_length
 
@@ -113,6 +114,14 @@ def spl(success: bool, path_length_m: float, shortest_path_m: float) -> float:
     if not success:
         return 0.0
     return shortest_path_m / max(path_length_m, shortest_path_m)
+
+
+def reference_path_m(layout: Layout, body: Body, goal_radius_m: float) -> float:
+    """SPL's reference length: the planner's shortest safe route from the start to the goal disc [m] (nan: none)."""
+    try:
+        return shortest_path_length(layout, body, goal_radius_m=goal_radius_m)
+    except PlanningError:
+        return math.nan
 
 
 @dataclass(frozen=True)
@@ -220,11 +229,7 @@ class EpisodeRunner:
         key = f"{scenario.label}#{seed}" if scenario.is_random else f"{scenario.label}#{layout.name}"
         if key not in self._shortest:
             unwrapped = env.unwrapped
-            try:
-                length = shortest_path_length(layout, unwrapped.body, goal_radius_m=unwrapped.config.goal_radius_m)
-            except PlanningError:
-                length = math.nan
-            self._shortest[key] = length
+            self._shortest[key] = reference_path_m(layout, unwrapped.body, unwrapped.config.goal_radius_m)
         return self._shortest[key]
 
     def episodes(self, job: Job) -> list[tuple[EpisodeResult, Layout]]:
