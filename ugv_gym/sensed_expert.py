@@ -148,7 +148,9 @@ class SensedExpertConfig:
         pose_source: "true" (hits placed by the true pose) or "odometry" (dead reckoning with the compass,
             `ugv_gym.hits.Odometry`: the env's compass noise and bias enter the map and the pursuit).
         cell_m: grid spacing of the cost-to-go.
-        margin_m: clearance beyond the circumradius below which a cell starts to cost more.
+        margin_m: clearance beyond the circumradius below which a cell starts to cost more. 0.115 m:
+            measured on validation fields for the learner on the route observation (README, "A better
+            teacher"): wider margins raise the teacher's success and lengthen the paths (SPL).
         lethal_m: clearance below which a cell is prohibitive: the circumradius, inside which the turn in
             place can sweep a corner into the hit.
         clearance_weight: how steeply the cost grows inside the margin (cost 1 + weight at `lethal_m`).
@@ -164,7 +166,7 @@ class SensedExpertConfig:
 
     pose_source: str = "true"
     cell_m: float = 0.05
-    margin_m: float = 0.10
+    margin_m: float = 0.115
     lethal_m: float = 0.19
     clearance_weight: float = 100.0
     lookahead_m: float = 0.25

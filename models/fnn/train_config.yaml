@@ -6,11 +6,12 @@ teacher: sensed
 teacher_config:
   pose_source: 'true'
   cell_m: 0.05
-  margin_m: 0.1
+  margin_m: 0.115
   lethal_m: 0.19
   clearance_weight: 100.0
   lookahead_m: 0.25
   safety_m: 0.03
+  extend_m: 0.0
   max_range_cm: 150.0
   join_m: 0.2
   arc_half_angle_deg: 0.0
@@ -144,6 +145,7 @@ fit:
   cost_weight: 1.0
 touch_cost_m: 1.0
 margin_cost_m: 0.3
+behind_weight: 1.0
 coach_margin_m: null
 coach_side: inputs
 fit_seeds: 1
