@@ -2,6 +2,7 @@
 # train-fnn --config models/fnn_memory/train_config.yaml   (the `fnn` of the previous release)
 preset: sensed
 env: {observation: memory}
+teacher_config: {margin_m: 0.10}  # the teacher's margin of its time (the default is 0.115 m since)
 seed: 0
 train_fields: 120
 include_paper_field: false
