@@ -56,6 +56,7 @@ from ugv_common.config import ConfigError, check_choice, check_count, check_rang
 from ugv_gym.env_config import EnvConfig
 from ugv_gym.observation import GROUPS
 from ugv_gym.sensed_expert import SensedExpertConfig
+from ugv_gym.sensed_route import ROUTE_SETTINGS
 
 #: --config's default: configs/train_fnn.yaml.
 DEFAULT_CONFIG = "train_fnn"
@@ -188,6 +189,14 @@ class TrainFNNConfig:
         check_choice("teacher", self.teacher, TEACHERS)
         if self.teacher != "sensed" and self.teacher_config != SensedExpertConfig():
             raise ConfigError("teacher_config: settings of the sensed-map teacher, which needs teacher: sensed")
+        if self.teacher == "sensed" and self.env.observation == "route":
+            # The route input's planner takes the defaults: a teacher planning other routes labels against it.
+            for name in ROUTE_SETTINGS:
+                value, default = getattr(self.teacher_config, name), getattr(SensedExpertConfig(), name)
+                if value != default:
+                    raise ConfigError(f"teacher_config.{name}: {value} plans other routes than the route observation "
+                                      f"reads ({default}, the default its planner takes), so the labels would contradict "
+                                      "the learner's theta; keep the default, or train on observation: memory")
         check_choice("distance_sets", self.distance_sets, DISTANCE_SET_COUNTS)
         check_choice("coach_side", self.coach_side, COACH_SIDES)
         if self.steering_memory and self.model != "grid":

@@ -40,6 +40,9 @@ if TYPE_CHECKING:
     from ugv_gym.sensed_expert import SensedExpertConfig
 
 LETHAL_COST = 1e4  # prohibitive but finite: a robot already inside still has a way out
+#: The `SensedExpertConfig` fields a route depends on (not the teacher's safety filter's, nor its pose source).
+ROUTE_SETTINGS = ("cell_m", "margin_m", "lethal_m", "clearance_weight", "lookahead_m", "max_range_cm", "join_m",
+                  "arc_half_angle_deg")
 # An edge's length in cells times the mean of its two cells' costs: half the sum, scaled by this for a
 # diagonal (math.hypot(1, 1) * 0.5, the same float as the length times 0.5) and by 0.5 for a side.
 _DIAGONAL_HALF = math.hypot(1, 1) * 0.5

@@ -269,12 +269,24 @@ def test_the_sensed_teachers_settings_reach_the_teachers_that_label():
     wider = collect_expert(field_seeds, {"observation": "memory"}, teacher_config=SensedExpertConfig(margin_m=0.3), **settings)
     assert np.array_equal(default.labels_deg, same.labels_deg)
     assert len(wider) != len(default) or not np.array_equal(wider.candidate_cost_m, default.candidate_cost_m)
-    config = from_dict(train_fnn.TrainFNNConfig, {"teacher_config": {"max_range_cm": 100}})
+    config = from_dict(train_fnn.TrainFNNConfig, {"env": {"observation": "memory"}, "teacher_config": {"max_range_cm": 100}})
     assert config.teacher_config == SensedExpertConfig(max_range_cm=100.0)
     with pytest.raises(ValueError, match="teacher_config.max_range_cm"):
         from_dict(train_fnn.TrainFNNConfig, {"teacher_config": {"max_range_cm": -1}})
     with pytest.raises(ValueError, match="teacher_config: settings of the sensed-map teacher"):
         from_dict(train_fnn.TrainFNNConfig, {"teacher": "true_map", "fit": {"cost_weight": 0.0}, "teacher_config": {"margin_m": 0.2}})
+
+
+@pytest.mark.parametrize("name, value", [("margin_m", 0.15), ("cell_m", 0.1), ("lookahead_m", 0.5), ("join_m", 0.3)])
+def test_a_teacher_planning_other_routes_than_the_route_input_is_refused(name, value):
+    # Labels from routes the learner's theta does not show contradict it (README, "A better teacher": 92%).
+    from ugv_common.config import from_dict
+
+    with pytest.raises(ValueError, match=rf"^teacher_config.{name}: {value} plans other routes than the route observation"):
+        from_dict(train_fnn.TrainFNNConfig, {"teacher_config": {name: value}})
+    # The same teacher is fine for a learner that reads no route, and the safety filter's settings for either.
+    assert getattr(from_dict(train_fnn.TrainFNNConfig, {"env": {"observation": "memory"}, "teacher_config": {name: value}}).teacher_config, name) == value
+    assert from_dict(train_fnn.TrainFNNConfig, {"teacher_config": {"extend_m": 0.1, "safety_m": 0.05}}).teacher_config.extend_m == 0.1
 
 
 def test_candidate_costs_are_relative_to_the_best_and_fall_toward_the_way_out():
