@@ -77,6 +77,8 @@ def mean_interval(values, seed: int = 0) -> tuple[float, float, float]:
 
 
 def fmt_rate(value: tuple[float, float, float]) -> str:
+    if math.isnan(value[0]):  # no episodes: e.g. a route FNN sits out the heading group, which has no goal point
+        return "not run"
     return f"{100 * value[0]:.0f}% [{100 * value[1]:.0f}-{100 * value[2]:.0f}]"
 
 
