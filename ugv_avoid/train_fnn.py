@@ -187,12 +187,13 @@ class TrainFNNConfig:
         check_choice("model", self.model, MODELS)
         check_choice("selection", self.selection, ("closed_loop", "imitation"))
         check_choice("teacher", self.teacher, TEACHERS)
-        if self.teacher != "sensed" and self.teacher_config != SensedExpertConfig():
+        defaults = SensedExpertConfig()
+        if self.teacher != "sensed" and self.teacher_config != defaults:
             raise ConfigError("teacher_config: settings of the sensed-map teacher, which needs teacher: sensed")
         if self.teacher == "sensed" and self.env.observation == "route":
             # The route input's planner takes the defaults: a teacher planning other routes labels against it.
             for name in ROUTE_SETTINGS:
-                value, default = getattr(self.teacher_config, name), getattr(SensedExpertConfig(), name)
+                value, default = getattr(self.teacher_config, name), getattr(defaults, name)
                 if value != default:
                     raise ConfigError(f"teacher_config.{name}: {value} plans other routes than the route observation "
                                       f"reads ({default}, the default its planner takes), so the labels would contradict "
