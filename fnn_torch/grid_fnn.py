@@ -27,6 +27,18 @@ Table 2's output centres: TL a shoulder at w2 = -40 (1 below it, 0 at w3 = 0), S
 shoulder at w4 = 40, all of width 40 (the centres' spacing), so the degrees sum to 1. The grid grows to
 3^5 x 3 x 5 = 3645 rules, each starting at its memory-free rule's singleton: the model at its start is the
 memory-free one. m says which way the robot has just been turning, which the six inputs do not.
+
+**Behind sets** (``behind_set=True``, off by default): Table 2's bearing sets continued round the circle.
+Its domain ends at +/-80 deg, so the paper's FNN reads every bearing beyond as fully L or R, and a route that
+has turned back (theta near +/-180, where the sign flips between two ways round that cost the same) drives a
+hard turn to whichever side the sign happens to say. With the sets, theta keeps its full range [-180, 180)
+and four sets continue Table 2's centres at their own spacing (c_62 - c_61 = 40 deg) round the back:
+LB at -120, BL at -160, BR at 160, RB at 120 (BL and BR are 40 deg apart across 180 deg, so the nine sets
+close the circle), all with the shared width sigma_6 and measured along the circle, so the degrees are
+continuous through +/-180. Their rules start at the singleton of the same side's Table 2 set (LB and BL at
+L's, RB and BR at R's), so the model at its start is the paper's grid with a clipped bearing for |theta| <= 160
+deg and blends the two sides' rules from there to 180. The grid grows to 3^5 x 9 = 2187 rules; straight
+behind, which way to turn round is then the distances' to say.
 """
 
 from __future__ import annotations
@@ -59,9 +71,17 @@ _VECTOR_PARAMETERS = ("near_centre", "far_centre", "width", "mid_centre", "mid_w
 #: The steering memory's decay, the behaviour FNN's (configs/fnn/behaviour.yaml, memory_decay).
 MEMORY_DECAY = 0.75
 MEMORY_LABELS = ("TL", "ST", "TR")
+#: The behind sets (see the module docstring): label, and the Table 2 set whose rules each starts from.
+BEHIND_LEFT, BEHIND_RIGHT = {"BL": "L", "LB": "L"}, {"RB": "R", "BR": "R"}
 
 
-def table2_values(distance_sets: int = 3, rule_base: RuleBase | None = None, steering_memory: bool = False) -> dict[str, np.ndarray]:
+def bearing_labels(behind_set: bool = False) -> tuple[str, ...]:
+    """The bearing sets of a GridFNN round the circle from behind-left, the order of the rule grid's last axis."""
+    return (*BEHIND_LEFT, *BEARING_LABELS, *BEHIND_RIGHT) if behind_set else BEARING_LABELS
+
+
+def table2_values(distance_sets: int = 3, rule_base: RuleBase | None = None, steering_memory: bool = False,
+                  behind_set: bool = False) -> dict[str, np.ndarray]:
     """Every parameter's starting value by the rules of the module docstring, from Table 2 and the rule base."""
     if distance_sets not in DISTANCE_SET_COUNTS:
         raise ValueError(f"distance_sets: must be one of {DISTANCE_SET_COUNTS}, got {distance_sets!r}")
@@ -75,13 +95,19 @@ def table2_values(distance_sets: int = 3, rule_base: RuleBase | None = None, ste
         values["mid_width"] = (far - near) / 2.0
     # The label of rule (s1..s5, k): the 160-rule base's, with M read as F.
     labels = SET_LABELS[distance_sets]
-    grid = np.empty((distance_sets,) * 5 + (len(BEARING_LABELS),))
+    bearings = bearing_labels(behind_set)
+    grid = np.empty((distance_sets,) * 5 + (len(bearings),))
     centres = table2.output_centres
     for index in np.ndindex(grid.shape):
         *sets, bearing = index
         distances = ["N" if labels[s] == "N" else "F" for s in sets]
-        rule = rule_base.rule_for(distances, BEARING_LABELS[bearing])
+        label = bearings[bearing]
+        rule = rule_base.rule_for(distances, {**BEHIND_LEFT, **BEHIND_RIGHT}.get(label, label))
         grid[index] = centres[DEFLECTION_LABELS.index(rule.deflection)]
+    if behind_set:  # Table 2's centres continued at their spacing: -160, -120, ..., 120, 160
+        c, step = table2.bearing_centres, table2.bearing_centres[1] - table2.bearing_centres[0]
+        values["bearing_centre"] = np.concatenate([c[0] - step * np.arange(len(BEHIND_LEFT), 0, -1), c,
+                                                   c[-1] + step * np.arange(1, len(BEHIND_RIGHT) + 1)])
     if steering_memory:
         values["memory_centre"] = centres[1:4].copy()  # w2, w3, w4 = -40, 0, 40
         values["memory_width"] = np.array(centres[2] - centres[1])
@@ -101,12 +127,13 @@ class GridFNN(nn.Module, DeflectionPolicy):
             "route" (the memory's d1..d5 and the bearing of the route on the robot's sensed map as theta) or
             "standard"; evaluation loops build the env with it (`ugv_avoid.evaluation.observation_of`).
         steering_memory: add the steering memory m as a seventh input (see the module docstring).
+        behind_set: add the bearing set B for a bearing behind the robot (see the module docstring).
     """
 
     def __init__(self, distance_sets: int = 3, values: Mapping[str, Any] | None = None, dtype: torch.dtype | None = None,
-                 observation: str = "memory", steering_memory: bool = False):
+                 observation: str = "memory", steering_memory: bool = False, behind_set: bool = False):
         super().__init__()
-        start = table2_values(distance_sets, steering_memory=steering_memory)
+        start = table2_values(distance_sets, steering_memory=steering_memory, behind_set=behind_set)
         if values is not None:
             unknown = set(values) - set(start)
             if unknown:
@@ -120,6 +147,8 @@ class GridFNN(nn.Module, DeflectionPolicy):
         self.distance_sets = distance_sets
         self.observation = observation
         self.steering_memory = bool(steering_memory)
+        self.behind_set = bool(behind_set)
+        self.bearing_labels = bearing_labels(self.behind_set)
         #: The steering memory's decay (train-fnn builds the seventh input from it), None without the input.
         self.memory_decay = MEMORY_DECAY if steering_memory else None
         dtype = torch.get_default_dtype() if dtype is None else dtype
@@ -141,9 +170,11 @@ class GridFNN(nn.Module, DeflectionPolicy):
             sets.append(membership.triangle(x, p["mid_centre"], p["mid_width"]))
         sets.append(far)
         stack = torch.stack if isinstance(x, torch.Tensor) else np.stack
-        theta = membership.bearing_to_domain(bearing)
-        bearing_degrees = membership.triangle(theta[:, None], p["bearing_centre"], p["bearing_width"])
-        return stack(sets, -1), bearing_degrees
+        if not self.behind_set:
+            theta = membership.bearing_to_domain(bearing)
+            return stack(sets, -1), membership.triangle(theta[:, None], p["bearing_centre"], p["bearing_width"])
+        along_circle = (bearing[:, None] - p["bearing_centre"] + 180.0) % 360.0 - 180.0  # in [-180, 180)
+        return stack(sets, -1), membership.triangle(along_circle, 0.0, p["bearing_width"])
 
     def memory_degrees(self, memory_deg, p: Mapping[str, Any]):
         """(batch, 3) degrees of the steering memory's TL, ST, TR (torch or numpy)."""
@@ -158,7 +189,7 @@ class GridFNN(nn.Module, DeflectionPolicy):
         mu, beta = self.memberships(inputs[:, :5], inputs[:, 5], p)
         sets = self.distance_sets
         batch = inputs.shape[0]
-        outputs = p["rule_outputs"].reshape(-1, len(BEARING_LABELS))
+        outputs = p["rule_outputs"].reshape(-1, len(self.bearing_labels))
         table = beta @ outputs.T  # (batch, sets^5 [x 3]): sum over the bearing sets first
         denominator = mu.sum(-1).prod(-1) * beta.sum(-1)
         if self.steering_memory:  # then over the memory's sets
@@ -214,14 +245,19 @@ class GridFNN(nn.Module, DeflectionPolicy):
     _numpy_values: dict | None = None
 
     # ----------------------------------------------------------------- reading it
+    def table2_start(self) -> dict[str, np.ndarray]:
+        """This structure's parameters at its Table 2 start (`table2_values`)."""
+        return table2_values(self.distance_sets, steering_memory=self.steering_memory, behind_set=self.behind_set)
+
     def values(self) -> dict[str, np.ndarray]:
         return {name: self._parameters[name].detach().cpu().numpy().copy() for name in self._names}
 
     def extra_repr(self) -> str:
-        rules = self.distance_sets**5 * len(BEARING_LABELS) * (len(MEMORY_LABELS) if self.steering_memory else 1)
+        rules = self.distance_sets**5 * len(self.bearing_labels) * (len(MEMORY_LABELS) if self.steering_memory else 1)
         count = sum(p.numel() for p in self.parameters())
         return (f"distance_sets={self.distance_sets} ({'/'.join(SET_LABELS[self.distance_sets])}), rules={rules}, "
-                f"parameters={count}, observation={self.observation}, steering_memory={self.steering_memory}")
+                f"parameters={count}, observation={self.observation}, steering_memory={self.steering_memory}, "
+                f"behind_set={self.behind_set}")
 
     def to_table(self) -> str:
         """Membership parameters per input (Table 3 layout, two decimals) and a summary of the rule outputs."""
@@ -236,7 +272,7 @@ class GridFNN(nn.Module, DeflectionPolicy):
         if self.steering_memory:
             lines.append("m      " + "  ".join(f"{c:7.2f}" for c in v["memory_centre"]) + f"   width {float(v['memory_width']):.2f}")
         outputs = v["rule_outputs"].ravel()
-        start = table2_values(self.distance_sets, steering_memory=self.steering_memory)["rule_outputs"].ravel()
+        start = self.table2_start()["rule_outputs"].ravel()
         lines.append(f"rule outputs [deg]: {outputs.size} singletons, range {outputs.min():.1f} .. {outputs.max():.1f}, "
                      f"mean |change| from Table 2 {np.abs(outputs - start).mean():.2f}")
         return "\n".join(lines)
@@ -251,23 +287,24 @@ class GridFNN(nn.Module, DeflectionPolicy):
         path = Path(path)
         if path.suffix == ".yaml":
             raise ValueError(f"{path}: give the checkpoint path (e.g. model.pt); the .yaml twin is written beside it")
-        start = {name: torch.tensor(np.array(value))
-                 for name, value in table2_values(self.distance_sets, steering_memory=self.steering_memory).items()}
+        start = {name: torch.tensor(np.array(value)) for name, value in self.table2_start().items()}
         checkpoint = {"format": FORMAT, "distance_sets": self.distance_sets, "observation": self.observation,
-                      "steering_memory": self.steering_memory,
+                      "steering_memory": self.steering_memory, "behind_set": self.behind_set,
                       "state_dict": {k: v.detach().cpu().clone() for k, v in self.state_dict().items()},
                       "origin": {**self.origin, "initial_values": start}, "recipe": self.recipe}
         buffer = io.BytesIO()
         torch.save(checkpoint, buffer)
         values = self.values()
         document = {"format": FORMAT, "distance_sets": self.distance_sets, "observation": self.observation,
-                    "steering_memory": self.steering_memory, "origin": self.origin, "recipe": self.recipe,
+                    "steering_memory": self.steering_memory, "behind_set": self.behind_set, "origin": self.origin,
+                    "recipe": self.recipe,
                     "parameters": {name: values[name].tolist() for name in self._names if name != "rule_outputs"},
-                    "rule_outputs_deg": values["rule_outputs"].reshape(-1, len(BEARING_LABELS)).round(4).tolist()}
+                    "rule_outputs_deg": values["rule_outputs"].reshape(-1, len(self.bearing_labels)).round(4).tolist()}
         yaml_path = path.with_suffix(".yaml")
         atomic_write_text(yaml_path, "# GridFNN parameters; load() reads the torch checkpoint beside this file.\n"
                           "# rule_outputs_deg: one row per distance-set combination (d1 most significant)"
-                          + (", then memory set (TL, ST, TR)" if self.steering_memory else "") + ", columns L, LF, FR, RF, R.\n"
+                          + (", then memory set (TL, ST, TR)" if self.steering_memory else "")
+                          + f", columns {', '.join(self.bearing_labels)}.\n"
                           + yaml.safe_dump(document, sort_keys=False, width=120))
         atomic_write_bytes(path, buffer.getvalue())
         return yaml_path
@@ -291,12 +328,13 @@ class GridFNN(nn.Module, DeflectionPolicy):
         distance_sets = checkpoint.get("distance_sets")
         if distance_sets not in DISTANCE_SET_COUNTS or isinstance(distance_sets, bool):
             raise ValueError(f"{path}: distance_sets: must be one of {DISTANCE_SET_COUNTS}, got {shown(distance_sets)}")
-        steering_memory = checkpoint.get("steering_memory", False)
-        if not isinstance(steering_memory, bool):
-            raise ValueError(f"{path}: steering_memory: must be true or false, got {shown(steering_memory)}")
+        flags = {name: checkpoint.get(name, False) for name in ("steering_memory", "behind_set")}
+        for name, flag in flags.items():
+            if not isinstance(flag, bool):
+                raise ValueError(f"{path}: {name}: must be true or false, got {shown(flag)}")
         try:
             model = cls(int(distance_sets), {k: v.numpy() for k, v in state.items()}, dtype=dtypes.pop(),
-                        observation=str(checkpoint.get("observation", "memory")), steering_memory=steering_memory)
+                        observation=str(checkpoint.get("observation", "memory")), **flags)
         except ValueError as error:
             raise ValueError(f"{path}: {error}") from None
         origin = dict(checkpoint.get("origin", {}))

@@ -88,6 +88,8 @@ class TrainFNNConfig:
         distance_sets: sets per distance of the grid model (2: the paper's N and F; 3 adds a middle set).
         steering_memory: give the grid model the steering memory as a seventh input (`GridFNN`, which way
             the robot has just been turning).
+        behind_set: give the grid model a bearing set for a bearing behind the robot (`GridFNN`: Table 2's
+            bearing domain ends at +/-80 deg, which reads a route that has turned back as fully left or right).
         teacher: who labels: "sensed" (the sensed-map teacher, `ugv_gym.sensed_expert`) or "true_map"
             (the planning expert on the true map, `ugv_gym.expert`).
         teacher_config: the sensed-map teacher's settings (`SensedExpertConfig`, e.g. its map's
@@ -152,6 +154,7 @@ class TrainFNNConfig:
     model: str = "grid"
     distance_sets: int = 3
     steering_memory: bool = False
+    behind_set: bool = False
     teacher: str = "sensed"
     teacher_config: SensedExpertConfig = field(default_factory=SensedExpertConfig)
     fit_from_start: bool = True
@@ -200,8 +203,9 @@ class TrainFNNConfig:
                                       "the learner's theta; keep the default, or train on observation: memory")
         check_choice("distance_sets", self.distance_sets, DISTANCE_SET_COUNTS)
         check_choice("coach_side", self.coach_side, COACH_SIDES)
-        if self.steering_memory and self.model != "grid":
-            raise ConfigError(f"steering_memory: an input of the grid model (model: grid), got model: {self.model}")
+        for name in ("steering_memory", "behind_set"):
+            if getattr(self, name) and self.model != "grid":
+                raise ConfigError(f"{name}: a structure of the grid model (model: grid), got model: {self.model}")
         if self.coach_side == "memory" and not self.steering_memory:
             raise ConfigError("coach_side: 'memory' coaches toward the learner's steering memory, which needs steering_memory: true")
         # Counts and rates, each with its floor and a ceiling far beyond any sensible run.
@@ -249,12 +253,14 @@ class TrainFNNConfig:
 
 
 # --------------------------------------------------------------------------------------------- models
-def new_model(name: str, observation: str = "memory", distance_sets: int = 3, steering_memory: bool = False):
+def new_model(name: str, observation: str = "memory", distance_sets: int = 3, steering_memory: bool = False,
+              behind_set: bool = False):
     """A fresh model `name` (see `MODELS`) at its start: Table 2, or the behaviour design."""
     if name == "grid":
         from fnn_torch.grid_fnn import GridFNN
 
-        return GridFNN(distance_sets, dtype=torch.float64, observation=observation, steering_memory=steering_memory)
+        return GridFNN(distance_sets, dtype=torch.float64, observation=observation, steering_memory=steering_memory,
+                       behind_set=behind_set)
     if name == "behaviour":
         from fnn_torch.behaviour import BehaviourFusionFNN
 
@@ -432,7 +438,7 @@ class Run:
 
     def execute(self) -> dict[str, Any]:
         config = self.config
-        model = new_model(config.model, config.env.observation, config.distance_sets, config.steering_memory)
+        model = new_model(config.model, config.env.observation, config.distance_sets, config.steering_memory, config.behind_set)
         design_values = {k: v.item() for k, v in model.named_parameters()} if config.model == "behaviour" else None
         if config.initial_model is not None:
             from fnn_torch.behaviour import BehaviourFusionFNN
@@ -593,7 +599,8 @@ class Run:
         if self.config.model == "behaviour":
             rows["behaviour design (untrained)"] = closed_loop(new_model("behaviour"), test, self.config.env, self.executor)
         if self.config.model == "grid":
-            start = new_model("grid", self.config.env.observation, self.config.distance_sets, self.config.steering_memory)
+            start = new_model("grid", self.config.env.observation, self.config.distance_sets, self.config.steering_memory,
+                              self.config.behind_set)
             rows["same structure, Table 2 start (untrained)"] = closed_loop(start, test, self.config.env, self.executor)
         return {"fields": f"seeds.TEST[0:{len(test)}]", "model": self.config.model, "preset": self.config.preset, "results": rows}
 

@@ -202,13 +202,25 @@ void fnn_reset(void)
 # ------------------------------------------------------------------------------------------ the grown FNN in C
 def _grid_fnn_c(model: GridFNN) -> tuple[str, str]:
     """(header part, source part) of the grown FNN (`fnn_torch.grid_fnn`): the same five layers over a full grid
-    of `sets`^5 x 5 rules with one singleton each, evaluated as `GridFNN._evaluate` does."""
+    of `sets`^5 x (5 or 9) rules with one singleton each, evaluated as `GridFNN._evaluate` does."""
     values = model.values()
     sets = model.distance_sets
     labels = SET_LABELS[sets]
     combinations = sets**5
     low, high = DISTANCE_DOMAIN
     bearing_low, bearing_high = BEARING_DOMAIN_DEG
+    bearing_labels = model.bearing_labels
+    bearings = len(bearing_labels)
+    if model.behind_set:  # the sets close the circle: theta keeps its range, offsets are taken along the circle
+        theta_domain = "measured along the circle (+/-180 deg is one direction)"
+        theta_value = "in[5]"
+        offset = ("const float turned = theta - fnn_bearing_centre[k] + 180.0f;\n"
+                  "        const float along = turned - 360.0f * floorf(turned * (1.0f / 360.0f)) - 180.0f; /* in [-180, 180) */\n"
+                  "        const float value = 1.0f - fabsf(along) * (1.0f / fnn_bearing_width);")
+    else:
+        theta_domain = f"clipped\n *             to {bearing_low:g}..{bearing_high:g}"
+        theta_value = f"fnn_clip(in[5], {c_float(bearing_low)}, {c_float(bearing_high)})"
+        offset = "const float value = 1.0f - fabsf(theta - fnn_bearing_centre[k]) * (1.0f / fnn_bearing_width);"
     if reads_obstacle_memory(model):
         distances = (f"""d1..d5: the nearest obstacle in the left (-90 deg), left-front (-45), front (0),
  *             right-front (+45) and right (+90 deg) sector [cm], from the obstacle memory (ugv_memory_observe,
@@ -226,8 +238,7 @@ def _grid_fnn_c(model: GridFNN) -> tuple[str, str]:
     header = f"""\
 /* fnn_steer: the deflection TG [deg] for one observation; stateless and reentrant.
  *   in[0..4]  {distances}
- *   in[5]     {theta}; clipped
- *             to {bearing_low:g}..{bearing_high:g}.
+ *   in[5]     {theta}; {theta_domain}.
  *   returns   TG [deg], negative = turn left (counter-clockwise); 0 where no rule fires; equal to GridFNN.forward,
  *             so not clipped: trained singletons may leave +/-{MAX_DEFLECTION_DEG:g}, and the turn commanded is TG clipped to
  *             +/-{MAX_DEFLECTION_DEG:g} deg (as the env's action). Inputs must be finite (a NaN propagates to the output). */
@@ -236,7 +247,7 @@ float fnn_steer(const float in[6]);
 /* fnn_reset: nothing to reset (the FNN itself has no state); kept so firmware can treat every FNN kind alike. */
 void fnn_reset(void);
 """
-    outputs = values["rule_outputs"].reshape(combinations, len(BEARING_LABELS))
+    outputs = values["rule_outputs"].reshape(combinations, bearings)
     width = max(len(c_float(v)) for v in outputs.ravel())
     rows = []
     for c, row in enumerate(outputs):
@@ -259,12 +270,12 @@ void fnn_reset(void);
 static const float fnn_near_centre[5] = {_c_list(values['near_centre'])}; /* N: c_i1 (Eq. 8) */
 static const float fnn_far_centre[5] = {_c_list(values['far_centre'])}; /* F: c_i2 (Eq. 9) */
 static const float fnn_distance_width[5] = {_c_list(values['width'])}; /* sigma_i of N and F */
-{middle}static const float fnn_bearing_centre[5] = {_c_list(values['bearing_centre'])}; /* c_61..c_65: L, LF, FR, RF, R */
+{middle}static const float fnn_bearing_centre[{bearings}] = {_c_list(values['bearing_centre'])}; /* {", ".join(bearing_labels)} */
 static const float fnn_bearing_width = {c_float(float(values['bearing_width']))}; /* sigma6 */
 
-/* The {combinations * 5} rule singletons [deg]: row c is the distance-set combination c = s1 {sets}^4 + s2 {sets}^3 + ... + s5
- * (s_i = 0..{sets - 1} = {", ".join(labels)} of d_i, d1 the most significant); columns are the bearing sets L, LF, FR, RF, R. */
-static const float fnn_rule_output[{combinations}][5] = {{
+/* The {combinations * bearings} rule singletons [deg]: row c is the distance-set combination c = s1 {sets}^4 + s2 {sets}^3 + ... + s5
+ * (s_i = 0..{sets - 1} = {", ".join(labels)} of d_i, d1 the most significant); columns are the bearing sets {", ".join(bearing_labels)}. */
+static const float fnn_rule_output[{combinations}][{bearings}] = {{
 {chr(10).join(rows)}
 }};
 
@@ -276,12 +287,12 @@ static float fnn_clip(float x, float low, float high)
 float fnn_steer(const float in[6])
 {{
     float degree[5][{sets}]; /* {", ".join(labels)} degrees of d1..d5 */
-    float bearing[5];   /* degrees of L, LF, FR, RF, R (Eq. 10) */
+    float bearing[{bearings}];   /* degrees of {", ".join(bearing_labels)} (Eq. 10) */
     float bearing_sum = 0.0f;
     /* The sum of all firing strengths factorises: prod_i sum_s degree[i][s] * sum_k bearing_k (the grid is full). */
     float denominator = 1.0f;
     float numerator = 0.0f;
-    const float theta = fnn_clip(in[5], {c_float(bearing_low)}, {c_float(bearing_high)});
+    const float theta = {theta_value};
     int active[5][{sets}]; /* the nonzero sets of each distance */
     int fired[5];
     int a[5];
@@ -301,8 +312,8 @@ float fnn_steer(const float in[6])
             denominator *= total;
         }}
     }}
-    for (k = 0; k < 5; ++k) {{
-        const float value = 1.0f - fabsf(theta - fnn_bearing_centre[k]) * (1.0f / fnn_bearing_width);
+    for (k = 0; k < {bearings}; ++k) {{
+        {offset}
         bearing[k] = value > 0.0f ? value : 0.0f; /* Eq. 10, half-width reading */
         bearing_sum += bearing[k];
     }}
@@ -312,7 +323,7 @@ float fnn_steer(const float in[6])
     }}
     /* Eqs. 11-13 over the combinations that fire (only they add to the sum): where neighbouring sets overlap
      * as at the Table 2 start, at most two sets of a distance are nonzero, so at most 2^5 of the {combinations}.
-     * Each one's strength (product AND) times the bearing-weighted outputs of its five rules. */
+     * Each one's strength (product AND) times the bearing-weighted outputs of its {bearings} rules. */
     for (i = 0; i < 5; ++i) {{
         int s;
         fired[i] = 0;
@@ -335,7 +346,7 @@ float fnn_steer(const float in[6])
                             strength *= degree[i][s];
                             c = c * {sets} + s; /* d1 the most significant */
                         }}
-                        for (k = 0; k < 5; ++k) {{
+                        for (k = 0; k < {bearings}; ++k) {{
                             weighted += bearing[k] * fnn_rule_output[c][k];
                         }}
                         numerator += strength * weighted;

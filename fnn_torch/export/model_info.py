@@ -80,6 +80,7 @@ def model_fingerprint(model) -> str:
                    "rule_outputs": [float(v).hex() for v in model.rule_output_values().detach().double().tolist()]}
     elif isinstance(model, GridFNN):
         content = {"model": "GridFNN", "distance_sets": model.distance_sets, "observation": model.observation,
+                   **({"behind_set": True} if model.behind_set else {}),
                    "parameters": {name: [float(v).hex() for v in np.asarray(value, dtype=float).ravel()]
                                   for name, value in model.values().items()}}
     else:
@@ -99,8 +100,9 @@ def describe(model) -> str:
                 f"{model.consequents}, triangle={model.triangle}, distance_unit={model.distance_unit}")
     if isinstance(model, GridFNN):
         return (f"GridFNN (the grown FNN, Eqs. 8-13 over a full grid): {model.distance_sets} sets per distance "
-                f"({'/'.join(SET_LABELS[model.distance_sets])}), {model.distance_sets ** 5 * 5} rules with per-rule "
-                f"singletons, observation={model.observation}")
+                f"({'/'.join(SET_LABELS[model.distance_sets])}), {model.distance_sets ** 5 * len(model.bearing_labels)} rules "
+                f"with per-rule singletons, observation={model.observation}"
+                + (f", bearing sets {'/'.join(model.bearing_labels)} round the circle" if model.behind_set else ""))
     rules = sum(len(b.rules) for b in model.design.behaviours)
     return (f"BehaviourFusionFNN: behaviours {', '.join(b.name for b in model.design.behaviours)}; {rules} rules, "
             f"{len(model.values())} parameters")

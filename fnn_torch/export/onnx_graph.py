@@ -132,7 +132,8 @@ def _grid_fnn_onnx(model: GridFNN, b: _OnnxBuilder) -> None:
     distances = b.node("Slice", ["inputs", b.constant([0], np.int64), b.constant([5], np.int64), axis1])
     distances = b.node("Clip", [distances, b.constant(low), b.constant(high)], name="distances_domain")  # (batch, 5)
     theta = b.node("Slice", ["inputs", b.constant([5], np.int64), b.constant([6], np.int64), axis1])
-    theta = b.node("Clip", [theta, b.constant(bearing_low), b.constant(bearing_high)], name="theta_domain")  # (batch, 1)
+    if not model.behind_set:  # with the behind sets theta keeps its range: the sets close the circle
+        theta = b.node("Clip", [theta, b.constant(bearing_low), b.constant(bearing_high)], name="theta_domain")  # (batch, 1)
     slope = b.node("Reciprocal", [b.initializer("distance_widths", values["width"])])
     near_c = b.initializer("near_centres", values["near_centre"])
     far_c = b.initializer("far_centres", values["far_centre"])
@@ -151,12 +152,17 @@ def _grid_fnn_onnx(model: GridFNN, b: _OnnxBuilder) -> None:
     digits = np.array([[(c // sets ** (4 - i)) % sets for i in range(5)] for c in range(combinations)])
     gathered = b.node("Gather", [flat, b.constant(digits + sets * np.arange(5), np.int64)], axis=1)  # (batch, C, 5)
     strengths = b.node("ReduceProd", [gathered], axes=[2], keepdims=0, name="combination_strengths")  # Eq. 11
-    offset = b.node("Abs", [b.node("Sub", [theta, b.initializer("bearing_centres", values["bearing_centre"])])])
+    offset = b.node("Sub", [theta, b.initializer("bearing_centres", values["bearing_centre"])])
+    if model.behind_set:  # along the circle, in [-180, 180): x - 360 floor(x / 360) - 180 of x = offset + 180
+        turned = b.node("Add", [offset, b.constant(180.0)])
+        turns = b.node("Floor", [b.node("Mul", [turned, b.constant(1.0 / 360.0)])])
+        offset = b.node("Sub", [b.node("Sub", [turned, b.node("Mul", [turns, b.constant(360.0)])]), b.constant(180.0)])
+    offset = b.node("Abs", [offset])
     bearing_w = b.initializer("bearing_width", float(values["bearing_width"]))
     bearing = b.node("Max", [b.node("Sub", [one, b.node("Mul", [offset, b.node("Reciprocal", [bearing_w])])]), zero],
-                     name="bearing_degrees")  # Eq. 10, (batch, 5)
-    outputs = b.initializer("rule_outputs", values["rule_outputs"].reshape(combinations, 5).T)  # (5, C)
-    weighted = b.node("MatMul", [bearing, outputs])  # (batch, C): each combination's five rules, bearing-weighted
+                     name="bearing_degrees")  # Eq. 10, (batch, K bearing sets)
+    outputs = b.initializer("rule_outputs", values["rule_outputs"].reshape(combinations, len(model.bearing_labels)).T)  # (K, C)
+    weighted = b.node("MatMul", [bearing, outputs])  # (batch, C): each combination's rules, bearing-weighted
     numerator = b.node("ReduceSum", [b.node("Mul", [strengths, weighted]), axis1], keepdims=0)
     set_sums = b.node("ReduceSum", [stacked, unsqueeze], keepdims=0)  # (batch, 5)
     denominator = b.node("Mul", [b.node("ReduceProd", [set_sums], axes=[1], keepdims=0),

@@ -53,12 +53,13 @@ def export_yaml(model) -> str:
         values = model.values()
         document["distance_sets"] = list(SET_LABELS[model.distance_sets])
         document["observation"] = model.observation
+        document["behind_set"] = model.behind_set
         document["parameters"] = {name: [_readable(v, dtype) for v in np.ravel(value)] if np.ndim(value) else _readable(value, dtype)
                                   for name, value in values.items() if name != "rule_outputs"}
         document["rule_outputs_deg"] = {
             "rows": f"distance-set combination c = s1 {model.distance_sets}^4 + ... + s5 (d1 most significant)",
-            "columns": list(BEARING_LABELS),
-            "values": [[_readable(v, dtype) for v in row] for row in values["rule_outputs"].reshape(-1, len(BEARING_LABELS))]}
+            "columns": list(model.bearing_labels),
+            "values": [[_readable(v, dtype) for v in row] for row in values["rule_outputs"].reshape(-1, len(model.bearing_labels))]}
     else:
         design = model.design
         document["parameters"] = {name: _readable(value, dtype) for name, value in model.values().items()}

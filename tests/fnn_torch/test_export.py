@@ -81,19 +81,19 @@ def perturbed_behaviour_fnn(seed: int, **overrides) -> BehaviourFusionFNN:
     return BehaviourFusionFNN(model.design, values)
 
 
-def perturbed_grid_fnn(seed: int, distance_sets: int = 3) -> GridFNN:
+def perturbed_grid_fnn(seed: int, distance_sets: int = 3, behind_set: bool = False) -> GridFNN:
     """The grown FNN moved the way training moves it: centres by a few units, widths by up to 10%, every rule
     singleton anywhere in +/-120 deg (trained singletons leave +/-80)."""
     rng = np.random.default_rng(seed)
     values = {}
-    for name, value in table2_values(distance_sets).items():
+    for name, value in table2_values(distance_sets, behind_set=behind_set).items():
         if name == "rule_outputs":
             values[name] = rng.uniform(-120.0, 120.0, np.shape(value))
         elif "width" in name:
             values[name] = value * rng.uniform(0.9, 1.1, np.shape(value))
         else:
             values[name] = value + rng.normal(0.0, 3.0, np.shape(value))
-    return GridFNN(distance_sets, values)
+    return GridFNN(distance_sets, values, behind_set=behind_set)
 
 
 MODELS = {
@@ -108,6 +108,8 @@ MODELS = {
     "grid-table2": lambda: GridFNN(),
     "grid-perturbed": lambda: perturbed_grid_fnn(6),
     "grid-2-sets-perturbed": lambda: perturbed_grid_fnn(7, distance_sets=2),
+    "grid-behind-table2": lambda: GridFNN(behind_set=True),
+    "grid-behind-perturbed": lambda: perturbed_grid_fnn(8, behind_set=True),
     "shipped-fnn": lambda: GridFNN.load(SHIPPED_FNN),
     "shipped-fnn-memory": lambda: GridFNN.load(SHIPPED_FNN_MEMORY),
     "behaviour": lambda: BehaviourFusionFNN(),
@@ -161,7 +163,8 @@ def comparison_inputs(model, seed: int) -> np.ndarray:
     ends, and every breakpoint of every column with the other columns random. float32, as the C takes them."""
     rng = np.random.default_rng(seed)
     width = 7 if isinstance(model, BehaviourFusionFNN) else 6
-    random = np.column_stack([rng.uniform(-10.0, 110.0, (RANDOM_INPUTS, 5)), rng.uniform(-100.0, 100.0, RANDOM_INPUTS)]
+    bearing_span = 200.0 if getattr(model, "behind_set", False) else 100.0  # round the circle and beyond it
+    random = np.column_stack([rng.uniform(-10.0, 110.0, (RANDOM_INPUTS, 5)), rng.uniform(-bearing_span, bearing_span, RANDOM_INPUTS)]
                              + ([rng.uniform(-90.0, 90.0, RANDOM_INPUTS)] if width == 7 else []))
     edges = breakpoints(model)
     corners = np.array(list(itertools.product([0.0, 100.0, 150.0], repeat=5)))

@@ -122,3 +122,50 @@ def test_a_steering_memory_checkpoint_round_trips_and_a_bad_flag_is_refused(tmp_
 
     with pytest.raises(ValueError, match="steering memory input .* has no C or ONNX form yet"):
         export_c(model)
+
+
+# ------------------------------------------------------------------ the behind sets
+def test_the_behind_sets_continue_table2_round_the_circle_and_start_as_the_clipped_grid():
+    table2 = FuzzyParameters.table2()
+    values = table2_values(3, behind_set=True)
+    assert np.array_equal(values["bearing_centre"], [-160, -120, *table2.bearing_centres, 120, 160])  # spacing 40
+    plain, behind = GridFNN(3, dtype=torch.float64), GridFNN(3, dtype=torch.float64, behind_set=True)
+    assert behind.bearing_labels == ("BL", "LB", "L", "LF", "FR", "RF", "R", "RB", "BR")
+    x = random_inputs(2000, seed=3)
+    x[:, 5] = np.random.default_rng(4).uniform(-160, 160, len(x))
+    assert np.allclose(behind.deflection_deg(x), plain.deflection_deg(x), atol=1e-10)  # the paper's clipped bearing
+    # The nine triangles partition the circle, continuously through +/-180 deg.
+    circle = np.linspace(-180, 180, 721)
+    _, degrees = behind.memberships(np.full((len(circle), 5), 100.0), circle, behind.values())
+    assert np.allclose(degrees.sum(-1), 1.0) and np.allclose(degrees[0], degrees[-1])
+    # Straight behind, the two sides' rules weigh the same: 0 in free space, the shared side near an obstacle.
+    free, blocked_left = [100.0] * 5, [5.0, 5.0, 100.0, 100.0, 100.0]
+    obs = np.array([free + [180.0], free + [-179.9], free + [170.0], blocked_left + [180.0]])
+    assert np.allclose(behind.deflection_deg(obs)[:2], 0.0, atol=0.5)
+    assert behind.deflection_deg(obs)[2] > 30.0  # still the right-hand side's way round at 170 deg
+    assert plain.deflection_deg(obs)[0] == plain.deflection_deg(obs[2:3])[0]  # the clipped grid reads 180 as R
+
+
+def test_behind_rules_act_behind_only_and_learn_by_gradient_and_round_trip(tmp_path):
+    model = GridFNN(3, dtype=torch.float64, behind_set=True)
+    before = random_inputs(200)
+    before[:, 5] = np.clip(before[:, 5], -120, 120)
+    reference = model.deflection_deg(before)
+    with torch.no_grad():
+        model.rule_outputs[..., 0] += 25.0  # BL's rules
+    assert np.array_equal(model.deflection_deg(before), reference)
+    assert model.deflection_deg(np.array([[100.0] * 5 + [-170.0]]))[0] > GridFNN(3, behind_set=True).deflection_deg(
+        np.array([[100.0] * 5 + [-170.0]]))[0] + 10.0
+    loss = model(torch.as_tensor(np.array([[50.0] * 5 + [175.0]]))).sum()
+    loss.backward()
+    assert model.rule_outputs.grad[..., [0, -1]].abs().sum() > 0 and model.rule_outputs.grad[..., 2:7].abs().sum() == 0
+    model.save(tmp_path / "m.pt")
+    loaded = GridFNN.load(tmp_path / "m.pt")
+    x = random_inputs(50)
+    assert loaded.behind_set and np.array_equal(loaded.deflection_deg(x), model.deflection_deg(x))
+    assert "columns BL, LB, L, LF, FR, RF, R, RB, BR" in (tmp_path / "m.yaml").read_text()
+    checkpoint = torch.load(tmp_path / "m.pt", weights_only=True)
+    checkpoint["behind_set"] = 1
+    torch.save(checkpoint, tmp_path / "bad.pt")
+    with pytest.raises(ValueError, match="bad.pt: behind_set: must be true or false"):
+        GridFNN.load(tmp_path / "bad.pt")

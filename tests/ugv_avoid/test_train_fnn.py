@@ -351,8 +351,9 @@ def test_coaching_toward_the_steering_memory_takes_the_side_the_learner_is_turni
     assert data.coached_labels(0.3).tolist() == labels.tolist()  # the inputs' rule: a tie, the bearing 0 has no side
     with pytest.raises(ValueError, match="coach_side: 'memory' .* needs steering_memory: true"):
         train_fnn.TrainFNNConfig(coach_margin_m=0.3, coach_side="memory")
-    with pytest.raises(ValueError, match="steering_memory: an input of the grid model"):
-        train_fnn.TrainFNNConfig(model="behaviour", steering_memory=True)
+    for name in ("steering_memory", "behind_set"):
+        with pytest.raises(ValueError, match=f"{name}: a structure of the grid model"):
+            train_fnn.TrainFNNConfig(model="behaviour", **{name: True})
 
 
 def recorded_in(recorded, loaded) -> bool:

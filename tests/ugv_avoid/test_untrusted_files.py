@@ -48,11 +48,14 @@ def test_a_converted_ppo_gives_the_actions_of_its_sb3_original():
     """The first release's models/ppo was converted from SB3's model.zip + vecnormalize.pkl
     (scripts/convert_ppo_model.py). The reference holds 405 observations and the actions that `PPO.load` with
     the pickled statistics gave for them before the conversion (commit ea0dd38); the pickle-free loader must
-    give the same float32 actions."""
+    give the same float32 actions. Bit for bit on the CPU kind the reference was made on (Intel Xeon); torch's
+    float32 matrix kernels sum in another order on others (an AMD EPYC: 104 of 405 actions differ by at most
+    4.8e-7, 4 float32 steps at 1.0), so the bound is a few float32 steps, far below any change of weights."""
     reference = np.load(REFERENCE, allow_pickle=False)
     controller = PPOController(CONVERTED_PPO)
     actions = np.stack([controller.predict(o)[0] for o in reference["observations"]])
-    assert np.array_equal(actions, reference["actions"])
+    assert actions.dtype == np.float32 and actions.shape == reference["actions"].shape
+    np.testing.assert_allclose(actions, reference["actions"], rtol=0, atol=2e-6)
     assert sorted(p.name for p in CONVERTED_PPO.iterdir() if p.suffix in (".pkl", ".zip")) == []
 
 
