@@ -226,15 +226,25 @@ def policy_class(policy: str):
     return ActorCriticPolicy
 
 
+class NoOptimizer:
+    """The optimizer of a policy that only acts: SB3 builds one in every policy, and torch's Adam imports
+    torch._dynamo on first use (about 2 s per process, in every benchmark worker), which acting never needs."""
+
+    def __init__(self, params, **kwargs):
+        del params, kwargs
+
+
 def build_policy(meta: PolicyMeta):
-    """A fresh policy of the shape `meta` describes (the global torch RNG is left as it was)."""
+    """A fresh policy of the shape `meta` describes, to act with (no optimizer; the global torch RNG is left
+    as it was)."""
     import gymnasium as gym
     import torch
 
     observation_space = gym.spaces.Box(-np.inf, np.inf, (meta.observation_size * meta.frame_stack,), np.float32)
     action_space = gym.spaces.Box(-1.0, 1.0, (meta.action_size,), np.float32)
     with torch.random.fork_rng(devices=[]):
-        return policy_class(meta.policy)(observation_space, action_space, lambda _: 0.0, **policy_kwargs(meta))
+        return policy_class(meta.policy)(observation_space, action_space, lambda _: 0.0, optimizer_class=NoOptimizer,
+                                         **policy_kwargs(meta))
 
 
 def load_policy(directory: Path, meta: PolicyMeta):

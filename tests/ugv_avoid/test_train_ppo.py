@@ -177,3 +177,28 @@ def test_training_fields_cycle_through_the_pool():
     pool = [training_seed(index, 4, 1, resets, fields=10) for resets in range(3) for index in range(4)]
     assert pool == [seeds.TRAIN[(1 + i + 4 * r) % 10] for r in range(3) for i in range(4)]
     assert set(pool) == set(seeds.TRAIN[:10])
+
+
+def test_a_loaded_policy_acts_as_sb3s_own_without_building_an_optimizer():
+    """Loading a model builds its policy without SB3's Adam (whose first use imports torch._dynamo, ~2 s per
+    benchmark process); the policy acts bit for bit as one built the SB3 way with the same weights."""
+    import subprocess
+    import sys
+
+    import torch
+
+    from ugv_avoid.ppo_files import NoOptimizer, build_policy, policy_class, policy_kwargs
+
+    controller = PPOController(SHIPPED)
+    assert isinstance(controller.policy.optimizer, NoOptimizer)
+    reference = policy_class(controller.meta.policy)(controller.policy.observation_space, controller.policy.action_space,
+                                                     lambda _: 0.0, **policy_kwargs(controller.meta))
+    assert isinstance(reference.optimizer, torch.optim.Adam)
+    reference.load_state_dict(controller.policy.state_dict())
+    inputs = np.random.default_rng(3).normal(size=(16, controller.policy.observation_space.shape[0])).astype(np.float32)
+    assert np.array_equal(controller.policy.predict(inputs, deterministic=True)[0], reference.predict(inputs, deterministic=True)[0])
+    assert build_policy(controller.meta).state_dict().keys() == reference.state_dict().keys()
+    loaded = subprocess.run([sys.executable, "-c", "import sys; from ugv_avoid.ppo import PPOController; "
+                             f"PPOController({str(SHIPPED)!r}); print('torch._dynamo' in sys.modules)"],
+                            capture_output=True, text=True, check=True)
+    assert loaded.stdout.strip() == "False"
