@@ -293,7 +293,13 @@ class _Component:
         return inside
 
 
-@functools.lru_cache(maxsize=64)
+# Fields whose free space (and graph, some 40 kB each) is kept: more than `ugv-benchmark --full`'s 200 random
+# fields, whose SPL references are all planned (at the first controller's job) before the expert's job plans
+# on the same fields; with fewer kept, the expert rebuilt every graph.
+FREE_SPACE_CACHE_SIZE = 512
+
+
+@functools.lru_cache(maxsize=FREE_SPACE_CACHE_SIZE)
 def _free_components(layout: Layout, inflation_m: float, circle_segments: int) -> list[_Component]:
     """The free space's connected components (with their searches, built on first use), shared by every planner
     of the same layout and inflation in this process: the benchmark's SPL reference and the expert plan on the

@@ -251,3 +251,21 @@ def test_bad_planner_arguments_are_rejected(kwargs, match):
 def test_non_finite_start_is_rejected():
     with pytest.raises(ValueError, match="start_xy: must be finite"):
         RoutePlanner(paper_layout()).plan((math.nan, 1.0))
+
+
+def test_the_free_space_of_every_full_benchmark_field_is_kept_until_the_expert_plans_on_it(monkeypatch):
+    """`ugv-benchmark --full` plans the SPL reference of all its fields (at the first controller's job) before
+    the expert's job plans on the same ones: the first field's graph is still the one built for it then."""
+    from ugv_avoid.benchmark.plan import FULL_RANDOM_FIELDS
+
+    builds = []
+    original = _Component._visible
+    monkeypatch.setattr(_Component, "_visible", lambda self, a, b: (builds.append(len(a)), original(self, a, b))[1])
+    _free_components.cache_clear()
+    fields = [Layout.from_dict(empty_layout(goal=(4.0 + k / 1000, 4.5))) for k in range(FULL_RANDOM_FIELDS + 5)]
+    references = [shortest_path_length(layout) for layout in fields]
+    before = len(builds)
+    expert = RoutePlanner(fields[0], min_margin_m=body_straight_margin_m(BODY))
+    assert expert.plan().length_m == RoutePlanner(fields[0]).plan().length_m
+    assert references[0] == shortest_path_length(fields[0])
+    assert len(builds) - before == 3  # the three queries' start and goal edges, no graph rebuilt

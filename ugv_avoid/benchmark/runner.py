@@ -224,11 +224,11 @@ class EpisodeRunner:
             except ValueError as err:
                 raise UsageError(f"--controllers: {spec}: {err}") from None
 
-    def shortest_path_m(self, env, layout: Layout, scenario: Scenario, seed: int) -> float:
+    def shortest_path_m(self, layout: Layout, scenario: Scenario, faults: FaultSetting, seed: int) -> float:
         # A random field per seed; a fixed scenario's layouts (one, or those of a folder or list) planned once each.
         key = f"{scenario.label}#{seed}" if scenario.is_random else f"{scenario.label}#{layout.name}"
-        if key not in self._shortest:
-            unwrapped = env.unwrapped
+        if key not in self._shortest:  # the env (its body and goal radius) looked up only then: its key costs ~0.5 ms
+            unwrapped = self.env(scenario, faults).unwrapped
             self._shortest[key] = reference_path_m(layout, unwrapped.body, unwrapped.config.goal_radius_m)
         return self._shortest[key]
 
@@ -270,7 +270,7 @@ class EpisodeRunner:
                 out.append((index, None, failed_episode(job.controller, job.scenario, job.faults, seed, item, record)))
                 continue
             result, layout = item
-            shortest = self.shortest_path_m(self.env(job.scenario, job.faults), layout, job.scenario, seed)
+            shortest = self.shortest_path_m(layout, job.scenario, job.faults, seed)
             result = replace(result, scenario=job.scenario.label)
             out.append((index, layout, BenchmarkEpisode(result, job.faults.label, shortest,
                                                         spl(result.outcome == "success", result.path_length_m, shortest),
