@@ -14,7 +14,7 @@ jobs in a worker (a built env, a loaded model) cache it in a module global keyed
 | backend | runs jobs | needs |
 |---|---|---|
 | `local`, workers 1 | one after another in this process | - |
-| `local`, workers N | in N spawned processes (multiprocessing) | - |
+| `local`, workers N | in N spawned processes (multiprocessing); `map_jobs`: this one and N - 1 spawned | - |
 | `ray` | as Ray tasks (1 CPU each) on the cluster at `address`, or on a local Ray started here | the `[ray]` extra |
 
 torch runs with one thread in every process that runs jobs, this one included (one process per core
@@ -28,7 +28,9 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import os
+import queue
 import sys
+import threading
 from dataclasses import dataclass
 from typing import Any, Callable, Iterator, Sequence
 
@@ -118,9 +120,12 @@ def check_ray_installed() -> None:
 class Executor:
     """Runs batches of jobs on an opened backend (worker processes or a Ray connection, kept between batches)."""
 
-    def __init__(self, backend: Backend, pool=None, ray_module=None):
+    def __init__(self, backend: Backend, pool=None, ray_module=None, this_process_too: bool = False):
         self.backend, self._pool, self._ray = backend, pool, ray_module
         self._remote = None
+        # This process runs jobs too, beside the pool's processes (`backend.workers` in all).
+        self._this_process_too = this_process_too and pool is not None
+        self._pool_processes = (backend.workers or 1) - self._this_process_too
 
     @property
     def parallelism(self) -> int:
@@ -144,6 +149,8 @@ class Executor:
         results: list[Any] = [None] * len(items)
         if self._ray is not None:
             finished = self._map_ray(fn, items, context)
+        elif self._this_process_too:
+            finished = self._map_here_and_in_pool(fn, items, context)
         elif self._pool is not None:
             finished = self._pool.imap_unordered(_call_in_process, [(i, fn, context, item) for i, item in enumerate(items)])
         else:
@@ -153,6 +160,41 @@ class Executor:
             if on_result is not None:
                 on_result(index, result)
         return results
+
+    def _map_here_and_in_pool(self, fn, items, context) -> Iterator[tuple[int, Any]]:
+        """(index, result) as jobs finish: this process and each pool process take the next job whenever free."""
+        jobs = iter(enumerate(items))
+        lock = threading.Lock()
+        finished: queue.SimpleQueue = queue.SimpleQueue()  # (index, result) or the exception of a pool job
+
+        def take():
+            with lock:
+                return next(jobs, None)
+
+        def submit(_=None) -> None:  # a pool process is free (also the pool's callback: it runs in its result thread)
+            job = take()
+            if job is not None:
+                self._pool.apply_async(_call_in_process, ((job[0], fn, context, job[1]),), callback=done,
+                                       error_callback=finished.put)
+
+        def done(result) -> None:
+            finished.put(result)
+            submit()
+
+        for _ in range(self._pool_processes):
+            submit()
+        pending = len(items)
+        while pending:
+            job = take()
+            if job is not None:
+                pending -= 1
+                yield job[0], fn(context, job[1])
+            while pending and (job is None or not finished.empty()):  # block only once this process has no job left
+                result = finished.get()
+                if isinstance(result, BaseException):
+                    raise result
+                pending -= 1
+                yield result
 
     def _map_ray(self, fn, items, context) -> Iterator[tuple[int, Any]]:
         ray = self._ray
@@ -183,20 +225,24 @@ class Executor:
 
 
 @contextlib.contextmanager
-def open_executor(backend: Backend = Backend()) -> Iterator[Executor]:
-    """An Executor for `backend`, open for the block: worker processes are started once, a local Ray once."""
+def open_executor(backend: Backend = Backend(), this_process_too: bool = False) -> Iterator[Executor]:
+    """An Executor for `backend`, open for the block: worker processes are started once, a local Ray once.
+
+    this_process_too: locally, this process runs jobs as well, beside `workers - 1` worker processes.
+    """
     if backend.name == "ray":
         with ray_session(backend.address) as ray:
             yield Executor(backend, ray_module=ray)
         return
     reproducible_torch()
-    if backend.in_process:
+    processes = (backend.workers or 1) - this_process_too
+    if backend.in_process or processes < 1:
         yield Executor(backend)
         return
     # spawn, not fork: forking a process that has started torch's threads can deadlock.
-    pool = multiprocessing.get_context("spawn").Pool(backend.workers, initializer=_init_process, initargs=(list(sys.path),))
+    pool = multiprocessing.get_context("spawn").Pool(processes, initializer=_init_process, initargs=(list(sys.path),))
     try:
-        yield Executor(backend, pool=pool)
+        yield Executor(backend, pool=pool, this_process_too=this_process_too)
     finally:
         pool.terminate()
         pool.join()
@@ -204,11 +250,16 @@ def open_executor(backend: Backend = Backend()) -> Iterator[Executor]:
 
 def map_jobs(fn: Callable[[Any, Any], Any], items: Sequence[Any], context: Any = None, backend: Backend = Backend(),
              on_result: Callable[[int, Any], None] | None = None) -> list[Any]:
-    """One batch of jobs on a backend opened for it (`Executor.map`); no worker is started for one job or none."""
+    """One batch of jobs on a backend opened for it (`Executor.map`); no worker is started for one job or none.
+
+    Locally this process is one of the `workers`: it starts on the jobs at once, with what it has already
+    imported and built, while the `workers - 1` spawned processes start (seconds of imports each), and it
+    does not sit idle until they finish.
+    """
     items = list(items)
     if backend.name == "local":
         backend = Backend("local", max(1, min(backend.workers or 1, len(items))))
-    with open_executor(backend) as executor:
+    with open_executor(backend, this_process_too=True) as executor:
         return executor.map(fn, items, context, on_result)
 
 

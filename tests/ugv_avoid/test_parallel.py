@@ -1,0 +1,43 @@
+"""map_jobs on local workers: this process runs jobs beside the spawned ones, results come in input order, and a
+job that raises stops the batch with its error, wherever it ran."""
+
+import os
+
+import pytest
+
+from ugv_avoid.parallel import Backend, map_jobs
+
+JOB_MODULE = '''
+import os
+import time
+
+
+def where(context, item):
+    """(item, the pid that ran it); a slow first job, so that the others are shared out meanwhile."""
+    if item == context.get("fail"):
+        raise ValueError(f"job {item} failed in {os.getpid()}")
+    time.sleep(context["first_s"] if item == 0 else 0.01)
+    return item, os.getpid()
+'''
+
+
+@pytest.fixture(scope="module")
+def where(user_modules):
+    (user_modules / "parallel_jobs.py").write_text(JOB_MODULE)
+    import parallel_jobs
+
+    return parallel_jobs.where
+
+
+def test_this_process_and_the_workers_share_the_jobs_in_input_order(where):
+    seen = []
+    results = map_jobs(where, range(40), {"first_s": 2.0}, Backend("local", 2), on_result=lambda i, r: seen.append(i))
+    assert [item for item, _ in results] == list(range(40)) and sorted(seen) == list(range(40))
+    pids = {pid for _, pid in results}
+    assert os.getpid() in pids and len(pids) == 2  # this process and one spawned worker
+
+
+@pytest.mark.parametrize("fail", [0, 39])
+def test_a_failing_job_raises_its_error(where, fail):
+    with pytest.raises(ValueError, match=f"job {fail} failed"):
+        map_jobs(where, range(40), {"first_s": 0.5, "fail": fail}, Backend("local", 2))
