@@ -1,13 +1,16 @@
-# The recipe of the shipped FNN (models/fnn/): the default `sensed` preset (the grown FNN from Table 2 on
-# the route observation, imitating the sensed-map teacher with its candidate costs in the loss) with more
-# teacher data, more DAgger rounds and a larger closed-loop validation set (730 s beside another run).
+# The recipe of the shipped FNN (models/fnn/): the default `sensed` preset (the grown FNN from Table 2, its
+# bearing sets continued round the circle, on the route observation, imitating the sensed-map teacher with its
+# candidate costs in the loss) with more teacher data, more DAgger rounds, ten paper-field episodes per round
+# and a larger closed-loop validation set (390 s beside other runs).
 # train-fnn --config configs/train_fnn_shipped.yaml
-# fnn-memory (models/fnn_memory/) is this recipe on the obstacle memory alone, with the teacher's margin of
-# its time: models/fnn_memory/train_config.yaml
+# Seed 1: of seeds 0 and 1 of this recipe, the one that drove better on seeds.VALIDATION[1000:2000] (README).
+# fnn-memory (models/fnn_memory/) is this recipe's predecessor on the obstacle memory alone, with the settings
+# of its time: models/fnn_memory/train_config.yaml
 preset: sensed
-seed: 0
+seed: 1
 train_fields: 120
 include_paper_field: false
+paper_field_episodes: 10
 dagger_rounds: 8
 dagger_fields: 40
 validation_fields: 300

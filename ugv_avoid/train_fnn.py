@@ -88,8 +88,9 @@ class TrainFNNConfig:
         distance_sets: sets per distance of the grid model (2: the paper's N and F; 3 adds a middle set).
         steering_memory: give the grid model the steering memory as a seventh input (`GridFNN`, which way
             the robot has just been turning).
-        behind_set: give the grid model a bearing set for a bearing behind the robot (`GridFNN`: Table 2's
-            bearing domain ends at +/-80 deg, which reads a route that has turned back as fully left or right).
+        behind_set: give the grid model Table 2's bearing sets continued round the circle (`GridFNN`: its
+            domain ends at +/-80 deg, which reads a route that has turned back as fully left or right); the
+            presets of the other models set it false.
         teacher: who labels: "sensed" (the sensed-map teacher, `ugv_gym.sensed_expert`) or "true_map"
             (the planning expert on the true map, `ugv_gym.expert`).
         teacher_config: the sensed-map teacher's settings (`SensedExpertConfig`, e.g. its map's
@@ -154,7 +155,7 @@ class TrainFNNConfig:
     model: str = "grid"
     distance_sets: int = 3
     steering_memory: bool = False
-    behind_set: bool = False
+    behind_set: bool = True
     teacher: str = "sensed"
     teacher_config: SensedExpertConfig = field(default_factory=SensedExpertConfig)
     fit_from_start: bool = True
@@ -205,7 +206,8 @@ class TrainFNNConfig:
         check_choice("coach_side", self.coach_side, COACH_SIDES)
         for name in ("steering_memory", "behind_set"):
             if getattr(self, name) and self.model != "grid":
-                raise ConfigError(f"{name}: a structure of the grid model (model: grid), got model: {self.model}")
+                raise ConfigError(f"{name}: a structure of the grid model (model: grid), got model: {self.model}; "
+                                  f"set {name}: false")
         if self.coach_side == "memory" and not self.steering_memory:
             raise ConfigError("coach_side: 'memory' coaches toward the learner's steering memory, which needs steering_memory: true")
         # Counts and rates, each with its floor and a ceiling far beyond any sensible run.

@@ -2,6 +2,7 @@
 # expert paths with DART noise plus DAgger rounds, Adam anchored to the design with the structural parameters
 # frozen, and the round kept that drives best on the validation fields.
 model: behaviour
+behind_set: false          # the behind sets are the grid model's
 teacher: true_map          # the planning expert on the true map
 fit_from_start: false
 env: {observation: standard}

@@ -1,6 +1,7 @@
 # train-fnn preset "paper": the paper's procedure on its 26-parameter FNN from Table 2: imitation of expert
 # paths by full-batch gradient descent (lr 0.001, stop at loss 0.001 or 3000 epochs), the final parameters kept.
 model: paper
+behind_set: false          # the behind sets are the grid model's
 teacher: true_map          # the planning expert on the true map
 fit_from_start: false
 env: {observation: standard}

@@ -6,6 +6,7 @@
 # cheap, straight into it is not), so a learner that cannot tell which side the teacher took picks a side.
 model: grid
 distance_sets: 3
+behind_set: true           # Table 2's bearing sets continued round the circle (2187 rules): a route behind reads as behind
 teacher: sensed            # the planner on the robot's own sensed hits (ugv_gym.sensed_expert)
 fit_from_start: true
 env: {observation: route}  # d1..d5 from the obstacle memory; theta the bearing of the route over the sensed map

@@ -2,6 +2,7 @@ preset: sensed
 model: grid
 distance_sets: 3
 steering_memory: false
+behind_set: true
 teacher: sensed
 teacher_config:
   pose_source: 'true'
@@ -18,7 +19,7 @@ teacher_config:
   coach_margin_m: null
 fit_from_start: true
 initial_model: null
-seed: 0
+seed: 1
 env:
   scenario: random
   random_field:
@@ -125,7 +126,7 @@ env:
     sector_half_width_deg: 22.5
 train_fields: 120
 include_paper_field: false
-paper_field_episodes: 0
+paper_field_episodes: 10
 dart_noise_deg: 10.0
 dagger_rounds: 8
 dagger_fields: 40

@@ -3,6 +3,7 @@
 preset: sensed
 env: {observation: memory}
 teacher_config: {margin_m: 0.10}  # the teacher's margin of its time (the default is 0.115 m since)
+behind_set: false  # the bearing clipped to +/-80 deg, as Table 2 (the behind sets came later)
 seed: 0
 train_fields: 120
 include_paper_field: false

@@ -354,7 +354,8 @@ def test_onnx_names_its_parameters_and_units():
     assert metadata["model_sha256"] == model_fingerprint(FuzzyNeuralNetwork.from_table2())
     grid = onnx.load_from_string(export_onnx(GridFNN.load(SHIPPED_FNN)))
     grid_initializers = {i.name: onnx.numpy_helper.to_array(i) for i in grid.graph.initializer}
-    assert grid_initializers["rule_outputs"].shape == (5, 243) and grid_initializers["mid_centres"].shape == (5,)
+    assert grid_initializers["rule_outputs"].shape == (9, 243) and grid_initializers["mid_centres"].shape == (5,)
+    assert grid_initializers["bearing_centres"].shape == (9,)  # the shipped fnn has the behind sets
     grid_metadata = {p.key: p.value for p in grid.metadata_props}
     assert "nearest obstacle in the left sector" in grid_metadata["input_meanings"]
     behaviour = onnx.load_from_string(export_onnx(BehaviourFusionFNN()))
