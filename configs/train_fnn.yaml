@@ -1,4 +1,4 @@
-# train-fnn default: the grown FNN (3 sets per distance, 1215 per-rule singletons) from Table 2, on the
+# train-fnn default: the grown FNN (3 sets per distance, 9 bearing sets, 2187 per-rule singletons) from Table 2, on the
 # route observation (env observation "route": the obstacle memory's d1..d5, theta the bearing of the route over
 # the robot's own sensed map), imitating the sensed-map teacher: DART-noised teacher runs,
 # then DAgger rounds, each candidate judged closed-loop on validation fields (see ugv_avoid/train_fnn.py).

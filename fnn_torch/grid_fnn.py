@@ -249,6 +249,11 @@ class GridFNN(nn.Module, DeflectionPolicy):
         """This structure's parameters at its Table 2 start (`table2_values`)."""
         return table2_values(self.distance_sets, steering_memory=self.steering_memory, behind_set=self.behind_set)
 
+    def restarted(self) -> "GridFNN":
+        """A model of this structure and observation at its Table 2 start (e.g. to load a training round into)."""
+        return GridFNN(self.distance_sets, dtype=self.width.dtype, observation=self.observation,
+                       steering_memory=self.steering_memory, behind_set=self.behind_set)
+
     def values(self) -> dict[str, np.ndarray]:
         return {name: self._parameters[name].detach().cpu().numpy().copy() for name in self._names}
 

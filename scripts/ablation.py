@@ -61,7 +61,8 @@ def fixed_rows():
         ("paper FNN, Table 2 (untrained)", FuzzyNeuralNetwork.from_table2()),
         ("paper FNN, Table 3 (the paper's trained values)", FuzzyNeuralNetwork.from_table3()),
         ("grown FNN (3 sets, 1215 rules, obstacle memory), Table 2 start (untrained)", new_model("grid", "memory")),
-        ("grown FNN (3 sets, 1215 rules, route input), Table 2 start (untrained)", new_model("grid", "route")),
+        ("grown FNN (3 sets, 9 bearing sets, 2187 rules, route input), Table 2 start (untrained)",
+         new_model("grid", "route", behind_set=True)),
         ("behaviour design (hand-written, untrained)", new_model("behaviour")),
     ]
 
@@ -80,7 +81,7 @@ def stage_models(run: Path):
     selected = load_fnn(run / "model.pt")
     for path in rounds:
         index = path.stem.rsplit("_", 1)[1]
-        model = new_model("grid", selected.observation)
+        model = selected.restarted()
         model.load_state_dict(torch.load(path, map_location="cpu", weights_only=True)["model_state"])
         yield STAGE_NAMES.get(index, f"after DAgger round {index}"), index, model
     best = selected.recipe.get("selected", {}) or {}

@@ -29,7 +29,7 @@ from ugv_avoid.benchmark.runner import reference_path_m, spl
 from ugv_avoid.cli import UsageError, load_env_settings
 from ugv_avoid.controllers import load_fnn, make_controller
 from ugv_avoid.evaluation import summarize
-from ugv_avoid.train_fnn import new_model, read_fitted_round
+from ugv_avoid.train_fnn import read_fitted_round
 from ugv_common.config import ConfigError
 
 
@@ -40,7 +40,7 @@ def fitted_rounds(run: Path):
     if not paths:
         raise SystemExit(f"validate_fnn: {run}: no checkpoints/fitted_round_*.pt (not a train-fnn run directory)")
     for path in paths:
-        model = new_model("grid", selected.observation, selected.distance_sets)
+        model = selected.restarted()
         state, _, _ = read_fitted_round(path, model)
         model.load_state_dict(state)
         yield f"{run.name} round {path.stem.rsplit('_', 1)[1]}", model

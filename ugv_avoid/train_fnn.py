@@ -7,7 +7,7 @@ a config change the preset's values key by key (e.g. `--set fit.epochs=500`):
 
 | preset | model | data | fit | selection |
 |---|---|---|---|---|
-| `sensed` (default) | the grown FNN (`GridFNN`, 3 sets per distance, per-rule singletons) from Table 2, on the route observation (the obstacle memory's d1..d5, theta the bearing of the route over the robot's own sensed map) | sensed-map teacher runs with DART noise + DAgger rounds labelled (and every candidate TG scored) by the sensed-map teacher | Adam in batches on squared error + the teacher's cost of the predicted TG, refitted from the Table 2 start each round | closed-loop success on validation fields |
+| `sensed` (default) | the grown FNN (`GridFNN`, 3 sets per distance, bearing sets round the circle, per-rule singletons) from Table 2, on the route observation (the obstacle memory's d1..d5, theta the bearing of the route over the robot's own sensed map) | sensed-map teacher runs with DART noise + DAgger rounds labelled (and every candidate TG scored) by the sensed-map teacher | Adam in batches on squared error + the teacher's cost of the predicted TG, refitted from the Table 2 start each round | closed-loop success on validation fields |
 | `paper` | the paper's 26-parameter FNN from Table 2 | expert paths | full-batch gradient descent, lr 0.001, stop at loss 0.001 or 3000 epochs | the final parameters |
 | `adam` | the paper's FNN (or `model=paper_per_rule`) | expert paths | Adam, 20% validation split, early stopping | best validation loss |
 | `dagger` | the per-rule-consequent FNN (160 singletons) | expert paths + DAgger rounds | as `adam` | best validation loss |

@@ -1,5 +1,5 @@
 # train-fnn preset "sensed" (the default, and TrainFNNConfig's defaults): the grown FNN (GridFNN: 3 sets per
-# distance, 1215 per-rule singletons, all from Table 2) on the route observation, imitating the sensed-map
+# distance, 9 bearing sets, 2187 per-rule singletons, all from Table 2) on the route observation, imitating the sensed-map
 # teacher: DART-noised teacher runs, then DAgger rounds, each round refitted from the Table 2 start on all the
 # data so far, and the candidate kept that drives best on the validation fields. The loss adds to the squared
 # error the teacher's cost of the predicted TG (cost-sensitive imitation: both ways round an obstacle are
