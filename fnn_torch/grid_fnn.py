@@ -127,7 +127,7 @@ class GridFNN(nn.Module, DeflectionPolicy):
             "route" (the memory's d1..d5 and the bearing of the route on the robot's sensed map as theta) or
             "standard"; evaluation loops build the env with it (`ugv_avoid.evaluation.observation_of`).
         steering_memory: add the steering memory m as a seventh input (see the module docstring).
-        behind_set: add the bearing set B for a bearing behind the robot (see the module docstring).
+        behind_set: continue Table 2's bearing sets round the circle (the behind sets, see the module docstring).
     """
 
     def __init__(self, distance_sets: int = 3, values: Mapping[str, Any] | None = None, dtype: torch.dtype | None = None,

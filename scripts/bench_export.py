@@ -141,7 +141,7 @@ int main(int argc, char **argv)
 def models() -> dict:
     return {"paper FNN, Table 2 (shared)": FuzzyNeuralNetwork.from_table2(),
             "paper FNN, per-rule": FuzzyNeuralNetwork.from_table2(consequents="per_rule"),
-            "fnn (grown FNN, 1215 rules; models/fnn)": GridFNN.load(SHIPPED_FNN),
+            "fnn (grown FNN, 2187 rules; models/fnn)": GridFNN.load(SHIPPED_FNN),
             "behaviour-fusion FNN": BehaviourFusionFNN()}
 
 

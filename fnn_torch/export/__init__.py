@@ -10,9 +10,9 @@ All three kinds of FNN export (``load_fnn`` in ``ugv_avoid.controllers`` reads a
   consequents). The C holds the parameters and the 160-rule table as const data and evaluates them with
   loops; the ONNX graph gathers the 160 firing strengths from the 15 memberships. Both are written here
   from the equations (they are short and classic), and the tests hold them to the torch module.
-* :class:`~fnn_torch.grid_fnn.GridFNN`, the grown FNN (the shipped ``fnn``: 3 sets per distance, 1215
-  per-rule singletons). The C holds the 3^5 x 5 singletons as const data and sums over the combinations
-  that fire; the ONNX gathers all 3^5 strengths. Written from the equations like the paper's FNN. A model on
+* :class:`~fnn_torch.grid_fnn.GridFNN`, the grown FNN (the shipped ``fnn``: 3 sets per distance, 9 bearing
+  sets round the circle, 2187 per-rule singletons). The C holds the 3^5 x 5 (or x 9) singletons as const data
+  and sums over the combinations that fire; the ONNX gathers all 3^5 strengths. Written from the equations like the paper's FNN. A model on
   the obstacle memory (``observation="memory"``) takes the memory's d1..d5; ``input_descriptions`` says so
   in every format, and export-fnn puts the memory's C port (``ugv_gym.obstacle_memory_c``) beside it.
 * :class:`~fnn_torch.behaviour.BehaviourFusionFNN`, the behaviour-fusion FNN, whose rules are data. Its C
