@@ -366,6 +366,20 @@ class GeneratorRows:
         return self.objects[j]
 
 
+# The typed list is built and filled in cached kernels: `typed.List()` and its `append` called from Python
+# compile numba's list code for the generator type in every new process (0.4 s, measured), not cached.
+@njit(cache=True)
+def _list_of(rng):
+    generators = typed.List()
+    generators.append(rng)
+    return generators
+
+
+@njit(cache=True)
+def _append(generators, rng):
+    generators.append(rng)
+
+
 _LAST_GENERATORS: list = [(), None]  # (generators, their GeneratorRows): the single env asks with the same one each step
 
 
@@ -380,9 +394,9 @@ def generator_list(rngs: Sequence[np.random.Generator] | GeneratorRows) -> Gener
     if len(last) == len(rngs) and (len(rngs) == 1 and last[0] is rngs[0] or all(a is b for a, b in zip(last, rngs))):
         return generators
     rngs = tuple(rngs)
-    typed_list = typed.List()
-    for rng in rngs:
-        typed_list.append(rng)
+    typed_list = _list_of(rngs[0])
+    for rng in rngs[1:]:
+        _append(typed_list, rng)
     generators = GeneratorRows(typed_list, np.arange(len(rngs)), rngs)
     _LAST_GENERATORS[:] = [rngs, generators]
     return generators
