@@ -30,6 +30,7 @@ DISTANCE_BIN_EDGES_CM = np.arange(0.0, 101.0, 10.0)
 COLLISION_MARKER = {"marker": "X", "markersize": 11, "markerfacecolor": "black", "markeredgecolor": "white",
                     "markeredgewidth": 1.2, "linestyle": "none"}
 _DPI = 110
+_PAD_IN = 0.1  # the margin kept round what a figure draws [in]
 
 
 @dataclass(frozen=True)
@@ -97,9 +98,26 @@ def _new_figure(width_in: float, height_in: float):
 
 
 def _png(figure) -> bytes:
+    """The figure drawn once and cropped to what it drew plus `_PAD_IN` (equal-aspect panels leave the canvas
+    partly empty): the picture of `savefig(bbox_inches="tight")`, which passes over every artist three times
+    (a layout draw, the tight box's extents, the final draw). Where the drawing reaches the canvas's edge
+    (a legend wider than the panels), it may go on past it: then the tight box, which takes it in."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from PIL import Image
+
+    canvas = FigureCanvasAgg(figure)
+    canvas.draw()  # the layout engine runs first, as in savefig
+    pixels = np.asarray(canvas.buffer_rgba())
+    drawn = np.any(pixels != pixels[0, 0], axis=2)  # not the background
     buffer = io.BytesIO()
-    # A tight box: equal-aspect panels otherwise leave titles clipped or the canvas half empty.
-    figure.savefig(buffer, format="png", bbox_inches="tight", pad_inches=0.1)
+    if drawn[[0, -1]].any() or drawn[:, [0, -1]].any():
+        figure.savefig(buffer, format="png", bbox_inches="tight", pad_inches=_PAD_IN)
+        return buffer.getvalue()
+    rows, cols = np.flatnonzero(drawn.any(axis=1)), np.flatnonzero(drawn.any(axis=0))
+    if rows.size:
+        pad = round(_PAD_IN * figure.dpi)
+        pixels = pixels[max(rows[0] - pad, 0):rows[-1] + 1 + pad, max(cols[0] - pad, 0):cols[-1] + 1 + pad]
+    Image.fromarray(pixels).save(buffer, format="png", dpi=(figure.dpi, figure.dpi))
     return buffer.getvalue()
 
 
