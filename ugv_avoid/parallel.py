@@ -7,7 +7,8 @@ results in input order whatever the backend, and `--backend ray` gives the same 
 A job function is a module-level function `fn(context, item) -> result`. `context` is what every job of a
 batch shares (the controllers, the env settings; small): it travels with each job to a worker process, and
 is stored once per batch in Ray's object store. `open_executor` keeps the worker processes (or the Ray
-connection) open across batches, so a training run starts them once. Functions that keep state between
+connection) open across batches, so a training run starts them once; `Executor.submit` starts one job there
+while this process goes on (the benchmark's figures are drawn so while it writes its results). Functions that keep state between
 jobs in a worker (a built env, a loaded model) cache it in a module global keyed by a token in `context`
 (see `ugv_avoid.benchmark.runner`).
 
@@ -161,6 +162,17 @@ class Executor:
                 on_result(index, result)
         return results
 
+    def submit(self, fn: Callable[[Any, Any], Any], item: Any, context: Any = None) -> Callable[[], Any]:
+        """Start `fn(context, item)` in a worker process or on Ray and go on here; call what it returns for the
+        result (it waits, and raises the job's error). Without workers the job runs here, at that call."""
+        if self._ray is not None:
+            ref = self._ray_remote().remote(fn, context, item)
+            return lambda: self._ray.get(ref)
+        if self._pool is not None:
+            pending = self._pool.apply_async(_call_in_process, ((0, fn, context, item),))
+            return lambda: pending.get()[1]
+        return lambda: fn(context, item)
+
     def _map_here_and_in_pool(self, fn, items, context) -> Iterator[tuple[int, Any]]:
         """(index, result) as jobs finish: this process and each pool process take the next job whenever free."""
         jobs = iter(enumerate(items))
@@ -196,10 +208,14 @@ class Executor:
                 pending -= 1
                 yield result
 
+    def _ray_remote(self):
+        if self._remote is None:
+            self._remote = self._ray.remote(num_cpus=1, max_retries=0)(_ray_job)
+        return self._remote
+
     def _map_ray(self, fn, items, context) -> Iterator[tuple[int, Any]]:
         ray = self._ray
-        if self._remote is None:
-            self._remote = ray.remote(num_cpus=1, max_retries=0)(_ray_job)
+        remote = self._ray_remote()
         context_ref = ray.put(context)
         limit = self.parallelism
         pending: dict[Any, int] = {}
@@ -207,7 +223,7 @@ class Executor:
 
         def submit() -> None:
             for index, item in queue:
-                pending[self._remote.remote(fn, context_ref, item)] = index
+                pending[remote.remote(fn, context_ref, item)] = index
                 return
 
         try:
@@ -257,10 +273,15 @@ def map_jobs(fn: Callable[[Any, Any], Any], items: Sequence[Any], context: Any =
     does not sit idle until they finish.
     """
     items = list(items)
-    if backend.name == "local":
-        backend = Backend("local", max(1, min(backend.workers or 1, len(items))))
-    with open_executor(backend, this_process_too=True) as executor:
+    with open_executor(for_jobs(backend, len(items)), this_process_too=True) as executor:
         return executor.map(fn, items, context, on_result)
+
+
+def for_jobs(backend: Backend, jobs: int) -> Backend:
+    """`backend` with no more local processes than `jobs` (no worker is started for one job or none)."""
+    if backend.name != "local":
+        return backend
+    return Backend("local", max(1, min(backend.workers or 1, jobs)))
 
 
 # --------------------------------------------------------------------------------------------- processes

@@ -24,11 +24,11 @@ from typing import Any, Mapping, Sequence
 from ugv_avoid import seeds
 from ugv_avoid.benchmark.plan import BASELINE_FAULTS, DEFAULT_EPISODES, PROG, Plan, parse_controllers, parse_faults, parse_scenarios
 from ugv_avoid.benchmark.report import is_output, write_outputs
-from ugv_avoid.benchmark.runner import ERROR, EpisodeRunner, run_plan
+from ugv_avoid.benchmark.runner import ERROR, EpisodeRunner, make_jobs, run_plan
 from ugv_avoid.cli import UsageError, WorkFailed, checked_backend, new_run_dir
 from ugv_avoid.controllers import check_label, parse_spec
 from ugv_avoid.output_folder import claim_output_folder
-from ugv_avoid.parallel import reproducible_torch
+from ugv_avoid.parallel import for_jobs, open_executor, reproducible_torch
 from ugv_avoid.tracking import require_tensorboard, write_summary_scalars
 from ugv_gym.env_config import EnvConfig
 
@@ -149,9 +149,11 @@ def run_benchmark(controllers: ControllerSources = None, scenarios: str | None =
     # Created only once every argument and model has been checked: a failed start leaves no empty run folder.
     directory = Path(out) if out is not None else new_run_dir("runs", "benchmark")
     with claim_output_folder(directory, force, is_output):
-        task_results = run_plan(plan, runner, progress=progress, backend=run_on)
-        summary = write_outputs(directory, plan, task_results, command or f"run_benchmark(out={str(directory)!r})",
-                                started, backend=run_on.describe())
+        # Open through the outputs: a worker draws the figures while this process writes the results.
+        with open_executor(for_jobs(run_on, len(make_jobs(plan))), this_process_too=True) as executor:
+            task_results = run_plan(plan, runner, progress=progress, executor=executor)
+            summary = write_outputs(directory, plan, task_results, command or f"run_benchmark(out={str(directory)!r})",
+                                    started, backend=run_on.describe(), executor=executor)
         if tensorboard:
             write_summary_scalars(directory / "tensorboard", summary)
     failed = [e for task in task_results for e in task.episodes if e.result.outcome == ERROR]

@@ -8,7 +8,7 @@ import json
 import math
 import time
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -19,10 +19,12 @@ from ugv_avoid.benchmark.traces import write_traces
 from ugv_avoid.evaluation import summarize, wilson_interval
 from ugv_avoid.io import write_bytes, write_json, write_text
 from ugv_avoid.machine import machine_description
+from ugv_avoid.parallel import Backend, Executor
 from ugv_common.config import difference, to_dict
 from ugv_gym.env_config import EnvConfig
 from ugv_gym.layout import Layout
 
+FigureJob = tuple[Callable[..., bytes], tuple]  # a `ugv_avoid.figures` function and its arguments
 # Random fields drawn in the trajectory figure: a grid of a few is enough to see how each controller moves.
 TRAJECTORY_RANDOM_PANELS = 6
 OUTPUT_FILES = ("results.csv", "traces.npz", "summary.json", "summary.md", "min_distance_vs_step.png",
@@ -157,8 +159,10 @@ def results_csv(episodes: Sequence[BenchmarkEpisode]) -> str:
     return buffer.getvalue()
 
 
-def make_figures(plan: Plan, task_results: Sequence[TaskResult], episodes: Sequence[BenchmarkEpisode]) -> dict[str, bytes]:
-    """The figures (file name -> PNG bytes); trajectories and distances show the baseline fault setting."""
+def figure_jobs(plan: Plan, task_results: Sequence[TaskResult], episodes: Sequence[BenchmarkEpisode]) -> dict[str, FigureJob]:
+    """What each figure is drawn from (file name -> its `ugv_avoid.figures` function and arguments: plain data,
+    which a worker process draws while this one writes the results); trajectories and distances show the
+    baseline fault setting."""
     baseline = plan.faults[0].label
     by_instance: dict[tuple[str, int], tuple[Layout, dict[str, figures.Run]]] = {}
     for task in task_results:
@@ -167,7 +171,7 @@ def make_figures(plan: Plan, task_results: Sequence[TaskResult], episodes: Seque
         runs = {e.result.controller: figures.Run(e.result.trace, e.result.outcome) for e in task.episodes
                 if e.result.outcome != ERROR}
         by_instance[(task.episodes[0].result.scenario, task.episodes[0].result.seed)] = (task.layout, runs)
-    output: dict[str, bytes] = {}
+    output: dict[str, FigureJob] = {}
     for scenario in plan.scenarios:
         shown = scenario.seeds[:TRAJECTORY_RANDOM_PANELS] if scenario.is_random else scenario.seeds[:1]
         panels = []
@@ -178,13 +182,13 @@ def make_figures(plan: Plan, task_results: Sequence[TaskResult], episodes: Seque
             title = f"{scenario.label} field, seed {seed}" if scenario.is_random else f"{scenario.label} (seed {seed})"
             panels.append((title, layout, runs))
         if panels:  # none when every episode of the scenario failed
-            output[f"trajectories_{scenario.label}.png"] = figures.trajectory_figure(panels, plan.controllers, plan.body)
+            output[f"trajectories_{scenario.label}.png"] = (figures.trajectory_figure, (panels, plan.controllers, plan.body))
     # Fig. 9 is the paper field's run; without it, the first scenario's first episode.
     first = plan.scenarios[0]
     _, runs = by_instance.get((first.label, first.seeds[0]), (None, {}))
     if runs:
-        output["min_distance_vs_step.png"] = figures.min_distance_figure(
-            f"minimum sensed distance per step: {first.label}, seed {first.seeds[0]}", runs, plan.controllers)
+        output["min_distance_vs_step.png"] = (figures.min_distance_figure, (
+            f"minimum sensed distance per step: {first.label}, seed {first.seeds[0]}", runs, plan.controllers))
     # Fig. 10 counts the readings each decision was taken on (the last reading follows no decision).
     histogram = {}
     for scenario in plan.scenarios:
@@ -193,7 +197,7 @@ def make_figures(plan: Plan, task_results: Sequence[TaskResult], episodes: Seque
             spec: np.concatenate([np.zeros(0)] + [figures.min_sensed_distance_cm(e.result.trace)[:-1] for e in chosen
                                                   if e.result.controller == spec])
             for spec in plan.controllers_for(scenario)}
-    output["min_distance_histogram.png"] = figures.distance_histogram_figure(histogram, plan.controllers)
+    output["min_distance_histogram.png"] = (figures.distance_histogram_figure, (histogram, plan.controllers))
     if len(plan.faults) > 1:
         success = {}
         for spec in plan.controllers:
@@ -203,8 +207,13 @@ def make_figures(plan: Plan, task_results: Sequence[TaskResult], episodes: Seque
                 wins = sum(e.result.outcome == "success" for e in chosen)
                 points.append((wins / len(chosen) if chosen else math.nan, *wilson_interval(wins, len(chosen))))
             success[spec] = points
-        output["success_vs_faults.png"] = figures.fault_figure([f.label for f in plan.faults], success, plan.controllers)
+        output["success_vs_faults.png"] = (figures.fault_figure, ([f.label for f in plan.faults], success, plan.controllers))
     return output
+
+
+def draw_figures(_, jobs: Mapping[str, FigureJob]) -> dict[str, bytes]:
+    """The figures of `figure_jobs` (file name -> PNG bytes); a job function of `ugv_avoid.parallel`."""
+    return {name: draw(*arguments) for name, (draw, arguments) in jobs.items()}
 
 
 def _json_safe(value: Any) -> Any:
@@ -219,17 +228,20 @@ def _json_safe(value: Any) -> Any:
 
 
 def write_outputs(out: Path, plan: Plan, task_results: Sequence[TaskResult], command: str, started: float,
-                  backend: str = "local") -> dict[str, Any]:
+                  backend: str = "local", executor: Executor | None = None) -> dict[str, Any]:
     """Write every output file atomically into `out`; return the summary.
 
     Args:
         started: `time.perf_counter()` at the start of the run, for the wall time recorded in the summary [s].
         backend: where the episodes ran (`ugv_avoid.parallel.Backend.describe()`).
+        executor: where the figures are drawn while this process writes results.csv and traces.npz (the run's
+            open executor; None: here).
     """
     episodes = [e for task in task_results for e in task.episodes]
+    drawn = (executor or Executor(Backend())).submit(draw_figures, figure_jobs(plan, task_results, episodes))
     write_text(out / "results.csv", results_csv(episodes))
     write_traces(out / "traces.npz", task_results)
-    pictures = make_figures(plan, task_results, episodes)
+    pictures = drawn()
     for name, png in pictures.items():
         write_bytes(out / name, png)
     summary = {

@@ -28,7 +28,7 @@ from ugv_avoid.controllers import build_controller
 from ugv_avoid.evaluation import OUTCOMES, EpisodeResult, observation_of, run_episode
 from ugv_avoid.launch import raise_if_interrupted
 from ugv_avoid.machine import cpu_model, library_versions
-from ugv_avoid.parallel import Backend, map_jobs
+from ugv_avoid.parallel import Backend, Executor, map_jobs
 from ugv_gym.env_config import EnvConfig
 from ugv_gym.geometry import Body
 from ugv_gym.layout import Layout
@@ -300,9 +300,11 @@ def _run_job(context: RunnerContext, job: Job) -> list[tuple[int, Layout | None,
     return runner.run(job)
 
 
-def run_plan(plan: Plan, runner: EpisodeRunner, progress: bool = True, backend: Backend | None = None) -> list[TaskResult]:
-    """Run every job on `backend` (default: `plan.workers` local processes) and return the results per task, in
-    task order, each task's episodes in the plan's controller order.
+def run_plan(plan: Plan, runner: EpisodeRunner, progress: bool = True, backend: Backend | None = None,
+             executor: Executor | None = None) -> list[TaskResult]:
+    """Run every job on `backend` (default: `plan.workers` local processes), or on `executor` (one the caller
+    keeps open for more work), and return the results per task, in task order, each task's episodes in the
+    plan's controller order.
 
     `runner` runs the jobs that run in this process; worker processes build their own from `plan.sources`.
     """
@@ -319,7 +321,10 @@ def run_plan(plan: Plan, runner: EpisodeRunner, progress: bool = True, backend: 
         raise_if_interrupted()  # a Ctrl-C that a library swallowed stops the run here
 
     try:
-        finished = map_jobs(_run_job, jobs, context, backend, on_result=job_done)
+        if executor is None:
+            finished = map_jobs(_run_job, jobs, context, backend, on_result=job_done)
+        else:
+            finished = executor.map(_run_job, jobs, context, on_result=job_done)
     finally:
         bar.close()
         _RUNNERS.pop(context.token, None)
