@@ -394,7 +394,7 @@ def generator_list(rngs: Sequence[np.random.Generator] | GeneratorRows) -> Gener
     if len(last) == len(rngs) and (len(rngs) == 1 and last[0] is rngs[0] or all(a is b for a, b in zip(last, rngs))):
         return generators
     rngs = tuple(rngs)
-    typed_list = _list_of(rngs[0])
+    typed_list = _list_of(rngs[0]) if rngs else typed.List()  # an empty batch as before
     for rng in rngs[1:]:
         _append(typed_list, rng)
     generators = GeneratorRows(typed_list, np.arange(len(rngs)), rngs)
