@@ -196,17 +196,22 @@ class Executor:
         for _ in range(self._pool_processes):
             submit()
         pending = len(items)
-        while pending:
-            job = take()
-            if job is not None:
-                pending -= 1
-                yield job[0], fn(context, job[1])
-            while pending and (job is None or not finished.empty()):  # block only once this process has no job left
-                result = finished.get()
-                if isinstance(result, BaseException):
-                    raise result
-                pending -= 1
-                yield result
+        try:
+            while pending:
+                job = take()
+                if job is not None:
+                    pending -= 1
+                    yield job[0], fn(context, job[1])
+                while pending and (job is None or not finished.empty()):  # block only once this process has no job left
+                    result = finished.get()
+                    if isinstance(result, BaseException):
+                        raise result
+                    pending -= 1
+                    yield result
+        finally:
+            with lock:  # a batch given up (an error, a stop): the pool's callbacks start nothing more of it
+                for _ in jobs:
+                    pass
 
     def _ray_remote(self):
         if self._remote is None:

@@ -52,7 +52,7 @@ from ugv_avoid.io import atomic_path, write_json, write_text, write_yaml
 from ugv_avoid.parallel import open_executor
 from fnn_torch.grid_fnn import DISTANCE_SET_COUNTS
 from fnn_torch.training import TrainingConfig
-from ugv_common.config import ConfigError, check_choice, check_count, check_range, read_json_file, to_dict
+from ugv_common.config import ConfigError, check_choice, check_count, check_range, load_yaml, read_json_file, to_dict
 from ugv_gym.env_config import EnvConfig
 from ugv_gym.observation import GROUPS
 from ugv_gym.sensed_expert import SensedExpertConfig
@@ -72,6 +72,9 @@ PAPER_NOISE_OFFSET = 90_000
 FIT_SEED_STRIDE = 1000
 # `behind_weight` weighs the rows whose bearing input (observation column GROUPS, after d1..d5) is beyond this [deg].
 BEARING_INPUT, BEHIND_DEG = GROUPS, 90.0
+# Keys a run's config.yaml may predate (it holds every key of its time), with the value that rebuilds that
+# run's model on --resume: the behind sets became the default after runs without them were written.
+PREDATED_KEYS = {"behind_set": "false"}
 # The closed-loop search needs no gradient, so it may also tune how decisive the side choice is.
 SEARCH_FROZEN = tuple(name for name in BEHAVIOUR_FROZEN if name != "side_steepness")
 
@@ -270,6 +273,14 @@ def new_model(name: str, observation: str = "memory", distance_sets: int = 3, st
     from fnn_torch.fnn import FuzzyNeuralNetwork
 
     return FuzzyNeuralNetwork.from_table2(consequents="per_rule" if name == "paper_per_rule" else "shared", dtype=torch.float64)
+
+
+def resumed_config(run_dir: Path) -> TrainFNNConfig:
+    """The config of the run in `run_dir` (its config.yaml), a key it predates at `PREDATED_KEYS`'s value."""
+    path = run_dir / "config.yaml"
+    written = load_yaml(path)
+    predated = [f"{key}={value}" for key, value in PREDATED_KEYS.items() if key not in written]
+    return load_config(TrainFNNConfig, path, predated)
 
 
 def memory_decay(model) -> float | None:
@@ -702,7 +713,7 @@ def main(argv: list[str] | None = None) -> int:
                 raise UsageError(f"--resume {run_dir}: not a train-fnn run directory (no config.yaml)")
             if args.overrides or args.env_config:
                 raise UsageError("--resume continues a run with its own config; --set and --env-config cannot change it")
-            config = load_config(TrainFNNConfig, run_dir / "config.yaml")
+            config = resumed_config(run_dir)
         else:
             config = load_config(TrainFNNConfig, args.config, args.overrides, args.env_config)
             run_dir = new_run_dir(args.out, "fnn")

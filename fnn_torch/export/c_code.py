@@ -26,7 +26,7 @@ from fnn_torch.membership import BEARING_DOMAIN_DEG, DISTANCE_DOMAIN, DISTANCE_U
 from fnn_torch.parameters import (BEARING_CENTRE_NAMES, BEARING_WIDTH_NAME, DISTANCE_WIDTH_NAMES, FAR_CENTRE_NAMES,
                                   NEAR_CENTRE_NAMES, OUTPUT_NAMES)
 from fnn_torch.policy import MAX_DEFLECTION_DEG
-from fnn_torch.rules import BEARING_LABELS, NUM_DISTANCE_COMBINATIONS
+from fnn_torch.rules import NUM_DISTANCE_COMBINATIONS
 
 
 @dataclass(frozen=True)
@@ -212,12 +212,22 @@ def _grid_fnn_c(model: GridFNN) -> tuple[str, str]:
     bearing_labels = model.bearing_labels
     bearings = len(bearing_labels)
     if model.behind_set:  # the sets close the circle: theta keeps its range, offsets are taken along the circle
-        theta_domain = "measured along the circle (+/-180 deg is one direction)"
-        theta_value = "in[5]"
-        offset = ("const float turned = theta - fnn_bearing_centre[k] + 180.0f;\n"
-                  "        const float along = turned - 360.0f * floorf(turned * (1.0f / 360.0f)) - 180.0f; /* in [-180, 180) */\n"
-                  "        const float value = 1.0f - fabsf(along) * (1.0f / fnn_bearing_width);")
+        theta_domain = ("measured along the circle (+/-180 deg is one direction; any\n"
+                        " *             finite value is taken modulo 360; NaN or infinite: 0 returned)")
+        # Whole turns off without libm (floorf is a library call at -Os on some targets): |theta| < 360 after
+        # it, and two corrections each way bring theta - centre into [-180, 180) for any centre within +/-540.
+        theta_value = ("in[5] > -1.0e6f && in[5] < 1.0e6f\n"
+                       "        ? in[5] - 360.0f * (float)(int)(in[5] * (1.0f / 360.0f)) : in[5]")
+        offset = ("const float along = theta - fnn_bearing_centre[k]; /* wrapped into [-180, 180) below */\n"
+                  "        const float value = 1.0f - fabsf(fnn_wrap(fnn_wrap(along))) * (1.0f / fnn_bearing_width);")
+        wrap = """
+static float fnn_wrap(float angle)
+{
+    return angle >= 180.0f ? angle - 360.0f : (angle < -180.0f ? angle + 360.0f : angle);
+}
+"""
     else:
+        wrap = ""
         theta_domain = f"clipped\n *             to {bearing_low:g}..{bearing_high:g}"
         theta_value = f"fnn_clip(in[5], {c_float(bearing_low)}, {c_float(bearing_high)})"
         offset = "const float value = 1.0f - fabsf(theta - fnn_bearing_centre[k]) * (1.0f / fnn_bearing_width);"
@@ -241,7 +251,7 @@ def _grid_fnn_c(model: GridFNN) -> tuple[str, str]:
  *   in[5]     {theta}; {theta_domain}.
  *   returns   TG [deg], negative = turn left (counter-clockwise); 0 where no rule fires; equal to GridFNN.forward,
  *             so not clipped: trained singletons may leave +/-{MAX_DEFLECTION_DEG:g}, and the turn commanded is TG clipped to
- *             +/-{MAX_DEFLECTION_DEG:g} deg (as the env's action). Inputs must be finite (a NaN propagates to the output). */
+ *             +/-{MAX_DEFLECTION_DEG:g} deg (as the env's action). Inputs must be finite (a NaN distance propagates to the output, a NaN bearing gives 0). */
 float fnn_steer(const float in[6]);
 
 /* fnn_reset: nothing to reset (the FNN itself has no state); kept so firmware can treat every FNN kind alike. */
@@ -283,7 +293,7 @@ static float fnn_clip(float x, float low, float high)
 {{
     return x < low ? low : (x > high ? high : x);
 }}
-
+{wrap}
 float fnn_steer(const float in[6])
 {{
     float degree[5][{sets}]; /* {", ".join(labels)} degrees of d1..d5 */

@@ -208,13 +208,28 @@ def test_c_matches_torch_on_random_inputs_and_domain_edges(name, tmp_path):
 
 @requires_cc
 def test_c_compiles_strict_c99_with_no_library_symbols(tmp_path):
-    for name in ("perturbed-per-rule", "grid-perturbed", "behaviour"):
+    for name in ("perturbed-per-rule", "grid-perturbed", "grid-behind-perturbed", "shipped-fnn", "behaviour"):
         source = write_pair(tmp_path / name, export_c(MODELS[name](), "fnn"))
         for level in ("-O2", "-O0", "-Os"):
             flags = [flag if flag != "-O2" else level for flag in compile_c.__kwdefaults__["flags"]]
             obj = compile_c([source], tmp_path / name / f"fnn{level}.o", object_only=True, flags=flags)
             # Nothing undefined: no libm (fabsf is inlined), no libc (no memcpy, no printf), no heap.
             assert undefined_symbols(obj) == [], (name, level)
+
+
+@requires_cc
+def test_behind_sets_in_c_wrap_any_bearing_and_give_0_for_a_nan_one(tmp_path):
+    model = MODELS["grid-behind-perturbed"]()
+    library = load_library(tmp_path, export_c(model, "fnn"), HARNESS)
+    rng = np.random.default_rng(3)
+    base = np.column_stack([rng.uniform(0, 100, (200, 5)), rng.uniform(-180, 180, 200)])
+    turned = base.copy()
+    turned[:, 5] += 360.0 * rng.integers(-50, 50, 200)  # whole turns more: the same direction
+    expected = torch_reference(model, base.astype(np.float32))
+    assert np.abs(run_c(library, turned.astype(np.float32)) - expected).max() <= 1e-2  # float32 of |theta| < 18,000
+    odd = np.tile(base[:1], (3, 1))
+    odd[:, 5] = [np.nan, np.inf, -np.inf]
+    assert run_c(library, odd.astype(np.float32)).tolist() == [0.0, 0.0, 0.0]
 
 
 @requires_cc

@@ -18,6 +18,15 @@ def where(context, item):
         raise ValueError(f"job {item} failed in {os.getpid()}")
     time.sleep(context["first_s"] if item == 0 else 0.01)
     return item, os.getpid()
+
+
+def record(context, item):
+    """Leaves a file named after the item, then takes `sleep_s`; item `fail` raises at once."""
+    if item == context["fail"]:
+        raise ValueError(f"job {item} failed")
+    with open(os.path.join(context["folder"], str(item)), "w"):
+        pass
+    time.sleep(context["sleep_s"])
 '''
 
 
@@ -53,3 +62,21 @@ def test_a_submitted_job_runs_in_a_worker_and_raises_its_error_where_its_result_
             failed()
     with open_executor(Backend("local", 1)) as executor:  # no worker: it runs here, when its result is asked
         assert executor.submit(where, 3, {"first_s": 0.0})() == (3, os.getpid())
+
+
+def test_a_batch_given_up_starts_no_more_of_its_jobs_in_the_workers(where, tmp_path):
+    import time
+
+    import parallel_jobs
+
+    context = {"folder": str(tmp_path), "fail": 1, "sleep_s": 0.05}  # job 0 goes to the worker, 1 to this process
+    with open_executor(Backend("local", 2), this_process_too=True) as executor:
+        time.sleep(3.0)  # the worker is up, so it runs jobs while this process fails its first
+        with pytest.raises(ValueError, match="job 1 failed"):
+            executor.map(parallel_jobs.record, range(60), context)
+        counts = []  # files left, every 0.5 s, until the count holds for 1 s (the worker's last job ended)
+        while len(counts) < 3 or counts[-1] != counts[-3]:
+            time.sleep(0.5)
+            counts.append(len(list(tmp_path.iterdir())))
+            assert len(counts) < 40, counts
+        assert counts[-1] < 59, counts  # the worker did not go on through the rest of the batch

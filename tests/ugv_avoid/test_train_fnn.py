@@ -389,3 +389,21 @@ def test_the_shipped_fnns_are_the_results_of_their_recipes(model, recipe, observ
         assert loaded == to_dict(from_dict(train_fnn.TrainFNNConfig, recorded))
     else:
         assert recorded_in(recorded, loaded)
+
+
+def test_a_run_written_before_the_behind_sets_resumes_with_its_own_structure(tmp_path):
+    """A run's config.yaml holds every key of its time; one written before `behind_set` existed built the
+    clipped-bearing model, and --resume rebuilds that one, not the new default."""
+    import yaml
+
+    from ugv_common.config import to_dict
+
+    document = to_dict(train_fnn.TrainFNNConfig())
+    (tmp_path / "new").mkdir()
+    (tmp_path / "new" / "config.yaml").write_text(yaml.safe_dump(document))
+    assert train_fnn.resumed_config(tmp_path / "new").behind_set is True
+    del document["behind_set"]
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "config.yaml").write_text(yaml.safe_dump(document))
+    old = train_fnn.resumed_config(tmp_path / "old")
+    assert old.behind_set is False and old == train_fnn.TrainFNNConfig(behind_set=False)
