@@ -26,6 +26,7 @@ which machine of a cluster ran it.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import multiprocessing
 import os
@@ -210,8 +211,7 @@ class Executor:
                     yield result
         finally:
             with lock:  # a batch given up (an error, a stop): the pool's callbacks start nothing more of it
-                for _ in jobs:
-                    pass
+                collections.deque(jobs, maxlen=0)  # drains the iterator
 
     def _ray_remote(self):
         if self._remote is None:

@@ -24,8 +24,7 @@ def record(context, item):
     """Leaves a file named after the item, then takes `sleep_s`; item `fail` raises at once."""
     if item == context["fail"]:
         raise ValueError(f"job {item} failed")
-    with open(os.path.join(context["folder"], str(item)), "w"):
-        pass
+    open(os.path.join(context["folder"], str(item)), "w").close()
     time.sleep(context["sleep_s"])
 '''
 
