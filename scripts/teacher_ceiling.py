@@ -2,9 +2,10 @@
 """The ceiling of this sensor suite: the sensed-map teacher's success on validation fields, and why it fails.
 
     python scripts/teacher_ceiling.py [--fields 200] [--sensors realistic,ideal] [--pose true,odometry]
-                                      [--set key=value ...] [--workers 2]
+                                      [--scenario random|paper] [--set key=value ...] [--workers 2]
 
-For each (sensors, pose source) it drives `SensedExpertController` on `seeds.VALIDATION[0:fields]` and prints
+For each (sensors, pose source) it drives `SensedExpertController` on `seeds.VALIDATION[0:fields]` (random
+fields, or with `--scenario paper` the paper field with those seeds as its sensor-noise seeds) and prints
 success / collision / timeout, the median heading changes per episode (|TG| > 10 deg), the share of steps
 whose smallest sensed distance exceeds 10 cm, the mean SPL (the benchmark's: success x shortest route / path
 length), and the failure causes:
@@ -59,8 +60,8 @@ def _contact(env, sensed_points: np.ndarray) -> tuple[str, float]:
 def run_fields(job: tuple[str, str, str, dict, list[int]]) -> list[dict]:
     from ugv_gym.sensed_expert import SensedExpertController
 
-    sensors, pose_source, observation, overrides, field_seeds = job
-    env = make_env({"scenario": "random", "sensors": sensors, "observation": observation})
+    scenario, sensors, pose_source, observation, overrides, field_seeds = job
+    env = make_env({"scenario": scenario, "sensors": sensors, "observation": observation})
     teacher = SensedExpertController(env, pose_source=pose_source, **overrides)
     rows = []
     for seed in field_seeds:
@@ -92,6 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="a SensedExpertConfig field (repeatable)")
     parser.add_argument("--observation", default="standard", help="the env's observation: standard or memory (default standard)")
+    parser.add_argument("--scenario", choices=("random", "paper"), default="random",
+                        help="random fields, or the paper field with each seed as its noise seed (default random)")
     parser.add_argument("--offset", type=int, default=0, help="first validation field (default 0)")
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     args = parser.parse_args(argv)
@@ -106,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
         for pose_source in args.pose.split(","):
             start = time.perf_counter()
             chunks = [field_seeds[i::args.workers] for i in range(args.workers)]
-            jobs = [(sensors, pose_source, args.observation, overrides, chunk) for chunk in chunks if chunk]
+            jobs = [(args.scenario, sensors, pose_source, args.observation, overrides, chunk) for chunk in chunks if chunk]
             if args.workers > 1:
                 with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
                     rows = [row for part in pool.map(run_fields, jobs) for row in part]
@@ -118,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
             for r in rows:
                 if r["outcome"] == "collision":
                     causes.setdefault(r["cause"], []).append(f"{r['seed']}@{r['bearing_deg']:+.0f}deg")
-            print(f"sensors={sensors} pose={pose_source} {overrides or ''}: {count} fields, "
+            print(f"{args.scenario} sensors={sensors} pose={pose_source} {overrides or ''}: {count} fields, "
                   f"success {outcomes['success'] / count:.1%}, collision {outcomes['collision'] / count:.1%}, "
                   f"timeout {outcomes['timeout'] / count:.1%}; heading changes median "
                   f"{np.median([r['heading_changes'] for r in rows]):.0f}; sensed > 10 cm "
