@@ -126,7 +126,7 @@ env:
     sector_half_width_deg: 22.5
 train_fields: 120
 include_paper_field: false
-paper_field_episodes: 10
+paper_field_episodes: 30
 dart_noise_deg: 10.0
 dagger_rounds: 8
 dagger_fields: 40
