@@ -18,7 +18,7 @@ What runs (all fields from seeds.TEST, the held-out range; nothing here is tuned
    (N fields drawn as the paper describes its field) and `heading` (the real-robot run) with the paper's
    controllers, the project's FNN, and `fuzzy`, `fnn-table2`, `fnn-table3` under each rule principle for the
    145 unpublished rules (`@right_tie`, `@free_side`, `@expert_fit`). Raw outputs in `--runs`; a finished run
-   is reused when its command is unchanged.
+   is reused when its command and the shipped models it loaded (their sha256) are unchanged.
 2. The fusion: the expert drives `--fusion-fields` paper-random fields with realistic sensors, once with each
    fusion; every fused distance is compared with the true distance, next to each sensor alone.
 3. The cost: the arithmetic operations of one forward pass, counted by running the FNN's own numpy code
@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import hashlib
 import json
 import math
 import shutil
@@ -44,8 +45,9 @@ import numpy as np
 from ugv_avoid import seeds
 from ugv_avoid.benchmark import load_traces
 from ugv_avoid.benchmark import main as benchmark_main
+from ugv_avoid.controllers import SHIPPED
 from ugv_avoid.evaluation import wilson_interval
-from ugv_avoid.io import write_text
+from ugv_avoid.io import write_json, write_text
 
 PAPER_CONTROLLERS = ("fuzzy", "fnn-table2", "fnn-table3", "fnn-paper")
 PROJECT_FNN = "fnn"
@@ -92,17 +94,25 @@ def controllers() -> list[str]:
     return [*PAPER_CONTROLLERS, PROJECT_FNN, *rule_variants]
 
 
+def shipped_models() -> dict[str, str]:
+    """sha256 of each shipped model file the controllers load: a retrained model does not change the command."""
+    return {name: hashlib.sha256(SHIPPED[name].read_bytes()).hexdigest() for name in controllers() if name in SHIPPED}
+
+
 def run_benchmark(condition: str, fields: int, episodes: int, workers: int, runs: Path) -> list[dict]:
-    """The benchmark under one condition; rows of results.csv joined with their traces. Reuses a finished run."""
+    """The benchmark under one condition; rows of results.csv joined with their traces. Reuses a finished run
+    of the same command and shipped models."""
     out = runs / condition
     argv = ["--controllers", ",".join(controllers()), "--scenarios", f"paper,paper-random:{fields},heading",
             "--episodes", str(episodes), "--workers", str(workers), *CONDITIONS[condition], "--out", str(out)]
     command = " ".join(["ugv-benchmark", *argv])
-    summary = out / "summary.json"
-    if not (summary.exists() and json.loads(summary.read_text())["command"] == command):
+    summary, models, digests = out / "summary.json", out / "models.json", shipped_models()
+    if not (summary.exists() and models.exists() and json.loads(summary.read_text())["command"] == command
+            and json.loads(models.read_text()) == digests):
         print(f"paper_claims: {command}", file=sys.stderr)
-        if benchmark_main(argv) != 0:
+        if benchmark_main([*argv, "--force"]) != 0:  # the outputs of a stale run are replaced
             raise SystemExit(f"paper_claims: the benchmark failed: {command}")
+        write_json(models, digests)
     with open(out / "results.csv", newline="") as handle:
         rows = list(csv.DictReader(handle))
     for row, trace in zip(rows, load_traces(out / "traces.npz")):
