@@ -1,5 +1,7 @@
 """scripts/paper_training.py and scripts/paper_claims.py: their measurements on cases with known answers."""
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -40,3 +42,29 @@ def test_the_online_reading_makes_exactly_3000_single_sample_updates(load_script
     _, record = training.train("half_sse_online", inputs, targets, seed=0)
     assert (record["updates"], record["batch_size"], record["samples"]) == (3000, 1, 3000)
     assert record["final_loss"] < record["first_loss"]
+
+
+def test_a_finished_claims_run_is_reused_only_with_the_same_shipped_models(load_script, tmp_path, monkeypatch):
+    claims = load_script("paper_claims")
+    model = tmp_path / "fnn.pt"
+    model.write_bytes(b"first")
+    monkeypatch.setattr(claims, "SHIPPED", {"fnn": model})
+    runs = []
+
+    def benchmark(argv):  # writes what a finished run leaves: its summary with the command, no rows
+        out = tmp_path / "runs" / "paper"
+        out.mkdir(parents=True, exist_ok=True)
+        command = " ".join(["ugv-benchmark", *[a for a in argv if a != "--force"]])
+        (out / "summary.json").write_text(json.dumps({"command": command}))
+        (out / "results.csv").write_text("controller,seed\n")
+        runs.append(argv)
+        return 0
+
+    monkeypatch.setattr(claims, "benchmark_main", benchmark)
+    monkeypatch.setattr(claims, "load_traces", lambda path: [])
+    for _ in range(2):
+        claims.run_benchmark("paper", 2, 1, 1, tmp_path / "runs")
+    assert len(runs) == 1 and "--force" in runs[0]  # the second call reused the first run
+    model.write_bytes(b"retrained")  # same command, another model: rerun
+    claims.run_benchmark("paper", 2, 1, 1, tmp_path / "runs")
+    assert len(runs) == 2
