@@ -24,12 +24,14 @@ Outputs in `--out` (each written atomically):
 - `results.csv`: one row per episode, columns `CSV_COLUMNS` (see `RESULT_COLUMNS` for their meaning); its
   `env` column holds the env settings the episode ran with (`--env-config`, `--set env.*`, the scenario
   group's and the fault setting, as JSON of what differs from the defaults).
-- `traces.npz` (compressed numpy archive), the per-step traces: for results.csv data row i (0-based)
-  `episode/{i}/pose` (n+1, 3) [x m, y m, heading deg], `episode/{i}/sensed` (n+1, 5) [cm, the observation's
-  d1..d5], `episode/{i}/action` (n,) [TG deg], `episode/{i}/clearance` (n+1,) [m, true geometry];
+- `traces.npz` (numpy archive), the per-step traces, each field one array of every row's steps in row
+  order: `pose` (., 3) [x m, y m, heading deg], `sensed` (., 5) [cm, the observation's d1..d5], `action` (.,)
+  [TG deg], `clearance` (.,) [m, true geometry]; `offsets` (rows + 1, 4) (int64): field f of results.csv
+  data row i (0-based) is `field[offsets[i, f]:offsets[i + 1, f]]`, f in `TRACE_FIELDS` order (n + 1 poses,
+  readings and clearances and n actions for an episode of n steps; none for a failed one);
   `controller`, `scenario`, `faults`, `env` (strings) and `seed` (int64), one entry per row, repeat the CSV's keys;
-  `layout/{k}` is the JSON (layout-file format) of field k and `layout_index` (int64) maps each row to its
-  field. `load_traces` reads it back.
+  `layouts` is one JSON list of the fields (layout-file format) and `layout_index` (int64) maps each row to its
+  field. `load_traces` reads it back (per row, as dicts), and also reads the earlier layout.
 - `summary.json` and `summary.md`: per scenario group and fault setting, per controller: success /
   collision / timeout rates with 95% Wilson intervals, mean SPL, clearance statistics, smoothness, latency.
 - Figures: `trajectories_<scenario>.png` (Figs. 7-8, each controller in its own colour and dash, collisions marked with a black cross), `min_distance_vs_step.png`
