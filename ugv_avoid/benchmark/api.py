@@ -149,7 +149,7 @@ def run_benchmark(controllers: ControllerSources = None, scenarios: str | None =
     # Created only once every argument and model has been checked: a failed start leaves no empty run folder.
     directory = Path(out) if out is not None else new_run_dir("runs", "benchmark")
     with claim_output_folder(directory, force, is_output):
-        # Open through the outputs: a worker draws the figures while this process writes the results.
+        # Open through the outputs: the worker and this process share the figures.
         with open_executor(for_jobs(run_on, len(make_jobs(plan))), this_process_too=True) as executor:
             task_results = run_plan(plan, runner, progress=progress, executor=executor)
             summary = write_outputs(directory, plan, task_results, command or f"run_benchmark(out={str(directory)!r})",

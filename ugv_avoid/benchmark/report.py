@@ -8,7 +8,7 @@ import json
 import math
 import time
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
@@ -211,9 +211,10 @@ def figure_jobs(plan: Plan, task_results: Sequence[TaskResult], episodes: Sequen
     return output
 
 
-def draw_figures(_, jobs: Mapping[str, FigureJob]) -> dict[str, bytes]:
-    """The figures of `figure_jobs` (file name -> PNG bytes); a job function of `ugv_avoid.parallel`."""
-    return {name: draw(*arguments) for name, (draw, arguments) in jobs.items()}
+def draw_figure(_, job: FigureJob) -> bytes:
+    """One figure of `figure_jobs`, as PNG bytes; a job function of `ugv_avoid.parallel`."""
+    draw, arguments = job
+    return draw(*arguments)
 
 
 def _json_safe(value: Any) -> Any:
@@ -234,14 +235,19 @@ def write_outputs(out: Path, plan: Plan, task_results: Sequence[TaskResult], com
     Args:
         started: `time.perf_counter()` at the start of the run, for the wall time recorded in the summary [s].
         backend: where the episodes ran (`ugv_avoid.parallel.Backend.describe()`).
-        executor: where the figures are drawn while this process writes results.csv and traces.npz (the run's
+        executor: where the figures are drawn, this process taking its share where it runs jobs too (the run's
             open executor; None: here).
     """
     episodes = [e for task in task_results for e in task.episodes]
-    drawn = (executor or Executor(Backend())).submit(draw_figures, figure_jobs(plan, task_results, episodes))
-    write_text(out / "results.csv", results_csv(episodes))
-    write_traces(out / "traces.npz", task_results)
-    pictures = drawn()
+    jobs = figure_jobs(plan, task_results, episodes)
+    # Each figure is a job, so that the worker and this process share the drawing (measured on a --full run:
+    # 3.3 s of CPU, against 0.3 s for results.csv and traces.npz, which this process writes afterwards, also
+    # when a figure fails).
+    try:
+        pictures = dict(zip(jobs, (executor or Executor(Backend())).map(draw_figure, list(jobs.values()))))
+    finally:
+        write_text(out / "results.csv", results_csv(episodes))
+        write_traces(out / "traces.npz", task_results)
     for name, png in pictures.items():
         write_bytes(out / name, png)
     summary = {
