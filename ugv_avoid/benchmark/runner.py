@@ -143,7 +143,12 @@ class Job:
 
 def make_jobs(plan: Plan, max_batch: int = MAX_BATCH) -> list[Job]:
     """The plan's tasks as jobs: per (fault setting, scenario) and controller, batches of at most `max_batch`
-    episodes, and at least `plan.workers` batches where there are enough episodes (so the workers share them)."""
+    episodes, and at least `plan.workers` batches where there are enough episodes (so the workers share them).
+
+    The largest batches come first: each process takes the next job when free, so the last jobs decide how
+    long one waits for the other at the end, and small ones there fill the gap (a --full run: the paper
+    field's 2-3-episode batches after the 100-episode random ones, not the expert-sensed random ones last).
+    """
     jobs = []
     # `Plan.tasks` lists each (fault setting, scenario) group's tasks one after another.
     for _, group in itertools.groupby(plan.tasks(), key=lambda task: (id(task.faults), id(task.scenario))):
@@ -154,7 +159,7 @@ def make_jobs(plan: Plan, max_batch: int = MAX_BATCH) -> list[Job]:
             for start in range(0, len(tasks), size):
                 chunk = tasks[start:start + size]
                 jobs.append(Job(faults, scenario, spec, tuple(t.index for t in chunk), tuple(t.seed for t in chunk)))
-    return jobs
+    return sorted(jobs, key=lambda job: -len(job.seeds))  # stable: plan order among equal sizes
 
 
 class EpisodeRunner:
