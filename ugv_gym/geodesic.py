@@ -18,7 +18,6 @@ from collections import OrderedDict
 
 import numpy as np
 import shapely
-from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
@@ -97,7 +96,10 @@ class GeodesicField:
         distances = dijkstra(graph, directed=False, indices=int(index[goal_cell])) + goal_offset
         field = np.full((nx, ny), np.inf)
         field[free] = distances
-        # Blocked or unreachable cells: the nearest reachable cell's value plus the way to it.
+        # Blocked or unreachable cells: the nearest reachable cell's value plus the way to it. ndimage is imported
+        # here: only the geodesic reward needs it, and every env import paid 0.1 s for it (the benchmark's too).
+        from scipy import ndimage
+
         reachable = np.isfinite(field)
         gap, (near_i, near_j) = ndimage.distance_transform_edt(~reachable, return_indices=True)
         self.values = np.where(reachable, field, field[near_i, near_j] + gap * cell_m)
