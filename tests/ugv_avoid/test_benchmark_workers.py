@@ -35,3 +35,15 @@ def test_default_workers_give_the_rows_of_one_process(tmp_path):
     assert json.loads((tmp_path / "default" / "summary.json").read_text())["workers"] == usable_cores()
     one = exact_rows(tmp_path / "one" / "results.csv")
     assert len(one) == 6 and one == exact_rows(tmp_path / "default" / "results.csv")
+
+
+def test_jobs_run_the_largest_batches_first_and_every_episode_once():
+    from ugv_avoid.benchmark.api import plan_benchmark
+    from ugv_avoid.benchmark.runner import make_jobs
+
+    plan = plan_benchmark(controllers="fuzzy,fnn-table2", scenarios="paper,random:20", episodes=5, workers=2)
+    jobs = make_jobs(plan)
+    sizes = [len(job.seeds) for job in jobs]
+    assert sizes == sorted(sizes, reverse=True) and sizes[0] == 10 and sizes[-1] == 2
+    episodes = sorted((job.controller, task) for job in jobs for task in job.tasks)
+    assert episodes == sorted((spec, task.index) for task in plan.tasks() for spec in task.controllers)
