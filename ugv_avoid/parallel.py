@@ -7,8 +7,8 @@ results in input order whatever the backend, and `--backend ray` gives the same 
 A job function is a module-level function `fn(context, item) -> result`. `context` is what every job of a
 batch shares (the controllers, the env settings; small): it travels with each job to a worker process, and
 is stored once per batch in Ray's object store. `open_executor` keeps the worker processes (or the Ray
-connection) open across batches, so a training run starts them once; `Executor.submit` starts one job there
-while this process goes on (the benchmark's figures are drawn so while it writes its results). Functions that keep state between
+connection) open across batches, so a training run starts them once (the benchmark's episodes and then its
+figures share one). Functions that keep state between
 jobs in a worker (a built env, a loaded model) cache it in a module global keyed by a token in `context`
 (see `ugv_avoid.benchmark.runner`).
 
@@ -162,17 +162,6 @@ class Executor:
             if on_result is not None:
                 on_result(index, result)
         return results
-
-    def submit(self, fn: Callable[[Any, Any], Any], item: Any, context: Any = None) -> Callable[[], Any]:
-        """Start `fn(context, item)` in a worker process or on Ray and go on here; call what it returns for the
-        result (it waits, and raises the job's error). Without workers the job runs here, at that call."""
-        if self._ray is not None:
-            ref = self._ray_remote().remote(fn, context, item)
-            return lambda: self._ray.get(ref)
-        if self._pool is not None:
-            pending = self._pool.apply_async(_call_in_process, ((0, fn, context, item),))
-            return lambda: pending.get()[1]
-        return lambda: fn(context, item)
 
     def _map_here_and_in_pool(self, fn, items, context) -> Iterator[tuple[int, Any]]:
         """(index, result) as jobs finish: this process and each pool process take the next job whenever free."""

@@ -1,5 +1,5 @@
 """map_jobs on local workers: this process runs jobs beside the spawned ones, results come in input order, and a
-job that raises stops the batch with its error, wherever it ran; a submitted job runs in a worker."""
+job that raises stops the batch with its error, wherever it ran."""
 
 import os
 
@@ -49,18 +49,6 @@ def test_this_process_and_the_workers_share_the_jobs_in_input_order(where):
 def test_a_failing_job_raises_its_error(where, fail):
     with pytest.raises(ValueError, match=f"job {fail} failed"):
         map_jobs(where, range(40), {"first_s": 0.5, "fail": fail}, Backend("local", 2))
-
-
-def test_a_submitted_job_runs_in_a_worker_and_raises_its_error_where_its_result_is_asked(where):
-    with open_executor(Backend("local", 2), this_process_too=True) as executor:
-        done = executor.submit(where, 1, {"first_s": 0.0})
-        failed = executor.submit(where, 2, {"first_s": 0.0, "fail": 2})
-        item, pid = done()
-        assert item == 1 and pid != os.getpid()
-        with pytest.raises(ValueError, match="job 2 failed"):
-            failed()
-    with open_executor(Backend("local", 1)) as executor:  # no worker: it runs here, when its result is asked
-        assert executor.submit(where, 3, {"first_s": 0.0})() == (3, os.getpid())
 
 
 def test_a_batch_given_up_starts_no_more_of_its_jobs_in_the_workers(where, tmp_path):

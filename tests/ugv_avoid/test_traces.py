@@ -75,3 +75,22 @@ def test_the_earlier_layout_is_still_read(tasks, tmp_path):
     for a, b in zip(before, now):
         for field in TRACE_FIELDS:
             np.testing.assert_array_equal(a[field], b[field])
+
+
+@pytest.mark.parametrize("change, match", [
+    (lambda a: a.update(offsets=a["offsets"][:-1]), "offsets: expected"),
+    (lambda a: a.update(offsets=a["offsets"].astype(float)), "offsets: expected"),
+    (lambda a: a["offsets"].__setitem__((-1, 0), a["offsets"][-1, 0] + 5), "column 'pose'"),
+    (lambda a: a["offsets"].__setitem__((1, 2), -1), "column 'action'"),
+    (lambda a: a.update(seed=a["seed"][:-1]), "seed: missing"),
+    (lambda a: a["layout_index"].__setitem__(0, 7), "layout_index: 7 names no layout"),
+])
+def test_a_malformed_file_is_refused_in_one_line_naming_the_file_and_the_array(tasks, tmp_path, change, match):
+    write_traces(tmp_path / "traces.npz", tasks)
+    with np.load(tmp_path / "traces.npz") as data:
+        arrays = {name: data[name].copy() for name in data.files}
+    change(arrays)
+    np.savez(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(ValueError, match=match) as error:
+        load_traces(tmp_path / "bad.npz")
+    assert str(tmp_path / "bad.npz") in str(error.value) and "\n" not in str(error.value)

@@ -50,10 +50,13 @@ def load_traces(path: str | Path) -> list[dict[str, Any]]:
     layout, one array per episode and field (`episode/{i}/{field}`, `layout/{k}`)."""
     with np.load(path, allow_pickle=False) as data:
         arrays = {name: data[name] for name in data.files}  # each read once: NpzFile reads a member per access
+    for name in ("layout_index", *KEY_FIELDS):
+        if name not in arrays or arrays[name].ndim != 1 or len(arrays[name]) != len(arrays.get("layout_index", ())):
+            raise ValueError(f"{path}: {name}: missing, or not one entry per row")
     rows = len(arrays["layout_index"])
     if "offsets" in arrays:
         documents = json.loads(str(arrays["layouts"]))
-        offsets = arrays["offsets"]
+        offsets = _checked_offsets(path, arrays, rows)
         fields = [{field: arrays[field][offsets[i, f]:offsets[i + 1, f]] for f, field in enumerate(TRACE_FIELDS)}
                   for i in range(rows)]
     else:  # one array per episode and field, one per layout
@@ -63,6 +66,8 @@ def load_traces(path: str | Path) -> list[dict[str, Any]]:
     episodes = []
     for i, k in enumerate(int(k) for k in arrays["layout_index"]):
         if k not in layouts:
+            if not 0 <= k < len(documents):
+                raise ValueError(f"{path}: layout_index: {k} names no layout (there are {len(documents)})")
             document = documents[k]
             layouts[k] = None if document is None else Layout.from_dict(document, source=f"{path}: layout {k}")
         episode = {name: arrays[name][i].item() for name in KEY_FIELDS}
@@ -70,3 +75,15 @@ def load_traces(path: str | Path) -> list[dict[str, Any]]:
         episode.update(fields[i])
         episodes.append(episode)
     return episodes
+
+
+def _checked_offsets(path, arrays: dict[str, np.ndarray], rows: int) -> np.ndarray:
+    """`offsets` if it is (rows + 1, fields) of integers, rising from 0 to each field's length; else one line."""
+    offsets = arrays["offsets"]
+    if offsets.shape != (rows + 1, len(TRACE_FIELDS)) or offsets.dtype.kind not in "iu":
+        raise ValueError(f"{path}: offsets: expected ({rows + 1}, {len(TRACE_FIELDS)}) integers, got {offsets.shape} {offsets.dtype}")
+    for f, field in enumerate(TRACE_FIELDS):
+        column = offsets[:, f]
+        if field not in arrays or column[0] != 0 or column[-1] != len(arrays[field]) or np.any(np.diff(column) < 0):
+            raise ValueError(f"{path}: offsets: column {field!r} must rise from 0 to the length of {field!r}")
+    return offsets

@@ -1,0 +1,45 @@
+# The frame-stacked MLP PPO of configs/ppo/memory_safety.yaml on the route observation (env observation
+# "route": d1..d5 from the obstacle memory and theta the bearing of the route over the robot's own sensed
+# map, the inputs the shipped fnn reads), 10M steps, updates on one torch thread (a run repeats bit for bit
+# with the same thread count). README "PPO results".
+total_timesteps: 10000000
+n_envs: 256
+train_fields: 4096
+vec_env: vector
+normalize_observations: true
+observation: standard
+policy: mlp
+frame_stack: 4
+env:
+  scenario: random
+  observation: route
+  reward:
+    progress: 2.0
+    progress_metric: geodesic
+    goal: 10.0
+    collision: -25.0
+    step: -0.01
+    clearance: -5.0
+    clearance_threshold_m: 0.10
+    smoothness: -0.05
+    steering: -0.1
+policy_layers: [128, 128]
+learning_rate: 3.0e-4
+learning_rate_final: 3.0e-5
+ent_coef: 0.005
+ent_coef_final: 0.0
+n_steps: 64
+batch_size: 4096
+n_epochs: 5
+gamma: 0.99
+gae_lambda: 0.95
+clip_range: 0.2
+vf_coef: 0.5
+max_grad_norm: 0.5
+eval_every_steps: 1000000
+eval_episodes: 100
+checkpoint_every_steps: 1000000
+seed: 0
+tensorboard: false
+progress_bar: false
+torch_threads: 1
