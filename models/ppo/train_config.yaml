@@ -1,4 +1,4 @@
-total_timesteps: 20000000
+total_timesteps: 10000000
 n_envs: 256
 vec_env: vector
 normalize_observations: true
@@ -101,7 +101,7 @@ env:
     progress_metric: geodesic
     geodesic_cell_m: 0.1
   cost_clearance_m: 0.0
-  observation: memory
+  observation: route
   memory:
     max_age_steps: 20
     max_distance_m: 1.0
@@ -130,6 +130,6 @@ eval_every_steps: 1000000
 eval_episodes: 100
 checkpoint_every_steps: 1000000
 seed: 0
-torch_threads: 2
+torch_threads: 1
 tensorboard: false
 progress_bar: false

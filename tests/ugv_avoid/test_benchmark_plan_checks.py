@@ -60,7 +60,7 @@ def test_force_reuses_a_folder_with_the_tensorboard_events_and_keeps_foreign_pic
     assert (out / "photo.png").read_bytes() == b"mine"
 
 
-def test_a_ppo_model_trained_on_the_obstacle_memory_is_fed_the_memory(tmp_path):
+def test_a_ppo_model_is_fed_the_observation_it_was_trained_on(tmp_path):
     import json
     import shutil
 
@@ -71,7 +71,8 @@ def test_a_ppo_model_trained_on_the_obstacle_memory_is_fed_the_memory(tmp_path):
     model = tmp_path / "ppo"
     shutil.copytree(SHIPPED["ppo"], model)
     meta = json.loads((model / "controller.json").read_text())
-    assert observation_of(PPOController(model)) == meta["env"]["observation"] == "memory"
-    meta["env"]["observation"] = "standard"
-    (model / "controller.json").write_text(json.dumps(meta))
-    assert observation_of(PPOController(model)) == "standard"
+    assert observation_of(PPOController(model)) == meta["env"]["observation"] == "route"  # the shipped ppo's
+    for observation in ("memory", "standard"):
+        meta["env"]["observation"] = observation
+        (model / "controller.json").write_text(json.dumps(meta))
+        assert observation_of(PPOController(model)) == observation
