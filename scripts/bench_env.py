@@ -3,7 +3,7 @@
 realistic sensors, and the ratio between them; numpy against numba on the vector env's hot kernels; the
 random-field reset cost.
 
-    python scripts/bench_env.py [--steps 20000] [--sizes 1,16,64,256,1024] [--scenario paper]
+    python scripts/bench_env.py [--steps 20000] [--sizes 1,16,64,256,1024] [--scenario paper] [--observation route]
     python scripts/bench_env.py --single-detail      # the single env's overhead over its raw pymunk work
 
 Random actions in [-1, 1] on the paper field (a fixed layout, so a reset costs little; `--scenario random`
@@ -27,17 +27,18 @@ import ugv_gym  # noqa: F401  (registers the env)
 from ugv_gym.world import RAY_FILTER
 
 
-def single_env_rate(scenario: str, sensors: str, steps: int, seed: int = 0) -> float:
+def single_env_rate(scenario: str, sensors: str, steps: int, seed: int = 0, observation: str = "standard") -> float:
     """Steps/s of `gym.make` inside step() with random actions (resets excluded)."""
-    env = gym.make("UGVAvoid-v0", scenario=scenario, sensors=sensors)
+    env = gym.make("UGVAvoid-v0", scenario=scenario, sensors=sensors, observation=observation)
     seconds, _ = time_steps(env, steps, seed)
     return steps / seconds
 
 
-def vector_env_rate(scenario: str, sensors: str, count: int, steps: int, seed: int = 0) -> float:
+def vector_env_rate(scenario: str, sensors: str, count: int, steps: int, seed: int = 0,
+                    observation: str = "standard") -> float:
     """Robot-steps/s of the vector env with random actions (auto-resets included)."""
     env = gym.make_vec("UGVAvoid-v0", num_envs=count, vectorization_mode="vector_entry_point", scenario=scenario,
-                       sensors=sensors)
+                       sensors=sensors, observation=observation)
     env.reset(seed=seed)
     calls = max(10, steps // count)
     actions = np.random.default_rng(seed).uniform(-1, 1, (calls + 1, count, 1)).astype(np.float32)
@@ -155,6 +156,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=20000, help="robot-steps per row (default 20000)")
     parser.add_argument("--sizes", default="1,16,64,256,1024", help="vector env sizes N (default 1,16,64,256,1024)")
     parser.add_argument("--scenario", default="paper", help="paper (default) or random")
+    parser.add_argument("--observation", default="standard",
+                        help="the env's observation: standard (default), memory or route (the route planner's bearing)")
     parser.add_argument("--resets", type=int, default=200, help="random-field resets to time (default 200)")
     parser.add_argument("--single-detail", action="store_true",
                         help="instead: the single env's overhead over the raw pymunk work of its steps")
@@ -162,14 +165,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.single_detail:
         return single_detail(args.steps)
     sizes = [int(size) for size in args.sizes.split(",")]
-    print(f"UGVAvoid-v0, scenario={args.scenario}, random actions, one process; load average before: "
+    print(f"UGVAvoid-v0, scenario={args.scenario}, observation={args.observation}, random actions, one process; "
+          f"load average before: "
           f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")
     for sensors in ("ideal", "realistic"):
-        single = single_env_rate(args.scenario, sensors, max(2000, args.steps // 4))
+        single = single_env_rate(args.scenario, sensors, max(2000, args.steps // 4), observation=args.observation)
         print(f"\nsensors={sensors}: single env (gym.make, pymunk) {single:>9,.0f} steps/s")
         print(f"{'N':>6} {'vector env steps/s':>19} {'x single env':>13}")
         for count in sizes:
-            rate = vector_env_rate(args.scenario, sensors, count, args.steps)
+            rate = vector_env_rate(args.scenario, sensors, count, args.steps, observation=args.observation)
             print(f"{count:>6} {rate:>19,.0f} {rate / single:>13.1f}")
     print("\nhot kernels on 256 robots (random fields): numba vs numpy")
     print(f"{'kernel':<22} {'numba us/call':>14} {'numpy us/call':>14} {'numpy / numba':>14} {'max |diff| [m]':>15}")

@@ -22,7 +22,7 @@ from typing import Sequence
 import gymnasium as gym
 import numpy as np
 
-from ugv_gym.kinematics import Pose
+from ugv_gym.hits import hit_mask
 from ugv_gym.obstacle_memory import ObstacleMemory
 from ugv_gym.sensed_expert import SensedExpertConfig
 from ugv_gym.sensed_route import SensedRoute
@@ -99,14 +99,17 @@ class Observer:
         its odometry pose (the memory's: the commanded steps along the compass heading from the known start)."""
         if layouts is None:
             raise ValueError("observation 'route': the observer needs each robot's layout (its field and goal)")
+        readings_cm = np.asarray(readings_cm, dtype=float).reshape(-1, GROUPS)
+        hits = hit_mask(readings_cm, no_reading, self.route_config.max_range_cm)
+        compass_rad = np.asarray(compass_rad, dtype=float).reshape(-1)
+        # numpy's cosine and sine, as `SensedMap.add_readings` takes them, in one call for all robots
+        cos, sin = np.cos(compass_rad).tolist(), np.sin(compass_rad).tolist()
         bearings = np.empty(len(rows))
         poses = self.memory.odometry.poses
         for j, row in enumerate(np.asarray(rows).tolist()):
             if fresh[j] or self.routes[row] is None:
                 layout = layouts[j]
                 self.routes[row] = SensedRoute(layout.width, layout.height, layout.goal, self.body, self.route_config)
-            pose = Pose(float(poses[row, 0]), float(poses[row, 1]), float(compass_rad[j]))
-            route = self.routes[row]
-            route.add_readings(pose, readings_cm[j], None if no_reading is None else no_reading[j])
-            bearings[j] = route.pursuit_bearing_deg(pose)
+            x, y, heading = float(poses[row, 0]), float(poses[row, 1]), float(compass_rad[j])
+            bearings[j] = self.routes[row].step_bearing_deg(x, y, heading, cos[j], sin[j], readings_cm[j], hits[j])
         return bearings

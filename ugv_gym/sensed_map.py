@@ -153,9 +153,14 @@ class SensedMap:
         distance_cm = np.asarray(distance_cm, dtype=float).reshape(5)
         hits = hit_mask(distance_cm, None if no_reading is None else np.asarray(no_reading).reshape(5), self.max_range_cm)
         heading = np.array([pose[2]], dtype=float)
+        cos, sin = float(np.cos(heading)[0]), float(np.sin(heading)[0])  # numpy's, as `hits.rotate`
+        return self.add_hits(float(pose[0]), float(pose[1]), cos, sin, distance_cm, hits)
+
+    def add_hits(self, x: float, y: float, cos: float, sin: float, distance_cm: np.ndarray, hits: np.ndarray) -> int:
+        """`add_readings` given the readings' hits (`ugv_gym.hits.hit_mask`) and numpy's cosine and sine of the
+        heading, which a caller with many robots computes in one call for all of them."""
         origins, directions, distance_m, hit_points = _place_beams(
-            float(pose[0]), float(pose[1]), float(np.cos(heading)[0]), float(np.sin(heading)[0]),  # numpy's, as `hits.rotate`
-            self.beams.mounts, self.beams.directions, distance_cm, hits, self.seen_range_m)
+            x, y, cos, sin, self.beams.mounts, self.beams.directions, distance_cm, hits, self.seen_range_m)
         if self.seen_range_m > 0:  # 0: `seen` is not recorded (a planner that never reads it saves the work)
             self._mark_seen(origins, directions, np.minimum(distance_m, self.seen_range_m) - np.where(hits, self.cell_m, 0.0))
         if self.extend_m > 0 and self.join_m > 0 and hits.any():  # before `_add_points` moves the last hits on
@@ -166,19 +171,23 @@ class SensedMap:
         arcs = _NO_POINTS
         if self.arc_half_angle_rad > 0 and hits.any():
             arcs = self._arcs(origins[hits], directions[hits], distance_m[hits])
+        self.reserve(len(arcs))
         # The walls are known: hits on them (or beyond, by noise) add nothing.
-        points, changed = _add_points(hit_points, hits, arcs, self._last_hits, self.join_m, POINT_SPACING_M, self.width_m,
-                                      self.height_m, WALL_BAND_M, self.cell_m, self.occupied)
-        if not len(points):
-            return 0
-        if self._count + len(points) > len(self._buffer):
-            grown = np.zeros((2 * max(len(self._buffer), self._count + len(points)), 2))
+        count, fresh = _add_points(hit_points, hits, arcs, self._last_hits, self.join_m, POINT_SPACING_M, self.width_m,
+                                   self.height_m, WALL_BAND_M, self.cell_m, self.occupied, self._buffer, self._count)
+        added, self._count = count - self._count, count
+        self.version += len(fresh) > 0
+        return added
+
+    def reserve(self, arc_points: int = 0) -> None:
+        """Grow the point store (by doubling) to hold one more update's points: at most the five hits, the arc
+        points and the nine joins' interior points (`_add_points`)."""
+        joined = max(0, math.ceil(self.join_m / POINT_SPACING_M) - 1)  # a join's interior points, length <= join_m
+        needed = self._count + 5 + arc_points + 9 * joined
+        if needed > len(self._buffer):
+            grown = np.zeros((2 * max(len(self._buffer), needed), 2))
             grown[:self._count] = self._buffer[:self._count]
             self._buffer = grown
-        self._buffer[self._count:self._count + len(points)] = points
-        self._count += len(points)
-        self.version += changed
-        return len(points)
 
     def _inside_walls(self, points: np.ndarray) -> np.ndarray:
         """The points off the walls' band: the walls are known, so hits on them (or beyond, by noise) add nothing
@@ -237,14 +246,16 @@ def _place_beams(x: float, y: float, cos: float, sin: float, mounts: np.ndarray,
 
 @njit(cache=True)
 def _add_points(hit_points: np.ndarray, hits: np.ndarray, arcs: np.ndarray, last_hits: np.ndarray, join_m: float,
-                spacing: float, width: float, height: float, band: float, cell_m: float, occupied: np.ndarray):
+                spacing: float, width: float, height: float, band: float, cell_m: float, occupied: np.ndarray,
+                store: np.ndarray, count: int):
     """One update's new points [m], in order: the hits, the arc points, then the joined surfaces (a beam's
     previous and current hit, then neighbouring beams' current hits, each pair within `join_m` joined by the
-    interior points of `np.linspace(0, 1, n)` at `spacing`), less those within `band` of the walls. Marks
-    their cells in `occupied` and keeps the hits in `last_hits` (NaN: no hit).
+    interior points of `np.linspace(0, 1, n)` at `spacing`), less those within `band` of the walls, written to
+    `store` after its first `count` rows (`SensedMap.reserve` made room). Marks their cells in `occupied` and
+    keeps the hits in `last_hits` (NaN: no hit).
 
     Returns:
-        The points (k, 2) and whether a cell became occupied (1, else 0).
+        The store's new count of points, and the cells that became occupied (grid indices, row * cols + col).
     """
     joins = 0
     pairs = np.empty((9, 2, 2))
@@ -292,11 +303,14 @@ def _add_points(hit_points: np.ndarray, hits: np.ndarray, arcs: np.ndarray, last
             points[kept] = points[i]
             kept += 1
     rows, cols = occupied.shape
+    fresh = np.empty(kept, dtype=np.int64)
     changed = 0
     for i in range(kept):  # `SensedMap.cells`: truncated, then clipped to the grid
         col = min(max(int(points[i, 0] / cell_m), 0), cols - 1)
         row = min(max(int(points[i, 1] / cell_m), 0), rows - 1)
         if not occupied[row, col]:
             occupied[row, col] = True
-            changed = 1
-    return points[:kept], changed
+            fresh[changed] = row * cols + col
+            changed += 1
+        store[count + i] = points[i]
+    return count + kept, fresh[:changed]

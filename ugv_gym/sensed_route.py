@@ -34,7 +34,7 @@ from numba import njit
 
 from ugv_gym.geometry import RobotBody
 from ugv_gym.kinematics import Pose, relative_bearing_deg
-from ugv_gym.sensed_map import SensedMap
+from ugv_gym.sensed_map import POINT_SPACING_M, WALL_BAND_M, SensedMap, _add_points, _place_beams
 
 if TYPE_CHECKING:
     from ugv_gym.sensed_expert import SensedExpertConfig
@@ -46,6 +46,7 @@ ROUTE_SETTINGS = ("cell_m", "margin_m", "lethal_m", "clearance_weight", "lookahe
 # An edge's length in cells times the mean of its two cells' costs: half the sum, scaled by this for a
 # diagonal (math.hypot(1, 1) * 0.5, the same float as the length times 0.5) and by 0.5 for a side.
 _DIAGONAL_HALF = math.hypot(1, 1) * 0.5
+_NOT_PLANNED = np.empty(0, dtype=np.int32)  # no predecessors yet: `_route_step` does not walk
 
 
 class SensedRoute:
@@ -80,10 +81,49 @@ class SensedRoute:
         self._hit_clearance: np.ndarray | None = None
         self._cost_grid: np.ndarray | None = None
         self._centres = tuple(centres.tolist() for centres in self.map.cell_centres())  # x by column, y by row [m]
+        self._cells = np.empty(self.map.occupied.size + 1, dtype=np.int64)  # the route's cells (`_route_cells`)
+        # `step_bearing_deg` updates the map, the costs and the route in one compiled call, for a map without arcs
+        # or surface extensions (the route observation's); the others take the map's own update.
+        self._one_call = config.extend_m == 0 and config.arc_half_angle_deg == 0
+        self._map_settings = np.array([config.join_m, POINT_SPACING_M, width_m, height_m, WALL_BAND_M, config.cell_m])
+        self._cost_settings = np.array([self.circumradius + config.margin_m, config.lethal_m, config.clearance_weight,
+                                        LETHAL_COST])
 
     def add_readings(self, pose: Pose, distance_cm: np.ndarray, no_reading: np.ndarray | None = None) -> None:
         """Add one step's fused readings d1..d5 [cm], taken at `pose`, to the map."""
         self.map.add_readings(tuple(pose), distance_cm, no_reading)
+
+    def step_bearing_deg(self, x: float, y: float, heading: float, cos: float, sin: float, distance_cm: np.ndarray,
+                         hits: np.ndarray) -> float:
+        """`add_readings` then `pursuit_bearing_deg` at pose (x, y, heading), given the readings' hits and numpy's
+        cosine and sine of the heading (`SensedMap.add_hits`): the same float and the same planner state, in one
+        compiled call (`_route_step`) where the map has no arcs or extensions and the route is needed (the goal is
+        farther than `lookahead_m`), and a second only when Dijkstra reruns."""
+        sensed, goal = self.map, self.goal
+        if not self._one_call or math.hypot(goal[0] - x, goal[1] - y) <= self.config.lookahead_m:
+            sensed.add_hits(x, y, cos, sin, distance_cm, hits)
+            return self.pursuit_bearing_deg(Pose(x, y, heading))
+        if self._hit_clearance is None:
+            self.cell_costs()  # every cell's cost once; the kernel then updates the new hits' neighbourhoods
+        planned = self._used_costs is not None
+        start = sensed.cell_index(x, y)
+        sensed.reserve()
+        costs = self._cost_grid.ravel()
+        # the map's point store and last hits, as `SensedMap.add_hits` passes them to `_add_points`
+        count, changed, route_count, unchanged = _route_step(
+            x, y, cos, sin, distance_cm, hits, sensed.beams.mounts, sensed.beams.directions, sensed._last_hits,
+            sensed.occupied, sensed._buffer, sensed._count, self._map_settings, self._marked, self._hit_clearance,
+            self._walls, self._cost_grid, self._offset_distance, self._cost_settings, self._version != sensed.version,
+            self._next if planned else _NOT_PLANNED, start, self._goal_cell if planned else 0,
+            self._used_costs if planned else costs, self._used_version != sensed.version, self._cells)
+        sensed._count = count
+        sensed.version += changed
+        self._version = sensed.version
+        if not (planned and unchanged and self._cells[route_count - 1] == self._goal_cell):
+            self._replan(costs)
+            route_count, _ = _route_cells(self._next, start, self._goal_cell, self._used_costs, costs, False, self._cells)
+        target = self._pursuit_along(x, y, route_count)
+        return relative_bearing_deg(heading, math.atan2(target[1] - y, target[0] - x))
 
     # -- costs ----------------------------------------------------------------------------------------
     def cell_costs(self) -> np.ndarray:
@@ -126,21 +166,25 @@ class SensedRoute:
         Dijkstra is still the cheapest one: Dijkstra reruns only when the robot's route crosses a changed
         cell (or the goal is not reached), which gives the same route as replanning every step.
         """
+        return self._cells[:self._route_count(pose)].copy()
+
+    def _route_count(self, pose: Pose) -> int:
+        """`route` into `self._cells`: its number of cells."""
         start = self.map.cell_index(pose.x, pose.y)
         costs = self.cell_costs()
         for attempt in range(2):
             if self._used_costs is None or attempt:
                 self._replan(costs)
-            cells, unchanged = _route_cells(self._next, start, self._goal_cell, self._used_costs, costs,
-                                            self._used_version != self.map.version)
-            if cells[-1] == self._goal_cell and unchanged:
-                return cells
-        return cells
+            count, unchanged = _route_cells(self._next, start, self._goal_cell, self._used_costs, costs,
+                                            self._used_version != self.map.version, self._cells)
+            if self._cells[count - 1] == self._goal_cell and unchanged:
+                break
+        return count
 
     def ensure_planned(self, pose: Pose) -> None:
         """Run Dijkstra if it has not run this episode (near the goal the pursuit needs no route)."""
         if self._used_costs is None:
-            self.route(pose)
+            self._route_count(pose)
 
     def _replan(self, costs: np.ndarray) -> None:
         rows, cols = self.map.shape
@@ -155,16 +199,21 @@ class SensedRoute:
         goal, lookahead = self.goal, self.config.lookahead_m
         if math.hypot(goal[0] - pose.x, goal[1] - pose.y) <= lookahead:
             return goal
-        cols = self.map.shape[1]
+        return self._pursuit_along(pose.x, pose.y, self._route_count(pose))
+
+    def _pursuit_along(self, x: float, y: float, count: int) -> tuple[float, float]:
+        """The centre of the first of the route's `count` cells (`self._cells`) at least `lookahead_m` along it
+        from (x, y) [m], or the goal if the route is shorter."""
+        cols, lookahead = self.map.shape[1], self.config.lookahead_m
         xs, ys = self._centres
-        travelled, previous = 0.0, (pose.x, pose.y)
-        for node in self.route(pose)[1:].tolist():
+        travelled, previous = 0.0, (x, y)
+        for node in self._cells[1:count].tolist():
             point = (xs[node % cols], ys[node // cols])
             travelled += math.hypot(point[0] - previous[0], point[1] - previous[1])
             previous = point
             if travelled >= lookahead:
                 return previous
-        return goal
+        return self.goal
 
     def pursuit_bearing_deg(self, pose: Pose) -> float:
         """The bearing of the pursuit point relative to the heading [deg, negative = left], in [-180, 180)."""
@@ -180,21 +229,31 @@ def _update_costs(occupied: np.ndarray, marked: np.ndarray, clearance: np.ndarra
     to `offset_distance`, (2 reach + 1, 2 reach + 1) [m] around it), mark them, and recompute `costs` in those
     neighbourhoods (or `everywhere`) from the clearance to the nearest hit or wall (`walls` [m]): `lethal_cost`
     below `lethal` [m], else 1 + weight * depth^2, depth rising from 0 at `safe` [m] to 1 at `lethal`."""
-    rows, cols = occupied.shape
-    reach = offset_distance.shape[0] // 2
     new = np.nonzero(occupied & ~marked)
-    for k in range(len(new[0])):
-        row, col = new[0][k], new[1][k]
+    _update_costs_at(new[0], new[1], marked, clearance, walls, costs, offset_distance, safe, lethal, weight, lethal_cost,
+                     everywhere)
+
+
+@njit(cache=True)
+def _update_costs_at(new_rows: np.ndarray, new_cols: np.ndarray, marked: np.ndarray, clearance: np.ndarray,
+                     walls: np.ndarray, costs: np.ndarray, offset_distance: np.ndarray, safe: float, lethal: float,
+                     weight: float, lethal_cost: float, everywhere: bool) -> None:
+    """`_update_costs` for the given new occupied cells, in any order: each lowers the clearance of its
+    neighbourhood to a minimum, and the costs are recomputed from the clearance only once all have."""
+    rows, cols = marked.shape
+    reach = offset_distance.shape[0] // 2
+    for k in range(len(new_rows)):
+        row, col = new_rows[k], new_cols[k]
         for r in range(max(0, row - reach), min(rows, row + reach + 1)):
             for c in range(max(0, col - reach), min(cols, col + reach + 1)):
                 clearance[r, c] = min(clearance[r, c], offset_distance[r - row + reach, c - col + reach])
         marked[row, col] = True
     span = safe - lethal
-    for k in range(1 if everywhere else len(new[0])):
+    for k in range(1 if everywhere else len(new_rows)):
         if everywhere:
             r0, r1, c0, c1 = 0, rows, 0, cols
         else:
-            row, col = new[0][k], new[1][k]
+            row, col = new_rows[k], new_cols[k]
             r0, r1, c0, c1 = max(0, row - reach), min(rows, row + reach + 1), max(0, col - reach), min(cols, col + reach + 1)
         for r in range(r0, r1):
             for c in range(c0, c1):
@@ -204,12 +263,43 @@ def _update_costs(occupied: np.ndarray, marked: np.ndarray, clearance: np.ndarra
 
 
 @njit(cache=True)
+def _route_step(x, y, cos, sin, distance_cm, hits, mounts, body_directions, last_hits, occupied, store, count, map_settings,
+                marked, clearance, walls, costs, offset_distance, cost_settings, stale, predecessors, start, goal,
+                used_costs, compare, cells):
+    """One step of `SensedRoute.step_bearing_deg` in one call: `SensedMap.add_hits` for a map without arcs,
+    extensions or seen cells (`_place_beams`, `_add_points`; `map_settings`: join_m, spacing, width, height,
+    band, cell_m), then `_update_costs` where the map changed or the costs are `stale` (`cost_settings`: safe,
+    lethal, weight, lethal cost), then `_route_cells` from `start` unless nothing is planned (no `predecessors`).
+
+    Returns:
+        The point store's new count, whether a cell became occupied, the route's cell count (0 if not walked)
+        and whether its cells still cost what they cost at the last Dijkstra.
+    """
+    hit_points = _place_beams(x, y, cos, sin, mounts, body_directions, distance_cm, hits, 0.0)[3]
+    count, fresh = _add_points(hit_points, hits, np.empty((0, 2)), last_hits, map_settings[0], map_settings[1],
+                               map_settings[2], map_settings[3], map_settings[4], map_settings[5], occupied, store, count)
+    changed = len(fresh) > 0
+    safe, lethal, weight, lethal_cost = cost_settings[0], cost_settings[1], cost_settings[2], cost_settings[3]
+    if stale:
+        _update_costs(occupied, marked, clearance, walls, costs, offset_distance, safe, lethal, weight, lethal_cost, False)
+    elif changed:  # the costs were those of the map before this step: its new cells are all there is to add
+        cols = occupied.shape[1]
+        _update_costs_at(fresh // cols, fresh % cols, marked, clearance, walls, costs, offset_distance, safe, lethal,
+                         weight, lethal_cost, False)
+    route_count, unchanged = 0, False
+    if len(predecessors):
+        route_count, unchanged = _route_cells(predecessors, start, goal, used_costs, costs.reshape(-1), compare or changed,
+                                              cells)
+    return count, changed, route_count, unchanged
+
+
+@njit(cache=True)
 def _route_cells(predecessors: np.ndarray, start: int, goal: int, used_costs: np.ndarray, costs: np.ndarray,
-                 compare: bool) -> tuple[np.ndarray, bool]:
+                 compare: bool, cells: np.ndarray) -> tuple[int, bool]:
     """The cells from `start` along Dijkstra's predecessors (towards its source, the goal) up to the goal, or up
-    to the last cell that has a predecessor when the goal is not reached; and whether each of them still
-    costs what it cost at that Dijkstra (`used_costs` against `costs`; True without comparing unless `compare`)."""
-    cells = np.empty(len(predecessors) + 1, dtype=np.int64)
+    to the last cell that has a predecessor when the goal is not reached, written to `cells` (rows * cols + 1,);
+    their count, and whether each of them still costs what it cost at that Dijkstra (`used_costs` against
+    `costs`; True without comparing unless `compare`)."""
     cells[0], count, node = start, 1, start
     while node != goal:
         node = predecessors[node]
@@ -223,7 +313,7 @@ def _route_cells(predecessors: np.ndarray, start: int, goal: int, used_costs: np
             if used_costs[cells[k]] != costs[cells[k]]:
                 unchanged = False
                 break
-    return cells[:count], unchanged
+    return count, unchanged
 
 
 def grid_cost_to_go(costs: np.ndarray, rows: int, cols: int, source: int) -> tuple[np.ndarray, np.ndarray]:

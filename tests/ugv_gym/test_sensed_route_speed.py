@@ -21,6 +21,7 @@ from ugv_avoid import seeds
 from ugv_avoid.controllers import make_controller
 from ugv_avoid.evaluation import make_env
 from ugv_gym.hits import hit_mask
+from ugv_gym.kinematics import Pose
 from ugv_gym.sensed_expert import SensedExpertController
 from ugv_gym.sensed_map import POINT_SPACING_M, WALL_BAND_M, SensedMap
 from ugv_gym.sensed_route import LETHAL_COST, SensedRoute, grid_cost_to_go
@@ -160,6 +161,12 @@ class ReferenceRoute(SensedRoute):
             self._changed.append((r0, r1, c0, c1))
         self._marked[:] = sensed.occupied
         return clearance
+
+    def step_bearing_deg(self, x, y, heading, cos, sin, distance_cm, hits) -> float:
+        """The readings through the map's `add_readings` (the hits as readings at or beyond the range: no
+        no-reading flags), then the pursuit bearing."""
+        self.map.add_readings((x, y, heading), np.where(hits, distance_cm, self.map.max_range_cm))
+        return self.pursuit_bearing_deg(Pose(x, y, heading))
 
     def _replan(self, costs: np.ndarray) -> None:
         sensed = self.map
