@@ -189,7 +189,11 @@ class SensedRoute:
     def _replan(self, costs: np.ndarray) -> None:
         rows, cols = self.map.shape
         self._goal_cell = self.map.cell_index(*self.goal)
-        self.cost_to_go, self._next = grid_cost_to_go(costs, rows, cols, self._goal_cell)
+        if self._used_costs is None:
+            self.cost_to_go, self._next = grid_cost_to_go(costs, rows, cols, self._goal_cell)
+        else:  # costs only rise as hits come in: the cells whose route crosses no risen cell keep theirs
+            self.cost_to_go, self._next = grid_cost_to_go_after_rise(costs, rows, cols, self._goal_cell, self._used_costs,
+                                                                     self.cost_to_go, self._next)
         self._used_costs, self._used_version = costs.copy(), self.map.version  # a copy: cell_costs updates in place
         self.replans += 1
 
@@ -339,6 +343,181 @@ def grid_cost_to_go(costs: np.ndarray, rows: int, cols: int, source: int) -> tup
     return cost_to_go, predecessors
 
 
+def grid_cost_to_go_after_rise(costs: np.ndarray, rows: int, cols: int, source: int, previous_costs: np.ndarray,
+                               previous_cost_to_go: np.ndarray, previous_predecessors: np.ndarray):
+    """`grid_cost_to_go(costs, rows, cols, source)` given its arrays for `previous_costs`, where no cost is
+    lower now: the same arrays, bit for bit, recomputing only the cells whose route to `source` crosses a cell
+    whose cost rose (`_grid_dijkstra_after_rise` says why they are the same). Falls back to the full run where
+    a cost fell, the source's cost changed or a cost is not valid there."""
+    costs = np.ascontiguousarray(costs, dtype=float)
+    if costs.shape == (rows * cols,) == np.shape(previous_costs):
+        cost_to_go, predecessors, valid = _grid_dijkstra_after_rise(
+            costs, rows, cols, source, np.ascontiguousarray(previous_costs, dtype=float), previous_cost_to_go,
+            previous_predecessors, _DIAGONAL_HALF)
+        if valid:
+            return cost_to_go, predecessors
+    return grid_cost_to_go(costs, rows, cols, source)
+
+
+@njit(cache=True)
+def _grid_dijkstra_after_rise(costs, rows, cols, source, previous_costs, previous_cost_to_go, previous_predecessors,
+                              diagonal_half):
+    """`grid_cost_to_go_after_rise`'s kernel: the cost-to-go and predecessors, and whether it could run (else
+    the caller runs `_grid_dijkstra`).
+
+    Why the arrays are `_grid_dijkstra`'s on `costs`:
+    - Each float sum `d[v] + half * (cost[v] + cost[u])` rounds monotonically, so a cell's cost-to-go (the
+      smallest fold of such sums over its paths) never falls when costs rise. A cell whose predecessor chain
+      to the source crosses no risen cell (nor starts at one) keeps every sum along that chain, so it keeps its
+      cost-to-go; and its predecessor: the old one still reaches that cost, and every other neighbour's
+      (cost-to-go, -index) key can only have grown since it lost.
+    - The other cells ("affected": a risen cell and its descendants in the predecessor tree) are solved by
+      Dijkstra among themselves, each started at the smallest sum from its kept neighbours and taken in
+      nondecreasing order (`_grid_dijkstra`'s buckets; equal costs in any order): each ends at the smallest
+      sum over its neighbours, as there. Its predecessor is then set by `_grid_dijkstra`'s rule from the final
+      costs: the neighbour whose sum equals its cost with the smallest (cost-to-go, -index).
+    - The seeds from kept cells may lie farther apart than the ring of buckets is long: they enter it in order
+      of cost once their bucket is within its reach, so every bucket holds only cells of its own cost range.
+    """
+    n = rows * cols
+    state = np.zeros(n, dtype=np.int8)  # 0 kept, 1 affected, 2 affected and solved
+    affected = np.empty(n, dtype=np.int64)
+    count = 0
+    lightest, heaviest = np.inf, 0.0
+    for i in range(n):
+        if not (previous_costs[i] <= costs[i] < np.inf):  # a fall (or NaN, or inf: `_grid_dijkstra` says so)
+            return np.empty(0), np.empty(0, dtype=np.int32), False
+        lightest = min(lightest, costs[i])
+        heaviest = max(heaviest, costs[i])
+        if costs[i] != previous_costs[i]:
+            state[i] = 1
+            affected[count] = i
+            count += 1
+    if state[source] or previous_cost_to_go[source] != 0.0 or heaviest > lightest * 2.0**24:
+        return np.empty(0), np.empty(0, dtype=np.int32), False
+    d_rows = np.array([-1, -1, -1, 0, 0, 1, 1, 1])
+    d_cols = np.array([-1, 0, 1, -1, 1, -1, 0, 1])
+    halves = np.array([diagonal_half, 0.5, diagonal_half, 0.5, 0.5, diagonal_half, 0.5, diagonal_half])
+    k = 0
+    while k < count:  # the descendants: a cell's children are the neighbours whose predecessor it is
+        v = affected[k]
+        k += 1
+        r, c = v // cols, v % cols
+        for j in range(8):
+            rr, cc = r + d_rows[j], c + d_cols[j]
+            if 0 <= rr < rows and 0 <= cc < cols:
+                u = rr * cols + cc
+                if not state[u] and previous_predecessors[u] == v:
+                    state[u] = 1
+                    affected[count] = u
+                    count += 1
+    affected = affected[:count]
+    dist = previous_cost_to_go.copy()
+    predecessors = previous_predecessors.copy()
+    if not count:
+        return dist, predecessors, True
+    seeds = np.empty(count, dtype=np.int64)
+    count_seeds = 0
+    for u in affected:
+        best = np.inf
+        r, c = u // cols, u % cols
+        for j in range(8):
+            rr, cc = r + d_rows[j], c + d_cols[j]
+            if 0 <= rr < rows and 0 <= cc < cols and not state[rr * cols + cc]:
+                v = rr * cols + cc
+                best = min(best, dist[v] + halves[j] * (costs[v] + costs[u]))
+        dist[u] = best
+        if best < np.inf:
+            seeds[count_seeds] = u
+            count_seeds += 1
+    # `_grid_dijkstra`'s bucket queue, with entries (cell, cost) left in place when a cell improves (a stale
+    # entry is skipped), and the seeds let in by cost.
+    seeds = seeds[:count_seeds][np.argsort(dist[seeds[:count_seeds]])]
+    seed_costs = dist[seeds]
+    scale, ring = _buckets(lightest, heaviest, diagonal_half)
+    mask = ring - 1
+    head = np.full(ring, -1, dtype=np.int64)
+    # entries per block of 64 buckets: the lethal cells' costs lie thousands of buckets apart, and the empty
+    # blocks between them are passed whole
+    filled = np.zeros(ring // 64, dtype=np.int64)
+    entries = count_seeds + 8 * count
+    following = np.empty(entries, dtype=np.int64)
+    entry_cell = np.empty(entries, dtype=np.int64)
+    entry_cost = np.empty(entries)
+    used, queued, next_seed = 0, 0, 0
+    bucket = int(seed_costs[0] * scale) if count_seeds else 0
+    while next_seed < count_seeds or queued:
+        while next_seed < count_seeds and int(seed_costs[next_seed] * scale) < bucket + ring:
+            u, du = seeds[next_seed], seed_costs[next_seed]
+            b = int(du * scale) & mask
+            entry_cell[used], entry_cost[used], following[used] = u, du, head[b]
+            head[b] = used
+            filled[b >> 6] += 1
+            used += 1
+            queued += 1
+            next_seed += 1
+        if not queued:  # nothing within the ring's reach: on to the next seed's bucket
+            bucket = int(seed_costs[next_seed] * scale)
+            continue
+        slot = bucket & mask
+        if not filled[slot >> 6]:
+            bucket += 64 - (slot & 63)
+            continue
+        while head[slot] >= 0:
+            e = head[slot]
+            head[slot] = following[e]
+            filled[slot >> 6] -= 1
+            queued -= 1
+            u, du = entry_cell[e], entry_cost[e]
+            if state[u] != 1 or du != dist[u]:  # solved already, or a stale entry
+                continue
+            state[u] = 2
+            r, c = u // cols, u % cols
+            for j in range(8):
+                rr, cc = r + d_rows[j], c + d_cols[j]
+                if 0 <= rr < rows and 0 <= cc < cols and state[rr * cols + cc] == 1:
+                    w = rr * cols + cc
+                    reach = du + halves[j] * (costs[u] + costs[w])
+                    if reach < dist[w]:
+                        dist[w] = reach
+                        b = int(reach * scale) & mask
+                        entry_cell[used], entry_cost[used], following[used] = w, reach, head[b]
+                        head[b] = used
+                        filled[b >> 6] += 1
+                        used += 1
+                        queued += 1
+        bucket += 1
+    for u in affected:
+        best = -1
+        r, c = u // cols, u % cols
+        for j in range(8):
+            rr, cc = r + d_rows[j], c + d_cols[j]
+            if 0 <= rr < rows and 0 <= cc < cols:
+                v = rr * cols + cc
+                if dist[v] + halves[j] * (costs[v] + costs[u]) == dist[u]:
+                    if best < 0 or dist[v] < dist[best] or (dist[v] == dist[best] and v > best):
+                        best = v
+        predecessors[u] = best
+    return dist, predecessors, True
+
+
+@njit(cache=True)
+def _buckets(lightest: float, heaviest: float, diagonal_half: float) -> tuple[float, int]:
+    """The bucket queue of Dijkstra on cell costs from `lightest` to `heaviest`: 1 / the bucket width (a power
+    of two, the width no wider than the lightest edge) and the ring's length in buckets (a power of two, at
+    least 64, longer than the heaviest edge)."""
+    scale = 1.0
+    while scale * lightest < 1.0:
+        scale *= 2.0
+    while scale * lightest >= 2.0:
+        scale *= 0.5
+    span = int(2.0 * diagonal_half * heaviest * scale) + 2
+    ring = 64
+    while ring < span:
+        ring *= 2
+    return scale, ring
+
+
 @njit(cache=True)
 def _grid_dijkstra(costs: np.ndarray, rows: int, cols: int, source: int, diagonal_half: float):
     """`grid_cost_to_go`'s kernel: Dijkstra with a bucket queue (Dial's) in place of a heap, and scipy's ties.
@@ -374,15 +553,7 @@ def _grid_dijkstra(costs: np.ndarray, rows: int, cols: int, source: int, diagona
             heaviest = max(heaviest, cost[p])
     if heaviest > lightest * 2.0**24:
         return np.empty(0), np.empty(0, dtype=np.int32), False
-    scale = 1.0  # 1 / bucket width
-    while scale * lightest < 1.0:
-        scale *= 2.0
-    while scale * lightest >= 2.0:
-        scale *= 0.5
-    span = int(2.0 * diagonal_half * heaviest * scale) + 2
-    count = 1
-    while count < span:
-        count *= 2
+    scale, count = _buckets(lightest, heaviest, diagonal_half)
     mask = count - 1
     head = np.full(count, -1, dtype=np.int64)  # each bucket's cells: a doubly linked list
     following = np.empty(padded, dtype=np.int64)

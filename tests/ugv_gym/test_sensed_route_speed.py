@@ -24,7 +24,7 @@ from ugv_gym.hits import hit_mask
 from ugv_gym.kinematics import Pose
 from ugv_gym.sensed_expert import SensedExpertController
 from ugv_gym.sensed_map import POINT_SPACING_M, WALL_BAND_M, SensedMap
-from ugv_gym.sensed_route import LETHAL_COST, SensedRoute, grid_cost_to_go
+from ugv_gym.sensed_route import LETHAL_COST, SensedRoute, grid_cost_to_go, grid_cost_to_go_after_rise
 
 
 def grid_graph(rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, csr_matrix]:
@@ -219,6 +219,37 @@ def test_one_row_and_one_cell_grids():
 def test_cost_to_go_rejects_costs_it_cannot_order(costs):
     with pytest.raises(ValueError, match="costs"):
         grid_cost_to_go(costs, 2, 2, 0)
+
+
+@pytest.mark.parametrize("rows, cols", [(1, 5), (2, 2), (3, 7), (10, 10), (17, 23), (40, 40), (100, 100), (60, 120)])
+def test_cost_to_go_after_a_rise_equals_a_full_run(rows, cols):
+    """Costs rising on a few cells, many or none, one after the other (each update starts from the last): the
+    same arrays as a full run on the new costs, ties included; a fall or a risen source runs in full."""
+    rng = np.random.default_rng(rows * 1000 + cols + 7)
+    n = rows * cols
+    updates = 0
+    for trial in range(24):
+        costs = random_costs(rng, rows, cols, trial % 4)
+        source = int(rng.integers(n))
+        cost_to_go, predecessors = grid_cost_to_go(costs, rows, cols, source)
+        for rise in range(4):
+            risen = costs.copy()
+            cells = rng.random(n) < [0.0, 0.002, 0.02, 0.2][rise]
+            levels = [1.0 + 100.0 * 0.25**2, 1.0 + 100.0 * 0.5**2, LETHAL_COST]  # the planner's graded and lethal costs
+            risen[cells] = np.maximum(risen[cells], rng.choice(levels, cells.sum()))
+            expected = grid_cost_to_go(risen, rows, cols, source)
+            got = grid_cost_to_go_after_rise(risen, rows, cols, source, costs, cost_to_go, predecessors)
+            assert all(a.dtype == b.dtype and np.array_equal(a, b) for a, b in zip(got, expected)), (trial, rise)
+            costs, (cost_to_go, predecessors) = risen, got
+            updates += 1
+    fallen = costs.copy()
+    fallen[int(rng.integers(n))] *= 0.5
+    raised_source = costs.copy()
+    raised_source[source] += 1.0
+    for changed in (fallen, raised_source):
+        got = grid_cost_to_go_after_rise(changed, rows, cols, source, costs, cost_to_go, predecessors)
+        assert all(np.array_equal(a, b) for a, b in zip(got, grid_cost_to_go(changed, rows, cols, source)))
+    assert updates == 96
 
 
 @pytest.mark.parametrize("settings", [{}, {"join_m": 0.0}, {"join_m": 0.5, "arc_half_angle_deg": 12.0, "seen_range_m": 1.0},
