@@ -276,6 +276,37 @@ def test_map_updates_equal_numpys(settings):
     assert (extensions > 500) if settings.get("extend_m") else (extensions == 0)
 
 
+def test_one_call_step_equals_adding_the_readings_then_asking_the_bearing():
+    """`SensedRoute.step_bearing_deg` (one compiled call) against `add_readings` then `pursuit_bearing_deg`
+    on random walks that pass within the look-ahead of the goal and leave it again (steps that take the
+    map's own update, after which the costs are stale): the same bearing and planner state every step."""
+    from ugv_gym.geometry import RobotBody
+    from ugv_gym.sensed_expert import SensedExpertConfig
+
+    rng = np.random.default_rng(5)
+    body, config = RobotBody(), SensedExpertConfig()
+    near_goal = replans = 0
+    for walk in range(6):
+        goal = (rng.uniform(1.0, 3.0), rng.uniform(1.0, 4.0))
+        one_call, reference = (SensedRoute(4.0, 5.0, goal, body, config) for _ in range(2))
+        x, y, heading = goal[0] + rng.uniform(-0.6, 0.6), goal[1] + rng.uniform(-0.6, 0.6), rng.uniform(-np.pi, np.pi)
+        for _ in range(150):
+            heading += rng.normal(0, 0.4)
+            x = min(max(x + 0.05 * math.cos(heading), 0.2), 3.8)
+            y = min(max(y + 0.05 * math.sin(heading), 0.2), 4.8)
+            distance = np.where(rng.random(5) < 0.3, 150.0, rng.uniform(3.0, 160.0, 5))
+            no_reading = rng.random(5) < 0.2
+            hits = hit_mask(distance, no_reading, config.max_range_cm)
+            angle = np.array([heading])
+            got = one_call.step_bearing_deg(x, y, heading, float(np.cos(angle)[0]), float(np.sin(angle)[0]), distance, hits)
+            reference.add_readings(Pose(x, y, heading), distance, no_reading)
+            assert got == reference.pursuit_bearing_deg(Pose(x, y, heading))
+            assert planner_state(one_call) == planner_state(reference)
+            near_goal += math.hypot(goal[0] - x, goal[1] - y) <= config.lookahead_m
+        replans += one_call.replans
+    assert near_goal > 20 and replans > 50
+
+
 # -- whole episodes: the route observation and the sensed teacher, new against old --------------------------
 def digest(*arrays: np.ndarray) -> str:
     return hashlib.sha1(b"".join(np.ascontiguousarray(a).tobytes() for a in arrays)).hexdigest()
