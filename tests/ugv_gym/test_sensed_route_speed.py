@@ -21,9 +21,10 @@ from ugv_avoid import seeds
 from ugv_avoid.controllers import make_controller
 from ugv_avoid.evaluation import make_env
 from ugv_gym.hits import hit_mask
+from ugv_gym.kinematics import Pose
 from ugv_gym.sensed_expert import SensedExpertController
 from ugv_gym.sensed_map import POINT_SPACING_M, WALL_BAND_M, SensedMap
-from ugv_gym.sensed_route import LETHAL_COST, SensedRoute, grid_cost_to_go
+from ugv_gym.sensed_route import LETHAL_COST, SensedRoute, grid_cost_to_go, grid_cost_to_go_after_rise
 
 
 def grid_graph(rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, csr_matrix]:
@@ -161,6 +162,12 @@ class ReferenceRoute(SensedRoute):
         self._marked[:] = sensed.occupied
         return clearance
 
+    def step_bearing_deg(self, x, y, heading, cos, sin, distance_cm, hits) -> float:
+        """The readings through the map's `add_readings` (the hits as readings at or beyond the range: no
+        no-reading flags), then the pursuit bearing."""
+        self.map.add_readings((x, y, heading), np.where(hits, distance_cm, self.map.max_range_cm))
+        return self.pursuit_bearing_deg(Pose(x, y, heading))
+
     def _replan(self, costs: np.ndarray) -> None:
         sensed = self.map
         rows, cols = sensed.shape
@@ -214,6 +221,37 @@ def test_cost_to_go_rejects_costs_it_cannot_order(costs):
         grid_cost_to_go(costs, 2, 2, 0)
 
 
+@pytest.mark.parametrize("rows, cols", [(1, 5), (2, 2), (3, 7), (10, 10), (17, 23), (40, 40), (100, 100), (60, 120)])
+def test_cost_to_go_after_a_rise_equals_a_full_run(rows, cols):
+    """Costs rising on a few cells, many or none, one after the other (each update starts from the last): the
+    same arrays as a full run on the new costs, ties included; a fall or a risen source runs in full."""
+    rng = np.random.default_rng(rows * 1000 + cols + 7)
+    n = rows * cols
+    updates = 0
+    for trial in range(24):
+        costs = random_costs(rng, rows, cols, trial % 4)
+        source = int(rng.integers(n))
+        cost_to_go, predecessors = grid_cost_to_go(costs, rows, cols, source)
+        for rise in range(4):
+            risen = costs.copy()
+            cells = rng.random(n) < [0.0, 0.002, 0.02, 0.2][rise]
+            levels = [1.0 + 100.0 * 0.25**2, 1.0 + 100.0 * 0.5**2, LETHAL_COST]  # the planner's graded and lethal costs
+            risen[cells] = np.maximum(risen[cells], rng.choice(levels, cells.sum()))
+            expected = grid_cost_to_go(risen, rows, cols, source)
+            got = grid_cost_to_go_after_rise(risen, rows, cols, source, costs, cost_to_go, predecessors)
+            assert all(a.dtype == b.dtype and np.array_equal(a, b) for a, b in zip(got, expected)), (trial, rise)
+            costs, (cost_to_go, predecessors) = risen, got
+            updates += 1
+    fallen = costs.copy()
+    fallen[int(rng.integers(n))] *= 0.5
+    raised_source = costs.copy()
+    raised_source[source] += 1.0
+    for changed in (fallen, raised_source):
+        got = grid_cost_to_go_after_rise(changed, rows, cols, source, costs, cost_to_go, predecessors)
+        assert all(np.array_equal(a, b) for a, b in zip(got, grid_cost_to_go(changed, rows, cols, source)))
+    assert updates == 96
+
+
 @pytest.mark.parametrize("settings", [{}, {"join_m": 0.0}, {"join_m": 0.5, "arc_half_angle_deg": 12.0, "seen_range_m": 1.0},
                                       {"extend_m": 0.1}])
 def test_map_updates_equal_numpys(settings):
@@ -236,6 +274,37 @@ def test_map_updates_equal_numpys(settings):
         points, versions, extensions = points + len(new.points), versions + new.version, extensions + len(new.extensions)
     assert points > 2000 and versions > 200  # the walks did place points and change the grid
     assert (extensions > 500) if settings.get("extend_m") else (extensions == 0)
+
+
+def test_one_call_step_equals_adding_the_readings_then_asking_the_bearing():
+    """`SensedRoute.step_bearing_deg` (one compiled call) against `add_readings` then `pursuit_bearing_deg`
+    on random walks that pass within the look-ahead of the goal and leave it again (steps that take the
+    map's own update, after which the costs are stale): the same bearing and planner state every step."""
+    from ugv_gym.geometry import RobotBody
+    from ugv_gym.sensed_expert import SensedExpertConfig
+
+    rng = np.random.default_rng(5)
+    body, config = RobotBody(), SensedExpertConfig()
+    near_goal = replans = 0
+    for walk in range(6):
+        goal = (rng.uniform(1.0, 3.0), rng.uniform(1.0, 4.0))
+        one_call, reference = (SensedRoute(4.0, 5.0, goal, body, config) for _ in range(2))
+        x, y, heading = goal[0] + rng.uniform(-0.6, 0.6), goal[1] + rng.uniform(-0.6, 0.6), rng.uniform(-np.pi, np.pi)
+        for _ in range(150):
+            heading += rng.normal(0, 0.4)
+            x = min(max(x + 0.05 * math.cos(heading), 0.2), 3.8)
+            y = min(max(y + 0.05 * math.sin(heading), 0.2), 4.8)
+            distance = np.where(rng.random(5) < 0.3, 150.0, rng.uniform(3.0, 160.0, 5))
+            no_reading = rng.random(5) < 0.2
+            hits = hit_mask(distance, no_reading, config.max_range_cm)
+            angle = np.array([heading])
+            got = one_call.step_bearing_deg(x, y, heading, float(np.cos(angle)[0]), float(np.sin(angle)[0]), distance, hits)
+            reference.add_readings(Pose(x, y, heading), distance, no_reading)
+            assert got == reference.pursuit_bearing_deg(Pose(x, y, heading))
+            assert planner_state(one_call) == planner_state(reference)
+            near_goal += math.hypot(goal[0] - x, goal[1] - y) <= config.lookahead_m
+        replans += one_call.replans
+    assert near_goal > 20 and replans > 50
 
 
 # -- whole episodes: the route observation and the sensed teacher, new against old --------------------------
