@@ -360,6 +360,18 @@ def grid_cost_to_go_after_rise(costs: np.ndarray, rows: int, cols: int, source: 
     return grid_cost_to_go(costs, rows, cols, source)
 
 
+@njit(cache=True, inline="always")
+def _push_entry(cell: int, cost: float, scale: float, mask: int, head: np.ndarray, following: np.ndarray,
+                entry_cell: np.ndarray, entry_cost: np.ndarray, filled: np.ndarray, used: int) -> int:
+    """Queue entry `used` = (`cell`, `cost`) in its bucket of the incremental replan's ring (and its block's
+    count in `filled`); returns the next free entry."""
+    b = int(cost * scale) & mask
+    entry_cell[used], entry_cost[used], following[used] = cell, cost, head[b]
+    head[b] = used
+    filled[b >> 6] += 1
+    return used + 1
+
+
 @njit(cache=True)
 def _grid_dijkstra_after_rise(costs, rows, cols, source, previous_costs, previous_cost_to_go, previous_predecessors,
                               diagonal_half):
@@ -449,12 +461,8 @@ def _grid_dijkstra_after_rise(costs, rows, cols, source, previous_costs, previou
     bucket = int(seed_costs[0] * scale) if count_seeds else 0
     while next_seed < count_seeds or queued:
         while next_seed < count_seeds and int(seed_costs[next_seed] * scale) < bucket + ring:
-            u, du = seeds[next_seed], seed_costs[next_seed]
-            b = int(du * scale) & mask
-            entry_cell[used], entry_cost[used], following[used] = u, du, head[b]
-            head[b] = used
-            filled[b >> 6] += 1
-            used += 1
+            used = _push_entry(seeds[next_seed], seed_costs[next_seed], scale, mask, head, following, entry_cell,
+                               entry_cost, filled, used)
             queued += 1
             next_seed += 1
         if not queued:  # nothing within the ring's reach: on to the next seed's bucket
@@ -481,11 +489,7 @@ def _grid_dijkstra_after_rise(costs, rows, cols, source, previous_costs, previou
                     reach = du + halves[j] * (costs[u] + costs[w])
                     if reach < dist[w]:
                         dist[w] = reach
-                        b = int(reach * scale) & mask
-                        entry_cell[used], entry_cost[used], following[used] = w, reach, head[b]
-                        head[b] = used
-                        filled[b >> 6] += 1
-                        used += 1
+                        used = _push_entry(w, reach, scale, mask, head, following, entry_cell, entry_cost, filled, used)
                         queued += 1
         bucket += 1
     for u in affected:
