@@ -103,14 +103,15 @@ def run_benchmark(condition: str, fields: int, episodes: int, workers: int, runs
     """The benchmark under one condition; rows of results.csv joined with their traces. Reuses a finished run
     of the same command and shipped models."""
     out = runs / condition
+    # --force: the outputs of a stale run are replaced (the benchmark records this argv as its command)
     argv = ["--controllers", ",".join(controllers()), "--scenarios", f"paper,paper-random:{fields},heading",
-            "--episodes", str(episodes), "--workers", str(workers), *CONDITIONS[condition], "--out", str(out)]
+            "--episodes", str(episodes), "--workers", str(workers), *CONDITIONS[condition], "--out", str(out), "--force"]
     command = " ".join(["ugv-benchmark", *argv])
     summary, models, digests = out / "summary.json", out / "models.json", shipped_models()
     if not (summary.exists() and models.exists() and json.loads(summary.read_text())["command"] == command
             and json.loads(models.read_text()) == digests):
         print(f"paper_claims: {command}", file=sys.stderr)
-        if benchmark_main([*argv, "--force"]) != 0:  # the outputs of a stale run are replaced
+        if benchmark_main(argv) != 0:
             raise SystemExit(f"paper_claims: the benchmark failed: {command}")
         write_json(models, digests)
     with open(out / "results.csv", newline="") as handle:

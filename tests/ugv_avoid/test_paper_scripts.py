@@ -51,11 +51,10 @@ def test_a_finished_claims_run_is_reused_only_with_the_same_shipped_models(load_
     monkeypatch.setattr(claims, "SHIPPED", {"fnn": model})
     runs = []
 
-    def benchmark(argv):  # writes what a finished run leaves: its summary with the command, no rows
+    def benchmark(argv):  # writes what a finished run leaves: its summary with the command as the CLI records it, no rows
         out = tmp_path / "runs" / "paper"
         out.mkdir(parents=True, exist_ok=True)
-        command = " ".join(["ugv-benchmark", *[a for a in argv if a != "--force"]])
-        (out / "summary.json").write_text(json.dumps({"command": command}))
+        (out / "summary.json").write_text(json.dumps({"command": " ".join(["ugv-benchmark", *argv])}))
         (out / "results.csv").write_text("controller,seed\n")
         runs.append(argv)
         return 0
