@@ -75,6 +75,10 @@ def test_the_earlier_layout_is_still_read(tasks, tmp_path):
     for a, b in zip(before, now):
         for field in TRACE_FIELDS:
             np.testing.assert_array_equal(a[field], b[field])
+    del arrays["episode/1/action"]  # an episode's array missing: one line, not a KeyError
+    np.savez_compressed(tmp_path / "broken.npz", **arrays)
+    with pytest.raises(ValueError, match="broken.npz: episode/1/action: missing"):
+        load_traces(tmp_path / "broken.npz")
 
 
 @pytest.mark.parametrize("change, match", [
@@ -84,6 +88,8 @@ def test_the_earlier_layout_is_still_read(tasks, tmp_path):
     (lambda a: a["offsets"].__setitem__((1, 2), -1), "column 'action'"),
     (lambda a: a.update(seed=a["seed"][:-1]), "seed: missing"),
     (lambda a: a["layout_index"].__setitem__(0, 7), "layout_index: 7 names no layout"),
+    (lambda a: a.pop("layouts"), "layouts: missing"),
+    (lambda a: a.update(pose=a["pose"][:, :2]), r"pose of row 0: shape \(13, 2\), expected \(n, 3\)"),
 ])
 def test_a_malformed_file_is_refused_in_one_line_naming_the_file_and_the_array(tasks, tmp_path, change, match):
     write_traces(tmp_path / "traces.npz", tasks)

@@ -3,7 +3,7 @@
 Each trace field is one array of every row's steps, one after another (`offsets` says where each row's
 begin), and the fields' layouts are one JSON list: a dozen arrays for any number of episodes,
 stored uncompressed. One array per episode and field (8,411 in a `--full` run) with deflate took 1.3 s to
-write and 7 s to read back; the float traces deflate by only 30%.
+write and 7.4 s to read back; the float traces deflate by only 30%.
 """
 
 from __future__ import annotations
@@ -55,18 +55,24 @@ def load_traces(path: str | Path) -> list[dict[str, Any]]:
             raise ValueError(f"{path}: {name}: missing, or not one entry per row")
     rows = len(arrays["layout_index"])
     if "offsets" in arrays:
-        documents = json.loads(str(arrays["layouts"]))
+        listed = json.loads(str(_member(path, arrays, "layouts")))
+        documents = dict(enumerate(listed)) if isinstance(listed, list) else {}
         offsets = _checked_offsets(path, arrays, rows)
         fields = [{field: arrays[field][offsets[i, f]:offsets[i + 1, f]] for f, field in enumerate(TRACE_FIELDS)}
                   for i in range(rows)]
     else:  # one array per episode and field, one per layout
-        documents = {int(k): json.loads(str(arrays[f"layout/{k}"])) for k in arrays["layout_index"]}
-        fields = [{field: arrays[f"episode/{i}/{field}"] for field in TRACE_FIELDS} for i in range(rows)]
+        documents = {int(k): json.loads(str(_member(path, arrays, f"layout/{k}"))) for k in arrays["layout_index"]}
+        fields = [{field: _member(path, arrays, f"episode/{i}/{field}") for field in TRACE_FIELDS} for i in range(rows)]
+    for i, trace in enumerate(fields):
+        for field, array in trace.items():
+            if array.shape[1:] != _EMPTY_TRACE[field].shape[1:]:
+                expected = "".join(f", {size}" for size in _EMPTY_TRACE[field].shape[1:])
+                raise ValueError(f"{path}: {field} of row {i}: shape {array.shape}, expected (n{expected})")
     layouts: dict[int, Layout | None] = {}
     episodes = []
     for i, k in enumerate(int(k) for k in arrays["layout_index"]):
         if k not in layouts:
-            if not 0 <= k < len(documents):
+            if k not in documents:
                 raise ValueError(f"{path}: layout_index: {k} names no layout (there are {len(documents)})")
             document = documents[k]
             layouts[k] = None if document is None else Layout.from_dict(document, source=f"{path}: layout {k}")
@@ -75,6 +81,13 @@ def load_traces(path: str | Path) -> list[dict[str, Any]]:
         episode.update(fields[i])
         episodes.append(episode)
     return episodes
+
+
+def _member(path, arrays: dict[str, np.ndarray], name: str) -> np.ndarray:
+    """The archive's array `name`, or one line naming the file and the array."""
+    if name not in arrays:
+        raise ValueError(f"{path}: {name}: missing")
+    return arrays[name]
 
 
 def _checked_offsets(path, arrays: dict[str, np.ndarray], rows: int) -> np.ndarray:
