@@ -351,10 +351,12 @@ def grid_cost_to_go_after_rise(costs: np.ndarray, rows: int, cols: int, source: 
     whose cost rose (`_grid_dijkstra_after_rise` says why they are the same). Falls back to the full run where
     a cost fell, the source's cost changed or a cost is not valid there."""
     costs = np.ascontiguousarray(costs, dtype=float)
-    if costs.shape == (rows * cols,) == np.shape(previous_costs):
+    cells = (rows * cols,)
+    if costs.shape == cells == np.shape(previous_costs) == np.shape(previous_cost_to_go) == np.shape(previous_predecessors):
         cost_to_go, predecessors, valid = _grid_dijkstra_after_rise(
-            costs, rows, cols, source, np.ascontiguousarray(previous_costs, dtype=float), previous_cost_to_go,
-            previous_predecessors, _DIAGONAL_HALF)
+            costs, rows, cols, source, np.ascontiguousarray(previous_costs, dtype=float),
+            np.ascontiguousarray(previous_cost_to_go, dtype=float), np.ascontiguousarray(previous_predecessors, dtype=np.int32),
+            _DIAGONAL_HALF)
         if valid:
             return cost_to_go, predecessors
     return grid_cost_to_go(costs, rows, cols, source)
@@ -398,7 +400,7 @@ def _grid_dijkstra_after_rise(costs, rows, cols, source, previous_costs, previou
     count = 0
     lightest, heaviest = np.inf, 0.0
     for i in range(n):
-        if not (previous_costs[i] <= costs[i] < np.inf):  # a fall (or NaN, or inf: `_grid_dijkstra` says so)
+        if not (0.0 < previous_costs[i] <= costs[i] < np.inf):  # a fall, or not positive and finite (NaN too)
             return np.empty(0), np.empty(0, dtype=np.int32), False
         lightest = min(lightest, costs[i])
         heaviest = max(heaviest, costs[i])

@@ -250,6 +250,15 @@ def test_cost_to_go_after_a_rise_equals_a_full_run(rows, cols):
         got = grid_cost_to_go_after_rise(changed, rows, cols, source, costs, cost_to_go, predecessors)
         assert all(np.array_equal(a, b) for a, b in zip(got, grid_cost_to_go(changed, rows, cols, source)))
     assert updates == 96
+    # previous arrays of another grid, or of another dtype: the full run, not a read beyond them
+    got = grid_cost_to_go_after_rise(costs, rows, cols, source, costs, cost_to_go[:-1], predecessors[:-1])
+    assert all(np.array_equal(a, b) for a, b in zip(got, (cost_to_go, predecessors)))
+    got = grid_cost_to_go_after_rise(costs, rows, cols, source, costs, cost_to_go, predecessors.astype(np.int64))
+    assert all(a.dtype == b.dtype and np.array_equal(a, b) for a, b in zip(got, (cost_to_go, predecessors)))
+    invalid = costs.copy()
+    invalid[int(rng.integers(n))] = np.inf  # the full run says why
+    with pytest.raises(ValueError, match="positive and finite"):
+        grid_cost_to_go_after_rise(invalid, rows, cols, source, costs, cost_to_go, predecessors)
 
 
 @pytest.mark.parametrize("settings", [{}, {"join_m": 0.0}, {"join_m": 0.5, "arc_half_angle_deg": 12.0, "seen_range_m": 1.0},
