@@ -57,7 +57,7 @@ def _contact(env, sensed_points: np.ndarray) -> tuple[str, float]:
     return ("sensed" if near else "unsensed"), bearing
 
 
-def run_fields(job: tuple[str, str, str, dict, list[int]]) -> list[dict]:
+def run_fields(job: tuple[str, str, str, str, dict, list[int]]) -> list[dict]:
     from ugv_gym.sensed_expert import SensedExpertController
 
     scenario, sensors, pose_source, observation, overrides, field_seeds = job
@@ -121,7 +121,8 @@ def main(argv: list[str] | None = None) -> int:
             for r in rows:
                 if r["outcome"] == "collision":
                     causes.setdefault(r["cause"], []).append(f"{r['seed']}@{r['bearing_deg']:+.0f}deg")
-            print(f"{args.scenario} sensors={sensors} pose={pose_source} {overrides or ''}: {count} fields, "
+            episodes = "fields" if args.scenario == "random" else "noise seeds"
+            print(f"{args.scenario} sensors={sensors} pose={pose_source} {overrides or ''}: {count} {episodes}, "
                   f"success {outcomes['success'] / count:.1%}, collision {outcomes['collision'] / count:.1%}, "
                   f"timeout {outcomes['timeout'] / count:.1%}; heading changes median "
                   f"{np.median([r['heading_changes'] for r in rows]):.0f}; sensed > 10 cm "
