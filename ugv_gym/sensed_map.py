@@ -175,8 +175,18 @@ class SensedMap:
         # The walls are known: hits on them (or beyond, by noise) add nothing.
         count, fresh = _add_points(hit_points, hits, arcs, self._last_hits, self.join_m, POINT_SPACING_M, self.width_m,
                                    self.height_m, WALL_BAND_M, self.cell_m, self.occupied, self._buffer, self._count)
+        return self.commit(count, len(fresh) > 0)
+
+    def point_store(self) -> tuple[np.ndarray, int, np.ndarray]:
+        """(the point store, its filled rows, the last hits): what `_add_points` writes to, for a caller that
+        runs it inside its own kernel (`SensedRoute.step_bearing_deg`) and then `commit`s."""
+        return self._buffer, self._count, self._last_hits
+
+    def commit(self, count: int, changed: bool) -> int:
+        """Take an update's result: the store now holds `count` points, and cells became occupied if `changed`
+        (the map's version rises). Returns the points added."""
         added, self._count = count - self._count, count
-        self.version += len(fresh) > 0
+        self.version += bool(changed)
         return added
 
     def reserve(self, arc_points: int = 0) -> None:

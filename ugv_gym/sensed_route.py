@@ -110,15 +110,14 @@ class SensedRoute:
         start = sensed.cell_index(x, y)
         sensed.reserve()
         costs = self._cost_grid.ravel()
-        # the map's point store and last hits, as `SensedMap.add_hits` passes them to `_add_points`
+        store, stored, last_hits = sensed.point_store()  # as `SensedMap.add_hits` passes them to `_add_points`
         count, changed, route_count, unchanged = _route_step(
-            x, y, cos, sin, distance_cm, hits, sensed.beams.mounts, sensed.beams.directions, sensed._last_hits,
-            sensed.occupied, sensed._buffer, sensed._count, self._map_settings, self._marked, self._hit_clearance,
+            x, y, cos, sin, distance_cm, hits, sensed.beams.mounts, sensed.beams.directions, last_hits,
+            sensed.occupied, store, stored, self._map_settings, self._marked, self._hit_clearance,
             self._walls, self._cost_grid, self._offset_distance, self._cost_settings, self._version != sensed.version,
             self._next if planned else _NOT_PLANNED, start, self._goal_cell if planned else 0,
             self._used_costs if planned else costs, self._used_version != sensed.version, self._cells)
-        sensed._count = count
-        sensed.version += changed
+        sensed.commit(count, changed)
         self._version = sensed.version
         if not (planned and unchanged and self._cells[route_count - 1] == self._goal_cell):
             self._replan(costs)
