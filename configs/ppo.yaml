@@ -4,7 +4,7 @@ total_timesteps: 3000000
 n_envs: 8
 vec_env: vector             # the native vector env (dummy and subproc: gym.make envs; README)
 normalize_observations: true
-observation: standard       # the six inputs the fuzzy controllers get
+observation: standard       # the policy's inputs: the env's six as they are; "extended" appends the goal distance (the env's own observation, standard, memory or route, is env.observation)
 env:
   scenario: random
   # Reward shaping for training only (the policy still sees the six standard inputs): progress along the

@@ -36,6 +36,7 @@ from ugv_avoid.ppo_files import (LEGACY_FILES, MAX_FRAME_STACK, MAX_LSTM_UNITS, 
                                  policy_kwargs, read_model, read_optimizer_state, write_model)
 from ugv_common.config import ConfigError, apply_overrides, check_choice, check_count, check_range, from_dict, read_json_file, shown, to_dict
 from ugv_common.optional import install_hint, is_installed
+from ugv_gym.env_config import OBSERVATIONS as ENV_OBSERVATIONS
 from ugv_gym.env_config import EnvConfig
 
 #: --config's default: configs/ppo.yaml.
@@ -54,7 +55,8 @@ class PPOTrainConfig:
         vec_env: "vector" (the native vector env, all robots stepped at once; `ugv_avoid.sb3_vec_env`),
             "dummy" (gym.make envs in this process) or "subproc" (one process each).
         normalize_observations: running mean/variance normalisation (VecNormalize), saved with the model.
-        observation: "standard" (the controllers' six inputs) or "extended" (plus distance to the goal).
+        observation: the policy's inputs: "standard" (the env's observation as it is) or "extended" (plus the
+            distance to the goal). Not the env's observation (standard, memory or route): that is `env.observation`.
         env: the UGVAvoid-v0 config (EnvConfig keys, e.g. reward weights, all honoured), parsed once; `scenario`
             defaults to random, the training fields (PPO resets on seeds.TRAIN, validates on seeds.VALIDATION);
             a layout file, a folder of them or a list trains on those layouts, the seeds then driving the sensor
@@ -132,6 +134,9 @@ class PPOTrainConfig:
             check_range(name, getattr(self, name), 0.0, 10.0)
         check_range("vf_coef", self.vf_coef, 0.0, 1000.0)
         check_choice("vec_env", self.vec_env, ("vector", "dummy", "subproc"))
+        if self.observation in ENV_OBSERVATIONS and self.observation not in OBSERVATIONS:  # a common mix-up
+            raise ConfigError(f"observation: {self.observation!r} is an env observation: set env.observation={self.observation} "
+                              f"(observation picks the policy's inputs, one of {list(OBSERVATIONS)})")
         check_choice("observation", self.observation, OBSERVATIONS)
         check_choice("policy", self.policy, POLICIES)
         if self.policy == "lstm" and self.frame_stack > 1:

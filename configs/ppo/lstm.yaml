@@ -4,7 +4,7 @@ n_envs: 256
 train_fields: 4096
 vec_env: vector
 normalize_observations: true
-observation: standard
+observation: standard   # the policy's inputs: the env's observation as it is; "extended" appends the goal distance (the env's own observation is env.observation)
 policy: lstm
 frame_stack: 1
 env:

@@ -7,7 +7,7 @@ n_envs: 256
 train_fields: 4096
 vec_env: vector
 normalize_observations: true
-observation: standard
+observation: standard   # the policy's inputs: the env's observation as it is; "extended" appends the goal distance (the env's own observation is env.observation)
 policy: mlp
 frame_stack: 4
 env:

@@ -92,6 +92,7 @@ def test_missing_or_corrupt_model_gives_a_clear_error(tmp_path):
 @pytest.mark.parametrize("args, message", [
     (["--set", "n_env=2"], "unknown config key 'n_env' \\(did you mean 'n_envs'\\?\\)"),
     (["--set", "vec_env=threads"], "vec_env: unknown value 'threads'"),
+    (["--set", "observation=route"], "observation: 'route' is an env observation: set env.observation=route"),
     (["--set", "torch_threads=0"], "torch_threads: must be"),
     (["--set", "learning_rate=-1"], "learning_rate: must be in \\[1e-10, 1.0\\], got -1"),
     (["--set", "n_envs=100000000000000000000000000000"], "n_envs: must be <= 4,096"),
