@@ -3,10 +3,16 @@
 Same layers as :mod:`fnn_torch.fnn` (Eqs. 8-13: fuzzify, product AND over a full rule grid, normalise,
 weighted sum of singletons), with two changes of structure:
 
-* **sets per distance** (``distance_sets``): 2 (the paper's N, F) or 3 (N, M, F). The paper has no middle
-  set; M is stated from Table 2: a triangle (Eq. 10, half-width reading) centred halfway between N's and
-  F's centres, ``(c_i1 + c_i2) / 2`` = 50, with half-width half their distance, ``(c_i2 - c_i1) / 2`` = 40,
-  so it rises from N's centre and falls to F's. With 3 sets the grid has 3^5 x 5 = 1215 rules.
+* **sets per distance** (``distance_sets``): 2 (the paper's N, F), 3 (N, M, F) or 4 (C, N, M, F). The paper
+  has no middle set; M is stated from Table 2: a triangle (Eq. 10, half-width reading) centred halfway
+  between N's and F's centres, ``(c_i1 + c_i2) / 2`` = 50, with half-width half their distance,
+  ``(c_i2 - c_i1) / 2`` = 40, so it rises from N's centre and falls to F's. With 3 sets the grid has
+  3^5 x 5 = 1215 rules. Below the point where M starts to rise, N is the only set of an input with a degree,
+  and Eq. 12's normalisation divides that degree out: the output is the same for every distance there (with
+  Table 2, every distance below 10 cm). The close set C (4 sets) gives the near range a resolution: Eq. 8's
+  near shoulder at the domain's start, 0 cm (contact), with N's centre as its width (1 at contact, 0 from
+  c_i1 = 10 cm), its rules starting at the singleton of the same combination with C read as N, so the model
+  at its start *is* the 3-set model. With 4 sets the grid has 4^5 x 5 = 5120 rules.
 * **per-rule consequents**: one output singleton per rule (Eq. 13's w_j indexed by rule), each starting at
   the Table 2 output centre (w1..w5 = -80, -40, 0, 40, 80) of the label the 160-rule base gives the rule,
   reading M as F (free: the principle steers into any direction not near).
@@ -64,10 +70,12 @@ from fnn_torch.rules import BEARING_LABELS, DEFLECTION_LABELS, RuleBase
 from ugv_common.config import shown
 
 FORMAT = "fnn_torch.GridFNN/1"
-DISTANCE_SET_COUNTS = (2, 3)
+DISTANCE_SET_COUNTS = (2, 3, 4)
 #: Labels of the distance sets, near to far.
-SET_LABELS = {2: ("N", "F"), 3: ("N", "M", "F")}
-_VECTOR_PARAMETERS = ("near_centre", "far_centre", "width", "mid_centre", "mid_width", "bearing_centre")
+SET_LABELS = {2: ("N", "F"), 3: ("N", "M", "F"), 4: ("C", "N", "M", "F")}
+#: The 160-rule base's reading of each set (C is a nearer N, M reads as F: the principle steers into any
+#: direction not near).
+RULE_BASE_LABEL = {"C": "N", "N": "N", "M": "F", "F": "F"}
 #: The steering memory's decay, the behaviour FNN's (configs/fnn/behaviour.yaml, memory_decay).
 MEMORY_DECAY = 0.75
 MEMORY_LABELS = ("TL", "ST", "TR")
@@ -90,17 +98,20 @@ def table2_values(distance_sets: int = 3, rule_base: RuleBase | None = None, ste
     near, far = table2.near_centres, table2.far_centres
     values = {"near_centre": near, "far_centre": far, "width": table2.distance_widths,
               "bearing_centre": table2.bearing_centres, "bearing_width": np.array(table2.bearing_width)}
-    if distance_sets == 3:
+    if distance_sets >= 3:
         values["mid_centre"] = (near + far) / 2.0
         values["mid_width"] = (far - near) / 2.0
-    # The label of rule (s1..s5, k): the 160-rule base's, with M read as F.
+    if distance_sets == 4:
+        values["close_centre"] = np.full_like(near, membership.DISTANCE_DOMAIN[0])  # contact
+        values["close_width"] = near - membership.DISTANCE_DOMAIN[0]  # 0 from N's centre on
+    # The label of rule (s1..s5, k): the 160-rule base's, with C read as N and M as F.
     labels = SET_LABELS[distance_sets]
     bearings = bearing_labels(behind_set)
     grid = np.empty((distance_sets,) * 5 + (len(bearings),))
     centres = table2.output_centres
     for index in np.ndindex(grid.shape):
         *sets, bearing = index
-        distances = ["N" if labels[s] == "N" else "F" for s in sets]
+        distances = [RULE_BASE_LABEL[labels[s]] for s in sets]
         label = bearings[bearing]
         rule = rule_base.rule_for(distances, {**BEHIND_LEFT, **BEHIND_RIGHT}.get(label, label))
         grid[index] = centres[DEFLECTION_LABELS.index(rule.deflection)]
@@ -120,7 +131,7 @@ class GridFNN(nn.Module, DeflectionPolicy):
     """The grown FNN (see the module docstring): (batch, 6) -> (batch,) TG [deg].
 
     Args:
-        distance_sets: 2 (N, F) or 3 (N, M, F).
+        distance_sets: 2 (N, F), 3 (N, M, F) or 4 (C, N, M, F).
         values: parameter values by name (default: the Table 2 start, `table2_values`).
         dtype: parameter dtype.
         observation: the env observation the model reads, "memory" (default: d1..d5 from the obstacle memory),
@@ -166,7 +177,9 @@ class GridFNN(nn.Module, DeflectionPolicy):
         near = membership.near_shoulder(x, p["near_centre"], p["width"])
         far = membership.far_shoulder(x, p["far_centre"], p["width"])
         sets = [near]
-        if self.distance_sets == 3:
+        if self.distance_sets == 4:
+            sets.insert(0, membership.near_shoulder(x, p["close_centre"], p["close_width"]))
+        if self.distance_sets >= 3:
             sets.append(membership.triangle(x, p["mid_centre"], p["mid_width"]))
         sets.append(far)
         stack = torch.stack if isinstance(x, torch.Tensor) else np.stack
@@ -267,11 +280,12 @@ class GridFNN(nn.Module, DeflectionPolicy):
     def to_table(self) -> str:
         """Membership parameters per input (Table 3 layout, two decimals) and a summary of the rule outputs."""
         v = self.values()
-        lines = ["input  c_N     c_F     sigma   " + ("c_M     sigma_M" if self.distance_sets == 3 else "")]
+        extra = {"c_M": "mid_centre", "sigma_M": "mid_width", "c_C": "close_centre", "sigma_C": "close_width"}
+        extra = {label: name for label, name in extra.items() if name in v}
+        lines = ["input  c_N     c_F     sigma   " + "".join(f"{label:8s}" for label in extra)]
         for i in range(5):
             row = f"d{i + 1}     {v['near_centre'][i]:6.2f}  {v['far_centre'][i]:6.2f}  {v['width'][i]:6.2f}"
-            if self.distance_sets == 3:
-                row += f"  {v['mid_centre'][i]:6.2f}  {v['mid_width'][i]:6.2f}"
+            row += "".join(f"  {v[name][i]:6.2f}" for name in extra.values())
             lines.append(row)
         lines.append("theta  " + "  ".join(f"{c:7.2f}" for c in v["bearing_centre"]) + f"   sigma6 {float(v['bearing_width']):.2f}")
         if self.steering_memory:

@@ -88,7 +88,8 @@ class TrainFNNConfig:
         preset: the recipe the values started from (see the module table): sensed, anchored, adam, dagger or paper.
         model: grid (`GridFNN`: the paper's FNN grown to `distance_sets` sets per distance with per-rule
             singletons), behaviour, paper (26 parameters) or paper_per_rule (160 output singletons).
-        distance_sets: sets per distance of the grid model (2: the paper's N and F; 3 adds a middle set).
+        distance_sets: sets per distance of the grid model (2: the paper's N and F; 3 adds a middle set M; 4 also a
+            close set C below N, which resolves the distances below N's centre).
         steering_memory: give the grid model the steering memory as a seventh input (`GridFNN`, which way
             the robot has just been turning).
         behind_set: give the grid model Table 2's bearing sets continued round the circle (`GridFNN`: its

@@ -265,16 +265,22 @@ void fnn_reset(void);
         name = " ".join(f"d{i + 1}={labels[d]}" for i, d in enumerate(digits))
         cells = ", ".join(f"{c_float(v):>{width}}" for v in row)
         rows.append(f"    {{ {cells} }}, /* {c:3d}: {name} */")
+    near = labels.index("N")  # the sets' indices: C, N, M, F as far as this model has them
     middle = ""
     middle_degree = ""
-    if sets == 3:
-        middle = (f"static const float fnn_mid_centre[5] = {_c_list(values['mid_centre'])}; /* M centres */\n"
-                  f"static const float fnn_mid_width[5] = {_c_list(values['mid_width'])}; /* M half-widths (Eq. 10) */\n")
-        middle_degree = """
-        {
+    if "C" in labels:
+        middle += (f"static const float fnn_close_centre[5] = {_c_list(values['close_centre'])}; /* C centres */\n"
+                   f"static const float fnn_close_width[5] = {_c_list(values['close_width'])}; /* C widths (Eq. 8) */\n")
+        middle_degree += """
+        degree[i][0] = fnn_clip(1.0f - (x - fnn_close_centre[i]) * (1.0f / fnn_close_width[i]), 0.0f, 1.0f); /* C: Eq. 8 */"""
+    if "M" in labels:
+        middle += (f"static const float fnn_mid_centre[5] = {_c_list(values['mid_centre'])}; /* M centres */\n"
+                   f"static const float fnn_mid_width[5] = {_c_list(values['mid_width'])}; /* M half-widths (Eq. 10) */\n")
+        middle_degree += f"""
+        {{
             const float value = 1.0f - fabsf(x - fnn_mid_centre[i]) * (1.0f / fnn_mid_width[i]);
-            degree[i][1] = value > 0.0f ? value : 0.0f; /* M: Eq. 10, half-width reading */
-        }"""
+            degree[i][{near + 1}] = value > 0.0f ? value : 0.0f; /* M: Eq. 10, half-width reading */
+        }}"""
     source = f"""\
 /* The grown FNN's parameters (fnn_torch/grid_fnn.py): distances in cm (the 0..100 domain), angles in degrees. */
 static const float fnn_near_centre[5] = {_c_list(values['near_centre'])}; /* N: c_i1 (Eq. 8) */
@@ -311,7 +317,7 @@ float fnn_steer(const float in[6])
     for (i = 0; i < 5; ++i) {{
         const float x = fnn_clip(in[i], {c_float(low)}, {c_float(high)});
         const float slope = 1.0f / fnn_distance_width[i];
-        degree[i][0] = fnn_clip(1.0f - (x - fnn_near_centre[i]) * slope, 0.0f, 1.0f); /* N: Eq. 8 */
+        degree[i][{near}] = fnn_clip(1.0f - (x - fnn_near_centre[i]) * slope, 0.0f, 1.0f); /* N: Eq. 8 */
         degree[i][{sets - 1}] = fnn_clip(1.0f - (fnn_far_centre[i] - x) * slope, 0.0f, 1.0f); /* F: Eq. 9 */{middle_degree}
         {{
             float total = 0.0f;

@@ -139,7 +139,12 @@ def _grid_fnn_onnx(model: GridFNN, b: _OnnxBuilder) -> None:
     far_c = b.initializer("far_centres", values["far_centre"])
     degrees = [b.node("Clip", [b.node("Sub", [one, b.node("Mul", [b.node("Sub", [distances, near_c]), slope])]), zero, one],
                       name="near_degrees")]  # Eq. 8, (batch, 5)
-    if sets == 3:
+    if sets == 4:  # the close set before N: Eq. 8 at its own centre and width
+        close_slope = b.node("Reciprocal", [b.initializer("close_widths", values["close_width"])])
+        close = b.node("Sub", [distances, b.initializer("close_centres", values["close_centre"])])
+        degrees.insert(0, b.node("Clip", [b.node("Sub", [one, b.node("Mul", [close, close_slope])]), zero, one],
+                                 name="close_degrees"))
+    if sets >= 3:
         mid_slope = b.node("Reciprocal", [b.initializer("mid_widths", values["mid_width"])])
         offset = b.node("Abs", [b.node("Sub", [distances, b.initializer("mid_centres", values["mid_centre"])])])
         degrees.append(b.node("Max", [b.node("Sub", [one, b.node("Mul", [offset, mid_slope])]), zero], name="mid_degrees"))

@@ -110,6 +110,7 @@ MODELS = {
     "grid-2-sets-perturbed": lambda: perturbed_grid_fnn(7, distance_sets=2),
     "grid-behind-table2": lambda: GridFNN(behind_set=True),
     "grid-behind-perturbed": lambda: perturbed_grid_fnn(8, behind_set=True),
+    "grid-4-sets-behind-perturbed": lambda: perturbed_grid_fnn(9, distance_sets=4, behind_set=True),
     "shipped-fnn": lambda: GridFNN.load(SHIPPED_FNN),
     "shipped-fnn-memory": lambda: GridFNN.load(SHIPPED_FNN_MEMORY),
     "behaviour": lambda: BehaviourFusionFNN(),
@@ -136,8 +137,10 @@ def breakpoints(model) -> list[list[float]]:
         for i in range(5):
             edges[i] += [v["near_centre"][i], v["near_centre"][i] + v["width"][i], v["far_centre"][i] - v["width"][i],
                          v["far_centre"][i]]
-            if model.distance_sets == 3:
+            if model.distance_sets >= 3:
                 edges[i] += [v["mid_centre"][i] + offset * v["mid_width"][i] for offset in (-1.0, 0.0, 1.0)]
+            if model.distance_sets == 4:
+                edges[i] += [v["close_centre"][i], v["close_centre"][i] + v["close_width"][i]]
         edges[5] += [centre + offset * float(v["bearing_width"]) for centre in v["bearing_centre"] for offset in (-1, 0, 1)]
     else:
         v = model.values()
@@ -208,7 +211,8 @@ def test_c_matches_torch_on_random_inputs_and_domain_edges(name, tmp_path):
 
 @requires_cc
 def test_c_compiles_strict_c99_with_no_library_symbols(tmp_path):
-    for name in ("perturbed-per-rule", "grid-perturbed", "grid-behind-perturbed", "shipped-fnn", "behaviour"):
+    for name in ("perturbed-per-rule", "grid-perturbed", "grid-behind-perturbed", "grid-4-sets-behind-perturbed", "shipped-fnn",
+                 "behaviour"):
         source = write_pair(tmp_path / name, export_c(MODELS[name](), "fnn"))
         for level in ("-O2", "-O0", "-Os"):
             flags = [flag if flag != "-O2" else level for flag in compile_c.__kwdefaults__["flags"]]

@@ -36,6 +36,25 @@ def test_every_starting_value_follows_table2_by_a_stated_rule():
     assert np.allclose(model.deflection_deg(obs), obs[:, 5])
 
 
+def test_the_close_set_starts_as_the_three_set_model_and_resolves_the_near_range():
+    table2 = FuzzyParameters.table2()
+    values = table2_values(4, behind_set=True)
+    assert np.array_equal(values["close_centre"], np.zeros(5))  # contact
+    assert np.array_equal(values["close_width"], table2.near_centres)  # 0 from N's centre on
+    four, three = GridFNN(4, dtype=torch.float64, behind_set=True), GridFNN(3, dtype=torch.float64, behind_set=True)
+    x = random_inputs(500) * np.array([1, 1, 1, 1, 1, 1.2])  # bearings round to +/-180 for the behind sets
+    assert np.allclose(four.deflection_deg(x), three.deflection_deg(x), atol=1e-10)
+    # Below N's centre only N has a degree in the 3-set model, so its output cannot tell 2 cm from 8 cm ...
+    near = np.array([[d, 100, 100, 100, 100, 170.0] for d in (2.0, 8.0)])
+    with torch.no_grad():
+        three.rule_outputs.copy_(torch.as_tensor(np.random.default_rng(1).uniform(-80, 80, three.rule_outputs.shape)))
+        four.rule_outputs.copy_(torch.as_tensor(np.random.default_rng(1).uniform(-80, 80, four.rule_outputs.shape)))
+    assert three.deflection_deg(near)[0] == pytest.approx(three.deflection_deg(near)[1], abs=1e-12)
+    # ... and the close set's rules can.
+    assert abs(four.deflection_deg(near)[0] - four.deflection_deg(near)[1]) > 1.0
+    assert "rules=9216" in repr(four) and "c_C" in four.to_table()
+
+
 def test_checkpoint_records_table2_origin_and_recipe_and_round_trips(tmp_path):
     model = GridFNN(3, dtype=torch.float64)
     with torch.no_grad():
@@ -63,7 +82,7 @@ def test_the_control_loop_sees_parameter_changes():
 
 def test_bad_input_and_files(tmp_path):
     with pytest.raises(ValueError, match="distance_sets"):
-        GridFNN(4)
+        GridFNN(5)
     with pytest.raises(ValueError, match="shape"):
         GridFNN(3, values={"width": np.ones(3)})
     (tmp_path / "bad.pt").write_bytes(b"junk")
