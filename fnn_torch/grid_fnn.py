@@ -15,7 +15,7 @@ weighted sum of singletons), with two changes of structure:
   at its start *is* the 3-set model. With 4 sets the grid has 4^5 x 5 = 5120 rules.
 * **per-rule consequents**: one output singleton per rule (Eq. 13's w_j indexed by rule), each starting at
   the Table 2 output centre (w1..w5 = -80, -40, 0, 40, 80) of the label the 160-rule base gives the rule,
-  reading M as F (free: the principle steers into any direction not near).
+  reading C as N and M as F (free: the principle steers into any direction not near).
 
 Everything else is Table 2 as printed: N/F centres c_i1 = 10, c_i2 = 90 and widths sigma_i = 80 for
 d1..d5, bearing centres -80 .. 80 and width 40. So the model at its start *is* the paper's FNN with a

@@ -36,8 +36,7 @@ from ugv_avoid.ppo_files import (LEGACY_FILES, MAX_FRAME_STACK, MAX_LSTM_UNITS, 
                                  policy_kwargs, read_model, read_optimizer_state, write_model)
 from ugv_common.config import ConfigError, apply_overrides, check_choice, check_count, check_range, from_dict, read_json_file, shown, to_dict
 from ugv_common.optional import install_hint, is_installed
-from ugv_gym.env_config import OBSERVATIONS as ENV_OBSERVATIONS
-from ugv_gym.env_config import EnvConfig
+from ugv_gym.env_config import OBSERVATIONS as ENV_OBSERVATIONS, EnvConfig
 
 #: --config's default: configs/ppo.yaml.
 DEFAULT_CONFIG = "ppo"
