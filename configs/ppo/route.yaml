@@ -1,8 +1,9 @@
 # The frame-stacked MLP PPO of configs/ppo/memory_safety.yaml on the route observation (env observation
 # "route": d1..d5 from the obstacle memory and theta the bearing of the route over the robot's own sensed
-# map, the inputs the shipped fnn reads), 10M steps, updates on one torch thread (a run repeats bit for bit
-# with the same thread count). README "PPO results".
-total_timesteps: 10000000
+# map, the inputs the shipped fnn reads), 20M steps, updates on one torch thread (a run repeats bit for bit
+# with the same thread count). The shipped ppo (models/ppo/) is this run's final/ model, which drove the
+# validation fields better than its best/ (README "PPO results").
+total_timesteps: 20000000
 n_envs: 256
 train_fields: 4096
 vec_env: vector

@@ -1,4 +1,4 @@
-total_timesteps: 10000000
+total_timesteps: 20000000
 n_envs: 256
 vec_env: vector
 normalize_observations: true
