@@ -250,7 +250,7 @@ def open_executor(backend: Backend = Backend(), this_process_too: bool = False) 
         yield Executor(backend)
         return
     # spawn, not fork: forking a process that has started torch's threads can deadlock.
-    pool = multiprocessing.get_context("spawn").Pool(processes, initializer=_init_process, initargs=(list(sys.path),))
+    pool = multiprocessing.get_context("spawn").Pool(processes, initializer=init_worker_process, initargs=(list(sys.path),))
     try:
         yield Executor(backend, pool=pool, this_process_too=this_process_too)
     finally:
@@ -279,7 +279,8 @@ def for_jobs(backend: Backend, jobs: int) -> Backend:
 
 
 # --------------------------------------------------------------------------------------------- processes
-def _init_process(path: list[str]) -> None:
+def init_worker_process(path: list[str]) -> None:
+    """A spawned worker's setup (the pool's, and `ugv_avoid.sharded_vec_env`'s): `path` is the parent's sys.path."""
     import signal
 
     # Ctrl-C is the parent's to handle (it stops the pool); a worker would only print a traceback of its own.

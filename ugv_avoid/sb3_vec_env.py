@@ -115,15 +115,18 @@ class SB3VecEnv(VecEnv):
 
 
 def training_vec_env(env: EnvConfig | Mapping[str, Any], observation: str, count: int, seed_offset: int = 0,
-                     fields: int = len(seeds.TRAIN)) -> SB3VecEnv:
+                     fields: int = len(seeds.TRAIN), robots: range | None = None) -> SB3VecEnv:
     """The vector env `train-ppo` trains on: `count` robots on the training fields' disjoint schedules.
 
     Args:
         env: the env config, or a mapping of `EnvConfig` settings.
         fields: the schedules cycle through the first `fields` training fields (`training_seed`).
+        robots: only these of the `count` robots, each on its own schedule (a shard of `ShardedVecEnv`;
+            default: all).
     """
     settings = {"config": env} if isinstance(env, EnvConfig) else dict(env)
-    vector = UGVAvoidVectorEnv(count, autoreset_mode=AutoresetMode.SAME_STEP,
-                               seed_schedule=lambda robot, resets: training_seed(robot, count, seed_offset, resets, fields),
+    robots = range(count) if robots is None else robots
+    vector = UGVAvoidVectorEnv(len(robots), autoreset_mode=AutoresetMode.SAME_STEP,
+                               seed_schedule=lambda robot, resets: training_seed(robots[robot], count, seed_offset, resets, fields),
                                **settings)
     return SB3VecEnv(vector, extended_observation=observation == "extended")

@@ -21,6 +21,7 @@ import shutil
 import sys
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any, Callable
 
@@ -41,7 +42,8 @@ from ugv_gym.env_config import OBSERVATIONS as ENV_OBSERVATIONS, EnvConfig
 #: --config's default: configs/ppo.yaml.
 DEFAULT_CONFIG = "ppo"
 #: Settings `--resume` may change: the budget and the display. Every other one shapes what is trained.
-RESUME_SETTABLE = ("total_timesteps", "progress_bar")
+#: (vec_env_workers too: the shards give the same rollouts whatever their number.)
+RESUME_SETTABLE = ("total_timesteps", "progress_bar", "vec_env_workers")
 
 
 @dataclass(frozen=True)
@@ -53,6 +55,10 @@ class PPOTrainConfig:
         n_envs: parallel envs (robots of the vector env).
         vec_env: "vector" (the native vector env, all robots stepped at once; `ugv_avoid.sb3_vec_env`),
             "dummy" (gym.make envs in this process) or "subproc" (one process each).
+        vec_env_workers: processes the native vector env's robots are split over, stepped at once: this one
+            and `vec_env_workers - 1` spawned workers (`ugv_avoid.sharded_vec_env`). The rollouts, and so the
+            run, are the same bit for bit whatever the number; 2 on two cores takes about half the env's
+            time off a rollout (README, "PPO results"). Only with vec_env "vector".
         normalize_observations: running mean/variance normalisation (VecNormalize), saved with the model.
         observation: the policy's inputs: "standard" (the env's observation as it is) or "extended" (plus the
             distance to the goal). Not the env's observation (standard, memory or route): that is `env.observation`.
@@ -88,6 +94,7 @@ class PPOTrainConfig:
     total_timesteps: int = 3_000_000
     n_envs: int = 8
     vec_env: str = "vector"
+    vec_env_workers: int = 1
     normalize_observations: bool = True
     observation: str = "standard"
     env: EnvConfig = field(default_factory=lambda: EnvConfig(scenario="random"))
@@ -133,6 +140,10 @@ class PPOTrainConfig:
             check_range(name, getattr(self, name), 0.0, 10.0)
         check_range("vf_coef", self.vf_coef, 0.0, 1000.0)
         check_choice("vec_env", self.vec_env, ("vector", "dummy", "subproc"))
+        check_count("vec_env_workers", self.vec_env_workers, 1, self.n_envs)
+        if self.vec_env_workers > 1 and self.vec_env != "vector":
+            raise ConfigError(f"vec_env_workers: {self.vec_env_workers} needs vec_env vector (vec_env {self.vec_env!r} "
+                              f"has its own processes: subproc runs one per env)")
         if self.observation in ENV_OBSERVATIONS and self.observation not in OBSERVATIONS:  # a common mix-up
             raise ConfigError(f"observation: {self.observation!r} is an env observation: set env.observation={self.observation} "
                               f"(observation picks the policy's inputs, one of {list(OBSERVATIONS)})")
@@ -328,8 +339,11 @@ def build_vec_env(config: PPOTrainConfig, seed_offset: int):
 
     if config.vec_env == "vector":
         from ugv_avoid.sb3_vec_env import training_vec_env
+        from ugv_avoid.sharded_vec_env import ShardedVecEnv, robot_shards
 
-        return VecMonitor(training_vec_env(config.env, config.observation, config.n_envs, seed_offset, config.train_fields))
+        shards = [partial(training_vec_env, config.env, config.observation, config.n_envs, seed_offset, config.train_fields,
+                          robots) for robots in robot_shards(config.n_envs, config.vec_env_workers)]
+        return VecMonitor(shards[0]() if len(shards) == 1 else ShardedVecEnv(shards))
 
     def factory(index: int):
         return lambda: Monitor(make_env(config.env, config.observation, index, config.n_envs, seed_offset,

@@ -3,6 +3,7 @@ total_timesteps: 10000000
 n_envs: 256
 train_fields: 4096
 vec_env: vector
+vec_env_workers: 2   # the robots stepped in this process and one worker, at once: the same run bit for bit, faster on two cores
 normalize_observations: true
 observation: standard   # the policy's inputs: the env's observation as it is; "extended" appends the goal distance (the env's own observation is env.observation)
 policy: mlp

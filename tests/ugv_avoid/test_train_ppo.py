@@ -53,6 +53,28 @@ def test_two_torch_threads_repeat_bit_for_bit_and_leave_the_callers_setting(tmp_
     assert all(torch.equal(weights[0][key], weights[1][key]) for key in weights[0])
 
 
+def test_vec_env_workers_change_nothing_trained_and_may_change_on_resume(tmp_path):
+    import torch
+
+    def final_weights(run):
+        return torch.load(run / "final" / "policy.pth", weights_only=True)
+
+    runs = {}
+    for workers in (1, 2):
+        out = tmp_path / f"workers{workers}"
+        assert train_ppo.main([*TINY, "--set", "eval_every_steps=100000", "--set", f"vec_env_workers={workers}",
+                               "--out", str(out)]) == 0
+        (runs[workers],) = list(out.iterdir())
+    one, two = (final_weights(runs[w]) for w in (1, 2))
+    assert one.keys() == two.keys() and all(torch.equal(one[key], two[key]) for key in one)
+    # Each resumes with the other's count, and they still agree.
+    for workers, other in ((1, 2), (2, 1)):
+        assert train_ppo.main(["--resume", str(runs[workers]), "--set", "total_timesteps=1024",
+                               "--set", f"vec_env_workers={other}"]) == 0
+    one, two = (final_weights(runs[w]) for w in (1, 2))
+    assert all(torch.equal(one[key], two[key]) for key in one)
+
+
 def test_rollouts_run_on_one_torch_thread_and_updates_on_torch_threads(tmp_path, monkeypatch):
     import torch
     from stable_baselines3 import PPO
@@ -94,6 +116,8 @@ def test_missing_or_corrupt_model_gives_a_clear_error(tmp_path):
     (["--set", "vec_env=threads"], "vec_env: unknown value 'threads'"),
     (["--set", "observation=route"], "observation: 'route' is an env observation: set env.observation=route"),
     (["--set", "torch_threads=0"], "torch_threads: must be"),
+    (["--set", "n_envs=2", "--set", "vec_env_workers=3"], "vec_env_workers: must be <= 2"),
+    (["--set", "vec_env=dummy", "--set", "vec_env_workers=2"], "vec_env_workers: 2 needs vec_env vector"),
     (["--set", "learning_rate=-1"], "learning_rate: must be in \\[1e-10, 1.0\\], got -1"),
     (["--set", "n_envs=100000000000000000000000000000"], "n_envs: must be <= 4,096"),
     (["--set", "env={rewrad: {}}"], "rewrad"),
