@@ -92,6 +92,7 @@ class ShardedVecEnv(VecEnv):
             raise ValueError("ShardedVecEnv: needs at least one shard")
         context = multiprocessing.get_context("spawn")  # not fork: forking after torch's threads can deadlock
         self._remotes, self._processes = [], []
+        self._unanswered = [1] * (len(factories) - 1)  # each worker answers once it has built its shard
         for factory in factories[1:]:  # the workers build their shards while this process builds its own
             parent, child = context.Pipe()
             process = context.Process(target=_serve, args=(child, factory, list(sys.path)), daemon=True)
@@ -120,20 +121,31 @@ class ShardedVecEnv(VecEnv):
         return 1 + len(self._remotes)
 
     # -- talking to the workers -----------------------------------------------------------------------------
+    def _send(self, worker: int, command: str, data: Any) -> None:
+        self._remotes[worker].send((command, data))
+        self._unanswered[worker] += 1
+
     def _receive(self, worker: int) -> Any:
-        try:
-            status, value = self._remotes[worker].recv()
-        except EOFError:
-            raise RuntimeError(f"vector env worker {worker + 1} (shard {worker + 1}) died "
-                               f"(exit code {self._processes[worker].exitcode})") from None
+        """The worker's answer to the last command sent to it. Answers to earlier ones are dropped: they are
+        left in the pipe when a Ctrl-C cut a step short in this process, and train-ppo's checkpoint then asks
+        the workers for their reset counts."""
+        while True:
+            try:
+                status, value = self._remotes[worker].recv()
+            except EOFError:
+                raise RuntimeError(f"vector env worker {worker + 1} (shard {worker + 1}) died "
+                                   f"(exit code {self._processes[worker].exitcode})") from None
+            self._unanswered[worker] -= 1
+            if self._unanswered[worker] == 0:
+                break
         if status == "error":
             raise RuntimeError(f"vector env worker {worker + 1} (shard {worker + 1}) failed:\n{value}")
         return value
 
     def _everywhere(self, command: str, remote_data: Sequence[Any], local: Callable[[], Any]) -> list[Any]:
         """Send each worker its command, run the local shard's meanwhile, then collect: one result per shard."""
-        for remote, data in zip(self._remotes, remote_data):
-            remote.send((command, data))
+        for worker, data in enumerate(remote_data):
+            self._send(worker, command, data)
         first = local()
         return [first] + [self._receive(k) for k in range(len(self._remotes))]
 

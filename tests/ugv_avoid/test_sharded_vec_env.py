@@ -66,3 +66,27 @@ def test_a_failing_worker_is_raised_in_the_parent_naming_the_shard():
     bad = {**ENV, "max_episode_stpes": 5}
     with pytest.raises(RuntimeError, match=r"vector env worker 1 \(shard 1\) failed:(.|\n)*max_episode_stpes"):
         ShardedVecEnv([_shard(ENV, 2, range(0, 1)), _shard(bad, 2, range(1, 2))])
+
+
+def test_after_a_step_cut_short_in_this_process_the_workers_answer_the_next_command(monkeypatch):
+    # train-ppo's Ctrl-C: the local shard's step raises while the workers' answers are still in the pipes,
+    # then the checkpoint asks every shard for its reset counts.
+    count = 3
+    sharded = ShardedVecEnv([_shard(ENV, count, robots) for robots in robot_shards(count, 3)])
+    try:
+        sharded.reset()
+        actions = np.zeros((count, 1), dtype=np.float32)
+        sharded.step(actions)
+
+        def interrupted():
+            raise KeyboardInterrupt
+
+        monkeypatch.setattr(sharded._local, "step_wait", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            sharded.step(actions)
+        assert sharded.get_attr("resets") == [1, 1, 1]
+        monkeypatch.undo()
+        observations, rewards, dones, infos = sharded.step(actions)
+        assert observations.shape == (count, 6) and len(infos) == count
+    finally:
+        sharded.close()
