@@ -44,4 +44,4 @@ checkpoint_every_steps: 1000000
 seed: 0
 tensorboard: false
 progress_bar: false
-torch_threads: 1
+torch_threads: 1   # 2 trains at ~10.5k steps/s here (README "PPO results"), but torch then rounds differently: the shipped model is the 1-thread run
