@@ -41,8 +41,8 @@ from ugv_gym.env_config import OBSERVATIONS as ENV_OBSERVATIONS, EnvConfig
 
 #: --config's default: configs/ppo.yaml.
 DEFAULT_CONFIG = "ppo"
-#: Settings `--resume` may change: the budget and the display. Every other one shapes what is trained.
-#: (vec_env_workers too: the shards give the same rollouts whatever their number.)
+#: Settings `--resume` may change: the budget, the display and the env's processes (the shards give the same
+#: rollouts whatever their number). Every other one shapes what is trained.
 RESUME_SETTABLE = ("total_timesteps", "progress_bar", "vec_env_workers")
 
 
@@ -57,8 +57,8 @@ class PPOTrainConfig:
             "dummy" (gym.make envs in this process) or "subproc" (one process each).
         vec_env_workers: processes the native vector env's robots are split over, stepped at once: this one
             and `vec_env_workers - 1` spawned workers (`ugv_avoid.sharded_vec_env`). The rollouts, and so the
-            run, are the same bit for bit whatever the number; 2 on two cores takes about half the env's
-            time off a rollout (README, "PPO results"). Only with vec_env "vector".
+            run, are the same bit for bit whatever the number. On two cores 2 ran the route recipe 1.11x
+            faster with one torch thread and 1.43x with two (README, "PPO results"). Only with vec_env "vector".
         normalize_observations: running mean/variance normalisation (VecNormalize), saved with the model.
         observation: the policy's inputs: "standard" (the env's observation as it is) or "extended" (plus the
             distance to the goal). Not the env's observation (standard, memory or route): that is `env.observation`.
