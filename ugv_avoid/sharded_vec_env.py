@@ -2,8 +2,9 @@
 first in this process and each other in a spawned worker process, and hands SB3 their concatenation.
 
 Why: the native vector env steps all its robots in one process, so it uses one core, and the route
-observation's planner runs per robot (README, "Speed"). Split over two processes on two cores, a rollout's
-env steps take about half the time while SB3's updates keep this process.
+observation's planner runs per robot (README, "Benchmarks of the env"). Split over two processes on two
+cores, train-ppo's env stepped 1.3x faster (`scripts/bench_train_env.py`; not 2x: the shards step in lock
+step, so each step waits for the slower one), while SB3's updates stay in this process.
 
 Why the result does not change: each robot's rollout depends only on its own seed schedule, never on the
 other robots or on how many there are (the vector env's rollouts are the same bit for bit whatever N). So
