@@ -8,8 +8,9 @@ ratio to one process.
 Random actions in [-1, 1], the same for every row; fresh training fields (each robot's schedule from its
 first field, so the field draws and geodesic grids of the resets are included, as in a run's first pass over
 its fields). Each row runs in a fresh process, so that none reuses the fields another drew and planned (each
-process keeps them: `ugv_gym.scenarios.seeded_random_layout`, `ugv_gym.geodesic.geodesic_field`). Every row's observations, rewards and dones are checked equal to the one-process row's (the
-shards give the same rollouts bit for bit). The machine's load average is printed with the figures: on a
+process keeps them: `ugv_gym.scenarios.seeded_random_layout`, `ugv_gym.geodesic.geodesic_field`). Every row's
+observations, rewards and dones are checked equal to the first row's (the shards give the same rollouts bit
+for bit). The machine's load average is printed with the figures: on a
 shared machine compare the ratios of one run. Prints figures; asserts nothing else.
 """
 
@@ -20,19 +21,16 @@ import multiprocessing
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
-from functools import partial
 
 import numpy as np
 
 from ugv_avoid.sb3_vec_env import training_vec_env
-from ugv_avoid.sharded_vec_env import ShardedVecEnv, robot_shards
 
 
 def rollout(shards: int, robots: int, actions: np.ndarray, env: dict) -> tuple[float, list[np.ndarray]]:
     """Seconds inside step() over `actions` (the first step excluded: numba's caches load), and each step's
     observations, rewards and dones."""
-    factories = [partial(training_vec_env, env, "standard", robots, 0, 4096, part) for part in robot_shards(robots, shards)]
-    vec = factories[0]() if shards == 1 else ShardedVecEnv(factories)
+    vec = training_vec_env(env, "standard", robots, 0, 4096, workers=shards)
     try:
         vec.reset()
         vec.step(actions[0])

@@ -13,6 +13,7 @@ of training fields as `ugv_avoid.ppo.TrainingSeeds` gives env i of n.
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any, Mapping, Sequence
 
 import gymnasium as gym
@@ -115,7 +116,7 @@ class SB3VecEnv(VecEnv):
 
 
 def training_vec_env(env: EnvConfig | Mapping[str, Any], observation: str, count: int, seed_offset: int = 0,
-                     fields: int = len(seeds.TRAIN), robots: range | None = None) -> SB3VecEnv:
+                     fields: int = len(seeds.TRAIN), robots: range | None = None, workers: int = 1) -> VecEnv:
     """The vector env `train-ppo` trains on: `count` robots on the training fields' disjoint schedules.
 
     Args:
@@ -123,7 +124,15 @@ def training_vec_env(env: EnvConfig | Mapping[str, Any], observation: str, count
         fields: the schedules cycle through the first `fields` training fields (`training_seed`).
         robots: only these of the `count` robots, each on its own schedule (a shard of `ShardedVecEnv`;
             default: all).
+        workers: > 1: the robots split over this process and `workers - 1` worker processes, stepped at once
+            (`ShardedVecEnv`, the same rollouts bit for bit); 1: an `SB3VecEnv` in this process.
     """
+    if workers > 1:
+        from ugv_avoid.sharded_vec_env import ShardedVecEnv, robot_shards
+
+        robots = range(count) if robots is None else robots
+        return ShardedVecEnv([partial(training_vec_env, env, observation, count, seed_offset, fields,
+                                      robots[shard.start:shard.stop]) for shard in robot_shards(len(robots), workers)])
     settings = {"config": env} if isinstance(env, EnvConfig) else dict(env)
     robots = range(count) if robots is None else robots
     vector = UGVAvoidVectorEnv(len(robots), autoreset_mode=AutoresetMode.SAME_STEP,

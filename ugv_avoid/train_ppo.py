@@ -21,7 +21,6 @@ import shutil
 import sys
 import time
 from dataclasses import dataclass, field
-from functools import partial
 from pathlib import Path
 from typing import Any, Callable
 
@@ -339,11 +338,9 @@ def build_vec_env(config: PPOTrainConfig, seed_offset: int):
 
     if config.vec_env == "vector":
         from ugv_avoid.sb3_vec_env import training_vec_env
-        from ugv_avoid.sharded_vec_env import ShardedVecEnv, robot_shards
 
-        shards = [partial(training_vec_env, config.env, config.observation, config.n_envs, seed_offset, config.train_fields,
-                          robots) for robots in robot_shards(config.n_envs, config.vec_env_workers)]
-        return VecMonitor(shards[0]() if len(shards) == 1 else ShardedVecEnv(shards))
+        return VecMonitor(training_vec_env(config.env, config.observation, config.n_envs, seed_offset, config.train_fields,
+                                           workers=config.vec_env_workers))
 
     def factory(index: int):
         return lambda: Monitor(make_env(config.env, config.observation, index, config.n_envs, seed_offset,
