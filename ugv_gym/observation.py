@@ -24,6 +24,7 @@ import numpy as np
 
 from ugv_gym.hits import hit_mask
 from ugv_gym.obstacle_memory import ObstacleMemory
+from ugv_gym.route_batch import RouteBatch
 from ugv_gym.sensed_expert import SensedExpertConfig
 from ugv_gym.sensed_route import SensedRoute
 
@@ -64,9 +65,14 @@ class Observer:
         self.body = config.robot_body
         uses_memory = config.observation in ("memory", "route")
         self.memory = ObstacleMemory(self.body, config.memory, count) if uses_memory else None
-        #: Each robot's route planner of its current episode (`observation="route"`), else None.
-        self.routes: list[SensedRoute | None] | None = [None] * count if config.observation == "route" else None
+        #: The robots' route planners (`observation="route"`; stepped in one call), else None.
+        self.route_batch = RouteBatch(count) if config.observation == "route" else None
         self.route_config = SensedExpertConfig()
+
+    @property
+    def routes(self) -> list[SensedRoute | None] | None:
+        """Each robot's route planner of its current episode (`observation="route"`), else None."""
+        return None if self.route_batch is None else self.route_batch.routes
 
     def observe(self, rows: np.ndarray, distances_cm: np.ndarray, no_reading: np.ndarray | None, compass_rad: np.ndarray,
                 bearings_deg: np.ndarray, start_xy: np.ndarray, advanced_m: np.ndarray, fresh: np.ndarray,
@@ -90,7 +96,7 @@ class Observer:
             if fresh.any():
                 self.memory.reset(rows[fresh], start_xy[fresh], compass_rad[fresh])
             distances_cm = self.memory.observe(distances_cm, no_reading, compass_rad, np.where(fresh, 0.0, advanced_m), rows)
-        if self.routes is not None:
+        if self.route_batch is not None:
             bearings_deg = self._route_bearings(rows, readings_cm, no_reading, compass_rad, fresh, layouts)
         return build_observations(distances_cm, bearings_deg)
 
@@ -102,14 +108,16 @@ class Observer:
         readings_cm = np.asarray(readings_cm, dtype=float).reshape(-1, GROUPS)
         hits = hit_mask(readings_cm, no_reading, self.route_config.max_range_cm)
         compass_rad = np.asarray(compass_rad, dtype=float).reshape(-1)
+        rows = np.asarray(rows)
+        batch = self.route_batch
+        for j, row in enumerate(rows.tolist()):
+            if fresh[j] or batch.routes[row] is None:
+                layout, route = layouts[j], batch.routes[row]
+                if route is not None and route.batchable and route.map.width_m == layout.width and route.map.height_m == layout.height:
+                    route.restart(layout.goal)  # a field of the same size: the same arrays, cleared
+                else:
+                    batch.start(row, SensedRoute(layout.width, layout.height, layout.goal, self.body, self.route_config))
+        poses = self.memory.odometry.poses[rows]
         # numpy's cosine and sine, as `SensedMap.add_readings` takes them, in one call for all robots
-        cos, sin = np.cos(compass_rad).tolist(), np.sin(compass_rad).tolist()
-        bearings = np.empty(len(rows))
-        poses = self.memory.odometry.poses
-        for j, row in enumerate(np.asarray(rows).tolist()):
-            if fresh[j] or self.routes[row] is None:
-                layout = layouts[j]
-                self.routes[row] = SensedRoute(layout.width, layout.height, layout.goal, self.body, self.route_config)
-            x, y, heading = float(poses[row, 0]), float(poses[row, 1]), float(compass_rad[j])
-            bearings[j] = self.routes[row].step_bearing_deg(x, y, heading, cos[j], sin[j], readings_cm[j], hits[j])
-        return bearings
+        return batch.step_bearings(rows, poses[:, 0], poses[:, 1], compass_rad, np.cos(compass_rad), np.sin(compass_rad),
+                                   readings_cm, hits)

@@ -49,6 +49,20 @@ WALL_BAND_M = 0.03
 # Two hits of one beam closer than this give no direction to extend a surface along (reading noise is ~1 cm) [m].
 MIN_EXTENSION_BASE_M = 0.01
 _NO_POINTS = np.zeros((0, 2))
+COUNT, VERSION = 0, 1  # `SensedMap.tally`'s fields
+
+
+@njit(cache=True)
+def store_with_room(store: np.ndarray, count: int, join_m: float, arc_points: int) -> np.ndarray:
+    """`store` (k, 2), whose first `count` rows are points, or a copy grown by doubling, with room for one more
+    update's points: at most the five hits, the arc points and the nine joins' interior points (`_add_points`)."""
+    joined = max(0, math.ceil(join_m / POINT_SPACING_M) - 1)  # a join's interior points, length <= join_m
+    needed = count + 5 + arc_points + 9 * joined
+    if needed <= len(store):
+        return store
+    grown = np.zeros((2 * max(len(store), needed), 2))
+    grown[:count] = store[:count]
+    return grown
 
 
 class SensedMap:
@@ -71,6 +85,8 @@ class SensedMap:
         occupied: (rows, cols) bool grid, row = y, column = x; True where a point lies.
         seen: (rows, cols) bool grid; True where a beam has passed.
         version: incremented whenever `occupied` changes (a planner replans its cost-to-go then).
+        tally: (2,) int64 [points in the store, version]: an array, so that a compiled step
+            (`ugv_gym.sensed_route.step_route`) updates them in place.
     """
 
     def __init__(self, width_m: float, height_m: float, body: RobotBody | None = None, cell_m: float = 0.05,
@@ -95,11 +111,31 @@ class SensedMap:
         self.occupied = np.zeros(self.shape, dtype=bool)
         self.seen = np.zeros(self.shape, dtype=bool)
         self._buffer = np.zeros((256, 2))  # the points, grown by doubling; `points` is its filled part
-        self._count = 0
+        self.tally = np.zeros(2, dtype=np.int64)
         self._extension_chunks: list[np.ndarray] = []
         self._extensions: np.ndarray | None = np.zeros((0, 2))
         self._last_hits: np.ndarray = np.full((5, 2), np.nan)  # each beam's hit of the previous update
-        self.version = 0
+
+    @property
+    def version(self) -> int:
+        return int(self.tally[VERSION])
+
+    @version.setter
+    def version(self, value: int) -> None:
+        self.tally[VERSION] = value
+
+    @property
+    def _count(self) -> int:
+        return int(self.tally[COUNT])
+
+    def clear(self) -> None:
+        """Forget every reading: the state of a new map of the same field, in the same arrays."""
+        self.occupied.fill(False)
+        self.seen.fill(False)
+        self.tally[:] = 0
+        self._last_hits.fill(np.nan)
+        self._extension_chunks = []
+        self._extensions = np.zeros((0, 2))
 
     # -- reading the map ------------------------------------------------------------------------------
     @property
@@ -185,19 +221,18 @@ class SensedMap:
     def commit(self, count: int, changed: bool) -> int:
         """Take an update's result: the store now holds `count` points, and cells became occupied if `changed`
         (the map's version rises). Returns the points added."""
-        added, self._count = count - self._count, count
-        self.version += bool(changed)
+        added = count - self._count
+        self.tally[COUNT] = count
+        self.tally[VERSION] += bool(changed)
         return added
 
+    def replace_store(self, store: np.ndarray) -> None:
+        """Take a point store grown outside (`ugv_gym.route_batch`); its first rows are this map's points."""
+        self._buffer = store
+
     def reserve(self, arc_points: int = 0) -> None:
-        """Grow the point store (by doubling) to hold one more update's points: at most the five hits, the arc
-        points and the nine joins' interior points (`_add_points`)."""
-        joined = max(0, math.ceil(self.join_m / POINT_SPACING_M) - 1)  # a join's interior points, length <= join_m
-        needed = self._count + 5 + arc_points + 9 * joined
-        if needed > len(self._buffer):
-            grown = np.zeros((2 * max(len(self._buffer), needed), 2))
-            grown[:self._count] = self._buffer[:self._count]
-            self._buffer = grown
+        """Grow the point store (by doubling) to hold one more update's points (`store_with_room`)."""
+        self._buffer = store_with_room(self._buffer, self._count, self.join_m, arc_points)
 
     def _inside_walls(self, points: np.ndarray) -> np.ndarray:
         """The points off the walls' band: the walls are known, so hits on them (or beyond, by noise) add nothing

@@ -28,6 +28,7 @@ Units: metres, radians for poses (counter-clockwise from +x), bearings in degree
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -35,7 +36,7 @@ from numba import njit
 
 from ugv_gym.geometry import RobotBody
 from ugv_gym.kinematics import Pose, relative_bearing_deg
-from ugv_gym.sensed_map import POINT_SPACING_M, WALL_BAND_M, SensedMap, _add_points, _place_beams
+from ugv_gym.sensed_map import COUNT, POINT_SPACING_M, VERSION, WALL_BAND_M, SensedMap, _add_points, _place_beams
 
 if TYPE_CHECKING:
     from ugv_gym.sensed_expert import SensedExpertConfig
@@ -47,7 +48,30 @@ ROUTE_SETTINGS = ("cell_m", "margin_m", "lethal_m", "clearance_weight", "lookahe
 # An edge's length in cells times the mean of its two cells' costs: half the sum, scaled by this for a
 # diagonal (math.hypot(1, 1) * 0.5, the same float as the length times 0.5) and by 0.5 for a side.
 _DIAGONAL_HALF = math.hypot(1, 1) * 0.5
-_NOT_PLANNED = np.empty(0, dtype=np.int32)  # no predecessors yet: `_route_step` does not walk
+COSTS_VERSION, USED_VERSION, PLANNED, REPLANS, CHAIN, CHAINS = range(6)  # `SensedRoute.tally`'s fields
+_DEGREES_PER_RADIAN = 180.0 / math.pi  # CPython's `math.degrees` factor
+_INVALID_COSTS = "costs: every cell cost must be positive and finite, the largest at most 2**24 times the smallest"
+
+
+_WALLS_PLANS: OrderedDict = OrderedDict()  # `_walls_plan`'s cache, least recently used first
+_WALLS_PLANS_KEPT = 64  # ~0.2 MB each on a 5 m field: the random fields' goals lie in fewer cells than this
+
+
+def _walls_plan(key: tuple, costs: np.ndarray, rows: int, cols: int, goal_cell: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The cell costs (rows * cols,) of a field's walls alone (`costs`: a new route's, before any hit) and
+    Dijkstra's cost-to-go and predecessors on them from `goal_cell`, kept per `key` (the grid, the field size,
+    the cell and cost settings, the goal cell). Every episode's first replan starts from them: hits only raise
+    costs, so it recomputes only what the first hits affect, to the same arrays as a full run (a full run cost
+    ~0.45 ms a robot-episode on a 5 m field). Shared: the caller copies them."""
+    plan = _WALLS_PLANS.get(key)
+    if plan is None:
+        plan = (costs.copy(), *grid_cost_to_go(costs, rows, cols, goal_cell))
+        _WALLS_PLANS[key] = plan
+        if len(_WALLS_PLANS) > _WALLS_PLANS_KEPT:
+            _WALLS_PLANS.popitem(last=False)
+    else:
+        _WALLS_PLANS.move_to_end(key)
+    return plan
 
 
 class SensedRoute:
@@ -62,8 +86,12 @@ class SensedRoute:
 
     Attributes:
         map: the `SensedMap` the readings go into (`add_readings`).
-        replans: Dijkstra runs so far.
-        cost_to_go: (rows * cols,) the last Dijkstra's cost-to-go [cells of clearance-weighted path], or None.
+        tally: (6,) int64 [the costs' map version, the last Dijkstra's map version, planned (0 or 1),
+            replans, the verified route's stamp (0: none), stamps used]: an array, so that a compiled step
+            (`step_bearing_deg`, `ugv_gym.route_batch`) updates it in place.
+        batchable: `step_bearing_deg` is one compiled call (`step_route`), so a `ugv_gym.route_batch.RouteBatch`
+            may step this route with others in one call: a map without arcs or surface extensions (the route
+            observation's), and the step not overridden.
     """
 
     def __init__(self, width_m: float, height_m: float, goal_xy, body: RobotBody, config: "SensedExpertConfig"):
@@ -74,21 +102,58 @@ class SensedRoute:
         # surface extensions are the teacher's safety filter's (the route itself never reads them).
         self.map = SensedMap(width_m, height_m, body, config.cell_m, config.max_range_cm, config.join_m,
                              config.arc_half_angle_deg, seen_range_m=0.0, extend_m=config.extend_m)
-        self.replans = 0
-        self.cost_to_go: np.ndarray | None = None
-        self._version = -1
-        self._used_costs: np.ndarray | None = None
-        self._used_version = -1
+        cells = self.map.occupied.size
+        self._goal_cell = self.map.cell_index(*self.goal)
+        self.tally = np.array([-1, -1, 0, 0, 0, 0], dtype=np.int64)
+        self._cost_to_go = np.empty(cells)  # the last Dijkstra's arrays, and the costs it ran on
+        self._next = np.empty(cells, dtype=np.int32)
+        self._used_costs = np.empty(cells)
         self._hit_clearance: np.ndarray | None = None
         self._cost_grid: np.ndarray | None = None
-        self._centres = tuple(centres.tolist() for centres in self.map.cell_centres())  # x by column, y by row [m]
-        self._cells = np.empty(self.map.occupied.size + 1, dtype=np.int64)  # the route's cells (`_route_cells`)
-        # `step_bearing_deg` updates the map, the costs and the route in one compiled call, for a map without arcs
-        # or surface extensions (the route observation's); the others take the map's own update.
-        self._one_call = config.extend_m == 0 and config.arc_half_angle_deg == 0
-        self._map_settings = np.array([config.join_m, POINT_SPACING_M, width_m, height_m, WALL_BAND_M, config.cell_m])
-        self._cost_settings = np.array([self.circumradius + config.margin_m, config.lethal_m, config.clearance_weight,
-                                        LETHAL_COST])
+        self._centres = self.map.cell_centres()  # x by column, y by row [m]
+        self._cells = np.empty(cells + 1, dtype=np.int64)  # the route's cells (`_route_cells`)
+        self._stamps = np.zeros(cells, dtype=np.int64)  # the cells of a verified route carry its stamp (`step_route`)
+        self.batchable = (config.extend_m == 0 and config.arc_half_angle_deg == 0
+                          and type(self).step_bearing_deg is SensedRoute.step_bearing_deg)
+        # `step_route`'s settings: the map's (join_m, spacing, width, height, band, cell_m), the costs' (safe,
+        # lethal, weight, lethal cost) and the pursuit's (lookahead, the goal's x and y)
+        self._settings = np.array([config.join_m, POINT_SPACING_M, width_m, height_m, WALL_BAND_M, config.cell_m,
+                                   self.circumradius + config.margin_m, config.lethal_m, config.clearance_weight,
+                                   LETHAL_COST, config.lookahead_m, self.goal[0], self.goal[1]])
+        self.cell_costs()  # every cell's cost once (no hits yet); later steps update the new hits' neighbourhoods
+        self._walls_costs = self._cost_grid.ravel().copy()
+        self._load_walls_plan()
+
+    def restart(self, goal_xy) -> None:
+        """Start a new episode on a field of the same size with the goal `goal_xy` [m]: the state of a new
+        route, in the same arrays (a `ugv_gym.route_batch.RouteBatch` keeps pointing at them)."""
+        self.goal = (float(goal_xy[0]), float(goal_xy[1]))
+        self._goal_cell = self.map.cell_index(*self.goal)
+        self._settings[11], self._settings[12] = self.goal
+        self.map.clear()
+        self._marked.fill(False)
+        self._hit_clearance.fill(np.inf)
+        self._cost_grid.ravel()[:] = self._walls_costs
+        self.tally[:CHAINS] = (0, -1, 0, 0, 0)  # the stamps count on: no stamp of the last episode matches
+        self._load_walls_plan()
+
+    def _load_walls_plan(self) -> None:
+        """The last Dijkstra's arrays are those on the walls' costs alone (`_walls_plan`), where the first replan
+        starts from: costs only rise from those."""
+        key = (*self.map.shape, *self._settings[2:10].tolist(), self._goal_cell)  # what the walls-only plan rests on
+        plan = _walls_plan(key, self._walls_costs, *self.map.shape, self._goal_cell)
+        for array, planned in zip((self._used_costs, self._cost_to_go, self._next), plan):
+            array[:] = planned
+
+    @property
+    def replans(self) -> int:
+        """Dijkstra runs so far."""
+        return int(self.tally[REPLANS])
+
+    @property
+    def cost_to_go(self) -> np.ndarray | None:
+        """(rows * cols,) the last Dijkstra's cost-to-go [cells of clearance-weighted path], or None before one."""
+        return self._cost_to_go if self.tally[PLANNED] else None
 
     def add_readings(self, pose: Pose, distance_cm: np.ndarray, no_reading: np.ndarray | None = None) -> None:
         """Add one step's fused readings d1..d5 [cm], taken at `pose`, to the map."""
@@ -98,41 +163,32 @@ class SensedRoute:
                          hits: np.ndarray) -> float:
         """`add_readings` then `pursuit_bearing_deg` at pose (x, y, heading), given the readings' hits and numpy's
         cosine and sine of the heading (`SensedMap.add_hits`): the same float and the same planner state, in one
-        compiled call (`_route_step`) where the map has no arcs or extensions and the route is needed (the goal is
-        farther than `lookahead_m`), and a second only when Dijkstra reruns."""
-        sensed, goal = self.map, self.goal
-        if not self._one_call or math.hypot(goal[0] - x, goal[1] - y) <= self.config.lookahead_m:
-            sensed.add_hits(x, y, cos, sin, distance_cm, hits)
+        compiled call (`step_route`) where the route is `batchable`."""
+        if not self.batchable:
+            self.map.add_hits(x, y, cos, sin, distance_cm, hits)
             return self.pursuit_bearing_deg(Pose(x, y, heading))
-        if self._hit_clearance is None:
-            self.cell_costs()  # every cell's cost once; the kernel then updates the new hits' neighbourhoods
-        planned = self._used_costs is not None
-        start = sensed.cell_index(x, y)
-        sensed.reserve()
-        costs = self._cost_grid.ravel()
-        store, stored, last_hits = sensed.point_store()  # as `SensedMap.add_hits` passes them to `_add_points`
-        count, changed, route_count, unchanged = _route_step(
-            x, y, cos, sin, distance_cm, hits, sensed.beams.mounts, sensed.beams.directions, last_hits,
-            sensed.occupied, store, stored, self._map_settings, self._marked, self._hit_clearance,
-            self._walls, self._cost_grid, self._offset_distance, self._cost_settings, self._version != sensed.version,
-            self._next if planned else _NOT_PLANNED, start, self._goal_cell if planned else 0,
-            self._used_costs if planned else costs, self._used_version != sensed.version, self._cells)
-        sensed.commit(count, changed)
-        self._version = sensed.version
-        if not (planned and unchanged and self._cells[route_count - 1] == self._goal_cell):
-            self._replan(costs)
-            route_count, _ = _route_cells(self._next, start, self._goal_cell, self._used_costs, costs, False, self._cells)
-        target = self._pursuit_along(x, y, route_count)
-        return relative_bearing_deg(heading, math.atan2(target[1] - y, target[0] - x))
+        self.map.reserve()
+        return step_route(x, y, heading, cos, sin, distance_cm, hits, self.map.beams.mounts, self.map.beams.directions,
+                          *self.kernel_arrays())
+
+    def kernel_arrays(self) -> tuple[np.ndarray, ...]:
+        """This route's arrays in `step_route`'s order (after its beams): its state, which the kernel updates in
+        place, and the point store, which `SensedMap.reserve` may replace."""
+        sensed = self.map
+        store, _, last_hits = sensed.point_store()
+        return (self._settings, sensed.tally, self.tally, store, last_hits, sensed.occupied, self._marked,
+                self._hit_clearance, self._walls, self._cost_grid, self._offset_distance, self._cost_to_go, self._next,
+                self._used_costs, self._cells, self._centres[0], self._centres[1], self._stamps)
 
     # -- costs ----------------------------------------------------------------------------------------
     def cell_costs(self) -> np.ndarray:
         """(rows * cols,) cost of each cell from its clearance to the nearest hit or wall (updated when the map
         changed, only in the neighbourhoods of the new hits: elsewhere the clearance, so the cost, is as
         before). The array is updated in place: keep a copy to compare later costs with."""
-        if self._version != self.map.version:
+        if self.tally[COSTS_VERSION] != self.map.version:
             self._clearance_to_hits()
-            self._version = self.map.version
+            self.tally[COSTS_VERSION] = self.map.version
+            self.tally[CHAIN] = 0  # costs changed unchecked: `step_route` walks its route afresh
         return self._cost_grid.ravel()
 
     def _clearance_to_hits(self) -> np.ndarray:
@@ -173,29 +229,23 @@ class SensedRoute:
         start = self.map.cell_index(pose.x, pose.y)
         costs = self.cell_costs()
         for attempt in range(2):
-            if self._used_costs is None or attempt:
+            if not self.tally[PLANNED] or attempt:
                 self._replan(costs)
             count, unchanged = _route_cells(self._next, start, self._goal_cell, self._used_costs, costs,
-                                            self._used_version != self.map.version, self._cells)
+                                            self.tally[USED_VERSION] != self.map.version, self._cells)
             if self._cells[count - 1] == self._goal_cell and unchanged:
                 break
         return count
 
     def ensure_planned(self, pose: Pose) -> None:
         """Run Dijkstra if it has not run this episode (near the goal the pursuit needs no route)."""
-        if self._used_costs is None:
+        if not self.tally[PLANNED]:
             self._route_count(pose)
 
     def _replan(self, costs: np.ndarray) -> None:
         rows, cols = self.map.shape
-        self._goal_cell = self.map.cell_index(*self.goal)
-        if self._used_costs is None:
-            self.cost_to_go, self._next = grid_cost_to_go(costs, rows, cols, self._goal_cell)
-        else:  # costs only rise as hits come in: the cells whose route crosses no risen cell keep theirs
-            self.cost_to_go, self._next = grid_cost_to_go_after_rise(costs, rows, cols, self._goal_cell, self._used_costs,
-                                                                     self.cost_to_go, self._next)
-        self._used_costs, self._used_version = costs.copy(), self.map.version  # a copy: cell_costs updates in place
-        self.replans += 1
+        _replan(costs, rows, cols, self._goal_cell, self._cost_to_go, self._next, self._used_costs, self.tally,
+                self.map.version)
 
     def pursuit_point(self, pose: Pose) -> tuple[float, float]:
         """The point pure pursuit steers for [m]: the goal within `lookahead_m` of it, else the route point
@@ -203,21 +253,9 @@ class SensedRoute:
         goal, lookahead = self.goal, self.config.lookahead_m
         if math.hypot(goal[0] - pose.x, goal[1] - pose.y) <= lookahead:
             return goal
-        return self._pursuit_along(pose.x, pose.y, self._route_count(pose))
-
-    def _pursuit_along(self, x: float, y: float, count: int) -> tuple[float, float]:
-        """The centre of the first of the route's `count` cells (`self._cells`) at least `lookahead_m` along it
-        from (x, y) [m], or the goal if the route is shorter."""
-        cols, lookahead = self.map.shape[1], self.config.lookahead_m
-        xs, ys = self._centres
-        travelled, previous = 0.0, (x, y)
-        for node in self._cells[1:count].tolist():
-            point = (xs[node % cols], ys[node // cols])
-            travelled += math.hypot(point[0] - previous[0], point[1] - previous[1])
-            previous = point
-            if travelled >= lookahead:
-                return previous
-        return self.goal
+        self._route_count(pose)  # the predecessors are those of the cheapest route now
+        return _pursuit_along(pose.x, pose.y, self.map.cell_index(pose.x, pose.y), self._goal_cell, self._next,
+                              self._centres[0], self._centres[1], lookahead, goal[0], goal[1])
 
     def pursuit_bearing_deg(self, pose: Pose) -> float:
         """The bearing of the pursuit point relative to the heading [deg, negative = left], in [-180, 180)."""
@@ -267,34 +305,169 @@ def _update_costs_at(new_rows: np.ndarray, new_cols: np.ndarray, marked: np.ndar
 
 
 @njit(cache=True)
-def _route_step(x, y, cos, sin, distance_cm, hits, mounts, body_directions, last_hits, occupied, store, count, map_settings,
-                marked, clearance, walls, costs, offset_distance, cost_settings, stale, predecessors, start, goal,
-                used_costs, compare, cells):
-    """One step of `SensedRoute.step_bearing_deg` in one call: `SensedMap.add_hits` for a map without arcs,
-    extensions or seen cells (`_place_beams`, `_add_points`; `map_settings`: join_m, spacing, width, height,
-    band, cell_m), then `_update_costs` where the map changed or the costs are `stale` (`cost_settings`: safe,
-    lethal, weight, lethal cost), then `_route_cells` from `start` unless nothing is planned (no `predecessors`).
+def step_route(x, y, heading, cos, sin, distance_cm, hits, mounts, body_directions, settings, map_tally, tally, store,
+               last_hits, occupied, marked, clearance, walls, costs, offset_distance, cost_to_go, predecessors, used_costs,
+               cells, centre_x, centre_y, stamps) -> float:
+    """One step of `SensedRoute.step_bearing_deg` for a `batchable` route, whose arrays (`kernel_arrays`) it
+    updates in place; the store has room for the step's points (`SensedMap.reserve`). Returns the bearing.
 
-    Returns:
-        The point store's new count, whether a cell became occupied, the route's cell count (0 if not walked)
-        and whether its cells still cost what they cost at the last Dijkstra.
+    - The map: `SensedMap.add_hits` for a map without arcs, extensions or seen cells (`_place_beams`,
+      `_add_points`).
+    - Within `lookahead_m` of the goal, the goal's bearing: the route is not needed, and the costs wait until
+      it is (`tally`'s costs version then lags the map's).
+    - Else the costs (`_update_costs` where they lag, else the step's new cells), the route along the last
+      Dijkstra's predecessors, a replan (`_replan`) unless it still reaches the goal over unchanged costs, and
+      the bearing of its point `lookahead_m` along (`_pursuit_along`).
+
+    The route's check is the costliest part of a step where nothing is replanned: its ~100 cells lie in three
+    arrays per robot that a batch of robots has long pushed out of the cache. So a route found to reach the goal
+    over unchanged costs is stamped (`stamps`, `tally[CHAIN]`) and is not walked again while the robot's cell
+    lies on it and no stamped cell's cost changed (checked in the windows `_update_costs_at` recomputed): the
+    robot's route is then the stamped one from its cell on, the same cells with the same costs.
     """
+    join_m, spacing, width, height, band, cell_m = settings[0], settings[1], settings[2], settings[3], settings[4], settings[5]
+    lookahead, goal_x, goal_y = settings[10], settings[11], settings[12]
+    version = map_tally[VERSION]
+    stale, compare = tally[COSTS_VERSION] != version, tally[USED_VERSION] != version
     hit_points = _place_beams(x, y, cos, sin, mounts, body_directions, distance_cm, hits, 0.0)[3]
-    count, fresh = _add_points(hit_points, hits, np.empty((0, 2)), last_hits, map_settings[0], map_settings[1],
-                               map_settings[2], map_settings[3], map_settings[4], map_settings[5], occupied, store, count)
+    count, fresh = _add_points(hit_points, hits, np.empty((0, 2)), last_hits, join_m, spacing, width, height, band, cell_m,
+                               occupied, store, map_tally[COUNT])
     changed = len(fresh) > 0
-    safe, lethal, weight, lethal_cost = cost_settings[0], cost_settings[1], cost_settings[2], cost_settings[3]
+    map_tally[COUNT] = count
+    map_tally[VERSION] += changed
+    if python_hypot(goal_x - x, goal_y - y) <= lookahead:
+        return relative_bearing(heading, math.atan2(goal_y - y, goal_x - x))
+    safe, lethal, weight, lethal_cost = settings[6], settings[7], settings[8], settings[9]
+    rows, cols = occupied.shape
+    flat = costs.reshape(-1)
     if stale:
         _update_costs(occupied, marked, clearance, walls, costs, offset_distance, safe, lethal, weight, lethal_cost, False)
+        tally[CHAIN] = 0
     elif changed:  # the costs were those of the map before this step: its new cells are all there is to add
-        cols = occupied.shape[1]
         _update_costs_at(fresh // cols, fresh % cols, marked, clearance, walls, costs, offset_distance, safe, lethal,
                          weight, lethal_cost, False)
-    route_count, unchanged = 0, False
-    if len(predecessors):
-        route_count, unchanged = _route_cells(predecessors, start, goal, used_costs, costs.reshape(-1), compare or changed,
-                                              cells)
-    return count, changed, route_count, unchanged
+        if tally[CHAIN] and _stamped_cost_changed(fresh, rows, cols, offset_distance.shape[0] // 2, stamps, tally[CHAIN],
+                                                  flat, used_costs):
+            tally[CHAIN] = 0
+    tally[COSTS_VERSION] = map_tally[VERSION]
+    start = min(max(int(y / cell_m), 0), rows - 1) * cols + min(max(int(x / cell_m), 0), cols - 1)  # `SensedMap.cell_index`
+    goal = min(max(int(goal_y / cell_m), 0), rows - 1) * cols + min(max(int(goal_x / cell_m), 0), cols - 1)
+    if not (tally[CHAIN] and stamps[start] == tally[CHAIN]):
+        route_count, unchanged = 0, False
+        if tally[PLANNED]:
+            route_count, unchanged = _route_cells(predecessors, start, goal, used_costs, flat, compare or changed, cells)
+        if not (tally[PLANNED] and unchanged and cells[route_count - 1] == goal):
+            _replan(flat, rows, cols, goal, cost_to_go, predecessors, used_costs, tally, map_tally[VERSION])
+            route_count, _ = _route_cells(predecessors, start, goal, used_costs, flat, False, cells)
+        if cells[route_count - 1] == goal:  # it reaches the goal over the costs of its Dijkstra: stamp it
+            tally[CHAINS] += 1
+            tally[CHAIN] = tally[CHAINS]
+            for k in range(route_count):
+                stamps[cells[k]] = tally[CHAIN]
+    target_x, target_y = _pursuit_along(x, y, start, goal, predecessors, centre_x, centre_y, lookahead, goal_x, goal_y)
+    return relative_bearing(heading, math.atan2(target_y - y, target_x - x))
+
+
+@njit(cache=True)
+def _stamped_cost_changed(fresh, rows, cols, reach, stamps, chain, costs, used_costs) -> bool:
+    """Whether a cell stamped `chain` in the windows (2 reach + 1 cells wide) around the `fresh` cells, those
+    whose costs `_update_costs_at` recomputed, now costs other than at the last Dijkstra (`used_costs`)."""
+    for k in range(len(fresh)):
+        row, col = fresh[k] // cols, fresh[k] % cols
+        for r in range(max(0, row - reach), min(rows, row + reach + 1)):
+            for c in range(max(0, col - reach), min(cols, col + reach + 1)):
+                i = r * cols + c
+                if stamps[i] == chain and costs[i] != used_costs[i]:
+                    return True
+    return False
+
+
+@njit(cache=True)
+def _replan(costs, rows, cols, goal, cost_to_go, predecessors, used_costs, tally, version) -> None:
+    """Dijkstra from the `goal` cell on `costs` into `cost_to_go` and `predecessors`, in place: only the cells
+    whose route crosses a cost that rose since the last Dijkstra, on `used_costs` (`_grid_dijkstra_after_rise`;
+    an episode's first starts from the plan on the walls' costs alone, `SensedRoute._load_walls_plan`). Where
+    that cannot run, the full run. Then `used_costs` are `costs`, and `tally` says so."""
+    if not _grid_dijkstra_after_rise(costs, rows, cols, goal, used_costs, cost_to_go, predecessors, _DIAGONAL_HALF):
+        full_cost_to_go, full_predecessors, valid = _grid_dijkstra(costs, rows, cols, goal, _DIAGONAL_HALF)
+        if not valid:
+            raise ValueError(_INVALID_COSTS)
+        cost_to_go[:] = full_cost_to_go
+        predecessors[:] = full_predecessors
+    used_costs[:] = costs
+    tally[USED_VERSION] = version
+    tally[PLANNED] = 1
+    tally[REPLANS] += 1
+    tally[CHAIN] = 0  # new predecessors: no route is verified yet
+
+
+@njit(cache=True)
+def _pursuit_along(x, y, start, goal, predecessors, centre_x, centre_y, lookahead, goal_x, goal_y) -> tuple[float, float]:
+    """The centre of the first cell of the route from cell `start` along the `predecessors` to the `goal` cell
+    that lies at least `lookahead` [m] along it from (x, y) [m], or the goal (`goal_x`, `goal_y`) if the route is
+    shorter (`centre_x` by column, `centre_y` by row [m])."""
+    cols = len(centre_x)
+    travelled, previous_x, previous_y, node = 0.0, x, y, start
+    while node != goal:
+        node = predecessors[node]
+        if node < 0:
+            break
+        point_x, point_y = centre_x[node % cols], centre_y[node // cols]
+        travelled += python_hypot(point_x - previous_x, point_y - previous_y)
+        previous_x, previous_y = point_x, point_y
+        if travelled >= lookahead:
+            return previous_x, previous_y
+    return goal_x, goal_y
+
+
+@njit(cache=True, inline="always")
+def _exact_square(x: float) -> tuple[float, float]:
+    """x * x and its rounding error, exactly (Dekker's product of Veltkamp halves; no overflow here)."""
+    t = x * 134217729.0  # 2**27 + 1
+    high = t - (t - x)
+    low = x - high
+    product = high * high
+    cross = high * low + low * high
+    square = product + cross
+    return square, product - square + cross + low * low
+
+
+@njit(cache=True)
+def python_hypot(x: float, y: float) -> float:
+    """Python's `math.hypot(x, y)`, the same float: CPython's `vector_norm` for two coordinates (scaled by a power
+    of two, the squares summed with their rounding errors, then a square root with a differential correction),
+    which is not the C library's `hypot` that numba's `math.hypot` calls. Subnormal inputs are not handled
+    (distances on a field are never that small)."""
+    ax, ay = abs(x), abs(y)
+    if math.isinf(ax) or math.isinf(ay):
+        return math.inf
+    if math.isnan(ax) or math.isnan(ay):
+        return math.nan
+    largest = max(ax, ay)
+    if largest == 0.0:
+        return 0.0
+    scale = math.ldexp(1.0, -math.frexp(largest)[1])
+    total, errors_of_squares, errors_of_sums = 1.0, 0.0, 0.0
+    for value in (ax * scale, ay * scale):
+        square, error = _exact_square(value)
+        summed = total + square
+        errors_of_sums += (total - summed) + square
+        total = summed
+        errors_of_squares += error
+    root = math.sqrt(total - 1.0 + (errors_of_squares + errors_of_sums))
+    square, error = _exact_square(root)
+    summed = total - square
+    errors_of_sums += (total - summed) - square
+    errors_of_squares -= error
+    root += (summed - 1.0 + (errors_of_squares + errors_of_sums)) / (2.0 * root)
+    return root / scale
+
+
+@njit(cache=True)
+def relative_bearing(heading: float, direction: float) -> float:
+    """`ugv_gym.kinematics.relative_bearing_deg` for floats, the same float: `math.degrees` is a product with
+    180 / pi, and numba's float `%` has Python's sign rule."""
+    return (-((direction - heading) * _DEGREES_PER_RADIAN) + 180.0) % 360.0 - 180.0
 
 
 @njit(cache=True)
@@ -348,15 +521,14 @@ def grid_cost_to_go_after_rise(costs: np.ndarray, rows: int, cols: int, source: 
     """`grid_cost_to_go(costs, rows, cols, source)` given its arrays for `previous_costs`, where no cost is
     lower now: the same arrays, bit for bit, recomputing only the cells whose route to `source` crosses a cell
     whose cost rose (`_grid_dijkstra_after_rise` says why they are the same). Falls back to the full run where
-    a cost fell, the source's cost changed or a cost is not valid there."""
+    a cost fell, the source's cost changed or a cost is not valid there. The previous arrays are not changed."""
     costs = np.ascontiguousarray(costs, dtype=float)
     cells = (rows * cols,)
     if costs.shape == cells == np.shape(previous_costs) == np.shape(previous_cost_to_go) == np.shape(previous_predecessors):
-        cost_to_go, predecessors, valid = _grid_dijkstra_after_rise(
-            costs, rows, cols, source, np.ascontiguousarray(previous_costs, dtype=float),
-            np.ascontiguousarray(previous_cost_to_go, dtype=float), np.ascontiguousarray(previous_predecessors, dtype=np.int32),
-            _DIAGONAL_HALF)
-        if valid:
+        cost_to_go = np.array(previous_cost_to_go, dtype=float)  # copies: the kernel works in place
+        predecessors = np.array(previous_predecessors, dtype=np.int32)
+        if _grid_dijkstra_after_rise(costs, rows, cols, source, np.ascontiguousarray(previous_costs, dtype=float),
+                                     cost_to_go, predecessors, _DIAGONAL_HALF):
             return cost_to_go, predecessors
     return grid_cost_to_go(costs, rows, cols, source)
 
@@ -374,10 +546,12 @@ def _push_entry(cell: int, cost: float, scale: float, mask: int, head: np.ndarra
 
 
 @njit(cache=True)
-def _grid_dijkstra_after_rise(costs, rows, cols, source, previous_costs, previous_cost_to_go, previous_predecessors,
-                              diagonal_half):
-    """`grid_cost_to_go_after_rise`'s kernel: the cost-to-go and predecessors, and whether it could run (else
-    the caller runs `_grid_dijkstra`).
+def _grid_dijkstra_after_rise(costs, rows, cols, source, previous_costs, cost_to_go, predecessors, diagonal_half) -> bool:
+    """`grid_cost_to_go_after_rise`'s kernel, in place: `cost_to_go` and `predecessors`, those of the run on
+    `previous_costs`, become those on `costs`. Returns whether it could run (else nothing changed, and the
+    caller runs `_grid_dijkstra`). Each cell outside the affected set keeps its values, so working in place
+    reads the same: the descendants are found before any predecessor changes, and each kept cell's cost-to-go
+    is final from the start.
 
     Why the arrays are `_grid_dijkstra`'s on `costs`:
     - Each float sum `d[v] + half * (cost[v] + cost[u])` rounds monotonically, so a cell's cost-to-go (the
@@ -400,15 +574,15 @@ def _grid_dijkstra_after_rise(costs, rows, cols, source, previous_costs, previou
     lightest, heaviest = np.inf, 0.0
     for i in range(n):
         if not (0.0 < previous_costs[i] <= costs[i] < np.inf):  # a fall, or not positive and finite (NaN too)
-            return np.empty(0), np.empty(0, dtype=np.int32), False
+            return False
         lightest = min(lightest, costs[i])
         heaviest = max(heaviest, costs[i])
         if costs[i] != previous_costs[i]:
             state[i] = 1
             affected[count] = i
             count += 1
-    if state[source] or previous_cost_to_go[source] != 0.0 or heaviest > lightest * 2.0**24:
-        return np.empty(0), np.empty(0, dtype=np.int32), False
+    if state[source] or cost_to_go[source] != 0.0 or heaviest > lightest * 2.0**24:
+        return False
     d_rows = np.array([-1, -1, -1, 0, 0, 1, 1, 1])
     d_cols = np.array([-1, 0, 1, -1, 1, -1, 0, 1])
     halves = np.array([diagonal_half, 0.5, diagonal_half, 0.5, 0.5, diagonal_half, 0.5, diagonal_half])
@@ -421,15 +595,14 @@ def _grid_dijkstra_after_rise(costs, rows, cols, source, previous_costs, previou
             rr, cc = r + d_rows[j], c + d_cols[j]
             if 0 <= rr < rows and 0 <= cc < cols:
                 u = rr * cols + cc
-                if not state[u] and previous_predecessors[u] == v:
+                if not state[u] and predecessors[u] == v:
                     state[u] = 1
                     affected[count] = u
                     count += 1
     affected = affected[:count]
-    dist = previous_cost_to_go.copy()
-    predecessors = previous_predecessors.copy()
+    dist = cost_to_go
     if not count:
-        return dist, predecessors, True
+        return True
     seeds = np.empty(count, dtype=np.int64)
     count_seeds = 0
     for u in affected:
@@ -504,7 +677,7 @@ def _grid_dijkstra_after_rise(costs, rows, cols, source, previous_costs, previou
                     if best < 0 or dist[v] < dist[best] or (dist[v] == dist[best] and v > best):
                         best = v
         predecessors[u] = best
-    return dist, predecessors, True
+    return True
 
 
 @njit(cache=True)

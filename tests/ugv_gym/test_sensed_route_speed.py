@@ -24,7 +24,8 @@ from ugv_gym.hits import hit_mask
 from ugv_gym.kinematics import Pose
 from ugv_gym.sensed_expert import SensedExpertController
 from ugv_gym.sensed_map import POINT_SPACING_M, WALL_BAND_M, SensedMap
-from ugv_gym.sensed_route import LETHAL_COST, SensedRoute, grid_cost_to_go, grid_cost_to_go_after_rise
+from ugv_gym.sensed_route import (COSTS_VERSION, LETHAL_COST, PLANNED, REPLANS, USED_VERSION, SensedRoute, grid_cost_to_go,
+                                  grid_cost_to_go_after_rise)
 
 
 def grid_graph(rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, csr_matrix]:
@@ -123,7 +124,7 @@ class ReferenceRoute(SensedRoute):
                                 config.arc_half_angle_deg, seen_range_m=0.0, extend_m=config.extend_m)
 
     def cell_costs(self) -> np.ndarray:
-        if self._version == self.map.version:
+        if self.tally[COSTS_VERSION] == self.map.version:
             return self._cost_grid.ravel()
         clearance = self._clearance_to_hits()
         if self._cost_grid is None:
@@ -131,7 +132,7 @@ class ReferenceRoute(SensedRoute):
         else:
             for r0, r1, c0, c1 in self._changed:
                 self._cost_grid[r0:r1, c0:c1] = self._cost_of(np.minimum(clearance[r0:r1, c0:c1], self._walls[r0:r1, c0:c1]))
-        self._version = self.map.version
+        self.tally[COSTS_VERSION] = self.map.version
         return self._cost_grid.ravel()
 
     def _cost_of(self, clearance: np.ndarray) -> np.ndarray:
@@ -173,9 +174,9 @@ class ReferenceRoute(SensedRoute):
         rows, cols = sensed.shape
         goal_row, goal_col = sensed.cells(np.array([self.goal]))
         self._goal_cell = int(goal_row[0] * cols + goal_col[0])
-        self.cost_to_go, self._next = scipy_cost_to_go(costs, rows, cols, self._goal_cell)
-        self._used_costs, self._used_version = costs.copy(), self.map.version
-        self.replans += 1
+        cost_to_go, predecessors = scipy_cost_to_go(costs, rows, cols, self._goal_cell)
+        self._cost_to_go[:], self._next[:], self._used_costs[:] = cost_to_go, predecessors, costs
+        self.tally[USED_VERSION], self.tally[PLANNED], self.tally[REPLANS] = self.map.version, 1, self.tally[REPLANS] + 1
 
 
 def random_costs(rng: np.random.Generator, rows: int, cols: int, kind: int) -> np.ndarray:
