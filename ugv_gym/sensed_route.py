@@ -22,6 +22,12 @@ observation a model was trained on. scipy cost a replan ~2.3 ms on a 100 x 100 g
 its binary heap; `grid_cost_to_go` gets the same arrays in a quarter of that (see its docstring for why they
 are the same). The test suite checks it against scipy on many grids.
 
+A route whose map has no arcs or extensions (the route observation's) steps in one compiled call,
+`step_route`, which updates the route's arrays in place (its counters too, in `tally`), so that
+`ugv_gym.route_batch` can step many robots' routes in one kernel. Within it, an episode's first Dijkstra
+starts from a cached plan on the walls' costs alone (`_walls_plan`), and a route verified to reach the goal
+over unchanged costs is stamped rather than walked again (`step_route` says when that holds).
+
 Units: metres, radians for poses (counter-clockwise from +x), bearings in degrees (negative = left).
 """
 
