@@ -14,7 +14,8 @@ whenever a new hit changes a cell the route crosses) has no target; its ratio is
 `--profile N` instead runs the two users of `ugv_gym.sensed_route` on the first N validation fields (the
 shipped `fnn` on `observation="route"`, and the sensed-map teacher `expert-sensed`) and prints the wall time
 per step of the route's parts (the map update, the cell costs, Dijkstra, the route and pursuit point), timed
-around each call without a profiler, so the figures are the real ones.
+around each call without a profiler, so the figures are the real ones. The route observation runs all of them
+inside one compiled call per env step (`ugv_gym.route_batch`), which is timed whole.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from ugv_avoid.evaluation import make_env
 from ugv_gym.geometry import RobotBody
 from ugv_gym.obstacle_memory import ObstacleMemory
 from ugv_gym.sensed_map import SensedMap
+from ugv_gym.route_batch import RouteBatch
 from ugv_gym.sensed_route import SensedRoute
 
 
@@ -58,7 +60,8 @@ def profile_route(fields: int) -> None:
     from ugv_avoid.evaluation import run_episode
 
     torch.set_num_threads(1)
-    parts = {"map update (SensedMap.add_readings)": (SensedMap, "add_readings"),
+    parts = {"whole step, one kernel (RouteBatch.step_bearings)": (RouteBatch, "step_bearings"),
+             "map update (SensedMap.add_readings)": (SensedMap, "add_readings"),
              "cell costs (SensedRoute.cell_costs)": (SensedRoute, "cell_costs"),
              "Dijkstra (SensedRoute._replan)": (SensedRoute, "_replan"),
              "route, incl. costs and Dijkstra": (SensedRoute, "route"),
