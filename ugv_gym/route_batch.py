@@ -21,11 +21,6 @@ from numba.typed import List
 from ugv_gym.sensed_map import COUNT, store_with_room
 from ugv_gym.sensed_route import SensedRoute, step_route
 
-# One placeholder per array of `SensedRoute.kernel_arrays`, which gives each typed list its element type.
-_PLACEHOLDERS = (np.zeros(13), np.zeros(2, np.int64), np.zeros(4, np.int64), np.zeros((1, 2)), np.zeros((5, 2)),
-                 np.zeros((1, 1), bool), np.zeros((1, 1), bool), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)),
-                 np.zeros((1, 1)), np.zeros(1), np.zeros(1, np.int32), np.zeros(1), np.zeros(1, np.int64), np.zeros(1),
-                 np.zeros(1), np.zeros(1, np.int64))
 _STORE = 3  # the point store's place in `kernel_arrays`
 
 
@@ -38,8 +33,7 @@ class RouteBatch:
 
     def __init__(self, count: int):
         self.routes: list[SensedRoute | None] = [None] * count
-        # built (and read back) in cached kernels: a typed list's own methods compile in every process (~3 s)
-        self._arrays = _new_lists(_PLACEHOLDERS, count)
+        self._arrays: tuple | None = None  # a typed list per kernel array, made at the first batchable start
         self._batched = np.zeros(count, dtype=bool)  # each robot's route is `batchable`
         self._beams: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -48,6 +42,8 @@ class RouteBatch:
         self.routes[row] = route
         self._batched[row] = route.batchable
         if route.batchable:
+            if self._arrays is None:  # in cached kernels: a typed list's own methods compile in every process (~3 s)
+                self._arrays = _new_lists(route.kernel_arrays(), len(self.routes))
             _place(row, self._arrays, route.kernel_arrays())  # one call: a typed list's setitem from Python costs ~0.1 ms
             self._beams = (route.map.beams.mounts, route.map.beams.directions)  # the body's: the same for every robot
 
@@ -83,7 +79,8 @@ def _repeated(array, count):
 
 @njit(cache=True)
 def _new_lists(placeholders, count):
-    """A typed list per placeholder, each of `count` references to it (one cached kernel for all)."""
+    """A typed list per array of `placeholders` (a route's `kernel_arrays`, which give the lists their element
+    types), each of `count` references to it (one cached kernel for all)."""
     p = placeholders
     return (_repeated(p[0], count), _repeated(p[1], count), _repeated(p[2], count), _repeated(p[3], count),
             _repeated(p[4], count), _repeated(p[5], count), _repeated(p[6], count), _repeated(p[7], count),

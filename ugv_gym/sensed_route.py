@@ -518,7 +518,7 @@ def grid_cost_to_go(costs: np.ndarray, rows: int, cols: int, source: int) -> tup
         raise ValueError(f"costs: expected shape ({rows * cols},) for a {rows} x {cols} grid, got {costs.shape}")
     cost_to_go, predecessors, valid = _grid_dijkstra(costs, rows, cols, source, _DIAGONAL_HALF)
     if not valid:
-        raise ValueError("costs: every cell cost must be positive and finite, the largest at most 2**24 times the smallest")
+        raise ValueError(_INVALID_COSTS)
     return cost_to_go, predecessors
 
 
