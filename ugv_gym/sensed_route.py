@@ -127,7 +127,7 @@ class SensedRoute:
                                    self.circumradius + config.margin_m, config.lethal_m, config.clearance_weight,
                                    LETHAL_COST, config.lookahead_m, self.goal[0], self.goal[1]])
         self.cell_costs()  # every cell's cost once (no hits yet); later steps update the new hits' neighbourhoods
-        self._walls_costs = self._cost_grid.ravel().copy()
+        self._walls_costs = self._cost_grid.ravel()  # until `_load_walls_plan` takes the cache's copy
         self._load_walls_plan()
 
     def restart(self, goal_xy) -> None:
@@ -148,6 +148,7 @@ class SensedRoute:
         starts from: costs only rise from those."""
         key = (*self.map.shape, *self._settings[2:10].tolist(), self._goal_cell)  # what the walls-only plan rests on
         plan = _walls_plan(key, self._walls_costs, *self.map.shape, self._goal_cell)
+        self._walls_costs = plan[0]  # the same costs for every goal cell of this field size; shared, never written
         for array, planned in zip((self._used_costs, self._cost_to_go, self._next), plan):
             array[:] = planned
 
@@ -356,8 +357,7 @@ def step_route(x, y, heading, cos, sin, distance_cm, hits, mounts, body_directio
                                                   flat, used_costs):
             tally[CHAIN] = 0
     tally[COSTS_VERSION] = map_tally[VERSION]
-    start = min(max(int(y / cell_m), 0), rows - 1) * cols + min(max(int(x / cell_m), 0), cols - 1)  # `SensedMap.cell_index`
-    goal = min(max(int(goal_y / cell_m), 0), rows - 1) * cols + min(max(int(goal_x / cell_m), 0), cols - 1)
+    start, goal = _cell_index(x, y, cell_m, rows, cols), _cell_index(goal_x, goal_y, cell_m, rows, cols)
     if not (tally[CHAIN] and stamps[start] == tally[CHAIN]):
         route_count, unchanged = 0, False
         if tally[PLANNED]:
@@ -372,6 +372,12 @@ def step_route(x, y, heading, cos, sin, distance_cm, hits, mounts, body_directio
                 stamps[cells[k]] = tally[CHAIN]
     target_x, target_y = _pursuit_along(x, y, start, goal, predecessors, centre_x, centre_y, lookahead, goal_x, goal_y)
     return relative_bearing(heading, math.atan2(target_y - y, target_x - x))
+
+
+@njit(cache=True, inline="always")
+def _cell_index(x: float, y: float, cell_m: float, rows: int, cols: int) -> int:
+    """`SensedMap.cell_index` in a kernel: the same truncation and clipping."""
+    return min(max(int(y / cell_m), 0), rows - 1) * cols + min(max(int(x / cell_m), 0), cols - 1)
 
 
 @njit(cache=True)
