@@ -40,14 +40,16 @@ import numpy as np
 from numba import njit
 
 from ugv_common.config import check_choice, check_positive
-from ugv_gym.hits import Odometry
+from ugv_gym.hits import Odometry, hit_mask
 from ugv_gym.kinematics import Pose, paper_deg_to_ccw_rad
-from ugv_gym.sensed_map import SensedMap
+from ugv_gym.sensed_map import SensedMap, points_near
 from ugv_gym.sensed_route import LETHAL_COST, SensedRoute
 
 POSE_SOURCES = ("true", "odometry")
 CANDIDATE_STEP_DEG = 5.0  # the candidate TGs of the safety filter and the scores, this far apart
 _TURN_SAMPLE_DEG = 10.0
+#: `last_choice` by `_first_clear`'s choice: the pursuit TG, a safe grid TG, or none clear (the pursuit TG kept).
+_CHOICES = ("pursuit", "safety", "blocked")
 #: Steps along a candidate's heading at whose end its cost-to-go is read (the horizon of the safety check).
 _SCORE_STEPS = 2
 #: Within this many cm the two sides of the obstacle memory count as equally free (`coached_deflection_deg`).
@@ -188,34 +190,81 @@ class SensedExpertConfig:
 
 
 @njit(cache=True)
+def _motion_clear(x0: float, y0: float, heading: float, turn: float, fractions: np.ndarray, advances: np.ndarray,
+                  points: np.ndarray, half_l: float, half_w: float, width: float, height: float) -> bool:
+    """Whether the turn [rad] (sampled at `fractions` of it), then each of `advances` [m] along the final heading,
+    keep the body rectangle (half sizes [m]) off every point (k, 2) and inside the field."""
+    final = heading + turn
+    cos_final, sin_final = np.cos(final), np.sin(final)
+    for s in range(len(fractions) + len(advances)):
+        if s < len(fractions):
+            theta, x, y = heading + turn * fractions[s], x0, y0
+        else:
+            theta = final
+            x, y = x0 + cos_final * advances[s - len(fractions)], y0 + sin_final * advances[s - len(fractions)]
+        cos, sin = np.cos(theta), np.sin(theta)
+        corner_x = abs(cos) * half_l + abs(sin) * half_w
+        corner_y = abs(sin) * half_l + abs(cos) * half_w
+        if not (x - corner_x >= 0 and x + corner_x <= width and y - corner_y >= 0 and y + corner_y <= height):
+            return False
+        for k in range(points.shape[0]):
+            dx, dy = points[k, 0] - x, points[k, 1] - y
+            if abs(dx * cos + dy * sin) <= half_l and abs(-dx * sin + dy * cos) <= half_w:
+                return False
+    return True
+
+
+@njit(cache=True)
 def _clear_motions(x0: float, y0: float, heading: float, turns: np.ndarray, fractions: np.ndarray, advances: np.ndarray,
                    points: np.ndarray, half_l: float, half_w: float, width: float, height: float) -> np.ndarray:
-    """(c,) whether each turn [rad] (sampled at `fractions` of it), then each of `advances` [m] along the final
-    heading, keep the body rectangle (half sizes [m]) off every point (k, 2) and inside the field."""
-    out = np.ones(len(turns), dtype=np.bool_)
-    samples = len(fractions) + len(advances)
+    """(c,) `_motion_clear` of each turn [rad]."""
+    out = np.empty(len(turns), dtype=np.bool_)
     for c in range(len(turns)):
-        final = heading + turns[c]
-        cos_final, sin_final = np.cos(final), np.sin(final)
-        for s in range(samples):
-            if s < len(fractions):
-                theta, x, y = heading + turns[c] * fractions[s], x0, y0
-            else:
-                theta = final
-                x, y = x0 + cos_final * advances[s - len(fractions)], y0 + sin_final * advances[s - len(fractions)]
-            cos, sin = np.cos(theta), np.sin(theta)
-            corner_x = abs(cos) * half_l + abs(sin) * half_w
-            corner_y = abs(sin) * half_l + abs(cos) * half_w
-            if not (x - corner_x >= 0 and x + corner_x <= width and y - corner_y >= 0 and y + corner_y <= height):
-                out[c] = False
-                break
-            for k in range(points.shape[0]):
-                dx, dy = points[k, 0] - x, points[k, 1] - y
-                if abs(dx * cos + dy * sin) <= half_l and abs(-dx * sin + dy * cos) <= half_w:
-                    out[c] = False
-                    break
-            if not out[c]:
-                break
+        out[c] = _motion_clear(x0, y0, heading, turns[c], fractions, advances, points, half_l, half_w, width, height)
+    return out
+
+
+@njit(cache=True)
+def _first_clear(x0: float, y0: float, heading: float, pursuit_deg: float, pursuit_turn: float, grid_deg: np.ndarray,
+                 grid_turns: np.ndarray, fractions: np.ndarray, advances: np.ndarray, points: np.ndarray,
+                 extensions: np.ndarray, reach: float, half_l: float, half_w: float, margins: np.ndarray, width: float,
+                 height: float) -> tuple[int, float]:
+    """The safety filter's choice: (0 the pursuit, 1 a grid candidate, 2 none clear) and its TG [deg].
+
+    The candidates are the pursuit TG (turn `pursuit_turn` [rad]), then the grid's (`grid_deg`, turns
+    `grid_turns` [rad]) nearest it first (a stable order: ties keep the grid's); the first whose motion is clear
+    of the map's points within `reach` [m] (`points_near`) with the body grown by each of `margins` in turn
+    [m] is taken. None clear: the pursuit TG. The same choice as `_clear_motions` over every candidate, which
+    this stops at the first clear one."""
+    near = points_near(points, extensions, x0, y0, reach)
+    order = np.argsort(np.abs(grid_deg - pursuit_deg), kind="mergesort")
+    for margin in margins:
+        if _motion_clear(x0, y0, heading, pursuit_turn, fractions, advances, near, half_l + margin, half_w + margin,
+                         width, height):
+            return 0, pursuit_deg
+        for c in order:
+            if _motion_clear(x0, y0, heading, grid_turns[c], fractions, advances, near, half_l + margin, half_w + margin,
+                             width, height):
+                return 1, grid_deg[c]
+    return 2, pursuit_deg
+
+
+@njit(cache=True)
+def _bilinear_cost(fx: np.ndarray, fy: np.ndarray, cost_to_go: np.ndarray, rows: int, cols: int, cell_m: float,
+                   unreachable: float) -> np.ndarray:
+    """(c,) the cost-to-go [m] at grid coordinates (fx, fy) [cells, 0 at the first cell's centre], bilinear
+    between the four cell centres around each (clipped to the grid); `cost_to_go` (rows * cols,) is in cells,
+    and an unreachable (infinite) cell counts `unreachable` [m]."""
+    out = np.empty(len(fx))
+    for c in range(len(fx)):
+        x0 = min(max(int(np.floor(fx[c])), 0), cols - 2)
+        y0 = min(max(int(np.floor(fy[c])), 0), rows - 2)
+        tx, ty = min(max(fx[c] - x0, 0.0), 1.0), min(max(fy[c] - y0, 0.0), 1.0)
+        corners = np.empty(4)
+        for k, index in enumerate((y0 * cols + x0, y0 * cols + x0 + 1, (y0 + 1) * cols + x0, (y0 + 1) * cols + x0 + 1)):
+            value = cost_to_go[index] * cell_m
+            corners[k] = value if np.isfinite(value) else unreachable
+        out[c] = (1 - ty) * ((1 - tx) * corners[0] + tx * corners[1]) + ty * ((1 - tx) * corners[2] + tx * corners[3])
     return out
 
 
@@ -252,11 +301,14 @@ class SensedExpertController:
         self.planner: SensedRoute | None = None
         self._layout = None
         self._step = -1
+        self._pursuit_deg = 0.0  # the pursuit bearing at the readings of step `_step` (`observe`)
         self._odometry = Odometry(1)
         self._replans_before = 0
         self.last_choice = "pursuit"
         self.score_candidates = bool(score_candidates) or config.coach_margin_m is not None
         self.candidates_deg = candidate_grid_deg(self.max_turn_deg)
+        self._candidate_turns = np.asarray(paper_deg_to_ccw_rad(self.candidates_deg), dtype=float)
+        self._margins = np.array([config.safety_m, 0.0])  # the safety filter's, in turn: with the margin, then without
         self._scores: CandidateScores | None = None
         self._advances = np.array([0.5, 1.0, 2.0]) * self.step_length_m  # the advance, sampled, and one step beyond
         self._turn_fractions = np.linspace(0.0, 1.0, max(2, math.ceil(self.max_turn_deg / _TURN_SAMPLE_DEG) + 1))  # of the turn, sampled
@@ -298,7 +350,15 @@ class SensedExpertController:
         if self.config.pose_source == "odometry" and env.steps > 0:
             self._odometry.advance(self.step_length_m * (env.steps - max(self._step, 0)), np.array([measurement.heading_rad]))
         self._step = env.steps
-        self.planner.add_readings(self.pose(), measurement.distances_cm, measurement.details.get("fusion_no_reading"))
+        # The readings and the pursuit bearing in one step of the route (one compiled call where it is
+        # `batchable`): the same map and bearing as `add_readings` then `pursuit_bearing_deg` (tested).
+        x, y, heading = self.pose()
+        distance_cm = np.asarray(measurement.distances_cm, dtype=float).reshape(5)
+        no_reading = measurement.details.get("fusion_no_reading")
+        hits = hit_mask(distance_cm, None if no_reading is None else np.asarray(no_reading).reshape(5), self.config.max_range_cm)
+        angle = np.array([heading])
+        self._pursuit_deg = self.planner.step_bearing_deg(x, y, heading, float(np.cos(angle)[0]), float(np.sin(angle)[0]),
+                                                          distance_cm, hits)
 
     @property
     def map(self) -> SensedMap | None:
@@ -314,30 +374,24 @@ class SensedExpertController:
     def deflection_deg(self) -> float:
         """The teacher's TG [deg] at the env's current state (adds the current readings first)."""
         self.observe()
-        pose = self.pose()
-        pursuit = min(max(self.planner.pursuit_bearing_deg(pose), -self.max_turn_deg), self.max_turn_deg)
-        return self._safe_deflection(pose, pursuit)
+        pursuit = min(max(self._pursuit_deg, -self.max_turn_deg), self.max_turn_deg)
+        return self._safe_deflection(self.pose(), pursuit)
 
     def _safe_deflection(self, pose: Pose, pursuit_deg: float) -> float:
-        """The pursuit TG if its motion is clear of the sensed hits, else the nearest clear TG."""
-        grid = self.candidates_deg
-        candidates = np.concatenate([[pursuit_deg], grid[np.argsort(np.abs(grid - pursuit_deg), kind="stable")]])
+        """The pursuit TG if its motion is clear of the sensed hits, else the nearest clear TG (`_first_clear`)."""
+        sensed, margins, layout = self.map, self._margins, self.env.layout
         reach = self.circumradius + 2 * self.step_length_m + self.config.safety_m
-        points = self.map.points_near(pose.x, pose.y, reach, extensions=True)
-        margins = (self.config.safety_m, 0.0)
-        if self.score_candidates:  # the grid's flags at both margins serve the decision too
-            order = np.concatenate([[0], 1 + np.argsort(np.abs(grid - pursuit_deg), kind="stable")])
-            flags = [self._clear(pose, np.concatenate([[pursuit_deg], grid]), points, margin) for margin in margins]
-            self._scores = CandidateScores(grid, self._cost_to_go_after(pose, grid), flags[0][1:], flags[1][1:])
-            flags = [f[order] for f in flags]
-        for m, margin in enumerate(margins):
-            clear = flags[m] if self.score_candidates else self._clear(pose, candidates, points, margin)
-            if clear.any():
-                choice = int(np.argmax(clear))
-                self.last_choice = "pursuit" if choice == 0 else "safety"
-                return float(candidates[choice])
-        self.last_choice = "blocked"
-        return pursuit_deg
+        choice, deflection = _first_clear(pose.x, pose.y, pose.heading, pursuit_deg, paper_deg_to_ccw_rad(pursuit_deg),
+                                          self.candidates_deg, self._candidate_turns, self._turn_fractions, self._advances,
+                                          sensed.points, sensed.extensions, reach, self.half_length, self.half_width,
+                                          margins, float(layout.width), float(layout.height))
+        self.last_choice = _CHOICES[choice]
+        if self.score_candidates:
+            grid = self.candidates_deg
+            points = sensed.points_near(pose.x, pose.y, reach, extensions=True)
+            flags = [self._clear(pose, points, margin) for margin in margins]
+            self._scores = CandidateScores(grid, self._cost_to_go_after(pose), flags[0], flags[1])
+        return float(deflection)
 
     def candidate_scores(self) -> CandidateScores:
         """The scores of every candidate TG at the last decision (`score_candidates=True`)."""
@@ -345,32 +399,26 @@ class SensedExpertController:
             raise RuntimeError("candidate_scores: build the teacher with score_candidates=True and call deflection_deg first")
         return self._scores
 
-    def _cost_to_go_after(self, pose: Pose, candidates_deg: np.ndarray) -> np.ndarray:
-        """(c,) the cost-to-go [m] at the end of each TG's turn and `_SCORE_STEPS` steps, bilinear between
-        the cell centres of the last Dijkstra (unreachable cells: the lethal cost over the field's diagonal)."""
+    def _cost_to_go_after(self, pose: Pose) -> np.ndarray:
+        """(K,) the cost-to-go [m] at the end of each grid candidate's turn and `_SCORE_STEPS` steps, bilinear
+        between the cell centres of the last Dijkstra (unreachable cells: the lethal cost over the field's
+        diagonal)."""
         sensed = self.map
         self.planner.ensure_planned(pose)
-        headings = pose.heading + paper_deg_to_ccw_rad(candidates_deg)
+        headings = pose.heading + self._candidate_turns
         reach = _SCORE_STEPS * self.step_length_m
-        fx = (pose.x + reach * np.cos(headings)) / sensed.cell_m - 0.5
+        fx = (pose.x + reach * np.cos(headings)) / sensed.cell_m - 0.5  # numpy's cosine and sine, as ever
         fy = (pose.y + reach * np.sin(headings)) / sensed.cell_m - 0.5
-        rows, cols = sensed.shape
-        grid = self.planner.cost_to_go.reshape(rows, cols) * sensed.cell_m
-        grid = np.where(np.isfinite(grid), grid, LETHAL_COST * math.hypot(sensed.width_m, sensed.height_m))
-        # np.clip's values, by maximum/minimum (np.clip's wrapper costs more than these 33 points' arithmetic)
-        x0 = np.minimum(np.maximum(np.floor(fx).astype(int), 0), cols - 2)
-        y0 = np.minimum(np.maximum(np.floor(fy).astype(int), 0), rows - 2)
-        tx, ty = np.minimum(np.maximum(fx - x0, 0.0), 1.0), np.minimum(np.maximum(fy - y0, 0.0), 1.0)
-        return ((1 - ty) * ((1 - tx) * grid[y0, x0] + tx * grid[y0, x0 + 1])
-                + ty * ((1 - tx) * grid[y0 + 1, x0] + tx * grid[y0 + 1, x0 + 1]))
+        return _bilinear_cost(fx, fy, self.planner.cost_to_go, *sensed.shape, sensed.cell_m,
+                              LETHAL_COST * math.hypot(sensed.width_m, sensed.height_m))
 
-    def _clear(self, pose: Pose, candidates_deg: np.ndarray, points: np.ndarray, margin: float) -> np.ndarray:
-        """(c,) whether each TG's turn (sampled every `_TURN_SAMPLE_DEG` of the largest), advance and one step
-        beyond keep the body grown by `margin` [m] off every point and inside the field."""
+    def _clear(self, pose: Pose, points: np.ndarray, margin: float) -> np.ndarray:
+        """(K,) whether each grid candidate's turn (sampled every `_TURN_SAMPLE_DEG` of the largest), advance and
+        one step beyond keep the body grown by `margin` [m] off every point and inside the field."""
         layout = self.env.layout
-        return _clear_motions(pose.x, pose.y, pose.heading, np.asarray(paper_deg_to_ccw_rad(candidates_deg), dtype=float),
-                              self._turn_fractions, self._advances, np.ascontiguousarray(points, dtype=float),
-                              self.half_length + margin, self.half_width + margin, float(layout.width), float(layout.height))
+        return _clear_motions(pose.x, pose.y, pose.heading, self._candidate_turns, self._turn_fractions, self._advances,
+                              points, self.half_length + margin, self.half_width + margin, float(layout.width),
+                              float(layout.height))
 
     # -- the common call ------------------------------------------------------------------------------
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,

@@ -53,6 +53,26 @@ COUNT, VERSION = 0, 1  # `SensedMap.tally`'s fields
 
 
 @njit(cache=True)
+def points_near(points: np.ndarray, extensions: np.ndarray, x: float, y: float, radius: float) -> np.ndarray:
+    """(k, 2) the rows of `points`, then of `extensions`, within `radius` of (x, y) in each axis
+    (`SensedMap.points_near`, which a compiled caller calls directly)."""
+    near = np.empty((len(points) + len(extensions), 2))
+    count = _copy_near(points, near, 0, x, y, radius)
+    return near[:_copy_near(extensions, near, count, x, y, radius)]
+
+
+@njit(cache=True)
+def _copy_near(source: np.ndarray, near: np.ndarray, count: int, x: float, y: float, radius: float) -> int:
+    """Append to `near` (after its first `count` rows) the rows of `source` within `radius` of (x, y) in each
+    axis; returns the rows `near` then holds."""
+    for k in range(len(source)):
+        if abs(source[k, 0] - x) <= radius and abs(source[k, 1] - y) <= radius:
+            near[count, 0], near[count, 1] = source[k, 0], source[k, 1]
+            count += 1
+    return count
+
+
+@njit(cache=True)
 def store_with_room(store: np.ndarray, count: int, join_m: float, arc_points: int) -> np.ndarray:
     """`store` (k, 2), whose first `count` rows are points, or a copy grown by doubling, with room for one more
     update's points: at most the five hits, the arc points and the nine joins' interior points (`_add_points`)."""
@@ -172,12 +192,7 @@ class SensedMap:
     def points_near(self, x: float, y: float, radius_m: float, extensions: bool = False) -> np.ndarray:
         """(k, 2) map points within `radius_m` of (x, y) [m] (in each axis), and with `extensions` the surface
         extensions' points too."""
-        points = self.points
-        if extensions and self._extension_chunks:
-            points = np.concatenate([points, self.extensions])
-        near = np.abs(points[:, 0] - x) <= radius_m
-        near &= np.abs(points[:, 1] - y) <= radius_m
-        return points[near]
+        return points_near(self.points, self.extensions if extensions else _NO_POINTS, x, y, radius_m)
 
     # -- adding readings ------------------------------------------------------------------------------
     def add_readings(self, pose: tuple[float, float, float], distance_cm: np.ndarray, no_reading: np.ndarray | None = None) -> int:
