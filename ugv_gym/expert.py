@@ -18,6 +18,7 @@ Conventions: metres, radians for poses (counter-clockwise from +x), degrees for 
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections import OrderedDict
 from typing import Any
@@ -59,37 +60,45 @@ class PathFollower:
         self.waypoints = waypoints
         self.lookahead_m = float(lookahead_m)
         self.max_turn_deg = float(max_turn_deg)
-        self._starts = waypoints[:-1]
-        self._directions = np.diff(waypoints, axis=0)
-        self._lengths = np.linalg.norm(self._directions, axis=1)
-        self._arc_at = np.concatenate([[0.0], np.cumsum(self._lengths)])
-        self.length_m = float(self._arc_at[-1])
+        directions = np.diff(waypoints, axis=0)
+        lengths = np.linalg.norm(directions, axis=1)
+        arc_at = np.concatenate([[0.0], np.cumsum(lengths)])
+        # Python floats, walked in Python: a route has a few legs, and numpy's per-call cost on arrays this
+        # small was most of the expert's decision. Each leg: start x, y, direction x, y, length [m].
+        self._legs = [tuple(float(v) for v in leg) for leg in np.column_stack([waypoints[:-1], directions, lengths])]
+        self._leg_starts_m = [float(a) for a in arc_at[:-1]]
+        self._leg_ends_m = [float(a) for a in arc_at[1:]]
+        self.length_m = float(arc_at[-1])
         self.progress_m = 0.0
 
     def track(self, x: float, y: float) -> float:
         """Project the centre (x, y) [m] onto the route near the last projection, advance `progress_m`
         to it, and return the cross-track distance [m] (the distance from the route)."""
         low, high = self.progress_m - _PROJECTION_BEHIND_M, self.progress_m + self.lookahead_m + _PROJECTION_AHEAD_M
-        window = (self._arc_at[1:] >= low) & (self._arc_at[:-1] <= high)
-        point = np.array([x, y])
-        relative = point - self._starts[window]
-        directions, lengths = self._directions[window], self._lengths[window]
-        t = np.clip(np.einsum("ij,ij->i", relative, directions) / np.maximum(lengths**2, 1e-300), 0.0, 1.0)
-        distances = np.linalg.norm(relative - t[:, None] * directions, axis=1)
-        best = int(np.argmin(distances))
-        arc = self._arc_at[:-1][window][best] + t[best] * lengths[best]
+        best_distance, best_arc = math.inf, 0.0
+        # The legs that overlap [low, high] in arc length are contiguous (arc length only grows along the route).
+        for index in range(bisect.bisect_left(self._leg_ends_m, low), len(self._legs)):
+            if self._leg_starts_m[index] > high:
+                break
+            start_x, start_y, direction_x, direction_y, length = self._legs[index]
+            relative_x, relative_y = x - start_x, y - start_y
+            t = min(max((relative_x * direction_x + relative_y * direction_y) / max(length * length, 1e-300), 0.0), 1.0)
+            off_x, off_y = relative_x - t * direction_x, relative_y - t * direction_y
+            distance = math.sqrt(off_x * off_x + off_y * off_y)
+            if distance < best_distance:  # the first of equal distances, as argmin
+                best_distance, best_arc = distance, self._leg_starts_m[index] + t * length
         # Progress never runs backwards: after a cut corner the nearest route point can lie on the leg
         # before it, and pulling the look-ahead point back would make the robot turn back and forth.
-        self.progress_m = max(self.progress_m, float(arc))
-        return float(distances[best])
+        self.progress_m = max(self.progress_m, best_arc)
+        return best_distance
 
     def point_at(self, arc_m: float) -> tuple[float, float]:
         """The route point [m] at arc length `arc_m` [m] (clamped to the route's ends)."""
         arc_m = min(max(arc_m, 0.0), self.length_m)
-        index = min(int(np.searchsorted(self._arc_at, arc_m, side="right")) - 1, len(self._lengths) - 1)
-        fraction = (arc_m - self._arc_at[index]) / self._lengths[index] if self._lengths[index] > 0 else 0.0
-        x, y = self._starts[index] + fraction * self._directions[index]
-        return float(x), float(y)
+        index = min(bisect.bisect_right(self._leg_starts_m, arc_m) - 1, len(self._legs) - 1)
+        start_x, start_y, direction_x, direction_y, length = self._legs[index]
+        fraction = (arc_m - self._leg_starts_m[index]) / length if length > 0 else 0.0
+        return start_x + fraction * direction_x, start_y + fraction * direction_y
 
     def deflection_deg(self, pose: Pose) -> float:
         """TG [deg] that faces the look-ahead point from `pose`, clipped to +/- max_turn_deg (negative =

@@ -166,6 +166,22 @@ def test_path_follower_tracks_progress_and_cross_track_distance():
         PathFollower(np.zeros((1, 2)))
 
 
+def test_path_follower_projects_onto_the_nearest_leg_of_its_window():
+    """track() against a shapely oracle: the distance to the legs within its arc-length window, and the
+    progress to the nearest point on them (routes short enough that the window holds every leg)."""
+    from shapely.geometry import LineString, Point
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        waypoints = np.cumsum(rng.uniform(0.02, 0.1, size=(int(rng.integers(2, 8)), 2)) * rng.choice([-1, 1], 2), axis=0)
+        follower = PathFollower(waypoints, lookahead_m=0.2)
+        route = LineString(waypoints)
+        assert route.length <= follower.lookahead_m + 0.5  # every leg in the window from progress 0
+        x, y = waypoints[0] + rng.normal(scale=0.05, size=2)
+        assert follower.track(x, y) == pytest.approx(route.distance(Point(x, y)), abs=1e-12)
+        assert follower.progress_m == pytest.approx(route.project(Point(x, y)), abs=1e-9)
+
+
 @pytest.mark.slow
 def test_expert_success_rate_on_200_random_fields():
     env = gym.make("UGVAvoid-v0", scenario="random")
