@@ -105,3 +105,42 @@ def test_the_kept_clearance_gives_the_costs_of_the_distance_transform():
         near = exact < safe
         assert near.any() and np.array_equal(kept[near], exact[near])
         assert np.all(kept[~near] >= safe)
+
+
+def test_the_safety_filter_takes_the_first_clear_candidate_of_the_exhaustive_check():
+    """`_first_clear` (which stops at the first clear candidate) chooses as checking every candidate does: the
+    pursuit TG, else the grid's nearest it first (stable order), with the safety margin, then without, else
+    none (the pursuit TG kept); its points are those of `points_near`, the map's points then its extensions
+    within the reach in each axis."""
+    from ugv_gym.kinematics import paper_deg_to_ccw_rad
+    from ugv_gym.sensed_expert import _clear_motions, _first_clear, candidate_grid_deg
+    from ugv_gym.sensed_map import points_near
+
+    rng = np.random.default_rng(7)
+    grid = candidate_grid_deg(80.0)
+    turns = np.asarray(paper_deg_to_ccw_rad(grid), dtype=float)
+    fractions, advances, margins = np.linspace(0.0, 1.0, 9), np.array([0.05, 0.1, 0.2]), np.array([0.03, 0.0])
+    half_l, half_w, reach, width, height = 0.14, 0.13, 0.45, 3.0, 3.0
+    choices = set()
+    for _ in range(300):
+        x, y, heading = *rng.uniform(0.3, 2.7, 2), rng.uniform(-np.pi, np.pi)
+        points = rng.uniform(0.0, 3.0, (int(rng.integers(0, 60)), 2))
+        extensions = rng.uniform(0.0, 3.0, (int(rng.integers(0, 10)), 2))
+        pursuit = float(rng.uniform(-80.0, 80.0))
+        both = np.concatenate([points, extensions])
+        near = both[(np.abs(both[:, 0] - x) <= reach) & (np.abs(both[:, 1] - y) <= reach)]
+        assert np.array_equal(points_near(points, extensions, x, y, reach), near)
+        candidates = np.concatenate([[pursuit], grid[np.argsort(np.abs(grid - pursuit), kind="stable")]])
+        expected = (2, pursuit)
+        for margin in margins:
+            clear = _clear_motions(x, y, heading, np.asarray(paper_deg_to_ccw_rad(candidates), dtype=float), fractions,
+                                   advances, near, half_l + margin, half_w + margin, width, height)
+            if clear.any():
+                first = int(np.argmax(clear))
+                expected = (0 if first == 0 else 1, float(candidates[first]))
+                break
+        chosen = _first_clear(x, y, heading, pursuit, float(paper_deg_to_ccw_rad(pursuit)), grid, turns, fractions,
+                              advances, points, extensions, reach, half_l, half_w, margins, width, height)
+        assert (chosen[0], float(chosen[1])) == expected
+        choices.add(expected[0])
+    assert choices == {0, 1, 2}  # the scenes reach every branch: pursuit, a safe grid TG, none clear
