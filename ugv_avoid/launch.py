@@ -16,6 +16,7 @@ the env stack happen inside `launch`, where a Ctrl-C is caught.
 
 from __future__ import annotations
 
+import gc
 import importlib
 import signal
 import sys
@@ -55,6 +56,11 @@ def launch(module: str, prog: str) -> None:
     if _interrupted and status == EXIT_OK:  # pressed, but the KeyboardInterrupt never reached the CLI
         print(f"\n{prog}: interrupted", file=sys.stderr)
         status = EXIT_INTERRUPTED
+    # The process ends here. The interpreter's final garbage collections would each traverse every object
+    # that exists now (over 200,000 once torch is imported: 0.6-0.8 s of every exit, measured); frozen, they
+    # skip them. Objects are still released, files closed and atexit handlers run; only reference cycles
+    # among them are left for the OS to reclaim, as Python never promises their finalizers at exit.
+    gc.freeze()
     raise SystemExit(status)
 
 

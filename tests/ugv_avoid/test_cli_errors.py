@@ -184,3 +184,23 @@ def test_the_benchmark_stops_between_jobs_on_a_swallowed_ctrl_c(tmp_path, monkey
     monkeypatch.setattr(launch, "_interrupted", True)  # as _on_interrupt leaves it when a library ate the exception
     with pytest.raises(KeyboardInterrupt):
         run_benchmark("fuzzy", "random:1", out=tmp_path / "out", progress=False)
+
+
+ENDING_CLI = '''
+import atexit, gc
+
+def main():
+    atexit.register(lambda: print("atexit ran; frozen", gc.get_freeze_count() > 0))
+    print("done", end="")  # left in the buffer: the exit still flushes it
+    return 0
+'''
+
+
+def test_a_cli_ends_with_its_objects_frozen_and_still_runs_atexit_and_flushes(tmp_path):
+    """`launch` freezes the garbage collector before the exit (the interpreter's final collections over every
+    object of a torch process cost about a second); the status, the atexit handlers and the buffers stand."""
+    (tmp_path / "ending_cli.py").write_text(ENDING_CLI)
+    code = f"import sys; sys.path.insert(0, {str(tmp_path)!r}); from ugv_avoid.launch import launch; launch('ending_cli', 'prog')"
+    process = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert process.returncode == 0
+    assert process.stdout == "doneatexit ran; frozen True\n"
