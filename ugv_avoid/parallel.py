@@ -26,7 +26,6 @@ which machine of a cluster ran it.
 
 from __future__ import annotations
 
-import collections
 import contextlib
 import multiprocessing
 import os
@@ -137,7 +136,7 @@ class Executor:
         return 1 if self._pool is None else self.backend.workers
 
     def map(self, fn: Callable[[Any, Any], Any], items: Sequence[Any], context: Any = None,
-            on_result: Callable[[int, Any], None] | None = None) -> list[Any]:
+            on_result: Callable[[int, Any], None] | None = None, affinity: Callable[[Any], Any] | None = None) -> list[Any]:
         """`[fn(context, item) for item in items]` on the backend; results in the order of `items`.
 
         Args:
@@ -146,13 +145,18 @@ class Executor:
             context: shared by every job (picklable; Ray uses cloudpickle, so a lambda or a local class is
                 fine there, while worker processes need objects importable by name).
             on_result: called in this process as each job finishes, with its index (for a progress bar).
+            affinity: item -> key (called in this process only). Where this process runs jobs beside one
+                pool process, each of the two, once free, takes the next job of its last job's key while one is left
+                (`next_job`), so that what a job's process cached for that key (a field's plan) serves the
+                next one there instead of being built again in the other. It changes where jobs run, never
+                their results.
         """
         items = list(items)
         results: list[Any] = [None] * len(items)
         if self._ray is not None:
             finished = self._map_ray(fn, items, context)
         elif self._this_process_too:
-            finished = self._map_here_and_in_pool(fn, items, context)
+            finished = self._map_here_and_in_pool(fn, items, context, affinity)
         elif self._pool is not None:
             finished = self._pool.imap_unordered(_call_in_process, [(i, fn, context, item) for i, item in enumerate(items)])
         else:
@@ -163,18 +167,27 @@ class Executor:
                 on_result(index, result)
         return results
 
-    def _map_here_and_in_pool(self, fn, items, context) -> Iterator[tuple[int, Any]]:
-        """(index, result) as jobs finish: this process and each pool process take the next job whenever free."""
-        jobs = iter(enumerate(items))
+    def _map_here_and_in_pool(self, fn, items, context, affinity=None) -> Iterator[tuple[int, Any]]:
+        """(index, result) as jobs finish: this process and each pool process take the next job whenever free
+        (`next_job`: this process and the pool each keep to their last job's `affinity` key)."""
+        jobs = list(enumerate(items))
+        if self._pool_processes > 1:
+            affinity = None  # which of the pool's processes takes a job is the pool's choice: no side to keep to
+        keys = [None if affinity is None else affinity(item) for item in items]
+        last: dict[str, Any] = {}  # side ("here" or "pool") -> the key of the last job it took
         lock = threading.Lock()
         finished: queue.SimpleQueue = queue.SimpleQueue()  # (index, result) or the exception of a pool job
 
-        def take():
+        def take(side: str = "here"):
             with lock:
-                return next(jobs, None)
+                if not jobs:
+                    return None
+                job = jobs.pop(next_job([keys[index] for index, _ in jobs], last.get(side)) if affinity else 0)
+                last[side] = keys[job[0]]
+                return job
 
         def submit(_=None) -> None:  # a pool process is free (also the pool's callback: it runs in its result thread)
-            job = take()
+            job = take("pool")
             if job is not None:
                 self._pool.apply_async(_call_in_process, ((job[0], fn, context, job[1]),), callback=done,
                                        error_callback=finished.put)
@@ -200,7 +213,7 @@ class Executor:
                     yield result
         finally:
             with lock:  # a batch given up (an error, a stop): the pool's callbacks start nothing more of it
-                collections.deque(jobs, maxlen=0)  # drains the iterator
+                jobs.clear()
 
     def _ray_remote(self):
         if self._remote is None:
@@ -259,7 +272,7 @@ def open_executor(backend: Backend = Backend(), this_process_too: bool = False) 
 
 
 def map_jobs(fn: Callable[[Any, Any], Any], items: Sequence[Any], context: Any = None, backend: Backend = Backend(),
-             on_result: Callable[[int, Any], None] | None = None) -> list[Any]:
+             on_result: Callable[[int, Any], None] | None = None, affinity: Callable[[Any], Any] | None = None) -> list[Any]:
     """One batch of jobs on a backend opened for it (`Executor.map`); no worker is started for one job or none.
 
     Locally this process is one of the `workers`: it starts on the jobs at once, with what it has already
@@ -268,7 +281,17 @@ def map_jobs(fn: Callable[[Any, Any], Any], items: Sequence[Any], context: Any =
     """
     items = list(items)
     with open_executor(for_jobs(backend, len(items)), this_process_too=True) as executor:
-        return executor.map(fn, items, context, on_result)
+        return executor.map(fn, items, context, on_result, affinity)
+
+
+def next_job(keys: Sequence[Any], last_key: Any = None) -> int:
+    """The position, among the jobs left (in their order, by their affinity `keys`), of the one a free process
+    takes next: the first of its last job's key, else the first."""
+    if last_key is not None:
+        for position, key in enumerate(keys):
+            if key == last_key:
+                return position
+    return 0
 
 
 def for_jobs(backend: Backend, jobs: int) -> Backend:

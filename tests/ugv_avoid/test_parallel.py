@@ -67,3 +67,25 @@ def test_a_batch_given_up_starts_no_more_of_its_jobs_in_the_workers(where, tmp_p
             counts.append(len(list(tmp_path.iterdir())))
             assert len(counts) < 40, counts
         assert counts[-1] < 59, counts  # the worker did not go on through the rest of the batch
+
+
+def test_next_job_keeps_to_the_last_key_while_one_is_left():
+    from ugv_avoid.parallel import next_job
+
+    assert next_job(["a", "b", "a"], "b") == 1
+    assert next_job(["a", "b", "a"], "c") == 0  # none of its key left: the first
+    assert next_job(["a", "b"], None) == 0  # no job taken yet
+
+
+def test_with_an_affinity_each_process_keeps_to_the_key_it_started_on(where):
+    """Two keys, alternating in the input: the worker and this process each take the first job of one key and
+    then keep to it (only the last jobs may cross over, whichever side runs out first); the results are those
+    of the input order, as without it."""
+    with open_executor(Backend("local", 2), this_process_too=True) as executor:
+        executor.map(where, [1], {"first_s": 0.0})  # the worker is up before the timed batch
+        results = executor.map(where, range(1, 41), {"first_s": 0.0}, affinity=lambda item: item % 2)
+    assert [item for item, _ in results] == list(range(1, 41))
+    for key in (0, 1):
+        pids = [pid for item, pid in results if item % 2 == key]
+        assert max(pids.count(pid) for pid in set(pids)) >= 16, (key, pids)  # of 20
+    assert len({pid for _, pid in results}) == 2

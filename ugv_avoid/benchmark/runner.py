@@ -305,6 +305,13 @@ def _run_job(context: RunnerContext, job: Job) -> list[tuple[int, Layout | None,
     return runner.run(job)
 
 
+def job_fields(job: Job) -> tuple[str, tuple[int, ...]]:
+    """The fields a job drives (its scenario and seeds): the affinity key under which a process keeps a job's
+    fields and their SPL references (`EpisodeRunner.shortest_path_m`) for the next controller on them. Without
+    it, both processes of a --full run planned all 201 references (1.35 s and 1.51 s)."""
+    return job.scenario.label, job.seeds
+
+
 def run_plan(plan: Plan, runner: EpisodeRunner, progress: bool = True, backend: Backend | None = None,
              executor: Executor | None = None) -> list[TaskResult]:
     """Run every job on `backend` (default: `plan.workers` local processes), or on `executor` (one the caller
@@ -327,9 +334,9 @@ def run_plan(plan: Plan, runner: EpisodeRunner, progress: bool = True, backend: 
 
     try:
         if executor is None:
-            finished = map_jobs(_run_job, jobs, context, backend, on_result=job_done)
+            finished = map_jobs(_run_job, jobs, context, backend, on_result=job_done, affinity=job_fields)
         else:
-            finished = executor.map(_run_job, jobs, context, on_result=job_done)
+            finished = executor.map(_run_job, jobs, context, on_result=job_done, affinity=job_fields)
     finally:
         bar.close()
         _RUNNERS.pop(context.token, None)
