@@ -57,9 +57,10 @@ def launch(module: str, prog: str) -> None:
         print(f"\n{prog}: interrupted", file=sys.stderr)
         status = EXIT_INTERRUPTED
     # The process ends here. The interpreter's final garbage collections would each traverse every object
-    # that exists now (over 200,000 once torch is imported: 0.6-0.8 s of every exit, measured); frozen, they
-    # skip them. Objects are still released, files closed and atexit handlers run; only reference cycles
-    # among them are left for the OS to reclaim, as Python never promises their finalizers at exit.
+    # that exists now (over 200,000 once torch is imported; measured: 0.6-1.0 s of the exit after importing
+    # torch alone, 1.1-1.3 s after a small benchmark run); frozen, they skip them. Objects are still released,
+    # files closed and atexit handlers run; only reference cycles among them are left for the OS to reclaim,
+    # as Python never promises their finalizers at exit.
     gc.freeze()
     raise SystemExit(status)
 
