@@ -42,7 +42,7 @@ from numba import njit
 from ugv_common.config import check_choice, check_positive
 from ugv_gym.hits import Odometry, hit_mask
 from ugv_gym.kinematics import Pose, paper_deg_to_ccw_rad
-from ugv_gym.sensed_map import SensedMap, points_near
+from ugv_gym.sensed_map import SensedMap
 from ugv_gym.sensed_route import LETHAL_COST, SensedRoute
 
 POSE_SOURCES = ("true", "odometry")
@@ -226,17 +226,15 @@ def _clear_motions(x0: float, y0: float, heading: float, turns: np.ndarray, frac
 
 @njit(cache=True)
 def _first_clear(x0: float, y0: float, heading: float, pursuit_deg: float, pursuit_turn: float, grid_deg: np.ndarray,
-                 grid_turns: np.ndarray, fractions: np.ndarray, advances: np.ndarray, points: np.ndarray,
-                 extensions: np.ndarray, reach: float, half_l: float, half_w: float, margins: np.ndarray, width: float,
-                 height: float) -> tuple[int, float]:
+                 grid_turns: np.ndarray, fractions: np.ndarray, advances: np.ndarray, near: np.ndarray, half_l: float,
+                 half_w: float, margins: np.ndarray, width: float, height: float) -> tuple[int, float]:
     """The safety filter's choice: (0 the pursuit, 1 a grid candidate, 2 none clear) and its TG [deg].
 
     The candidates are the pursuit TG (turn `pursuit_turn` [rad]), then the grid's (`grid_deg`, turns
     `grid_turns` [rad]) nearest it first (a stable order: ties keep the grid's); the first whose motion is clear
-    of the map's points within `reach` [m] (`points_near`) with the body grown by each of `margins` in turn
-    [m] is taken. None clear: the pursuit TG. The same choice as `_clear_motions` over every candidate, which
-    this stops at the first clear one."""
-    near = points_near(points, extensions, x0, y0, reach)
+    of the map's points near the robot (`near`, from `SensedMap.points_near`) with the body grown by each of
+    `margins` in turn [m] is taken. None clear: the pursuit TG. The same choice as `_clear_motions` over every
+    candidate, which this stops at the first clear one."""
     order = np.argsort(np.abs(grid_deg - pursuit_deg), kind="mergesort")
     for margin in margins:
         if _motion_clear(x0, y0, heading, pursuit_turn, fractions, advances, near, half_l + margin, half_w + margin,
@@ -381,14 +379,14 @@ class SensedExpertController:
         """The pursuit TG if its motion is clear of the sensed hits, else the nearest clear TG (`_first_clear`)."""
         sensed, margins, layout = self.map, self._margins, self.env.layout
         reach = self.circumradius + 2 * self.step_length_m + self.config.safety_m
+        points = sensed.points_near(pose.x, pose.y, reach, extensions=True)  # the decision's and the scores'
         choice, deflection = _first_clear(pose.x, pose.y, pose.heading, pursuit_deg, paper_deg_to_ccw_rad(pursuit_deg),
                                           self.candidates_deg, self._candidate_turns, self._turn_fractions, self._advances,
-                                          sensed.points, sensed.extensions, reach, self.half_length, self.half_width,
-                                          margins, float(layout.width), float(layout.height))
+                                          points, self.half_length, self.half_width, margins, float(layout.width),
+                                          float(layout.height))
         self.last_choice = _CHOICES[choice]
         if self.score_candidates:
             grid = self.candidates_deg
-            points = sensed.points_near(pose.x, pose.y, reach, extensions=True)
             flags = [self._clear(pose, points, margin) for margin in margins]
             self._scores = CandidateScores(grid, self._cost_to_go_after(pose), flags[0], flags[1])
         return float(deflection)

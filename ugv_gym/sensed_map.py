@@ -55,7 +55,7 @@ COUNT, VERSION = 0, 1  # `SensedMap.tally`'s fields
 @njit(cache=True)
 def points_near(points: np.ndarray, extensions: np.ndarray, x: float, y: float, radius: float) -> np.ndarray:
     """(k, 2) the rows of `points`, then of `extensions`, within `radius` of (x, y) in each axis
-    (`SensedMap.points_near`, which a compiled caller calls directly)."""
+    (`SensedMap.points_near`, compiled)."""
     near = np.empty((len(points) + len(extensions), 2))
     count = _copy_near(points, near, 0, x, y, radius)
     return near[:_copy_near(extensions, near, count, x, y, radius)]

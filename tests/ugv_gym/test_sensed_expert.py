@@ -140,7 +140,7 @@ def test_the_safety_filter_takes_the_first_clear_candidate_of_the_exhaustive_che
                 expected = (0 if first == 0 else 1, float(candidates[first]))
                 break
         chosen = _first_clear(x, y, heading, pursuit, float(paper_deg_to_ccw_rad(pursuit)), grid, turns, fractions,
-                              advances, points, extensions, reach, half_l, half_w, margins, width, height)
+                              advances, points_near(points, extensions, x, y, reach), half_l, half_w, margins, width, height)
         assert (chosen[0], float(chosen[1])) == expected
         choices.add(expected[0])
     assert choices == {0, 1, 2}  # the scenes reach every branch: pursuit, a safe grid TG, none clear
