@@ -31,6 +31,7 @@ COLLISION_MARKER = {"marker": "X", "markersize": 11, "markerfacecolor": "black",
                     "markeredgewidth": 1.2, "linestyle": "none"}
 _DPI = 110
 _PAD_IN = 0.1  # the margin kept round what a figure draws [in]
+_LEGEND_BESIDE_IN = 3.4  # the canvas added for a legend right of one column of panels: its longest entry [in]
 
 
 @dataclass(frozen=True)
@@ -166,7 +167,11 @@ def trajectory_figure(panels: Sequence[tuple[str, Layout, Mapping[str, Run]]], c
     columns = max(1, min(columns, len(panels)))
     rows = math.ceil(len(panels) / columns)
     size = 4.2 if len(panels) > 1 else 6.0
-    figure = _new_figure(size * columns, size * rows + 0.6)
+    # One column of panels is narrower than a legend row of every controller: its legend goes to the right, one
+    # entry per line, on a canvas widened for it (else the legend overran the canvas and the PNG took savefig's
+    # tight box, three draws instead of one).
+    beside = columns == 1
+    figure = _new_figure(size * columns + (_LEGEND_BESIDE_IN if beside else 0.0), size * rows + (0.0 if beside else 0.6))
     grid = figure.subplots(rows, columns, squeeze=False)
     for axes in grid.flat[len(panels):]:
         axes.set_visible(False)
@@ -193,7 +198,10 @@ def trajectory_figure(panels: Sequence[tuple[str, Layout, Mapping[str, Run]]], c
     handles = [Line2D([], [], color=controller_style(name).color, linestyle=controller_style(name).linestyle,
                       linewidth=2.2, label=name) for name in controllers]
     handles.append(Line2D([], [], label="collision (body outline at the stop)", **COLLISION_MARKER))
-    figure.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 7), frameon=False)
+    if beside:
+        figure.legend(handles=handles, loc="outside right upper", ncols=1, frameon=False)
+    else:
+        figure.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 7), frameon=False)
     return _png(figure)
 
 

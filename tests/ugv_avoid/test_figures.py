@@ -35,3 +35,24 @@ def test_a_legend_wider_than_the_canvas_is_kept_whole():
     assert image.shape[1] > 3.0 * figure.dpi * 2  # the tight box takes in the legend past the canvas
     drawn = np.any(image != image[0, 0], axis=2)
     assert not (drawn[[0, -1]].any() or drawn[:, [0, -1]].any())  # with a margin all round
+
+
+def test_one_panel_of_trajectories_keeps_its_legend_on_the_canvas(monkeypatch):
+    """The paper field's panel: its legend of every controller beside it, on the canvas, so the PNG is one draw
+    cropped (savefig's tight box, the fallback for a drawing past the canvas, is never called)."""
+    from matplotlib.figure import Figure
+
+    from ugv_gym.scenarios import paper_layout
+
+    def no_tight_box(*args, **kwargs):
+        raise AssertionError("the figure reached past its canvas: savefig's tight box was taken")
+
+    monkeypatch.setattr(Figure, "savefig", no_tight_box)
+    controllers = ["fuzzy", "fnn-table2", "fnn-table3", "fnn-paper", "fnn", "fnn-memory", "fnn-design", "ppo", "expert",
+                   "expert-sensed"]
+    layout = paper_layout()
+    path = np.array([[layout.start.x, layout.start.y, 0.0], [2.0, 2.0, 45.0], [3.0, 2.5, 30.0]])
+    runs = {name: figures.Run({"pose": path + [0.02 * k, 0.0, 0.0]}, "collision" if k == 0 else "success")
+            for k, name in enumerate(controllers)}
+    image = pixels(figures.trajectory_figure([("paper", layout, runs)], controllers))
+    assert image.shape[1] > image.shape[0]  # the legend beside the square field, not under it
