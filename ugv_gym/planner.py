@@ -12,14 +12,17 @@ Which library does what:
 - shapely builds the free space on the real obstacle geometry: it unions overlapping inflated obstacles,
   merges obstacles that reach a wall into the boundary, and splits the result into connected components;
   the route is planned in the component that holds the start.
-- The default search ("visibility-graph") is a full visibility graph on that polygon: every pair of its
+- The default search ("visibility-graph") is a visibility graph on that polygon: every pair of its
   vertices whose segment shapely's `covers` predicate (GEOS, robust) says lies in the free space is an
   edge, and scipy's Dijkstra finds the shortest route. It is exact by construction (a shortest route in a
   polygonal domain bends only at its vertices) and has no geometric special cases: touching rings, slivers
-  and merged obstacles are just polygon vertices. Three points of each segment are tested first (point
-  queries, far cheaper), which rejects most pairs before the whole segment is tested. The vertex graph is
-  built once per component and margin (about 10 ms for a nine-obstacle field); a replan only adds the
-  edges of the start and the goal (about 2 ms).
+  and merged obstacles are just polygon vertices. Only pairs whose line is tangent at both vertices (both
+  ring neighbours of each on one side) are tested, since a route that bends at a vertex it is not tangent
+  to cuts the corner and is not shortest: the same routes, bit for bit (tested), with a fraction of the
+  segment tests. Three points of each segment are tested first (point queries, far cheaper), which
+  rejects most pairs before the whole segment is tested. The vertex graph is built once per component and
+  margin (about 4 ms for a nine-obstacle field, with the free space; 9 ms without the tangency test); a
+  replan only adds the edges of the start and the goal.
 - extremitypathfinder (the `extremity` extra) is the alternative (`search="extremitypathfinder"`): a reduced visibility graph on
   the extremities and A*. It finds the same routes (the tests check both agree to 1e-9 m), but in pure
   Python (numba is not a dependency) its graph takes about 0.4 s per layout and each query about 10 ms,
@@ -252,17 +255,25 @@ class _Component:
         or None when the goal is not reachable. The vertex-to-vertex edges are computed on first use and
         kept; each query adds only the start's and the goal's edges."""
         if self._visibility is None:
-            vertices = np.vstack(self.rings())
+            rings = self.rings()
+            vertices = np.vstack(rings)
+            # Each vertex's neighbours along its ring, for the tangency test.
+            before = np.vstack([np.roll(ring, 1, axis=0) for ring in rings])
+            after = np.vstack([np.roll(ring, -1, axis=0) for ring in rings])
             i, j = np.triu_indices(len(vertices), 1)
+            tangent = _tangent(vertices[i], vertices[j], before[i], after[i]) & _tangent(vertices[j], vertices[i], before[j], after[j])
+            i, j = i[tangent], j[tangent]
             visible = self._visible(vertices[i], vertices[j])
-            self._visibility = (vertices, i[visible], j[visible], np.linalg.norm(vertices[i[visible]] - vertices[j[visible]], axis=1))
-        vertices, edge_i, edge_j, edge_w = self._visibility
+            self._visibility = (vertices, before, after, i[visible], j[visible],
+                                np.linalg.norm(vertices[i[visible]] - vertices[j[visible]], axis=1))
+        vertices, before, after, edge_i, edge_j, edge_w = self._visibility
         count = len(vertices)
         ends = np.array([start, goal], dtype=float)
         nodes = np.vstack([vertices, ends])
-        # Edges from the start and the goal to every vertex, and between the two.
-        src = np.concatenate([np.full(count, count), np.full(count, count + 1), [count]])
-        dst = np.concatenate([np.arange(count), np.arange(count), [count + 1]])
+        # Edges from the start and the goal to every vertex they are tangent at, and between the two.
+        to_vertex = [np.flatnonzero(_tangent(vertices, np.broadcast_to(end, vertices.shape), before, after)) for end in ends]
+        src = np.concatenate([np.full(len(to_vertex[0]), count), np.full(len(to_vertex[1]), count + 1), [count]])
+        dst = np.concatenate([*to_vertex, [count + 1]])
         visible = self._visible(nodes[src], nodes[dst])
         src, dst = src[visible], dst[visible]
         rows = np.concatenate([edge_i, src])
@@ -291,6 +302,16 @@ class _Component:
         candidates = np.flatnonzero(inside)
         inside[candidates] = shapely.covers(self.cover, shapely.linestrings(np.stack([a[candidates], b[candidates]], axis=1)))
         return inside
+
+
+def _tangent(vertex: np.ndarray, other: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """(k,) whether the line from each `vertex` to `other` leaves the vertex's two ring neighbours `before` and
+    `after` on one side (or on the line). A shortest route bends only around a vertex it is tangent to (it
+    would cut the corner otherwise), so only such edges can be on one; the others need no visibility test."""
+    direction = other - vertex
+    side_before = direction[:, 0] * (before[:, 1] - vertex[:, 1]) - direction[:, 1] * (before[:, 0] - vertex[:, 0])
+    side_after = direction[:, 0] * (after[:, 1] - vertex[:, 1]) - direction[:, 1] * (after[:, 0] - vertex[:, 0])
+    return side_before * side_after >= 0.0
 
 
 # Fields whose free space (and graph, some 40 kB each) is kept: more than `ugv-benchmark --full`'s 200 random

@@ -115,8 +115,38 @@ def test_visibility_graph_is_built_once_and_a_replan_checks_only_the_new_edges(m
         np.testing.assert_allclose(plan.waypoints[0], start)
     component = next(p for p in planner.free_space(DEFAULT_MARGIN_M) if p.covers(shapely.Point(REPLAN_STARTS[0])))
     vertices = len(component.exterior.coords) - 1 + sum(len(r.coords) - 1 for r in component.interiors)
-    assert per_plan[0] >= vertices * (vertices - 1) // 2  # the first plan builds the vertex graph
+    assert 2 * vertices + 2 < per_plan[0] < vertices * (vertices - 1) // 2  # the first plan: the tangent vertex pairs
     assert all(count <= 2 * vertices + 2 for count in per_plan[1:])  # a replan: start and goal edges only
+
+
+def test_pruning_to_tangent_edges_gives_the_routes_of_the_full_visibility_graph(monkeypatch):
+    """Only the edges tangent at their vertices are tested and kept; on random fields and the paper field,
+    from their starts and from replan poses (inside the margin too), the routes equal, bit for bit, those of
+    the graph of every visible vertex pair."""
+    import ugv_gym.planner as planner_module
+
+    rng = np.random.default_rng(7)
+    layouts = [paper_layout(), *random_fields(range(40))]
+    starts = [[None, *map(tuple, rng.uniform(0.2, [layout.width - 0.2, layout.height - 0.2], (4, 2)))] for layout in layouts]
+
+    def routes() -> list:
+        _free_components.cache_clear()
+        out = []
+        for layout, layout_starts in zip(layouts, starts):
+            planner = RoutePlanner(layout, min_margin_m=body_straight_margin_m(BODY))
+            for start in layout_starts:
+                plan = planner.plan(start)
+                out.append((plan.waypoints, plan.length_m, plan.margin_m))
+        return out
+
+    pruned = routes()
+    monkeypatch.setattr(planner_module, "_tangent", lambda vertex, *_: np.ones(len(vertex), dtype=bool))
+    full = routes()
+    _free_components.cache_clear()
+    for (waypoints, length, margin), (full_waypoints, full_length, full_margin) in zip(pruned, full, strict=True):
+        np.testing.assert_array_equal(waypoints, full_waypoints)
+        assert (length, margin) == (full_length, full_margin)
+    assert sum(len(w) > 2 for w, _, _ in pruned) > len(pruned) // 2  # most routes bend around obstacles
 
 
 def test_planners_of_one_layout_share_its_free_space_and_graph():
