@@ -257,14 +257,15 @@ def open_executor(backend: Backend = Backend(), this_process_too: bool = False) 
         with ray_session(backend.address) as ray:
             yield Executor(backend, ray_module=ray)
         return
-    reproducible_torch()
     processes = (backend.workers or 1) - this_process_too
     if backend.in_process or processes < 1:
+        reproducible_torch()
         yield Executor(backend)
         return
     # spawn, not fork: forking a process that has started torch's threads can deadlock.
     pool = multiprocessing.get_context("spawn").Pool(processes, initializer=init_worker_process, initargs=(list(sys.path),))
     try:
+        reproducible_torch()  # after the spawn: this process imports torch while the workers import everything
         yield Executor(backend, pool=pool, this_process_too=this_process_too)
     finally:
         pool.terminate()

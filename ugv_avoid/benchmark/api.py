@@ -15,6 +15,7 @@ classes defined in a notebook.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import sys
 import time
@@ -134,8 +135,6 @@ def run_benchmark(controllers: ControllerSources = None, scenarios: str | None =
         EpisodesFailed: some episodes raised; they are rows with outcome `error`, and everything is written.
     """
     started = time.perf_counter()
-    # Every process that runs episodes, this one included, runs torch on one thread and MKL reproducibly.
-    reproducible_torch()
     run_on = checked_backend(backend, workers, address)
     if tensorboard:
         require_tensorboard("--tensorboard")
@@ -144,16 +143,23 @@ def run_benchmark(controllers: ControllerSources = None, scenarios: str | None =
         raise UsageError(f"--out {out}: exists and is not a folder")
     for name, why in plan.skipped.items():
         print(f"{PROG}: skipping {name}: {why}", file=sys.stderr)
-    runner = EpisodeRunner(plan.env, plan.sources)
-    runner.check_controllers(plan)
-    # Created only once every argument and model has been checked: a failed start leaves no empty run folder.
-    directory = Path(out) if out is not None else new_run_dir("runs", "benchmark")
-    with claim_output_folder(directory, force, is_output):
-        # Open through the outputs: the worker and this process share the figures.
-        with open_executor(for_jobs(run_on, len(make_jobs(plan))), this_process_too=True) as executor:
-            task_results = run_plan(plan, runner, progress=progress, executor=executor)
-            summary = write_outputs(directory, plan, task_results, command or f"run_benchmark(out={str(directory)!r})",
-                                    started, backend=run_on.describe(), executor=executor)
+    executor_backend = for_jobs(run_on, len(make_jobs(plan)))
+    with contextlib.ExitStack() as stack:
+        # Local workers start now, importing while this process imports torch and checks the controllers (they
+        # had started after, with one core idle for ~2 s); Ray only once the controllers are checked. Open
+        # through the outputs: the worker and this process share the figures.
+        executor = stack.enter_context(open_executor(executor_backend, this_process_too=True)) if run_on.name == "local" else None
+        # Every process that runs episodes, this one included, runs torch on one thread and MKL reproducibly.
+        reproducible_torch()
+        runner = EpisodeRunner(plan.env, plan.sources)
+        runner.check_controllers(plan)
+        # Created only once every argument and model has been checked: a failed start leaves no empty run folder.
+        directory = Path(out) if out is not None else new_run_dir("runs", "benchmark")
+        stack.enter_context(claim_output_folder(directory, force, is_output))
+        executor = executor or stack.enter_context(open_executor(executor_backend, this_process_too=True))
+        task_results = run_plan(plan, runner, progress=progress, executor=executor)
+        summary = write_outputs(directory, plan, task_results, command or f"run_benchmark(out={str(directory)!r})",
+                                started, backend=run_on.describe(), executor=executor)
         if tensorboard:
             write_summary_scalars(directory / "tensorboard", summary)
     failed = [e for task in task_results for e in task.episodes if e.result.outcome == ERROR]
