@@ -262,6 +262,7 @@ def open_executor(backend: Backend = Backend(), this_process_too: bool = False) 
         reproducible_torch()
         yield Executor(backend)
         return
+    os.environ.setdefault(*MKL_REPRODUCIBILITY)  # in the workers' environment from their start
     # spawn, not fork: forking a process that has started torch's threads can deadlock.
     pool = multiprocessing.get_context("spawn").Pool(processes, initializer=init_worker_process, initargs=(list(sys.path),))
     try:

@@ -145,9 +145,9 @@ def run_benchmark(controllers: ControllerSources = None, scenarios: str | None =
         print(f"{PROG}: skipping {name}: {why}", file=sys.stderr)
     executor_backend = for_jobs(run_on, len(make_jobs(plan)))
     with contextlib.ExitStack() as stack:
-        # Local workers start now, importing while this process imports torch and checks the controllers (they
-        # had started after, with one core idle for ~2 s); Ray only once the controllers are checked. Open
-        # through the outputs: the worker and this process share the figures.
+        # Local workers start now, importing while this process imports torch and checks the controllers (else
+        # one core idles for ~2 s); Ray only once the controllers are checked. Open through the outputs: the
+        # worker and this process share the figures.
         executor = stack.enter_context(open_executor(executor_backend, this_process_too=True)) if run_on.name == "local" else None
         # Every process that runs episodes, this one included, runs torch on one thread and MKL reproducibly.
         reproducible_torch()
