@@ -86,7 +86,7 @@ def _new_lists(placeholders, count):
             _repeated(p[4], count), _repeated(p[5], count), _repeated(p[6], count), _repeated(p[7], count),
             _repeated(p[8], count), _repeated(p[9], count), _repeated(p[10], count), _repeated(p[11], count),
             _repeated(p[12], count), _repeated(p[13], count), _repeated(p[14], count), _repeated(p[15], count),
-            _repeated(p[16], count), _repeated(p[17], count))
+            _repeated(p[16], count), _repeated(p[17], count), _repeated(p[18], count))
 
 
 @njit(cache=True)
@@ -98,18 +98,18 @@ def _item(arrays, row):
 def _place(row, lists, arrays):
     """Each of `arrays` into its typed list of `lists` at `row` (`SensedRoute.kernel_arrays`' order)."""
     (settings, map_tally, tally, store, last_hits, occupied, marked, clearance, walls, costs, offset_distance,
-     cost_to_go, predecessors, used_costs, cells, centre_x, centre_y, stamps) = lists
+     cost_to_go, predecessors, used_costs, cells, centre_x, centre_y, stamps, pending) = lists
     settings[row], map_tally[row], tally[row], store[row], last_hits[row] = arrays[0], arrays[1], arrays[2], arrays[3], arrays[4]
     occupied[row], marked[row], clearance[row], walls[row], costs[row] = arrays[5], arrays[6], arrays[7], arrays[8], arrays[9]
     offset_distance[row], cost_to_go[row], predecessors[row], used_costs[row] = arrays[10], arrays[11], arrays[12], arrays[13]
     cells[row], centre_x[row], centre_y[row] = arrays[14], arrays[15], arrays[16]
-    stamps[row] = arrays[17]
+    stamps[row], pending[row] = arrays[17], arrays[18]
 
 
 @njit(cache=True)
 def _step_routes(rows, batched, x, y, heading, cos, sin, distance_cm, hits, mounts, body_directions, settings, map_tally,
                  tally, store, last_hits, occupied, marked, clearance, walls, costs, offset_distance, cost_to_go,
-                 predecessors, used_costs, cells, centre_x, centre_y, stamps, bearings, grown):
+                 predecessors, used_costs, cells, centre_x, centre_y, stamps, pending, bearings, grown):
     """`step_route` for each robot `rows[j]` that is `batched`, its arrays taken from the typed lists; its store
     first grown where the step's points might not fit (`grown[j]`)."""
     for j in range(len(rows)):
@@ -123,4 +123,4 @@ def _step_routes(rows, batched, x, y, heading, cos, sin, distance_cm, hits, moun
         bearings[j] = step_route(x[j], y[j], heading[j], cos[j], sin[j], distance_cm[j], hits[j], mounts, body_directions,
                                  settings[r], map_tally[r], tally[r], store[r], last_hits[r], occupied[r], marked[r],
                                  clearance[r], walls[r], costs[r], offset_distance[r], cost_to_go[r], predecessors[r],
-                                 used_costs[r], cells[r], centre_x[r], centre_y[r], stamps[r])
+                                 used_costs[r], cells[r], centre_x[r], centre_y[r], stamps[r], pending[r])

@@ -321,7 +321,8 @@ class SensedExpertController:
         layout = env.layout
         if self.planner is not None:
             self._replans_before += self.planner.replans
-        self.planner = SensedRoute(layout.width, layout.height, layout.goal, env.body, c)
+        # Scoring reads the whole cost-to-go at every decision: its replans solve every cell at once.
+        self.planner = SensedRoute(layout.width, layout.height, layout.goal, env.body, c, solve_whole=self.score_candidates)
         self._layout = layout
         self._step = -1
         self._scores = None

@@ -89,6 +89,9 @@ class SensedRoute:
         body: the robot body (beam mounts, circumradius).
         config: the planner's settings: a `ugv_gym.sensed_expert.SensedExpertConfig` (its `cell_m`,
             `margin_m`, `lethal_m`, `clearance_weight`, `lookahead_m` and map fields).
+        solve_whole: a compiled step's replan solves every cell, for a caller that reads the whole cost-to-go
+            at most steps (the teacher scoring its candidates); by default it stops once the robot's cell is
+            solved, and `cost_to_go` solves the rest when read. The same routes and arrays either way.
 
     Attributes:
         map: the `SensedMap` the readings go into (`add_readings`).
@@ -100,7 +103,8 @@ class SensedRoute:
             observation's), and the step not overridden.
     """
 
-    def __init__(self, width_m: float, height_m: float, goal_xy, body: RobotBody, config: "SensedExpertConfig"):
+    def __init__(self, width_m: float, height_m: float, goal_xy, body: RobotBody, config: "SensedExpertConfig",
+                 solve_whole: bool = False):
         self.config = config
         self.circumradius = body.circumradius_m
         self.goal = (float(goal_xy[0]), float(goal_xy[1]))
@@ -119,13 +123,15 @@ class SensedRoute:
         self._centres = self.map.cell_centres()  # x by column, y by row [m]
         self._cells = np.empty(cells + 1, dtype=np.int64)  # the route's cells (`_route_cells`)
         self._stamps = np.zeros(cells, dtype=np.int64)  # the cells of a verified route carry its stamp (`step_route`)
+        self._pending = np.zeros(cells, dtype=np.int8)  # cells the last Dijkstra left unsolved (`step_route`)
         self.batchable = (config.extend_m == 0 and config.arc_half_angle_deg == 0
                           and type(self).step_bearing_deg is SensedRoute.step_bearing_deg)
         # `step_route`'s settings: the map's (join_m, spacing, width, height, band, cell_m), the costs' (safe,
-        # lethal, weight, lethal cost) and the pursuit's (lookahead, the goal's x and y)
+        # lethal, weight, lethal cost), the pursuit's (lookahead, the goal's x and y) and whether a replan
+        # solves every cell (1) or stops at the robot's (0)
         self._settings = np.array([config.join_m, POINT_SPACING_M, width_m, height_m, WALL_BAND_M, config.cell_m,
                                    self.circumradius + config.margin_m, config.lethal_m, config.clearance_weight,
-                                   LETHAL_COST, config.lookahead_m, self.goal[0], self.goal[1]])
+                                   LETHAL_COST, config.lookahead_m, self.goal[0], self.goal[1], float(solve_whole)])
         self.cell_costs()  # every cell's cost once (no hits yet); later steps update the new hits' neighbourhoods
         self._walls_costs = self._cost_grid.ravel()  # until `_load_walls_plan` takes the cache's copy
         self._load_walls_plan()
@@ -151,6 +157,7 @@ class SensedRoute:
         self._walls_costs = plan[0]  # the same costs for every goal cell of this field size; shared, never written
         for array, planned in zip((self._used_costs, self._cost_to_go, self._next), plan):
             array[:] = planned
+        self._pending.fill(0)
 
     @property
     def replans(self) -> int:
@@ -159,8 +166,17 @@ class SensedRoute:
 
     @property
     def cost_to_go(self) -> np.ndarray | None:
-        """(rows * cols,) the last Dijkstra's cost-to-go [cells of clearance-weighted path], or None before one."""
-        return self._cost_to_go if self.tally[PLANNED] else None
+        """(rows * cols,) the last Dijkstra's cost-to-go [cells of clearance-weighted path], or None before one;
+        with `_next`, its predecessors, every cell solved (`_solve_pending`)."""
+        if not self.tally[PLANNED]:
+            return None
+        self._solve_pending()
+        return self._cost_to_go
+
+    def _solve_pending(self) -> None:
+        """Solve the cells a compiled step's Dijkstra left unsolved (`step_route`), on the costs it ran on."""
+        if self._pending.any():
+            _resume(self._used_costs, *self.map.shape, self._goal_cell, self._cost_to_go, self._next, self._pending, -1)
 
     def add_readings(self, pose: Pose, distance_cm: np.ndarray, no_reading: np.ndarray | None = None) -> None:
         """Add one step's fused readings d1..d5 [cm], taken at `pose`, to the map."""
@@ -185,7 +201,7 @@ class SensedRoute:
         store, _, last_hits = sensed.point_store()
         return (self._settings, sensed.tally, self.tally, store, last_hits, sensed.occupied, self._marked,
                 self._hit_clearance, self._walls, self._cost_grid, self._offset_distance, self._cost_to_go, self._next,
-                self._used_costs, self._cells, self._centres[0], self._centres[1], self._stamps)
+                self._used_costs, self._cells, self._centres[0], self._centres[1], self._stamps, self._pending)
 
     # -- costs ----------------------------------------------------------------------------------------
     def cell_costs(self) -> np.ndarray:
@@ -235,6 +251,7 @@ class SensedRoute:
         """`route` into `self._cells`: its number of cells."""
         start = self.map.cell_index(pose.x, pose.y)
         costs = self.cell_costs()
+        self._solve_pending()
         for attempt in range(2):
             if not self.tally[PLANNED] or attempt:
                 self._replan(costs)
@@ -252,7 +269,7 @@ class SensedRoute:
     def _replan(self, costs: np.ndarray) -> None:
         rows, cols = self.map.shape
         _replan(costs, rows, cols, self._goal_cell, self._cost_to_go, self._next, self._used_costs, self.tally,
-                self.map.version)
+                self.map.version, self._pending, -1)
 
     def pursuit_point(self, pose: Pose) -> tuple[float, float]:
         """The point pure pursuit steers for [m]: the goal within `lookahead_m` of it, else the route point
@@ -314,7 +331,7 @@ def _update_costs_at(new_rows: np.ndarray, new_cols: np.ndarray, marked: np.ndar
 @njit(cache=True)
 def step_route(x, y, heading, cos, sin, distance_cm, hits, mounts, body_directions, settings, map_tally, tally, store,
                last_hits, occupied, marked, clearance, walls, costs, offset_distance, cost_to_go, predecessors, used_costs,
-               cells, centre_x, centre_y, stamps) -> float:
+               cells, centre_x, centre_y, stamps, pending) -> float:
     """One step of `SensedRoute.step_bearing_deg` for a `batchable` route, whose arrays (`kernel_arrays`) it
     updates in place; the store has room for the step's points (`SensedMap.reserve`). Returns the bearing.
 
@@ -331,6 +348,11 @@ def step_route(x, y, heading, cos, sin, distance_cm, hits, mounts, body_directio
     over unchanged costs is stamped (`stamps`, `tally[CHAIN]`) and is not walked again while the robot's cell
     lies on it and no stamped cell's cost changed (checked in the windows `_update_costs_at` recomputed): the
     robot's route is then the stamped one from its cell on, the same cells with the same costs.
+
+    A replan stops once the robot's cell is solved (`_grid_dijkstra_after_rise`'s `target`; about one affected
+    cell in seven is needed): the cells it leaves `pending` are solved when a later step's cell is one of them
+    (`_resume`, on the costs of that Dijkstra), at the next replan, or when a reader of the whole cost-to-go
+    asks (`SensedRoute.cost_to_go`). The robot's route and bearing are those of the whole run's arrays.
     """
     join_m, spacing, width, height, band, cell_m = settings[0], settings[1], settings[2], settings[3], settings[4], settings[5]
     lookahead, goal_x, goal_y = settings[10], settings[11], settings[12]
@@ -361,9 +383,12 @@ def step_route(x, y, heading, cos, sin, distance_cm, hits, mounts, body_directio
     if not (tally[CHAIN] and stamps[start] == tally[CHAIN]):
         route_count, unchanged = 0, False
         if tally[PLANNED]:
+            if pending[start]:  # the last Dijkstra stopped short of this cell: on with it, on its own costs
+                _resume(used_costs, rows, cols, goal, cost_to_go, predecessors, pending, start)
             route_count, unchanged = _route_cells(predecessors, start, goal, used_costs, flat, compare or changed, cells)
         if not (tally[PLANNED] and unchanged and cells[route_count - 1] == goal):
-            _replan(flat, rows, cols, goal, cost_to_go, predecessors, used_costs, tally, map_tally[VERSION])
+            _replan(flat, rows, cols, goal, cost_to_go, predecessors, used_costs, tally, map_tally[VERSION], pending,
+                    -1 if settings[13] else start)
             route_count, _ = _route_cells(predecessors, start, goal, used_costs, flat, False, cells)
         if cells[route_count - 1] == goal:  # it reaches the goal over the costs of its Dijkstra: stamp it
             tally[CHAINS] += 1
@@ -395,22 +420,40 @@ def _stamped_cost_changed(fresh, rows, cols, reach, stamps, chain, costs, used_c
 
 
 @njit(cache=True)
-def _replan(costs, rows, cols, goal, cost_to_go, predecessors, used_costs, tally, version) -> None:
+def _replan(costs, rows, cols, goal, cost_to_go, predecessors, used_costs, tally, version, pending, target) -> None:
     """Dijkstra from the `goal` cell on `costs` into `cost_to_go` and `predecessors`, in place: only the cells
-    whose route crosses a cost that rose since the last Dijkstra, on `used_costs` (`_grid_dijkstra_after_rise`;
-    an episode's first starts from the plan on the walls' costs alone, `SensedRoute._load_walls_plan`). Where
-    that cannot run, the full run. Then `used_costs` are `costs`, and `tally` says so."""
-    if not _grid_dijkstra_after_rise(costs, rows, cols, goal, used_costs, cost_to_go, predecessors, _DIAGONAL_HALF):
-        full_cost_to_go, full_predecessors, valid = _grid_dijkstra(costs, rows, cols, goal, _DIAGONAL_HALF)
-        if not valid:
-            raise ValueError(_INVALID_COSTS)
-        cost_to_go[:] = full_cost_to_go
-        predecessors[:] = full_predecessors
+    whose route crosses a cost that rose since the last Dijkstra, on `used_costs`, and those it left `pending`
+    (`_grid_dijkstra_after_rise`, which stops once the `target` cell is solved, -1: never; an episode's first
+    starts from the plan on the walls' costs alone, `SensedRoute._load_walls_plan`). Where that cannot run,
+    the full run. Then `used_costs` are `costs`, and `tally` says so."""
+    if not _grid_dijkstra_after_rise(costs, rows, cols, goal, used_costs, cost_to_go, predecessors, _DIAGONAL_HALF,
+                                     pending, target):
+        _solve_whole(costs, rows, cols, goal, cost_to_go, predecessors, pending)
     used_costs[:] = costs
     tally[USED_VERSION] = version
     tally[PLANNED] = 1
     tally[REPLANS] += 1
     tally[CHAIN] = 0  # new predecessors: no route is verified yet
+
+
+@njit(cache=True)
+def _solve_whole(costs, rows, cols, goal, cost_to_go, predecessors, pending) -> None:
+    """The full Dijkstra on `costs` into `cost_to_go` and `predecessors`, in place; nothing left pending."""
+    full_cost_to_go, full_predecessors, valid = _grid_dijkstra(costs, rows, cols, goal, _DIAGONAL_HALF)
+    if not valid:
+        raise ValueError(_INVALID_COSTS)
+    cost_to_go[:] = full_cost_to_go
+    predecessors[:] = full_predecessors
+    pending[:] = 0
+
+
+@njit(cache=True)
+def _resume(used_costs, rows, cols, goal, cost_to_go, predecessors, pending, target) -> None:
+    """Go on with the last Dijkstra, on the costs it ran on (`used_costs`), until the `target` cell is solved (-1:
+    every cell): the arrays it would have had with nothing left `pending`. Not a replan (`tally` unchanged)."""
+    if not _grid_dijkstra_after_rise(used_costs, rows, cols, goal, used_costs, cost_to_go, predecessors, _DIAGONAL_HALF,
+                                     pending, target):
+        _solve_whole(used_costs, rows, cols, goal, cost_to_go, predecessors, pending)
 
 
 @njit(cache=True)
@@ -540,7 +583,7 @@ def grid_cost_to_go_after_rise(costs: np.ndarray, rows: int, cols: int, source: 
         cost_to_go = np.array(previous_cost_to_go, dtype=float)  # copies: the kernel works in place
         predecessors = np.array(previous_predecessors, dtype=np.int32)
         if _grid_dijkstra_after_rise(costs, rows, cols, source, np.ascontiguousarray(previous_costs, dtype=float),
-                                     cost_to_go, predecessors, _DIAGONAL_HALF):
+                                     cost_to_go, predecessors, _DIAGONAL_HALF, np.zeros(rows * cols, dtype=np.int8), -1):
             return cost_to_go, predecessors
     return grid_cost_to_go(costs, rows, cols, source)
 
@@ -558,12 +601,22 @@ def _push_entry(cell: int, cost: float, scale: float, mask: int, head: np.ndarra
 
 
 @njit(cache=True)
-def _grid_dijkstra_after_rise(costs, rows, cols, source, previous_costs, cost_to_go, predecessors, diagonal_half) -> bool:
+def _grid_dijkstra_after_rise(costs, rows, cols, source, previous_costs, cost_to_go, predecessors, diagonal_half,
+                              pending, target) -> bool:
     """`grid_cost_to_go_after_rise`'s kernel, in place: `cost_to_go` and `predecessors`, those of the run on
     `previous_costs`, become those on `costs`. Returns whether it could run (else nothing changed, and the
     caller runs `_grid_dijkstra`). Each cell outside the affected set keeps its values, so working in place
     reads the same: the descendants are found before any predecessor changes, and each kept cell's cost-to-go
     is final from the start.
+
+    `pending` (rows * cols,) int8 marks the cells an earlier call left unsolved: they are affected too. With
+    `target` a cell (>= 0) the search stops once that cell is solved (or kept), at the end of its bucket, and
+    the affected cells not solved by then are marked `pending`, their values not final (-1: solve every
+    one). Stopping there is exact for every solved cell: the unsolved ones all cost more (they lie in later
+    buckets, and a bucket is no wider than the lightest edge), so none is a solved cell's predecessor, and
+    the solved cells' predecessors are solved or kept cells: the target's route to the source reads only
+    final values. A later call (a replan, or a resume on the same costs) seeds the pending cells afresh from
+    their final neighbours.
 
     Why the arrays are `_grid_dijkstra`'s on `costs`:
     - Each float sum `d[v] + half * (cost[v] + cost[u])` rounds monotonically, so a cell's cost-to-go (the
@@ -589,7 +642,7 @@ def _grid_dijkstra_after_rise(costs, rows, cols, source, previous_costs, cost_to
             return False
         lightest = min(lightest, costs[i])
         heaviest = max(heaviest, costs[i])
-        if costs[i] != previous_costs[i]:
+        if costs[i] != previous_costs[i] or pending[i]:
             state[i] = 1
             affected[count] = i
             count += 1
@@ -646,6 +699,8 @@ def _grid_dijkstra_after_rise(costs, rows, cols, source, previous_costs, cost_to
     used, queued, next_seed = 0, 0, 0
     bucket = int(seed_costs[0] * scale) if count_seeds else 0
     while next_seed < count_seeds or queued:
+        if target >= 0 and state[target] != 1:  # between buckets: the target is solved (or was kept)
+            break
         while next_seed < count_seeds and int(seed_costs[next_seed] * scale) < bucket + ring:
             used = _push_entry(seeds[next_seed], seed_costs[next_seed], scale, mask, head, following, entry_cell,
                                entry_cost, filled, used)
@@ -679,6 +734,9 @@ def _grid_dijkstra_after_rise(costs, rows, cols, source, previous_costs, cost_to
                         queued += 1
         bucket += 1
     for u in affected:
+        pending[u] = state[u] == 1
+        if pending[u]:
+            continue
         best = -1
         r, c = u // cols, u % cols
         for j in range(8):

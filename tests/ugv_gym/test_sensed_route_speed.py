@@ -24,8 +24,8 @@ from ugv_gym.hits import hit_mask
 from ugv_gym.kinematics import Pose
 from ugv_gym.sensed_expert import SensedExpertController
 from ugv_gym.sensed_map import POINT_SPACING_M, WALL_BAND_M, SensedMap
-from ugv_gym.sensed_route import (COSTS_VERSION, LETHAL_COST, PLANNED, REPLANS, USED_VERSION, SensedRoute, grid_cost_to_go,
-                                  grid_cost_to_go_after_rise)
+from ugv_gym.sensed_route import (_DIAGONAL_HALF, COSTS_VERSION, LETHAL_COST, PLANNED, REPLANS, USED_VERSION, SensedRoute,
+                                  _grid_dijkstra_after_rise, _resume, grid_cost_to_go, grid_cost_to_go_after_rise)
 
 
 def grid_graph(rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, csr_matrix]:
@@ -118,8 +118,8 @@ class ReferenceRoute(SensedRoute):
     """`SensedRoute` with its map, cell costs and cost-to-go computed the way they were before the compiled
     kernels: numpy (`ReferenceMap`, the costs per neighbourhood), and scipy's Dijkstra."""
 
-    def __init__(self, width_m, height_m, goal_xy, body, config):
-        super().__init__(width_m, height_m, goal_xy, body, config)
+    def __init__(self, width_m, height_m, goal_xy, body, config, solve_whole=False):
+        super().__init__(width_m, height_m, goal_xy, body, config, solve_whole)
         self.map = ReferenceMap(width_m, height_m, body, config.cell_m, config.max_range_cm, config.join_m,
                                 config.arc_half_angle_deg, seen_range_m=0.0, extend_m=config.extend_m)
 
@@ -262,6 +262,46 @@ def test_cost_to_go_after_a_rise_equals_a_full_run(rows, cols):
         grid_cost_to_go_after_rise(invalid, rows, cols, source, costs, cost_to_go, predecessors)
 
 
+@pytest.mark.parametrize("rows, cols", [(3, 7), (10, 10), (40, 40), (100, 100)])
+def test_a_dijkstra_stopped_at_a_cell_solves_what_its_route_reads_and_resumes_exactly(rows, cols):
+    """Rises one after the other, each replan stopping once a random target cell is solved, the cells it leaves
+    pending carried into the next (and a resume on the same costs after each): every cell not pending has the
+    full run's cost-to-go and predecessor, and the target's route reaches the source over such cells only.
+    Solving the rest gives the full run's arrays."""
+    rng = np.random.default_rng(rows * 1000 + cols + 11)
+    n = rows * cols
+    stopped_early = 0
+    for trial in range(12):
+        costs = random_costs(rng, rows, cols, trial % 4)
+        source = int(rng.integers(n))
+        cost_to_go, predecessors = (np.array(a) for a in grid_cost_to_go(costs, rows, cols, source))
+        pending = np.zeros(n, dtype=np.int8)
+        for rise in range(6):
+            risen = costs.copy()
+            cells = rng.random(n) < [0.002, 0.02, 0.2][rise % 3]
+            risen[cells] = np.maximum(risen[cells], rng.choice([1.0 + 100.0 * 0.25**2, LETHAL_COST], cells.sum()))
+            for costs_now, previous in ((risen, costs), (risen, risen)):  # a replan, then a resume on its costs
+                target = int(rng.integers(n))
+                full_cost, full_next = grid_cost_to_go(costs_now, rows, cols, source)
+                if not _grid_dijkstra_after_rise(costs_now, rows, cols, source, previous, cost_to_go, predecessors,
+                                                 _DIAGONAL_HALF, pending, target):  # as `_replan`: the full run
+                    cost_to_go[:], predecessors[:], pending[:] = full_cost, full_next, 0
+                    continue
+                solved = pending == 0
+                assert not pending[target]
+                assert np.array_equal(cost_to_go[solved], full_cost[solved]) and np.array_equal(predecessors[solved], full_next[solved])
+                node, steps = target, 0
+                while node != source:
+                    node, steps = int(predecessors[node]), steps + 1
+                    assert node >= 0 and solved[node] and steps <= n
+                stopped_early += int((~solved).any())
+            costs = risen
+        _resume(costs, rows, cols, source, cost_to_go, predecessors, pending, -1)
+        expected = grid_cost_to_go(costs, rows, cols, source)
+        assert not pending.any() and np.array_equal(cost_to_go, expected[0]) and np.array_equal(predecessors, expected[1])
+    assert stopped_early > 20  # the stop did leave cells for later
+
+
 @pytest.mark.parametrize("settings", [{}, {"join_m": 0.0}, {"join_m": 0.5, "arc_half_angle_deg": 12.0, "seen_range_m": 1.0},
                                       {"extend_m": 0.1}])
 def test_map_updates_equal_numpys(settings):
@@ -335,8 +375,9 @@ def planner_state(planner) -> str:
     return digest(*parts)
 
 
-def route_rollouts(field_seeds) -> list:
-    """Per step of the shipped fnn on `observation="route"`: the observation, the action and the planner's state."""
+def route_rollouts(field_seeds, state: bool = True) -> list:
+    """Per step of the shipped fnn on `observation="route"`: the observation, the action and the planner's state
+    (with `state` False, not read: reading it solves the cells a replan left pending)."""
     torch.set_num_threads(1)
     env = make_env({"scenario": "random", "sensors": "realistic", "observation": "route"})
     controller = make_controller("fnn", env)
@@ -346,7 +387,8 @@ def route_rollouts(field_seeds) -> list:
         for _ in range(400):
             action, _ = controller.predict(observation, deterministic=True)
             observation, _, terminated, truncated, _ = env.step(action)
-            records.append((observation.tobytes(), np.asarray(action).tobytes(), planner_state(env.unwrapped.observer.routes[0])))
+            records.append((observation.tobytes(), np.asarray(action).tobytes(),
+                            planner_state(env.unwrapped.observer.routes[0]) if state else "-"))
             if terminated or truncated:
                 break
     return records
@@ -368,7 +410,12 @@ def teacher_rollouts(field_seeds) -> list:
     return records
 
 
-@pytest.mark.parametrize("rollouts", [route_rollouts, teacher_rollouts], ids=["route-observation", "sensed-teacher"])
+def route_observations(field_seeds) -> list:
+    return route_rollouts(field_seeds, state=False)
+
+
+@pytest.mark.parametrize("rollouts", [route_rollouts, route_observations, teacher_rollouts],
+                         ids=["route-observation", "route-observation-unread", "sensed-teacher"])
 def test_episodes_equal_those_of_the_scipy_planner(rollouts, monkeypatch):
     field_seeds = seeds.take(seeds.VALIDATION, 10)
     new = rollouts(field_seeds)
