@@ -11,7 +11,8 @@ bearing, so that the side of a turn around an obstacle, which rests on the whole
   circumradius: turning in place there can sweep a corner into the hit). Graded rather than forbidden, the
   inflated zone never traps the robot: when a late hit puts its own cell inside, the cost falls away from
   the hit and the route leads out. Hits only raise costs, so a replan recomputes only the cells whose route
-  crosses a risen cell (`grid_cost_to_go_after_rise`: the same arrays as a full run).
+  crosses a risen cell (`grid_cost_to_go_after_rise`: the same arrays as a full run), and a compiled step's
+  replan stops once the robot's cell is solved, leaving the rest for when it is read (`step_route`).
 - **Pursuit point**: the route point `lookahead_m` ahead of the robot's cell, or the goal itself within
   `lookahead_m` of it.
 
