@@ -351,9 +351,10 @@ def step_route(x, y, heading, cos, sin, distance_cm, hits, mounts, body_directio
     robot's route is then the stamped one from its cell on, the same cells with the same costs.
 
     A replan stops once the robot's cell is solved (`_grid_dijkstra_after_rise`'s `target`; about one affected
-    cell in seven is needed): the cells it leaves `pending` are solved when a later step's cell is one of them
-    (`_resume`, on the costs of that Dijkstra), at the next replan, or when a reader of the whole cost-to-go
-    asks (`SensedRoute.cost_to_go`). The robot's route and bearing are those of the whole run's arrays.
+    cell in seven is needed): the cells it leaves `pending` are solved at the next replan, or all at once when
+    a later step's cell is one of them (`_resume`, on the costs of that Dijkstra: the robot went uphill, and
+    stopping again would seed the rest afresh at every such step) or a reader of the whole cost-to-go asks
+    (`SensedRoute.cost_to_go`). The robot's route and bearing are those of the whole run's arrays.
     """
     join_m, spacing, width, height, band, cell_m = settings[0], settings[1], settings[2], settings[3], settings[4], settings[5]
     lookahead, goal_x, goal_y = settings[10], settings[11], settings[12]
@@ -384,8 +385,8 @@ def step_route(x, y, heading, cos, sin, distance_cm, hits, mounts, body_directio
     if not (tally[CHAIN] and stamps[start] == tally[CHAIN]):
         route_count, unchanged = 0, False
         if tally[PLANNED]:
-            if pending[start]:  # the last Dijkstra stopped short of this cell: on with it, on its own costs
-                _resume(used_costs, rows, cols, goal, cost_to_go, predecessors, pending, start)
+            if pending[start]:  # the last Dijkstra stopped short of this cell: on with it to the end, on its costs
+                _resume(used_costs, rows, cols, goal, cost_to_go, predecessors, pending, -1)
             route_count, unchanged = _route_cells(predecessors, start, goal, used_costs, flat, compare or changed, cells)
         if not (tally[PLANNED] and unchanged and cells[route_count - 1] == goal):
             _replan(flat, rows, cols, goal, cost_to_go, predecessors, used_costs, tally, map_tally[VERSION], pending,
