@@ -10,6 +10,10 @@ numba's per-call unboxing of its ~25 arguments.
 
 A route that is not `batchable` (a map with arcs or surface extensions, or a subclass with its own step) is
 stepped by its own `step_bearing_deg`.
+
+numba's on-disk cache keys each kernel by its own file's timestamp: `_step_routes` holds `step_route` (and
+the `ugv_gym.sensed_map` kernels it calls) as they were when this file last changed. After editing those,
+delete `ugv_gym/__pycache__/*.nb[ic]`, or the batched robots keep the old kernel (a fresh install has no cache).
 """
 
 from __future__ import annotations

@@ -55,7 +55,7 @@ ROUTE_SETTINGS = ("cell_m", "margin_m", "lethal_m", "clearance_weight", "lookahe
 # An edge's length in cells times the mean of its two cells' costs: half the sum, scaled by this for a
 # diagonal (math.hypot(1, 1) * 0.5, the same float as the length times 0.5) and by 0.5 for a side.
 _DIAGONAL_HALF = math.hypot(1, 1) * 0.5
-COSTS_VERSION, USED_VERSION, PLANNED, REPLANS, CHAIN, CHAINS = range(6)  # `SensedRoute.tally`'s fields
+COSTS_VERSION, USED_VERSION, PLANNED, REPLANS, CHAIN, CHAINS, ANCHOR, UPHILL = range(8)  # `SensedRoute.tally`'s fields
 _DEGREES_PER_RADIAN = 180.0 / math.pi  # CPython's `math.degrees` factor
 _INVALID_COSTS = "costs: every cell cost must be positive and finite, the largest at most 2**24 times the smallest"
 
@@ -96,8 +96,9 @@ class SensedRoute:
 
     Attributes:
         map: the `SensedMap` the readings go into (`add_readings`).
-        tally: (6,) int64 [the costs' map version, the last Dijkstra's map version, planned (0 or 1),
-            replans, the verified route's stamp (0: none), stamps used]: an array, so that a compiled step
+        tally: (8,) int64 [the costs' map version, the last Dijkstra's map version, planned (0 or 1),
+            replans, the verified route's stamp (0: none), stamps used, the robot's cell at the last replan,
+            whether it went uphill since (`step_route`)]: an array, so that a compiled step
             (`step_bearing_deg`, `ugv_gym.route_batch`) updates it in place.
         batchable: `step_bearing_deg` is one compiled call (`step_route`), so a `ugv_gym.route_batch.RouteBatch`
             may step this route with others in one call: a map without arcs or surface extensions (the route
@@ -115,7 +116,7 @@ class SensedRoute:
                              config.arc_half_angle_deg, seen_range_m=0.0, extend_m=config.extend_m)
         cells = self.map.occupied.size
         self._goal_cell = self.map.cell_index(*self.goal)
-        self.tally = np.array([-1, -1, 0, 0, 0, 0], dtype=np.int64)
+        self.tally = np.array([-1, -1, 0, 0, 0, 0, 0, 0], dtype=np.int64)
         self._cost_to_go = np.empty(cells)  # the last Dijkstra's arrays, and the costs it ran on
         self._next = np.empty(cells, dtype=np.int32)
         self._used_costs = np.empty(cells)
@@ -148,6 +149,7 @@ class SensedRoute:
         self._hit_clearance.fill(np.inf)
         self._cost_grid.ravel()[:] = self._walls_costs
         self.tally[:CHAINS] = (0, -1, 0, 0, 0)  # the stamps count on: no stamp of the last episode matches
+        self.tally[ANCHOR:] = 0
         self._load_walls_plan()
 
     def _load_walls_plan(self) -> None:
@@ -354,7 +356,10 @@ def step_route(x, y, heading, cos, sin, distance_cm, hits, mounts, body_directio
     cell in seven is needed): the cells it leaves `pending` are solved at the next replan, or all at once when
     a later step's cell is one of them (`_resume`, on the costs of that Dijkstra: the robot went uphill, and
     stopping again would seed the rest afresh at every such step) or a reader of the whole cost-to-go asks
-    (`SensedRoute.cost_to_go`). The robot's route and bearing are those of the whole run's arrays.
+    (`SensedRoute.cost_to_go`). A robot that went uphill since its last replan (to a cell that costs more than
+    its cell then, `tally`'s anchor) is likely to again, as a random walk does: its next replan solves every
+    cell, which costs less than stopping and resuming. Which cells are solved when changes no route: the
+    robot's route and bearing are those of the whole run's arrays.
     """
     join_m, spacing, width, height, band, cell_m = settings[0], settings[1], settings[2], settings[3], settings[4], settings[5]
     lookahead, goal_x, goal_y = settings[10], settings[11], settings[12]
@@ -382,15 +387,19 @@ def step_route(x, y, heading, cos, sin, distance_cm, hits, mounts, body_directio
             tally[CHAIN] = 0
     tally[COSTS_VERSION] = map_tally[VERSION]
     start, goal = _cell_index(x, y, cell_m, rows, cols), _cell_index(goal_x, goal_y, cell_m, rows, cols)
+    if tally[PLANNED] and not pending[start] and cost_to_go[start] > cost_to_go[tally[ANCHOR]]:
+        tally[UPHILL] = 1  # above its cell at the last replan: the next replan solves every cell
     if not (tally[CHAIN] and stamps[start] == tally[CHAIN]):
         route_count, unchanged = 0, False
         if tally[PLANNED]:
             if pending[start]:  # the last Dijkstra stopped short of this cell: on with it to the end, on its costs
                 _resume(used_costs, rows, cols, goal, cost_to_go, predecessors, pending, -1)
+                tally[UPHILL] = 1
             route_count, unchanged = _route_cells(predecessors, start, goal, used_costs, flat, compare or changed, cells)
         if not (tally[PLANNED] and unchanged and cells[route_count - 1] == goal):
             _replan(flat, rows, cols, goal, cost_to_go, predecessors, used_costs, tally, map_tally[VERSION], pending,
-                    -1 if settings[13] else start)
+                    -1 if settings[13] or tally[UPHILL] else start)
+            tally[ANCHOR], tally[UPHILL] = start, 0
             route_count, _ = _route_cells(predecessors, start, goal, used_costs, flat, False, cells)
         if cells[route_count - 1] == goal:  # it reaches the goal over the costs of its Dijkstra: stamp it
             tally[CHAINS] += 1
