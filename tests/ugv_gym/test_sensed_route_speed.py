@@ -194,6 +194,24 @@ def random_costs(rng: np.random.Generator, rows: int, cols: int, kind: int) -> n
     return costs
 
 
+def solved_grids(rng: np.random.Generator, rows: int, cols: int, trials: int):
+    """(costs, source, cost_to_go, predecessors) of `trials` tied grids (`random_costs`, each kind in turn) with a
+    random source, solved by `grid_cost_to_go`."""
+    for trial in range(trials):
+        costs = random_costs(rng, rows, cols, trial % 4)
+        source = int(rng.integers(rows * cols))
+        yield costs, source, *grid_cost_to_go(costs, rows, cols, source)
+
+
+def raised(rng: np.random.Generator, costs: np.ndarray, share: float) -> np.ndarray:
+    """`costs` with about `share` of the cells raised to one of the planner's graded or lethal costs (never lowered)."""
+    risen = costs.copy()
+    cells = rng.random(len(costs)) < share
+    levels = [1.0 + 100.0 * 0.25**2, 1.0 + 100.0 * 0.5**2, LETHAL_COST]
+    risen[cells] = np.maximum(risen[cells], rng.choice(levels, cells.sum()))
+    return risen
+
+
 @pytest.mark.parametrize("rows, cols", [(2, 2), (3, 7), (7, 3), (10, 10), (17, 23), (40, 40), (100, 100), (60, 120)])
 def test_cost_to_go_and_predecessors_equal_scipys_on_tied_grids(rows, cols):
     rng = np.random.default_rng(rows * 1000 + cols)
@@ -229,18 +247,12 @@ def test_cost_to_go_after_a_rise_equals_a_full_run(rows, cols):
     rng = np.random.default_rng(rows * 1000 + cols + 7)
     n = rows * cols
     updates = 0
-    for trial in range(24):
-        costs = random_costs(rng, rows, cols, trial % 4)
-        source = int(rng.integers(n))
-        cost_to_go, predecessors = grid_cost_to_go(costs, rows, cols, source)
+    for costs, source, cost_to_go, predecessors in solved_grids(rng, rows, cols, 24):
         for rise in range(4):
-            risen = costs.copy()
-            cells = rng.random(n) < [0.0, 0.002, 0.02, 0.2][rise]
-            levels = [1.0 + 100.0 * 0.25**2, 1.0 + 100.0 * 0.5**2, LETHAL_COST]  # the planner's graded and lethal costs
-            risen[cells] = np.maximum(risen[cells], rng.choice(levels, cells.sum()))
+            risen = raised(rng, costs, [0.0, 0.002, 0.02, 0.2][rise])
             expected = grid_cost_to_go(risen, rows, cols, source)
             got = grid_cost_to_go_after_rise(risen, rows, cols, source, costs, cost_to_go, predecessors)
-            assert all(a.dtype == b.dtype and np.array_equal(a, b) for a, b in zip(got, expected)), (trial, rise)
+            assert all(a.dtype == b.dtype and np.array_equal(a, b) for a, b in zip(got, expected)), (source, rise)
             costs, (cost_to_go, predecessors) = risen, got
             updates += 1
     fallen = costs.copy()
@@ -271,15 +283,10 @@ def test_a_dijkstra_stopped_at_a_cell_solves_what_its_route_reads_and_resumes_ex
     rng = np.random.default_rng(rows * 1000 + cols + 11)
     n = rows * cols
     stopped_early = 0
-    for trial in range(12):
-        costs = random_costs(rng, rows, cols, trial % 4)
-        source = int(rng.integers(n))
-        cost_to_go, predecessors = (np.array(a) for a in grid_cost_to_go(costs, rows, cols, source))
+    for costs, source, cost_to_go, predecessors in solved_grids(rng, rows, cols, 12):
         pending = np.zeros(n, dtype=np.int8)
         for rise in range(6):
-            risen = costs.copy()
-            cells = rng.random(n) < [0.002, 0.02, 0.2][rise % 3]
-            risen[cells] = np.maximum(risen[cells], rng.choice([1.0 + 100.0 * 0.25**2, LETHAL_COST], cells.sum()))
+            risen = raised(rng, costs, [0.002, 0.02, 0.2][rise % 3])
             for costs_now, previous in ((risen, costs), (risen, risen)):  # a replan, then a resume on its costs
                 target = int(rng.integers(n))
                 full_cost, full_next = grid_cost_to_go(costs_now, rows, cols, source)
