@@ -179,7 +179,7 @@ class SensedRoute:
     def _solve_pending(self) -> None:
         """Solve the cells a compiled step's Dijkstra left unsolved (`step_route`), on the costs it ran on."""
         if self._pending.any():
-            _resume(self._used_costs, *self.map.shape, self._goal_cell, self._cost_to_go, self._next, self._pending, -1)
+            _resume(self._used_costs, *self.map.shape, self._goal_cell, self._cost_to_go, self._next, self._pending)
 
     def add_readings(self, pose: Pose, distance_cm: np.ndarray, no_reading: np.ndarray | None = None) -> None:
         """Add one step's fused readings d1..d5 [cm], taken at `pose`, to the map."""
@@ -393,7 +393,7 @@ def step_route(x, y, heading, cos, sin, distance_cm, hits, mounts, body_directio
         route_count, unchanged = 0, False
         if tally[PLANNED]:
             if pending[start]:  # the last Dijkstra stopped short of this cell: on with it to the end, on its costs
-                _resume(used_costs, rows, cols, goal, cost_to_go, predecessors, pending, -1)
+                _resume(used_costs, rows, cols, goal, cost_to_go, predecessors, pending)
                 tally[UPHILL] = 1
             route_count, unchanged = _route_cells(predecessors, start, goal, used_costs, flat, compare or changed, cells)
         if not (tally[PLANNED] and unchanged and cells[route_count - 1] == goal):
@@ -459,11 +459,11 @@ def _solve_whole(costs, rows, cols, goal, cost_to_go, predecessors, pending) -> 
 
 
 @njit(cache=True)
-def _resume(used_costs, rows, cols, goal, cost_to_go, predecessors, pending, target) -> None:
-    """Go on with the last Dijkstra, on the costs it ran on (`used_costs`), until the `target` cell is solved (-1:
-    every cell): the arrays it would have had with nothing left `pending`. Not a replan (`tally` unchanged)."""
+def _resume(used_costs, rows, cols, goal, cost_to_go, predecessors, pending) -> None:
+    """Go on with the last Dijkstra, on the costs it ran on (`used_costs`), to the end: the arrays it would have
+    had with nothing left `pending`. Not a replan (`tally` unchanged)."""
     if not _grid_dijkstra_after_rise(used_costs, rows, cols, goal, used_costs, cost_to_go, predecessors, _DIAGONAL_HALF,
-                                     pending, target):
+                                     pending, -1):
         _solve_whole(used_costs, rows, cols, goal, cost_to_go, predecessors, pending)
 
 

@@ -303,7 +303,7 @@ def test_a_dijkstra_stopped_at_a_cell_solves_what_its_route_reads_and_resumes_ex
                     assert node >= 0 and solved[node] and steps <= n
                 stopped_early += int((~solved).any())
             costs = risen
-        _resume(costs, rows, cols, source, cost_to_go, predecessors, pending, -1)
+        _resume(costs, rows, cols, source, cost_to_go, predecessors, pending)
         expected = grid_cost_to_go(costs, rows, cols, source)
         assert not pending.any() and np.array_equal(cost_to_go, expected[0]) and np.array_equal(predecessors, expected[1])
     assert stopped_early > 20  # the stop did leave cells for later
